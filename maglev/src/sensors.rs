@@ -118,7 +118,13 @@ impl DifferentialTransformer {
         let x_prev = match self.last_x {
             Some(p) => p,
             None => {
+                // Start as if the gap had been still for 50 samples, so the
+                // first reading carries no start-up transient.
                 self.filter.settle(x * 2.0 / PI);
+                self.last_x = Some(x);
+                for j in (1..=50).rev() {
+                    self.read(x, t - j as f64 * self.sample_s);
+                }
                 x
             }
         };
