@@ -96,7 +96,9 @@ impl Amplifier {
     /// The switching instant of `p`, if the output changes within it.
     pub fn switch_time(&self, p: &Period) -> Option<f64> {
         match self.kind {
-            AmplifierKind::Chopper if p.on_time > 0.0 && p.on_time < self.period => Some(p.start + p.on_time),
+            AmplifierKind::Chopper if p.on_time > 0.0 && p.on_time < self.period => {
+                Some(p.start + p.on_time)
+            }
             _ => None,
         }
     }
@@ -135,14 +137,23 @@ mod tests {
         assert_eq!(a.switch_time(&p), Some(1.001));
         // Mean over the period by fine sampling.
         let n = 100_000;
-        let mean: f64 = (0..n).map(|k| a.voltage(&p, 1.0 + 0.002 * (k as f64 + 0.5) / n as f64)).sum::<f64>() / n as f64;
+        let mean: f64 = (0..n)
+            .map(|k| a.voltage(&p, 1.0 + 0.002 * (k as f64 + 0.5) / n as f64))
+            .sum::<f64>()
+            / n as f64;
         assert!((mean - 35.0).abs() < 0.01, "{mean}");
     }
 
     #[test]
     fn output_is_limited_and_positive() {
         let a = amp(AmplifierKind::Averaged);
-        let cmd = |v| Some(CommandIn { voltage: v, t_measured: 0.0, safe: false });
+        let cmd = |v| {
+            Some(CommandIn {
+                voltage: v,
+                t_measured: 0.0,
+                safe: false,
+            })
+        };
         assert_eq!(a.latch(0.0, cmd(-50.0)).mean, 17.0);
         assert_eq!(a.latch(0.0, cmd(500.0)).mean, 60.0);
         assert_eq!(a.voltage(&a.latch(0.0, cmd(500.0)), 0.001), 60.0);
@@ -151,11 +162,24 @@ mod tests {
     #[test]
     fn stale_missing_nan_or_safe_commands_turn_it_off() {
         let a = amp(AmplifierKind::Chopper);
-        let c = CommandIn { voltage: 30.0, t_measured: 0.0, safe: false };
+        let c = CommandIn {
+            voltage: 30.0,
+            t_measured: 0.0,
+            safe: false,
+        };
         assert!(!a.latch(0.004, Some(c)).safe);
         assert!(a.latch(0.0042, Some(c)).safe);
         assert!(a.latch(0.0, None).safe);
-        assert!(a.latch(0.0, Some(CommandIn { voltage: f64::NAN, ..c })).safe);
+        assert!(
+            a.latch(
+                0.0,
+                Some(CommandIn {
+                    voltage: f64::NAN,
+                    ..c
+                })
+            )
+            .safe
+        );
         assert!(a.latch(0.0, Some(CommandIn { safe: true, ..c })).safe);
         assert_eq!(a.voltage(&a.latch(0.0, None), 0.0), 0.0);
     }

@@ -70,14 +70,19 @@ mod tests {
                     0.0
                 } else {
                     let s = tt - 0.5;
-                    1.0 - (-z * w * s).exp() * ((wd * s).cos() + z / (1.0 - z * z).sqrt() * (wd * s).sin())
+                    1.0 - (-z * w * s).exp()
+                        * ((wd * s).cos() + z / (1.0 - z * z).sqrt() * (wd * s).sin())
                 }
             })
             .collect();
         let m = step_metrics(&t, &y, 0.5, 3.0).unwrap();
         assert!((m.overshoot - 0.163).abs() < 0.002, "{}", m.overshoot);
         // 2 % settling of this response is about 0.81 s (envelope 4/(ζω) = 0.8 s).
-        assert!(m.settling_time > 0.6 && m.settling_time < 0.9, "{}", m.settling_time);
+        assert!(
+            m.settling_time > 0.6 && m.settling_time < 0.9,
+            "{}",
+            m.settling_time
+        );
         assert!((m.final_value - 1.0).abs() < 1e-3);
     }
 }

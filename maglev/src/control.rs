@@ -31,16 +31,32 @@ impl SuspensionController {
     }
 
     /// Answers measurement `tick` (gap, velocity, current) for reference `xr`.
-    pub fn on_measurement(&mut self, tick: u64, gap: f64, velocity: f64, current: f64, xr: f64) -> ControlOutput {
-        let inputs_ok = gap.is_finite() && velocity.is_finite() && current.is_finite() && xr.is_finite();
+    pub fn on_measurement(
+        &mut self,
+        tick: u64,
+        gap: f64,
+        velocity: f64,
+        current: f64,
+        xr: f64,
+    ) -> ControlOutput {
+        let inputs_ok =
+            gap.is_finite() && velocity.is_finite() && current.is_finite() && xr.is_finite();
         if !inputs_ok {
-            return ControlOutput { voltage: 0.0, safe: true, computed: false };
+            return ControlOutput {
+                voltage: 0.0,
+                safe: true,
+                computed: false,
+            };
         }
-        let computed = tick % self.every == 0;
+        let computed = tick.is_multiple_of(self.every);
         if computed {
             self.held = self.law.voltage(gap, velocity, current, xr);
         }
-        ControlOutput { voltage: self.held, safe: false, computed }
+        ControlOutput {
+            voltage: self.held,
+            safe: false,
+            computed,
+        }
     }
 }
 

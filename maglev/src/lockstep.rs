@@ -25,9 +25,20 @@ pub fn run(rig: &RigFile, seed: u64, reference: &Profile, force: &Profile, ticks
         plant.latch(newest);
         let s = plant.state();
         let voltage = plant.voltage_now();
-        let reading = sensors.sample(&Truth { gap: s.x, velocity: s.v, current: s.i }, t);
+        let reading = sensors.sample(
+            &Truth {
+                gap: s.x,
+                velocity: s.v,
+                current: s.i,
+            },
+            t,
+        );
         let out = controller.on_measurement(k, reading.gap, reading.velocity, reading.current, xr);
-        newest = Some(CommandIn { voltage: out.voltage, t_measured: t, safe: out.safe });
+        newest = Some(CommandIn {
+            voltage: out.voltage,
+            t_measured: t,
+            safe: out.safe,
+        });
         rows.push(Row {
             t_s: t,
             gap_m: s.x,

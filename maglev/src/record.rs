@@ -95,10 +95,17 @@ impl Recording {
         for (n, line) in lines.enumerate() {
             let fields: Vec<&str> = line.split(',').collect();
             if fields.len() != columns.len() {
-                return Err(format!("row {} has {} fields, the header {}", n + 2, fields.len(), columns.len()));
+                return Err(format!(
+                    "row {} has {} fields, the header {}",
+                    n + 2,
+                    fields.len(),
+                    columns.len()
+                ));
             }
             for (c, f) in fields.iter().enumerate() {
-                let v = f.parse::<f64>().map_err(|e| format!("row {} column {}: {e}", n + 2, columns[c]))?;
+                let v = f
+                    .parse::<f64>()
+                    .map_err(|e| format!("row {} column {}: {e}", n + 2, columns[c]))?;
                 data[c].push(v);
             }
         }
@@ -106,7 +113,10 @@ impl Recording {
     }
 
     pub fn column(&self, name: &str) -> Option<&[f64]> {
-        self.columns.iter().position(|c| c == name).map(|i| self.data[i].as_slice())
+        self.columns
+            .iter()
+            .position(|c| c == name)
+            .map(|i| self.data[i].as_slice())
     }
 }
 
@@ -116,7 +126,12 @@ mod tests {
 
     #[test]
     fn rows_round_trip() {
-        let r = Row { t_s: 0.0002, gap_m: 0.006, current_a: f64::NAN, ..Row::default() };
+        let r = Row {
+            t_s: 0.0002,
+            gap_m: 0.006,
+            current_a: f64::NAN,
+            ..Row::default()
+        };
         let mut s = header();
         r.write_csv(&mut s);
         let rec = Recording::parse(&s).unwrap();

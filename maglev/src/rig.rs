@@ -183,7 +183,10 @@ impl RigFile {
         let path = std::path::Path::new(name_or_path);
         if !path.exists() && !name_or_path.contains('/') && !name_or_path.ends_with(".toml") {
             let names: Vec<&str> = BUILT_IN.iter().map(|(n, _)| *n).collect();
-            return Err(RigError::UnknownName(name_or_path.to_string(), names.join(", ")));
+            return Err(RigError::UnknownName(
+                name_or_path.to_string(),
+                names.join(", "),
+            ));
         }
         let text = std::fs::read_to_string(path).map_err(|source| RigError::Read {
             path: name_or_path.to_string(),
@@ -212,12 +215,27 @@ impl RigFile {
             ("amplifier.period_s", self.amplifier.period_s),
             ("amplifier.max_output_v", self.amplifier.max_output_v),
             ("sensors.rate_hz", self.sensors.rate_hz),
-            ("sensors.displacement.carrier_hz", self.sensors.displacement.carrier_hz),
-            ("sensors.displacement.filter_hz", self.sensors.displacement.filter_hz),
+            (
+                "sensors.displacement.carrier_hz",
+                self.sensors.displacement.carrier_hz,
+            ),
+            (
+                "sensors.displacement.filter_hz",
+                self.sensors.displacement.filter_hz,
+            ),
             ("sensors.displacement.gain", self.sensors.displacement.gain),
-            ("sensors.displacement.range_m", self.sensors.displacement.range_m),
-            ("sensors.velocity.filter_hz", self.sensors.velocity.filter_hz),
-            ("sensors.velocity.range_m_s", self.sensors.velocity.range_m_s),
+            (
+                "sensors.displacement.range_m",
+                self.sensors.displacement.range_m,
+            ),
+            (
+                "sensors.velocity.filter_hz",
+                self.sensors.velocity.filter_hz,
+            ),
+            (
+                "sensors.velocity.range_m_s",
+                self.sensors.velocity.range_m_s,
+            ),
             ("sensors.current.range_a", self.sensors.current.range_a),
             ("controller.rate_hz", self.controller.rate_hz),
         ];
@@ -227,12 +245,27 @@ impl RigFile {
             }
         }
         let non_negative: [(&'static str, f64); 9] = [
-            ("magnet.leakage_inductance_h", self.magnet.leakage_inductance_h),
+            (
+                "magnet.leakage_inductance_h",
+                self.magnet.leakage_inductance_h,
+            ),
             ("amplifier.min_output_v", self.amplifier.min_output_v),
-            ("sensors.displacement.noise_m", self.sensors.displacement.noise_m),
-            ("sensors.velocity.noise_m_s", self.sensors.velocity.noise_m_s),
-            ("sensors.velocity.vibration_m_s", self.sensors.velocity.vibration_m_s),
-            ("sensors.velocity.vibration_hz", self.sensors.velocity.vibration_hz),
+            (
+                "sensors.displacement.noise_m",
+                self.sensors.displacement.noise_m,
+            ),
+            (
+                "sensors.velocity.noise_m_s",
+                self.sensors.velocity.noise_m_s,
+            ),
+            (
+                "sensors.velocity.vibration_m_s",
+                self.sensors.velocity.vibration_m_s,
+            ),
+            (
+                "sensors.velocity.vibration_hz",
+                self.sensors.velocity.vibration_hz,
+            ),
             ("sensors.current.noise_a", self.sensors.current.noise_a),
             ("sensors.velocity.gain", self.sensors.velocity.gain.abs()),
             ("sensors.current.gain", self.sensors.current.gain.abs()),
@@ -243,7 +276,10 @@ impl RigFile {
             }
         }
         for (field, v) in [
-            ("sensors.displacement.offset_m", self.sensors.displacement.offset_m),
+            (
+                "sensors.displacement.offset_m",
+                self.sensors.displacement.offset_m,
+            ),
             ("sensors.current.offset_a", self.sensors.current.offset_a),
         ] {
             if !v.is_finite() {
@@ -267,13 +303,25 @@ impl RigFile {
         }
         let a = &self.amplifier;
         if a.max_output_v > a.supply_v {
-            return Err(invalid("amplifier.max_output_v", a.max_output_v, "must not exceed amplifier.supply_v"));
+            return Err(invalid(
+                "amplifier.max_output_v",
+                a.max_output_v,
+                "must not exceed amplifier.supply_v",
+            ));
         }
         if a.min_output_v >= a.max_output_v {
-            return Err(invalid("amplifier.min_output_v", a.min_output_v, "must be below amplifier.max_output_v"));
+            return Err(invalid(
+                "amplifier.min_output_v",
+                a.min_output_v,
+                "must be below amplifier.max_output_v",
+            ));
         }
         if a.watchdog_periods == 0 {
-            return Err(invalid("amplifier.watchdog_periods", 0.0, "must be at least 1"));
+            return Err(invalid(
+                "amplifier.watchdog_periods",
+                0.0,
+                "must be at least 1",
+            ));
         }
         let sensor_period = 1.0 / self.sensors.rate_hz;
         let ratio = a.period_s / sensor_period;
@@ -308,7 +356,10 @@ impl RigFile {
             ));
         }
         for (field, bits) in [
-            ("sensors.displacement.adc_bits", self.sensors.displacement.adc_bits),
+            (
+                "sensors.displacement.adc_bits",
+                self.sensors.displacement.adc_bits,
+            ),
             ("sensors.velocity.adc_bits", self.sensors.velocity.adc_bits),
             ("sensors.current.adc_bits", self.sensors.current.adc_bits),
         ] {
@@ -318,7 +369,11 @@ impl RigFile {
         }
         let avg = self.sensors.current.average_samples;
         if avg == 0 || avg as usize > 64 {
-            return Err(invalid("sensors.current.average_samples", avg as f64, "must be between 1 and 64"));
+            return Err(invalid(
+                "sensors.current.average_samples",
+                avg as f64,
+                "must be between 1 and 64",
+            ));
         }
         if self.sensors.displacement.range_m <= m.rest_gap_m {
             return Err(invalid(
@@ -329,7 +384,11 @@ impl RigFile {
         }
         if let Some(wn) = self.controller.wn {
             if !wn.is_finite() || wn <= 0.0 {
-                return Err(invalid("controller.wn", wn, "must be a positive, finite number"));
+                return Err(invalid(
+                    "controller.wn",
+                    wn,
+                    "must be a positive, finite number",
+                ));
             }
         }
         Ok(())
@@ -390,11 +449,27 @@ mod tests {
     fn non_physical_values_are_refused() {
         for (from, to, field) in [
             ("mass_kg = 5.10", "mass_kg = -5.10", "magnet.mass_kg"),
-            ("resistance_ohm = 35.6", "resistance_ohm = 0.0", "magnet.resistance_ohm"),
-            ("rest_gap_m = 0.012", "rest_gap_m = 0.0001", "mechanics.rest_gap_m"),
+            (
+                "resistance_ohm = 35.6",
+                "resistance_ohm = 0.0",
+                "magnet.resistance_ohm",
+            ),
+            (
+                "rest_gap_m = 0.012",
+                "rest_gap_m = 0.0001",
+                "mechanics.rest_gap_m",
+            ),
             ("mass_kg = 5.10", "mass_kg = nan", "magnet.mass_kg"),
-            ("max_output_v = 60.0", "max_output_v = 80.0", "amplifier.max_output_v"),
-            ("rate_hz = 5000.0          # must", "rate_hz = 3000.0 # must", "controller.rate_hz"),
+            (
+                "max_output_v = 60.0",
+                "max_output_v = 80.0",
+                "amplifier.max_output_v",
+            ),
+            (
+                "rate_hz = 5000.0          # must",
+                "rate_hz = 3000.0 # must",
+                "controller.rate_hz",
+            ),
         ] {
             let text = built_in().replace(from, to);
             assert_ne!(text, built_in(), "replacement {from} not found");

@@ -5,9 +5,9 @@
 //! seeded noise and ADC quantisation.
 
 use crate::rig::{RigFile, VelocityKind};
+use rand::Rng;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand::Rng;
 use rand_distr::StandardNormal;
 use std::f64::consts::PI;
 
@@ -197,7 +197,13 @@ impl MovingAverage {
     pub const MAX: usize = 64;
 
     pub fn new(n: usize) -> MovingAverage {
-        MovingAverage { buf: [0.0; 64], n: n.clamp(1, Self::MAX), next: 0, filled: 0, sum: 0.0 }
+        MovingAverage {
+            buf: [0.0; 64],
+            n: n.clamp(1, Self::MAX),
+            next: 0,
+            filled: 0,
+            sum: 0.0,
+        }
     }
 
     pub fn push(&mut self, v: f64) -> f64 {
@@ -220,25 +226,41 @@ impl SensorSuite {
         let s = &rig.sensors;
         let sample_s = 1.0 / s.rate_hz;
         SensorSuite {
-            transformer: DifferentialTransformer::new(s.displacement.carrier_hz, s.displacement.filter_hz, s.rate_hz),
+            transformer: DifferentialTransformer::new(
+                s.displacement.carrier_hz,
+                s.displacement.filter_hz,
+                s.rate_hz,
+            ),
             rng: ChaCha8Rng::seed_from_u64(seed),
             gap_noise: s.displacement.noise_m,
             vel_noise: s.velocity.noise_m_s,
             cur_noise: s.current.noise_a,
             gap_gain: s.displacement.gain,
             gap_offset: s.displacement.offset_m,
-            gap_adc: Adc { lo: 0.0, hi: s.displacement.range_m, bits: s.displacement.adc_bits },
+            gap_adc: Adc {
+                lo: 0.0,
+                hi: s.displacement.range_m,
+                bits: s.displacement.adc_bits,
+            },
             vel_kind: s.velocity.kind,
             vel_gain: s.velocity.gain,
             vibration: s.velocity.vibration_m_s,
             vibration_hz: s.velocity.vibration_hz,
-            vel_adc: Adc { lo: -s.velocity.range_m_s, hi: s.velocity.range_m_s, bits: s.velocity.adc_bits },
+            vel_adc: Adc {
+                lo: -s.velocity.range_m_s,
+                hi: s.velocity.range_m_s,
+                bits: s.velocity.adc_bits,
+            },
             prev_gap: None,
             vel_filtered: 0.0,
             vel_alpha: 1.0 - (-2.0 * PI * s.velocity.filter_hz * sample_s).exp(),
             cur_gain: s.current.gain,
             cur_offset: s.current.offset_a,
-            cur_adc: Adc { lo: 0.0, hi: s.current.range_a, bits: s.current.adc_bits },
+            cur_adc: Adc {
+                lo: 0.0,
+                hi: s.current.range_a,
+                bits: s.current.adc_bits,
+            },
             cur_average: MovingAverage::new(s.current.average_samples as usize),
             sample_s,
         }
@@ -254,12 +276,15 @@ impl SensorSuite {
     pub fn sample(&mut self, truth: &Truth, t: f64) -> Reading {
         let gap_raw = self.transformer.read(truth.gap, t);
         let gap_noise = self.noise(self.gap_noise);
-        let gap = self.gap_adc.convert(self.gap_gain * gap_raw + self.gap_offset + gap_noise);
+        let gap = self
+            .gap_adc
+            .convert(self.gap_gain * gap_raw + self.gap_offset + gap_noise);
         let velocity = match self.vel_kind {
             VelocityKind::Coil => {
                 let pickup = self.vibration * (2.0 * PI * self.vibration_hz * t).sin();
                 let noise = self.noise(self.vel_noise);
-                self.vel_adc.convert(self.vel_gain * truth.velocity + pickup + noise)
+                self.vel_adc
+                    .convert(self.vel_gain * truth.velocity + pickup + noise)
             }
             VelocityKind::Differentiated => {
                 let raw = match self.prev_gap {
@@ -272,9 +297,15 @@ impl SensorSuite {
             }
         };
         let cur_noise = self.noise(self.cur_noise);
-        let converted = self.cur_adc.convert(self.cur_gain * truth.current + self.cur_offset + cur_noise);
+        let converted = self
+            .cur_adc
+            .convert(self.cur_gain * truth.current + self.cur_offset + cur_noise);
         let current = self.cur_average.push(converted);
-        Reading { gap, velocity, current }
+        Reading {
+            gap,
+            velocity,
+            current,
+        }
     }
 }
 
@@ -293,7 +324,11 @@ mod tests {
 
     #[test]
     fn adc_quantises_and_clamps() {
-        let adc = Adc { lo: 0.0, hi: 1.0, bits: 2 };
+        let adc = Adc {
+            lo: 0.0,
+            hi: 1.0,
+            bits: 2,
+        };
         assert_eq!(adc.lsb(), 0.25);
         assert_eq!(adc.convert(0.3), 0.25);
         assert_eq!(adc.convert(0.4), 0.5);
@@ -348,7 +383,11 @@ mod tests {
             let mut s = SensorSuite::new(&rig, seed);
             (0..100)
                 .map(|k| {
-                    let truth = Truth { gap: 0.006, velocity: 0.0, current: 0.72 };
+                    let truth = Truth {
+                        gap: 0.006,
+                        velocity: 0.0,
+                        current: 0.72,
+                    };
                     s.sample(&truth, k as f64 * 2e-4)
                 })
                 .collect::<Vec<_>>()
@@ -371,7 +410,14 @@ mod tests {
         let mut r = Reading::default();
         for k in 0..2000 {
             let t = k as f64 * 2e-4;
-            r = s.sample(&Truth { gap: 0.004 + 0.01 * t, velocity: 0.01, current: 0.5 }, t);
+            r = s.sample(
+                &Truth {
+                    gap: 0.004 + 0.01 * t,
+                    velocity: 0.01,
+                    current: 0.5,
+                },
+                t,
+            );
         }
         assert!((r.velocity - 0.01).abs() < 0.002, "{}", r.velocity);
     }

@@ -48,7 +48,7 @@ impl SuspensionSim {
 
     /// Whether the current tick starts a chopper period.
     pub fn at_period_boundary(&self) -> bool {
-        self.tick % self.ticks_per_period == 0
+        self.tick.is_multiple_of(self.ticks_per_period)
     }
 
     /// At a period boundary, latch the newest command; returns the new
@@ -112,11 +112,18 @@ mod tests {
         for kind in [AmplifierKind::Chopper, AmplifierKind::Averaged] {
             rig.amplifier.kind = kind;
             let mut sim = SuspensionSim::new(&rig);
-            let cmd = CommandIn { voltage: 30.0, t_measured: 0.0, safe: false };
+            let cmd = CommandIn {
+                voltage: 30.0,
+                t_measured: 0.0,
+                safe: false,
+            };
             let mut sum = 0.0;
             let mut n = 0;
             for k in 0..5000 {
-                sim.latch(Some(CommandIn { t_measured: sim.now(), ..cmd }));
+                sim.latch(Some(CommandIn {
+                    t_measured: sim.now(),
+                    ..cmd
+                }));
                 if k >= 4000 {
                     sum += sim.state().i;
                     n += 1;
@@ -128,7 +135,10 @@ mod tests {
         }
         let steady = 30.0 / 35.6;
         assert!((currents[1] - steady).abs() < 1e-3, "{currents:?}");
-        assert!((currents[0] - currents[1]).abs() < 0.01 * steady, "{currents:?}");
+        assert!(
+            (currents[0] - currents[1]).abs() < 0.01 * steady,
+            "{currents:?}"
+        );
     }
 
     #[test]

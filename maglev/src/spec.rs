@@ -18,7 +18,13 @@ pub enum Dimension {
 impl Dimension {
     fn units(self) -> &'static [(&'static str, f64)] {
         match self {
-            Dimension::Length => &[("um", 1e-6), ("µm", 1e-6), ("mm", 1e-3), ("cm", 1e-2), ("m", 1.0)],
+            Dimension::Length => &[
+                ("um", 1e-6),
+                ("µm", 1e-6),
+                ("mm", 1e-3),
+                ("cm", 1e-2),
+                ("m", 1.0),
+            ],
             Dimension::Force => &[("mN", 1e-3), ("kN", 1e3), ("N", 1.0)],
             Dimension::Time => &[("ms", 1e-3), ("us", 1e-6), ("s", 1.0)],
             Dimension::Frequency => &[("kHz", 1e3), ("Hz", 1.0)],
@@ -95,10 +101,22 @@ pub fn parse_quantity(text: &str, dim: Dimension) -> Result<f64, SpecError> {
 pub enum Profile {
     Const(f64),
     /// `from` until `at` seconds, then `to`.
-    Step { from: f64, to: f64, at: f64 },
+    Step {
+        from: f64,
+        to: f64,
+        at: f64,
+    },
     /// `mean + amp` for the first half period, `mean − amp` for the second.
-    Square { mean: f64, amp: f64, freq: f64 },
-    Sine { mean: f64, amp: f64, freq: f64 },
+    Square {
+        mean: f64,
+        amp: f64,
+        freq: f64,
+    },
+    Sine {
+        mean: f64,
+        amp: f64,
+        freq: f64,
+    },
 }
 
 impl Profile {
@@ -138,7 +156,9 @@ impl Profile {
             }
             "square" | "sine" => {
                 if parts.len() != 3 {
-                    return Err(malformed("takes MEAN:AMPLITUDE:FREQUENCY, e.g. square:6mm:0.75mm:1Hz"));
+                    return Err(malformed(
+                        "takes MEAN:AMPLITUDE:FREQUENCY, e.g. square:6mm:0.75mm:1Hz",
+                    ));
                 }
                 let mean = parse_quantity(parts[0], dim)?;
                 let amp = parse_quantity(parts[1], dim)?;
@@ -178,7 +198,9 @@ impl Profile {
                     mean - amp
                 }
             }
-            Profile::Sine { mean, amp, freq } => mean + amp * (2.0 * std::f64::consts::PI * freq * t).sin(),
+            Profile::Sine { mean, amp, freq } => {
+                mean + amp * (2.0 * std::f64::consts::PI * freq * t).sin()
+            }
         }
     }
 
@@ -187,12 +209,21 @@ impl Profile {
         match *self {
             Profile::Const(v) => (v, v),
             Profile::Step { from, to, .. } => (from.min(to), from.max(to)),
-            Profile::Square { mean, amp, .. } | Profile::Sine { mean, amp, .. } => (mean - amp, mean + amp),
+            Profile::Square { mean, amp, .. } | Profile::Sine { mean, amp, .. } => {
+                (mean - amp, mean + amp)
+            }
         }
     }
 
     /// Refuses a profile that leaves `[lo, hi]` at any time.
-    pub fn check_within(&self, what: &str, lo: f64, hi: f64, unit: &str, scale: f64) -> Result<(), SpecError> {
+    pub fn check_within(
+        &self,
+        what: &str,
+        lo: f64,
+        hi: f64,
+        unit: &str,
+        scale: f64,
+    ) -> Result<(), SpecError> {
         let (min, max) = self.range();
         for v in [min, max] {
             if !(lo..=hi).contains(&v) {
@@ -256,15 +287,22 @@ mod tests {
             "ramp:6mm:7mm",
             "step:6mm:5.5mm@-1s",
         ] {
-            assert!(Profile::parse(bad, Dimension::Length).is_err(), "{bad} accepted");
+            assert!(
+                Profile::parse(bad, Dimension::Length).is_err(),
+                "{bad} accepted"
+            );
         }
     }
 
     #[test]
     fn range_check_names_the_value() {
         let p = Profile::parse("square:6mm:7mm:1Hz", Dimension::Length).unwrap();
-        let e = p.check_within("reference", 0.0002, 0.012, "mm", 1e-3).unwrap_err();
+        let e = p
+            .check_within("reference", 0.0002, 0.012, "mm", 1e-3)
+            .unwrap_err();
         assert!(e.to_string().contains("-1.0000mm"), "{e}");
-        assert!(Profile::Const(0.006).check_within("reference", 0.0002, 0.012, "mm", 1e-3).is_ok());
+        assert!(Profile::Const(0.006)
+            .check_within("reference", 0.0002, 0.012, "mm", 1e-3)
+            .is_ok());
     }
 }

@@ -173,7 +173,8 @@ impl Plant {
     /// net force pressing it down, or stuck at the magnet face with the net
     /// force pulling it up.
     fn held(&self, s: &State, f: f64) -> bool {
-        let acc = self.magnet.g + f / self.magnet.mass - self.magnet.pull(s.x, s.i) / self.magnet.mass;
+        let acc =
+            self.magnet.g + f / self.magnet.mass - self.magnet.pull(s.x, s.i) / self.magnet.mass;
         (s.x >= self.limits.rest_gap && s.v >= 0.0 && acc >= 0.0)
             || (s.x <= self.limits.min_gap && s.v <= 0.0 && acc <= 0.0)
     }
@@ -186,10 +187,17 @@ impl Plant {
         let m = self.magnet;
         let mut next = if self.held(&self.state, f) {
             let x = self.state.x;
-            let s0 = State { v: 0.0, ..self.state };
+            let s0 = State {
+                v: 0.0,
+                ..self.state
+            };
             let mut n = rk4(&s0, h, |s| {
                 let d = m.derivative(&State { x, v: 0.0, i: s.i }, e, f);
-                State { x: 0.0, v: 0.0, i: d.i }
+                State {
+                    x: 0.0,
+                    v: 0.0,
+                    i: d.i,
+                }
             });
             n.x = x;
             n.v = 0.0;
@@ -261,7 +269,11 @@ impl Design {
     }
 
     pub fn from_rig(rig: &RigFile) -> Design {
-        Design::new(&Magnet::from_rig(rig), rig.controller.amplifier, rig.controller.wn)
+        Design::new(
+            &Magnet::from_rig(rig),
+            rig.controller.amplifier,
+            rig.controller.wn,
+        )
     }
 
     /// The closed loop's natural angular frequency in real time, rad/s.
@@ -368,10 +380,19 @@ mod tests {
 
     #[test]
     fn table1_picks_the_column() {
-        assert!((Design::table1_wn(0.853, 2.304, AmplifierPolarity::Positive) - 1.1397).abs() < 1e-3);
-        assert!((Design::table1_wn(0.853, 2.304, AmplifierPolarity::Bipolar) - 2.0 * 0.853f64.sqrt()).abs() < 1e-12);
+        assert!(
+            (Design::table1_wn(0.853, 2.304, AmplifierPolarity::Positive) - 1.1397).abs() < 1e-3
+        );
+        assert!(
+            (Design::table1_wn(0.853, 2.304, AmplifierPolarity::Bipolar) - 2.0 * 0.853f64.sqrt())
+                .abs()
+                < 1e-12
+        );
         // H a² < 0.25: positive-only also takes 2 sqrt(H).
-        assert_eq!(Design::table1_wn(0.1, 1.2, AmplifierPolarity::Positive), 2.0 * 0.1f64.sqrt());
+        assert_eq!(
+            Design::table1_wn(0.1, 1.2, AmplifierPolarity::Positive),
+            2.0 * 0.1f64.sqrt()
+        );
     }
 
     #[test]
@@ -419,7 +440,11 @@ mod tests {
         // same voltage and force and compare after 20 ms.
         let m = Magnet::from_rig(&rig());
         let b = m.base();
-        let s_si = State { x: 0.0065, v: -0.02, i: 0.7 };
+        let s_si = State {
+            x: 0.0065,
+            v: -0.02,
+            i: 0.7,
+        };
         let (e, f) = (30.0, 3.0);
         let (e0, f0) = (e / b.e0, f / b.f0);
         let h = 1e-6;
@@ -441,7 +466,10 @@ mod tests {
     fn mass_rests_until_pull_exceeds_weight_then_lifts() {
         let rig = rig();
         let m = Magnet::from_rig(&rig);
-        let limits = Limits { rest_gap: 0.012, min_gap: 0.0002 };
+        let limits = Limits {
+            rest_gap: 0.012,
+            min_gap: 0.0002,
+        };
         let mut p = Plant::at_rest(m, limits);
         // Below the lift-off current the mass stays on the support.
         for _ in 0..1000 {
@@ -470,7 +498,10 @@ mod tests {
         let rig = rig();
         let m = Magnet::from_rig(&rig);
         let d = Design::from_rig(&rig);
-        let limits = Limits { rest_gap: 0.012, min_gap: 0.0002 };
+        let limits = Limits {
+            rest_gap: 0.012,
+            min_gap: 0.0002,
+        };
         let mut p = Plant::at_rest(m, limits);
         let h = 1e-6;
         let mut t = 0.0;

@@ -1,0 +1,410 @@
+//! Topics: a publish-subscribe service paired with an event service of the
+//! same name, so that a receiver can sleep until a sample arrives instead of
+//! polling. iceoryx2 `ipc::Service` ports are not `Send`: create them in the
+//! thread that uses them.
+
+use std::fmt::Debug;
+use std::marker::PhantomData;
+use std::time::Duration;
+
+use iceoryx2::node::Node;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use crate::error::BusError;
+use crate::samples::{Command, Drive, Measurement, PlantState};
+use crate::stack::StackName;
+
+/// Publishers per topic: the owner, plus one spare (supervisor, tests).
+pub const MAX_PUBLISHERS: usize = 2;
+/// Subscribers per topic: the processes, the recorder and a few monitors.
+pub const MAX_SUBSCRIBERS: usize = 8;
+/// Nodes that may open one service.
+pub const MAX_NODES: usize = 20;
+/// Service-level subscriber buffer limit. It is part of the service's
+/// identity (every opener must ask for no more than the creator), so it is
+/// one constant, sized for the supervisor's recorder: ~0.2 s at 5 kHz.
+pub const SUBSCRIBER_MAX_BUFFER: usize = 1024;
+/// Samples a subscriber may hold at once; `Rx` copies out and releases at
+/// once, so one is used, the other is slack.
+pub const SUBSCRIBER_MAX_BORROWED: usize = 2;
+/// Event ports per topic: every process may notify and listen.
+pub const EVENT_MAX_NOTIFIERS: usize = 16;
+/// See [`EVENT_MAX_NOTIFIERS`].
+pub const EVENT_MAX_LISTENERS: usize = 16;
+
+/// What a sample type must be to cross the bus: fixed size, `Copy`, and
+/// marked `ZeroCopySend` (`#[repr(C)]`, no pointers).
+pub trait BusPayload: Debug + Copy + ZeroCopySend + 'static {}
+impl<T: Debug + Copy + ZeroCopySend + 'static> BusPayload for T {}
+
+/// A topic name bound to its sample type, so that a publisher and a
+/// subscriber cannot disagree about the type at compile time.
+pub struct Topic<T> {
+    name: &'static str,
+    _type: PhantomData<fn() -> T>,
+}
+
+impl<T> Topic<T> {
+    /// A topic of your own (tests, tools); the four of the stack are the
+    /// constants below.
+    pub const fn new(name: &'static str) -> Self {
+        Self {
+            name,
+            _type: PhantomData,
+        }
+    }
+
+    pub const fn name(&self) -> &'static str {
+        self.name
+    }
+}
+
+impl<T> Clone for Topic<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for Topic<T> {}
+impl<T> Debug for Topic<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Topic({:?})", self.name)
+    }
+}
+
+/// Supervisor → plant, controller: inputs per tick.
+pub const DRIVE: Topic<Drive> = Topic::new("drive");
+/// Plant → sensor, supervisor: the true state.
+pub const PLANT_STATE: Topic<PlantState> = Topic::new("plant/state");
+/// Sensor → controller, supervisor: what the sensors read.
+pub const MEASUREMENT: Topic<Measurement> = Topic::new("sensor/measurement");
+/// Controller → plant, supervisor: the voltage command.
+pub const COMMAND: Topic<Command> = Topic::new("control/command");
+/// The names of the four topics of a stack, for tools that list them.
+pub const TOPIC_NAMES: [&str; 4] = [
+    DRIVE.name(),
+    PLANT_STATE.name(),
+    MEASUREMENT.name(),
+    COMMAND.name(),
+];
+
+/// Why [`Rx::wait`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// A publisher notified, or samples are pending.
+    Notified,
+    /// Nothing arrived within the timeout.
+    TimedOut,
+    /// A signal (SIGTERM/SIGINT) interrupted the wait: check for shutdown.
+    Interrupted,
+}
+
+/// One process's iceoryx2 node in one stack.
+pub struct BusNode {
+    node: Node<ipc::Service>,
+    stack: StackName,
+}
+
+impl BusNode {
+    /// Creates the node `name` (e.g. "plant-proc") in `stack`.
+    ///
+    /// iceoryx2's own signal handling is disabled: [`crate::signals`] owns
+    /// SIGTERM/SIGINT.
+    pub fn new(stack: &StackName, name: &str) -> Result<Self, BusError> {
+        let cfg = stack.iceoryx2_config()?;
+        let node_name = NodeName::new(name).map_err(|e| BusError::NodeName {
+            name: name.to_string(),
+            detail: format!("{e:?}"),
+        })?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| BusError::NodeCreate {
+                stack: stack.to_string(),
+                node: name.to_string(),
+                detail: format!("{e:?}"),
+            })?;
+        Ok(Self {
+            node,
+            stack: stack.clone(),
+        })
+    }
+
+    pub fn stack(&self) -> &StackName {
+        &self.stack
+    }
+
+    /// The raw iceoryx2 node, for services this crate does not wrap.
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    /// A publisher on `topic`; every send also wakes the topic's listeners.
+    pub fn publisher<T: BusPayload>(&self, topic: Topic<T>) -> Result<Tx<T>, BusError> {
+        let service = self.pubsub(topic)?;
+        let publisher = service
+            .publisher_builder()
+            .create()
+            .map_err(|e| port_error(topic.name, "publisher", MAX_PUBLISHERS, e))?;
+        let event = self.event(topic)?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .map_err(|e| port_error(topic.name, "notifier", EVENT_MAX_NOTIFIERS, e))?;
+        Ok(Tx {
+            publisher,
+            notifier,
+            topic: topic.name,
+        })
+    }
+
+    /// A subscriber on `topic` that keeps up to `buffer` unread samples
+    /// (1..=[`SUBSCRIBER_MAX_BUFFER`]); when full, the oldest is dropped.
+    pub fn subscriber<T: BusPayload>(
+        &self,
+        topic: Topic<T>,
+        buffer: usize,
+    ) -> Result<Rx<T>, BusError> {
+        if buffer == 0 || buffer > SUBSCRIBER_MAX_BUFFER {
+            return Err(BusError::BufferSize {
+                topic: topic.name,
+                requested: buffer,
+                max: SUBSCRIBER_MAX_BUFFER,
+            });
+        }
+        let service = self.pubsub(topic)?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(buffer)
+            .create()
+            .map_err(|e| port_error(topic.name, "subscriber", MAX_SUBSCRIBERS, e))?;
+        let event = self.event(topic)?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(|e| port_error(topic.name, "listener", EVENT_MAX_LISTENERS, e))?;
+        Ok(Rx {
+            subscriber,
+            listener,
+            topic: topic.name,
+        })
+    }
+
+    fn service_name(&self, topic: &'static str) -> Result<ServiceName, BusError> {
+        ServiceName::new(topic).map_err(|e| BusError::ServiceName {
+            name: topic.to_string(),
+            detail: format!("{e:?}"),
+        })
+    }
+
+    /// Opens or creates the pub/sub half; every process passes the same
+    /// settings, so whoever comes first creates what the others expect.
+    fn pubsub<T: BusPayload>(
+        &self,
+        topic: Topic<T>,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+        BusError,
+    > {
+        let name = self.service_name(topic.name)?;
+        self.node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .history_size(0)
+            .subscriber_max_buffer_size(SUBSCRIBER_MAX_BUFFER)
+            .subscriber_max_borrowed_samples(SUBSCRIBER_MAX_BORROWED)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| BusError::Service {
+                stack: self.stack.to_string(),
+                topic: topic.name,
+                pattern: "publish-subscribe",
+                detail: format!("{e:?}"),
+            })
+    }
+
+    /// Opens or creates the event half. Notifier created/dropped/dead events
+    /// are off so that every wake-up means "a sample was sent".
+    fn event<T>(
+        &self,
+        topic: Topic<T>,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, BusError> {
+        let name = self.service_name(topic.name)?;
+        self.node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(EVENT_MAX_NOTIFIERS)
+            .max_listeners(EVENT_MAX_LISTENERS)
+            .max_nodes(MAX_NODES)
+            .disable_notifier_created_event()
+            .disable_notifier_dropped_event()
+            .disable_notifier_dead_event()
+            .disable_deadline()
+            .open_or_create()
+            .map_err(|e| BusError::Service {
+                stack: self.stack.to_string(),
+                topic: topic.name,
+                pattern: "event",
+                detail: format!("{e:?}"),
+            })
+    }
+}
+
+fn port_error(topic: &'static str, port: &'static str, max: usize, e: impl Debug) -> BusError {
+    BusError::Port {
+        topic,
+        port,
+        max,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// Sending end of a topic.
+pub struct Tx<T: BusPayload> {
+    publisher: Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+    topic: &'static str,
+}
+
+impl<T: BusPayload> Tx<T> {
+    /// Copies `value` into shared memory, delivers it, then wakes listeners.
+    /// Returns how many subscribers it reached. Does not allocate.
+    pub fn send(&self, value: &T) -> Result<usize, BusError> {
+        let topic = self.topic;
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|source| BusError::Loan { topic, source })?;
+        let reached = sample
+            .write_payload(*value)
+            .send()
+            .map_err(|source| BusError::Send { topic, source })?;
+        self.notifier
+            .notify()
+            .map_err(|source| BusError::Notify { topic, source })?;
+        Ok(reached)
+    }
+
+    pub fn topic(&self) -> &'static str {
+        self.topic
+    }
+}
+
+/// Receiving end of a topic. Every read copies the sample out and releases
+/// it at once, so a slow reader never holds publisher memory.
+pub struct Rx<T: BusPayload> {
+    subscriber: Subscriber<ipc::Service, T, ()>,
+    listener: Listener<ipc::Service>,
+    topic: &'static str,
+}
+
+/// Upper bound on event-drain rounds, so a publisher notifying faster than we
+/// drain cannot keep `wait` busy.
+const MAX_DRAIN_ROUNDS: usize = 16;
+
+impl<T: BusPayload> Rx<T> {
+    /// The oldest pending sample, if any.
+    pub fn try_recv(&self) -> Result<Option<T>, BusError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(source) => Err(BusError::Receive {
+                topic: self.topic,
+                source,
+            }),
+        }
+    }
+
+    /// Drains everything pending and returns the newest (`None` if nothing
+    /// was pending): what a control loop wants.
+    pub fn latest(&self) -> Result<Option<T>, BusError> {
+        let mut newest = None;
+        while let Some(v) = self.try_recv()? {
+            newest = Some(v);
+        }
+        Ok(newest)
+    }
+
+    /// Visits every pending sample in order (recorders); returns how many.
+    pub fn drain(&self, mut visit: impl FnMut(&T)) -> Result<usize, BusError> {
+        let mut n = 0;
+        loop {
+            match self.subscriber.receive() {
+                Ok(Some(sample)) => {
+                    visit(sample.payload());
+                    n += 1;
+                }
+                Ok(None) => return Ok(n),
+                Err(source) => {
+                    return Err(BusError::Receive {
+                        topic: self.topic,
+                        source,
+                    })
+                }
+            }
+        }
+    }
+
+    /// Sleeps until a publisher notifies, `timeout` passes, or a signal
+    /// arrives. Returns at once when samples are already pending or shutdown
+    /// was requested. Consumes the pending events so the next call blocks
+    /// again instead of spinning.
+    pub fn wait(&self, timeout: Duration) -> Result<Wake, BusError> {
+        if crate::signals::shutdown_requested() {
+            return Ok(Wake::Interrupted);
+        }
+        // A connection failure here surfaces on the next receive; treat it as
+        // "nothing pending" and block.
+        if self.subscriber.has_samples().unwrap_or(false) {
+            self.drain_events()?;
+            return Ok(Wake::Notified);
+        }
+        match self.listener.timed_wait(|_| {}, timeout) {
+            Ok(0) => Ok(Wake::TimedOut),
+            Ok(_) => {
+                self.drain_events()?;
+                Ok(Wake::Notified)
+            }
+            Err(ListenerWaitError::InterruptSignal) => Ok(Wake::Interrupted),
+            Err(source) => Err(BusError::Wait {
+                topic: self.topic,
+                source,
+            }),
+        }
+    }
+
+    fn drain_events(&self) -> Result<(), BusError> {
+        for _ in 0..MAX_DRAIN_ROUNDS {
+            match self.listener.try_wait(|_| {}) {
+                Ok(0) => return Ok(()),
+                Ok(_) => {}
+                // The next wait reports it.
+                Err(ListenerWaitError::InterruptSignal) => return Ok(()),
+                Err(source) => {
+                    return Err(BusError::Wait {
+                        topic: self.topic,
+                        source,
+                    })
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// This subscriber's buffer size.
+    pub fn buffer_size(&self) -> usize {
+        self.subscriber.buffer_size()
+    }
+
+    pub fn topic(&self) -> &'static str {
+        self.topic
+    }
+}

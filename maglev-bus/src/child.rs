@@ -1,0 +1,106 @@
+//! What the three child processes of a stack share: their command line,
+//! the start handshake with the supervisor, and dying with it.
+//!
+//! Handshake: a child creates all its ports, prints `READY` on stdout and
+//! waits for `START <epoch_ns>` on stdin. The supervisor starts the run only
+//! when every child is ready, so no sample of tick 0 is lost, and hands all
+//! of them one epoch on the monotonic clock for their absolute deadlines.
+
+use crate::rt::RtMode;
+use std::io::{BufRead, Write};
+
+pub const READY_LINE: &str = "READY";
+pub const START_WORD: &str = "START";
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ClockMode {
+    /// Absolute deadlines on the monotonic clock.
+    Realtime,
+    /// One sensor tick at a time, as fast as the machine allows.
+    Lockstep,
+}
+
+impl ClockMode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ClockMode::Realtime => "realtime",
+            ClockMode::Lockstep => "lockstep",
+        }
+    }
+}
+
+/// The command line every child process takes; the supervisor builds it.
+#[derive(Debug, Clone, clap::Parser)]
+pub struct ChildArgs {
+    /// Built-in rig name or path to a rig file.
+    #[arg(long, default_value = "suspension")]
+    pub rig: String,
+    /// Stack name: selects the iceoryx2 prefix and root path.
+    #[arg(long, default_value = "maglev")]
+    pub name: String,
+    #[arg(long, value_enum, default_value_t = ClockMode::Realtime)]
+    pub clock: ClockMode,
+    /// Noise seed (sensor-proc); default: the rig file's.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Real-time setup: off, warn (say what failed and go on), strict (refuse).
+    #[arg(long, default_value = "warn")]
+    pub rt: RtMode,
+    /// SCHED_FIFO priority of the loop thread.
+    #[arg(long)]
+    pub priority: Option<i32>,
+    /// CPU to pin the loop thread to.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+}
+
+/// Asks the kernel to send SIGTERM when the supervisor dies, so that no
+/// child outlives its stack.
+pub fn die_with_parent() {
+    // SAFETY: prctl with PR_SET_PDEATHSIG takes a signal number only.
+    unsafe {
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong);
+    }
+}
+
+/// Prints `READY` and blocks until the supervisor sends `START <epoch_ns>`.
+pub fn ready_and_wait_for_start() -> anyhow::Result<u64> {
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{READY_LINE}")?;
+    out.flush()?;
+    let mut line = String::new();
+    let n = std::io::stdin().lock().read_line(&mut line)?;
+    if n == 0 {
+        anyhow::bail!("the supervisor closed stdin before starting the run: nothing to do");
+    }
+    parse_start(&line)
+}
+
+pub fn parse_start(line: &str) -> anyhow::Result<u64> {
+    let mut words = line.split_whitespace();
+    match (
+        words.next(),
+        words.next().map(str::parse::<u64>),
+        words.next(),
+    ) {
+        (Some(START_WORD), Some(Ok(epoch)), None) => Ok(epoch),
+        _ => anyhow::bail!(
+            "expected '{START_WORD} <epoch_ns>' from the supervisor, got '{}'",
+            line.trim()
+        ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn start_line_parses_and_garbage_is_refused() {
+        assert_eq!(parse_start("START 123\n").unwrap(), 123);
+        assert!(parse_start("START\n").is_err());
+        assert!(parse_start("GO 1\n").is_err());
+        assert!(parse_start("START 1 2\n").is_err());
+        assert!(parse_start("START -1\n").is_err());
+    }
+}

@@ -1,0 +1,128 @@
+//! One error type for the whole bus, so a binary can report any failure the
+//! same way. Every message says what failed and what to do about it.
+
+use iceoryx2::port::listener::ListenerWaitError;
+use iceoryx2::port::notifier::NotifierNotifyError;
+use iceoryx2::port::{LoanError, ReceiveError, SendError};
+
+use crate::stack::StackNameError;
+
+/// Everything that can go wrong in `maglev-bus`.
+///
+/// Hot-path variants (`Loan`, `Send`, `Notify`, `Receive`, `Wait`) hold the
+/// iceoryx2 error by value and a `'static` topic name, so building them does
+/// not allocate.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    #[error(transparent)]
+    StackName(#[from] StackNameError),
+
+    #[error("cannot build the iceoryx2 configuration ({what}): {detail}; this is a bug in maglev-bus, please report it")]
+    Config { what: &'static str, detail: String },
+
+    #[error("invalid node name {name:?}: {detail}; use a short ASCII name such as \"plant-proc\"")]
+    NodeName { name: String, detail: String },
+
+    #[error("cannot create iceoryx2 node {node:?} of stack {stack:?}: {detail}; check that /dev/shm and /tmp/maglev/{stack}/ are writable by this user, and clean the stack (`clean`) if an earlier run crashed")]
+    NodeCreate {
+        stack: String,
+        node: String,
+        detail: String,
+    },
+
+    #[error("invalid service name {name:?}: {detail}; topic names are ASCII paths such as \"plant/state\"")]
+    ServiceName { name: String, detail: String },
+
+    #[error("cannot open or create the {pattern} service {topic:?} of stack {stack:?}: {detail}; IncompatibleTypes or DoesNotSupport… means a process of another build uses this stack (stop it); HangsInCreation or a corrupted state means a crashed run left files (stop the stack and clean it)")]
+    Service {
+        stack: String,
+        topic: &'static str,
+        pattern: &'static str,
+        detail: String,
+    },
+
+    #[error("cannot create the {port} of topic {topic:?}: {detail}; too many ports are attached (max {max} per service) or a dead process still holds its slots (reclaim the stack before starting it)")]
+    Port {
+        topic: &'static str,
+        port: &'static str,
+        max: usize,
+        detail: String,
+    },
+
+    #[error("subscriber buffer {requested} for topic {topic:?} is out of range 1..={max}; ask for a smaller buffer")]
+    BufferSize {
+        topic: &'static str,
+        requested: usize,
+        max: usize,
+    },
+
+    #[error("cannot loan a sample on topic {topic:?}: {source}; the publisher holds too many samples or its memory is exhausted")]
+    Loan {
+        topic: &'static str,
+        #[source]
+        source: LoanError,
+    },
+
+    #[error(
+        "cannot send on topic {topic:?}: {source}; a peer may have crashed, restart the stack"
+    )]
+    Send {
+        topic: &'static str,
+        #[source]
+        source: SendError,
+    },
+
+    #[error("cannot notify listeners of topic {topic:?}: {source}; a peer may have crashed, restart the stack")]
+    Notify {
+        topic: &'static str,
+        #[source]
+        source: NotifierNotifyError,
+    },
+
+    #[error("cannot receive on topic {topic:?}: {source}; the publisher may have crashed, restart the stack")]
+    Receive {
+        topic: &'static str,
+        #[source]
+        source: ReceiveError,
+    },
+
+    #[error(
+        "cannot wait for topic {topic:?}: {source}; the event service is broken, restart the stack"
+    )]
+    Wait {
+        topic: &'static str,
+        #[source]
+        source: ListenerWaitError,
+    },
+
+    #[error("cannot list the iceoryx2 nodes of stack {stack:?}: {detail}; check the permissions of /tmp/maglev/{stack}/")]
+    ListNodes { stack: String, detail: String },
+
+    #[error("stack {stack:?} is in use by live nodes {alive:?}; stop that stack first or pick another stack name")]
+    StackInUse { stack: String, alive: Vec<String> },
+
+    #[error("cannot remove the leftovers of stack {stack:?}: {source}; remove /dev/shm/mlv_{stack}.* and /tmp/maglev/{stack}/ by hand")]
+    Cleanup {
+        stack: String,
+        #[source]
+        source: std::io::Error,
+    },
+
+    #[error("cannot {what}: {source}; {hint}")]
+    Rt {
+        what: String,
+        #[source]
+        source: std::io::Error,
+        hint: &'static str,
+    },
+
+    #[error("cannot install the shutdown handler for {signal}: {source}; this should not happen on Linux")]
+    Signal {
+        signal: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
+
+    #[error("invalid argument: {0}")]
+    InvalidArgument(String),
+}

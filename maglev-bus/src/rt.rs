@@ -1,0 +1,235 @@
+//! Real-time process setup. Each call says precisely what the system refused
+//! and how to allow it, because on a laptop or CI runner most of this is
+//! denied and the loops must still run (with a warning) unless asked not to.
+
+use std::io;
+
+use crate::error::BusError;
+
+fn rt_error(what: String, hint: &'static str) -> BusError {
+    BusError::Rt {
+        what,
+        source: io::Error::last_os_error(),
+        hint,
+    }
+}
+
+/// Sets this thread's timer slack: with the default 50 µs, absolute sleeps
+/// wake ~50 µs later than asked.
+pub fn set_timer_slack_ns(ns: u64) -> Result<(), BusError> {
+    // SAFETY: PR_SET_TIMERSLACK takes one unsigned long argument.
+    let rc = unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong, 0, 0, 0) };
+    if rc != 0 {
+        return Err(rt_error(
+            format!("set timer slack to {ns} ns"),
+            "prctl(PR_SET_TIMERSLACK) should always work on Linux",
+        ));
+    }
+    Ok(())
+}
+
+/// Locks all current and future pages in RAM, so a page fault never stalls
+/// a loop.
+pub fn lock_memory() -> Result<(), BusError> {
+    // SAFETY: plain syscall with flag arguments.
+    let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+    if rc != 0 {
+        return Err(rt_error(
+            "lock memory (mlockall)".to_string(),
+            "raise the locked-memory limit (`ulimit -l unlimited`, memlock in /etc/security/limits.conf) or grant CAP_IPC_LOCK",
+        ));
+    }
+    Ok(())
+}
+
+fn check_fifo_priority(prio: i32) -> Result<(), BusError> {
+    // SAFETY: plain syscalls.
+    let (min, max) = unsafe {
+        (
+            libc::sched_get_priority_min(libc::SCHED_FIFO),
+            libc::sched_get_priority_max(libc::SCHED_FIFO),
+        )
+    };
+    if prio < min || prio > max {
+        return Err(BusError::InvalidArgument(format!(
+            "SCHED_FIFO priority {prio} is outside {min}..={max}"
+        )));
+    }
+    Ok(())
+}
+
+fn check_cpu(cpu: usize) -> Result<(), BusError> {
+    if cpu >= libc::CPU_SETSIZE as usize {
+        return Err(BusError::InvalidArgument(format!(
+            "CPU {cpu} is beyond CPU_SETSIZE ({})",
+            libc::CPU_SETSIZE
+        )));
+    }
+    Ok(())
+}
+
+/// Switches the calling thread to SCHED_FIFO at `prio` (1..=99 on Linux).
+pub fn set_fifo_priority(prio: i32) -> Result<(), BusError> {
+    check_fifo_priority(prio)?;
+    let param = libc::sched_param {
+        sched_priority: prio,
+    };
+    // SAFETY: `param` is a valid sched_param; pid 0 is the calling thread.
+    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    if rc != 0 {
+        return Err(rt_error(
+            format!("set SCHED_FIFO priority {prio}"),
+            "grant CAP_SYS_NICE (`setcap cap_sys_nice+ep <binary>`), raise rtprio (`ulimit -r 99`, rtprio in /etc/security/limits.conf), or run with --rt off",
+        ));
+    }
+    Ok(())
+}
+
+/// Pins the calling thread to CPU `cpu`.
+pub fn pin_to_cpu(cpu: usize) -> Result<(), BusError> {
+    check_cpu(cpu)?;
+    // SAFETY: cpu_set_t is plain data; zeroed is the empty set. CPU_SET is
+    // in range (checked above).
+    let rc = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_ZERO(&mut set);
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if rc != 0 {
+        return Err(rt_error(
+            format!("pin to CPU {cpu}"),
+            "the CPU must exist and be in this process's allowed set (see `nproc`, `taskset -p $$`, the cgroup cpuset)",
+        ));
+    }
+    Ok(())
+}
+
+/// How hard to insist on real-time setup.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RtMode {
+    /// Change nothing (tests, development).
+    Off,
+    /// Try everything, report what failed, carry on.
+    #[default]
+    Warn,
+    /// Fail at the first refusal (timing measurements that must be valid).
+    Strict,
+}
+
+impl std::str::FromStr for RtMode {
+    type Err = BusError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "off" => Ok(Self::Off),
+            "warn" => Ok(Self::Warn),
+            "strict" => Ok(Self::Strict),
+            _ => Err(BusError::InvalidArgument(format!(
+                "real-time mode {s:?}: expected off, warn or strict"
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for RtMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Off => "off",
+            Self::Warn => "warn",
+            Self::Strict => "strict",
+        })
+    }
+}
+
+/// Applies timer slack 1 ns, locked memory, CPU pinning (if `cpu`) and
+/// SCHED_FIFO (if `prio`), in that order, to the calling thread. Call it in
+/// the loop's thread, before the loop. Returns the warnings (`Warn`), or the
+/// first failure (`Strict`). Invalid arguments are an error in both modes:
+/// they are a configuration mistake, not a refusal of the system.
+pub fn apply_rt(
+    mode: RtMode,
+    prio: Option<i32>,
+    cpu: Option<usize>,
+) -> Result<Vec<String>, BusError> {
+    let mut warnings = Vec::new();
+    if mode == RtMode::Off {
+        return Ok(warnings);
+    }
+    if let Some(p) = prio {
+        check_fifo_priority(p)?;
+    }
+    if let Some(c) = cpu {
+        check_cpu(c)?;
+    }
+    let mut step = |result: Result<(), BusError>| match result {
+        Ok(()) => Ok(()),
+        Err(e) if mode == RtMode::Strict => Err(e),
+        Err(e) => {
+            warnings.push(format!("real-time setup: {e}"));
+            Ok(())
+        }
+    };
+    step(set_timer_slack_ns(1))?;
+    step(lock_memory())?;
+    if let Some(c) = cpu {
+        step(pin_to_cpu(c))?;
+    }
+    if let Some(p) = prio {
+        step(set_fifo_priority(p))?;
+    }
+    Ok(warnings)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn off_does_nothing() {
+        assert!(apply_rt(RtMode::Off, Some(200), Some(100_000))
+            .unwrap()
+            .is_empty());
+    }
+
+    #[test]
+    fn timer_slack_works() {
+        set_timer_slack_ns(1).unwrap();
+        // SAFETY: PR_GET_TIMERSLACK returns the slack as the result.
+        let slack = unsafe { libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) };
+        assert_eq!(slack, 1);
+    }
+
+    #[test]
+    fn bad_arguments_are_errors() {
+        assert!(matches!(
+            set_fifo_priority(1000),
+            Err(BusError::InvalidArgument(_))
+        ));
+        assert!(matches!(
+            pin_to_cpu(1 << 20),
+            Err(BusError::InvalidArgument(_))
+        ));
+    }
+
+    #[test]
+    fn invalid_arguments_fail_before_touching_anything() {
+        // Would otherwise mlockall the whole test process.
+        for mode in [RtMode::Warn, RtMode::Strict] {
+            assert!(matches!(
+                apply_rt(mode, Some(1000), None),
+                Err(BusError::InvalidArgument(_))
+            ));
+            assert!(matches!(
+                apply_rt(mode, None, Some(1 << 20)),
+                Err(BusError::InvalidArgument(_))
+            ));
+        }
+    }
+
+    #[test]
+    fn mode_parses() {
+        assert_eq!("Strict".parse::<RtMode>().unwrap(), RtMode::Strict);
+        assert_eq!("off".parse::<RtMode>().unwrap(), RtMode::Off);
+        assert!("fast".parse::<RtMode>().is_err());
+    }
+}

@@ -1,0 +1,103 @@
+//! Every sample type that crosses a process boundary, defined once.
+//!
+//! All are `#[repr(C)]`, fixed size and `Copy`, so iceoryx2 moves them
+//! zero-copy. Timestamps are CLOCK_MONOTONIC nanoseconds (`*_ns`, 0 = not
+//! taken); `t_sim_ns` is simulated time since the start of the run, the same
+//! in real time and in lock-step.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Supervisor → plant (and controller): the inputs for sensor tick `tick`.
+///
+/// In lock-step one `Drive` per tick gates the plant; in real time the
+/// supervisor publishes the newest values at its own rate and every process
+/// reads the newest one.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::Drive")]
+#[repr(C)]
+pub struct Drive {
+    pub tick: u64,
+    pub t_sim_ns: u64,
+    /// Gap reference for the controller, m.
+    pub reference_m: f64,
+    /// External downward force on the mass, N.
+    pub force_n: f64,
+    /// Non-zero: every process finishes its current tick and exits.
+    pub stop: u32,
+    pub _pad: u32,
+}
+
+/// The command the plant applied at its last chopper boundary, with the
+/// timestamps of its whole path, so that every hop is measurable from the
+/// plant's stream alone.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::AppliedCommand")]
+#[repr(C)]
+pub struct AppliedCommand {
+    /// Sequence number of the command (= the measurement it answered); `u64::MAX` when none.
+    pub seq: u64,
+    pub t_sensor_sample_ns: u64,
+    pub t_ctrl_receive_ns: u64,
+    pub t_ctrl_publish_ns: u64,
+    pub t_plant_receive_ns: u64,
+    pub t_apply_ns: u64,
+    /// Mean voltage the chopper produces over this period, V.
+    pub mean_voltage_v: f64,
+    /// Non-zero when the amplifier is in its safe state (no fresh command).
+    pub safe: u32,
+    pub _pad: u32,
+}
+
+/// Plant → sensor and supervisor: the true physical state at `t_sim_ns`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::PlantState")]
+#[repr(C)]
+pub struct PlantState {
+    pub seq: u64,
+    pub t_sim_ns: u64,
+    pub t_publish_ns: u64,
+    pub gap_m: f64,
+    pub velocity_m_s: f64,
+    pub current_a: f64,
+    /// Coil terminal voltage at this instant, V.
+    pub voltage_v: f64,
+    /// External force acting now, N.
+    pub force_n: f64,
+    pub applied: AppliedCommand,
+}
+
+/// Sensor → controller and supervisor: what the sensors read.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::Measurement")]
+#[repr(C)]
+pub struct Measurement {
+    pub seq: u64,
+    pub t_sim_ns: u64,
+    /// `seq` of the plant state this reading was taken from.
+    pub state_seq: u64,
+    pub t_plant_publish_ns: u64,
+    pub t_sensor_sample_ns: u64,
+    pub gap_m: f64,
+    pub velocity_m_s: f64,
+    pub current_a: f64,
+}
+
+/// Controller → plant and supervisor: the voltage command.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::Command")]
+#[repr(C)]
+pub struct Command {
+    /// Equal to the `seq` of the measurement it answers.
+    pub seq: u64,
+    pub t_sim_ns: u64,
+    pub t_sensor_sample_ns: u64,
+    pub t_ctrl_receive_ns: u64,
+    pub t_ctrl_publish_ns: u64,
+    /// Commanded mean coil voltage, V (before the amplifier's limits).
+    pub voltage_v: f64,
+    /// The reference the controller used, m.
+    pub reference_m: f64,
+    /// Non-zero: the controller asks for the safe state (stale input).
+    pub safe: u32,
+    pub _pad: u32,
+}

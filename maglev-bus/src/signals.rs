@@ -1,0 +1,60 @@
+//! SIGTERM/SIGINT → a shutdown flag that every loop polls.
+//!
+//! The handler is installed without SA_RESTART, so a blocking call
+//! (`clock_nanosleep`, iceoryx2 `Listener::timed_wait`) returns EINTR and
+//! the loop sees the flag at once.
+//!
+//! iceoryx2 has its own process-wide signal handler which it installs
+//! lazily, the first time it needs it (`Node::wait`, a `WaitSet` wait, or
+//! zeroing a new shared-memory segment), and which then silently replaces
+//! any SIGINT/SIGTERM handler installed before. So we make iceoryx2 install
+//! its handler first, then install ours on top.
+
+use std::io;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use crate::error::BusError;
+
+static SHUTDOWN: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_shutdown_signal(_signal: libc::c_int) {
+    // Async-signal-safe: one lock-free atomic store.
+    SHUTDOWN.store(true, Ordering::SeqCst);
+}
+
+/// Installs the SIGTERM/SIGINT handler and returns the flag it sets.
+/// Idempotent; call it once at start, before creating bus ports.
+pub fn install_shutdown_handler() -> Result<&'static AtomicBool, BusError> {
+    // Forces iceoryx2's lazy signal-handler initialisation now, so that it
+    // cannot overwrite ours later. Its return value is irrelevant.
+    let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+
+    for (signal, name) in [(libc::SIGTERM, "SIGTERM"), (libc::SIGINT, "SIGINT")] {
+        // SAFETY: a zeroed sigaction is valid (empty mask, no flags); we set
+        // a plain handler of the right signature. No SA_RESTART on purpose.
+        let rc = unsafe {
+            let mut action: libc::sigaction = std::mem::zeroed();
+            action.sa_sigaction = on_shutdown_signal as extern "C" fn(libc::c_int) as usize;
+            libc::sigemptyset(&mut action.sa_mask);
+            action.sa_flags = 0;
+            libc::sigaction(signal, &action, std::ptr::null_mut())
+        };
+        if rc != 0 {
+            return Err(BusError::Signal {
+                signal: name,
+                source: io::Error::last_os_error(),
+            });
+        }
+    }
+    Ok(&SHUTDOWN)
+}
+
+/// True once SIGTERM or SIGINT arrived (or [`request_shutdown`] was called).
+pub fn shutdown_requested() -> bool {
+    SHUTDOWN.load(Ordering::Relaxed)
+}
+
+/// Sets the shutdown flag from code (a `stop` command, a fatal error).
+pub fn request_shutdown() {
+    SHUTDOWN.store(true, Ordering::SeqCst);
+}

@@ -1,0 +1,152 @@
+//! plant-proc: the rig's nonlinear physics and its chopper amplifier.
+//! Thin wiring of `maglev::sim` to the bus; see `maglev_bus::child`.
+
+use anyhow::Context;
+use clap::Parser;
+use maglev::amplifier::CommandIn;
+use maglev::rig::RigFile;
+use maglev::sim::SuspensionSim;
+use maglev_bus::bus::{COMMAND, DRIVE, PLANT_STATE};
+use maglev_bus::child::{self, ChildArgs, ClockMode};
+use maglev_bus::{
+    monotonic_ns, AppliedCommand, BusNode, Command, Drive, FixedRate, PlantState, Rx, StackName,
+    Tx, Wake,
+};
+use std::time::Duration;
+
+/// The plant's side of the loop, as both clocks drive it.
+struct PlantLoop {
+    sim: SuspensionSim,
+    commands: Rx<Command>,
+    states: Tx<PlantState>,
+    newest: Option<Command>,
+    newest_received_ns: u64,
+    applied: AppliedCommand,
+    period_ns: u64,
+}
+
+impl PlantLoop {
+    /// Tick `sim.tick` with the inputs of `drive`: latch at a chopper
+    /// boundary, publish the state, integrate to the next tick.
+    fn tick(&mut self, drive: &Drive) -> anyhow::Result<()> {
+        self.commands.drain(|c| {
+            if self.newest.is_none_or(|n| c.seq > n.seq) {
+                self.newest = Some(*c);
+                self.newest_received_ns = monotonic_ns();
+            }
+        })?;
+        let newest_in = self.newest.map(|c| CommandIn {
+            voltage: c.voltage_v,
+            t_measured: c.t_sim_ns as f64 * 1e-9,
+            safe: c.safe != 0,
+        });
+        if let Some(period) = self.sim.latch(newest_in) {
+            self.applied = match (period.safe, self.newest) {
+                (false, Some(c)) => AppliedCommand {
+                    seq: c.seq,
+                    t_sensor_sample_ns: c.t_sensor_sample_ns,
+                    t_ctrl_receive_ns: c.t_ctrl_receive_ns,
+                    t_ctrl_publish_ns: c.t_ctrl_publish_ns,
+                    t_plant_receive_ns: self.newest_received_ns,
+                    t_apply_ns: monotonic_ns(),
+                    mean_voltage_v: period.mean,
+                    safe: 0,
+                    _pad: 0,
+                },
+                _ => AppliedCommand {
+                    seq: u64::MAX,
+                    t_apply_ns: monotonic_ns(),
+                    safe: 1,
+                    ..AppliedCommand::default()
+                },
+            };
+        }
+        let s = self.sim.state();
+        self.states.send(&PlantState {
+            seq: self.sim.tick,
+            t_sim_ns: self.sim.tick * self.period_ns,
+            t_publish_ns: monotonic_ns(),
+            gap_m: s.x,
+            velocity_m_s: s.v,
+            current_a: s.i,
+            voltage_v: self.sim.voltage_now(),
+            force_n: drive.force_n,
+            applied: self.applied,
+        })?;
+        self.sim.advance(drive.force_n);
+        Ok(())
+    }
+}
+
+fn run(args: ChildArgs) -> anyhow::Result<()> {
+    child::die_with_parent();
+    maglev_bus::install_shutdown_handler()?;
+    let rig = RigFile::load(&args.rig)?;
+    let stack = StackName::new(&args.name)?;
+    let node = BusNode::new(&stack, "plant-proc")?;
+    let drives = node.subscriber(DRIVE, 16)?;
+    let mut plant = PlantLoop {
+        sim: SuspensionSim::new(&rig),
+        commands: node.subscriber(COMMAND, 16)?,
+        states: node.publisher(PLANT_STATE)?,
+        newest: None,
+        newest_received_ns: 0,
+        applied: AppliedCommand {
+            seq: u64::MAX,
+            safe: 1,
+            ..AppliedCommand::default()
+        },
+        period_ns: rig.sensor_period_ns(),
+    };
+    let epoch = child::ready_and_wait_for_start()?;
+    for w in maglev_bus::apply_rt(args.rt, args.priority, args.cpu)? {
+        eprintln!("plant-proc: {w}");
+    }
+    match args.clock {
+        ClockMode::Lockstep => loop {
+            // One drive per tick, in order; the supervisor sends tick k+1
+            // only after the command answering tick k.
+            match drives.wait(Duration::from_millis(50))? {
+                Wake::Interrupted => return Ok(()),
+                Wake::TimedOut => continue,
+                Wake::Notified => {}
+            }
+            while let Some(d) = drives.try_recv()? {
+                if d.stop != 0 {
+                    return Ok(());
+                }
+                if d.tick == plant.sim.tick {
+                    plant.tick(&d)?;
+                }
+            }
+        },
+        ClockMode::Realtime => {
+            let mut rate = FixedRate::new(epoch, plant.period_ns, 0)?;
+            let mut drive = drives.latest()?.unwrap_or_default();
+            loop {
+                let t = rate.wait_next();
+                if t.shutdown || maglev_bus::shutdown_requested() {
+                    return Ok(());
+                }
+                if let Some(d) = drives.latest()? {
+                    drive = d;
+                }
+                if drive.stop != 0 {
+                    return Ok(());
+                }
+                // After an overrun, catch the physics up to wall time.
+                while plant.sim.tick <= t.k {
+                    plant.tick(&drive)?;
+                }
+            }
+        }
+    }
+}
+
+fn main() {
+    let args = ChildArgs::parse();
+    if let Err(e) = run(args).context("plant-proc") {
+        eprintln!("{e:#}");
+        std::process::exit(1);
+    }
+}

@@ -1,0 +1,111 @@
+//! sensor-proc: the rig's sensors, sampled at the sensor rate.
+//! Thin wiring of `maglev::sensors` to the bus.
+
+use anyhow::Context;
+use clap::Parser;
+use maglev::rig::RigFile;
+use maglev::sensors::{SensorSuite, Truth};
+use maglev_bus::bus::{DRIVE, MEASUREMENT, PLANT_STATE};
+use maglev_bus::child::{self, ChildArgs, ClockMode};
+use maglev_bus::{monotonic_ns, BusNode, FixedRate, Measurement, PlantState, StackName, Tx, Wake};
+use std::time::Duration;
+
+/// Reads the sensors at tick `k` looking at plant state `s`.
+fn measure(
+    sensors: &mut SensorSuite,
+    tx: &Tx<Measurement>,
+    k: u64,
+    period_ns: u64,
+    s: &PlantState,
+) -> anyhow::Result<()> {
+    let t_sample = monotonic_ns();
+    let t_sim_ns = k * period_ns;
+    let truth = Truth {
+        gap: s.gap_m,
+        velocity: s.velocity_m_s,
+        current: s.current_a,
+    };
+    let r = sensors.sample(&truth, t_sim_ns as f64 * 1e-9);
+    tx.send(&Measurement {
+        seq: k,
+        t_sim_ns,
+        state_seq: s.seq,
+        t_plant_publish_ns: s.t_publish_ns,
+        t_sensor_sample_ns: t_sample,
+        gap_m: r.gap,
+        velocity_m_s: r.velocity,
+        current_a: r.current,
+    })?;
+    Ok(())
+}
+
+/// Phase of the sensor's deadlines after the plant's, so that it reads the
+/// state the plant published at the same tick.
+const SENSOR_PHASE_NS: u64 = 50_000;
+
+fn run(args: ChildArgs) -> anyhow::Result<()> {
+    child::die_with_parent();
+    maglev_bus::install_shutdown_handler()?;
+    let rig = RigFile::load(&args.rig)?;
+    let stack = StackName::new(&args.name)?;
+    let node = BusNode::new(&stack, "sensor-proc")?;
+    let states = node.subscriber(PLANT_STATE, 16)?;
+    let drives = node.subscriber(DRIVE, 16)?;
+    let tx = node.publisher(MEASUREMENT)?;
+    let mut sensors = SensorSuite::new(&rig, args.seed.unwrap_or(rig.sensors.seed));
+    let period_ns = rig.sensor_period_ns();
+    let epoch = child::ready_and_wait_for_start()?;
+    for w in maglev_bus::apply_rt(args.rt, args.priority, args.cpu)? {
+        eprintln!("sensor-proc: {w}");
+    }
+    let stop_requested =
+        || -> anyhow::Result<bool> { Ok(drives.latest()?.is_some_and(|d| d.stop != 0)) };
+    match args.clock {
+        ClockMode::Lockstep => {
+            let mut next = 0u64;
+            loop {
+                match states.wait(Duration::from_millis(50))? {
+                    Wake::Interrupted => return Ok(()),
+                    Wake::TimedOut => {
+                        if stop_requested()? {
+                            return Ok(());
+                        }
+                        continue;
+                    }
+                    Wake::Notified => {}
+                }
+                while let Some(s) = states.try_recv()? {
+                    if s.seq == next {
+                        measure(&mut sensors, &tx, next, period_ns, &s)?;
+                        next += 1;
+                    }
+                }
+            }
+        }
+        ClockMode::Realtime => {
+            let mut rate = FixedRate::new(epoch, period_ns, SENSOR_PHASE_NS)?;
+            let mut last: Option<PlantState> = None;
+            loop {
+                let t = rate.wait_next();
+                if t.shutdown || maglev_bus::shutdown_requested() || stop_requested()? {
+                    return Ok(());
+                }
+                if let Some(s) = states.latest()? {
+                    last = Some(s);
+                }
+                // Until the plant's first state arrives there is nothing to read.
+                if let Some(s) = last {
+                    measure(&mut sensors, &tx, t.k, period_ns, &s)?;
+                }
+            }
+        }
+    }
+}
+
+fn main() {
+    let args = ChildArgs::parse();
+    if let Err(e) = run(args).context("sensor-proc") {
+        eprintln!("{e:#}");
+        std::process::exit(1);
+    }
+}

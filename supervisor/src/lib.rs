@@ -1,0 +1,7 @@
+//! The supervisor's logic as a library: starting a stack's processes,
+//! driving a run in either clock, recording it, and the design report.
+//! `main.rs` only parses the command line.
+
+pub mod design;
+pub mod launch;
+pub mod run;

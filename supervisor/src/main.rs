@@ -1,0 +1,154 @@
+//! supervisor: starts, drives and records a stack; reports its design.
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use maglev::rig::RigFile;
+use maglev_bus::child::ClockMode;
+use maglev_bus::{RtMode, StackName};
+use std::path::PathBuf;
+use supervisor::{design, launch, run};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "supervisor",
+    about = "Runs, designs and cleans up maglev rig stacks"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Cmd>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// Start the plant, sensor and controller processes and run the rig.
+    Run {
+        /// Built-in rig name or path to a rig file.
+        #[arg(long, default_value = "suspension")]
+        rig: String,
+        /// Stack name: its shared-memory files never meet another stack's.
+        #[arg(long, default_value = "maglev")]
+        name: String,
+        #[arg(long, value_enum, default_value_t = ClockMode::Realtime)]
+        clock: ClockMode,
+        /// Seconds of simulated time; default: until Ctrl-C or SIGTERM.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Gap reference SPEC: const:6mm, step:6mm:5.5mm@2s,
+        /// square:6mm:0.75mm:1Hz, sine:6mm:0.1mm:2Hz. Default: the rig's
+        /// nominal gap.
+        #[arg(long)]
+        reference: Option<String>,
+        /// Downward force SPEC, in newtons: const:2N, step:0N:2.5N@2s, ...
+        #[arg(long)]
+        force: Option<String>,
+        /// Write one CSV row per sensor sample.
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Sensor noise seed (default: the rig file's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Real-time setup of the children: off, warn or strict.
+        #[arg(long, default_value = "warn")]
+        rt: RtMode,
+    },
+    /// Print the design of Table 2 (seed 000) for a rig.
+    Design {
+        #[arg(long, default_value = "suspension")]
+        rig: String,
+        /// One JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Remove what a stack left in /dev/shm and its root path.
+    Clean {
+        #[arg(long, default_value = "maglev")]
+        name: String,
+    },
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = dispatch(cli) {
+        eprintln!("supervisor: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn dispatch(cli: Cli) -> anyhow::Result<()> {
+    let cmd = cli.command.unwrap_or(Cmd::Run {
+        rig: "suspension".into(),
+        name: "maglev".into(),
+        clock: ClockMode::Realtime,
+        duration: None,
+        reference: None,
+        force: None,
+        record: None,
+        seed: None,
+        rt: RtMode::Warn,
+    });
+    match cmd {
+        Cmd::Run {
+            rig,
+            name,
+            clock,
+            duration,
+            reference,
+            force,
+            record,
+            seed,
+            rt,
+        } => {
+            maglev_bus::install_shutdown_handler()?;
+            let plan = run::plan(run::RunArgs {
+                rig,
+                name,
+                clock,
+                duration,
+                reference,
+                force,
+                record,
+                seed,
+                rt,
+                bin_dir: launch::default_bin_dir()?,
+            })?;
+            eprintln!(
+                "supervisor: stack '{}', rig '{}', {} clock, {}",
+                plan.stack,
+                plan.rig.rig.name,
+                clock.as_str(),
+                match plan.ticks {
+                    Some(n) => format!("{:.3} s", n as f64 / plan.rig.sensors.rate_hz),
+                    None => "until stopped (Ctrl-C)".to_string(),
+                }
+            );
+            let s = run::run(&plan)?;
+            eprintln!(
+                "supervisor: {:.3} s simulated in {:.3} s, {} rows recorded ({} incomplete), {} supervisor overruns",
+                s.sim_time_s, s.wall_time_s, s.rows, s.incomplete_rows, s.overruns
+            );
+            if !s.problems.is_empty() {
+                anyhow::bail!("{}", s.problems.join("; "));
+            }
+            Ok(())
+        }
+        Cmd::Design { rig, json } => {
+            let rig = RigFile::load(&rig)?;
+            let v = design::report(&rig);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&v)?);
+            } else {
+                print!("{}", design::text(&v));
+            }
+            Ok(())
+        }
+        Cmd::Clean { name } => {
+            let stack = StackName::new(&name)?;
+            let r = maglev_bus::reclaim(&stack).context("cleaning")?;
+            println!(
+                "removed {} file(s) and {} dead node(s) of stack '{}'",
+                r.files, r.dead_nodes, stack
+            );
+            Ok(())
+        }
+    }
+}

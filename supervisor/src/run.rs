@@ -1,0 +1,276 @@
+//! `supervisor run`: checks every input, starts the three children, drives
+//! the run in real time or lock-step, records it, and removes every file
+//! of the stack when it ends, however it ends.
+
+use crate::launch::{check_binaries, ChildConfig, Children};
+use anyhow::{bail, Context};
+use maglev::record::{header, Row};
+use maglev::rig::RigFile;
+use maglev::spec::{Dimension, Profile};
+use maglev_bus::bus::{COMMAND, DRIVE, MEASUREMENT, PLANT_STATE};
+use maglev_bus::child::ClockMode;
+use maglev_bus::join::Joiner;
+use maglev_bus::{monotonic_ns, BusNode, Drive, FixedRate, RtMode, StackName, Wake};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// The command line of `supervisor run`, before checking.
+#[derive(Debug, Clone)]
+pub struct RunArgs {
+    pub rig: String,
+    pub name: String,
+    pub clock: ClockMode,
+    pub duration: Option<f64>,
+    pub reference: Option<String>,
+    pub force: Option<String>,
+    pub record: Option<PathBuf>,
+    pub seed: Option<u64>,
+    pub rt: RtMode,
+    pub bin_dir: PathBuf,
+}
+
+/// A run whose every input has been checked.
+#[derive(Debug, Clone)]
+pub struct RunPlan {
+    pub args: RunArgs,
+    pub rig: RigFile,
+    pub stack: StackName,
+    pub reference: Profile,
+    pub force: Profile,
+    /// Ticks to run; `None`: until stopped.
+    pub ticks: Option<u64>,
+}
+
+/// Checks everything a user can get wrong, before anything starts.
+pub fn plan(args: RunArgs) -> anyhow::Result<RunPlan> {
+    let rig = RigFile::load(&args.rig)?;
+    let stack = StackName::new(&args.name)?;
+    let reference = match &args.reference {
+        Some(s) => Profile::parse(s, Dimension::Length).context("--reference")?,
+        None => Profile::Const(rig.magnet.nominal_gap_m),
+    };
+    reference
+        .check_within(
+            "--reference",
+            rig.mechanics.min_gap_m,
+            rig.mechanics.rest_gap_m,
+            "mm",
+            1e-3,
+        )
+        .context(
+            "the reference must lie inside the gap, between the magnet face and the support",
+        )?;
+    let force = match &args.force {
+        Some(s) => Profile::parse(s, Dimension::Force).context("--force")?,
+        None => Profile::Const(0.0),
+    };
+    let ticks = match args.duration {
+        None => None,
+        Some(d) if d.is_finite() && d > 0.0 => Some((d * rig.sensors.rate_hz).round() as u64),
+        Some(d) => bail!("--duration {d} must be a positive number of seconds"),
+    };
+    check_binaries(&args.bin_dir)?;
+    Ok(RunPlan {
+        args,
+        rig,
+        stack,
+        reference,
+        force,
+        ticks,
+    })
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default)]
+pub struct RunSummary {
+    pub rows: u64,
+    pub incomplete_rows: u64,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    pub overruns: u64,
+    pub problems: Vec<String>,
+}
+
+struct Recorder {
+    out: Option<BufWriter<File>>,
+    line: String,
+    rows: u64,
+}
+
+impl Recorder {
+    fn create(path: Option<&Path>) -> anyhow::Result<Recorder> {
+        let out = match path {
+            Some(p) => {
+                let mut w = BufWriter::new(
+                    File::create(p)
+                        .with_context(|| format!("cannot create the recording {}", p.display()))?,
+                );
+                w.write_all(header().as_bytes())?;
+                Some(w)
+            }
+            None => None,
+        };
+        Ok(Recorder {
+            out,
+            line: String::new(),
+            rows: 0,
+        })
+    }
+
+    fn row(&mut self, r: Row) {
+        self.rows += 1;
+        if let Some(w) = &mut self.out {
+            self.line.clear();
+            r.write_csv(&mut self.line);
+            // A full disk is reported at the end, by flush.
+            let _ = w.write_all(self.line.as_bytes());
+        }
+    }
+
+    fn finish(&mut self) -> anyhow::Result<()> {
+        if let Some(w) = &mut self.out {
+            w.flush().context("cannot write the recording")?;
+        }
+        Ok(())
+    }
+}
+
+fn drive(plan: &RunPlan, tick: u64, stop: bool) -> Drive {
+    let period_ns = plan.rig.sensor_period_ns();
+    let t = (tick * period_ns) as f64 * 1e-9;
+    Drive {
+        tick,
+        t_sim_ns: tick * period_ns,
+        reference_m: plan.reference.at(t),
+        force_n: plan.force.at(t),
+        stop: u32::from(stop),
+        _pad: 0,
+    }
+}
+
+/// Runs the plan. The stack's files are removed at the end in every case.
+pub fn run(plan: &RunPlan) -> anyhow::Result<RunSummary> {
+    let reclaimed = maglev_bus::reclaim(&plan.stack)?;
+    if reclaimed.files > 0 || reclaimed.dead_nodes > 0 {
+        eprintln!(
+            "supervisor: removed what an earlier stack '{}' left behind ({} dead nodes, {} files)",
+            plan.stack, reclaimed.dead_nodes, reclaimed.files
+        );
+    }
+    let result = run_inner(plan);
+    let cleaned = maglev_bus::clean(&plan.stack);
+    let mut summary = result?;
+    if let Err(e) = cleaned {
+        summary
+            .problems
+            .push(format!("could not remove the stack's files: {e}"));
+    }
+    Ok(summary)
+}
+
+fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
+    let mut recorder = Recorder::create(plan.args.record.as_deref())?;
+    let node = BusNode::new(&plan.stack, "supervisor")?;
+    let drives = node.publisher(DRIVE)?;
+    let buffer = maglev_bus::bus::SUBSCRIBER_MAX_BUFFER;
+    let states = node.subscriber(PLANT_STATE, buffer)?;
+    let measurements = node.subscriber(MEASUREMENT, buffer)?;
+    let commands = node.subscriber(COMMAND, buffer)?;
+    let cfg = ChildConfig {
+        rig: plan.args.rig.clone(),
+        name: plan.stack.to_string(),
+        clock: plan.args.clock,
+        seed: plan.args.seed,
+        rt: plan.args.rt.to_string(),
+    };
+    let mut children = Children::start(&plan.args.bin_dir, &cfg, Duration::from_secs(10))?;
+    let mut joiner = Joiner::default();
+    let mut summary = RunSummary::default();
+    let started = Instant::now();
+    drives.send(&drive(plan, 0, false))?;
+    let period_ns = plan.rig.sensor_period_ns();
+    let collect = |joiner: &mut Joiner| -> anyhow::Result<()> {
+        states.drain(|s| joiner.state(s))?;
+        measurements.drain(|m| joiner.measurement(m))?;
+        commands.drain(|c| joiner.command(c))?;
+        Ok(())
+    };
+    let outcome: anyhow::Result<()> = (|| {
+        match plan.args.clock {
+            ClockMode::Lockstep => {
+                children.start_run(0)?;
+                let mut k = 0u64;
+                while plan.ticks.is_none_or(|n| k < n) {
+                    if k > 0 {
+                        drives.send(&drive(plan, k, false))?;
+                    }
+                    let mut idle = Instant::now();
+                    loop {
+                        let woke = commands.wait(Duration::from_millis(50))?;
+                        collect(&mut joiner)?;
+                        if joiner.complete(k) {
+                            break;
+                        }
+                        if woke == Wake::Interrupted || maglev_bus::shutdown_requested() {
+                            return Ok(());
+                        }
+                        if idle.elapsed() > Duration::from_millis(500) {
+                            if let Some((name, st)) = children.first_exited() {
+                                bail!("{name} ended during the run ({st})");
+                            }
+                            idle = Instant::now();
+                        }
+                    }
+                    joiner.flush(0, |r| recorder.row(r));
+                    k += 1;
+                }
+                summary.sim_time_s = (k * period_ns) as f64 * 1e-9;
+            }
+            ClockMode::Realtime => {
+                // Leave the children time to enter their loops before tick 0.
+                let epoch = monotonic_ns() + 100_000_000;
+                children.start_run(epoch)?;
+                let mut rate = FixedRate::new(epoch, 1_000_000, 0)?;
+                let mut last_check = Instant::now();
+                loop {
+                    let t = rate.wait_next();
+                    if t.shutdown || maglev_bus::shutdown_requested() {
+                        break;
+                    }
+                    let tick = t.woke_ns.saturating_sub(epoch) / period_ns;
+                    if plan.ticks.is_some_and(|n| tick >= n) {
+                        summary.sim_time_s = (tick * period_ns) as f64 * 1e-9;
+                        break;
+                    }
+                    drives.send(&drive(plan, tick, false))?;
+                    collect(&mut joiner)?;
+                    joiner.flush(500, |r| recorder.row(r));
+                    if last_check.elapsed() > Duration::from_millis(100) {
+                        if let Some((name, st)) = children.first_exited() {
+                            bail!("{name} ended during the run ({st})");
+                        }
+                        last_check = Instant::now();
+                    }
+                    summary.sim_time_s = (tick * period_ns) as f64 * 1e-9;
+                }
+                summary.overruns = rate.overruns();
+            }
+        }
+        Ok(())
+    })();
+    // Stop: tell everyone, give them a moment, then make sure.
+    let _ = drives.send(&drive(plan, u64::MAX, true));
+    summary.problems = children.stop(Duration::from_secs(2));
+    let _ = collect(&mut joiner);
+    if plan.args.clock == ClockMode::Realtime {
+        joiner.finish(|r| recorder.row(r));
+    }
+    recorder.finish()?;
+    outcome?;
+    summary.rows = recorder.rows;
+    summary.incomplete_rows = joiner.incomplete;
+    summary.wall_time_s = started.elapsed().as_secs_f64();
+    Ok(summary)
+}
