@@ -13,14 +13,25 @@ struct Parts {
 }
 
 /// Buffers samples until a tick is complete, then yields its row in order.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Joiner {
     pending: BTreeMap<u64, Parts>,
+    period_s: f64,
     /// Rows whose parts did not all arrive (real time, dropped samples).
     pub incomplete: u64,
 }
 
 impl Joiner {
+    /// `period_s`: the sensor period; a row's time is its tick times it,
+    /// exactly as `RigFile::tick_time` computes it.
+    pub fn new(period_s: f64) -> Joiner {
+        Joiner {
+            pending: BTreeMap::new(),
+            period_s,
+            incomplete: 0,
+        }
+    }
+
     pub fn state(&mut self, s: &PlantState) {
         self.pending.entry(s.seq).or_default().state = Some(*s);
     }
@@ -59,7 +70,7 @@ impl Joiner {
             if !whole {
                 self.incomplete += 1;
             }
-            emit(row(&parts));
+            emit(row(&parts, seq as f64 * self.period_s));
         }
     }
 
@@ -69,11 +80,11 @@ impl Joiner {
     }
 }
 
-fn row(p: &Parts) -> Row {
+fn row(p: &Parts, t_s: f64) -> Row {
     let nan = f64::NAN;
     let s = p.state.unwrap_or_default();
     Row {
-        t_s: s.t_sim_ns as f64 * 1e-9,
+        t_s,
         gap_m: s.gap_m,
         velocity_m_s: s.velocity_m_s,
         current_a: s.current_a,
@@ -95,7 +106,7 @@ mod tests {
 
     #[test]
     fn rows_come_out_in_order_once_complete() {
-        let mut j = Joiner::default();
+        let mut j = Joiner::new(0.0002);
         let mut out = vec![];
         for seq in [1u64, 0] {
             j.state(&PlantState {
@@ -131,7 +142,7 @@ mod tests {
 
     #[test]
     fn stale_incomplete_rows_are_emitted_with_nan() {
-        let mut j = Joiner::default();
+        let mut j = Joiner::new(0.0002);
         let mut out = vec![];
         j.state(&PlantState {
             seq: 0,

@@ -404,6 +404,12 @@ impl RigFile {
         (self.sensors.rate_hz / self.controller.rate_hz).round() as u64
     }
 
+    /// Simulated time of sensor tick `k`, s: the one expression every
+    /// process uses, so that all of them agree on it to the last bit.
+    pub fn tick_time(&self, k: u64) -> f64 {
+        k as f64 * self.sensor_period_s()
+    }
+
     pub fn sensor_period_s(&self) -> f64 {
         1.0 / self.sensors.rate_hz
     }

@@ -37,7 +37,7 @@ impl PlantLoop {
         })?;
         let newest_in = self.newest.map(|c| CommandIn {
             voltage: c.voltage_v,
-            t_measured: c.t_sim_ns as f64 * 1e-9,
+            t_measured: self.sim.time_of(c.seq),
             safe: c.safe != 0,
         });
         if let Some(period) = self.sim.latch(newest_in) {

@@ -14,18 +14,18 @@ use std::time::Duration;
 fn measure(
     sensors: &mut SensorSuite,
     tx: &Tx<Measurement>,
+    rig: &RigFile,
     k: u64,
-    period_ns: u64,
     s: &PlantState,
 ) -> anyhow::Result<()> {
     let t_sample = monotonic_ns();
-    let t_sim_ns = k * period_ns;
+    let t_sim_ns = k * rig.sensor_period_ns();
     let truth = Truth {
         gap: s.gap_m,
         velocity: s.velocity_m_s,
         current: s.current_a,
     };
-    let r = sensors.sample(&truth, t_sim_ns as f64 * 1e-9);
+    let r = sensors.sample(&truth, rig.tick_time(k));
     tx.send(&Measurement {
         seq: k,
         t_sim_ns,
@@ -76,7 +76,7 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
                 }
                 while let Some(s) = states.try_recv()? {
                     if s.seq == next {
-                        measure(&mut sensors, &tx, next, period_ns, &s)?;
+                        measure(&mut sensors, &tx, &rig, next, &s)?;
                         next += 1;
                     }
                 }
@@ -95,7 +95,7 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
                 }
                 // Until the plant's first state arrives there is nothing to read.
                 if let Some(s) = last {
-                    measure(&mut sensors, &tx, t.k, period_ns, &s)?;
+                    measure(&mut sensors, &tx, &rig, t.k, &s)?;
                 }
             }
         }

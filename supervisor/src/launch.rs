@@ -44,6 +44,8 @@ pub struct ChildConfig {
     pub clock: ClockMode,
     pub seed: Option<u64>,
     pub rt: String,
+    /// SCHED_FIFO priority for the children's loops (real time only).
+    pub priority: Option<i32>,
 }
 
 pub struct ChildProc {
@@ -77,6 +79,9 @@ impl Children {
             ]);
             if let Some(seed) = cfg.seed {
                 cmd.args(["--seed", &seed.to_string()]);
+            }
+            if let Some(prio) = cfg.priority {
+                cmd.args(["--priority", &prio.to_string()]);
             }
             cmd.stdin(Stdio::piped())
                 .stdout(Stdio::piped())

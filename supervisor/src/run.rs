@@ -16,6 +16,12 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+/// SCHED_FIFO priority of the three children's loops in real time: above
+/// every ordinary process, so that other load on the two cores cannot
+/// delay a tick, and below the kernel's own threads (99, 50 for IRQs is
+/// the usual PREEMPT_RT default; 70 stays clear of both).
+pub const CHILD_FIFO_PRIORITY: i32 = 70;
+
 /// The command line of `supervisor run`, before checking.
 #[derive(Debug, Clone)]
 pub struct RunArgs {
@@ -139,7 +145,7 @@ impl Recorder {
 
 fn drive(plan: &RunPlan, tick: u64, stop: bool) -> Drive {
     let period_ns = plan.rig.sensor_period_ns();
-    let t = (tick * period_ns) as f64 * 1e-9;
+    let t = plan.rig.tick_time(tick);
     Drive {
         tick,
         t_sim_ns: tick * period_ns,
@@ -184,9 +190,12 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
         clock: plan.args.clock,
         seed: plan.args.seed,
         rt: plan.args.rt.to_string(),
+        // Lock-step needs no priority: nothing there has a deadline.
+        priority: (plan.args.clock == ClockMode::Realtime && plan.args.rt != RtMode::Off)
+            .then_some(CHILD_FIFO_PRIORITY),
     };
     let mut children = Children::start(&plan.args.bin_dir, &cfg, Duration::from_secs(10))?;
-    let mut joiner = Joiner::default();
+    let mut joiner = Joiner::new(plan.rig.sensor_period_s());
     let mut summary = RunSummary::default();
     let started = Instant::now();
     drives.send(&drive(plan, 0, false))?;
