@@ -16,12 +16,6 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-/// SCHED_FIFO priority of the three children's loops in real time: above
-/// every ordinary process, so that other load on the two cores cannot
-/// delay a tick, and below the kernel's own threads (99, 50 for IRQs is
-/// the usual PREEMPT_RT default; 70 stays clear of both).
-pub const CHILD_FIFO_PRIORITY: i32 = 70;
-
 /// The command line of `supervisor run`, before checking.
 #[derive(Debug, Clone)]
 pub struct RunArgs {
@@ -190,9 +184,10 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
         clock: plan.args.clock,
         seed: plan.args.seed,
         rt: plan.args.rt.to_string(),
-        // Lock-step needs no priority: nothing there has a deadline.
-        priority: (plan.args.clock == ClockMode::Realtime && plan.args.rt != RtMode::Off)
-            .then_some(CHILD_FIFO_PRIORITY),
+        // SCHED_FIFO for the children measured worse here (more missed
+        // chopper deadlines on this 2-vCPU VM), so none by default until the
+        // latency report (issue 3) can choose from measurements.
+        priority: None,
     };
     let mut children = Children::start(&plan.args.bin_dir, &cfg, Duration::from_secs(10))?;
     let mut joiner = Joiner::new(plan.rig.sensor_period_s());
