@@ -1,13 +1,10 @@
 //! control-proc: the fixed-rate controller loop, woken by each measurement.
 //! Thin wiring of `maglev::control` to the bus.
 
-use anyhow::Context;
-use clap::Parser;
 use maglev::control::SuspensionController;
-use maglev::rig::RigFile;
 use maglev_bus::bus::{COMMAND, DRIVE, MEASUREMENT};
 use maglev_bus::child::{self, ChildArgs, ClockMode};
-use maglev_bus::{monotonic_ns, BusNode, Command, Drive, Measurement, StackName, Tx, Wake};
+use maglev_bus::{monotonic_ns, Command, Drive, Measurement, Tx, Wake};
 use std::time::Duration;
 
 fn answer(
@@ -39,19 +36,12 @@ fn answer(
 }
 
 fn run(args: ChildArgs) -> anyhow::Result<()> {
-    child::die_with_parent();
-    maglev_bus::install_shutdown_handler()?;
-    let rig = RigFile::load(&args.rig)?;
-    let stack = StackName::new(&args.name)?;
-    let node = BusNode::new(&stack, "control-proc")?;
+    let (rig, node) = child::join_stack(&args, "control-proc")?;
     let measurements = node.subscriber(MEASUREMENT, 16)?;
     let drives = node.subscriber(DRIVE, 16)?;
     let tx = node.publisher(COMMAND)?;
     let mut ctrl = SuspensionController::from_rig(&rig);
-    child::ready_and_wait_for_start()?;
-    for w in maglev_bus::apply_rt(args.rt, args.priority, args.cpu)? {
-        eprintln!("control-proc: {w}");
-    }
+    child::start(&args, "control-proc")?;
     // The supervisor publishes the first drive before it starts the run.
     let mut drive = drives.latest()?.unwrap_or_default();
     let mut next = 0u64;
@@ -84,9 +74,5 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
 }
 
 fn main() {
-    let args = ChildArgs::parse();
-    if let Err(e) = run(args).context("control-proc") {
-        eprintln!("{e:#}");
-        std::process::exit(1);
-    }
+    child::main("control-proc", run)
 }

@@ -6,7 +6,11 @@
 //! when every child is ready, so no sample of tick 0 is lost, and hands all
 //! of them one epoch on the monotonic clock for their absolute deadlines.
 
+use crate::bus::BusNode;
 use crate::rt::RtMode;
+use crate::stack::StackName;
+use clap::Parser;
+use maglev::rig::RigFile;
 use std::io::{BufRead, Write};
 
 pub const READY_LINE: &str = "READY";
@@ -52,6 +56,40 @@ pub struct ChildArgs {
     /// CPU to pin the loop thread to.
     #[arg(long)]
     pub cpu: Option<usize>,
+}
+
+/// A child's `main`: parses its command line, runs it, and on error
+/// prints the whole cause chain and exits with 1.
+pub fn main(process: &'static str, run: fn(ChildArgs) -> anyhow::Result<()>) -> ! {
+    let args = ChildArgs::parse();
+    match run(args) {
+        Ok(()) => std::process::exit(0),
+        Err(e) => {
+            eprintln!("{process}: {e:#}");
+            std::process::exit(1);
+        }
+    }
+}
+
+/// What every child does first: die with the supervisor, take SIGTERM as
+/// shutdown, load the rig and join the stack's bus as node `process`.
+pub fn join_stack(args: &ChildArgs, process: &str) -> anyhow::Result<(RigFile, BusNode)> {
+    die_with_parent();
+    crate::signals::install_shutdown_handler()?;
+    let rig = RigFile::load(&args.rig)?;
+    let stack = StackName::new(&args.name)?;
+    let node = BusNode::new(&stack, process)?;
+    Ok((rig, node))
+}
+
+/// Once all ports exist: the handshake, then the real-time setup of the
+/// calling (loop) thread. Returns the run's epoch.
+pub fn start(args: &ChildArgs, process: &str) -> anyhow::Result<u64> {
+    let epoch = ready_and_wait_for_start()?;
+    for w in crate::rt::apply_rt(args.rt, args.priority, args.cpu)? {
+        eprintln!("{process}: {w}");
+    }
+    Ok(epoch)
 }
 
 /// Asks the kernel to send SIGTERM when the supervisor dies, so that no

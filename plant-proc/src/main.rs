@@ -1,16 +1,12 @@
 //! plant-proc: the rig's nonlinear physics and its chopper amplifier.
 //! Thin wiring of `maglev::sim` to the bus; see `maglev_bus::child`.
 
-use anyhow::Context;
-use clap::Parser;
 use maglev::amplifier::CommandIn;
-use maglev::rig::RigFile;
 use maglev::sim::SuspensionSim;
 use maglev_bus::bus::{COMMAND, DRIVE, PLANT_STATE};
 use maglev_bus::child::{self, ChildArgs, ClockMode};
 use maglev_bus::{
-    monotonic_ns, AppliedCommand, BusNode, Command, Drive, FixedRate, PlantState, Rx, StackName,
-    Tx, Wake,
+    monotonic_ns, AppliedCommand, Command, Drive, FixedRate, PlantState, Rx, Tx, Wake,
 };
 use std::time::Duration;
 
@@ -79,11 +75,7 @@ impl PlantLoop {
 }
 
 fn run(args: ChildArgs) -> anyhow::Result<()> {
-    child::die_with_parent();
-    maglev_bus::install_shutdown_handler()?;
-    let rig = RigFile::load(&args.rig)?;
-    let stack = StackName::new(&args.name)?;
-    let node = BusNode::new(&stack, "plant-proc")?;
+    let (rig, node) = child::join_stack(&args, "plant-proc")?;
     let drives = node.subscriber(DRIVE, 16)?;
     let mut plant = PlantLoop {
         sim: SuspensionSim::new(&rig),
@@ -98,10 +90,7 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
         },
         period_ns: rig.sensor_period_ns(),
     };
-    let epoch = child::ready_and_wait_for_start()?;
-    for w in maglev_bus::apply_rt(args.rt, args.priority, args.cpu)? {
-        eprintln!("plant-proc: {w}");
-    }
+    let epoch = child::start(&args, "plant-proc")?;
     match args.clock {
         ClockMode::Lockstep => loop {
             // One drive per tick, in order; the supervisor sends tick k+1
@@ -144,9 +133,5 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
 }
 
 fn main() {
-    let args = ChildArgs::parse();
-    if let Err(e) = run(args).context("plant-proc") {
-        eprintln!("{e:#}");
-        std::process::exit(1);
-    }
+    child::main("plant-proc", run)
 }

@@ -1,13 +1,11 @@
 //! sensor-proc: the rig's sensors, sampled at the sensor rate.
 //! Thin wiring of `maglev::sensors` to the bus.
 
-use anyhow::Context;
-use clap::Parser;
 use maglev::rig::RigFile;
 use maglev::sensors::{SensorSuite, Truth};
 use maglev_bus::bus::{DRIVE, MEASUREMENT, PLANT_STATE};
 use maglev_bus::child::{self, ChildArgs, ClockMode};
-use maglev_bus::{monotonic_ns, BusNode, FixedRate, Measurement, PlantState, StackName, Tx, Wake};
+use maglev_bus::{monotonic_ns, FixedRate, Measurement, PlantState, Tx, Wake};
 use std::time::Duration;
 
 /// Reads the sensors at tick `k` looking at plant state `s`.
@@ -44,20 +42,13 @@ fn measure(
 const SENSOR_PHASE_NS: u64 = 50_000;
 
 fn run(args: ChildArgs) -> anyhow::Result<()> {
-    child::die_with_parent();
-    maglev_bus::install_shutdown_handler()?;
-    let rig = RigFile::load(&args.rig)?;
-    let stack = StackName::new(&args.name)?;
-    let node = BusNode::new(&stack, "sensor-proc")?;
+    let (rig, node) = child::join_stack(&args, "sensor-proc")?;
     let states = node.subscriber(PLANT_STATE, 16)?;
     let drives = node.subscriber(DRIVE, 16)?;
     let tx = node.publisher(MEASUREMENT)?;
     let mut sensors = SensorSuite::new(&rig, args.seed.unwrap_or(rig.sensors.seed));
     let period_ns = rig.sensor_period_ns();
-    let epoch = child::ready_and_wait_for_start()?;
-    for w in maglev_bus::apply_rt(args.rt, args.priority, args.cpu)? {
-        eprintln!("sensor-proc: {w}");
-    }
+    let epoch = child::start(&args, "sensor-proc")?;
     let stop_requested =
         || -> anyhow::Result<bool> { Ok(drives.latest()?.is_some_and(|d| d.stop != 0)) };
     match args.clock {
@@ -103,9 +94,5 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
 }
 
 fn main() {
-    let args = ChildArgs::parse();
-    if let Err(e) = run(args).context("sensor-proc") {
-        eprintln!("{e:#}");
-        std::process::exit(1);
-    }
+    child::main("sensor-proc", run)
 }
