@@ -27,11 +27,14 @@ pub struct Period {
     pub safe: bool,
 }
 
-/// A command as the chopper sees it: its voltage and when it was measured.
+/// A command as the chopper sees it: its voltage and when it arrived.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommandIn {
     pub voltage: f64,
-    pub t_measured: f64,
+    /// Plant time at which the plant received it. Plant time, not wall
+    /// time: when the host stalls the plant, the rig's time stands still
+    /// too, and a command that was fresh before the stall still is.
+    pub t_received: f64,
     /// The controller itself asks for the safe state.
     pub safe: bool,
 }
@@ -63,7 +66,7 @@ impl Amplifier {
     pub fn latch(&self, start: f64, command: Option<CommandIn>) -> Period {
         let fresh = command.filter(|c| {
             // 1 ns of slack: command times and period starts are both whole ticks.
-            !c.safe && c.voltage.is_finite() && start - c.t_measured <= self.watchdog + 1e-9
+            !c.safe && c.voltage.is_finite() && start - c.t_received <= self.watchdog + 1e-9
         });
         match fresh {
             None => Amplifier::off(start),
@@ -126,7 +129,7 @@ mod tests {
             1.0,
             Some(CommandIn {
                 voltage: 35.0,
-                t_measured: 0.9998,
+                t_received: 0.9998,
                 safe: false,
             }),
         );
@@ -150,7 +153,7 @@ mod tests {
         let cmd = |v| {
             Some(CommandIn {
                 voltage: v,
-                t_measured: 0.0,
+                t_received: 0.0,
                 safe: false,
             })
         };
@@ -164,7 +167,7 @@ mod tests {
         let a = amp(AmplifierKind::Chopper);
         let c = CommandIn {
             voltage: 30.0,
-            t_measured: 0.0,
+            t_received: 0.0,
             safe: false,
         };
         assert!(!a.latch(0.004, Some(c)).safe);

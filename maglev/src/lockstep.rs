@@ -4,7 +4,6 @@
 //! reference the multi-process run must reproduce bit for bit, and the
 //! fastest way to study a controller.
 
-use crate::amplifier::CommandIn;
 use crate::control::SuspensionController;
 use crate::record::Row;
 use crate::rig::RigFile;
@@ -17,12 +16,16 @@ pub fn run(rig: &RigFile, seed: u64, reference: &Profile, force: &Profile, ticks
     let mut plant = SuspensionSim::new(rig);
     let mut sensors = SensorSuite::new(rig, seed);
     let mut controller = SuspensionController::from_rig(rig);
-    let mut newest: Option<CommandIn> = None;
+    // The command of tick k reaches the plant at tick k + 1.
+    let mut in_flight: Option<(f64, bool)> = None;
     let mut rows = Vec::with_capacity(ticks as usize);
     for k in 0..ticks {
         let t = plant.time_of(k);
         let (xr, f) = (reference.at(t), force.at(t));
-        plant.latch(newest);
+        if let Some((voltage, safe)) = in_flight.take() {
+            plant.receive(voltage, safe);
+        }
+        plant.latch();
         let s = plant.state();
         let voltage = plant.voltage_now();
         let reading = sensors.sample(
@@ -34,11 +37,7 @@ pub fn run(rig: &RigFile, seed: u64, reference: &Profile, force: &Profile, ticks
             t,
         );
         let out = controller.on_measurement(k, reading.gap, reading.velocity, reading.current, xr);
-        newest = Some(CommandIn {
-            voltage: out.voltage,
-            t_measured: t,
-            safe: out.safe,
-        });
+        in_flight = Some((out.voltage, out.safe));
         rows.push(Row {
             t_s: t,
             gap_m: s.x,

@@ -12,6 +12,8 @@ pub struct SuspensionSim {
     pub plant: Plant,
     pub amplifier: Amplifier,
     pub period: Period,
+    /// The newest command received, for the next period boundary.
+    pub newest: Option<CommandIn>,
     /// The tick whose start the state is at.
     pub tick: u64,
     tick_s: f64,
@@ -30,6 +32,7 @@ impl SuspensionSim {
             plant: Plant::at_rest(Magnet::from_rig(rig), limits),
             amplifier: Amplifier::from_rig(rig),
             period: Amplifier::off(0.0),
+            newest: None,
             tick: 0,
             tick_s,
             steps_per_tick: (tick_s / rig.mechanics.internal_step_s).round() as u64,
@@ -51,13 +54,22 @@ impl SuspensionSim {
         self.tick.is_multiple_of(self.ticks_per_period)
     }
 
+    /// A command arrives now; it replaces any earlier one.
+    pub fn receive(&mut self, voltage: f64, safe: bool) {
+        self.newest = Some(CommandIn {
+            voltage,
+            t_received: self.now(),
+            safe,
+        });
+    }
+
     /// At a period boundary, latch the newest command; returns the new
     /// period, or `None` between boundaries.
-    pub fn latch(&mut self, newest: Option<CommandIn>) -> Option<Period> {
+    pub fn latch(&mut self) -> Option<Period> {
         if !self.at_period_boundary() {
             return None;
         }
-        self.period = self.amplifier.latch(self.now(), newest);
+        self.period = self.amplifier.latch(self.now(), self.newest);
         Some(self.period)
     }
 
@@ -112,18 +124,11 @@ mod tests {
         for kind in [AmplifierKind::Chopper, AmplifierKind::Averaged] {
             rig.amplifier.kind = kind;
             let mut sim = SuspensionSim::new(&rig);
-            let cmd = CommandIn {
-                voltage: 30.0,
-                t_measured: 0.0,
-                safe: false,
-            };
             let mut sum = 0.0;
             let mut n = 0;
             for k in 0..5000 {
-                sim.latch(Some(CommandIn {
-                    t_measured: sim.now(),
-                    ..cmd
-                }));
+                sim.receive(30.0, false);
+                sim.latch();
                 if k >= 4000 {
                     sum += sim.state().i;
                     n += 1;
@@ -146,7 +151,7 @@ mod tests {
         let rig = RigFile::load("suspension").unwrap();
         let mut sim = SuspensionSim::new(&rig);
         for _ in 0..100 {
-            sim.latch(None);
+            sim.latch();
             assert_eq!(sim.voltage_now(), 0.0);
             sim.advance(0.0);
         }

@@ -1,7 +1,6 @@
 //! plant-proc: the rig's nonlinear physics and its chopper amplifier.
 //! Thin wiring of `maglev::sim` to the bus; see `maglev_bus::child`.
 
-use maglev::amplifier::CommandIn;
 use maglev::sim::SuspensionSim;
 use maglev_bus::bus::{COMMAND, DRIVE, PLANT_STATE};
 use maglev_bus::child::{self, ChildArgs, ClockMode};
@@ -19,24 +18,25 @@ struct PlantLoop {
     newest_received_ns: u64,
     applied: AppliedCommand,
     period_ns: u64,
+    /// Host stalls: times the loop woke after a later deadline had passed,
+    /// and the deadlines they swallowed.
+    stalls: u64,
+    frozen_ticks: u64,
 }
 
 impl PlantLoop {
-    /// Tick `sim.tick` with the inputs of `drive`: latch at a chopper
-    /// boundary, publish the state, integrate to the next tick.
-    fn tick(&mut self, drive: &Drive) -> anyhow::Result<()> {
+    /// Serves sensor tick `tick` (wall clock) with the inputs of `drive`:
+    /// take the newest command, latch at a chopper boundary, publish the
+    /// state, integrate one tick.
+    fn tick(&mut self, tick: u64, drive: &Drive) -> anyhow::Result<()> {
         self.commands.drain(|c| {
             if self.newest.is_none_or(|n| c.seq > n.seq) {
                 self.newest = Some(*c);
                 self.newest_received_ns = monotonic_ns();
+                self.sim.receive(c.voltage_v, c.safe != 0);
             }
         })?;
-        let newest_in = self.newest.map(|c| CommandIn {
-            voltage: c.voltage_v,
-            t_measured: self.sim.time_of(c.seq),
-            safe: c.safe != 0,
-        });
-        if let Some(period) = self.sim.latch(newest_in) {
+        if let Some(period) = self.sim.latch() {
             self.applied = match (period.safe, self.newest) {
                 (false, Some(c)) => AppliedCommand {
                     seq: c.seq,
@@ -59,8 +59,8 @@ impl PlantLoop {
         }
         let s = self.sim.state();
         self.states.send(&PlantState {
-            seq: self.sim.tick,
-            t_sim_ns: self.sim.tick * self.period_ns,
+            seq: tick,
+            t_sim_ns: tick * self.period_ns,
             t_publish_ns: monotonic_ns(),
             gap_m: s.x,
             velocity_m_s: s.v,
@@ -89,6 +89,8 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
             ..AppliedCommand::default()
         },
         period_ns: rig.sensor_period_ns(),
+        stalls: 0,
+        frozen_ticks: 0,
     };
     let epoch = child::start(&args, "plant-proc")?;
     match args.clock {
@@ -105,7 +107,7 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
                     return Ok(());
                 }
                 if d.tick == plant.sim.tick {
-                    plant.tick(&d)?;
+                    plant.tick(d.tick, &d)?;
                 }
             }
         },
@@ -115,19 +117,36 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
             loop {
                 let t = rate.wait_next();
                 if t.shutdown || maglev_bus::shutdown_requested() {
-                    return Ok(());
+                    break;
                 }
                 if let Some(d) = drives.latest()? {
                     drive = d;
                 }
                 if drive.stop != 0 {
-                    return Ok(());
+                    break;
                 }
-                // After an overrun, catch the physics up to wall time.
-                while plant.sim.tick <= t.k {
-                    plant.tick(&drive)?;
+                // A late wake-up that swallowed deadlines means the host
+                // stalled this process (on these VMs often the whole machine,
+                // for up to 130 ms): the rig's time stands still with it
+                // rather than leaping ahead with nobody watching, which
+                // would trip the chopper's watchdog and drop the mass. The state is
+                // published under the wall-clock tick, so the stall shows in
+                // the recording as a flat stretch.
+                if t.missed > 0 {
+                    plant.stalls += 1;
+                    plant.frozen_ticks += t.missed;
                 }
+                plant.tick(t.k, &drive)?;
             }
+            if plant.stalls > 0 {
+                eprintln!(
+                    "plant-proc: {} late wake-up(s) swallowed {} deadlines: the rig's time stood still for {:.1} ms",
+                    plant.stalls,
+                    plant.frozen_ticks,
+                    (plant.frozen_ticks * plant.period_ns) as f64 * 1e-6
+                );
+            }
+            Ok(())
         }
     }
 }

@@ -257,7 +257,7 @@ fn lockstep_runs_are_reproducible_and_equal_the_in_process_loop() {
 }
 
 #[test]
-fn two_seconds_in_real_time_lift_the_mass() {
+fn two_seconds_in_real_time_levitate() {
     let _cores = owning_cores();
     let name = unique_name("rt");
     let csv = scratch("rt").join("run.csv");
@@ -267,17 +267,27 @@ fn two_seconds_in_real_time_lift_the_mass() {
     );
     let rec = read_recording(&csv);
     let (t, gap) = (column(&rec, "t_s"), column(&rec, "gap_m"));
-    assert!(t.len() > 9000, "only {} rows in 2 s at 5 kHz", t.len());
-    // It lifted off its support under the controller. Whether it then
-    // stays up depends on the host: a stall of more than two chopper
-    // periods (this VM has them) puts the chopper in its safe state and
-    // the mass comes down, as it should; that is timing, not asserted.
+    assert!(t.len() > 5000, "only {} rows in 2 s at 5 kHz", t.len());
+    // Levitating at the reference over the last 0.5 s, between the stops.
+    // Host stalls freeze the plant (no rows then), so count rows by time.
+    let tail: Vec<f64> = t
+        .iter()
+        .zip(gap)
+        .filter(|(t, _)| **t >= 1.5)
+        .map(|(_, g)| *g)
+        .collect();
     assert!(
-        gap.iter().any(|g| *g < 0.0110),
-        "the mass never lifted in real time"
+        tail.len() > 1000,
+        "only {} rows in the last 0.5 s",
+        tail.len()
+    );
+    let mean = tail.iter().sum::<f64>() / tail.len() as f64;
+    assert!(
+        (mean - 0.006).abs() < 0.3e-3,
+        "real-time run ended at {mean} m"
     );
     assert!(
-        gap.iter().all(|g| g.is_finite()),
-        "non-finite gap in the recording"
+        tail.iter().all(|g| *g < 0.0115 && *g > 0.001),
+        "the mass touched a stop in the last 0.5 s"
     );
 }
