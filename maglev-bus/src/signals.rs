@@ -50,8 +50,14 @@ pub fn install_shutdown_handler() -> Result<&'static AtomicBool, BusError> {
 }
 
 /// True once SIGTERM or SIGINT arrived (or [`request_shutdown`] was called).
+///
+/// Also asks iceoryx2: when it zeroes new shared memory it re-registers its
+/// own capture handler for SIGINT/SIGTERM (`SignalHandler::call_and_fetch`),
+/// replacing ours, and from then on only its flag sees the signal. Both are
+/// atomic loads, so loops can poll this every tick.
 pub fn shutdown_requested() -> bool {
     SHUTDOWN.load(Ordering::Relaxed)
+        || iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
 }
 
 /// Sets the shutdown flag from code (a `stop` command, a fatal error).
