@@ -14,6 +14,7 @@ pub mod rt;
 pub mod samples;
 pub mod signals;
 pub mod stack;
+pub mod stats;
 
 pub use bus::{BusNode, Rx, Topic, Tx, Wake};
 pub use clock::{monotonic_ns, sleep_until_ns, FixedRate, Slept, Tick};
