@@ -15,7 +15,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use crate::error::BusError;
-use crate::samples::{Command, Drive, Measurement, PlantState};
+use crate::samples::{Command, Drive, LoopStats, Measurement, PlantState};
 use crate::stack::StackName;
 
 /// Publishers per topic: the owner, plus one spare (supervisor, tests).
@@ -45,17 +45,30 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> BusPayload for T {}
 /// subscriber cannot disagree about the type at compile time.
 pub struct Topic<T> {
     name: &'static str,
+    /// The service's largest subscriber buffer. Every publisher reserves
+    /// shared memory for it, per subscriber: keep it small for big samples.
+    max_buffer: usize,
     _type: PhantomData<fn() -> T>,
 }
 
 impl<T> Topic<T> {
-    /// A topic of your own (tests, tools); the four of the stack are the
-    /// constants below.
+    /// A topic of your own (tests, tools); the stack's are the constants
+    /// below. Subscribers may buffer up to [`SUBSCRIBER_MAX_BUFFER`].
     pub const fn new(name: &'static str) -> Self {
+        Self::with_max_buffer(name, SUBSCRIBER_MAX_BUFFER)
+    }
+
+    /// A topic whose subscribers buffer at most `max_buffer` samples.
+    pub const fn with_max_buffer(name: &'static str, max_buffer: usize) -> Self {
         Self {
             name,
+            max_buffer,
             _type: PhantomData,
         }
+    }
+
+    pub const fn max_buffer(&self) -> usize {
+        self.max_buffer
     }
 
     pub const fn name(&self) -> &'static str {
@@ -83,12 +96,22 @@ pub const PLANT_STATE: Topic<PlantState> = Topic::new("plant/state");
 pub const MEASUREMENT: Topic<Measurement> = Topic::new("sensor/measurement");
 /// Controller → plant, supervisor: the voltage command.
 pub const COMMAND: Topic<Command> = Topic::new("control/command");
-/// The names of the four topics of a stack, for tools that list them.
-pub const TOPIC_NAMES: [&str; 4] = [
+/// Each child → supervisor: its loop statistics, a few times a second.
+/// One topic per process, because a topic admits two publishers.
+/// Their samples are 80 kB: a buffer of 4 keeps each publisher's shared
+/// memory near 1 MB instead of 80 MB per subscriber.
+pub const PLANT_STATS: Topic<LoopStats> = Topic::with_max_buffer("stats/plant", 4);
+pub const SENSOR_STATS: Topic<LoopStats> = Topic::with_max_buffer("stats/sensor", 4);
+pub const CONTROL_STATS: Topic<LoopStats> = Topic::with_max_buffer("stats/control", 4);
+/// The names of the topics of a stack, for tools that list them.
+pub const TOPIC_NAMES: [&str; 7] = [
     DRIVE.name(),
     PLANT_STATE.name(),
     MEASUREMENT.name(),
     COMMAND.name(),
+    PLANT_STATS.name(),
+    SENSOR_STATS.name(),
+    CONTROL_STATS.name(),
 ];
 
 /// Why [`Rx::wait`] returned.
@@ -170,11 +193,11 @@ impl BusNode {
         topic: Topic<T>,
         buffer: usize,
     ) -> Result<Rx<T>, BusError> {
-        if buffer == 0 || buffer > SUBSCRIBER_MAX_BUFFER {
+        if buffer == 0 || buffer > topic.max_buffer {
             return Err(BusError::BufferSize {
                 topic: topic.name,
                 requested: buffer,
-                max: SUBSCRIBER_MAX_BUFFER,
+                max: topic.max_buffer,
             });
         }
         let service = self.pubsub(topic)?;
@@ -219,7 +242,7 @@ impl BusNode {
             .max_subscribers(MAX_SUBSCRIBERS)
             .max_nodes(MAX_NODES)
             .history_size(0)
-            .subscriber_max_buffer_size(SUBSCRIBER_MAX_BUFFER)
+            .subscriber_max_buffer_size(topic.max_buffer)
             .subscriber_max_borrowed_samples(SUBSCRIBER_MAX_BORROWED)
             .enable_safe_overflow(true)
             .open_or_create()

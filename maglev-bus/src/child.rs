@@ -6,8 +6,10 @@
 //! when every child is ready, so no sample of tick 0 is lost, and hands all
 //! of them one epoch on the monotonic clock for their absolute deadlines.
 
-use crate::bus::BusNode;
+use crate::bus::{BusNode, Topic, Tx};
+use crate::clock::Tick;
 use crate::rt::RtMode;
+use crate::samples::{LoopStats, Trigger};
 use crate::stack::StackName;
 use clap::Parser;
 use maglev::rig::RigFile;
@@ -56,6 +58,9 @@ pub struct ChildArgs {
     /// CPU to pin the loop thread to.
     #[arg(long)]
     pub cpu: Option<usize>,
+    /// How control-proc's loop is woken (the others run on their timer).
+    #[arg(long, value_enum, default_value_t = Trigger::Event)]
+    pub trigger: Trigger,
 }
 
 /// A child's `main`: parses its command line, runs it, and on error
@@ -82,14 +87,88 @@ pub fn join_stack(args: &ChildArgs, process: &str) -> anyhow::Result<(RigFile, B
     Ok((rig, node))
 }
 
-/// Once all ports exist: the handshake, then the real-time setup of the
-/// calling (loop) thread. Returns the run's epoch.
-pub fn start(args: &ChildArgs, process: &str) -> anyhow::Result<u64> {
-    let epoch = ready_and_wait_for_start()?;
-    for w in crate::rt::apply_rt(args.rt, args.priority, args.cpu)? {
+/// What [`start`] hands the loop.
+#[derive(Debug, Clone, Copy)]
+pub struct Started {
+    pub epoch_ns: u64,
+    /// [`crate::samples::rt_bits`] the real-time setup achieved.
+    pub rt: u32,
+}
+
+/// Once all ports exist: the real-time setup of the calling (loop) thread,
+/// then the handshake. Setting up first makes a refusal under `--rt strict`
+/// fail the start, before the supervisor starts the run.
+pub fn start(args: &ChildArgs, process: &str) -> anyhow::Result<Started> {
+    let outcome = crate::rt::apply_rt_outcome(args.rt, args.priority, args.cpu)?;
+    for w in &outcome.warnings {
         eprintln!("{process}: {w}");
     }
-    Ok(epoch)
+    let epoch_ns = ready_and_wait_for_start()?;
+    Ok(Started {
+        epoch_ns,
+        rt: outcome.achieved,
+    })
+}
+
+/// A loop's statistics and their publisher: the loop records into
+/// [`StatsPublisher::stats`] every tick and calls [`StatsPublisher::tick`],
+/// which publishes every `every` ticks (a few times a second) and never
+/// allocates.
+pub struct StatsPublisher {
+    tx: Tx<LoopStats>,
+    pub stats: Box<LoopStats>,
+    every: u64,
+    ticks: u64,
+}
+
+impl StatsPublisher {
+    pub fn new(
+        node: &BusNode,
+        topic: Topic<LoopStats>,
+        trigger: Trigger,
+        every: u64,
+    ) -> anyhow::Result<Self> {
+        Ok(StatsPublisher {
+            tx: node.publisher(topic)?,
+            stats: Box::new(LoopStats::new(trigger)),
+            every: every.max(1),
+            ticks: 0,
+        })
+    }
+
+    pub fn tick(&mut self) -> anyhow::Result<()> {
+        self.ticks += 1;
+        if self.ticks.is_multiple_of(self.every) {
+            self.publish()?;
+        }
+        Ok(())
+    }
+
+    /// A timer loop woke for `t`: its wake-up latency, and the deadlines
+    /// it swallowed as misses.
+    pub fn woke(&mut self, t: &Tick) {
+        self.stats
+            .wakeup
+            .record(t.woke_ns.saturating_sub(t.scheduled_ns));
+        self.stats.wakeup.misses += t.missed;
+    }
+
+    /// A timer loop finished the work of `t`: its compute time, a miss if
+    /// it ran past the next deadline; publishes when due.
+    pub fn done(&mut self, t: &Tick, period_ns: u64) -> anyhow::Result<()> {
+        let now = crate::clock::monotonic_ns();
+        self.stats.compute.record(now.saturating_sub(t.woke_ns));
+        if now > t.scheduled_ns + period_ns {
+            self.stats.compute.record_miss();
+        }
+        self.tick()
+    }
+
+    pub fn publish(&mut self) -> anyhow::Result<()> {
+        self.stats.seq += 1;
+        self.tx.send(&self.stats)?;
+        Ok(())
+    }
 }
 
 /// Asks the kernel to send SIGTERM when the supervisor dies, so that no

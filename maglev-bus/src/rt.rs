@@ -141,19 +141,55 @@ impl std::fmt::Display for RtMode {
     }
 }
 
-/// Applies timer slack 1 ns, locked memory, CPU pinning (if `cpu`) and
-/// SCHED_FIFO (if `prio`), in that order, to the calling thread. Call it in
-/// the loop's thread, before the loop. Returns the warnings (`Warn`), or the
-/// first failure (`Strict`). Invalid arguments are an error in both modes:
-/// they are a configuration mistake, not a refusal of the system.
+/// What [`apply_rt_outcome`] achieved: [`crate::samples::rt_bits`] and the
+/// warnings for what it could not set.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RtOutcome {
+    pub achieved: u32,
+    pub warnings: Vec<String>,
+}
+
+/// The environment variable that makes steps of the real-time setup fail
+/// as if the system refused them (`fifo`, `pin`, `lock`, comma-separated):
+/// how tests check `--rt strict` and `warn` without dropping root.
+pub const DENY_ENV: &str = "MAGLEV_RT_DENY";
+
+fn denied(step: &str, what: &str) -> Result<(), BusError> {
+    let deny = std::env::var(DENY_ENV).unwrap_or_default();
+    if deny.split(',').any(|s| s.trim() == step) {
+        return Err(BusError::Rt {
+            what: what.to_string(),
+            source: std::io::Error::from_raw_os_error(libc::EPERM),
+            hint: "refused on purpose because MAGLEV_RT_DENY names this step; unset it",
+        });
+    }
+    Ok(())
+}
+
+/// [`apply_rt_outcome`], returning only the warnings.
 pub fn apply_rt(
     mode: RtMode,
     prio: Option<i32>,
     cpu: Option<usize>,
 ) -> Result<Vec<String>, BusError> {
-    let mut warnings = Vec::new();
+    apply_rt_outcome(mode, prio, cpu).map(|o| o.warnings)
+}
+
+/// Applies timer slack 1 ns, locked memory, CPU pinning (if `cpu`) and
+/// SCHED_FIFO (if `prio`), in that order, to the calling thread. Call it in
+/// the loop's thread, before the loop. Returns what it achieved and the
+/// warnings (`Warn`), or the first failure (`Strict`). Invalid arguments
+/// are an error in both modes: they are a configuration mistake, not a
+/// refusal of the system.
+pub fn apply_rt_outcome(
+    mode: RtMode,
+    prio: Option<i32>,
+    cpu: Option<usize>,
+) -> Result<RtOutcome, BusError> {
+    use crate::samples::rt_bits;
+    let mut out = RtOutcome::default();
     if mode == RtMode::Off {
-        return Ok(warnings);
+        return Ok(out);
     }
     if let Some(p) = prio {
         check_fifo_priority(p)?;
@@ -161,23 +197,36 @@ pub fn apply_rt(
     if let Some(c) = cpu {
         check_cpu(c)?;
     }
-    let mut step = |result: Result<(), BusError>| match result {
-        Ok(()) => Ok(()),
+    let mut step = |bit: u32, result: Result<(), BusError>| match result {
+        Ok(()) => {
+            out.achieved |= bit;
+            Ok(())
+        }
         Err(e) if mode == RtMode::Strict => Err(e),
         Err(e) => {
-            warnings.push(format!("real-time setup: {e}"));
+            out.warnings.push(format!("real-time setup: {e}"));
             Ok(())
         }
     };
-    step(set_timer_slack_ns(1))?;
-    step(lock_memory())?;
+    step(0, set_timer_slack_ns(1))?;
+    step(
+        rt_bits::LOCKED,
+        denied("lock", "lock memory").and_then(|()| lock_memory()),
+    )?;
     if let Some(c) = cpu {
-        step(pin_to_cpu(c))?;
+        step(
+            rt_bits::PINNED,
+            denied("pin", &format!("pin to CPU {c}")).and_then(|()| pin_to_cpu(c)),
+        )?;
     }
     if let Some(p) = prio {
-        step(set_fifo_priority(p))?;
+        step(
+            rt_bits::FIFO,
+            denied("fifo", &format!("set SCHED_FIFO priority {p}"))
+                .and_then(|()| set_fifo_priority(p)),
+        )?;
     }
-    Ok(warnings)
+    Ok(out)
 }
 
 #[cfg(test)]

@@ -101,3 +101,75 @@ pub struct Command {
     pub safe: u32,
     pub _pad: u32,
 }
+
+/// How a loop is woken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+#[repr(u32)]
+pub enum Trigger {
+    /// Its own absolute-deadline timer.
+    Timer = 1,
+    /// The notification of the sample it answers.
+    Event = 2,
+    /// Polling for new samples without sleeping.
+    Busy = 3,
+}
+
+impl Trigger {
+    pub fn from_u32(v: u32) -> Option<Trigger> {
+        match v {
+            1 => Some(Trigger::Timer),
+            2 => Some(Trigger::Event),
+            3 => Some(Trigger::Busy),
+            _ => None,
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Trigger::Timer => "timer",
+            Trigger::Event => "event",
+            Trigger::Busy => "busy",
+        }
+    }
+}
+
+/// Bits of [`LoopStats::rt`]: what the real-time setup achieved.
+pub mod rt_bits {
+    pub const FIFO: u32 = 1;
+    pub const PINNED: u32 = 2;
+    pub const LOCKED: u32 = 4;
+}
+
+/// One loop's cumulative statistics since its start, published a few
+/// times a second (never per tick).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("maglev::LoopStats")]
+#[repr(C)]
+pub struct LoopStats {
+    /// How many times this loop has published its statistics.
+    pub seq: u64,
+    /// [`Trigger`] as u32.
+    pub trigger: u32,
+    /// [`rt_bits`] of what the real-time setup achieved.
+    pub rt: u32,
+    /// Timer loops: actual minus scheduled wake-up; event and busy loops:
+    /// wake-up minus the sample's publication. Misses: deadlines skipped.
+    pub wakeup: crate::stats::LatencyHistogram,
+    /// The loop body, from wake-up to the end of its work. Misses: bodies
+    /// that ended after the next deadline (timer) or answered later than
+    /// one sensor period after the sample (event, busy).
+    pub compute: crate::stats::LatencyHistogram,
+}
+
+impl LoopStats {
+    pub const fn new(trigger: Trigger) -> LoopStats {
+        LoopStats {
+            seq: 0,
+            trigger: trigger as u32,
+            rt: 0,
+            wakeup: crate::stats::LatencyHistogram::new(),
+            compute: crate::stats::LatencyHistogram::new(),
+        }
+    }
+}

@@ -2,10 +2,10 @@
 //! Thin wiring of `maglev::sim` to the bus; see `maglev_bus::child`.
 
 use maglev::sim::SuspensionSim;
-use maglev_bus::bus::{COMMAND, DRIVE, PLANT_STATE};
-use maglev_bus::child::{self, ChildArgs, ClockMode};
+use maglev_bus::bus::{COMMAND, DRIVE, PLANT_STATE, PLANT_STATS};
+use maglev_bus::child::{self, ChildArgs, ClockMode, StatsPublisher};
 use maglev_bus::{
-    monotonic_ns, AppliedCommand, Command, Drive, FixedRate, PlantState, Rx, Tx, Wake,
+    monotonic_ns, AppliedCommand, Command, Drive, FixedRate, PlantState, Rx, Trigger, Tx, Wake,
 };
 use std::time::Duration;
 
@@ -92,7 +92,10 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
         stalls: 0,
         frozen_ticks: 0,
     };
-    let epoch = child::start(&args, "plant-proc")?;
+    // Five statistics per second at 5 kHz.
+    let mut stats = StatsPublisher::new(&node, PLANT_STATS, Trigger::Timer, 1000)?;
+    let started = child::start(&args, "plant-proc")?;
+    stats.stats.rt = started.rt;
     match args.clock {
         ClockMode::Lockstep => loop {
             // One drive per tick, in order; the supervisor sends tick k+1
@@ -112,7 +115,7 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
             }
         },
         ClockMode::Realtime => {
-            let mut rate = FixedRate::new(epoch, plant.period_ns, 0)?;
+            let mut rate = FixedRate::new(started.epoch_ns, plant.period_ns, 0)?;
             let mut drive = drives.latest()?.unwrap_or_default();
             loop {
                 let t = rate.wait_next();
@@ -132,12 +135,15 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
                 // would trip the chopper's watchdog and drop the mass. The state is
                 // published under the wall-clock tick, so the stall shows in
                 // the recording as a flat stretch.
+                stats.woke(&t);
                 if t.missed > 0 {
                     plant.stalls += 1;
                     plant.frozen_ticks += t.missed;
                 }
                 plant.tick(t.k, &drive)?;
+                stats.done(&t, plant.period_ns)?;
             }
+            stats.publish()?;
             if plant.stalls > 0 {
                 eprintln!(
                     "plant-proc: {} late wake-up(s) swallowed {} deadlines: the rig's time stood still for {:.1} ms",

@@ -3,9 +3,9 @@
 
 use maglev::rig::RigFile;
 use maglev::sensors::{SensorSuite, Truth};
-use maglev_bus::bus::{DRIVE, MEASUREMENT, PLANT_STATE};
-use maglev_bus::child::{self, ChildArgs, ClockMode};
-use maglev_bus::{monotonic_ns, FixedRate, Measurement, PlantState, Tx, Wake};
+use maglev_bus::bus::{DRIVE, MEASUREMENT, PLANT_STATE, SENSOR_STATS};
+use maglev_bus::child::{self, ChildArgs, ClockMode, StatsPublisher};
+use maglev_bus::{monotonic_ns, FixedRate, Measurement, PlantState, Trigger, Tx, Wake};
 use std::time::Duration;
 
 /// Reads the sensors at tick `k` looking at plant state `s`.
@@ -48,7 +48,9 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
     let tx = node.publisher(MEASUREMENT)?;
     let mut sensors = SensorSuite::new(&rig, args.seed.unwrap_or(rig.sensors.seed));
     let period_ns = rig.sensor_period_ns();
-    let epoch = child::start(&args, "sensor-proc")?;
+    let mut stats = StatsPublisher::new(&node, SENSOR_STATS, Trigger::Timer, 1000)?;
+    let started = child::start(&args, "sensor-proc")?;
+    stats.stats.rt = started.rt;
     let stop_requested =
         || -> anyhow::Result<bool> { Ok(drives.latest()?.is_some_and(|d| d.stop != 0)) };
     match args.clock {
@@ -74,13 +76,15 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
             }
         }
         ClockMode::Realtime => {
-            let mut rate = FixedRate::new(epoch, period_ns, SENSOR_PHASE_NS)?;
+            let mut rate = FixedRate::new(started.epoch_ns, period_ns, SENSOR_PHASE_NS)?;
             let mut last: Option<PlantState> = None;
             loop {
                 let t = rate.wait_next();
                 if t.shutdown || maglev_bus::shutdown_requested() || stop_requested()? {
+                    stats.publish()?;
                     return Ok(());
                 }
+                stats.woke(&t);
                 if let Some(s) = states.latest()? {
                     last = Some(s);
                 }
@@ -88,6 +92,7 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
                 if let Some(s) = last {
                     measure(&mut sensors, &tx, &rig, t.k, &s)?;
                 }
+                stats.done(&t, period_ns)?;
             }
         }
     }

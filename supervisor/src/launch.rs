@@ -44,8 +44,8 @@ pub struct ChildConfig {
     pub clock: ClockMode,
     pub seed: Option<u64>,
     pub rt: String,
-    /// SCHED_FIFO priority for the children's loops (real time only).
-    pub priority: Option<i32>,
+    pub placement: crate::run::Placement,
+    pub trigger: maglev_bus::Trigger,
 }
 
 pub struct ChildProc {
@@ -80,8 +80,14 @@ impl Children {
             if let Some(seed) = cfg.seed {
                 cmd.args(["--seed", &seed.to_string()]);
             }
-            if let Some(prio) = cfg.priority {
+            if let Some(prio) = cfg.placement.priority {
                 cmd.args(["--priority", &prio.to_string()]);
+            }
+            if let Some(cpu) = cfg.placement.cpus[idx] {
+                cmd.args(["--cpu", &cpu.to_string()]);
+            }
+            if *name == "control-proc" {
+                cmd.args(["--trigger", cfg.trigger.as_str()]);
             }
             cmd.stdin(Stdio::piped())
                 .stdout(Stdio::piped())

@@ -2,6 +2,9 @@
 //! driving a run in either clock, recording it, and the design report.
 //! `main.rs` only parses the command line.
 
+pub mod baseline;
 pub mod design;
+pub mod latency;
 pub mod launch;
+pub mod plot;
 pub mod run;

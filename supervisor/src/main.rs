@@ -4,9 +4,9 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use maglev::rig::RigFile;
 use maglev_bus::child::ClockMode;
-use maglev_bus::{RtMode, StackName};
+use maglev_bus::{RtMode, StackName, Trigger};
 use std::path::PathBuf;
-use supervisor::{design, launch, run};
+use supervisor::{design, latency, launch, run};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -50,6 +50,44 @@ enum Cmd {
         /// Real-time setup of the children: off, warn or strict.
         #[arg(long, default_value = "warn")]
         rt: RtMode,
+        /// How control-proc is woken in real time.
+        #[arg(long, value_enum, default_value_t = Trigger::Event)]
+        trigger: Trigger,
+    },
+    /// Measure every loop and hop in real time against the 5 kHz and 500 Hz
+    /// budgets, then cyclictest and a raw iceoryx2 hop on the same cores.
+    Latency {
+        #[arg(long, default_value = "suspension")]
+        rig: String,
+        #[arg(long, default_value = "latency")]
+        name: String,
+        /// Seconds for the stack, and again for each baseline.
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        /// Load the measured cores with stress-ng while measuring.
+        #[arg(long, value_enum, default_value_t = latency::Load::None)]
+        load: latency::Load,
+        /// The cores to run on: the plant on the first, sensor and controller on the second.
+        #[arg(long, default_value = "0,1")]
+        cores: String,
+        /// How control-proc is woken.
+        #[arg(long, value_enum, default_value_t = Trigger::Event)]
+        trigger: Trigger,
+        /// Real-time setup: off, warn (say what failed, go on) or strict (refuse).
+        #[arg(long, default_value = "warn")]
+        rt: RtMode,
+        /// SCHED_FIFO priority of the loops and of the baselines.
+        #[arg(long, default_value_t = 80)]
+        priority: i32,
+        /// Write the report as one JSON object.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write the distributions in cyclictest's histogram format.
+        #[arg(long)]
+        histogram: Option<PathBuf>,
+        /// Draw the distributions (log scale, budgets marked) as a PNG.
+        #[arg(long)]
+        plot: Option<PathBuf>,
     },
     /// Print the design of Table 2 (seed 000) for a rig.
     Design {
@@ -63,6 +101,24 @@ enum Cmd {
     Clean {
         #[arg(long, default_value = "maglev")]
         name: String,
+    },
+    /// One end of the raw iceoryx2 hop baseline (started by the supervisor).
+    #[command(hide = true)]
+    HopProbe {
+        #[arg(long, value_enum)]
+        role: supervisor::baseline::HopRole,
+        #[arg(long)]
+        name: String,
+        /// Seconds from the start epoch.
+        #[arg(long)]
+        duration: f64,
+        /// Samples per second.
+        #[arg(long)]
+        rate: f64,
+        #[arg(long)]
+        cpu: Option<usize>,
+        #[arg(long)]
+        priority: Option<i32>,
     },
 }
 
@@ -85,9 +141,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         record: None,
         seed: None,
         rt: RtMode::Warn,
+        trigger: Trigger::Event,
     });
     match cmd {
         Cmd::Run {
+            trigger,
             rig,
             name,
             clock,
@@ -110,6 +168,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 seed,
                 rt,
                 bin_dir: launch::default_bin_dir()?,
+                trigger,
+                placement: run::Placement::default(),
             })?;
             eprintln!(
                 "supervisor: stack '{}', rig '{}', {} clock, {}",
@@ -128,6 +188,55 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             );
             if !s.problems.is_empty() {
                 anyhow::bail!("{}", s.problems.join("; "));
+            }
+            Ok(())
+        }
+        Cmd::Latency {
+            rig,
+            name,
+            duration,
+            load,
+            cores,
+            trigger,
+            rt,
+            priority,
+            json,
+            histogram,
+            plot,
+        } => {
+            maglev_bus::install_shutdown_handler()?;
+            let args = latency::LatencyArgs {
+                rig,
+                name,
+                duration_s: duration,
+                load,
+                cores: latency::parse_cores(&cores)?,
+                trigger,
+                rt,
+                priority,
+                bin_dir: launch::default_bin_dir()?,
+            };
+            let m = latency::measure(&args)?;
+            print!("{}", m.table());
+            if let Some(p) = json {
+                std::fs::write(&p, serde_json::to_string_pretty(&m.json())?)
+                    .with_context(|| format!("cannot write {}", p.display()))?;
+            }
+            if let Some(p) = histogram {
+                std::fs::write(&p, latency::histogram_text(&m.series()))
+                    .with_context(|| format!("cannot write {}", p.display()))?;
+            }
+            if let Some(p) = plot {
+                let budgets = [
+                    ("sensor period", m.sensor_period_us),
+                    ("chopper period", m.chopper_period_us),
+                ];
+                supervisor::plot::latency_plot(
+                    &p,
+                    "maglev latency: loops, hops and baselines",
+                    &m.series(),
+                    &budgets,
+                )?;
             }
             Ok(())
         }
@@ -150,5 +259,13 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        Cmd::HopProbe {
+            role,
+            name,
+            duration,
+            rate,
+            cpu,
+            priority,
+        } => supervisor::baseline::hop_probe(role, &name, duration, rate, cpu, priority),
     }
 }

@@ -7,10 +7,16 @@ use anyhow::{bail, Context};
 use maglev::record::{header, Row};
 use maglev::rig::RigFile;
 use maglev::spec::{Dimension, Profile};
-use maglev_bus::bus::{COMMAND, DRIVE, MEASUREMENT, PLANT_STATE};
+use maglev_bus::bus::{
+    COMMAND, CONTROL_STATS, DRIVE, MEASUREMENT, PLANT_STATE, PLANT_STATS, SENSOR_STATS,
+};
 use maglev_bus::child::ClockMode;
+use maglev_bus::hops::Hops;
 use maglev_bus::join::Joiner;
-use maglev_bus::{monotonic_ns, BusNode, Drive, FixedRate, RtMode, StackName, Wake};
+use maglev_bus::stats::LatencyHistogram;
+use maglev_bus::{
+    monotonic_ns, BusNode, Drive, FixedRate, LoopStats, RtMode, StackName, Trigger, Wake,
+};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -29,6 +35,18 @@ pub struct RunArgs {
     pub seed: Option<u64>,
     pub rt: RtMode,
     pub bin_dir: PathBuf,
+    /// How control-proc is woken in real time.
+    pub trigger: Trigger,
+    /// Real-time placement of the children (real time only).
+    pub placement: Placement,
+}
+
+/// Where and how the children's loops run in real time: one SCHED_FIFO
+/// priority for all three and a CPU for each of plant, sensor, controller.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Placement {
+    pub priority: Option<i32>,
+    pub cpus: [Option<usize>; 3],
 }
 
 /// A run whose every input has been checked.
@@ -91,6 +109,12 @@ pub struct RunSummary {
     pub wall_time_s: f64,
     pub overruns: u64,
     pub problems: Vec<String>,
+    /// Per-hop latency from the samples' timestamps.
+    pub hops: Hops,
+    /// The newest statistics of plant, sensor and controller loops.
+    pub loops: [Option<Box<LoopStats>>; 3],
+    /// The supervisor's own 1 kHz loop (real time).
+    pub supervisor_wakeup: Box<LatencyHistogram>,
 }
 
 struct Recorder {
@@ -184,21 +208,47 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
         clock: plan.args.clock,
         seed: plan.args.seed,
         rt: plan.args.rt.to_string(),
-        // SCHED_FIFO for the children measured worse here (more missed
-        // chopper deadlines on this 2-vCPU VM), so none by default until the
-        // latency report (issue 3) can choose from measurements.
-        priority: None,
+        // Lock-step has no deadlines: no priorities, no pinning.
+        placement: match plan.args.clock {
+            ClockMode::Realtime => plan.args.placement,
+            ClockMode::Lockstep => Placement::default(),
+        },
+        trigger: plan.args.trigger,
     };
     let mut children = Children::start(&plan.args.bin_dir, &cfg, Duration::from_secs(10))?;
+    let stats_rx = [
+        node.subscriber(PLANT_STATS, 4)?,
+        node.subscriber(SENSOR_STATS, 4)?,
+        node.subscriber(CONTROL_STATS, 4)?,
+    ];
     let mut joiner = Joiner::new(plan.rig.sensor_period_s());
-    let mut summary = RunSummary::default();
+    let mut summary = RunSummary {
+        hops: Hops::new(plan.rig.sensor_period_ns()),
+        ..RunSummary::default()
+    };
     let started = Instant::now();
     drives.send(&drive(plan, 0, false))?;
     let period_ns = plan.rig.sensor_period_ns();
-    let collect = |joiner: &mut Joiner| -> anyhow::Result<()> {
-        states.drain(|s| joiner.state(s))?;
-        measurements.drain(|m| joiner.measurement(m))?;
-        commands.drain(|c| joiner.command(c))?;
+    let collect = |joiner: &mut Joiner, summary: &mut RunSummary| -> anyhow::Result<()> {
+        let hops = &mut summary.hops;
+        states.drain(|s| {
+            hops.state(s);
+            joiner.state(s)
+        })?;
+        measurements.drain(|m| {
+            hops.measurement(m);
+            joiner.measurement(m)
+        })?;
+        commands.drain(|c| {
+            hops.command(c);
+            joiner.command(c)
+        })?;
+        for (slot, rx) in summary.loops.iter_mut().zip(&stats_rx) {
+            rx.drain(|s| match slot {
+                Some(b) => **b = *s,
+                None => *slot = Some(Box::new(*s)),
+            })?;
+        }
         Ok(())
     };
     let outcome: anyhow::Result<()> = (|| {
@@ -213,7 +263,7 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                     let mut idle = Instant::now();
                     loop {
                         let woke = commands.wait(Duration::from_millis(50))?;
-                        collect(&mut joiner)?;
+                        collect(&mut joiner, &mut summary)?;
                         if joiner.complete(k) {
                             break;
                         }
@@ -243,13 +293,17 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                     if t.shutdown || maglev_bus::shutdown_requested() {
                         break;
                     }
+                    summary
+                        .supervisor_wakeup
+                        .record(t.woke_ns.saturating_sub(t.scheduled_ns));
+                    summary.supervisor_wakeup.misses += t.missed;
                     let tick = t.woke_ns.saturating_sub(epoch) / period_ns;
                     if plan.ticks.is_some_and(|n| tick >= n) {
                         summary.sim_time_s = (tick * period_ns) as f64 * 1e-9;
                         break;
                     }
                     drives.send(&drive(plan, tick, false))?;
-                    collect(&mut joiner)?;
+                    collect(&mut joiner, &mut summary)?;
                     joiner.flush(500, |r| recorder.row(r));
                     if last_check.elapsed() > Duration::from_millis(100) {
                         if let Some((name, st)) = children.first_exited() {
@@ -267,7 +321,7 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
     // Stop: tell everyone, give them a moment, then make sure.
     let _ = drives.send(&drive(plan, u64::MAX, true));
     summary.problems = children.stop(Duration::from_secs(2));
-    let _ = collect(&mut joiner);
+    let _ = collect(&mut joiner, &mut summary);
     if plan.args.clock == ClockMode::Realtime {
         joiner.finish(|r| recorder.row(r));
     }

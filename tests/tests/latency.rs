@@ -1,0 +1,162 @@
+//! `supervisor latency` end to end: the report's shape and files, a load it
+//! starts and stops itself, and `--rt strict` refusing when the system
+//! refuses. Timing values are never asserted: only that they were measured.
+
+use maglev_tests::{assert_nothing_left, bin_dir, scratch, unique_name};
+use std::process::Command;
+
+/// One measurement at a time: each one loads both cores with its stack and
+/// its baselines, and `--load cpu` would slow the others down to failure.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn latency(name: &str, extra: &[&str], env: &[(&str, &str)]) -> std::process::Output {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut cmd = Command::new(bin_dir().join("supervisor"));
+    cmd.args(["latency", "--name", name, "--duration", "1"])
+        .args(extra);
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    cmd.output().expect("start supervisor")
+}
+
+fn stress_ng_running() -> bool {
+    std::fs::read_dir("/proc")
+        .expect("/proc")
+        .flatten()
+        .any(|e| std::fs::read(e.path().join("cmdline")).is_ok_and(|c| c.starts_with(b"stress-ng")))
+}
+
+#[test]
+fn report_json_histogram_and_plot() {
+    let name = unique_name("lat");
+    let dir = scratch("lat");
+    let (json, hist, png) = (dir.join("r.json"), dir.join("r.hist"), dir.join("r.png"));
+    let out = latency(
+        &name,
+        &[
+            "--json",
+            json.to_str().unwrap(),
+            "--histogram",
+            hist.to_str().unwrap(),
+            "--plot",
+            png.to_str().unwrap(),
+        ],
+        &[],
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let table = String::from_utf8_lossy(&out.stdout);
+    for row in [
+        "loops.plant.wakeup",
+        "loops.sensor.wakeup",
+        "loops.control.wakeup",
+        "hops.sensor_to_actuator",
+        "baseline.cyclictest",
+        "baseline.iceoryx2_hop",
+    ] {
+        assert!(table.contains(row), "table lacks {row}:\n{table}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let stats = [
+        &v["loops"]["plant"]["wakeup"],
+        &v["loops"]["sensor"]["wakeup"],
+        &v["loops"]["control"]["wakeup"],
+        &v["loops"]["control"]["compute"],
+        &v["hops"]["plant_to_sensor"],
+        &v["hops"]["sensor_to_controller"],
+        &v["hops"]["controller_compute"],
+        &v["hops"]["controller_to_plant"],
+        &v["hops"]["sensor_to_actuator"],
+        &v["baseline"]["cyclictest"],
+        &v["baseline"]["iceoryx2_hop"],
+    ];
+    for s in stats {
+        for key in [
+            "count", "min_us", "p50_us", "p99_us", "p999_us", "max_us", "misses",
+        ] {
+            assert!(s.get(key).is_some(), "a statistic lacks {key}: {s}");
+        }
+        assert!(s["count"].as_u64().unwrap() > 0, "nothing measured: {s}");
+    }
+    assert_eq!(v["trigger"], "event");
+    let h = std::fs::read_to_string(&hist).unwrap();
+    assert!(
+        h.contains("# Histogram")
+            && h.contains("# Max Latencies:")
+            && h.contains("# Histogram Overflows:")
+    );
+    let png_bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&png_bytes[..8], b"\x89PNG\r\n\x1a\n");
+    assert_nothing_left(&name);
+    assert_nothing_left(&format!("{name}-hop"));
+}
+
+#[test]
+fn the_trigger_that_ran_is_reported() {
+    for trigger in ["timer", "busy"] {
+        let name = unique_name(&format!("lat-{trigger}"));
+        let dir = scratch(&format!("lat-{trigger}"));
+        let json = dir.join("r.json");
+        let out = latency(
+            &name,
+            &["--trigger", trigger, "--json", json.to_str().unwrap()],
+            &[],
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert_eq!(v["trigger"], trigger);
+        assert!(v["loops"]["control"]["wakeup"]["count"].as_u64().unwrap() > 0);
+        assert_nothing_left(&name);
+    }
+}
+
+#[test]
+fn a_cpu_load_is_started_and_stopped() {
+    if Command::new("stress-ng").arg("--version").output().is_err() {
+        panic!("stress-ng is not installed: .ci/run installs it (apt-get install stress-ng)");
+    }
+    let name = unique_name("lat-load");
+    let out = latency(&name, &["--load", "cpu"], &[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("baseline.cyclictest"));
+    assert!(
+        !stress_ng_running(),
+        "stress-ng still runs after the report"
+    );
+    assert_nothing_left(&name);
+}
+
+#[test]
+fn strict_rt_refuses_to_start_when_the_system_refuses() {
+    let name = unique_name("lat-strict");
+    let out = latency(&name, &["--rt", "strict"], &[("MAGLEV_RT_DENY", "fifo")]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("SCHED_FIFO"),
+        "the refusal is not named: {err}"
+    );
+    assert!(err.contains("while starting"), "{err}");
+    assert_nothing_left(&name);
+    // warn: says what it could not set, and measures anyway.
+    let name = unique_name("lat-warn");
+    let out = latency(&name, &["--rt", "warn"], &[("MAGLEV_RT_DENY", "fifo")]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("real-time setup: cannot set SCHED_FIFO"),
+        "{err}"
+    );
+    assert_nothing_left(&name);
+}
