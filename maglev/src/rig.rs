@@ -37,6 +37,18 @@ pub struct RigFile {
     pub amplifier: AmplifierSection,
     pub sensors: SensorsSection,
     pub controller: ControllerSection,
+    /// Optional: how the children run in real time (flags override it).
+    #[serde(default)]
+    pub realtime: Option<RealtimeSection>,
+}
+
+/// SCHED_FIFO priority of the children's loops and the cores they use:
+/// the plant on the first, sensor and controller on the second.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeSection {
+    pub priority: i32,
+    pub cores: Vec<usize>,
 }
 
 #[derive(Debug, Clone, Deserialize, PartialEq)]
@@ -381,6 +393,22 @@ impl RigFile {
                 self.sensors.displacement.range_m,
                 "must exceed mechanics.rest_gap_m so that the whole travel is measurable",
             ));
+        }
+        if let Some(rt) = &self.realtime {
+            if !(1..=99).contains(&rt.priority) {
+                return Err(invalid(
+                    "realtime.priority",
+                    rt.priority as f64,
+                    "must be a SCHED_FIFO priority, 1 to 99",
+                ));
+            }
+            if rt.cores.is_empty() {
+                return Err(invalid(
+                    "realtime.cores",
+                    0.0,
+                    "must name at least one core, e.g. [0, 1]",
+                ));
+            }
         }
         if let Some(wn) = self.controller.wn {
             if !wn.is_finite() || wn <= 0.0 {

@@ -4,8 +4,8 @@
 //! and reports every loop and hop against the budgets and its baseline.
 
 use crate::baseline::{self, Baseline, CpuLoad};
-use crate::run::{self, Placement, RunArgs, RunSummary};
-use anyhow::{bail, Context};
+use crate::run::{self, RunArgs, RunSummary};
+use anyhow::bail;
 use maglev_bus::stats::{LatencyHistogram, Summary, HIST_BUCKETS};
 use maglev_bus::RtMode;
 use maglev_bus::{LoopStats, Trigger};
@@ -314,46 +314,18 @@ pub struct LatencyArgs {
     pub name: String,
     pub duration_s: f64,
     pub load: Load,
-    pub cores: Vec<usize>,
+    /// `--cores`; default the rig file's, else every core.
+    pub cores: Option<Vec<usize>>,
     pub trigger: Trigger,
     pub rt: RtMode,
-    pub priority: i32,
+    /// `--priority`; default the rig file's, else [`DEFAULT_PRIORITY`].
+    pub priority: Option<i32>,
     pub bin_dir: PathBuf,
 }
 
-/// Parses `0,1` into core indices and checks them against this machine.
-pub fn parse_cores(text: &str) -> anyhow::Result<Vec<usize>> {
-    let available = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let mut cores = Vec::new();
-    for part in text.split(',') {
-        let c: usize = part.trim().parse().with_context(|| {
-            format!("--cores {text}: '{part}' is not a core number (e.g. --cores 0,1)")
-        })?;
-        if c >= available {
-            bail!(
-                "--cores {text}: core {c} does not exist, this machine has cores 0..{}",
-                available - 1
-            );
-        }
-        if !cores.contains(&c) {
-            cores.push(c);
-        }
-    }
-    Ok(cores)
-}
-
-/// Where the children run on the measured cores: the plant alone on the
-/// first, sensor and controller together on the second (the controller
-/// then wakes on the core that just published its measurement, without a
-/// cross-core wake-up), all at one SCHED_FIFO priority.
-pub fn placement(cores: &[usize], priority: Option<i32>) -> Placement {
-    let first = cores.first().copied();
-    let second = cores.get(1).copied().or(first);
-    Placement {
-        priority,
-        cpus: [first, second, second],
-    }
-}
+/// SCHED_FIFO priority of loops and baselines when neither flag nor rig
+/// file gives one: cyclictest's customary 80.
+pub const DEFAULT_PRIORITY: i32 = 80;
 
 /// Runs the stack, then the baselines, under the same load, cores and priority.
 pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
@@ -363,10 +335,8 @@ pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
             a.duration_s
         );
     }
-    if a.cores.is_empty() {
-        bail!("--cores names no core");
-    }
-    let priority = (a.rt != RtMode::Off).then_some(a.priority);
+    let all_cores: Vec<usize> =
+        (0..std::thread::available_parallelism().map_or(1, |n| n.get())).collect();
     let plan = run::plan(RunArgs {
         rig: a.rig.clone(),
         name: a.name.clone(),
@@ -379,11 +349,30 @@ pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
         rt: a.rt,
         bin_dir: a.bin_dir.clone(),
         trigger: a.trigger,
-        placement: placement(&a.cores, priority),
+        cores: a.cores.clone(),
+        priority: a.priority,
     })?;
+    // Measure on the cores the stack used; a rig without any runs on all.
+    let plan = if plan.cores.is_empty() {
+        run::plan(RunArgs {
+            cores: Some(all_cores),
+            ..plan.args.clone()
+        })?
+    } else {
+        plan
+    };
+    let cores = plan.cores.clone();
+    let priority = plan
+        .placement
+        .priority
+        .or((a.rt != RtMode::Off).then_some(DEFAULT_PRIORITY));
+    let plan = run::RunPlan {
+        placement: run::placement(&cores, priority),
+        ..plan
+    };
     let load = match a.load {
         Load::None => None,
-        Load::Cpu => Some(CpuLoad::start(&a.cores)?),
+        Load::Cpu => Some(CpuLoad::start(&cores)?),
     };
     let duration = Duration::from_secs_f64(a.duration_s);
     eprintln!("latency: the stack, {:.0} s in real time ...", a.duration_s);
@@ -393,16 +382,19 @@ pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
     }
     eprintln!("latency: the timer baseline, {:.0} s ...", a.duration_s);
     let period_us = plan.rig.sensor_period_ns() / 1000;
-    let cyclictest = baseline::cyclictest(duration, &a.cores, a.priority, period_us)?;
+    let cyclictest = baseline::cyclictest(duration, &cores, priority.unwrap_or(0), period_us)?;
     eprintln!(
         "latency: the iceoryx2 hop baseline, {:.0} s ...",
         a.duration_s
     );
     let hop_name: String = a.name.chars().take(20).collect::<String>() + "-hop";
+    // Both ends on the core where the stack's event hop (sensor →
+    // controller) runs, so that the ratio compares like with like.
+    let hop_core = [plan.placement.cpus[2].unwrap_or(0)];
     let iceoryx2_hop = baseline::iceoryx2_hop(
         &hop_name,
         duration,
-        &a.cores,
+        &hop_core,
         priority,
         plan.rig.sensors.rate_hz,
     )?;
@@ -425,10 +417,10 @@ pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
             "rig": plan.rig.rig.name,
             "duration_s": a.duration_s,
             "load": load_label,
-            "cores": a.cores,
+            "cores": cores,
             "rt": a.rt.to_string(),
             "priority": priority,
-            "placement": { "plant": plan.args.placement.cpus[0], "sensor": plan.args.placement.cpus[1], "control": plan.args.placement.cpus[2] },
+            "placement": { "plant": plan.placement.cpus[0], "sensor": plan.placement.cpus[1], "control": plan.placement.cpus[2] },
             "rt_achieved": { "plant": rt_bits[0], "sensor": rt_bits[1], "control": rt_bits[2] },
             "rows_recorded": summary.rows,
             "supervisor_overruns": summary.overruns,

@@ -53,6 +53,14 @@ enum Cmd {
         /// How control-proc is woken in real time.
         #[arg(long, value_enum, default_value_t = Trigger::Event)]
         trigger: Trigger,
+        /// Cores for the children in real time: the plant on the first,
+        /// sensor and controller on the second (default: the rig file's).
+        #[arg(long)]
+        cores: Option<String>,
+        /// SCHED_FIFO priority of the children in real time (default: the
+        /// rig file's; none with --rt off).
+        #[arg(long)]
+        priority: Option<i32>,
     },
     /// Measure every loop and hop in real time against the 5 kHz and 500 Hz
     /// budgets, then cyclictest and a raw iceoryx2 hop on the same cores.
@@ -67,18 +75,20 @@ enum Cmd {
         /// Load the measured cores with stress-ng while measuring.
         #[arg(long, value_enum, default_value_t = latency::Load::None)]
         load: latency::Load,
-        /// The cores to run on: the plant on the first, sensor and controller on the second.
-        #[arg(long, default_value = "0,1")]
-        cores: String,
+        /// The cores to run on: the plant on the first, sensor and controller
+        /// on the second (default: the rig file's, else all).
+        #[arg(long)]
+        cores: Option<String>,
         /// How control-proc is woken.
         #[arg(long, value_enum, default_value_t = Trigger::Event)]
         trigger: Trigger,
         /// Real-time setup: off, warn (say what failed, go on) or strict (refuse).
         #[arg(long, default_value = "warn")]
         rt: RtMode,
-        /// SCHED_FIFO priority of the loops and of the baselines.
-        #[arg(long, default_value_t = 80)]
-        priority: i32,
+        /// SCHED_FIFO priority of the loops and of the baselines (default:
+        /// the rig file's, else 80).
+        #[arg(long)]
+        priority: Option<i32>,
         /// Write the report as one JSON object.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -142,10 +152,14 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         seed: None,
         rt: RtMode::Warn,
         trigger: Trigger::Event,
+        cores: None,
+        priority: None,
     });
     match cmd {
         Cmd::Run {
             trigger,
+            cores,
+            priority,
             rig,
             name,
             clock,
@@ -169,7 +183,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 rt,
                 bin_dir: launch::default_bin_dir()?,
                 trigger,
-                placement: run::Placement::default(),
+                cores: cores.as_deref().map(run::parse_cores).transpose()?,
+                priority,
             })?;
             eprintln!(
                 "supervisor: stack '{}', rig '{}', {} clock, {}",
@@ -210,7 +225,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 name,
                 duration_s: duration,
                 load,
-                cores: latency::parse_cores(&cores)?,
+                cores: cores.as_deref().map(run::parse_cores).transpose()?,
                 trigger,
                 rt,
                 priority,

@@ -37,8 +37,10 @@ pub struct RunArgs {
     pub bin_dir: PathBuf,
     /// How control-proc is woken in real time.
     pub trigger: Trigger,
-    /// Real-time placement of the children (real time only).
-    pub placement: Placement,
+    /// `--cores`: overrides the rig file's `realtime.cores`.
+    pub cores: Option<Vec<usize>>,
+    /// `--priority`: overrides the rig file's `realtime.priority`.
+    pub priority: Option<i32>,
 }
 
 /// Where and how the children's loops run in real time: one SCHED_FIFO
@@ -59,6 +61,49 @@ pub struct RunPlan {
     pub force: Profile,
     /// Ticks to run; `None`: until stopped.
     pub ticks: Option<u64>,
+    /// The cores of the run (flags, else the rig file; may be empty).
+    pub cores: Vec<usize>,
+    /// Where the children run in real time (lock-step ignores it).
+    pub placement: Placement,
+}
+
+/// Where the children run on `cores`: the plant alone on the first, sensor
+/// and controller together on the second (the controller then wakes on the
+/// core that just published its measurement, without a cross-core
+/// wake-up), all at one SCHED_FIFO priority.
+pub fn placement(cores: &[usize], priority: Option<i32>) -> Placement {
+    let first = cores.first().copied();
+    let second = cores.get(1).copied().or(first);
+    Placement {
+        priority,
+        cpus: [first, second, second],
+    }
+}
+
+/// Parses `0,1` into core indices and checks them against this machine.
+pub fn parse_cores(text: &str) -> anyhow::Result<Vec<usize>> {
+    let mut cores = Vec::new();
+    for part in text.split(',') {
+        let c: usize = part.trim().parse().with_context(|| {
+            format!("--cores {text}: '{part}' is not a core number (e.g. --cores 0,1)")
+        })?;
+        if !cores.contains(&c) {
+            cores.push(c);
+        }
+    }
+    check_cores("--cores", &cores)?;
+    Ok(cores)
+}
+
+fn check_cores(what: &str, cores: &[usize]) -> anyhow::Result<()> {
+    let available = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if let Some(c) = cores.iter().find(|c| **c >= available) {
+        bail!(
+            "{what}: core {c} does not exist, this machine has cores 0..{}",
+            available - 1
+        );
+    }
+    Ok(())
 }
 
 /// Checks everything a user can get wrong, before anything starts.
@@ -89,6 +134,23 @@ pub fn plan(args: RunArgs) -> anyhow::Result<RunPlan> {
         Some(d) if d.is_finite() && d > 0.0 => Some((d * rig.sensors.rate_hz).round() as u64),
         Some(d) => bail!("--duration {d} must be a positive number of seconds"),
     };
+    let from_rig = rig.realtime.clone();
+    let cores = match (&args.cores, &from_rig) {
+        (Some(c), _) => c.clone(),
+        (None, Some(r)) => {
+            check_cores("the rig file's realtime.cores", &r.cores)?;
+            r.cores.clone()
+        }
+        (None, None) => Vec::new(),
+    };
+    let priority = match args.rt {
+        RtMode::Off => None,
+        _ => args.priority.or(from_rig.map(|r| r.priority)),
+    };
+    if let Some(p) = priority.filter(|p| !(1..=99).contains(p)) {
+        bail!("--priority {p} is not a SCHED_FIFO priority: use 1 to 99");
+    }
+    let placement = placement(&cores, priority);
     check_binaries(&args.bin_dir)?;
     Ok(RunPlan {
         args,
@@ -97,6 +159,8 @@ pub fn plan(args: RunArgs) -> anyhow::Result<RunPlan> {
         reference,
         force,
         ticks,
+        cores,
+        placement,
     })
 }
 
@@ -210,7 +274,7 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
         rt: plan.args.rt.to_string(),
         // Lock-step has no deadlines: no priorities, no pinning.
         placement: match plan.args.clock {
-            ClockMode::Realtime => plan.args.placement,
+            ClockMode::Realtime => plan.placement,
             ClockMode::Lockstep => Placement::default(),
         },
         trigger: plan.args.trigger,

@@ -117,18 +117,30 @@ fn a_missing_child_binary_is_named() {
     let lonely = dir.join("supervisor");
     std::fs::copy(bin_dir().join("supervisor"), &lonely).unwrap();
     let name = unique_name("lonely");
-    let out = std::process::Command::new(&lonely)
-        .args([
-            "run",
-            "--name",
-            &name,
-            "--clock",
-            "lockstep",
-            "--duration",
-            "0.1",
-        ])
-        .output()
-        .unwrap();
+    // Another test thread may fork while the copy is still open for
+    // writing in this process, and the child then holds it: exec fails
+    // with ETXTBSY until that child has exec'd too. Retry briefly.
+    let mut tries = 0;
+    let out = loop {
+        let run = std::process::Command::new(&lonely)
+            .args([
+                "run",
+                "--name",
+                &name,
+                "--clock",
+                "lockstep",
+                "--duration",
+                "0.1",
+            ])
+            .output();
+        match run {
+            Err(e) if e.raw_os_error() == Some(libc::ETXTBSY) && tries < 100 => {
+                tries += 1;
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            other => break other.unwrap(),
+        }
+    };
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(
