@@ -60,8 +60,9 @@ impl ControlLoop {
         if let Some(w) = woke_ns {
             s.wakeup.record(w.saturating_sub(m.t_sensor_sample_ns));
         }
-        // Measurements that came and went unanswered.
-        if let Some(last) = self.last_seq {
+        // Measurements that came and went unanswered (a timer loop counts
+        // its swallowed deadlines instead, in `woke`).
+        if let (Some(last), Some(_)) = (self.last_seq, woke_ns) {
             s.wakeup.misses += m.seq.saturating_sub(last + 1);
         }
         s.compute.record(t_publish.saturating_sub(t_receive));
@@ -101,12 +102,16 @@ fn run(mut args: ChildArgs) -> anyhow::Result<()> {
         // A poller never sleeps: at the same SCHED_FIFO priority it would
         // starve the sensor on its core, so it runs one below and is
         // preempted whenever a measurement is being made.
-        args.priority = args.priority.map(|p| (p - 1).max(1));
+        args.priority = args.priority.map(|p| p.saturating_sub(1).max(1));
     }
     let started = child::start(&args, "control-proc")?;
     lp.stats.stats.rt = started.rt;
-    // The supervisor publishes the first drive before it starts the run.
-    let mut drive = drives.latest()?.unwrap_or_default();
+    // The supervisor publishes the first drive before it starts the run;
+    // should it be missing, hold the rig's nominal gap, never 0 m.
+    let mut drive = drives.latest()?.unwrap_or(Drive {
+        reference_m: rig.magnet.nominal_gap_m,
+        ..Drive::default()
+    });
     match (args.clock, trigger) {
         // Every measurement in order: the run must be reproducible.
         (ClockMode::Lockstep, _) => loop {
@@ -157,6 +162,10 @@ fn run(mut args: ChildArgs) -> anyhow::Result<()> {
                     lp.answer(&m, &drive, Some(woke_ns))?;
                 } else if polls.is_multiple_of(4096) {
                     update_drive(&drives, &mut drive)?;
+                    // A poller is never interrupted: ask for signals here.
+                    if maglev_bus::signals::poll_shutdown() {
+                        break;
+                    }
                 }
                 if drive.stop != 0 || maglev_bus::shutdown_requested() {
                     break;

@@ -391,12 +391,19 @@ impl<T: BusPayload> Rx<T> {
             return Ok(Wake::Notified);
         }
         match self.listener.timed_wait(|_| {}, timeout) {
+            // Timeouts and interruptions are rare: the place to ask iceoryx2
+            // whether a termination signal went to its handler.
+            Ok(0) if crate::signals::poll_shutdown() => Ok(Wake::Interrupted),
             Ok(0) => Ok(Wake::TimedOut),
             Ok(_) => {
                 self.drain_events()?;
                 Ok(Wake::Notified)
             }
-            Err(ListenerWaitError::InterruptSignal) => Ok(Wake::Interrupted),
+            // Another signal (not SIGTERM/SIGINT) is only a spurious wake-up.
+            Err(ListenerWaitError::InterruptSignal) if crate::signals::poll_shutdown() => {
+                Ok(Wake::Interrupted)
+            }
+            Err(ListenerWaitError::InterruptSignal) => Ok(Wake::TimedOut),
             Err(source) => Err(BusError::Wait {
                 topic: self.topic,
                 source,

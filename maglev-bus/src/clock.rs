@@ -49,7 +49,7 @@ pub fn sleep_until_ns(deadline_ns: u64) -> Slept {
         };
         match rc {
             libc::EINTR => {
-                if crate::signals::shutdown_requested() {
+                if crate::signals::poll_shutdown() {
                     return Slept::Shutdown;
                 }
             }

@@ -62,7 +62,8 @@ impl Hops {
     /// application is counted once, on the state of its boundary tick.
     pub fn state(&mut self, s: &PlantState) {
         let a = &s.applied;
-        if a.t_apply_ns == 0 || a.t_apply_ns == self.last_apply_ns {
+        // Boundary 0 has no command to apply yet: not a miss.
+        if a.t_apply_ns == 0 || a.t_apply_ns == self.last_apply_ns || s.seq == 0 {
             return;
         }
         self.last_apply_ns = a.t_apply_ns;

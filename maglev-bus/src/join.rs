@@ -17,8 +17,11 @@ struct Parts {
 pub struct Joiner {
     pending: BTreeMap<u64, Parts>,
     period_s: f64,
-    /// Rows whose parts did not all arrive (real time, dropped samples).
+    /// Rows whose parts did not all arrive (real time: dropped samples, or
+    /// ticks the plant was frozen through).
     pub incomplete: u64,
+    /// The newest tick emitted; parts of older ticks arrive too late.
+    emitted: Option<u64>,
 }
 
 impl Joiner {
@@ -29,19 +32,34 @@ impl Joiner {
             pending: BTreeMap::new(),
             period_s,
             incomplete: 0,
+            emitted: None,
         }
     }
 
+    /// The entry of tick `seq`, or `None` when its row is already out.
+    fn entry(&mut self, seq: u64) -> Option<&mut Parts> {
+        if self.emitted.is_some_and(|e| seq <= e) {
+            return None;
+        }
+        Some(self.pending.entry(seq).or_default())
+    }
+
     pub fn state(&mut self, s: &PlantState) {
-        self.pending.entry(s.seq).or_default().state = Some(*s);
+        if let Some(p) = self.entry(s.seq) {
+            p.state = Some(*s);
+        }
     }
 
     pub fn measurement(&mut self, m: &Measurement) {
-        self.pending.entry(m.seq).or_default().meas = Some(*m);
+        if let Some(p) = self.entry(m.seq) {
+            p.meas = Some(*m);
+        }
     }
 
     pub fn command(&mut self, c: &Command) {
-        self.pending.entry(c.seq).or_default().cmd = Some(*c);
+        if let Some(p) = self.entry(c.seq) {
+            p.cmd = Some(*c);
+        }
     }
 
     /// Whether tick `seq` has all three parts.
@@ -49,6 +67,22 @@ impl Joiner {
         self.pending
             .get(&seq)
             .is_some_and(|p| p.state.is_some() && p.meas.is_some() && p.cmd.is_some())
+    }
+
+    /// What tick `seq` still lacks, in path order.
+    pub fn missing(&self, seq: u64) -> Vec<&'static str> {
+        let p = self.pending.get(&seq).copied().unwrap_or_default();
+        let mut out = Vec::new();
+        if p.state.is_none() {
+            out.push("plant state");
+        }
+        if p.meas.is_none() {
+            out.push("measurement");
+        }
+        if p.cmd.is_none() {
+            out.push("command");
+        }
+        out
     }
 
     /// Emits, in order, every complete row, and every row older than
@@ -62,6 +96,7 @@ impl Joiner {
             }
             let parts = *parts;
             self.pending.remove(&seq);
+            self.emitted = Some(seq);
             if parts.state.is_none() {
                 // A row without the plant's state has no time or truth: skip it.
                 self.incomplete += 1;
@@ -138,6 +173,33 @@ mod tests {
         assert_eq!(out[0].command_v, 24.0);
         assert_eq!(out[1].t_s, 0.0002);
         assert_eq!(out[1].gap_meas_m, 0.0061);
+    }
+
+    #[test]
+    fn parts_arriving_after_their_row_are_dropped() {
+        let mut j = Joiner::new(0.0002);
+        let mut out = vec![];
+        j.state(&PlantState {
+            seq: 0,
+            ..Default::default()
+        });
+        j.measurement(&Measurement {
+            seq: 0,
+            ..Default::default()
+        });
+        j.command(&Command {
+            seq: 0,
+            ..Default::default()
+        });
+        j.flush(0, |r| out.push(r));
+        j.command(&Command {
+            seq: 0,
+            voltage_v: 9.0,
+            ..Default::default()
+        });
+        j.finish(|r| out.push(r));
+        assert_eq!(out.len(), 1);
+        assert_eq!(j.incomplete, 0);
     }
 
     #[test]

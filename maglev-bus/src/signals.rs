@@ -49,15 +49,29 @@ pub fn install_shutdown_handler() -> Result<&'static AtomicBool, BusError> {
     Ok(&SHUTDOWN)
 }
 
-/// True once SIGTERM or SIGINT arrived (or [`request_shutdown`] was called).
-///
-/// Also asks iceoryx2: when it zeroes new shared memory it re-registers its
-/// own capture handler for SIGINT/SIGTERM (`SignalHandler::call_and_fetch`),
-/// replacing ours, and from then on only its flag sees the signal. Both are
-/// atomic loads, so loops can poll this every tick.
+/// True once shutdown was latched: by our handler, [`request_shutdown`], or
+/// [`poll_shutdown`]. One atomic load: loops call it every tick.
 pub fn shutdown_requested() -> bool {
     SHUTDOWN.load(Ordering::Relaxed)
-        || iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
+}
+
+/// [`shutdown_requested`], also asking iceoryx2, and latching what it says.
+///
+/// When iceoryx2 zeroes new shared memory it re-registers its own capture
+/// handler for SIGINT/SIGTERM (`SignalHandler::call_and_fetch`), replacing
+/// ours; from then on only its record sees the signal. Reading that record
+/// takes iceoryx2's global lock and clears it, so this is the slow path:
+/// call it after a sleep or wait was interrupted or timed out, or every few
+/// thousand polls, never per tick.
+pub fn poll_shutdown() -> bool {
+    if SHUTDOWN.load(Ordering::Relaxed) {
+        return true;
+    }
+    if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+        SHUTDOWN.store(true, Ordering::SeqCst);
+        return true;
+    }
+    false
 }
 
 /// Sets the shutdown flag from code (a `stop` command, a fatal error).

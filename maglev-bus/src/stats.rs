@@ -109,7 +109,10 @@ impl LatencyHistogram {
             seen += u64::from(*n);
             if seen >= rank {
                 let edge = (us + 1) as f64;
-                return edge.clamp(self.min_ns as f64 / 1000.0, self.max_ns as f64 / 1000.0);
+                // max/min, not clamp: a histogram from elsewhere may have min > max.
+                return edge
+                    .max(self.min_ns as f64 / 1000.0)
+                    .min(self.max_ns as f64 / 1000.0);
             }
         }
         self.max_ns as f64 / 1000.0

@@ -299,6 +299,41 @@ impl RigFile {
             }
         }
         let m = &self.mechanics;
+        // Below 10 µm an RK4 stage can step past x = 0, where eq. (3) is singular.
+        if m.min_gap_m < 1e-5 {
+            return Err(invalid(
+                "mechanics.min_gap_m",
+                m.min_gap_m,
+                "must be at least 1e-5 m (10 µm)",
+            ));
+        }
+        if self.sensors.rate_hz > 100_000.0 {
+            return Err(invalid(
+                "sensors.rate_hz",
+                self.sensors.rate_hz,
+                "must be at most 100 kHz",
+            ));
+        }
+        // The transformer is simulated at 20 substeps per sample.
+        let sub_nyquist = self.sensors.rate_hz * 10.0;
+        for (field, v) in [
+            (
+                "sensors.displacement.carrier_hz",
+                self.sensors.displacement.carrier_hz,
+            ),
+            (
+                "sensors.displacement.filter_hz",
+                self.sensors.displacement.filter_hz,
+            ),
+        ] {
+            if v >= sub_nyquist {
+                return Err(invalid(
+                    field,
+                    v,
+                    &format!("must be below {sub_nyquist} Hz (10 x sensors.rate_hz)"),
+                ));
+            }
+        }
         if m.rest_gap_m <= m.min_gap_m {
             return Err(invalid(
                 "mechanics.rest_gap_m",

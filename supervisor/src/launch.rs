@@ -106,10 +106,10 @@ impl Children {
             if let Some(out) = stdout {
                 let tx = tx.clone();
                 std::thread::spawn(move || {
+                    // Drain to the end even when nobody listens any more, so a
+                    // child never writes into a closed pipe.
                     for line in BufReader::new(out).lines().map_while(Result::ok) {
-                        if tx.send((idx, line)).is_err() {
-                            break;
-                        }
+                        let _ = tx.send((idx, line));
                     }
                 });
             }

@@ -43,6 +43,9 @@ pub struct RunArgs {
     pub priority: Option<i32>,
 }
 
+/// How long one lock-step tick may take before the run is declared stalled.
+pub const LOCKSTEP_STALL: Duration = Duration::from_secs(10);
+
 /// Where and how the children's loops run in real time: one SCHED_FIFO
 /// priority for all three and a CPU for each of plant, sensor, controller.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -95,13 +98,27 @@ pub fn parse_cores(text: &str) -> anyhow::Result<Vec<usize>> {
     Ok(cores)
 }
 
+/// The CPUs this process may run on (its affinity mask, which a cgroup or
+/// `taskset` may have narrowed), in order.
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: a zeroed cpu_set_t is valid; sched_getaffinity fills it and
+    // CPU_ISSET only reads it.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    let rc =
+        unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
+    if rc != 0 {
+        let n = std::thread::available_parallelism().map_or(1, |n| n.get());
+        return (0..n).collect();
+    }
+    (0..libc::CPU_SETSIZE as usize)
+        .filter(|c| unsafe { libc::CPU_ISSET(*c, &set) })
+        .collect()
+}
+
 fn check_cores(what: &str, cores: &[usize]) -> anyhow::Result<()> {
-    let available = std::thread::available_parallelism().map_or(1, |n| n.get());
-    if let Some(c) = cores.iter().find(|c| **c >= available) {
-        bail!(
-            "{what}: core {c} does not exist, this machine has cores 0..{}",
-            available - 1
-        );
+    let allowed = allowed_cpus();
+    if let Some(c) = cores.iter().find(|c| !allowed.contains(c)) {
+        bail!("{what}: this process may not run on core {c}; it may use {allowed:?}");
     }
     Ok(())
 }
@@ -135,13 +152,28 @@ pub fn plan(args: RunArgs) -> anyhow::Result<RunPlan> {
         Some(d) => bail!("--duration {d} must be a positive number of seconds"),
     };
     let from_rig = rig.realtime.clone();
+    let realtime = args.clock == ClockMode::Realtime && args.rt != RtMode::Off;
     let cores = match (&args.cores, &from_rig) {
         (Some(c), _) => c.clone(),
-        (None, Some(r)) => {
-            check_cores("the rig file's realtime.cores", &r.cores)?;
-            r.cores.clone()
+        // The rig file's cores are a wish for a typical machine: on one
+        // without them, run on what there is and say so.
+        (None, Some(r)) if realtime => {
+            let allowed = allowed_cpus();
+            let usable: Vec<usize> = r
+                .cores
+                .iter()
+                .copied()
+                .filter(|c| allowed.contains(c))
+                .collect();
+            if usable.len() < r.cores.len() {
+                eprintln!(
+                    "supervisor: the rig file's realtime.cores {:?} are not all usable here (allowed: {allowed:?}); using {usable:?}",
+                    r.cores
+                );
+            }
+            usable
         }
-        (None, None) => Vec::new(),
+        _ => Vec::new(),
     };
     let priority = match args.rt {
         RtMode::Off => None,
@@ -230,7 +262,7 @@ fn drive(plan: &RunPlan, tick: u64, stop: bool) -> Drive {
     let t = plan.rig.tick_time(tick);
     Drive {
         tick,
-        t_sim_ns: tick * period_ns,
+        t_sim_ns: tick.saturating_mul(period_ns),
         reference_m: plan.reference.at(t),
         force_n: plan.force.at(t),
         stop: u32::from(stop),
@@ -247,6 +279,14 @@ pub fn run(plan: &RunPlan) -> anyhow::Result<RunSummary> {
             plan.stack, reclaimed.dead_nodes, reclaimed.files
         );
     }
+    // Removes the stack's files also if run_inner panics.
+    struct CleanOnDrop<'a>(&'a StackName);
+    impl Drop for CleanOnDrop<'_> {
+        fn drop(&mut self) {
+            let _ = maglev_bus::clean(self.0);
+        }
+    }
+    let _guard = CleanOnDrop(&plan.stack);
     let result = run_inner(plan);
     let cleaned = maglev_bus::clean(&plan.stack);
     let mut summary = result?;
@@ -325,6 +365,7 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                         drives.send(&drive(plan, k, false))?;
                     }
                     let mut idle = Instant::now();
+                    let sent = Instant::now();
                     loop {
                         let woke = commands.wait(Duration::from_millis(50))?;
                         collect(&mut joiner, &mut summary)?;
@@ -337,6 +378,15 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                         if idle.elapsed() > Duration::from_millis(500) {
                             if let Some((name, st)) = children.first_exited() {
                                 bail!("{name} ended during the run ({st})");
+                            }
+                            // Alive but silent (stopped, or a sample lost):
+                            // a lock-step run cannot go on without it.
+                            if sent.elapsed() > LOCKSTEP_STALL {
+                                bail!(
+                                    "lock-step tick {k} stalled: no {} after {:?}; is a child stopped (SIGSTOP)?",
+                                    joiner.missing(k).join(", no "),
+                                    LOCKSTEP_STALL
+                                );
                             }
                             idle = Instant::now();
                         }

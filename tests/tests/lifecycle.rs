@@ -123,3 +123,42 @@ fn a_killed_child_ends_the_run_with_its_name_and_leaves_nothing() {
         assert_nothing_left(&name);
     }
 }
+
+#[test]
+fn a_stopped_child_stalls_lockstep_with_a_message_naming_what_is_missing() {
+    let name = unique_name("stall");
+    let mut sup = start(&name, "lockstep");
+    assert!(
+        wait_for(|| children_of(&name).len() == 3, Duration::from_secs(10)),
+        "children did not start"
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let sensor = children_of(&name)
+        .into_iter()
+        .find(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .map(|c| String::from_utf8_lossy(&c).contains("sensor-proc"))
+                .unwrap_or(false)
+        })
+        .expect("sensor pid");
+    // SAFETY: SIGSTOP to a process of this test's stack.
+    unsafe { libc::kill(sensor as libc::pid_t, libc::SIGSTOP) };
+    let status = wait_exit(&mut sup, Duration::from_secs(20));
+    let mut err = String::new();
+    use std::io::Read;
+    sup.stderr
+        .take()
+        .expect("stderr")
+        .read_to_string(&mut err)
+        .expect("read stderr");
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("stalled") && err.contains("measurement"),
+        "{err}"
+    );
+    assert!(
+        children_of(&name).is_empty(),
+        "children outlived the supervisor"
+    );
+    assert_nothing_left(&name);
+}
