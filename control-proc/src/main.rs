@@ -22,6 +22,24 @@ struct ControlLoop {
 }
 
 impl ControlLoop {
+    /// Asks the amplifier for its safe state (stale input).
+    fn safe(&mut self) -> anyhow::Result<()> {
+        let now = monotonic_ns();
+        let seq = self.last_seq.map_or(0, |s| s + 1);
+        self.tx.send(&Command {
+            seq,
+            t_sim_ns: 0,
+            t_sensor_sample_ns: 0,
+            t_ctrl_receive_ns: now,
+            t_ctrl_publish_ns: now,
+            voltage_v: 0.0,
+            reference_m: f64::NAN,
+            safe: 1,
+            _pad: 0,
+        })?;
+        Ok(())
+    }
+
     /// Whether `m` is newer than the last one answered.
     fn is_new(&self, m: &Measurement) -> bool {
         self.last_seq.is_none_or(|s| m.seq > s)
@@ -73,6 +91,10 @@ impl ControlLoop {
         self.stats.tick()
     }
 }
+
+/// No measurement for this long and the controller commands the safe state.
+/// Longer than the host's own stalls, which freeze the plant too.
+const STALE_INPUT: Duration = Duration::from_millis(50);
 
 /// The newest drive, or the one we had.
 fn update_drive(drives: &Rx<Drive>, drive: &mut Drive) -> anyhow::Result<()> {
@@ -128,11 +150,17 @@ fn run(mut args: ChildArgs) -> anyhow::Result<()> {
         },
         // Real time answers only the newest: an old measurement is worth nothing.
         (ClockMode::Realtime, Trigger::Event) => loop {
-            let woke = measurements.wait(Duration::from_millis(50))?;
+            let woke = measurements.wait(STALE_INPUT)?;
             let woke_ns = monotonic_ns();
             update_drive(&drives, &mut drive)?;
             if drive.stop != 0 || woke == Wake::Interrupted {
                 break;
+            }
+            if woke == Wake::TimedOut {
+                // No measurement for this long: ask for the safe state
+                // ourselves rather than leave the coil to the last command.
+                lp.safe()?;
+                continue;
             }
             if let Some(m) = measurements.latest()?.filter(|m| lp.is_new(m)) {
                 lp.answer(&m, &drive, Some(woke_ns))?;
@@ -140,6 +168,7 @@ fn run(mut args: ChildArgs) -> anyhow::Result<()> {
         },
         (ClockMode::Realtime, Trigger::Timer) => {
             let mut rate = FixedRate::new(started.epoch_ns, lp.period_ns, CONTROL_PHASE_NS)?;
+            rate.skip_to_now();
             loop {
                 let t = rate.wait_next();
                 update_drive(&drives, &mut drive)?;

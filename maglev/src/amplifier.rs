@@ -48,7 +48,10 @@ impl Amplifier {
             period: a.period_s,
             min_output: a.min_output_v,
             max_output: a.max_output_v,
-            watchdog: a.watchdog_periods as f64 * a.period_s,
+            // A command older than one period less than the watchdog at a
+            // boundary is stale: the output is then safe at most
+            // `watchdog_periods` periods after the last command arrived.
+            watchdog: a.watchdog_periods.saturating_sub(1) as f64 * a.period_s,
         }
     }
 

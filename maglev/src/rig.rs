@@ -40,6 +40,32 @@ pub struct RigFile {
     /// Optional: how the children run in real time (flags override it).
     #[serde(default)]
     pub realtime: Option<RealtimeSection>,
+    /// Optional: how the supervisor watches and restarts the children.
+    #[serde(default)]
+    pub supervision: SupervisionSection,
+}
+
+/// Restart policy: a child that exits, or whose samples stop advancing for
+/// `stall_ms`, is restarted after `backoff_ms` (doubling with each restart
+/// of that child), at most `max_restarts` times; then the run stops.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisionSection {
+    /// Longer than the host's own stalls (up to about 130 ms on these VMs),
+    /// which freeze every process alike.
+    pub stall_ms: f64,
+    pub max_restarts: u32,
+    pub backoff_ms: f64,
+}
+
+impl Default for SupervisionSection {
+    fn default() -> Self {
+        SupervisionSection {
+            stall_ms: 500.0,
+            max_restarts: 3,
+            backoff_ms: 100.0,
+        }
+    }
 }
 
 /// SCHED_FIFO priority of the children's loops and the cores they use:
@@ -363,11 +389,11 @@ impl RigFile {
                 "must be below amplifier.max_output_v",
             ));
         }
-        if a.watchdog_periods == 0 {
+        if a.watchdog_periods < 2 {
             return Err(invalid(
                 "amplifier.watchdog_periods",
-                0.0,
-                "must be at least 1",
+                a.watchdog_periods as f64,
+                "must be at least 2 (a command can only arrive between two boundaries)",
             ));
         }
         let sensor_period = 1.0 / self.sensors.rate_hz;
@@ -428,6 +454,19 @@ impl RigFile {
                 self.sensors.displacement.range_m,
                 "must exceed mechanics.rest_gap_m so that the whole travel is measurable",
             ));
+        }
+        let sv = &self.supervision;
+        for (field, v) in [
+            ("supervision.stall_ms", sv.stall_ms),
+            ("supervision.backoff_ms", sv.backoff_ms),
+        ] {
+            if !v.is_finite() || v <= 0.0 {
+                return Err(invalid(
+                    field,
+                    v,
+                    "must be a positive number of milliseconds",
+                ));
+            }
         }
         if let Some(rt) = &self.realtime {
             if !(1..=99).contains(&rt.priority) {

@@ -147,6 +147,35 @@ mod tests {
     }
 
     #[test]
+    fn the_chopper_is_safe_within_two_periods_of_the_last_command() {
+        let rig = RigFile::load("suspension").unwrap();
+        // The last command arrives at every tick of the second period in turn.
+        for last in 1..=10u64 {
+            let mut sim = SuspensionSim::new(&rig);
+            for k in 0..60u64 {
+                if k <= 10 + last {
+                    sim.receive(30.0, false);
+                }
+                let latched = sim.latch();
+                if latched.is_some_and(|p| p.safe) && k > 10 {
+                    let after = (k - (10 + last)) as f64 * rig.sensor_period_s();
+                    assert!(
+                        after <= 2.0 * rig.amplifier.period_s + 1e-12,
+                        "safe {after} s after the last command"
+                    );
+                    assert!(
+                        after > rig.amplifier.period_s - 1e-12,
+                        "safe already {after} s after it"
+                    );
+                    break;
+                }
+                assert!(k < 59, "never safe");
+                sim.advance(0.0);
+            }
+        }
+    }
+
+    #[test]
     fn without_commands_the_output_is_off() {
         let rig = RigFile::load("suspension").unwrap();
         let mut sim = SuspensionSim::new(&rig);

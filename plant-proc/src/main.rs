@@ -116,6 +116,8 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
         },
         ClockMode::Realtime => {
             let mut rate = FixedRate::new(started.epoch_ns, plant.period_ns, 0)?;
+            // A restarted plant joins the running stack at the current tick.
+            rate.skip_to_now();
             let mut drive = drives.latest()?.unwrap_or_default();
             loop {
                 let t = rate.wait_next();

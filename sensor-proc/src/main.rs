@@ -77,6 +77,8 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
         }
         ClockMode::Realtime => {
             let mut rate = FixedRate::new(started.epoch_ns, period_ns, SENSOR_PHASE_NS)?;
+            // A restarted sensor joins the running stack at the current tick.
+            rate.skip_to_now();
             let mut last: Option<PlantState> = None;
             loop {
                 let t = rate.wait_next();

@@ -53,79 +53,119 @@ pub struct ChildProc {
     pub child: Child,
     stdin: Option<ChildStdin>,
     pub status: Option<ExitStatus>,
+    /// How often this child was started again after it died or stalled.
+    pub restarts: u32,
+    /// Its exit was reported by [`Children::newly_exited`].
+    reported: bool,
 }
 
 /// The running children; whatever is still alive when this is dropped is killed.
 pub struct Children {
     pub procs: Vec<ChildProc>,
+    dir: PathBuf,
+    cfg: ChildConfig,
+    lines_tx: mpsc::Sender<(usize, String)>,
+    lines: mpsc::Receiver<(usize, String)>,
 }
 
 impl Children {
     /// Starts all three and waits until each has printed READY.
     pub fn start(dir: &Path, cfg: &ChildConfig, timeout: Duration) -> anyhow::Result<Children> {
-        let (tx, rx) = mpsc::channel::<(usize, String)>();
-        let mut children = Children { procs: Vec::new() };
-        for (idx, name) in CHILDREN.iter().enumerate() {
-            let mut cmd = Command::new(dir.join(name));
-            cmd.args([
-                "--rig",
-                &cfg.rig,
-                "--name",
-                &cfg.name,
-                "--clock",
-                cfg.clock.as_str(),
-                "--rt",
-                &cfg.rt,
-            ]);
-            if let Some(seed) = cfg.seed {
-                cmd.args(["--seed", &seed.to_string()]);
-            }
-            if let Some(prio) = cfg.placement.priority {
-                cmd.args(["--priority", &prio.to_string()]);
-            }
-            if let Some(cpu) = cfg.placement.cpus[idx] {
-                cmd.args(["--cpu", &cpu.to_string()]);
-            }
-            if *name == "control-proc" {
-                cmd.args(["--trigger", cfg.trigger.as_str()]);
-            }
-            cmd.stdin(Stdio::piped())
-                .stdout(Stdio::piped())
-                .stderr(Stdio::inherit());
-            let mut child = cmd
-                .spawn()
-                .with_context(|| format!("cannot start {name}"))?;
-            let stdout = child.stdout.take();
-            let stdin = child.stdin.take();
-            children.procs.push(ChildProc {
-                name,
-                child,
-                stdin,
-                status: None,
-            });
-            if let Some(out) = stdout {
-                let tx = tx.clone();
-                std::thread::spawn(move || {
-                    // Drain to the end even when nobody listens any more, so a
-                    // child never writes into a closed pipe.
-                    for line in BufReader::new(out).lines().map_while(Result::ok) {
-                        let _ = tx.send((idx, line));
-                    }
-                });
-            }
+        let (lines_tx, lines) = mpsc::channel::<(usize, String)>();
+        let mut children = Children {
+            procs: Vec::new(),
+            dir: dir.to_path_buf(),
+            cfg: cfg.clone(),
+            lines_tx,
+            lines,
+        };
+        for idx in 0..CHILDREN.len() {
+            let p = children.spawn(idx)?;
+            children.procs.push(p);
         }
+        children.wait_ready(&[0, 1, 2], timeout)?;
+        Ok(children)
+    }
+
+    /// Starts child `idx` (its command line from the config).
+    fn spawn(&self, idx: usize) -> anyhow::Result<ChildProc> {
+        let name = CHILDREN[idx];
+        let cfg = &self.cfg;
+        let mut cmd = Command::new(self.dir.join(name));
+        cmd.args([
+            "--rig",
+            &cfg.rig,
+            "--name",
+            &cfg.name,
+            "--clock",
+            cfg.clock.as_str(),
+            "--rt",
+            &cfg.rt,
+        ]);
+        if let Some(seed) = cfg.seed {
+            cmd.args(["--seed", &seed.to_string()]);
+        }
+        if let Some(prio) = cfg.placement.priority {
+            cmd.args(["--priority", &prio.to_string()]);
+        }
+        if let Some(cpu) = cfg.placement.cpus[idx] {
+            cmd.args(["--cpu", &cpu.to_string()]);
+        }
+        if name == "control-proc" {
+            cmd.args(["--trigger", cfg.trigger.as_str()]);
+        }
+        cmd.stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit());
+        let mut child = cmd
+            .spawn()
+            .with_context(|| format!("cannot start {name}"))?;
+        let stdout = child.stdout.take();
+        let stdin = child.stdin.take();
+        if let Some(out) = stdout {
+            let tx = self.lines_tx.clone();
+            std::thread::spawn(move || {
+                // Drain to the end even when nobody listens any more, so a
+                // child never writes into a closed pipe.
+                for line in BufReader::new(out).lines().map_while(Result::ok) {
+                    let _ = tx.send((idx, line));
+                }
+            });
+        }
+        Ok(ChildProc {
+            name,
+            child,
+            stdin,
+            status: None,
+            restarts: 0,
+            reported: false,
+        })
+    }
+
+    /// Waits until the children `idxs` have printed READY.
+    fn wait_ready(&mut self, idxs: &[usize], timeout: Duration) -> anyhow::Result<()> {
         let deadline = Instant::now() + timeout;
-        let mut ready = [false; 3];
+        let mut ready = [true; 3];
+        for i in idxs {
+            ready[*i] = false;
+        }
         while !ready.iter().all(|r| *r) {
             let left = deadline.saturating_duration_since(Instant::now());
-            if let Some(dead) = children.first_exited() {
-                bail!(
-                    "{} exited while starting ({}): see its message above",
-                    dead.0,
-                    dead.1
-                );
+            for i in idxs {
+                let p = &mut self.procs[*i];
+                if p.status.is_none() {
+                    if let Ok(Some(st)) = p.child.try_wait() {
+                        p.status = Some(st);
+                    }
+                }
+                if let Some(st) = p.status {
+                    bail!(
+                        "{} exited while starting ({st}): see its message above",
+                        p.name
+                    );
+                }
             }
-            match rx.recv_timeout(left.min(Duration::from_millis(50))) {
+            match self.lines.recv_timeout(left.min(Duration::from_millis(50))) {
                 Ok((idx, line)) if line.trim() == READY_LINE => ready[idx] = true,
                 Ok(_) => {}
                 Err(mpsc::RecvTimeoutError::Timeout) if left.is_zero() => {
@@ -140,21 +180,68 @@ impl Children {
                 Err(_) => {}
             }
         }
-        Ok(children)
+        Ok(())
+    }
+
+    /// Replaces child `idx` (dead, or killed here if it is not) with a new
+    /// one that joins the running stack at `epoch_ns`.
+    pub fn restart(&mut self, idx: usize, epoch_ns: u64, timeout: Duration) -> anyhow::Result<()> {
+        {
+            let old = &mut self.procs[idx];
+            if old.status.is_none() {
+                let _ = old.child.kill();
+                old.status = old.child.wait().ok();
+            }
+        }
+        let restarts = self.procs[idx].restarts + 1;
+        let fresh = self.spawn(idx)?;
+        self.procs[idx] = fresh;
+        self.procs[idx].restarts = restarts;
+        self.wait_ready(&[idx], timeout)?;
+        self.send_start(idx, epoch_ns)
+    }
+
+    fn send_start(&mut self, idx: usize, epoch_ns: u64) -> anyhow::Result<()> {
+        let p = &mut self.procs[idx];
+        let stdin = p
+            .stdin
+            .as_mut()
+            .ok_or_else(|| anyhow!("{} has no stdin", p.name))?;
+        writeln!(stdin, "{START_WORD} {epoch_ns}")
+            .with_context(|| format!("cannot start {}", p.name))?;
+        stdin.flush()?;
+        Ok(())
     }
 
     /// Sends `START <epoch>` to every child.
     pub fn start_run(&mut self, epoch_ns: u64) -> anyhow::Result<()> {
-        for p in &mut self.procs {
-            let stdin = p
-                .stdin
-                .as_mut()
-                .ok_or_else(|| anyhow!("{} has no stdin", p.name))?;
-            writeln!(stdin, "{START_WORD} {epoch_ns}")
-                .with_context(|| format!("cannot start {}", p.name))?;
-            stdin.flush()?;
+        for idx in 0..self.procs.len() {
+            self.send_start(idx, epoch_ns)?;
         }
         Ok(())
+    }
+
+    /// Children that exited since the last call, with their status.
+    pub fn newly_exited(&mut self) -> Vec<(usize, String)> {
+        let mut out = Vec::new();
+        for (idx, p) in self.procs.iter_mut().enumerate() {
+            if p.status.is_none() {
+                if let Ok(Some(st)) = p.child.try_wait() {
+                    p.status = Some(st);
+                }
+            }
+            if let (Some(st), false) = (p.status, p.reported) {
+                p.reported = true;
+                out.push((idx, st.to_string()));
+            }
+        }
+        out
+    }
+
+    /// SIGKILL to child `idx` (a stalled one); its exit shows in
+    /// [`Children::newly_exited`].
+    pub fn kill(&mut self, idx: usize) {
+        let _ = self.procs[idx].child.kill();
     }
 
     /// The first child that has exited, with its status.

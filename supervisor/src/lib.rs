@@ -8,3 +8,4 @@ pub mod latency;
 pub mod launch;
 pub mod plot;
 pub mod run;
+pub mod watch;

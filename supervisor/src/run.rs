@@ -3,6 +3,7 @@
 //! of the stack when it ends, however it ends.
 
 use crate::launch::{check_binaries, ChildConfig, Children};
+use crate::watch::{Action, Event, Watch};
 use anyhow::{bail, Context};
 use maglev::record::{header, Row};
 use maglev::rig::RigFile;
@@ -41,6 +42,33 @@ pub struct RunArgs {
     pub cores: Option<Vec<usize>>,
     /// `--priority`: overrides the rig file's `realtime.priority`.
     pub priority: Option<i32>,
+}
+
+/// Where the faults and recoveries of a recording go: `run.csv` →
+/// `run.events.csv`.
+pub fn events_path(record: &Path) -> PathBuf {
+    record.with_extension("events.csv")
+}
+
+fn write_events(path: &Path, events: &[Event]) -> anyhow::Result<()> {
+    let mut text = String::from("t_s,process,event\n");
+    for e in events {
+        text.push_str(&format!(
+            "{},{},\"{}\"\n",
+            e.t_s,
+            e.process,
+            e.what.replace('"', "'")
+        ));
+    }
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Prints the events not printed yet.
+fn log_events(events: &[Event], logged: &mut usize) {
+    for e in &events[(*logged).min(events.len())..] {
+        eprintln!("supervisor: {:8.3} s  {}: {}", e.t_s, e.process, e.what);
+    }
+    *logged = events.len();
 }
 
 /// How long one lock-step tick may take before the run is declared stalled.
@@ -211,6 +239,8 @@ pub struct RunSummary {
     pub loops: [Option<Box<LoopStats>>; 3],
     /// The supervisor's own 1 kHz loop (real time).
     pub supervisor_wakeup: Box<LatencyHistogram>,
+    /// Faults and recoveries of the children (real time).
+    pub events: Vec<crate::watch::Event>,
 }
 
 struct Recorder {
@@ -333,28 +363,39 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
     let started = Instant::now();
     drives.send(&drive(plan, 0, false))?;
     let period_ns = plan.rig.sensor_period_ns();
-    let collect = |joiner: &mut Joiner, summary: &mut RunSummary| -> anyhow::Result<()> {
-        let hops = &mut summary.hops;
-        states.drain(|s| {
-            hops.state(s);
-            joiner.state(s)
-        })?;
-        measurements.drain(|m| {
-            hops.measurement(m);
-            joiner.measurement(m)
-        })?;
-        commands.drain(|c| {
-            hops.command(c);
-            joiner.command(c)
-        })?;
-        for (slot, rx) in summary.loops.iter_mut().zip(&stats_rx) {
-            rx.drain(|s| match slot {
-                Some(b) => **b = *s,
-                None => *slot = Some(Box::new(*s)),
+    // The newest sequence number seen from plant, sensor and controller.
+    let mut newest: [Option<u64>; 3] = [None; 3];
+    let (states, measurements, commands_rx, stats_rx) =
+        (&states, &measurements, &commands, &stats_rx);
+    let mut collect =
+        move |joiner: &mut Joiner, summary: &mut RunSummary| -> anyhow::Result<[Option<u64>; 3]> {
+            let hops = &mut summary.hops;
+            let seen =
+                |slot: &mut Option<u64>, seq: u64| *slot = Some(slot.map_or(seq, |s| s.max(seq)));
+            let [n_state, n_meas, n_cmd] = &mut newest;
+            states.drain(|s| {
+                seen(n_state, s.seq);
+                hops.state(s);
+                joiner.state(s)
             })?;
-        }
-        Ok(())
-    };
+            measurements.drain(|m| {
+                seen(n_meas, m.seq);
+                hops.measurement(m);
+                joiner.measurement(m)
+            })?;
+            commands_rx.drain(|c| {
+                seen(n_cmd, c.seq);
+                hops.command(c);
+                joiner.command(c)
+            })?;
+            for (slot, rx) in summary.loops.iter_mut().zip(stats_rx.iter()) {
+                rx.drain(|s| match slot {
+                    Some(b) => **b = *s,
+                    None => *slot = Some(Box::new(*s)),
+                })?;
+            }
+            Ok(newest)
+        };
     let outcome: anyhow::Result<()> = (|| {
         match plan.args.clock {
             ClockMode::Lockstep => {
@@ -402,32 +443,67 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                 children.start_run(epoch)?;
                 let mut rate = FixedRate::new(epoch, 1_000_000, 0)?;
                 let mut last_check = Instant::now();
-                loop {
-                    let t = rate.wait_next();
-                    if t.shutdown || maglev_bus::shutdown_requested() {
-                        break;
-                    }
-                    summary
-                        .supervisor_wakeup
-                        .record(t.woke_ns.saturating_sub(t.scheduled_ns));
-                    summary.supervisor_wakeup.misses += t.missed;
-                    let tick = t.woke_ns.saturating_sub(epoch) / period_ns;
-                    if plan.ticks.is_some_and(|n| tick >= n) {
-                        summary.sim_time_s = (tick * period_ns) as f64 * 1e-9;
-                        break;
-                    }
-                    drives.send(&drive(plan, tick, false))?;
-                    collect(&mut joiner, &mut summary)?;
-                    joiner.flush(500, |r| recorder.row(r));
-                    if last_check.elapsed() > Duration::from_millis(100) {
-                        if let Some((name, st)) = children.first_exited() {
-                            bail!("{name} ended during the run ({st})");
+                let mut watch = Watch::new(plan.rig.supervision.clone(), epoch, monotonic_ns());
+                let mut logged = 0usize;
+                let mut stalled_ms = 0u64;
+                let result = (|| -> anyhow::Result<()> {
+                    loop {
+                        let t = rate.wait_next();
+                        if t.shutdown || maglev_bus::shutdown_requested() {
+                            break;
                         }
-                        last_check = Instant::now();
+                        summary
+                            .supervisor_wakeup
+                            .record(t.woke_ns.saturating_sub(t.scheduled_ns));
+                        summary.supervisor_wakeup.misses += t.missed;
+                        let tick = t.woke_ns.saturating_sub(epoch) / period_ns;
+                        if plan.ticks.is_some_and(|n| tick >= n) {
+                            summary.sim_time_s = (tick * period_ns) as f64 * 1e-9;
+                            break;
+                        }
+                        drives.send(&drive(plan, tick, false))?;
+                        let seen = collect(&mut joiner, &mut summary)?;
+                        joiner.flush(500, |r| recorder.row(r));
+                        let now = monotonic_ns();
+                        for (idx, seq) in seen.iter().enumerate() {
+                            if let Some(seq) = seq {
+                                watch.saw(idx, *seq, now);
+                            }
+                        }
+                        stalled_ms += t.missed;
+                        if last_check.elapsed() > Duration::from_millis(100) {
+                            // Missed ticks of our own: the host stalled us too.
+                            if stalled_ms > 20 {
+                                watch.host_stalled(now);
+                            }
+                            stalled_ms = 0;
+                            for (idx, status) in children.newly_exited() {
+                                if let Some(Action::GiveUp(_, why)) =
+                                    watch.exited(idx, &status, now)
+                                {
+                                    log_events(&watch.events, &mut logged);
+                                    bail!("{why}");
+                                }
+                            }
+                            while let Some(action) = watch.next(monotonic_ns()) {
+                                match action {
+                                    Action::Kill(idx) => children.kill(idx),
+                                    Action::Restart(idx) => {
+                                        children.restart(idx, epoch, Duration::from_secs(10))?
+                                    }
+                                    Action::GiveUp(_, why) => bail!("{why}"),
+                                }
+                            }
+                            log_events(&watch.events, &mut logged);
+                            last_check = Instant::now();
+                        }
+                        summary.sim_time_s = (tick * period_ns) as f64 * 1e-9;
                     }
-                    summary.sim_time_s = (tick * period_ns) as f64 * 1e-9;
-                }
+                    Ok(())
+                })();
                 summary.overruns = rate.overruns();
+                summary.events = std::mem::take(&mut watch.events);
+                result?;
             }
         }
         Ok(())
@@ -440,6 +516,9 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
         joiner.finish(|r| recorder.row(r));
     }
     recorder.finish()?;
+    if let Some(path) = plan.args.record.as_deref() {
+        write_events(&events_path(path), &summary.events)?;
+    }
     outcome?;
     summary.rows = recorder.rows;
     summary.incomplete_rows = joiner.incomplete;

@@ -162,3 +162,199 @@ fn a_stopped_child_stalls_lockstep_with_a_message_naming_what_is_missing() {
     );
     assert_nothing_left(&name);
 }
+
+/// Real-time fault tests hold both cores alone.
+static REALTIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// A real-time run with a recording; `fault` runs once the mass levitates.
+fn realtime_with_fault(
+    tag: &str,
+    fault: impl FnOnce(&str),
+) -> (maglev::record::Recording, Vec<(f64, String, String)>) {
+    let _cores = REALTIME.lock().unwrap_or_else(|e| e.into_inner());
+    let name = unique_name(tag);
+    let dir = maglev_tests::scratch(tag);
+    let csv = dir.join("run.csv");
+    let mut sup = Command::new(bin_dir().join("supervisor"))
+        .args([
+            "run",
+            "--name",
+            &name,
+            "--duration",
+            "4",
+            "--record",
+            csv.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start supervisor");
+    assert!(
+        wait_for(|| children_of(&name).len() == 3, Duration::from_secs(10)),
+        "children did not start"
+    );
+    // Lift-off takes 0.12 s and settling about 0.3 s more.
+    std::thread::sleep(Duration::from_millis(1200));
+    fault(&name);
+    let status = wait_exit(&mut sup, Duration::from_secs(30));
+    let mut err = String::new();
+    use std::io::Read;
+    sup.stderr
+        .take()
+        .expect("stderr")
+        .read_to_string(&mut err)
+        .expect("read stderr");
+    assert!(status.success(), "{err}");
+    assert!(
+        children_of(&name).is_empty(),
+        "children outlived the supervisor"
+    );
+    assert_nothing_left(&name);
+    let events_text = std::fs::read_to_string(dir.join("run.events.csv")).expect("events file");
+    let events = events_text
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let mut f = l.splitn(3, ',');
+            let t: f64 = f.next().unwrap().parse().unwrap();
+            (
+                t,
+                f.next().unwrap().to_string(),
+                f.next().unwrap().trim_matches('"').to_string(),
+            )
+        })
+        .collect();
+    (maglev_tests::read_recording(&csv), events)
+}
+
+fn pid_of(name: &str, process: &str) -> u32 {
+    children_of(name)
+        .into_iter()
+        .find(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .map(|c| String::from_utf8_lossy(&c).contains(process))
+                .unwrap_or(false)
+        })
+        .unwrap_or_else(|| panic!("no {process}"))
+}
+
+fn signal(name: &str, process: &str, sig: libc::c_int) {
+    // SAFETY: a signal to a process of this test's stack.
+    unsafe { libc::kill(pid_of(name, process) as libc::pid_t, sig) };
+}
+
+/// Mean gap over recording rows with t in [a, b).
+fn mean_gap(rec: &maglev::record::Recording, a: f64, b: f64) -> f64 {
+    let t = maglev_tests::column(rec, "t_s");
+    let g = maglev_tests::column(rec, "gap_m");
+    let v: Vec<f64> = t
+        .iter()
+        .zip(g)
+        .filter(|(t, _)| **t >= a && **t < b)
+        .map(|(_, g)| *g)
+        .collect();
+    assert!(!v.is_empty(), "no rows in [{a}, {b})");
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+#[test]
+fn kill_9_of_control_proc_is_safe_lands_restarts_and_relevitates() {
+    let (rec, events) =
+        realtime_with_fault("k9ctl", |name| signal(name, "control-proc", libc::SIGKILL));
+    let exited = events
+        .iter()
+        .find(|e| e.1 == "control-proc" && e.2.starts_with("exited"))
+        .expect("exit event");
+    assert!(
+        events
+            .iter()
+            .any(|e| e.1 == "control-proc" && e.2.starts_with("restarting")),
+        "{events:?}"
+    );
+    assert!(
+        events
+            .iter()
+            .any(|e| e.1 == "control-proc" && e.2.starts_with("recovered")),
+        "{events:?}"
+    );
+    let t = maglev_tests::column(&rec, "t_s");
+    let cmd = maglev_tests::column(&rec, "command_v");
+    let safe = maglev_tests::column(&rec, "amp_safe");
+    let gap = maglev_tests::column(&rec, "gap_m");
+    // The kill: the last command of the old controller, before its exit was seen.
+    let last = (0..t.len())
+        .rev()
+        .find(|&i| t[i] < exited.0 && cmd[i].is_finite())
+        .expect("commands before the kill");
+    let t_kill = t[last];
+    let before = mean_gap(&rec, t_kill - 0.3, t_kill);
+    assert!(
+        (before - 0.006).abs() < 0.3e-3,
+        "not levitating before the kill: {before}"
+    );
+    // Safe within 2 chopper periods of plant time: at most 20 executed ticks (rows).
+    let first_safe = (last..t.len())
+        .find(|&i| safe[i] == 1.0)
+        .expect("the chopper never went safe");
+    assert!(
+        first_safe - last <= 21,
+        "safe only {} plant ticks after the last command",
+        first_safe - last
+    );
+    // The mass comes down onto its support.
+    assert!(
+        gap[last..].iter().any(|g| *g >= 0.012),
+        "the mass did not land"
+    );
+    // And is back within 0.3 mm of the setpoint within 1.5 s of the kill.
+    let back = mean_gap(&rec, t_kill + 1.3, t_kill + 1.5);
+    assert!(
+        (back - 0.006).abs() < 0.3e-3,
+        "1.5 s after the kill the gap is {back}"
+    );
+}
+
+#[test]
+fn kill_9_of_sensor_then_plant_is_detected_safe_restarted_relevitated() {
+    for victim in ["sensor-proc", "plant-proc"] {
+        let (rec, events) = realtime_with_fault(&format!("k9{}", &victim[..4]), |name| {
+            signal(name, victim, libc::SIGKILL)
+        });
+        let exited = events
+            .iter()
+            .find(|e| e.1 == victim && e.2.starts_with("exited"))
+            .unwrap_or_else(|| panic!("{victim}: {events:?}"));
+        assert!(
+            events
+                .iter()
+                .any(|e| e.1 == victim && e.2.starts_with("recovered")),
+            "{victim}: {events:?}"
+        );
+        let t_end = *maglev_tests::column(&rec, "t_s").last().unwrap();
+        assert!(t_end > exited.0 + 1.5, "{victim}: the run ended too soon");
+        let back = mean_gap(&rec, exited.0 + 1.3, exited.0 + 1.5);
+        assert!(
+            (back - 0.006).abs() < 0.3e-3,
+            "{victim}: 1.5 s after the exit the gap is {back}"
+        );
+    }
+}
+
+#[test]
+fn sigstop_of_control_proc_is_detected_as_stalled() {
+    let (_rec, events) = realtime_with_fault("stopctl", |name| {
+        signal(name, "control-proc", libc::SIGSTOP)
+    });
+    assert!(
+        events
+            .iter()
+            .any(|e| e.1 == "control-proc" && e.2.starts_with("stalled")),
+        "{events:?}"
+    );
+    assert!(
+        events
+            .iter()
+            .any(|e| e.1 == "control-proc" && e.2.starts_with("recovered")),
+        "{events:?}"
+    );
+}
