@@ -15,7 +15,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use crate::error::BusError;
-use crate::samples::{Command, Drive, LoopStats, Measurement, PlantState};
+use crate::samples::{Command, Drive, LoopStats, Measurement, PlantState, Telemetry};
 use crate::stack::StackName;
 
 /// Publishers per topic: the owner, plus one spare (supervisor, tests).
@@ -103,8 +103,13 @@ pub const COMMAND: Topic<Command> = Topic::new("control/command");
 pub const PLANT_STATS: Topic<LoopStats> = Topic::with_max_buffer("stats/plant", 4);
 pub const SENSOR_STATS: Topic<LoopStats> = Topic::with_max_buffer("stats/sensor", 4);
 pub const CONTROL_STATS: Topic<LoopStats> = Topic::with_max_buffer("stats/control", 4);
+/// Supervisor → monitors: decimated telemetry. A monitor's buffer is small
+/// and overflows safely: a slow or stopped monitor loses samples, the
+/// supervisor never waits for it.
+pub const TELEMETRY: Topic<Telemetry> = Topic::with_max_buffer("telemetry", 64);
 /// The names of the topics of a stack, for tools that list them.
-pub const TOPIC_NAMES: [&str; 7] = [
+pub const TOPIC_NAMES: [&str; 8] = [
+    TELEMETRY.name(),
     DRIVE.name(),
     PLANT_STATE.name(),
     MEASUREMENT.name(),

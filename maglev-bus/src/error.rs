@@ -123,6 +123,9 @@ pub enum BusError {
         source: std::io::Error,
     },
 
+    #[error("command channel ({what}): {detail}; is the supervisor of this stack running?")]
+    Ctl { what: &'static str, detail: String },
+
     #[error("invalid argument: {0}")]
     InvalidArgument(String),
 }

@@ -8,6 +8,7 @@
 pub mod bus;
 pub mod child;
 pub mod clock;
+pub mod ctl;
 pub mod error;
 pub mod hops;
 pub mod join;

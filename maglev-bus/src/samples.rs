@@ -173,3 +173,75 @@ impl LoopStats {
         }
     }
 }
+
+/// One child as the supervisor sees it, for monitors.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::ProcInfo")]
+#[repr(C)]
+pub struct ProcInfo {
+    pub pid: u32,
+    /// [`proc_state`].
+    pub state: u32,
+    pub restarts: u32,
+    /// CPU use since the last telemetry sample, percent of one core.
+    pub cpu_percent: f32,
+}
+
+/// Values of [`ProcInfo::state`].
+pub mod proc_state {
+    pub const RUNNING: u32 = 0;
+    pub const RESTARTING: u32 = 1;
+    pub const EXITED: u32 = 2;
+    pub const NAMES: [&str; 3] = ["running", "restarting", "exited"];
+}
+
+/// A latency statistic in brief, for monitors.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::LatencyBrief")]
+#[repr(C)]
+pub struct LatencyBrief {
+    pub count: u64,
+    pub misses: u64,
+    pub p50_us: f32,
+    pub p99_us: f32,
+    pub max_us: f32,
+    pub _pad: u32,
+}
+
+/// The names of [`Telemetry::latency`], in order.
+pub const TELEMETRY_LATENCY: [&str; 5] = [
+    "loops.plant.wakeup",
+    "loops.sensor.wakeup",
+    "loops.control.wakeup",
+    "hops.sensor_to_controller",
+    "hops.sensor_to_actuator",
+];
+
+/// Supervisor → monitors and recorders, decimated (100 Hz): the newest tick
+/// it has joined, the process table and the latest latency summary.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::Telemetry")]
+#[repr(C)]
+pub struct Telemetry {
+    pub seq: u64,
+    /// Run time of the row, s.
+    pub t_s: f64,
+    pub gap_m: f64,
+    pub velocity_m_s: f64,
+    pub current_a: f64,
+    pub voltage_v: f64,
+    pub reference_m: f64,
+    pub force_n: f64,
+    pub gap_meas_m: f64,
+    pub velocity_meas_m_s: f64,
+    pub current_meas_a: f64,
+    pub command_v: f64,
+    pub amp_mean_v: f64,
+    pub amp_safe: u32,
+    /// [`proc_state`] of the run: 0 running, 2 stopping.
+    pub run_state: u32,
+    /// plant-proc, sensor-proc, control-proc.
+    pub procs: [ProcInfo; 3],
+    /// See [`TELEMETRY_LATENCY`].
+    pub latency: [LatencyBrief; 5],
+}

@@ -162,6 +162,35 @@ pub struct Reclaimed {
     pub files: usize,
 }
 
+/// Removes what dead nodes of a *running* stack hold (a monitor or a child
+/// that was killed), so their ports free their slots; the living go on.
+/// Returns how many dead nodes were cleaned. The supervisor calls it about
+/// once a second.
+pub fn remove_dead_nodes(stack: &StackName) -> Result<usize, BusError> {
+    let cfg = stack.iceoryx2_config()?;
+    let mut dead = Vec::new();
+    Node::<ipc::Service>::list(&cfg, |state| {
+        if let NodeState::Dead(view) = state {
+            dead.push(view);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| BusError::ListNodes {
+        stack: stack.to_string(),
+        detail: format!("{e:?}"),
+    })?;
+    let mut n = 0;
+    for view in dead {
+        if matches!(
+            view.try_remove_stale_resources(),
+            Ok(()) | Err(NodeCleanupFailure::ResourcesAlreadyCleanedUp)
+        ) {
+            n += 1;
+        }
+    }
+    Ok(n)
+}
+
 /// Prepares `stack` for a fresh start: iceoryx2 first removes the resources
 /// of dead nodes (crashed processes), then `clean` removes whatever is still
 /// on disk (orphaned services, the global management segment).

@@ -3,9 +3,12 @@
 //! `main.rs` only parses the command line.
 
 pub mod baseline;
+pub mod ctl;
+pub mod daemon;
 pub mod design;
 pub mod latency;
 pub mod launch;
+pub mod monitor;
 pub mod plot;
 pub mod run;
 pub mod watch;

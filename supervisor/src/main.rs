@@ -53,6 +53,13 @@ enum Cmd {
         /// How control-proc is woken in real time.
         #[arg(long, value_enum, default_value_t = Trigger::Event)]
         trigger: Trigger,
+        /// Detach: run in the background (log in /tmp/maglev-STACK.log).
+        #[arg(long)]
+        daemon: bool,
+        /// Write the supervisor's pid here while it runs (default with
+        /// --daemon: /tmp/maglev-STACK.pid); removed when it ends.
+        #[arg(long)]
+        pid_file: Option<PathBuf>,
         /// Cores for the children in real time: the plant on the first,
         /// sensor and controller on the second (default: the rig file's).
         #[arg(long)]
@@ -98,6 +105,28 @@ enum Cmd {
         /// Draw the distributions (log scale, budgets marked) as a PNG.
         #[arg(long)]
         plot: Option<PathBuf>,
+    },
+    /// Send a command to a running stack: status | setpoint 5.5mm | force 2N |
+    /// stop | restart control-proc.
+    Ctl {
+        #[arg(long, default_value = "maglev")]
+        name: String,
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        words: Vec<String>,
+    },
+    /// Attach to a running stack: a terminal UI, or JSON lines with --json.
+    Monitor {
+        #[arg(long, default_value = "maglev")]
+        name: String,
+        /// One JSON object per telemetry sample on stdout, for scripts.
+        #[arg(long)]
+        json: bool,
+        /// Stop after this many seconds (--json).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Keys change the setpoint (up/down) and the force (left/right, 0).
+        #[arg(long)]
+        control: bool,
     },
     /// Print the design of Table 2 (seed 000) for a rig.
     Design {
@@ -152,12 +181,16 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         seed: None,
         rt: RtMode::Warn,
         trigger: Trigger::Event,
+        daemon: false,
+        pid_file: None,
         cores: None,
         priority: None,
     });
     match cmd {
         Cmd::Run {
             trigger,
+            daemon,
+            pid_file,
             cores,
             priority,
             rig,
@@ -196,6 +229,12 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                     None => "until stopped (Ctrl-C)".to_string(),
                 }
             );
+            if daemon {
+                return supervisor::daemon::detach(&plan.stack, pid_file);
+            }
+            let _pid = pid_file
+                .map(supervisor::daemon::PidFile::create)
+                .transpose()?;
             let s = run::run(&plan)?;
             eprintln!(
                 "supervisor: {:.3} s simulated in {:.3} s, {} rows recorded ({} incomplete), {} supervisor overruns",
@@ -254,6 +293,62 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 )?;
             }
             Ok(())
+        }
+        Cmd::Ctl { name, words } => {
+            let (ok, text) = supervisor::ctl::send(&name, &words)?;
+            if ok {
+                println!("{text}");
+                Ok(())
+            } else {
+                anyhow::bail!("{text}")
+            }
+        }
+        Cmd::Monitor {
+            name,
+            json,
+            duration,
+            control,
+        } => {
+            if json {
+                let d = duration.map(std::time::Duration::from_secs_f64);
+                return supervisor::monitor::run_json(&name, d);
+            }
+            if !control {
+                return supervisor::monitor::run_tui(&name, None);
+            }
+            // The keys send absolute values, starting from the rig's
+            // nominal gap and no force.
+            let rig = RigFile::load("suspension")?;
+            let (mut reference, mut force) = (rig.magnet.nominal_gap_m, 0.0f64);
+            let stack = name.clone();
+            let mut send = move |key: supervisor::monitor::ControlKey| -> anyhow::Result<String> {
+                use supervisor::monitor::{ControlKey as K, FORCE_STEP_N, SETPOINT_STEP_M};
+                let words = match key {
+                    K::SetpointUp => vec![
+                        "setpoint".to_string(),
+                        format!("{}mm", (reference + SETPOINT_STEP_M) * 1e3),
+                    ],
+                    K::SetpointDown => vec![
+                        "setpoint".to_string(),
+                        format!("{}mm", (reference - SETPOINT_STEP_M) * 1e3),
+                    ],
+                    K::ForceUp => vec!["force".to_string(), format!("{}N", force + FORCE_STEP_N)],
+                    K::ForceDown => vec!["force".to_string(), format!("{}N", force - FORCE_STEP_N)],
+                    K::ForceZero => vec!["force".to_string(), "0N".to_string()],
+                };
+                let (ok, text) = supervisor::ctl::send(&stack, &words)?;
+                if ok {
+                    match key {
+                        K::SetpointUp => reference += SETPOINT_STEP_M,
+                        K::SetpointDown => reference -= SETPOINT_STEP_M,
+                        K::ForceUp => force += FORCE_STEP_N,
+                        K::ForceDown => force -= FORCE_STEP_N,
+                        K::ForceZero => force = 0.0,
+                    }
+                }
+                Ok(text)
+            };
+            supervisor::monitor::run_tui(&name, Some(&mut send))
         }
         Cmd::Design { rig, json } => {
             let rig = RigFile::load(&rig)?;

@@ -2,19 +2,24 @@
 //! the run in real time or lock-step, records it, and removes every file
 //! of the stack when it ends, however it ends.
 
-use crate::launch::{check_binaries, ChildConfig, Children};
+use crate::ctl::{decide, Change};
+use crate::launch::{check_binaries, ChildConfig, Children, CHILDREN};
 use crate::watch::{Action, Event, Watch};
 use anyhow::{bail, Context};
 use maglev::record::{header, Row};
 use maglev::rig::RigFile;
 use maglev::spec::{Dimension, Profile};
+use maglev_bus::bus::TELEMETRY;
 use maglev_bus::bus::{
     COMMAND, CONTROL_STATS, DRIVE, MEASUREMENT, PLANT_STATE, PLANT_STATS, SENSOR_STATS,
 };
 use maglev_bus::child::ClockMode;
+use maglev_bus::ctl::{CtlResponse, CtlServer};
 use maglev_bus::hops::Hops;
 use maglev_bus::join::Joiner;
+use maglev_bus::samples::{proc_state, LatencyBrief, ProcInfo, Telemetry};
 use maglev_bus::stats::LatencyHistogram;
+use maglev_bus::Tx;
 use maglev_bus::{
     monotonic_ns, BusNode, Drive, FixedRate, LoopStats, RtMode, StackName, Trigger, Wake,
 };
@@ -287,17 +292,250 @@ impl Recorder {
     }
 }
 
-fn drive(plan: &RunPlan, tick: u64, stop: bool) -> Drive {
+/// What `supervisor ctl` set, in place of the profiles.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Overrides {
+    pub reference: Option<f64>,
+    pub force: Option<f64>,
+}
+
+fn drive(plan: &RunPlan, tick: u64, stop: bool, ov: &Overrides) -> Drive {
     let period_ns = plan.rig.sensor_period_ns();
     let t = plan.rig.tick_time(tick);
     Drive {
         tick,
         t_sim_ns: tick.saturating_mul(period_ns),
-        reference_m: plan.reference.at(t),
-        force_n: plan.force.at(t),
+        reference_m: ov.reference.unwrap_or_else(|| plan.reference.at(t)),
+        force_n: ov.force.unwrap_or_else(|| plan.force.at(t)),
         stop: u32::from(stop),
         _pad: 0,
     }
+}
+
+/// CPU use of the children from /proc, averaged over a second: the
+/// kernel counts in 10 ms ticks, too coarse for shorter windows.
+#[derive(Debug, Default)]
+struct CpuMeter {
+    /// (pid, ticks, when) of the last look, and the percent it gave.
+    last: [Option<(u32, u64, Instant)>; 3],
+    percent: [f32; 3],
+}
+
+impl CpuMeter {
+    fn ticks(pid: u32) -> Option<u64> {
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+        // Fields after the command name, which is in parentheses.
+        let rest = stat.rsplit_once(')')?.1;
+        let f: Vec<&str> = rest.split_whitespace().collect();
+        Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
+    }
+
+    fn percent(&mut self, idx: usize, pid: u32) -> f32 {
+        let now = Instant::now();
+        match self.last[idx] {
+            Some((p, _, i0)) if p == pid && now.duration_since(i0) < Duration::from_secs(1) => {}
+            Some((p, t0, i0)) if p == pid => {
+                if let Some(t1) = Self::ticks(pid) {
+                    // SAFETY: sysconf has no preconditions.
+                    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+                    let dt = now.duration_since(i0).as_secs_f64();
+                    self.percent[idx] = (t1.saturating_sub(t0) as f64 / hz / dt * 100.0) as f32;
+                    self.last[idx] = Some((pid, t1, now));
+                }
+            }
+            _ => {
+                self.percent[idx] = 0.0;
+                self.last[idx] = Self::ticks(pid).map(|t| (pid, t, now));
+            }
+        }
+        self.percent[idx]
+    }
+}
+
+fn brief(h: &LatencyHistogram) -> LatencyBrief {
+    let s = h.summary();
+    LatencyBrief {
+        count: s.count,
+        misses: s.misses,
+        p50_us: s.p50_us as f32,
+        p99_us: s.p99_us as f32,
+        max_us: s.max_us as f32,
+        _pad: 0,
+    }
+}
+
+/// The telemetry sample of the newest row.
+fn telemetry(
+    seq: u64,
+    r: &Row,
+    children: &mut Children,
+    restarting: [bool; 3],
+    cpu: &mut CpuMeter,
+    s: &RunSummary,
+) -> Telemetry {
+    let mut procs = [ProcInfo::default(); 3];
+    for (idx, p) in children.procs.iter_mut().enumerate() {
+        let pid = p.child.id();
+        let exited = p.status.is_some() || matches!(p.child.try_wait(), Ok(Some(_)));
+        procs[idx] = ProcInfo {
+            pid,
+            state: if restarting[idx] {
+                proc_state::RESTARTING
+            } else if exited {
+                proc_state::EXITED
+            } else {
+                proc_state::RUNNING
+            },
+            restarts: p.restarts,
+            cpu_percent: if exited { 0.0 } else { cpu.percent(idx, pid) },
+        };
+    }
+    let wake = |i: usize| {
+        s.loops[i]
+            .as_ref()
+            .map_or_else(LatencyBrief::default, |l| brief(&l.wakeup))
+    };
+    Telemetry {
+        seq,
+        t_s: r.t_s,
+        gap_m: r.gap_m,
+        velocity_m_s: r.velocity_m_s,
+        current_a: r.current_a,
+        voltage_v: r.voltage_v,
+        reference_m: r.reference_m,
+        force_n: r.force_n,
+        gap_meas_m: r.gap_meas_m,
+        velocity_meas_m_s: r.velocity_meas_m_s,
+        current_meas_a: r.current_meas_a,
+        command_v: r.command_v,
+        amp_mean_v: r.amp_mean_v,
+        amp_safe: r.amp_safe as u32,
+        run_state: 0,
+        procs,
+        latency: [
+            wake(0),
+            wake(1),
+            wake(2),
+            brief(&s.hops.sensor_to_controller),
+            brief(&s.hops.sensor_to_actuator),
+        ],
+    }
+}
+
+/// The supervisor's side of `ctl` and of the monitors.
+struct Console {
+    server: CtlServer,
+    telemetry: Tx<Telemetry>,
+    overrides: Overrides,
+    cpu: CpuMeter,
+    last: Row,
+    seq: u64,
+}
+
+/// What a served request asks of the run loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Asked {
+    Nothing,
+    Stop,
+    Restart(usize),
+}
+
+impl Console {
+    /// Answers pending requests. Setpoint and force take effect with the
+    /// next drive; stop and restart are the caller's to carry out.
+    fn serve(&mut self, plan: &RunPlan, children: &Children, run_s: f64) -> anyhow::Result<Asked> {
+        let mut asked = Asked::Nothing;
+        let (ov, last) = (&mut self.overrides, &self.last);
+        self.server.serve(|req| match decide(req, &plan.rig) {
+            Err(why) => CtlResponse::new(false, &why),
+            Ok(Change::Status) => CtlResponse::new(true, &status_text(plan, children, ov, last, run_s)),
+            Ok(Change::Setpoint(x)) => {
+                ov.reference = Some(x);
+                CtlResponse::new(true, &format!("setpoint {:.3} mm", x * 1e3))
+            }
+            Ok(Change::Force(f)) => {
+                ov.force = Some(f);
+                CtlResponse::new(true, &format!("force {f:.2} N"))
+            }
+            Ok(Change::Stop) => {
+                asked = Asked::Stop;
+                CtlResponse::new(true, "stopping")
+            }
+            Ok(Change::Restart(_)) if plan.args.clock == ClockMode::Lockstep => {
+                CtlResponse::new(false, "refused: a lock-step run cannot restart a process (its ring would lose its place); nothing changed")
+            }
+            Ok(Change::Restart(i)) => {
+                asked = Asked::Restart(i);
+                CtlResponse::new(true, &format!("restarting {}", CHILDREN[i]))
+            }
+        })?;
+        Ok(asked)
+    }
+
+    fn publish(
+        &mut self,
+        children: &mut Children,
+        restarting: [bool; 3],
+        s: &RunSummary,
+    ) -> anyhow::Result<()> {
+        self.seq += 1;
+        let t = telemetry(self.seq, &self.last, children, restarting, &mut self.cpu, s);
+        self.telemetry.send(&t)?;
+        Ok(())
+    }
+}
+
+/// The text `supervisor ctl status` prints.
+fn status_text(
+    plan: &RunPlan,
+    children: &Children,
+    ov: &Overrides,
+    last: &Row,
+    run_s: f64,
+) -> String {
+    let mut t = format!(
+        "stack {}: rig {}, {} clock, running for {:.1} s\n",
+        plan.stack,
+        plan.rig.rig.name,
+        plan.args.clock.as_str(),
+        run_s
+    );
+    t += &format!(
+        "gap {:.3} mm, reference {:.3} mm{}, force {:.2} N{}, coil {:.3} A, chopper {}\n",
+        last.gap_m * 1e3,
+        last.reference_m * 1e3,
+        if ov.reference.is_some() {
+            " (set by ctl)"
+        } else {
+            ""
+        },
+        last.force_n,
+        if ov.force.is_some() {
+            " (set by ctl)"
+        } else {
+            ""
+        },
+        last.current_a,
+        if last.amp_safe != 0.0 {
+            "SAFE (off)"
+        } else {
+            "on"
+        }
+    );
+    for p in &children.procs {
+        t += &format!(
+            "{:<13} pid {:>7}  {}  restarts {}\n",
+            p.name,
+            p.child.id(),
+            if p.status.is_some() {
+                "exited "
+            } else {
+                "running"
+            },
+            p.restarts
+        );
+    }
+    t
 }
 
 /// Runs the plan. The stack's files are removed at the end in every case.
@@ -349,6 +587,14 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
         },
         trigger: plan.args.trigger,
     };
+    let mut console = Console {
+        server: CtlServer::new(&node)?,
+        telemetry: node.publisher(TELEMETRY)?,
+        overrides: Overrides::default(),
+        cpu: CpuMeter::default(),
+        last: Row::default(),
+        seq: 0,
+    };
     let mut children = Children::start(&plan.args.bin_dir, &cfg, Duration::from_secs(10))?;
     let stats_rx = [
         node.subscriber(PLANT_STATS, 4)?,
@@ -361,7 +607,7 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
         ..RunSummary::default()
     };
     let started = Instant::now();
-    drives.send(&drive(plan, 0, false))?;
+    drives.send(&drive(plan, 0, false, &console.overrides))?;
     let period_ns = plan.rig.sensor_period_ns();
     // The newest sequence number seen from plant, sensor and controller.
     let mut newest: [Option<u64>; 3] = [None; 3];
@@ -403,7 +649,7 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                 let mut k = 0u64;
                 while plan.ticks.is_none_or(|n| k < n) {
                     if k > 0 {
-                        drives.send(&drive(plan, k, false))?;
+                        drives.send(&drive(plan, k, false, &console.overrides))?;
                     }
                     let mut idle = Instant::now();
                     let sent = Instant::now();
@@ -432,7 +678,19 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                             idle = Instant::now();
                         }
                     }
-                    joiner.flush(0, |r| recorder.row(r));
+                    joiner.flush(0, |r| {
+                        console.last = r;
+                        recorder.row(r)
+                    });
+                    // 100 Hz of simulated time for monitors and ctl.
+                    if k.is_multiple_of(50) {
+                        console.publish(&mut children, [false; 3], &summary)?;
+                        let run_s = plan.rig.tick_time(k);
+                        if console.serve(plan, &children, run_s)? == Asked::Stop {
+                            k += 1;
+                            break;
+                        }
+                    }
                     k += 1;
                 }
                 summary.sim_time_s = (k * period_ns) as f64 * 1e-9;
@@ -445,7 +703,7 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                 let mut last_check = Instant::now();
                 let mut watch = Watch::new(plan.rig.supervision.clone(), epoch, monotonic_ns());
                 let mut logged = 0usize;
-                let mut stalled_ms = 0u64;
+                let mut checks = 0u64;
                 let result = (|| -> anyhow::Result<()> {
                     loop {
                         let t = rate.wait_next();
@@ -461,22 +719,37 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                             summary.sim_time_s = (tick * period_ns) as f64 * 1e-9;
                             break;
                         }
-                        drives.send(&drive(plan, tick, false))?;
+                        drives.send(&drive(plan, tick, false, &console.overrides))?;
                         let seen = collect(&mut joiner, &mut summary)?;
-                        joiner.flush(500, |r| recorder.row(r));
+                        joiner.flush(500, |r| {
+                            console.last = r;
+                            recorder.row(r)
+                        });
                         let now = monotonic_ns();
                         for (idx, seq) in seen.iter().enumerate() {
                             if let Some(seq) = seq {
                                 watch.saw(idx, *seq, now);
                             }
                         }
-                        stalled_ms += t.missed;
-                        if last_check.elapsed() > Duration::from_millis(100) {
-                            // Missed ticks of our own: the host stalled us too.
-                            if stalled_ms > 20 {
-                                watch.host_stalled(now);
+                        // One late wake-up of a quarter of the stall time
+                        // means the host stalled us too: nobody is blamed.
+                        if t.missed as f64 >= plan.rig.supervision.stall_ms / 4.0 {
+                            watch.host_stalled(now);
+                        }
+                        let run_s = now.saturating_sub(epoch) as f64 * 1e-9;
+                        match console.serve(plan, &children, run_s)? {
+                            Asked::Nothing => {}
+                            Asked::Stop => break,
+                            Asked::Restart(idx) => {
+                                watch.note(now, idx, "restarting on request (ctl)".into());
+                                children.restart(idx, epoch, Duration::from_secs(10))?;
                             }
-                            stalled_ms = 0;
+                        }
+                        // 100 Hz for monitors.
+                        if t.k.is_multiple_of(10) {
+                            console.publish(&mut children, watch.restarting(), &summary)?;
+                        }
+                        if last_check.elapsed() > Duration::from_millis(100) {
                             for (idx, status) in children.newly_exited() {
                                 if let Some(Action::GiveUp(_, why)) =
                                     watch.exited(idx, &status, now)
@@ -495,6 +768,12 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                                 }
                             }
                             log_events(&watch.events, &mut logged);
+                            // Dead monitors (or killed children) must not
+                            // keep their port slots.
+                            checks += 1;
+                            if checks.is_multiple_of(10) {
+                                let _ = maglev_bus::stack::remove_dead_nodes(&plan.stack);
+                            }
                             last_check = Instant::now();
                         }
                         summary.sim_time_s = (tick * period_ns) as f64 * 1e-9;
@@ -509,7 +788,7 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
         Ok(())
     })();
     // Stop: tell everyone, give them a moment, then make sure.
-    let _ = drives.send(&drive(plan, u64::MAX, true));
+    let _ = drives.send(&drive(plan, u64::MAX, true, &console.overrides));
     summary.problems = children.stop(Duration::from_secs(2));
     let _ = collect(&mut joiner, &mut summary);
     if plan.args.clock == ClockMode::Realtime {

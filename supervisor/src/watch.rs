@@ -58,6 +58,12 @@ impl Watch {
         }
     }
 
+    /// Records something that happened to child `idx` (also from outside,
+    /// e.g. a restart on request).
+    pub fn note(&mut self, now_ns: u64, idx: usize, what: String) {
+        self.event(now_ns, idx, what);
+    }
+
     fn event(&mut self, now_ns: u64, idx: usize, what: String) {
         let t_s = now_ns.saturating_sub(self.epoch_ns) as f64 * 1e-9;
         self.events.push(Event {
@@ -143,6 +149,11 @@ impl Watch {
             }
         }
         None
+    }
+
+    /// Which children are down, waiting for their restart.
+    pub fn restarting(&self) -> [bool; 3] {
+        self.state.map(|s| matches!(s, State::Waiting(_)))
     }
 
     pub fn restarts(&self, idx: usize) -> u32 {

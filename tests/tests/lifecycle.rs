@@ -6,6 +6,14 @@ use maglev_tests::{assert_nothing_left, bin_dir, unique_name};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// The tests of this file run one at a time: the real-time ones need both
+/// cores, and the fault detection must not see load from the others.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn alone() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn start(name: &str, clock: &str) -> Child {
     Command::new(bin_dir().join("supervisor"))
         .args(["run", "--name", name, "--clock", clock, "--rt", "off"])
@@ -66,6 +74,7 @@ fn wait_exit(child: &mut Child, timeout: Duration) -> std::process::ExitStatus {
 
 #[test]
 fn sigterm_stops_the_stack_cleanly() {
+    let _alone = alone();
     for clock in ["lockstep", "realtime"] {
         let name = unique_name(&format!("term-{clock}"));
         let mut sup = start(&name, clock);
@@ -88,6 +97,7 @@ fn sigterm_stops_the_stack_cleanly() {
 
 #[test]
 fn a_killed_child_ends_the_run_with_its_name_and_leaves_nothing() {
+    let _alone = alone();
     for victim in ["plant-proc", "sensor-proc", "control-proc"] {
         let name = unique_name(&format!("kill-{}", &victim[..4]));
         let mut sup = start(&name, "lockstep");
@@ -126,6 +136,7 @@ fn a_killed_child_ends_the_run_with_its_name_and_leaves_nothing() {
 
 #[test]
 fn a_stopped_child_stalls_lockstep_with_a_message_naming_what_is_missing() {
+    let _alone = alone();
     let name = unique_name("stall");
     let mut sup = start(&name, "lockstep");
     assert!(
@@ -163,15 +174,11 @@ fn a_stopped_child_stalls_lockstep_with_a_message_naming_what_is_missing() {
     assert_nothing_left(&name);
 }
 
-/// Real-time fault tests hold both cores alone.
-static REALTIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 /// A real-time run with a recording; `fault` runs once the mass levitates.
 fn realtime_with_fault(
     tag: &str,
     fault: impl FnOnce(&str),
 ) -> (maglev::record::Recording, Vec<(f64, String, String)>) {
-    let _cores = REALTIME.lock().unwrap_or_else(|e| e.into_inner());
     let name = unique_name(tag);
     let dir = maglev_tests::scratch(tag);
     let csv = dir.join("run.csv");
@@ -259,6 +266,7 @@ fn mean_gap(rec: &maglev::record::Recording, a: f64, b: f64) -> f64 {
 
 #[test]
 fn kill_9_of_control_proc_is_safe_lands_restarts_and_relevitates() {
+    let _alone = alone();
     let (rec, events) =
         realtime_with_fault("k9ctl", |name| signal(name, "control-proc", libc::SIGKILL));
     let exited = events
@@ -316,6 +324,7 @@ fn kill_9_of_control_proc_is_safe_lands_restarts_and_relevitates() {
 
 #[test]
 fn kill_9_of_sensor_then_plant_is_detected_safe_restarted_relevitated() {
+    let _alone = alone();
     for victim in ["sensor-proc", "plant-proc"] {
         let (rec, events) = realtime_with_fault(&format!("k9{}", &victim[..4]), |name| {
             signal(name, victim, libc::SIGKILL)
@@ -342,6 +351,7 @@ fn kill_9_of_sensor_then_plant_is_detected_safe_restarted_relevitated() {
 
 #[test]
 fn sigstop_of_control_proc_is_detected_as_stalled() {
+    let _alone = alone();
     let (_rec, events) = realtime_with_fault("stopctl", |name| {
         signal(name, "control-proc", libc::SIGSTOP)
     });

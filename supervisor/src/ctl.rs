@@ -1,0 +1,163 @@
+//! `supervisor ctl`: the words a user types, the request they become, and
+//! what the running supervisor does with it. A request that is malformed,
+//! unknown or outside the rig's limits is refused and changes nothing.
+
+use crate::launch::CHILDREN;
+use anyhow::bail;
+use maglev::rig::RigFile;
+use maglev::spec::{parse_quantity, Dimension};
+use maglev_bus::ctl::{kind, CtlRequest};
+
+/// The usage line, for errors.
+pub const USAGE: &str = "supervisor ctl [--name STACK] status | setpoint 5.5mm | force 2N | stop | restart plant-proc|sensor-proc|control-proc";
+
+/// Parses the words after `supervisor ctl` into a request.
+pub fn parse(words: &[String]) -> anyhow::Result<CtlRequest> {
+    let w: Vec<&str> = words.iter().map(String::as_str).collect();
+    let req = |k, target, value| CtlRequest {
+        kind: k,
+        target,
+        value,
+    };
+    Ok(match w.as_slice() {
+        ["status"] => req(kind::STATUS, 0, 0.0),
+        ["stop"] => req(kind::STOP, 0, 0.0),
+        ["setpoint", v] => req(kind::SETPOINT, 0, parse_quantity(v, Dimension::Length)?),
+        ["force", v] => req(kind::FORCE, 0, parse_quantity(v, Dimension::Force)?),
+        ["restart", p] => match CHILDREN.iter().position(|c| c == p) {
+            Some(i) => req(kind::RESTART, i as u32, 0.0),
+            None => bail!(
+                "unknown process '{p}': restart one of {}",
+                CHILDREN.join(", ")
+            ),
+        },
+        [] => bail!("no command given; usage: {USAGE}"),
+        _ => bail!("unknown command '{}'; usage: {USAGE}", w.join(" ")),
+    })
+}
+
+/// What an accepted request changes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Change {
+    Status,
+    Setpoint(f64),
+    Force(f64),
+    Stop,
+    Restart(usize),
+}
+
+/// Checks a request against the rig, as the supervisor receives it (a
+/// client of another build could send anything).
+pub fn decide(req: &CtlRequest, rig: &RigFile) -> Result<Change, String> {
+    let (lo, hi) = (rig.mechanics.min_gap_m, rig.mechanics.rest_gap_m);
+    match req.kind {
+        kind::STATUS => Ok(Change::Status),
+        kind::STOP => Ok(Change::Stop),
+        kind::SETPOINT if !req.value.is_finite() => Err("refused: the setpoint is not a number".into()),
+        kind::SETPOINT if req.value <= lo || req.value >= hi => Err(format!(
+            "refused: setpoint {:.3} mm lies outside the gap ({:.3} mm at the magnet face to {:.3} mm on the support); nothing changed",
+            req.value * 1e3,
+            lo * 1e3,
+            hi * 1e3
+        )),
+        kind::SETPOINT => Ok(Change::Setpoint(req.value)),
+        kind::FORCE if !req.value.is_finite() => Err("refused: the force is not a number".into()),
+        kind::FORCE => {
+            // Ten times the weight is far beyond anything the magnet holds.
+            let limit = 10.0 * rig.magnet.mass_kg * rig.magnet.gravity_m_s2;
+            if req.value.abs() > limit {
+                Err(format!("refused: force {:.1} N exceeds ±{limit:.0} N (ten times the weight); nothing changed", req.value))
+            } else {
+                Ok(Change::Force(req.value))
+            }
+        }
+        kind::RESTART if (req.target as usize) < CHILDREN.len() => Ok(Change::Restart(req.target as usize)),
+        kind::RESTART => Err(format!("refused: no process number {}", req.target)),
+        other => Err(format!("refused: unknown request kind {other}; this supervisor knows: {USAGE}")),
+    }
+}
+
+/// `supervisor ctl --name NAME WORDS…`: sends the request to the running
+/// stack and returns its answer (`true`: done, `false`: refused).
+pub fn send(name: &str, words: &[String]) -> anyhow::Result<(bool, String)> {
+    let req = parse(words)?;
+    let stack = maglev_bus::StackName::new(name)?;
+    // Attaching to a stack that does not run would create its files.
+    if !stack.root_path().exists() {
+        bail!("no stack named '{name}' is running here: start one with `supervisor run --name {name}`");
+    }
+    let node = maglev_bus::BusNode::new(&stack, &format!("ctl-{}", std::process::id()))?;
+    let client = maglev_bus::ctl::CtlClient::new(&node)?;
+    match client.call(req, std::time::Duration::from_secs(3))? {
+        Some(r) => Ok((r.ok != 0, r.text().to_string())),
+        None => bail!("no answer from stack '{name}' within 3 s: is its supervisor running (and not stopped)?"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn words(s: &str) -> Vec<String> {
+        s.split_whitespace().map(str::to_string).collect()
+    }
+
+    #[test]
+    fn words_become_requests_or_clear_errors() {
+        assert_eq!(
+            parse(&words("setpoint 5.5mm")).unwrap(),
+            CtlRequest {
+                kind: kind::SETPOINT,
+                target: 0,
+                value: 0.0055
+            }
+        );
+        assert_eq!(parse(&words("force 2N")).unwrap().value, 2.0);
+        assert_eq!(parse(&words("restart control-proc")).unwrap().target, 2);
+        assert_eq!(parse(&words("status")).unwrap().kind, kind::STATUS);
+        for (bad, says) in [
+            ("setpoint 5.5", "length"),
+            ("setpoint 5.5N", "length"),
+            ("force 2mm", "force"),
+            ("restart control", "unknown process"),
+            ("jump", "unknown command"),
+            ("", "no command"),
+            ("setpoint", "unknown command"),
+        ] {
+            let e = parse(&words(bad)).unwrap_err().to_string();
+            assert!(e.contains(says), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn the_supervisor_refuses_what_the_rig_cannot_do() {
+        let rig = RigFile::load("suspension").unwrap();
+        let r = |k, v| CtlRequest {
+            kind: k,
+            target: 0,
+            value: v,
+        };
+        assert_eq!(
+            decide(&r(kind::SETPOINT, 0.0055), &rig),
+            Ok(Change::Setpoint(0.0055))
+        );
+        for v in [0.0001, 0.012, 0.013, -1.0, f64::NAN] {
+            let e = decide(&r(kind::SETPOINT, v), &rig).unwrap_err();
+            assert!(e.starts_with("refused"), "{v}: {e}");
+        }
+        assert!(decide(&r(kind::FORCE, 1e4), &rig).is_err());
+        assert_eq!(decide(&r(kind::FORCE, -2.0), &rig), Ok(Change::Force(-2.0)));
+        assert!(decide(
+            &CtlRequest {
+                kind: kind::RESTART,
+                target: 7,
+                value: 0.0
+            },
+            &rig
+        )
+        .is_err());
+        assert!(decide(&r(99, 0.0), &rig)
+            .unwrap_err()
+            .contains("unknown request"));
+    }
+}

@@ -1,0 +1,159 @@
+//! `supervisor ctl` against a running stack: every command, every refusal,
+//! and that a refusal changes nothing.
+
+use maglev_tests::{assert_nothing_left, bin_dir, supervisor, unique_name};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn ctl(name: &str, words: &[&str]) -> (bool, String, String) {
+    let mut args = vec!["ctl", "--name", name];
+    args.extend_from_slice(words);
+    let out = supervisor(&args);
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).to_string(),
+        String::from_utf8_lossy(&out.stderr).to_string(),
+    )
+}
+
+fn wait_until(mut f: impl FnMut() -> bool) -> bool {
+    let end = Instant::now() + Duration::from_secs(10);
+    while Instant::now() < end {
+        if f() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    false
+}
+
+#[test]
+fn commands_and_refusals() {
+    let name = unique_name("ctl");
+    let mut sup = Command::new(bin_dir().join("supervisor"))
+        .args(["run", "--name", &name, "--clock", "lockstep", "--rt", "off"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start supervisor");
+    assert!(
+        wait_until(|| ctl(&name, &["status"]).0),
+        "the stack never answered status"
+    );
+    let (ok, text, _) = ctl(&name, &["status"]);
+    assert!(
+        ok && text.contains("plant-proc") && text.contains("reference 6.000 mm"),
+        "{text}"
+    );
+
+    let (ok, text, err) = ctl(&name, &["setpoint", "5.5mm"]);
+    assert!(ok, "{err}");
+    assert!(text.contains("5.500 mm"), "{text}");
+    let (ok, _, err) = ctl(&name, &["force", "1.5N"]);
+    assert!(ok, "{err}");
+    // The rig follows: the status reports the new reference and force.
+    assert!(wait_until(|| {
+        let t = ctl(&name, &["status"]).1;
+        t.contains("reference 5.500 mm (set by ctl)") && t.contains("force 1.50 N")
+    }));
+
+    for (words, says) in [
+        (vec!["setpoint", "13mm"], "outside the gap"),
+        (vec!["setpoint", "0.1mm"], "outside the gap"),
+        (vec!["setpoint", "5.5"], "length"),
+        (vec!["setpoint", "NaNmm"], "not finite"),
+        (vec!["force", "abc"], "force"),
+        (vec!["force", "1000N"], "exceeds"),
+        (vec!["jump"], "unknown command"),
+        (vec!["restart", "nosuch-proc"], "unknown process"),
+        (
+            vec!["restart", "control-proc"],
+            "lock-step run cannot restart",
+        ),
+        (vec![], "no command"),
+    ] {
+        let (ok, _, err) = ctl(&name, &words);
+        assert!(!ok, "{words:?} was accepted");
+        assert!(err.contains(says), "{words:?}: {err}");
+    }
+    // Nothing changed by the refusals.
+    let text = ctl(&name, &["status"]).1;
+    assert!(
+        text.contains("reference 5.500 mm") && text.contains("force 1.50 N"),
+        "{text}"
+    );
+
+    let (ok, text, _) = ctl(&name, &["stop"]);
+    assert!(ok && text.contains("stopping"));
+    let end = Instant::now() + Duration::from_secs(10);
+    let status = loop {
+        if let Some(st) = sup.try_wait().expect("wait") {
+            break st;
+        }
+        assert!(Instant::now() < end, "the supervisor did not stop");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(status.success());
+    assert_nothing_left(&name);
+}
+
+#[test]
+fn a_stack_that_is_not_running_is_named_and_nothing_is_created() {
+    let name = unique_name("ctl-none");
+    let (ok, _, err) = ctl(&name, &["status"]);
+    assert!(!ok);
+    assert!(
+        err.contains("no stack named") && err.contains(&name),
+        "{err}"
+    );
+    assert_nothing_left(&name);
+}
+
+#[test]
+fn a_daemon_detaches_writes_its_pid_file_and_stops_on_request() {
+    let name = unique_name("dmn");
+    let pid_file = std::env::temp_dir().join(format!("maglev-test-{name}.pid"));
+    let out = supervisor(&[
+        "run",
+        "--daemon",
+        "--name",
+        &name,
+        "--clock",
+        "lockstep",
+        "--rt",
+        "off",
+        "--pid-file",
+        pid_file.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("runs detached"));
+    assert!(
+        wait_until(|| ctl(&name, &["status"]).0),
+        "the daemon never answered"
+    );
+    let pid: i32 = std::fs::read_to_string(&pid_file)
+        .expect("pid file")
+        .trim()
+        .parse()
+        .expect("a pid");
+    // SAFETY: signal 0 only checks that the process exists.
+    assert_eq!(
+        unsafe { libc::kill(pid, 0) },
+        0,
+        "the daemon's pid is not alive"
+    );
+    assert!(ctl(&name, &["stop"]).0);
+    assert!(
+        wait_until(|| !pid_file.exists()),
+        "the pid file outlived the daemon"
+    );
+    assert!(
+        wait_until(|| unsafe { libc::kill(pid, 0) } != 0),
+        "the daemon did not exit"
+    );
+    assert_nothing_left(&name);
+}

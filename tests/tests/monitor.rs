@@ -1,0 +1,348 @@
+//! `supervisor monitor` follows a running stack without disturbing it:
+//! `--json` prints one object per telemetry sample, the terminal UI (under
+//! tmux) shows the stack and its processes and keeps changing, q quits it,
+//! and the stack still stops cleanly afterwards with nothing left behind.
+
+use maglev_tests::{assert_nothing_left, bin_dir, scratch, unique_name};
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+fn wait_for(mut cond: impl FnMut() -> bool, timeout: Duration) -> bool {
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        if cond() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    false
+}
+
+fn wait_exit(child: &mut Child, timeout: Duration, what: &str) -> ExitStatus {
+    let mut status = None;
+    let exited = wait_for(
+        || {
+            status = child.try_wait().ok().flatten();
+            status.is_some()
+        },
+        timeout,
+    );
+    assert!(exited, "{what} did not exit within {timeout:?}");
+    status.expect("exit status")
+}
+
+fn sigterm(child: &Child) {
+    // SAFETY: signalling a child process we started.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+}
+
+/// Fails (never skips) when tmux is missing: CI installs it.
+fn require_tmux() {
+    let ok = Command::new("tmux")
+        .arg("-V")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    assert!(ok, "install tmux (apt-get install tmux)");
+}
+
+/// A private tmux server (its own socket) holding one session; killed on drop.
+struct Tmux {
+    socket: String,
+    session: String,
+}
+
+impl Tmux {
+    fn new(tag: &str) -> Tmux {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.subsec_nanos())
+            .unwrap_or(0);
+        let id = format!("mlv-{tag}-{}-{nanos}", std::process::id());
+        Tmux {
+            socket: id.clone(),
+            session: id,
+        }
+    }
+
+    fn cmd(&self, args: &[&str]) -> std::process::Output {
+        Command::new("tmux")
+            .arg("-L")
+            .arg(&self.socket)
+            .args(args)
+            .output()
+            .expect("run tmux")
+    }
+
+    fn capture(&self) -> String {
+        let out = self.cmd(&["capture-pane", "-p", "-t", &self.session]);
+        String::from_utf8_lossy(&out.stdout).to_string()
+    }
+
+    fn alive(&self) -> bool {
+        self.cmd(&["has-session", "-t", &self.session])
+            .status
+            .success()
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = self.cmd(&["kill-server"]);
+    }
+}
+
+/// The supervisor of the test's stack; SIGTERMed and reaped on drop, so a
+/// failing assertion leaves no stack running.
+struct Stack {
+    child: Child,
+    name: String,
+    stderr: PathBuf,
+}
+
+impl Stack {
+    fn start(name: &str, dir: &Path) -> Stack {
+        let stderr = dir.join("supervisor.stderr");
+        let child = Command::new(bin_dir().join("supervisor"))
+            .args(["run", "--name", name, "--clock", "lockstep", "--rt", "off"])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&stderr).expect("stderr file"))
+            .spawn()
+            .expect("start supervisor");
+        Stack {
+            child,
+            name: name.to_string(),
+            stderr,
+        }
+    }
+
+    fn stderr(&self) -> String {
+        std::fs::read_to_string(&self.stderr).unwrap_or_default()
+    }
+
+    /// Fails with the supervisor's messages if it has exited.
+    fn assert_running(&mut self) {
+        if let Ok(Some(status)) = self.child.try_wait() {
+            panic!(
+                "supervisor run --name {} exited with {status}: {}",
+                self.name,
+                self.stderr()
+            );
+        }
+    }
+}
+
+impl Drop for Stack {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            sigterm(&self.child);
+            let end = Instant::now() + Duration::from_secs(10);
+            while Instant::now() < end {
+                if let Ok(Some(_)) = self.child.try_wait() {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// `supervisor monitor --name NAME --json` for about `for_` after its first
+/// line, then SIGTERM: its lines, and its exit status.
+fn json_monitor(name: &str, for_: Duration) -> (Vec<String>, ExitStatus, String) {
+    let mut mon = Command::new(bin_dir().join("supervisor"))
+        .args(["monitor", "--name", name, "--json"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start supervisor monitor --json");
+    let stdout = mon.stdout.take().expect("monitor stdout");
+    let stderr = mon.stderr.take().expect("monitor stderr");
+    let (tx, rx) = mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines() {
+            let Ok(line) = line else { break };
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let errors = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = std::io::Read::read_to_string(&mut BufReader::new(stderr), &mut s);
+        s
+    });
+    let mut lines = vec![];
+    // The stack may still be starting: the monitor waits up to 5 s for it.
+    if let Ok(first) = rx.recv_timeout(Duration::from_secs(10)) {
+        lines.push(first);
+        let end = Instant::now() + for_;
+        while let Some(left) = end.checked_duration_since(Instant::now()) {
+            match rx.recv_timeout(left) {
+                Ok(line) => lines.push(line),
+                Err(mpsc::RecvTimeoutError::Timeout) => break,
+                Err(mpsc::RecvTimeoutError::Disconnected) => break,
+            }
+        }
+    }
+    sigterm(&mon);
+    let status = wait_exit(
+        &mut mon,
+        Duration::from_secs(5),
+        "supervisor monitor --json",
+    );
+    let _ = reader.join();
+    lines.extend(rx.try_iter());
+    let errors = errors.join().unwrap_or_default();
+    (lines, status, errors)
+}
+
+#[test]
+fn monitor_follows_a_running_stack_in_json_and_in_the_terminal() {
+    require_tmux();
+    let name = unique_name("mon");
+    let dir = scratch("mon");
+    let mut stack = Stack::start(&name, &dir);
+
+    // (a) --json: one object per line, time going forward.
+    let (lines, status, errors) = json_monitor(&name, Duration::from_secs(1));
+    stack.assert_running();
+    assert!(
+        status.success(),
+        "monitor --json on SIGTERM gave {status}: {errors}"
+    );
+    assert!(
+        lines.len() >= 10,
+        "monitor --json printed {} lines in ~1 s: {errors}\nsupervisor: {}",
+        lines.len(),
+        stack.stderr()
+    );
+    let mut last_t = f64::NEG_INFINITY;
+    for line in &lines {
+        let v: serde_json::Value =
+            serde_json::from_str(line).unwrap_or_else(|e| panic!("not JSON ({e}): {line}"));
+        let t = v["t_s"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("no t_s: {line}"));
+        assert!(t > last_t, "t_s went from {last_t} to {t}");
+        last_t = t;
+        let gap = v["gap_m"].as_f64().unwrap_or(f64::NAN);
+        assert!(gap.is_finite(), "gap_m not finite: {line}");
+        let procs = v["procs"]
+            .as_array()
+            .unwrap_or_else(|| panic!("no procs: {line}"));
+        let names: Vec<&str> = procs.iter().filter_map(|p| p["name"].as_str()).collect();
+        assert_eq!(
+            names,
+            ["plant-proc", "sensor-proc", "control-proc"],
+            "{line}"
+        );
+        assert!(v["latency"]["loops.plant.wakeup"].is_object(), "{line}");
+    }
+
+    // (b) the terminal UI under tmux: it shows the stack, keeps changing,
+    // and q ends it (exit 0).
+    let tmux = Tmux::new("mon");
+    let rc_file = dir.join("tui.rc");
+    let err_file = dir.join("tui.stderr");
+    let shell = format!(
+        "'{}' monitor --name {name} 2>'{}'; echo $? >'{}'",
+        bin_dir().join("supervisor").display(),
+        err_file.display(),
+        rc_file.display()
+    );
+    let out = tmux.cmd(&[
+        "new-session",
+        "-d",
+        "-x",
+        "120",
+        "-y",
+        "40",
+        "-s",
+        &tmux.session,
+        &shell,
+    ]);
+    assert!(
+        out.status.success(),
+        "tmux new-session: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let tui_errors = || std::fs::read_to_string(&err_file).unwrap_or_default();
+    let mut first = String::new();
+    let shown = wait_for(
+        || {
+            first = tmux.capture();
+            first.contains("plant-proc") && first.contains(&name)
+        },
+        Duration::from_secs(10),
+    );
+    assert!(
+        shown,
+        "the monitor never showed stack {name} and plant-proc; pane:\n{first}\nstderr: {}",
+        tui_errors()
+    );
+    std::thread::sleep(Duration::from_secs(1));
+    let second = tmux.capture();
+    assert!(second.contains("plant-proc"), "pane:\n{second}");
+    assert_ne!(first, second, "the monitor's screen did not change in 1 s");
+    stack.assert_running();
+
+    let out = tmux.cmd(&["send-keys", "-t", &tmux.session, "q"]);
+    assert!(out.status.success(), "tmux send-keys failed");
+    assert!(
+        wait_for(|| !tmux.alive(), Duration::from_secs(5)),
+        "q did not end the monitor; pane:\n{}",
+        tmux.capture()
+    );
+    let rc = std::fs::read_to_string(&rc_file).unwrap_or_default();
+    assert_eq!(
+        rc.trim(),
+        "0",
+        "the monitor exited with {rc:?}: {}",
+        tui_errors()
+    );
+
+    // (c) the stack ran on undisturbed and stops cleanly.
+    stack.assert_running();
+    sigterm(&stack.child);
+    let status = wait_exit(&mut stack.child, Duration::from_secs(10), "the supervisor");
+    assert!(
+        status.success(),
+        "SIGTERM gave {status}: {}",
+        stack.stderr()
+    );
+    assert_nothing_left(&name);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn monitor_of_a_stack_that_is_not_running_fails_clearly_and_leaves_nothing() {
+    let name = unique_name("mon-none");
+    let started = Instant::now();
+    let out = Command::new(bin_dir().join("supervisor"))
+        .args(["monitor", "--name", &name, "--json"])
+        .stdin(Stdio::null())
+        .output()
+        .expect("start supervisor monitor");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
+    assert!(out.stdout.is_empty());
+    assert!(
+        stderr.contains(&format!("no telemetry from stack {name}"))
+            && stderr.contains(&format!("supervisor run --name {name}")),
+        "stderr: {stderr}"
+    );
+    assert!(
+        started.elapsed() < Duration::from_secs(15),
+        "took {:?}",
+        started.elapsed()
+    );
+    assert_nothing_left(&name);
+}
