@@ -368,3 +368,56 @@ fn sigstop_of_control_proc_is_detected_as_stalled() {
         "{events:?}"
     );
 }
+
+#[test]
+fn what_a_killed_supervisor_leaves_is_cleaned_by_clean_or_the_next_start() {
+    let _alone = alone();
+    for how in ["clean", "next start"] {
+        let name = unique_name(&format!("left-{}", &how[..4]));
+        let mut sup = start(&name, "lockstep");
+        assert!(
+            wait_for(|| children_of(&name).len() == 3, Duration::from_secs(10)),
+            "children did not start"
+        );
+        std::thread::sleep(Duration::from_millis(300));
+        // SAFETY: SIGKILL to the supervisor this test started.
+        unsafe { libc::kill(sup.id() as libc::pid_t, libc::SIGKILL) };
+        let _ = sup.wait();
+        // Its children follow it (parent-death signal).
+        assert!(
+            wait_for(|| children_of(&name).is_empty(), Duration::from_secs(5)),
+            "children outlived a killed supervisor"
+        );
+        let stack = maglev_bus::StackName::new(&name).unwrap();
+        assert!(
+            !maglev_bus::leftovers(&stack).is_empty(),
+            "a SIGKILLed supervisor left nothing to clean?"
+        );
+        if how == "clean" {
+            let out = maglev_tests::supervisor(&["clean", "--name", &name]);
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        } else {
+            let out = maglev_tests::supervisor(&[
+                "run",
+                "--name",
+                &name,
+                "--clock",
+                "lockstep",
+                "--duration",
+                "0.2",
+                "--rt",
+                "off",
+            ]);
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        assert_nothing_left(&name);
+    }
+}

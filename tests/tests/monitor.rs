@@ -346,3 +346,74 @@ fn monitor_of_a_stack_that_is_not_running_fails_clearly_and_leaves_nothing() {
     );
     assert_nothing_left(&name);
 }
+
+/// Monitors must not change the run: a lock-step run with 50 monitors
+/// attaching and detaching, and one held stopped (SIGSTOP) for 5 s, records
+/// exactly what the same run records alone, and it still finishes.
+#[test]
+fn monitors_coming_going_and_stopped_change_nothing() {
+    let dir = maglev_tests::scratch("mon-churn");
+    let run = |tag: &str, churn: bool| -> Vec<u8> {
+        let name = maglev_tests::unique_name(tag);
+        let csv = dir.join(format!("{tag}.csv"));
+        let mut sup = std::process::Command::new(maglev_tests::bin_dir().join("supervisor"))
+            .args([
+                "run",
+                "--name",
+                &name,
+                "--clock",
+                "lockstep",
+                "--rt",
+                "off",
+                "--duration",
+                "8",
+                "--seed",
+                "3",
+            ])
+            .args([
+                "--reference",
+                "square:6mm:0.5mm:1Hz",
+                "--record",
+                csv.to_str().unwrap(),
+            ])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("start supervisor");
+        if churn {
+            let monitor = || {
+                std::process::Command::new(maglev_tests::bin_dir().join("supervisor"))
+                    .args(["monitor", "--name", &name, "--json"])
+                    .stdout(std::process::Stdio::null())
+                    .stderr(std::process::Stdio::null())
+                    .spawn()
+                    .expect("start monitor")
+            };
+            let mut stopped = monitor();
+            std::thread::sleep(std::time::Duration::from_millis(300));
+            // SAFETY: signals to a monitor this test started.
+            unsafe { libc::kill(stopped.id() as libc::pid_t, libc::SIGSTOP) };
+            let t0 = std::time::Instant::now();
+            for _ in 0..50 {
+                let mut m = monitor();
+                std::thread::sleep(std::time::Duration::from_millis(40));
+                let _ = m.kill();
+                let _ = m.wait();
+            }
+            while t0.elapsed() < std::time::Duration::from_secs(5) {
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+            unsafe { libc::kill(stopped.id() as libc::pid_t, libc::SIGCONT) };
+            let _ = stopped.kill();
+            let _ = stopped.wait();
+        }
+        let status = sup.wait().expect("wait");
+        assert!(status.success(), "{tag}: the run failed");
+        maglev_tests::assert_nothing_left(&name);
+        std::fs::read(&csv).expect("recording")
+    };
+    let alone = run("mon-alone", false);
+    let watched = run("mon-watched", true);
+    assert!(alone.len() > 1_000_000);
+    assert!(alone == watched, "monitors changed the recording");
+}
