@@ -6,7 +6,10 @@ use serde::Deserialize;
 use thiserror::Error;
 
 /// The rig files that ship with the project, usable by name from anywhere.
-pub const BUILT_IN: &[(&str, &str)] = &[("suspension", include_str!("../../rigs/suspension.toml"))];
+pub const BUILT_IN: &[(&str, &str)] = &[
+    ("suspension", include_str!("../../rigs/suspension.toml")),
+    ("pushpull", crate::pushpull::BUILT_IN_TEXT),
+];
 
 #[derive(Debug, Error)]
 pub enum RigError {
@@ -26,6 +29,90 @@ pub enum RigError {
     },
     #[error("no rig named '{0}': give a path to a rig file, or one of: {1}")]
     UnknownName(String, String),
+    #[error("rig {origin} is a {found} rig; {wanted}")]
+    WrongKind {
+        origin: String,
+        found: &'static str,
+        wanted: String,
+    },
+}
+
+/// Any of the rigs, as its file's `[rig] kind` says.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AnyRig {
+    Suspension(Box<RigFile>),
+    PushPull(Box<crate::pushpull::PushPullRig>),
+}
+
+impl AnyRig {
+    /// A built-in rig by name, or else a rig file at that path, of any kind.
+    pub fn load(name_or_path: &str) -> Result<AnyRig, RigError> {
+        let (text, origin) = rig_text(name_or_path)?;
+        match peek_kind(&text, &origin)? {
+            RigKind::Suspension => Ok(AnyRig::Suspension(Box::new(RigFile::parse(
+                &text, &origin,
+            )?))),
+            RigKind::PushPull => Ok(AnyRig::PushPull(Box::new(
+                crate::pushpull::PushPullRig::parse(&text, &origin)?,
+            ))),
+            RigKind::Bearing => Err(RigError::WrongKind {
+                origin,
+                found: "bearing",
+                wanted: "the bearing rig is not runnable yet".to_string(),
+            }),
+        }
+    }
+
+    pub fn kind(&self) -> RigKind {
+        match self {
+            AnyRig::Suspension(_) => RigKind::Suspension,
+            AnyRig::PushPull(_) => RigKind::PushPull,
+        }
+    }
+}
+
+/// The text of a built-in rig or of a rig file, and how to name it.
+fn rig_text(name_or_path: &str) -> Result<(String, String), RigError> {
+    if let Some((_, text)) = BUILT_IN.iter().find(|(n, _)| *n == name_or_path) {
+        return Ok((text.to_string(), format!("built-in '{name_or_path}'")));
+    }
+    let path = std::path::Path::new(name_or_path);
+    if !path.exists() && !name_or_path.contains('/') && !name_or_path.ends_with(".toml") {
+        let names: Vec<&str> = BUILT_IN.iter().map(|(n, _)| *n).collect();
+        return Err(RigError::UnknownName(
+            name_or_path.to_string(),
+            names.join(", "),
+        ));
+    }
+    let text = std::fs::read_to_string(path).map_err(|source| RigError::Read {
+        path: name_or_path.to_string(),
+        source,
+    })?;
+    Ok((text, name_or_path.to_string()))
+}
+
+/// `[rig] kind` of a rig file, read before the rest so that each kind's
+/// own parser reports its own fields.
+fn peek_kind(text: &str, origin: &str) -> Result<RigKind, RigError> {
+    #[derive(Deserialize)]
+    struct Head {
+        rig: Kind,
+    }
+    #[derive(Deserialize)]
+    struct Kind {
+        kind: RigKind,
+    }
+    let v: toml::Table = toml::from_str(text).map_err(|e| RigError::Parse {
+        origin: origin.to_string(),
+        message: e.to_string(),
+    })?;
+    let head: Head = toml::Value::Table(v)
+        .try_into()
+        .map_err(|e: toml::de::Error| RigError::Parse {
+            origin: origin.to_string(),
+            message: format!("[rig] kind: {e}"),
+        })?;
+    Ok(head.rig.kind)
 }
 
 #[derive(Debug, Clone, Deserialize, PartialEq)]
@@ -87,7 +174,22 @@ pub struct RigSection {
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum RigKind {
+    /// Rig 1: DC electromagnet suspension (seed 000).
     Suspension,
+    /// Rig 2: push-pull current-controlled axis (seed 001).
+    PushPull,
+    /// Rig 3: horizontal-shaft magnetic bearing (seed 002).
+    Bearing,
+}
+
+impl RigKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RigKind::Suspension => "suspension",
+            RigKind::PushPull => "pushpull",
+            RigKind::Bearing => "bearing",
+        }
+    }
 }
 
 #[derive(Debug, Clone, Deserialize, PartialEq)]
@@ -214,23 +316,19 @@ impl RigFile {
     }
 
     /// A built-in rig by name, or else a rig file at that path.
+    /// A built-in suspension rig by name, or else a rig file at that path;
+    /// a rig of another kind is refused with its kind named.
     pub fn load(name_or_path: &str) -> Result<RigFile, RigError> {
-        if let Some((_, text)) = BUILT_IN.iter().find(|(n, _)| *n == name_or_path) {
-            return RigFile::parse(text, &format!("built-in '{name_or_path}'"));
+        match AnyRig::load(name_or_path)? {
+            AnyRig::Suspension(r) => Ok(*r),
+            other => Err(RigError::WrongKind {
+                origin: name_or_path.to_string(),
+                found: other.kind().as_str(),
+                wanted: "the four-process stack runs the suspension rig; \
+                         use `supervisor tune` or `supervisor design` for this one"
+                    .to_string(),
+            }),
         }
-        let path = std::path::Path::new(name_or_path);
-        if !path.exists() && !name_or_path.contains('/') && !name_or_path.ends_with(".toml") {
-            let names: Vec<&str> = BUILT_IN.iter().map(|(n, _)| *n).collect();
-            return Err(RigError::UnknownName(
-                name_or_path.to_string(),
-                names.join(", "),
-            ));
-        }
-        let text = std::fs::read_to_string(path).map_err(|source| RigError::Read {
-            path: name_or_path.to_string(),
-            source,
-        })?;
-        RigFile::parse(&text, name_or_path)
     }
 
     fn validate(&self, origin: &str) -> Result<(), RigError> {
@@ -240,6 +338,13 @@ impl RigFile {
             value: format!("{value}"),
             why: why.to_string(),
         };
+        if self.rig.kind != RigKind::Suspension {
+            return Err(RigError::WrongKind {
+                origin: origin.to_string(),
+                found: self.rig.kind.as_str(),
+                wanted: "its sections are not those of a suspension rig".to_string(),
+            });
+        }
         let positive: [(&'static str, f64); 20] = [
             ("magnet.mass_kg", self.magnet.mass_kg),
             ("magnet.nominal_gap_m", self.magnet.nominal_gap_m),

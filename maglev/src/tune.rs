@@ -1,0 +1,1099 @@
+//! The auto-tuning sequence of seed 001 (Fig. 1) for the push-pull axis:
+//! (a) sensor calibration, (b) relay identification of wn0, (c)
+//! auto-levitation, (d) bias-current adjustment, (e) PD tuning towards a
+//! reference model. A step-by-step state machine: one call per
+//! measurement, one current command back, so the same code runs in
+//! lock-step and against a live rig.
+//!
+//! The tuner knows only what a user would enter: the nominal gap Xg, the
+//! bias Ib, the touch-down clearance and the current limit; it never sees
+//! the mass, the force constant or the mismatch.
+
+use crate::pushpull::{PdController, PushPullRig, SensorCalibration, TuningSection};
+use serde::Serialize;
+use std::f64::consts::PI;
+
+/// Upward crossings the relay stage keeps (a few hundred cycles).
+const MAX_CROSSINGS: usize = 512;
+
+/// The five stages, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    Calibration,
+    Relay,
+    Levitation,
+    BiasAdjustment,
+    PdTuning,
+}
+
+impl Stage {
+    pub const ALL: [Stage; 5] = [
+        Stage::Calibration,
+        Stage::Relay,
+        Stage::Levitation,
+        Stage::BiasAdjustment,
+        Stage::PdTuning,
+    ];
+
+    pub fn label(self) -> &'static str {
+        match self {
+            Stage::Calibration => "(a) sensor calibration",
+            Stage::Relay => "(b) relay identification",
+            Stage::Levitation => "(c) auto-levitation",
+            Stage::BiasAdjustment => "(d) bias adjustment",
+            Stage::PdTuning => "(e) PD tuning",
+        }
+    }
+}
+
+/// The reference model of stage (e).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Targets {
+    pub zeta: f64,
+    pub wn_star: f64,
+}
+
+impl Targets {
+    pub const PAPER: Targets = Targets {
+        zeta: 0.5,
+        wn_star: 1.0,
+    };
+
+    pub fn validate(&self) -> Result<(), String> {
+        if !self.zeta.is_finite() || self.zeta <= 0.05 || self.zeta > 2.0 {
+            return Err(format!(
+                "target zeta = {} must lie between 0.05 and 2",
+                self.zeta
+            ));
+        }
+        if !self.wn_star.is_finite() || self.wn_star < 0.3 || self.wn_star > 5.0 {
+            return Err(format!(
+                "target wn* = {} must lie between 0.3 and 5 (times the identified wn0)",
+                self.wn_star
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What the tuner asks of the amplifiers this tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Actuation {
+    /// Coil current commands of magnets p and n, A.
+    Currents { ip: f64, in_: f64 },
+    /// Both coils off: the rotor comes down on a touch-down bearing.
+    Safe,
+}
+
+/// How a stage ended.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StageOutcome {
+    pub stage: Stage,
+    pub duration_s: f64,
+    pub ok: bool,
+    pub message: String,
+}
+
+/// One measured initial-value response of stage (e).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Iteration {
+    pub kp_star: f64,
+    pub kd_star: f64,
+    pub measured_zeta: f64,
+    pub measured_wn_star: f64,
+}
+
+/// Everything the sequence found; `None` where a stage did not get there.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct Report {
+    pub sensor_offset_m: Option<f64>,
+    pub sensor_gain: Option<f64>,
+    pub relay_period_s: Option<f64>,
+    pub relay_amplitude_m: Option<f64>,
+    pub identified_wn0_hz: Option<f64>,
+    pub offset_before_m: Option<f64>,
+    pub offset_after_m: Option<f64>,
+    pub bias_before_a: Option<f64>,
+    pub bias_after_a: Option<f64>,
+    pub kp_star: Option<f64>,
+    pub kd_star: Option<f64>,
+    pub target_zeta: f64,
+    pub target_wn_star: f64,
+    pub measured_zeta: Option<f64>,
+    pub measured_wn_star: Option<f64>,
+    pub iterations: Vec<Iteration>,
+    pub stages: Vec<StageOutcome>,
+    /// Times (s since the start) at which each stage began.
+    pub stage_starts_s: Vec<(Stage, f64)>,
+    pub succeeded: bool,
+    pub failure: Option<String>,
+}
+
+/// The state of the running stage.
+#[derive(Debug, Clone)]
+enum Phase {
+    /// Pull with magnet p (`first`) or n, average the readings of the
+    /// last third.
+    Calibrate {
+        first: bool,
+        sum: f64,
+        n: u32,
+    },
+    Relay(RelayPhase),
+    Levitate,
+    Bias {
+        since_s: f64,
+    },
+    Tune(TunePhase),
+    /// The sequence is over; PD keeps levitating (success) or the coils
+    /// are off (failure).
+    Finished,
+}
+
+#[derive(Debug, Clone)]
+struct RelayPhase {
+    high: bool,
+    sum: f64,
+    n: u32,
+    min: f64,
+    max: f64,
+    /// Upward crossings of the window's running mean, s.
+    crossings: Vec<f64>,
+    /// Extremes since the last crossing, and the sum of complete cycles'
+    /// peak-to-peak values (the mean of those is the amplitude: a slowly
+    /// wandering cycle would inflate max - min).
+    cycle_min: f64,
+    cycle_max: f64,
+    p2p_sum: f64,
+    cycles: u32,
+    last: Option<(f64, f64)>,
+}
+
+#[derive(Debug, Clone)]
+struct TunePhase {
+    /// Samples of calibrated displacement since the step, m.
+    samples: Vec<f64>,
+    /// How many samples the response takes.
+    needed: usize,
+    /// Reference before and after the step, m.
+    from: f64,
+    to: f64,
+}
+
+/// The auto-tuning sequence.
+#[derive(Debug, Clone)]
+pub struct Tuner {
+    cfg: TuningSection,
+    targets: Targets,
+    gap: f64,
+    bias: f64,
+    touchdown: f64,
+    dt: f64,
+    t: f64,
+    stage: Stage,
+    stage_start: f64,
+    phase: Phase,
+    calibration: SensorCalibration,
+    readings: [f64; 2],
+    pd: Option<PdController>,
+    reference: f64,
+    derivative_filter_hz: f64,
+    /// Mean calibrated displacement over a sliding window (levitation, bias).
+    window: Window,
+    pub report: Report,
+}
+
+/// A mean over the last `n` values.
+#[derive(Debug, Clone)]
+struct Window {
+    values: Vec<f64>,
+    next: usize,
+    filled: bool,
+}
+
+impl Window {
+    fn new(n: usize) -> Window {
+        Window {
+            values: vec![0.0; n.max(1)],
+            next: 0,
+            filled: false,
+        }
+    }
+    fn push(&mut self, v: f64) {
+        self.values[self.next] = v;
+        self.next = (self.next + 1) % self.values.len();
+        if self.next == 0 {
+            self.filled = true;
+        }
+    }
+    fn clear(&mut self) {
+        self.next = 0;
+        self.filled = false;
+    }
+    fn mean(&self) -> Option<f64> {
+        self.filled
+            .then(|| self.values.iter().sum::<f64>() / self.values.len() as f64)
+    }
+    fn spread(&self) -> Option<f64> {
+        self.filled.then(|| {
+            let hi = self.values.iter().cloned().fold(f64::MIN, f64::max);
+            let lo = self.values.iter().cloned().fold(f64::MAX, f64::min);
+            hi - lo
+        })
+    }
+}
+
+/// A tick's result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TunerStep {
+    pub actuation: Actuation,
+    pub stage: Stage,
+    /// Calibrated displacement as the tuner sees it, m (NaN before (a) ends).
+    pub x: f64,
+    pub reference: f64,
+}
+
+impl Tuner {
+    pub fn new(rig: &PushPullRig, targets: Targets) -> Tuner {
+        let rate = rig.sensors.rate_hz;
+        let window = (0.05 * rate).round() as usize;
+        Tuner {
+            cfg: rig.tuning.clone(),
+            targets,
+            gap: rig.rotor.nominal_gap_m,
+            bias: rig.rotor.bias_current_a,
+            touchdown: rig.rotor.touchdown_m,
+            dt: 1.0 / rate,
+            t: 0.0,
+            stage: Stage::Calibration,
+            stage_start: 0.0,
+            phase: Phase::Calibrate {
+                first: true,
+                sum: 0.0,
+                n: 0,
+            },
+            calibration: SensorCalibration::IDENTITY,
+            readings: [0.0; 2],
+            pd: None,
+            reference: 0.0,
+            derivative_filter_hz: rig.controller.derivative_filter_hz,
+            window: Window::new(window),
+            report: Report {
+                target_zeta: targets.zeta,
+                target_wn_star: targets.wn_star,
+                stage_starts_s: vec![(Stage::Calibration, 0.0)],
+                ..Report::default()
+            },
+        }
+    }
+
+    pub fn finished(&self) -> bool {
+        matches!(self.phase, Phase::Finished)
+    }
+
+    pub fn stage(&self) -> Stage {
+        self.stage
+    }
+
+    /// The PD controller as tuned so far (after stage (b)).
+    pub fn controller(&self) -> Option<&PdController> {
+        self.pd.as_ref()
+    }
+
+    fn elapsed(&self) -> f64 {
+        self.t - self.stage_start
+    }
+
+    fn end_stage(&mut self, ok: bool, message: String) {
+        self.report.stages.push(StageOutcome {
+            stage: self.stage,
+            duration_s: self.elapsed(),
+            ok,
+            message: message.clone(),
+        });
+        if !ok {
+            self.report.failure = Some(format!("stage {} failed: {message}", self.stage.label()));
+            self.phase = Phase::Finished;
+            self.pd = None;
+            return;
+        }
+        let next = Stage::ALL
+            .iter()
+            .position(|s| *s == self.stage)
+            .map(|i| i + 1);
+        match next.and_then(|i| Stage::ALL.get(i)) {
+            Some(&s) => {
+                self.stage = s;
+                self.stage_start = self.t;
+                self.report.stage_starts_s.push((s, self.t));
+            }
+            None => {
+                self.report.succeeded = true;
+                self.phase = Phase::Finished;
+            }
+        }
+    }
+
+    /// One measurement in, one actuation out.
+    pub fn step(&mut self, reading: f64) -> TunerStep {
+        self.t += self.dt;
+        let stage = self.stage;
+        let cal_done = !matches!(self.phase, Phase::Calibrate { .. });
+        let x = if cal_done {
+            self.calibration.displacement(reading)
+        } else {
+            f64::NAN
+        };
+        let actuation = if !reading.is_finite() {
+            self.end_stage(false, format!("the sensor read {reading}"));
+            Actuation::Safe
+        } else {
+            match std::mem::replace(&mut self.phase, Phase::Finished) {
+                Phase::Calibrate { first, sum, n } => self.calibrate(reading, first, sum, n),
+                Phase::Relay(r) => self.relay(x, r),
+                Phase::Levitate => self.levitate(reading, x),
+                Phase::Bias { since_s } => self.adjust_bias(reading, x, since_s),
+                Phase::Tune(p) => self.tune(reading, x, p),
+                Phase::Finished => match self.pd.as_mut() {
+                    Some(pd) if self.report.succeeded => {
+                        let o = pd.step(reading, self.reference);
+                        Actuation::Currents {
+                            ip: o.ip,
+                            in_: o.in_,
+                        }
+                    }
+                    _ => Actuation::Safe,
+                },
+            }
+        };
+        TunerStep {
+            actuation,
+            stage,
+            x,
+            reference: self.reference,
+        }
+    }
+
+    fn calibrate(&mut self, reading: f64, first: bool, sum: f64, n: u32) -> Actuation {
+        let period = self.cfg.calibration_s;
+        let e = self.elapsed() - if first { 0.0 } else { period };
+        let (mut sum, mut n) = (sum, n);
+        if e > period * 2.0 / 3.0 {
+            sum += reading;
+            n += 1;
+        }
+        if e >= period {
+            let mean = sum / n.max(1) as f64;
+            if first {
+                self.readings[0] = mean;
+                self.phase = Phase::Calibrate {
+                    first: false,
+                    sum: 0.0,
+                    n: 0,
+                };
+                return Actuation::Currents {
+                    ip: 0.0,
+                    in_: self.bias,
+                };
+            }
+            self.readings[1] = mean;
+            let [sp, sn] = self.readings;
+            let gain = (sp - sn) / (2.0 * self.touchdown);
+            if !(0.5..=2.0).contains(&gain) {
+                self.end_stage(
+                    false,
+                    format!(
+                        "pulled against magnet p the sensor read {sp:.4e} m, against magnet n {sn:.4e} m: \
+                         a gain of {gain:.3} against a clearance of {:.3e} m; check the sensor and the magnets' wiring",
+                        self.touchdown
+                    ),
+                );
+                return Actuation::Safe;
+            }
+            self.calibration = SensorCalibration {
+                offset_m: (sp + sn) / 2.0,
+                gain,
+            };
+            self.report.sensor_offset_m = Some(self.calibration.offset_m);
+            self.report.sensor_gain = Some(gain);
+            self.end_stage(
+                true,
+                format!(
+                    "offset {:.2} µm, gain {gain:.4}",
+                    self.calibration.offset_m * 1e6
+                ),
+            );
+            self.pd = Some(PdController::new(
+                &self.known_params(),
+                1.0,
+                1.0,
+                1.0,
+                self.calibration,
+                1.0 / self.dt,
+                self.derivative_filter_hz,
+            ));
+            self.phase = Phase::Relay(RelayPhase {
+                high: true,
+                sum: 0.0,
+                n: 0,
+                min: f64::MAX,
+                max: f64::MIN,
+                crossings: Vec::with_capacity(MAX_CROSSINGS),
+                last: None,
+                cycle_min: f64::MAX,
+                cycle_max: f64::MIN,
+                p2p_sum: 0.0,
+                cycles: 0,
+            });
+            return Actuation::Currents {
+                ip: 0.0,
+                in_: self.bias,
+            };
+        }
+        self.phase = Phase::Calibrate { first, sum, n };
+        if first {
+            Actuation::Currents {
+                ip: self.bias,
+                in_: 0.0,
+            }
+        } else {
+            Actuation::Currents {
+                ip: 0.0,
+                in_: self.bias,
+            }
+        }
+    }
+
+    /// What the user entered, as the PD controller needs it.
+    fn known_params(&self) -> crate::pushpull::Params {
+        crate::pushpull::Params {
+            mass: f64::NAN,
+            gap: self.gap,
+            bias: self.bias,
+            kp: f64::NAN,
+            kn: f64::NAN,
+            static_force: 0.0,
+            touchdown: self.touchdown,
+        }
+    }
+
+    fn relay(&mut self, x: f64, mut r: RelayPhase) -> Actuation {
+        let Some(pd) = self.pd.as_mut() else {
+            self.end_stage(false, "no controller state".into());
+            return Actuation::Safe;
+        };
+        let v = pd.observe(x);
+        let c = &self.cfg;
+        let e = x + c.relay_lead_s * v;
+        if r.high && e > c.relay_hysteresis_m {
+            r.high = false;
+        } else if !r.high && e < -c.relay_hysteresis_m {
+            r.high = true;
+        }
+        let i = if r.high {
+            c.relay_current_a
+        } else {
+            -c.relay_current_a
+        };
+        let el = self.elapsed();
+        if el > c.relay_settle_s {
+            if x.abs() > 0.9 * self.touchdown {
+                let msg = format!(
+                    "the oscillation reached {:.1} µm, at the touch-down bearings ({:.1} µm): \
+                     lower tuning.relay_current_a ({} A) or raise tuning.relay_hysteresis_m less",
+                    x.abs() * 1e6,
+                    self.touchdown * 1e6,
+                    c.relay_current_a
+                );
+                self.end_stage(false, msg);
+                return Actuation::Safe;
+            }
+            r.sum += x;
+            r.n += 1;
+            r.min = r.min.min(x);
+            r.max = r.max.max(x);
+            r.cycle_min = r.cycle_min.min(x);
+            r.cycle_max = r.cycle_max.max(x);
+            // Upward crossings of the centre found so far, interpolated.
+            let centre = (r.min + r.max) / 2.0;
+            if let Some((tl, xl)) = r.last {
+                if xl < centre && x >= centre && r.crossings.len() < MAX_CROSSINGS {
+                    let frac = (centre - xl) / (x - xl);
+                    r.crossings.push(tl + frac * self.dt);
+                    if r.crossings.len() > 2 {
+                        r.p2p_sum += r.cycle_max - r.cycle_min;
+                        r.cycles += 1;
+                    }
+                    r.cycle_min = f64::MAX;
+                    r.cycle_max = f64::MIN;
+                }
+            }
+            r.last = Some((self.t, x));
+        }
+        if el >= c.relay_settle_s + c.relay_measure_s {
+            return self.identify(r);
+        }
+        self.phase = Phase::Relay(r);
+        Actuation::Currents {
+            ip: self.bias + i,
+            in_: self.bias - i,
+        }
+    }
+
+    /// Eq. (8)-(10) from the measured cycle, then stage (c).
+    fn identify(&mut self, r: RelayPhase) -> Actuation {
+        // The first crossing may come from a centre still being found.
+        let cs = if r.crossings.len() > 2 {
+            &r.crossings[1..]
+        } else {
+            &r.crossings[..]
+        };
+        if cs.len() < 3 || r.cycles < 2 {
+            self.end_stage(
+                false,
+                format!(
+                    "no oscillation: {} crossings in {} s (amplitude {:.2} µm); raise tuning.relay_current_a",
+                    cs.len(),
+                    self.cfg.relay_measure_s,
+                    (r.max - r.min) / 2.0 * 1e6
+                ),
+            );
+            return Actuation::Safe;
+        }
+        let period = (cs[cs.len() - 1] - cs[0]) / (cs.len() - 1) as f64;
+        let amplitude = r.p2p_sum / r.cycles as f64 / 2.0;
+        let wd = 2.0 * PI / period;
+        let n = 4.0 * self.cfg.relay_current_a / (PI * amplitude);
+        let q = n * self.gap / self.bias - 1.0;
+        self.report.relay_period_s = Some(period);
+        self.report.relay_amplitude_m = Some(amplitude);
+        if q.is_nan() || q <= 0.0 || !wd.is_finite() {
+            self.end_stage(
+                false,
+                format!(
+                    "the cycle (period {:.2} ms, amplitude {:.1} µm) is too large for eq. (10): \
+                     N Xg/Ib = {:.3} <= 1",
+                    period * 1e3,
+                    amplitude * 1e6,
+                    q + 1.0
+                ),
+            );
+            return Actuation::Safe;
+        }
+        let wn0 = wd / q.sqrt();
+        self.report.identified_wn0_hz = Some(wn0 / (2.0 * PI));
+        self.end_stage(
+            true,
+            format!(
+                "period {:.2} ms, amplitude {:.1} µm: wn0 = {:.2} Hz",
+                period * 1e3,
+                amplitude * 1e6,
+                wn0 / (2.0 * PI)
+            ),
+        );
+        if let Some(pd) = self.pd.as_mut() {
+            pd.t0 = 1.0 / wn0;
+            pd.kp_star = self.cfg.levitation_kp_star;
+            pd.kd_star = self.cfg.levitation_kd_star;
+        }
+        self.window.clear();
+        self.phase = Phase::Levitate;
+        self.pd_actuation(f64::NAN)
+    }
+
+    /// The PD on `reading` (NaN: re-use the last output's inputs is not
+    /// possible, so the command is the bias alone).
+    fn pd_actuation(&mut self, reading: f64) -> Actuation {
+        match self.pd.as_mut() {
+            Some(pd) if reading.is_finite() => {
+                let o = pd.step(reading, self.reference);
+                Actuation::Currents {
+                    ip: o.ip,
+                    in_: o.in_,
+                }
+            }
+            Some(pd) => Actuation::Currents {
+                ip: pd.bias_p,
+                in_: pd.bias_n,
+            },
+            None => Actuation::Safe,
+        }
+    }
+
+    /// Fails the stage if the rotor is near a touch-down bearing.
+    fn touched_down(&mut self, x: f64, what: &str) -> bool {
+        if x.abs() > 0.8 * self.touchdown {
+            let msg = format!(
+                "the rotor reached {:.1} µm during {what}, near the touch-down bearings ({:.1} µm)",
+                x * 1e6,
+                self.touchdown * 1e6
+            );
+            self.end_stage(false, msg);
+            true
+        } else {
+            false
+        }
+    }
+
+    fn levitate(&mut self, reading: f64, x: f64) -> Actuation {
+        self.phase = Phase::Levitate;
+        let act = self.pd_actuation(reading);
+        let settle = self.cfg.levitation_s;
+        if self.elapsed() > settle / 3.0 && self.touched_down(x, "auto-levitation") {
+            return Actuation::Safe;
+        }
+        if self.elapsed() > settle - 0.05 {
+            self.window.push(x);
+        }
+        if self.elapsed() >= settle {
+            let (Some(mean), Some(spread)) = (self.window.mean(), self.window.spread()) else {
+                return act;
+            };
+            // Levitating: the rotor holds still, well inside the clearance.
+            if spread > 0.1 * self.touchdown {
+                self.end_stage(
+                    false,
+                    format!(
+                        "the rotor did not settle: it moved {:.1} µm in the last 50 ms",
+                        spread * 1e6
+                    ),
+                );
+                return Actuation::Safe;
+            }
+            self.report.offset_before_m = Some(mean);
+            self.report.bias_before_a = self.pd.as_ref().map(|p| p.bias_p);
+            self.end_stage(true, format!("levitating, offset {:.2} µm", mean * 1e6));
+            self.window.clear();
+            if let Some(pd) = self.pd.as_mut() {
+                pd.bias_gain = self.cfg.bias_gain;
+            }
+            self.phase = Phase::Bias { since_s: self.t };
+        }
+        act
+    }
+
+    fn adjust_bias(&mut self, reading: f64, x: f64, since_s: f64) -> Actuation {
+        let act = self.pd_actuation(reading);
+        if self.touched_down(x, "bias adjustment") {
+            return Actuation::Safe;
+        }
+        self.window.push(x);
+        let before = self.report.offset_before_m.unwrap_or(0.0).abs();
+        // Below the noise floor of a 50 ms mean there is nothing to remove.
+        let goal = (self.cfg.bias_tolerance * before).max(2e-8);
+        let mean = self.window.mean();
+        if let Some(m) = mean {
+            if m.abs() <= goal && self.t - since_s > 0.1 {
+                if let Some(pd) = self.pd.as_mut() {
+                    pd.bias_gain = 0.0;
+                }
+                self.report.offset_after_m = Some(m);
+                self.report.bias_after_a = self.pd.as_ref().map(|p| p.bias_p);
+                self.end_stage(
+                    true,
+                    format!(
+                        "offset {:.3} µm -> {:.3} µm, bias of magnet p {:.4} A -> {:.4} A",
+                        before * 1e6,
+                        m * 1e6,
+                        self.report.bias_before_a.unwrap_or(f64::NAN),
+                        self.report.bias_after_a.unwrap_or(f64::NAN)
+                    ),
+                );
+                self.phase = Phase::Tune(self.start_step(true));
+                return act;
+            }
+        }
+        if self.elapsed() > self.cfg.bias_max_s {
+            let msg = format!(
+                "the offset did not fall below {:.3} µm within {} s (now {:.3} µm)",
+                goal * 1e6,
+                self.cfg.bias_max_s,
+                mean.unwrap_or(f64::NAN) * 1e6
+            );
+            self.end_stage(false, msg);
+            return Actuation::Safe;
+        }
+        self.phase = Phase::Bias { since_s };
+        act
+    }
+
+    /// Response window, in samples: long enough for the slowest expected
+    /// decay of the current gains, exp(-zeta wn t) with zeta wn = Kd*/2.
+    fn response_samples(&self) -> usize {
+        let Some(pd) = self.pd.as_ref() else {
+            return 1;
+        };
+        let decay = 0.5 * pd.kd_star.max(0.2) / pd.t0;
+        ((10.0 / decay).clamp(0.02, 0.5) / self.dt).round() as usize
+    }
+
+    fn start_step(&mut self, up: bool) -> TunePhase {
+        let from = self.reference;
+        let to = if up { self.cfg.step_m } else { 0.0 };
+        self.reference = to;
+        let needed = self.response_samples();
+        TunePhase {
+            samples: Vec::with_capacity(needed),
+            needed,
+            from,
+            to,
+        }
+    }
+
+    fn tune(&mut self, reading: f64, x: f64, mut p: TunePhase) -> Actuation {
+        let act = self.pd_actuation(reading);
+        if self.touched_down(x, "PD tuning") {
+            return Actuation::Safe;
+        }
+        p.samples.push(x);
+        if p.samples.len() < p.needed {
+            self.phase = Phase::Tune(p);
+            return act;
+        }
+        let Some(pd) = self.pd.as_ref() else {
+            return Actuation::Safe;
+        };
+        let t0 = pd.t0;
+        let fit = fit_second_order(&p.samples, p.from, p.to, self.dt / t0);
+        let Some((zeta, wn)) = fit else {
+            self.end_stage(
+                false,
+                "the initial-value response could not be fitted by a second-order model".into(),
+            );
+            return Actuation::Safe;
+        };
+        let (kp, kd) = (pd.kp_star, pd.kd_star);
+        self.report.iterations.push(Iteration {
+            kp_star: kp,
+            kd_star: kd,
+            measured_zeta: zeta,
+            measured_wn_star: wn,
+        });
+        self.report.measured_zeta = Some(zeta);
+        self.report.measured_wn_star = Some(wn);
+        self.report.kp_star = Some(kp);
+        self.report.kd_star = Some(kd);
+        let tg = self.targets;
+        let e_wn2 = tg.wn_star.powi(2) - wn.powi(2);
+        let e_zw = tg.zeta * tg.wn_star - zeta * wn;
+        let tol = self.cfg.tune_tolerance;
+        if e_wn2.abs() <= tol * tg.wn_star.powi(2) && e_zw.abs() <= tol * tg.zeta * tg.wn_star {
+            self.reference = 0.0;
+            let msg = format!(
+                "Kp* = {kp:.3}, Kd* = {kd:.3}: zeta = {zeta:.3}, wn* = {wn:.3} after {} responses",
+                self.report.iterations.len()
+            );
+            self.end_stage(true, msg);
+            return act;
+        }
+        if self.report.iterations.len() as u32 >= self.cfg.tune_max_iterations {
+            let msg = format!(
+                "no convergence in {} responses: zeta = {zeta:.3}, wn* = {wn:.3} against {} and {}",
+                self.cfg.tune_max_iterations, tg.zeta, tg.wn_star
+            );
+            self.end_stage(false, msg);
+            return Actuation::Safe;
+        }
+        // Eq. (18)-(19): integrate the error of wn*² into Kp* and of
+        // zeta wn* into Kd* (Kd* = 2 zeta wn*, hence the 2).
+        let k1 = self.cfg.tune_gain;
+        let (nkp, nkd) = (kp + k1 * e_wn2, kd + 2.0 * k1 * e_zw);
+        if nkp.is_nan() || nkd.is_nan() || nkp <= 1.05 || nkd <= 0.05 {
+            let msg = format!(
+                "the rule asks for Kp* = {nkp:.3}, Kd* = {nkd:.3}, which would not levitate (Kp* > 1, Kd* > 0)"
+            );
+            self.end_stage(false, msg);
+            return Actuation::Safe;
+        }
+        if let Some(pd) = self.pd.as_mut() {
+            pd.kp_star = nkp;
+            pd.kd_star = nkd;
+        }
+        let up = p.to == 0.0;
+        self.phase = Phase::Tune(self.start_step(up));
+        act
+    }
+}
+
+/// Fits `x(t) = from + (to - from) s(t - tau)` with `s` the unit step
+/// response of `wn² / (s² + 2 zeta wn s + wn²)` and a dead time tau (the
+/// sensor, amplifier and sample lags, which are not part of the reference
+/// model), to samples `dt` apart (normalised time), by Nelder–Mead on
+/// (zeta, wn, tau) with the final value and start as free linear terms.
+/// Returns (zeta, wn) in the same normalised time.
+pub fn fit_second_order(samples: &[f64], from: f64, to: f64, dt: f64) -> Option<(f64, f64)> {
+    if samples.len() < 20 || (to - from).abs() == 0.0 {
+        return None;
+    }
+    let y: Vec<f64> = samples.iter().map(|x| (x - from) / (to - from)).collect();
+    let cost = |p: &[f64; 3]| -> f64 {
+        let (zeta, wn, tau) = (p[0], p[1], p[2]);
+        if !(0.02..5.0).contains(&zeta) || !(0.05..20.0).contains(&wn) || !(0.0..2.0).contains(&tau)
+        {
+            return f64::INFINITY;
+        }
+        let s = step_response(zeta, wn, tau, dt, y.len());
+        // Least squares for y ≈ a + b s (offset and gain free).
+        let n = y.len() as f64;
+        let (sy, ss, sss, ssy) = y.iter().zip(&s).fold((0.0, 0.0, 0.0, 0.0), |a, (yi, si)| {
+            (a.0 + yi, a.1 + si, a.2 + si * si, a.3 + si * yi)
+        });
+        let det = n * sss - ss * ss;
+        if det.abs() < 1e-12 {
+            return f64::INFINITY;
+        }
+        let b = (n * ssy - ss * sy) / det;
+        let a = (sy - b * ss) / n;
+        y.iter()
+            .zip(&s)
+            .map(|(yi, si)| (yi - a - b * si).powi(2))
+            .sum()
+    };
+    let mut best: Option<([f64; 3], f64)> = None;
+    for z0 in [0.3, 0.6, 1.0] {
+        for w0 in [0.6, 1.2, 2.4] {
+            let (p, c) = nelder_mead(&cost, [z0, w0, 0.1], [0.1, 0.2, 0.05], 400);
+            if best.is_none_or(|(_, bc)| c < bc) {
+                best = Some((p, c));
+            }
+        }
+    }
+    best.filter(|(_, c)| c.is_finite())
+        .map(|(p, _)| (p[0], p[1]))
+}
+
+/// Unit step response of the normalised second-order model with dead time,
+/// exact at the sample instants (state transition of the 2x2 system).
+fn step_response(zeta: f64, wn: f64, tau: f64, dt: f64, n: usize) -> Vec<f64> {
+    // Sub-sample dead time by linear interpolation of a delayed grid.
+    let mut out = Vec::with_capacity(n);
+    let phi = transition(zeta, wn, dt);
+    let (mut y, mut v) = (0.0, 0.0);
+    let mut prev = 0.0;
+    let mut t = 0.0;
+    let mut k = 0usize;
+    // y(t) for t = k dt (undelayed), then read at t - tau.
+    let mut grid = Vec::with_capacity(n + 2);
+    grid.push(0.0);
+    while grid.len() < n + 2 {
+        let e = y - 1.0;
+        let (ne, nv) = (phi[0] * e + phi[1] * v, phi[2] * e + phi[3] * v);
+        y = ne + 1.0;
+        v = nv;
+        grid.push(y);
+    }
+    while out.len() < n {
+        let td = t - tau;
+        let val = if td <= 0.0 {
+            0.0
+        } else {
+            let i = (td / dt).floor() as usize;
+            let f = td / dt - i as f64;
+            let a = grid.get(i).copied().unwrap_or(prev);
+            let b = grid.get(i + 1).copied().unwrap_or(a);
+            a + f * (b - a)
+        };
+        prev = val;
+        out.push(val);
+        k += 1;
+        t = k as f64 * dt;
+    }
+    out
+}
+
+/// exp(A dt) for A = [[0, 1], [-wn², -2 zeta wn]], row-major.
+fn transition(zeta: f64, wn: f64, dt: f64) -> [f64; 4] {
+    // Scaling and squaring with a Taylor series: small and exact enough.
+    let a = [0.0, 1.0, -wn * wn, -2.0 * zeta * wn];
+    let mut s = 0u32;
+    let norm = a.iter().map(|v: &f64| v.abs()).fold(0.0, f64::max) * dt;
+    let mut h = dt;
+    while norm * h / dt > 0.1 {
+        h /= 2.0;
+        s += 1;
+    }
+    let m = [a[0] * h, a[1] * h, a[2] * h, a[3] * h];
+    let mul = |x: &[f64; 4], y: &[f64; 4]| {
+        [
+            x[0] * y[0] + x[1] * y[2],
+            x[0] * y[1] + x[1] * y[3],
+            x[2] * y[0] + x[3] * y[2],
+            x[2] * y[1] + x[3] * y[3],
+        ]
+    };
+    let mut e = [1.0, 0.0, 0.0, 1.0];
+    let mut term = [1.0, 0.0, 0.0, 1.0];
+    for k in 1..=12 {
+        term = mul(&term, &m);
+        let inv = 1.0 / k as f64;
+        term = [term[0] * inv, term[1] * inv, term[2] * inv, term[3] * inv];
+        for j in 0..4 {
+            e[j] += term[j];
+        }
+    }
+    for _ in 0..s {
+        e = mul(&e, &e);
+    }
+    e
+}
+
+/// Minimises `f` from `x0` with initial simplex steps `step`.
+fn nelder_mead(
+    f: &impl Fn(&[f64; 3]) -> f64,
+    x0: [f64; 3],
+    step: [f64; 3],
+    iterations: usize,
+) -> ([f64; 3], f64) {
+    let mut pts: Vec<([f64; 3], f64)> = (0..4)
+        .map(|i| {
+            let mut p = x0;
+            if i > 0 {
+                p[i - 1] += step[i - 1];
+            }
+            (p, f(&p))
+        })
+        .collect();
+    let comb = |a: &[f64; 3], b: &[f64; 3], t: f64| {
+        [
+            a[0] + t * (b[0] - a[0]),
+            a[1] + t * (b[1] - a[1]),
+            a[2] + t * (b[2] - a[2]),
+        ]
+    };
+    for _ in 0..iterations {
+        pts.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let mut c = [0.0; 3];
+        for p in &pts[..3] {
+            for (cj, pj) in c.iter_mut().zip(p.0) {
+                *cj += pj / 3.0;
+            }
+        }
+        let worst = pts[3];
+        let r = comb(&c, &worst.0, -1.0);
+        let fr = f(&r);
+        if fr < pts[0].1 {
+            let e = comb(&c, &worst.0, -2.0);
+            let fe = f(&e);
+            pts[3] = if fe < fr { (e, fe) } else { (r, fr) };
+        } else if fr < pts[2].1 {
+            pts[3] = (r, fr);
+        } else {
+            let k = comb(&c, &worst.0, 0.5);
+            let fk = f(&k);
+            if fk < worst.1 {
+                pts[3] = (k, fk);
+            } else {
+                let best = pts[0].0;
+                for p in pts.iter_mut().skip(1) {
+                    p.0 = comb(&best, &p.0, 0.5);
+                    p.1 = f(&p.0);
+                }
+            }
+        }
+    }
+    pts.sort_by(|a, b| a.1.total_cmp(&b.1));
+    pts[0]
+}
+
+/// One tick of a lock-step tuning run, for plots and checks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TraceRow {
+    pub t_s: f64,
+    pub stage: Stage,
+    /// True displacement, m.
+    pub x_m: f64,
+    /// The tuner's calibrated reading, m.
+    pub x_meas_m: f64,
+    pub reference_m: f64,
+    pub ip_a: f64,
+    pub in_a: f64,
+    pub in_contact: bool,
+}
+
+/// Runs the whole sequence in lock-step on the simulated rig, then holds
+/// the result for `hold_s`, and returns the report with one row per tick.
+pub fn run_lockstep(rig: &PushPullRig, targets: Targets, hold_s: f64) -> (Report, Vec<TraceRow>) {
+    use crate::pushpull::{DisplacementSensor, PushPullSim};
+    let mut plant = PushPullSim::new(rig);
+    let mut sensor = DisplacementSensor::new(rig);
+    let mut tuner = Tuner::new(rig, targets);
+    let dt = rig.sensor_period_s();
+    // Generous bound on the sequence, so that a bug cannot run forever.
+    let c = &rig.tuning;
+    let max_s = 2.0 * c.calibration_s
+        + c.relay_settle_s
+        + c.relay_measure_s
+        + c.levitation_s
+        + c.bias_max_s
+        + c.tune_max_iterations as f64 * 1.0
+        + 1.0;
+    let mut rows = Vec::new();
+    let mut hold_until = None;
+    let mut k = 0u64;
+    loop {
+        let t = k as f64 * dt;
+        if tuner.finished() && hold_until.is_none() {
+            hold_until = Some(t + hold_s);
+        }
+        if hold_until.is_some_and(|h| t >= h) || t > max_s + hold_s {
+            break;
+        }
+        let reading = sensor.read(plant.x());
+        let step = tuner.step(reading);
+        let (ip, in_) = match step.actuation {
+            Actuation::Currents { ip, in_ } => (ip, in_),
+            Actuation::Safe => (0.0, 0.0),
+        };
+        rows.push(TraceRow {
+            t_s: t,
+            stage: step.stage,
+            x_m: plant.x(),
+            x_meas_m: step.x,
+            reference_m: step.reference,
+            ip_a: plant.state[2],
+            in_a: plant.state[3],
+            in_contact: plant.in_contact(),
+        });
+        // The command of tick k acts from tick k + 1 on, as over the bus.
+        plant.advance();
+        plant.command(ip, in_);
+        k += 1;
+    }
+    if !tuner.finished() {
+        tuner.report.failure = Some(format!(
+            "stage {} did not finish within {max_s:.1} s",
+            tuner.stage().label()
+        ));
+    }
+    (tuner.report, rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fit_recovers_a_known_second_order_response() {
+        for (zeta, wn) in [(0.5, 1.0), (0.7, 1.5), (0.3, 0.8)] {
+            let dt = 0.04;
+            let s = step_response(zeta, wn, 0.1, dt, 600);
+            let x: Vec<f64> = s.iter().map(|v| 2e-6 + 1e-5 * v).collect();
+            let (z, w) = fit_second_order(&x, 2e-6, 1.2e-5, dt).expect("fits");
+            assert!((z / zeta - 1.0).abs() < 0.01, "zeta {z} vs {zeta}");
+            assert!((w / wn - 1.0).abs() < 0.01, "wn {w} vs {wn}");
+        }
+    }
+
+    #[test]
+    fn transition_matches_the_closed_form() {
+        // Undamped: exp(A t) = [[cos, sin/wn], [-wn sin, cos]].
+        let (wn, t) = (2.0, 0.3);
+        let e = transition(0.0, wn, t);
+        let c = (wn * t).cos();
+        let s = (wn * t).sin();
+        for (a, b) in e.iter().zip([c, s / wn, -wn * s, c]) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        }
+    }
+}
