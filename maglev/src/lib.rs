@@ -3,6 +3,7 @@
 
 pub mod amplifier;
 pub mod analysis;
+pub mod bearing;
 pub mod control;
 pub mod lockstep;
 pub mod pushpull;
