@@ -1014,6 +1014,16 @@ pub struct TraceRow {
 /// Runs the whole sequence in lock-step on the simulated rig, then holds
 /// the result for `hold_s`, and returns the report with one row per tick.
 pub fn run_lockstep(rig: &PushPullRig, targets: Targets, hold_s: f64) -> (Report, Vec<TraceRow>) {
+    run_lockstep_reporting(rig, targets, hold_s, &mut |_| {})
+}
+
+/// [`run_lockstep`], calling `on_stage` as each stage ends.
+pub fn run_lockstep_reporting(
+    rig: &PushPullRig,
+    targets: Targets,
+    hold_s: f64,
+    on_stage: &mut dyn FnMut(&StageOutcome),
+) -> (Report, Vec<TraceRow>) {
     use crate::pushpull::{DisplacementSensor, PushPullSim};
     let mut plant = PushPullSim::new(rig);
     let mut sensor = DisplacementSensor::new(rig);
@@ -1040,7 +1050,11 @@ pub fn run_lockstep(rig: &PushPullRig, targets: Targets, hold_s: f64) -> (Report
             break;
         }
         let reading = sensor.read(plant.x());
+        let ended = tuner.report.stages.len();
         let step = tuner.step(reading);
+        for outcome in &tuner.report.stages[ended..] {
+            on_stage(outcome);
+        }
         let (ip, in_) = match step.actuation {
             Actuation::Currents { ip, in_ } => (ip, in_),
             Actuation::Safe => (0.0, 0.0),

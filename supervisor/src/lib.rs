@@ -11,4 +11,5 @@ pub mod launch;
 pub mod monitor;
 pub mod plot;
 pub mod run;
+pub mod tune;
 pub mod watch;

@@ -2,7 +2,7 @@
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use maglev::rig::RigFile;
+use maglev::rig::{AnyRig, RigFile};
 use maglev_bus::child::ClockMode;
 use maglev_bus::{RtMode, StackName, Trigger};
 use std::path::PathBuf;
@@ -128,7 +128,31 @@ enum Cmd {
         #[arg(long)]
         control: bool,
     },
-    /// Print the design of Table 2 (seed 000) for a rig.
+    /// Auto-tune the push-pull rig from a cold start (seed 001): sensor
+    /// calibration, relay identification, levitation, bias adjustment, PD tuning.
+    Tune {
+        #[arg(long, default_value = "pushpull")]
+        rig: String,
+        /// Stack name (for --clock realtime).
+        #[arg(long, default_value = "tune")]
+        name: String,
+        #[arg(long, value_enum, default_value = "lockstep")]
+        clock: supervisor::tune::Clock,
+        /// Damping ratio of the reference model.
+        #[arg(long, default_value_t = 0.5)]
+        zeta: f64,
+        /// Natural frequency of the reference model, in units of the identified wn0.
+        #[arg(long, default_value_t = 1.0)]
+        wn_star: f64,
+        /// Write the summary, every stage's outcome and the iterations as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Draw the relay oscillation, the bias adjustment and the responses before and after tuning.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+    },
+    /// Print the design of a rig: Table 2 (seed 000) for the suspension,
+    /// the model's wn0 for the push-pull axis.
     Design {
         #[arg(long, default_value = "suspension")]
         rig: String,
@@ -351,12 +375,47 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             supervisor::monitor::run_tui(&name, Some(&mut send))
         }
         Cmd::Design { rig, json } => {
-            let rig = RigFile::load(&rig)?;
-            let v = design::report(&rig);
+            let (v, text) = match AnyRig::load(&rig)? {
+                AnyRig::Suspension(rig) => {
+                    let v = design::report(&rig);
+                    let t = design::text(&v);
+                    (v, t)
+                }
+                AnyRig::PushPull(rig) => {
+                    let v = supervisor::tune::design_report(&rig);
+                    let t = supervisor::tune::design_text(&v);
+                    (v, t)
+                }
+            };
             if json {
                 println!("{}", serde_json::to_string_pretty(&v)?);
             } else {
-                print!("{}", design::text(&v));
+                print!("{text}");
+            }
+            Ok(())
+        }
+        Cmd::Tune {
+            rig,
+            name,
+            clock,
+            zeta,
+            wn_star,
+            json,
+            plot,
+        } => {
+            StackName::new(&name)?;
+            let rig = match AnyRig::load(&rig)? {
+                AnyRig::PushPull(r) => r,
+                other => anyhow::bail!(
+                    "rig '{rig}' is a {} rig; tuning is for the push-pull axis (--rig pushpull)",
+                    other.kind().as_str()
+                ),
+            };
+            let targets = maglev::tune::Targets { zeta, wn_star };
+            let report =
+                supervisor::tune::run(&rig, targets, clock, json.as_deref(), plot.as_deref())?;
+            if !report.succeeded {
+                std::process::exit(1);
             }
             Ok(())
         }

@@ -38,7 +38,7 @@ const COLOURS: [RGBColor; 8] = [
 ];
 
 /// Registers the embedded fonts with plotters, once per process.
-fn register_fonts() -> anyhow::Result<()> {
+pub(crate) fn register_fonts() -> anyhow::Result<()> {
     static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
     REGISTERED
         .get_or_init(|| {

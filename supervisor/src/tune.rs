@@ -1,0 +1,334 @@
+//! `supervisor tune`: the auto-tuning sequence of seed 001 on the push-pull
+//! rig, its summary, JSON and plot (the paper's Figs. 5-7); and the
+//! push-pull part of `supervisor design`.
+
+use anyhow::{bail, Context};
+use maglev::pushpull::{Params, PushPullRig};
+use maglev::tune::{run_lockstep_reporting, Report, Stage, StageOutcome, Targets, TraceRow};
+use plotters::prelude::*;
+use serde_json::json;
+use std::f64::consts::PI;
+use std::path::Path;
+
+/// Which clock the sequence runs in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Clock {
+    Realtime,
+    Lockstep,
+}
+
+/// What `supervisor design --rig pushpull` reports: the model's own
+/// constants, to compare with what tuning identifies.
+pub fn design_report(rig: &PushPullRig) -> serde_json::Value {
+    let p = rig.params();
+    let wn0 = p.wn0();
+    let beta = rig.rotor.mismatch_beta;
+    let kp_star = rig.tuning.levitation_kp_star;
+    json!({
+        "rig": rig.rig.name,
+        "kind": "pushpull",
+        "wn0_rad_s": wn0,
+        "wn0_hz": wn0 / (2.0 * PI),
+        "t0_s": 1.0 / wn0,
+        "ks_n_per_m": p.ks(),
+        "ki_n_per_a": p.ki(),
+        "Kp0_a_per_m": p.kp0(),
+        "mismatch_beta": beta,
+        "levitation_kp_star": kp_star,
+        "predicted_offset_m": Params::predicted_offset_star(beta, kp_star) * p.gap,
+        "balancing_bias_a": p.bias * (1.0 - beta).sqrt(),
+    })
+}
+
+pub fn design_text(v: &serde_json::Value) -> String {
+    let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    format!(
+        "rig {rig}: push-pull axis (seed 001)\n\
+         open-loop natural frequency  wn0 = {hz:.3} Hz ({rad:.2} rad/s), t0 = {t0:.3} ms\n\
+         linearised (eq. 1)           ks = {ks:.4e} N/m   ki = {ki:.3} N/A   Kp0 = Ib/Xg = {kp0:.4} A/mm\n\
+         mismatch beta = {beta}        offset at Kp* = {kps} (eq. 15): {off:.3} µm; balancing bias {bias:.4} A\n",
+        rig = v["rig"].as_str().unwrap_or("?"),
+        hz = f("wn0_hz"),
+        rad = f("wn0_rad_s"),
+        t0 = f("t0_s") * 1e3,
+        ks = f("ks_n_per_m"),
+        ki = f("ki_n_per_a"),
+        kp0 = f("Kp0_a_per_m") * 1e-3,
+        beta = f("mismatch_beta"),
+        kps = f("levitation_kp_star"),
+        off = f("predicted_offset_m") * 1e6,
+        bias = f("balancing_bias_a"),
+    )
+}
+
+/// The JSON of a tuning run: the report's fields and the model's wn0.
+pub fn report_json(rig: &PushPullRig, report: &Report, clock: Clock) -> serde_json::Value {
+    let mut v = serde_json::to_value(report).unwrap_or_else(|e| json!({ "error": e.to_string() }));
+    if let Some(o) = v.as_object_mut() {
+        o.insert("rig".into(), json!(rig.rig.name));
+        o.insert(
+            "clock".into(),
+            json!(match clock {
+                Clock::Lockstep => "lockstep",
+                Clock::Realtime => "realtime",
+            }),
+        );
+        o.insert(
+            "model_wn0_hz".into(),
+            json!(rig.params().wn0() / (2.0 * PI)),
+        );
+    }
+    v
+}
+
+fn progress_line(o: &StageOutcome) -> String {
+    format!(
+        "{:<26} {:>7.3} s  {}  {}",
+        o.stage.label(),
+        o.duration_s,
+        if o.ok { "ok    " } else { "FAILED" },
+        o.message
+    )
+}
+
+/// Runs the sequence; prints one line per stage and a summary. Returns
+/// the report (a failed stage is a report with `succeeded == false`).
+pub fn run(
+    rig: &PushPullRig,
+    targets: Targets,
+    clock: Clock,
+    json_path: Option<&Path>,
+    plot_path: Option<&Path>,
+) -> anyhow::Result<Report> {
+    targets.validate().map_err(anyhow::Error::msg)?;
+    if clock == Clock::Realtime {
+        bail!(
+            "--clock realtime is not available for the push-pull rig yet: its plant, sensor \
+             and PD do not run as separate processes; use --clock lockstep"
+        );
+    }
+    let (report, rows) = run_lockstep_reporting(rig, targets, 0.2, &mut |o| {
+        println!("{}", progress_line(o));
+    });
+    if let Some(path) = json_path {
+        let v = report_json(rig, &report, clock);
+        std::fs::write(path, serde_json::to_string_pretty(&v)? + "\n")
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(path) = plot_path {
+        plot(path, &rows, &report).with_context(|| format!("drawing {}", path.display()))?;
+    }
+    print!("{}", summary(rig, &report));
+    Ok(report)
+}
+
+pub fn summary(rig: &PushPullRig, r: &Report) -> String {
+    let model = rig.params().wn0() / (2.0 * PI);
+    let o = |v: Option<f64>, scale: f64, prec: usize| match v {
+        Some(x) => format!("{:.*}", prec, x * scale),
+        None => "-".to_string(),
+    };
+    let mut s = String::new();
+    s += &format!(
+        "wn0: identified {} Hz, model {model:.2} Hz\n",
+        o(r.identified_wn0_hz, 1.0, 2)
+    );
+    s += &format!(
+        "offset: {} µm -> {} µm; bias of magnet p {} A -> {} A\n",
+        o(r.offset_before_m, 1e6, 3),
+        o(r.offset_after_m, 1e6, 3),
+        o(r.bias_before_a, 1.0, 4),
+        o(r.bias_after_a, 1.0, 4)
+    );
+    s += &format!(
+        "PD: Kp* = {}, Kd* = {}: zeta = {} (target {}), wn* = {} (target {})\n",
+        o(r.kp_star, 1.0, 3),
+        o(r.kd_star, 1.0, 3),
+        o(r.measured_zeta, 1.0, 3),
+        r.target_zeta,
+        o(r.measured_wn_star, 1.0, 3),
+        r.target_wn_star
+    );
+    match &r.failure {
+        Some(f) => s += &format!("tuning FAILED: {f}; the coils are off\n"),
+        None => s += "tuning succeeded: levitating with the tuned gains\n",
+    }
+    s
+}
+
+/// Three panels: the relay oscillation (Fig. 5), the offset during the
+/// bias adjustment (Fig. 6), the first and the last initial-value
+/// response of the PD tuning (Fig. 7).
+pub fn plot(path: &Path, rows: &[TraceRow], report: &Report) -> anyhow::Result<()> {
+    crate::plot::register_fonts()?;
+    let root = BitMapBackend::new(path, (1500, 500)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let panels = root.split_evenly((1, 3));
+    let in_stage = |s: Stage| -> Vec<(f64, f64)> {
+        rows.iter()
+            .filter(|r| r.stage == s && r.x_meas_m.is_finite())
+            .map(|r| (r.t_s, r.x_meas_m * 1e6))
+            .collect()
+    };
+    // The relay's last 100 ms, as in Fig. 5.
+    let relay = in_stage(Stage::Relay);
+    let relay_end = relay.last().map(|p| p.0).unwrap_or(0.0);
+    let relay: Vec<(f64, f64)> = relay
+        .into_iter()
+        .filter(|p| p.0 >= relay_end - 0.1)
+        .map(|(t, x)| ((t - relay_end + 0.1) * 1e3, x))
+        .collect();
+    panel(
+        &panels[0],
+        "(b) relay oscillation",
+        "t (ms)",
+        "x (µm)",
+        &[("x", relay)],
+    )?;
+    let bias = in_stage(Stage::BiasAdjustment);
+    let smooth = moving_mean(&bias, 50);
+    panel(
+        &panels[1],
+        "(d) bias adjustment",
+        "t (s)",
+        "x (µm)",
+        &[("x", bias), ("10 ms mean", smooth)],
+    )?;
+    // Responses of stage (e): segments between reference changes.
+    let tuning: Vec<&TraceRow> = rows.iter().filter(|r| r.stage == Stage::PdTuning).collect();
+    let mut segments: Vec<Vec<&TraceRow>> = Vec::new();
+    for r in tuning {
+        match segments.last_mut() {
+            Some(seg) if seg.last().is_some_and(|l| l.reference_m == r.reference_m) => seg.push(r),
+            _ => segments.push(vec![r]),
+        }
+    }
+    let normalised = |seg: &[&TraceRow]| -> Vec<(f64, f64)> {
+        let Some(first) = seg.first() else {
+            return Vec::new();
+        };
+        // As a unit step: from the mean before the step to the final value.
+        let t0 = first.t_s;
+        let x0 = first.x_meas_m;
+        let tail = &seg[seg.len() - seg.len() / 5..];
+        let fin = tail.iter().map(|r| r.x_meas_m).sum::<f64>() / tail.len().max(1) as f64;
+        seg.iter()
+            .map(|r| ((r.t_s - t0) * 1e3, (r.x_meas_m - x0) / (fin - x0)))
+            .collect()
+    };
+    let mut series = Vec::new();
+    if let Some(first) = segments.first() {
+        series.push(("before tuning", normalised(first)));
+    }
+    if segments.len() > 1 {
+        if let Some(last) = segments.last() {
+            series.push(("after tuning", normalised(last)));
+        }
+    }
+    let title = match (report.measured_zeta, report.measured_wn_star) {
+        (Some(z), Some(w)) => format!("(e) responses: zeta {z:.2}, wn* {w:.2}"),
+        _ => "(e) responses".to_string(),
+    };
+    panel(
+        &panels[2],
+        &title,
+        "t after the step (ms)",
+        "x, normalised",
+        &series,
+    )?;
+    root.present()?;
+    Ok(())
+}
+
+/// Mean of each point's last `n` values (fewer at the start).
+fn moving_mean(pts: &[(f64, f64)], n: usize) -> Vec<(f64, f64)> {
+    let mut sum = 0.0;
+    pts.iter()
+        .enumerate()
+        .map(|(k, &(t, y))| {
+            sum += y;
+            if k >= n {
+                sum -= pts[k - n].1;
+            }
+            (t, sum / (k + 1).min(n) as f64)
+        })
+        .collect()
+}
+
+fn panel(
+    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    series: &[(&str, Vec<(f64, f64)>)],
+) -> anyhow::Result<()> {
+    let pts = series.iter().flat_map(|(_, s)| s.iter());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for (x, y) in pts {
+        x0 = x0.min(*x);
+        x1 = x1.max(*x);
+        y0 = y0.min(*y);
+        y1 = y1.max(*y);
+    }
+    if x0 >= x1 {
+        (x0, x1) = (0.0, 1.0);
+    }
+    if y0 >= y1 {
+        (y0, y1) = (-1.0, 1.0);
+    }
+    let pad = (y1 - y0) * 0.08;
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(56)
+        .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style(("sans-serif", 14))
+        .draw()?;
+    let colours = [RGBColor(31, 119, 180), RGBColor(214, 39, 40)];
+    for (i, (name, s)) in series.iter().enumerate() {
+        let c = colours[i % colours.len()];
+        chart
+            .draw_series(LineSeries::new(s.iter().copied(), c.stroke_width(2)))?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(3)));
+    }
+    if series.len() > 1 {
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .label_font(("sans-serif", 14))
+            .background_style(WHITE.mix(0.85))
+            .draw()?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn design_report_gives_the_papers_wn0_and_eq_15() {
+        let rig = PushPullRig::built_in().expect("rig");
+        let v = design_report(&rig);
+        let hz = v["wn0_hz"].as_f64().unwrap_or(0.0);
+        assert!((hz - 34.0).abs() < 0.05, "{hz}");
+        // beta = 0.024 needs the paper's 0.2964 A.
+        let bias = v["balancing_bias_a"].as_f64().unwrap_or(0.0);
+        assert!((bias - 0.2964).abs() < 0.0002, "{bias}");
+    }
+
+    #[test]
+    fn realtime_clock_is_refused_clearly() {
+        let rig = PushPullRig::built_in().expect("rig");
+        let e = run(&rig, Targets::PAPER, Clock::Realtime, None, None)
+            .expect_err("refused")
+            .to_string();
+        assert!(e.contains("--clock lockstep"), "{e}");
+    }
+}

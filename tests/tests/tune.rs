@@ -1,0 +1,162 @@
+//! `supervisor tune` and `supervisor design --rig pushpull` as a user runs
+//! them: the JSON they promise, a clean failure of stage (b), refusals.
+
+use maglev_tests::{scratch, supervisor};
+
+fn json_of(path: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).expect("json written");
+    serde_json::from_str(&text).expect("json parses")
+}
+
+#[test]
+fn tune_writes_the_promised_json_and_a_plot() {
+    let dir = scratch("tune-json");
+    let (json, png) = (dir.join("tune.json"), dir.join("tune.png"));
+    let out = supervisor(&[
+        "tune",
+        "--rig",
+        "pushpull",
+        "--zeta",
+        "0.7",
+        "--wn-star",
+        "1.5",
+        "--json",
+        json.to_str().expect("utf-8"),
+        "--plot",
+        png.to_str().expect("utf-8"),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // One progress line per stage, then the summary.
+    for label in [
+        "(a) sensor",
+        "(b) relay",
+        "(c) auto-levitation",
+        "(d) bias",
+        "(e) PD tuning",
+    ] {
+        assert!(stdout.contains(label), "{label} missing from\n{stdout}");
+    }
+    let v = json_of(&json);
+    for key in [
+        "identified_wn0_hz",
+        "offset_before_m",
+        "offset_after_m",
+        "bias_before_a",
+        "bias_after_a",
+        "kp_star",
+        "kd_star",
+        "target_zeta",
+        "target_wn_star",
+        "measured_zeta",
+        "measured_wn_star",
+        "model_wn0_hz",
+    ] {
+        assert!(
+            v[key].as_f64().is_some_and(f64::is_finite),
+            "{key}: {}",
+            v[key]
+        );
+    }
+    assert_eq!(v["target_zeta"].as_f64(), Some(0.7));
+    let zeta = v["measured_zeta"].as_f64().unwrap_or(0.0);
+    assert!((zeta / 0.7 - 1.0).abs() < 0.1, "zeta {zeta}");
+    let stages = v["stages"].as_array().expect("stages");
+    assert_eq!(stages.len(), 5);
+    for s in stages {
+        assert_eq!(s["ok"], true, "{s}");
+        assert!(s["duration_s"].as_f64().is_some_and(|d| d > 0.0), "{s}");
+    }
+    let bytes = std::fs::read(&png).expect("png written");
+    assert_eq!(&bytes[1..4], b"PNG");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn design_reports_the_models_wn0() {
+    let out = supervisor(&["design", "--rig", "pushpull", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let hz = v["wn0_hz"].as_f64().unwrap_or(0.0);
+    assert!((hz - 34.0).abs() < 0.05, "{hz}");
+}
+
+#[test]
+fn a_relay_reaching_the_bearings_fails_stage_b_and_says_so() {
+    let dir = scratch("tune-fail");
+    let rig = dir.join("wide-relay.toml");
+    let text = maglev::pushpull::BUILT_IN_TEXT
+        .replace("relay_hysteresis_m = 1.5e-5", "relay_hysteresis_m = 6e-5");
+    assert_ne!(
+        text,
+        maglev::pushpull::BUILT_IN_TEXT,
+        "the rig file changed its relay line"
+    );
+    std::fs::write(&rig, text).expect("rig written");
+    let json = dir.join("fail.json");
+    let out = supervisor(&[
+        "tune",
+        "--rig",
+        rig.to_str().expect("utf-8"),
+        "--json",
+        json.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("(b) relay") && stdout.contains("touch-down"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("coils are off"), "{stdout}");
+    let v = json_of(&json);
+    assert_eq!(v["succeeded"], false);
+    assert!(
+        v["kp_star"].is_null(),
+        "no gains may come out of a failed run"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_rig_files_and_targets_are_refused_before_anything_runs() {
+    let dir = scratch("tune-bad");
+    let rig = dir.join("typo.toml");
+    let text =
+        maglev::pushpull::BUILT_IN_TEXT.replace("[tuning]", "[tuning]\nrelay_curent_a = 0.2");
+    std::fs::write(&rig, text).expect("rig written");
+    let json = dir.join("never.json");
+    let out = supervisor(&[
+        "tune",
+        "--rig",
+        rig.to_str().expect("utf-8"),
+        "--json",
+        json.to_str().expect("utf-8"),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("relay_curent_a"), "{err}");
+    assert!(!json.exists(), "a refused run writes nothing");
+    let out = supervisor(&["tune", "--wn-star", "nan"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("wn*"));
+    let out = supervisor(&["tune", "--rig", "suspension"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("push-pull"));
+    // The four-process stack refuses a push-pull rig by its kind.
+    let out = supervisor(&["run", "--rig", "pushpull", "--duration", "1"]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("pushpull rig"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
