@@ -6,6 +6,7 @@ pub mod analysis;
 pub mod bearing;
 pub mod control;
 pub mod lockstep;
+pub mod lti;
 pub mod pushpull;
 pub mod record;
 pub mod rig;

@@ -1,0 +1,277 @@
+//! Continuous algebraic Riccati equation `Aᵀ X + X A − X G X + Q = 0`,
+//! stabilising solution.
+//!
+//! Method: the Hamiltonian `[A −G; −Q −Aᵀ]` is balanced (exact diagonal
+//! similarity), brought to complex Schur form, its stable eigenvalues are
+//! moved to the front, and `X = U₂ U₁⁻¹` from the leading Schur vectors
+//! (Laub). Newton steps `(A − G X)ᵀ Δ + Δ (A − G X) = −R(X)` then polish
+//! the solution, and the relative residual is checked: the shaped bearing
+//! plants (gains of 1e4, poles from 0.06 to 8000 rad/s) make the raw Schur
+//! solution lose digits that one or two Newton steps recover.
+
+use nalgebra::DMatrix;
+
+use super::linalg::{self, ComplexSchur};
+use super::lyap::lyapunov;
+use super::{check_finite, dim_err, LtiError, Result};
+
+/// Residual above which a solution is refused (relative to the size of the
+/// terms of the equation).
+pub const CARE_TOLERANCE: f64 = 1e-8;
+
+/// Stabilising solution of a CARE with its quality figures.
+#[derive(Debug, Clone)]
+pub struct CareSolution {
+    /// Symmetric stabilising solution.
+    pub x: DMatrix<f64>,
+    /// `‖R(X)‖_F / (‖Aᵀ X‖_F + ‖X A‖_F + ‖X G X‖_F + ‖Q‖_F)`.
+    pub residual: f64,
+    /// Largest real part of the eigenvalues of `A − G X` (negative).
+    pub closed_loop_abscissa: f64,
+    /// Newton refinement steps taken.
+    pub newton_steps: usize,
+}
+
+/// `Aᵀ X + X A − X B R⁻¹ Bᵀ X + Q = 0` (SciPy's `solve_continuous_are(a, b,
+/// q, r)`), `R` symmetric positive definite.
+pub fn care(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+) -> Result<CareSolution> {
+    let n = a.nrows();
+    let m = b.ncols();
+    if b.nrows() != n || r.shape() != (m, m) {
+        return Err(dim_err(
+            "Riccati equation",
+            format!(
+                "A is {}x{}, B is {}x{}, R is {}x{}",
+                a.nrows(),
+                a.ncols(),
+                b.nrows(),
+                b.ncols(),
+                r.nrows(),
+                r.ncols()
+            ),
+        ));
+    }
+    check_finite("B of the Riccati equation", b)?;
+    check_finite("R of the Riccati equation", r)?;
+    let chol = r.clone().cholesky().ok_or_else(|| {
+        LtiError::InvalidParameter("R of the Riccati equation is not positive definite".into())
+    })?;
+    let g = b * chol.solve(&b.transpose());
+    care_general(a, &g, q)
+}
+
+/// `Aᵀ X + X A − X G X + Q = 0` with `G`, `Q` symmetric (positive
+/// semidefinite for the usual existence theory).
+pub fn care_general(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> Result<CareSolution> {
+    let n = a.nrows();
+    if a.ncols() != n || g.shape() != (n, n) || q.shape() != (n, n) {
+        return Err(dim_err(
+            "Riccati equation",
+            format!(
+                "A is {}x{}, G is {}x{}, Q is {}x{}",
+                a.nrows(),
+                a.ncols(),
+                g.nrows(),
+                g.ncols(),
+                q.nrows(),
+                q.ncols()
+            ),
+        ));
+    }
+    check_finite("A of the Riccati equation", a)?;
+    check_finite("G of the Riccati equation", g)?;
+    check_finite("Q of the Riccati equation", q)?;
+    if n == 0 {
+        return Ok(CareSolution {
+            x: DMatrix::zeros(0, 0),
+            residual: 0.0,
+            closed_loop_abscissa: f64::NEG_INFINITY,
+            newton_steps: 0,
+        });
+    }
+    let mut g = g.clone();
+    let mut q = q.clone();
+    linalg::symmetrize(&mut g);
+    linalg::symmetrize(&mut q);
+
+    // Balanced and unbalanced Hamiltonian each give a candidate; the one with
+    // the smaller residual after refinement wins. Balancing nearly always
+    // helps, but Parlett–Reinsch can hurt when small entries matter.
+    let mut best: Option<CareSolution> = None;
+    let mut first_err: Option<LtiError> = None;
+    for balanced in [true, false] {
+        match schur_solution(a, &g, &q, balanced).and_then(|x0| refine(a, &g, &q, x0)) {
+            Ok(sol) => {
+                let better = best.as_ref().is_none_or(|b| sol.residual < b.residual);
+                if better {
+                    best = Some(sol);
+                }
+                if best.as_ref().is_some_and(|b| b.residual < 1e-13) {
+                    break;
+                }
+            }
+            Err(e) => {
+                if first_err.is_none() {
+                    first_err = Some(e);
+                }
+            }
+        }
+    }
+    let Some(sol) = best else {
+        return Err(first_err
+            .unwrap_or_else(|| LtiError::NoStabilizingSolution("Schur method failed".into())));
+    };
+    if sol.closed_loop_abscissa.is_nan() || sol.closed_loop_abscissa >= 0.0 {
+        return Err(LtiError::NoStabilizingSolution(format!(
+            "A - G X has an eigenvalue with real part {:.3e}",
+            sol.closed_loop_abscissa
+        )));
+    }
+    if sol.residual.is_nan() || sol.residual > CARE_TOLERANCE {
+        return Err(LtiError::RiccatiInaccurate {
+            residual: sol.residual,
+            tolerance: CARE_TOLERANCE,
+        });
+    }
+    Ok(sol)
+}
+
+/// Laub's Schur method on the (optionally balanced) Hamiltonian.
+fn schur_solution(
+    a: &DMatrix<f64>,
+    g: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    balanced: bool,
+) -> Result<DMatrix<f64>> {
+    let n = a.nrows();
+    let mut h = DMatrix::zeros(2 * n, 2 * n);
+    h.view_mut((0, 0), (n, n)).copy_from(a);
+    h.view_mut((0, n), (n, n)).copy_from(&(-g));
+    h.view_mut((n, 0), (n, n)).copy_from(&(-q));
+    h.view_mut((n, n), (n, n)).copy_from(&(-a.transpose()));
+    let (hb, d) = if balanced {
+        linalg::balance(&h)
+    } else {
+        (h.clone(), nalgebra::DVector::from_element(2 * n, 1.0))
+    };
+    let hnorm = hb.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    let mut s = ComplexSchur::new(linalg::to_complex(&hb))?;
+    let ev = s.eigenvalues();
+    // Eigenvalues on (or numerically at) the imaginary axis: no stabilising
+    // solution. Relative to each eigenvalue: a defective pair on the axis
+    // (e.g. an uncontrollable oscillator) splits by about √ε ≈ 1.5e-8, so
+    // damping below 1e-7 counts as "on the axis".
+    if let Some(bad) = ev
+        .iter()
+        .find(|z| z.re.abs() <= 1e-7 * z.norm() + 1e-14 * hnorm || !z.re.is_finite())
+    {
+        return Err(LtiError::NoStabilizingSolution(format!(
+            "the Hamiltonian has an eigenvalue on the imaginary axis ({:.6e}{:+.6e}i): \
+             (A, B) not stabilisable or (Q, A) has an undetectable mode on the axis",
+            bad.re, bad.im
+        )));
+    }
+    let k = s.reorder(|z| z.re < 0.0);
+    if k != n {
+        return Err(LtiError::NoStabilizingSolution(format!(
+            "the Hamiltonian has {k} stable eigenvalues, {n} needed"
+        )));
+    }
+    // Invariant subspace of H is D·U(:, 0..n).
+    let mut u1 = s.z.view((0, 0), (n, n)).into_owned();
+    let mut u2 = s.z.view((n, 0), (n, n)).into_owned();
+    for i in 0..n {
+        for j in 0..n {
+            u1[(i, j)] *= d[i];
+            u2[(i, j)] *= d[n + i];
+        }
+    }
+    // X = U₂ U₁⁻¹  ⇔  U₁ᵀ Xᵀ = U₂ᵀ.
+    let xt = linalg::solve_c(
+        &u1.transpose(),
+        &u2.transpose(),
+        "U1 block of the stable invariant subspace",
+    )
+    .map_err(|_| {
+        LtiError::NoStabilizingSolution(
+            "the stable invariant subspace has a singular U1 block".into(),
+        )
+    })?;
+    let xc = xt.transpose();
+    let mut x = xc.map(|v| v.re);
+    linalg::symmetrize(&mut x);
+    Ok(x)
+}
+
+pub(crate) fn residual_matrix(
+    a: &DMatrix<f64>,
+    g: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    x: &DMatrix<f64>,
+) -> (DMatrix<f64>, f64) {
+    let atx = a.transpose() * x;
+    let xa = x * a;
+    let xgx = x * g * x;
+    let mut r = &atx + &xa - &xgx + q;
+    linalg::symmetrize(&mut r);
+    let scale = linalg::fro(&atx) + linalg::fro(&xa) + linalg::fro(&xgx) + linalg::fro(q);
+    let rel = if scale > 0.0 {
+        linalg::fro(&r) / scale
+    } else {
+        linalg::fro(&r)
+    };
+    (r, rel)
+}
+
+/// Newton–Kleinman polishing; keeps the best iterate.
+fn refine(
+    a: &DMatrix<f64>,
+    g: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    x0: DMatrix<f64>,
+) -> Result<CareSolution> {
+    let (mut r, mut rel) = residual_matrix(a, g, q, &x0);
+    if !rel.is_finite() {
+        return Err(LtiError::NoStabilizingSolution(
+            "the Schur solution overflowed".into(),
+        ));
+    }
+    let mut x = x0;
+    let mut steps = 0;
+    for _ in 0..6 {
+        if rel < 1e-14 {
+            break;
+        }
+        let ac = a - g * &x;
+        // (A − G X)ᵀ Δ + Δ (A − G X) + R = 0.
+        let Ok(delta) = lyapunov(&ac.transpose(), &r) else {
+            break;
+        };
+        let mut xn = &x + delta;
+        linalg::symmetrize(&mut xn);
+        let (rn, reln) = residual_matrix(a, g, q, &xn);
+        if reln.is_nan() || reln >= rel {
+            break;
+        }
+        x = xn;
+        r = rn;
+        rel = reln;
+        steps += 1;
+    }
+    let ac = a - g * &x;
+    let abscissa = linalg::eigenvalues(&ac)?
+        .iter()
+        .map(|z| z.re)
+        .fold(f64::NEG_INFINITY, f64::max);
+    Ok(CareSolution {
+        x,
+        residual: rel,
+        closed_loop_abscissa: abscissa,
+        newton_steps: steps,
+    })
+}
