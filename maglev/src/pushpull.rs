@@ -613,6 +613,217 @@ impl PdController {
     }
 }
 
+/// A per-tick control law of the push-pull axis: what `control-proc`
+/// runs on every measurement while the supervisor's tuner decides which
+/// law comes next. The tuner runs an identical copy, so that both see the
+/// same calibrated position, rate and bias.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Law {
+    /// Both coils off.
+    Safe,
+    /// Fixed coil currents of magnets p and n, A.
+    Open { ip: f64, in_: f64 },
+    /// Relay of amplitude `current_a` on x + `lead_s` dx/dt with
+    /// hysteresis `hysteresis_m`, around bias `bias_a`.
+    Relay {
+        current_a: f64,
+        lead_s: f64,
+        hysteresis_m: f64,
+        bias_a: f64,
+    },
+    /// The PD of eq. (7); `bias_p_a: None` keeps the bias of magnet p as the
+    /// integrator left it; `bias_gain` > 0 runs the integrator.
+    Pd {
+        kp_star: f64,
+        kd_star: f64,
+        t0_s: f64,
+        bias_p_a: Option<f64>,
+        bias_n_a: f64,
+        bias_gain: f64,
+        reference_m: f64,
+    },
+}
+
+impl Law {
+    /// Whether every number in the law is finite and sensible for a rig
+    /// with current limit `max_current_a`: a law from another process is
+    /// checked before it drives a coil.
+    pub fn validate(&self, max_current_a: f64) -> Result<(), String> {
+        let finite = |name: &str, v: f64| {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{name} = {v} is not finite"))
+            }
+        };
+        let current = |name: &str, v: f64| {
+            finite(name, v)?;
+            if (0.0..=max_current_a).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("{name} = {v} A is outside 0 .. {max_current_a} A"))
+            }
+        };
+        match *self {
+            Law::Safe => Ok(()),
+            Law::Open { ip, in_ } => {
+                current("ip", ip)?;
+                current("in", in_)
+            }
+            Law::Relay {
+                current_a,
+                lead_s,
+                hysteresis_m,
+                bias_a,
+            } => {
+                current("relay current", current_a)?;
+                current("bias", bias_a)?;
+                finite("lead", lead_s)?;
+                finite("hysteresis", hysteresis_m)
+            }
+            Law::Pd {
+                kp_star,
+                kd_star,
+                t0_s,
+                bias_p_a,
+                bias_n_a,
+                bias_gain,
+                reference_m,
+            } => {
+                if !(kp_star > 1.0 && kp_star.is_finite()) {
+                    return Err(format!("Kp* = {kp_star} must exceed 1"));
+                }
+                if !(kd_star > 0.0 && kd_star.is_finite()) {
+                    return Err(format!("Kd* = {kd_star} must be positive"));
+                }
+                if !(t0_s > 0.0 && t0_s.is_finite()) {
+                    return Err(format!("t0 = {t0_s} s must be positive"));
+                }
+                if let Some(b) = bias_p_a {
+                    current("bias p", b)?;
+                }
+                current("bias n", bias_n_a)?;
+                finite("bias gain", bias_gain)?;
+                finite("reference", reference_m)
+            }
+        }
+    }
+}
+
+/// Runs a [`Law`] tick by tick, keeping the rate estimate and the bias
+/// integrator across law changes (bumpless).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LawRunner {
+    pub law: Law,
+    pub pd: PdController,
+    relay_high: bool,
+}
+
+/// One tick of a law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LawOutput {
+    /// Calibrated displacement, m.
+    pub x: f64,
+    /// Coil current commands of magnets p and n, A.
+    pub ip: f64,
+    pub in_: f64,
+    /// Bias of magnet p now, A (the integrator's state).
+    pub bias_p: f64,
+    pub safe: bool,
+}
+
+impl LawRunner {
+    /// Starts in the safe state with no calibration.
+    pub fn new(rig: &PushPullRig) -> LawRunner {
+        LawRunner {
+            law: Law::Safe,
+            pd: PdController::new(
+                &rig.params(),
+                1.0,
+                2.0,
+                1.0,
+                SensorCalibration::IDENTITY,
+                rig.controller.rate_hz,
+                rig.controller.derivative_filter_hz,
+            ),
+            relay_high: true,
+        }
+    }
+
+    pub fn set(&mut self, law: Law, calibration: SensorCalibration) {
+        self.pd.calibration = calibration;
+        if let Law::Pd {
+            kp_star,
+            kd_star,
+            t0_s,
+            bias_p_a,
+            bias_n_a,
+            bias_gain,
+            ..
+        } = law
+        {
+            self.pd.kp_star = kp_star;
+            self.pd.kd_star = kd_star;
+            self.pd.t0 = t0_s;
+            if let Some(b) = bias_p_a {
+                self.pd.bias_p = b;
+            }
+            self.pd.bias_n = bias_n_a;
+            self.pd.bias_gain = bias_gain;
+        }
+        self.law = law;
+    }
+
+    pub fn calibration(&self) -> SensorCalibration {
+        self.pd.calibration
+    }
+
+    pub fn step(&mut self, reading: f64) -> LawOutput {
+        let x = self.pd.calibration.displacement(reading);
+        let (ip, in_, safe) = match self.law {
+            Law::Safe => {
+                self.pd.observe(x);
+                (0.0, 0.0, true)
+            }
+            Law::Open { ip, in_ } => {
+                self.pd.observe(x);
+                (ip, in_, false)
+            }
+            Law::Relay {
+                current_a,
+                lead_s,
+                hysteresis_m,
+                bias_a,
+            } => {
+                let v = self.pd.observe(x);
+                let e = x + lead_s * v;
+                if self.relay_high && e > hysteresis_m {
+                    self.relay_high = false;
+                } else if !self.relay_high && e < -hysteresis_m {
+                    self.relay_high = true;
+                }
+                let i = if self.relay_high {
+                    current_a
+                } else {
+                    -current_a
+                };
+                (bias_a + i, bias_a - i, false)
+            }
+            Law::Pd { reference_m, .. } => {
+                let o = self.pd.step(reading, reference_m);
+                (o.ip, o.in_, false)
+            }
+        };
+        LawOutput {
+            x,
+            ip,
+            in_,
+            bias_p: self.pd.bias_p,
+            safe,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

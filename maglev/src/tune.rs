@@ -9,7 +9,7 @@
 //! bias Ib, the touch-down clearance and the current limit; it never sees
 //! the mass, the force constant or the mismatch.
 
-use crate::pushpull::{PdController, PushPullRig, SensorCalibration, TuningSection};
+use crate::pushpull::{Law, LawRunner, PushPullRig, SensorCalibration, TuningSection};
 use serde::Serialize;
 use std::f64::consts::PI;
 
@@ -130,8 +130,13 @@ pub struct Report {
     pub failure: Option<String>,
 }
 
+/// Measurements between a tuner's decision and the tick its new law acts
+/// on: time for the law to reach `control-proc` over the bus, the same in
+/// lock-step so that both clocks run the same sequence.
+pub const LAW_DELAY_TICKS: u64 = 10;
+
 /// The state of the running stage.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 enum Phase {
     /// Pull with magnet p (`first`) or n, average the readings of the
     /// last third.
@@ -140,7 +145,7 @@ enum Phase {
         sum: f64,
         n: u32,
     },
-    Relay(RelayPhase),
+    Relay(Box<RelayPhase>),
     Levitate,
     Bias {
         since_s: f64,
@@ -151,15 +156,13 @@ enum Phase {
     Finished,
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 struct RelayPhase {
-    high: bool,
-    sum: f64,
-    n: u32,
     min: f64,
     max: f64,
     /// Upward crossings of the window's running mean, s.
     crossings: Vec<f64>,
+    last: Option<(f64, f64)>,
     /// Extremes since the last crossing, and the sum of complete cycles'
     /// peak-to-peak values (the mean of those is the amplitude: a slowly
     /// wandering cycle would inflate max - min).
@@ -167,22 +170,32 @@ struct RelayPhase {
     cycle_max: f64,
     p2p_sum: f64,
     cycles: u32,
-    last: Option<(f64, f64)>,
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 struct TunePhase {
-    /// Samples of calibrated displacement since the step, m.
+    /// Samples of calibrated displacement since the step acted, m.
     samples: Vec<f64>,
     /// How many samples the response takes.
     needed: usize,
+    /// Tick from which the step acts.
+    from_tick: u64,
     /// Reference before and after the step, m.
     from: f64,
     to: f64,
 }
 
+/// A law the tuner has decided on, and the tick it acts from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LawChange {
+    /// Index of the measurement (0 = the first the tuner saw) it acts on.
+    pub from_tick: u64,
+    pub law: Law,
+    pub calibration: SensorCalibration,
+}
+
 /// The auto-tuning sequence.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Tuner {
     cfg: TuningSection,
     targets: Targets,
@@ -191,14 +204,24 @@ pub struct Tuner {
     touchdown: f64,
     dt: f64,
     t: f64,
+    /// Measurements seen so far.
+    ticks: u64,
     stage: Stage,
     stage_start: f64,
     phase: Phase,
     calibration: SensorCalibration,
     readings: [f64; 2],
-    pd: Option<PdController>,
+    /// The law as `control-proc` runs it (a replica).
+    runner: LawRunner,
+    /// Decided, not yet acting.
+    pending: Option<LawChange>,
+    /// Decided since the last [`Tuner::take_change`].
+    outbox: Option<LawChange>,
+    /// t0 of the identified wn0, s.
+    t0: f64,
+    kp_star: f64,
+    kd_star: f64,
     reference: f64,
-    derivative_filter_hz: f64,
     /// Mean calibrated displacement over a sliding window (levitation, bias).
     window: Window,
     pub report: Report,
@@ -258,14 +281,19 @@ impl Tuner {
     pub fn new(rig: &PushPullRig, targets: Targets) -> Tuner {
         let rate = rig.sensors.rate_hz;
         let window = (0.05 * rate).round() as usize;
+        let mut runner = LawRunner::new(rig);
+        let bias = rig.rotor.bias_current_a;
+        let first = Law::Open { ip: bias, in_: 0.0 };
+        runner.set(first, SensorCalibration::IDENTITY);
         Tuner {
             cfg: rig.tuning.clone(),
             targets,
             gap: rig.rotor.nominal_gap_m,
-            bias: rig.rotor.bias_current_a,
+            bias,
             touchdown: rig.rotor.touchdown_m,
             dt: 1.0 / rate,
             t: 0.0,
+            ticks: 0,
             stage: Stage::Calibration,
             stage_start: 0.0,
             phase: Phase::Calibrate {
@@ -275,9 +303,17 @@ impl Tuner {
             },
             calibration: SensorCalibration::IDENTITY,
             readings: [0.0; 2],
-            pd: None,
+            runner,
+            pending: None,
+            outbox: Some(LawChange {
+                from_tick: 0,
+                law: first,
+                calibration: SensorCalibration::IDENTITY,
+            }),
+            t0: f64::NAN,
+            kp_star: rig.tuning.levitation_kp_star,
+            kd_star: rig.tuning.levitation_kd_star,
             reference: 0.0,
-            derivative_filter_hz: rig.controller.derivative_filter_hz,
             window: Window::new(window),
             report: Report {
                 target_zeta: targets.zeta,
@@ -296,13 +332,43 @@ impl Tuner {
         self.stage
     }
 
-    /// The PD controller as tuned so far (after stage (b)).
-    pub fn controller(&self) -> Option<&PdController> {
-        self.pd.as_ref()
+    /// The law replica: the law acting now and its state.
+    pub fn runner(&self) -> &LawRunner {
+        &self.runner
+    }
+
+    /// The law decided since the last call, for `control-proc`.
+    pub fn take_change(&mut self) -> Option<LawChange> {
+        self.outbox.take()
     }
 
     fn elapsed(&self) -> f64 {
         self.t - self.stage_start
+    }
+
+    /// Decides on `law`, acting `LAW_DELAY_TICKS` measurements from now
+    /// (the safe state from the next one).
+    fn decide(&mut self, law: Law) {
+        let delay = if law == Law::Safe { 1 } else { LAW_DELAY_TICKS };
+        let change = LawChange {
+            from_tick: self.ticks + delay,
+            law,
+            calibration: self.calibration,
+        };
+        self.pending = Some(change);
+        self.outbox = Some(change);
+    }
+
+    fn pd_law(&self, bias_p: Option<f64>, bias_gain: f64) -> Law {
+        Law::Pd {
+            kp_star: self.kp_star,
+            kd_star: self.kd_star,
+            t0_s: self.t0,
+            bias_p_a: bias_p,
+            bias_n_a: self.bias,
+            bias_gain,
+            reference_m: self.reference,
+        }
     }
 
     fn end_stage(&mut self, ok: bool, message: String) {
@@ -315,7 +381,7 @@ impl Tuner {
         if !ok {
             self.report.failure = Some(format!("stage {} failed: {message}", self.stage.label()));
             self.phase = Phase::Finished;
-            self.pd = None;
+            self.decide(Law::Safe);
             return;
         }
         let next = Stage::ALL
@@ -335,38 +401,45 @@ impl Tuner {
         }
     }
 
-    /// One measurement in, one actuation out.
+    /// One measurement in, one actuation out: the acting law's, then the
+    /// stage's decision on what law comes next.
     pub fn step(&mut self, reading: f64) -> TunerStep {
+        if let Some(p) = self.pending.filter(|p| p.from_tick <= self.ticks) {
+            self.runner.set(p.law, p.calibration);
+            self.pending = None;
+        }
+        self.ticks += 1;
         self.t += self.dt;
         let stage = self.stage;
+        let out = self.runner.step(reading);
+        let actuation = if out.safe {
+            Actuation::Safe
+        } else {
+            Actuation::Currents {
+                ip: out.ip,
+                in_: out.in_,
+            }
+        };
         let cal_done = !matches!(self.phase, Phase::Calibrate { .. });
         let x = if cal_done {
             self.calibration.displacement(reading)
         } else {
             f64::NAN
         };
-        let actuation = if !reading.is_finite() {
-            self.end_stage(false, format!("the sensor read {reading}"));
-            Actuation::Safe
+        if !reading.is_finite() {
+            if !self.finished() {
+                self.end_stage(false, format!("the sensor read {reading}"));
+            }
         } else {
             match std::mem::replace(&mut self.phase, Phase::Finished) {
                 Phase::Calibrate { first, sum, n } => self.calibrate(reading, first, sum, n),
                 Phase::Relay(r) => self.relay(x, r),
-                Phase::Levitate => self.levitate(reading, x),
-                Phase::Bias { since_s } => self.adjust_bias(reading, x, since_s),
-                Phase::Tune(p) => self.tune(reading, x, p),
-                Phase::Finished => match self.pd.as_mut() {
-                    Some(pd) if self.report.succeeded => {
-                        let o = pd.step(reading, self.reference);
-                        Actuation::Currents {
-                            ip: o.ip,
-                            in_: o.in_,
-                        }
-                    }
-                    _ => Actuation::Safe,
-                },
+                Phase::Levitate => self.levitate(x),
+                Phase::Bias { since_s } => self.adjust_bias(x, since_s),
+                Phase::Tune(p) => self.tune(x, p),
+                Phase::Finished => {}
             }
-        };
+        }
         TunerStep {
             actuation,
             stage,
@@ -375,7 +448,7 @@ impl Tuner {
         }
     }
 
-    fn calibrate(&mut self, reading: f64, first: bool, sum: f64, n: u32) -> Actuation {
+    fn calibrate(&mut self, reading: f64, first: bool, sum: f64, n: u32) {
         let period = self.cfg.calibration_s;
         let e = self.elapsed() - if first { 0.0 } else { period };
         let (mut sum, mut n) = (sum, n);
@@ -383,134 +456,85 @@ impl Tuner {
             sum += reading;
             n += 1;
         }
-        if e >= period {
-            let mean = sum / n.max(1) as f64;
-            if first {
-                self.readings[0] = mean;
-                self.phase = Phase::Calibrate {
-                    first: false,
-                    sum: 0.0,
-                    n: 0,
-                };
-                return Actuation::Currents {
-                    ip: 0.0,
-                    in_: self.bias,
-                };
-            }
-            self.readings[1] = mean;
-            let [sp, sn] = self.readings;
-            let gain = (sp - sn) / (2.0 * self.touchdown);
-            if !(0.5..=2.0).contains(&gain) {
-                self.end_stage(
-                    false,
-                    format!(
-                        "pulled against magnet p the sensor read {sp:.4e} m, against magnet n {sn:.4e} m: \
-                         a gain of {gain:.3} against a clearance of {:.3e} m; check the sensor and the magnets' wiring",
-                        self.touchdown
-                    ),
-                );
-                return Actuation::Safe;
-            }
-            self.calibration = SensorCalibration {
-                offset_m: (sp + sn) / 2.0,
-                gain,
-            };
-            self.report.sensor_offset_m = Some(self.calibration.offset_m);
-            self.report.sensor_gain = Some(gain);
-            self.end_stage(
-                true,
-                format!(
-                    "offset {:.2} µm, gain {gain:.4}",
-                    self.calibration.offset_m * 1e6
-                ),
-            );
-            self.pd = Some(PdController::new(
-                &self.known_params(),
-                1.0,
-                1.0,
-                1.0,
-                self.calibration,
-                1.0 / self.dt,
-                self.derivative_filter_hz,
-            ));
-            self.phase = Phase::Relay(RelayPhase {
-                high: true,
+        if e < period {
+            self.phase = Phase::Calibrate { first, sum, n };
+            return;
+        }
+        let mean = sum / n.max(1) as f64;
+        if first {
+            self.readings[0] = mean;
+            self.phase = Phase::Calibrate {
+                first: false,
                 sum: 0.0,
                 n: 0,
-                min: f64::MAX,
-                max: f64::MIN,
-                crossings: Vec::with_capacity(MAX_CROSSINGS),
-                last: None,
-                cycle_min: f64::MAX,
-                cycle_max: f64::MIN,
-                p2p_sum: 0.0,
-                cycles: 0,
-            });
-            return Actuation::Currents {
-                ip: 0.0,
-                in_: self.bias,
             };
-        }
-        self.phase = Phase::Calibrate { first, sum, n };
-        if first {
-            Actuation::Currents {
-                ip: self.bias,
-                in_: 0.0,
-            }
-        } else {
-            Actuation::Currents {
+            self.decide(Law::Open {
                 ip: 0.0,
                 in_: self.bias,
-            }
+            });
+            return;
         }
-    }
-
-    /// What the user entered, as the PD controller needs it.
-    fn known_params(&self) -> crate::pushpull::Params {
-        crate::pushpull::Params {
-            mass: f64::NAN,
-            gap: self.gap,
-            bias: self.bias,
-            kp: f64::NAN,
-            kn: f64::NAN,
-            static_force: 0.0,
-            touchdown: self.touchdown,
+        self.readings[1] = mean;
+        let [sp, sn] = self.readings;
+        let gain = (sp - sn) / (2.0 * self.touchdown);
+        if !(0.5..=2.0).contains(&gain) {
+            self.end_stage(
+                false,
+                format!(
+                    "pulled against magnet p the sensor read {sp:.4e} m, against magnet n {sn:.4e} m: \
+                     a gain of {gain:.3} against a clearance of {:.3e} m; check the sensor and the magnets' wiring",
+                    self.touchdown
+                ),
+            );
+            return;
         }
-    }
-
-    fn relay(&mut self, x: f64, mut r: RelayPhase) -> Actuation {
-        let Some(pd) = self.pd.as_mut() else {
-            self.end_stage(false, "no controller state".into());
-            return Actuation::Safe;
+        self.calibration = SensorCalibration {
+            offset_m: (sp + sn) / 2.0,
+            gain,
         };
-        let v = pd.observe(x);
+        self.report.sensor_offset_m = Some(self.calibration.offset_m);
+        self.report.sensor_gain = Some(gain);
+        self.end_stage(
+            true,
+            format!(
+                "offset {:.2} µm, gain {gain:.4}",
+                self.calibration.offset_m * 1e6
+            ),
+        );
         let c = &self.cfg;
-        let e = x + c.relay_lead_s * v;
-        if r.high && e > c.relay_hysteresis_m {
-            r.high = false;
-        } else if !r.high && e < -c.relay_hysteresis_m {
-            r.high = true;
-        }
-        let i = if r.high {
-            c.relay_current_a
-        } else {
-            -c.relay_current_a
-        };
+        self.decide(Law::Relay {
+            current_a: c.relay_current_a,
+            lead_s: c.relay_lead_s,
+            hysteresis_m: c.relay_hysteresis_m,
+            bias_a: self.bias,
+        });
+        self.phase = Phase::Relay(Box::new(RelayPhase {
+            min: f64::MAX,
+            max: f64::MIN,
+            crossings: Vec::with_capacity(MAX_CROSSINGS),
+            last: None,
+            cycle_min: f64::MAX,
+            cycle_max: f64::MIN,
+            p2p_sum: 0.0,
+            cycles: 0,
+        }));
+    }
+
+    fn relay(&mut self, x: f64, mut r: Box<RelayPhase>) {
+        let c = &self.cfg;
         let el = self.elapsed();
         if el > c.relay_settle_s {
             if x.abs() > 0.9 * self.touchdown {
                 let msg = format!(
                     "the oscillation reached {:.1} µm, at the touch-down bearings ({:.1} µm): \
-                     lower tuning.relay_current_a ({} A) or raise tuning.relay_hysteresis_m less",
+                     lower tuning.relay_hysteresis_m ({} m) or raise tuning.relay_lead_s",
                     x.abs() * 1e6,
                     self.touchdown * 1e6,
-                    c.relay_current_a
+                    c.relay_hysteresis_m
                 );
                 self.end_stage(false, msg);
-                return Actuation::Safe;
+                return;
             }
-            r.sum += x;
-            r.n += 1;
             r.min = r.min.min(x);
             r.max = r.max.max(x);
             r.cycle_min = r.cycle_min.min(x);
@@ -532,17 +556,14 @@ impl Tuner {
             r.last = Some((self.t, x));
         }
         if el >= c.relay_settle_s + c.relay_measure_s {
-            return self.identify(r);
+            self.identify(&r);
+            return;
         }
         self.phase = Phase::Relay(r);
-        Actuation::Currents {
-            ip: self.bias + i,
-            in_: self.bias - i,
-        }
     }
 
     /// Eq. (8)-(10) from the measured cycle, then stage (c).
-    fn identify(&mut self, r: RelayPhase) -> Actuation {
+    fn identify(&mut self, r: &RelayPhase) {
         // The first crossing may come from a centre still being found.
         let cs = if r.crossings.len() > 2 {
             &r.crossings[1..]
@@ -559,11 +580,13 @@ impl Tuner {
                     (r.max - r.min) / 2.0 * 1e6
                 ),
             );
-            return Actuation::Safe;
+            return;
         }
         let period = (cs[cs.len() - 1] - cs[0]) / (cs.len() - 1) as f64;
         let amplitude = r.p2p_sum / r.cycles as f64 / 2.0;
         let wd = 2.0 * PI / period;
+        // N on the amplitude of x: the lead's gain on x and its phase,
+        // which the loop's lags cancel at the cycle, leave eq. (10) as it is.
         let n = 4.0 * self.cfg.relay_current_a / (PI * amplitude);
         let q = n * self.gap / self.bias - 1.0;
         self.report.relay_period_s = Some(period);
@@ -579,7 +602,7 @@ impl Tuner {
                     q + 1.0
                 ),
             );
-            return Actuation::Safe;
+            return;
         }
         let wn0 = wd / q.sqrt();
         self.report.identified_wn0_hz = Some(wn0 / (2.0 * PI));
@@ -592,33 +615,13 @@ impl Tuner {
                 wn0 / (2.0 * PI)
             ),
         );
-        if let Some(pd) = self.pd.as_mut() {
-            pd.t0 = 1.0 / wn0;
-            pd.kp_star = self.cfg.levitation_kp_star;
-            pd.kd_star = self.cfg.levitation_kd_star;
-        }
+        self.t0 = 1.0 / wn0;
+        self.kp_star = self.cfg.levitation_kp_star;
+        self.kd_star = self.cfg.levitation_kd_star;
+        let law = self.pd_law(Some(self.bias), 0.0);
+        self.decide(law);
         self.window.clear();
         self.phase = Phase::Levitate;
-        self.pd_actuation(f64::NAN)
-    }
-
-    /// The PD on `reading` (NaN: re-use the last output's inputs is not
-    /// possible, so the command is the bias alone).
-    fn pd_actuation(&mut self, reading: f64) -> Actuation {
-        match self.pd.as_mut() {
-            Some(pd) if reading.is_finite() => {
-                let o = pd.step(reading, self.reference);
-                Actuation::Currents {
-                    ip: o.ip,
-                    in_: o.in_,
-                }
-            }
-            Some(pd) => Actuation::Currents {
-                ip: pd.bias_p,
-                in_: pd.bias_n,
-            },
-            None => Actuation::Safe,
-        }
     }
 
     /// Fails the stage if the rotor is near a touch-down bearing.
@@ -636,47 +639,44 @@ impl Tuner {
         }
     }
 
-    fn levitate(&mut self, reading: f64, x: f64) -> Actuation {
+    fn levitate(&mut self, x: f64) {
         self.phase = Phase::Levitate;
-        let act = self.pd_actuation(reading);
         let settle = self.cfg.levitation_s;
         if self.elapsed() > settle / 3.0 && self.touched_down(x, "auto-levitation") {
-            return Actuation::Safe;
+            return;
         }
         if self.elapsed() > settle - 0.05 {
             self.window.push(x);
         }
-        if self.elapsed() >= settle {
-            let (Some(mean), Some(spread)) = (self.window.mean(), self.window.spread()) else {
-                return act;
-            };
-            // Levitating: the rotor holds still, well inside the clearance.
-            if spread > 0.1 * self.touchdown {
-                self.end_stage(
-                    false,
-                    format!(
-                        "the rotor did not settle: it moved {:.1} µm in the last 50 ms",
-                        spread * 1e6
-                    ),
-                );
-                return Actuation::Safe;
-            }
-            self.report.offset_before_m = Some(mean);
-            self.report.bias_before_a = self.pd.as_ref().map(|p| p.bias_p);
-            self.end_stage(true, format!("levitating, offset {:.2} µm", mean * 1e6));
-            self.window.clear();
-            if let Some(pd) = self.pd.as_mut() {
-                pd.bias_gain = self.cfg.bias_gain;
-            }
-            self.phase = Phase::Bias { since_s: self.t };
+        if self.elapsed() < settle {
+            return;
         }
-        act
+        let (Some(mean), Some(spread)) = (self.window.mean(), self.window.spread()) else {
+            return;
+        };
+        // Levitating: the rotor holds still, well inside the clearance.
+        if spread > 0.1 * self.touchdown {
+            self.end_stage(
+                false,
+                format!(
+                    "the rotor did not settle: it moved {:.1} µm in the last 50 ms",
+                    spread * 1e6
+                ),
+            );
+            return;
+        }
+        self.report.offset_before_m = Some(mean);
+        self.report.bias_before_a = Some(self.runner.pd.bias_p);
+        self.end_stage(true, format!("levitating, offset {:.2} µm", mean * 1e6));
+        self.window.clear();
+        let law = self.pd_law(None, self.cfg.bias_gain);
+        self.decide(law);
+        self.phase = Phase::Bias { since_s: self.t };
     }
 
-    fn adjust_bias(&mut self, reading: f64, x: f64, since_s: f64) -> Actuation {
-        let act = self.pd_actuation(reading);
+    fn adjust_bias(&mut self, x: f64, since_s: f64) {
         if self.touched_down(x, "bias adjustment") {
-            return Actuation::Safe;
+            return;
         }
         self.window.push(x);
         let before = self.report.offset_before_m.unwrap_or(0.0).abs();
@@ -685,11 +685,11 @@ impl Tuner {
         let mean = self.window.mean();
         if let Some(m) = mean {
             if m.abs() <= goal && self.t - since_s > 0.1 {
-                if let Some(pd) = self.pd.as_mut() {
-                    pd.bias_gain = 0.0;
-                }
+                // The integrator stops where it is: the law's bias is the
+                // replica's now, sent with the law that starts stage (e).
+                let bias = self.runner.pd.bias_p;
                 self.report.offset_after_m = Some(m);
-                self.report.bias_after_a = self.pd.as_ref().map(|p| p.bias_p);
+                self.report.bias_after_a = Some(bias);
                 self.end_stage(
                     true,
                     format!(
@@ -697,11 +697,12 @@ impl Tuner {
                         before * 1e6,
                         m * 1e6,
                         self.report.bias_before_a.unwrap_or(f64::NAN),
-                        self.report.bias_after_a.unwrap_or(f64::NAN)
+                        bias
                     ),
                 );
-                self.phase = Phase::Tune(self.start_step(true));
-                return act;
+                let step = self.start_step(true, Some(bias));
+                self.phase = Phase::Tune(step);
+                return;
             }
         }
         if self.elapsed() > self.cfg.bias_max_s {
@@ -712,58 +713,56 @@ impl Tuner {
                 mean.unwrap_or(f64::NAN) * 1e6
             );
             self.end_stage(false, msg);
-            return Actuation::Safe;
+            return;
         }
         self.phase = Phase::Bias { since_s };
-        act
     }
 
     /// Response window, in samples: long enough for the slowest expected
     /// decay of the current gains, exp(-zeta wn t) with zeta wn = Kd*/2.
     fn response_samples(&self) -> usize {
-        let Some(pd) = self.pd.as_ref() else {
-            return 1;
-        };
-        let decay = 0.5 * pd.kd_star.max(0.2) / pd.t0;
+        let decay = 0.5 * self.kd_star.max(0.2) / self.t0;
         ((10.0 / decay).clamp(0.02, 0.5) / self.dt).round() as usize
     }
 
-    fn start_step(&mut self, up: bool) -> TunePhase {
+    /// Decides the next reference step (up or back to 0) with the current
+    /// gains; `bias_p`: the bias to fix, `None` to keep it.
+    fn start_step(&mut self, up: bool, bias_p: Option<f64>) -> TunePhase {
         let from = self.reference;
         let to = if up { self.cfg.step_m } else { 0.0 };
         self.reference = to;
+        let law = self.pd_law(bias_p, 0.0);
+        self.decide(law);
         let needed = self.response_samples();
         TunePhase {
             samples: Vec::with_capacity(needed),
             needed,
+            from_tick: self.ticks + LAW_DELAY_TICKS,
             from,
             to,
         }
     }
 
-    fn tune(&mut self, reading: f64, x: f64, mut p: TunePhase) -> Actuation {
-        let act = self.pd_actuation(reading);
+    fn tune(&mut self, x: f64, mut p: TunePhase) {
         if self.touched_down(x, "PD tuning") {
-            return Actuation::Safe;
+            return;
         }
-        p.samples.push(x);
+        if self.ticks > p.from_tick {
+            p.samples.push(x);
+        }
         if p.samples.len() < p.needed {
             self.phase = Phase::Tune(p);
-            return act;
+            return;
         }
-        let Some(pd) = self.pd.as_ref() else {
-            return Actuation::Safe;
-        };
-        let t0 = pd.t0;
-        let fit = fit_second_order(&p.samples, p.from, p.to, self.dt / t0);
+        let fit = fit_second_order(&p.samples, p.from, p.to, self.dt / self.t0);
         let Some((zeta, wn)) = fit else {
             self.end_stage(
                 false,
                 "the initial-value response could not be fitted by a second-order model".into(),
             );
-            return Actuation::Safe;
+            return;
         };
-        let (kp, kd) = (pd.kp_star, pd.kd_star);
+        let (kp, kd) = (self.kp_star, self.kd_star);
         self.report.iterations.push(Iteration {
             kp_star: kp,
             kd_star: kd,
@@ -780,12 +779,14 @@ impl Tuner {
         let tol = self.cfg.tune_tolerance;
         if e_wn2.abs() <= tol * tg.wn_star.powi(2) && e_zw.abs() <= tol * tg.zeta * tg.wn_star {
             self.reference = 0.0;
+            let law = self.pd_law(None, 0.0);
+            self.decide(law);
             let msg = format!(
                 "Kp* = {kp:.3}, Kd* = {kd:.3}: zeta = {zeta:.3}, wn* = {wn:.3} after {} responses",
                 self.report.iterations.len()
             );
             self.end_stage(true, msg);
-            return act;
+            return;
         }
         if self.report.iterations.len() as u32 >= self.cfg.tune_max_iterations {
             let msg = format!(
@@ -793,7 +794,7 @@ impl Tuner {
                 self.cfg.tune_max_iterations, tg.zeta, tg.wn_star
             );
             self.end_stage(false, msg);
-            return Actuation::Safe;
+            return;
         }
         // Eq. (18)-(19): integrate the error of wn*² into Kp* and of
         // zeta wn* into Kd* (Kd* = 2 zeta wn*, hence the 2).
@@ -804,15 +805,13 @@ impl Tuner {
                 "the rule asks for Kp* = {nkp:.3}, Kd* = {nkd:.3}, which would not levitate (Kp* > 1, Kd* > 0)"
             );
             self.end_stage(false, msg);
-            return Actuation::Safe;
+            return;
         }
-        if let Some(pd) = self.pd.as_mut() {
-            pd.kp_star = nkp;
-            pd.kd_star = nkd;
-        }
+        self.kp_star = nkp;
+        self.kd_star = nkd;
         let up = p.to == 0.0;
-        self.phase = Phase::Tune(self.start_step(up));
-        act
+        let next = self.start_step(up, None);
+        self.phase = Phase::Tune(next);
     }
 }
 
