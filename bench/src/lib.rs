@@ -10,6 +10,13 @@
 //! hits both alike. The inputs are a recorded closed-loop run of the rig
 //! levitating at its nominal gap, so every step works on realistic values.
 //!
+//! The bearing (rig 3): one step of the 36-state `K_LSDP` (`k_lsdp_step`) as a controller
+//! process runs it (`ControllerRunner::step`, the Tustin discretisation
+//! loaded from its controller file, fed the gaps of a recorded lock-step
+//! run), against one 36×36 matrix-vector product; and the whole `K_LSDP`
+//! design (appendix B), against one channel's pair of Riccati equations
+//! (`ncf_riccati` of the 12-state shaped vertical plant), its core.
+//!
 //! The hop is half a ping-pong round trip between two threads, each with
 //! its own node and ports (ports of `ipc::Service` are not `Send`), both
 //! busy-polling; the baseline is the same ping-pong over a Unix datagram
@@ -24,12 +31,18 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
+use maglev::bearing::controller_file::{self, ControllerFile};
+use maglev::bearing::{
+    k_lsdp, run_closed_loop, BearingRig, BearingSim, ControllerRunner, EndForces, Timing,
+};
 use maglev::control::SuspensionController;
+use maglev::lti::ncf_riccati;
 use maglev::rig::RigFile;
 use maglev::sensors::{Reading, SensorSuite, Truth};
 use maglev::sim::SuspensionSim;
 use maglev_bus::bus::Topic;
 use maglev_bus::{BusNode, Measurement, Rx, StackName, Tx};
+use nalgebra::DVector;
 use serde_json::{json, Value};
 
 // ---------------------------------------------------------------------------
@@ -810,6 +823,8 @@ pub fn run(cfg: &Config) -> Result<Report> {
         });
     }
 
+    entries.extend(bearing_entries(cfg, batches)?);
+
     // IPC: the bench's own stack, reclaimed first, cleaned however it ends.
     maglev_bus::reclaim(&stack)?;
     let guard = StackGuard::new(stack.clone());
@@ -849,6 +864,141 @@ pub fn run(cfg: &Config) -> Result<Report> {
         entries,
         leftovers,
     })
+}
+
+/// Periods of the recorded bearing run whose gaps feed the controller step.
+const BEARING_PERIODS: usize = 1500;
+
+/// The bearing's benchmarks (see the crate docs), each pair interleaved
+/// with its baseline.
+fn bearing_entries(cfg: &Config, batches: usize) -> Result<Vec<Entry>> {
+    let rig = BearingRig::built_in().map_err(|e| anyhow!("{e}"))?;
+    let design = k_lsdp(&rig).map_err(|e| anyhow!("K_LSDP design: {e}"))?;
+    let file = ControllerFile::from_lsdp(&design, &rig, "bearing", None)
+        .map_err(|e| anyhow!("K_LSDP controller file: {e}"))?;
+    let loaded = controller_file::load(&file.to_toml()).map_err(|e| anyhow!("{e}"))?;
+    let k = loaded.discrete().clone();
+    // Recorded inputs: K_LSDP holding a 20 N step at the left end, at the
+    // rig's 10000 rpm, one period of delay as the stack runs it.
+    let mut sim = BearingSim::new(&rig);
+    sim.clear_disturbances();
+    sim.set_external_force(EndForces {
+        left_down: 20.0,
+        ..EndForces::default()
+    });
+    let trace = run_closed_loop(&mut sim, &k, BEARING_PERIODS, Timing::OneStepDelay);
+    if trace.touchdowns != 0 {
+        bail!("the recorded bearing run touched down: K_LSDP did not hold 20 N");
+    }
+    let gaps = &trace.gaps[..];
+    let len = gaps.len();
+    let n = k.order();
+    let ac = &k.ac;
+    let mut steps = vec![
+        StepBench {
+            name: "matvec_36x36",
+            iterations: 0,
+            batch: batch(
+                || {
+                    (
+                        DVector::<f64>::zeros(n),
+                        DVector::<f64>::from_element(n, 1e-6),
+                        0usize,
+                    )
+                },
+                |(out, x, i), _k| {
+                    x[0] = gaps[*i][0];
+                    out.gemv(1.0, ac, x, 0.0);
+                    black_box(&*out);
+                    *i = next(*i, len);
+                },
+            ),
+        },
+        StepBench {
+            name: "k_lsdp_step",
+            iterations: 0,
+            batch: batch(
+                || (ControllerRunner::new(&k), 0usize),
+                |(r, i), _k| {
+                    black_box(r.step(gaps[*i]));
+                    *i = next(*i, len);
+                },
+            ),
+        },
+    ];
+    for b in steps.iter_mut() {
+        b.iterations = calibrate(&mut b.batch, cfg.batch_target, u64::MAX / 2);
+    }
+    let step_stats = measure_interleaved(batches, &mut steps)?;
+    let step_iters: Vec<u64> = steps.iter().map(|b| b.iterations).collect();
+    drop(steps);
+
+    let shaped = &design.vertical.shaped_plant;
+    let mut designs = vec![
+        StepBench {
+            name: "ncf_riccati_12",
+            iterations: 0,
+            batch: batch(
+                || (),
+                |_, _k| {
+                    black_box(ncf_riccati(shaped).ok());
+                },
+            ),
+        },
+        StepBench {
+            name: "lsdp_design",
+            iterations: 0,
+            batch: batch(
+                || (),
+                |_, _k| {
+                    black_box(k_lsdp(&rig).ok());
+                },
+            ),
+        },
+    ];
+    for b in designs.iter_mut() {
+        b.iterations = calibrate(&mut b.batch, cfg.batch_target, 10_000);
+    }
+    let design_stats = measure_interleaved(batches, &mut designs)?;
+    let design_iters: Vec<u64> = designs.iter().map(|b| b.iterations).collect();
+    drop(designs);
+
+    let pair = |names: [&'static str; 2], unit: &'static str, stats: &[Stats], iters: &[u64]| {
+        [
+            Entry {
+                name: names[0],
+                unit,
+                stats: stats[0],
+                batches,
+                iterations: iters[0],
+                baseline: None,
+                ratio_to_baseline: None,
+            },
+            Entry {
+                name: names[1],
+                unit,
+                stats: stats[1],
+                batches,
+                iterations: iters[1],
+                baseline: Some(names[0]),
+                ratio_to_baseline: Some(stats[1].median_ns / stats[0].median_ns),
+            },
+        ]
+    };
+    let mut out = Vec::with_capacity(4);
+    out.extend(pair(
+        ["matvec_36x36", "k_lsdp_step"],
+        "ns per step",
+        &step_stats,
+        &step_iters,
+    ));
+    out.extend(pair(
+        ["ncf_riccati_12", "lsdp_design"],
+        "ns per design",
+        &design_stats,
+        &design_iters,
+    ));
+    Ok(out)
 }
 
 /// Cleans the stack when dropped, so an error or a panic leaves nothing.

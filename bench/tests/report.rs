@@ -9,13 +9,17 @@ use std::time::Duration;
 use maglev_bench::{run, Config};
 use serde_json::Value;
 
-const BENCHMARKS: [&str; 6] = [
+const BENCHMARKS: [&str; 10] = [
     "empty_step",
     "controller_step",
     "plant_step",
     "sensor_step",
     "socket_hop",
     "iceoryx2_hop",
+    "matvec_36x36",
+    "k_lsdp_step",
+    "ncf_riccati_12",
+    "lsdp_design",
 ];
 
 const KEYS: [&str; 10] = [
@@ -53,6 +57,25 @@ fn check_json(v: &Value, batches: u64, round_trips: u64) {
     for name in ["controller_step", "plant_step", "sensor_step"] {
         assert_eq!(b[name]["baseline"], "empty_step", "{name}");
         assert!(b[name]["ratio_to_baseline"].is_f64(), "{name}");
+        assert_eq!(b[name]["batches"], batches, "{name}");
+    }
+    // The bearing: the 36-state controller step against a 36x36
+    // matrix-vector product, the K_LSDP design against one channel's
+    // Riccati pair; both measured in the same run.
+    for (name, base) in [
+        ("k_lsdp_step", "matvec_36x36"),
+        ("lsdp_design", "ncf_riccati_12"),
+    ] {
+        assert_eq!(b[name]["baseline"], base, "{name}");
+        assert!(b[base]["baseline"].is_null(), "{base}");
+        // A ratio, not asserted: timing is for the benchmark to report.
+        assert!(
+            b[name]["ratio_to_baseline"]
+                .as_f64()
+                .is_some_and(|r| r.is_finite() && r > 0.0),
+            "{name}: {}",
+            b[name]
+        );
         assert_eq!(b[name]["batches"], batches, "{name}");
     }
     assert_eq!(b["iceoryx2_hop"]["baseline"], "socket_hop");

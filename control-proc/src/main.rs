@@ -3,9 +3,13 @@
 //! sensor's (`timer`), or polling (`busy`). Thin wiring of
 //! `maglev::control` to the bus.
 
+mod pushpull;
+
 use maglev::control::SuspensionController;
+use maglev::rig::{AnyRig, RigFile};
 use maglev_bus::bus::{COMMAND, CONTROL_STATS, DRIVE, MEASUREMENT};
 use maglev_bus::child::{self, ChildArgs, ClockMode, StatsPublisher};
+use maglev_bus::BusNode;
 use maglev_bus::{monotonic_ns, Command, Drive, FixedRate, Measurement, Rx, Trigger, Tx, Wake};
 use std::time::Duration;
 
@@ -36,6 +40,7 @@ impl ControlLoop {
             reference_m: f64::NAN,
             safe: 1,
             _pad: 0,
+            ..Command::default()
         })?;
         Ok(())
     }
@@ -73,6 +78,7 @@ impl ControlLoop {
             reference_m: drive.reference_m,
             safe: u32::from(out.safe),
             _pad: 0,
+            ..Command::default()
         })?;
         let s = &mut self.stats.stats;
         if let Some(w) = woke_ns {
@@ -94,7 +100,7 @@ impl ControlLoop {
 
 /// No measurement for this long and the controller commands the safe state.
 /// Longer than the host's own stalls, which freeze the plant too.
-const STALE_INPUT: Duration = Duration::from_millis(50);
+pub(crate) const STALE_INPUT: Duration = Duration::from_millis(50);
 
 /// The newest drive, or the one we had.
 fn update_drive(drives: &Rx<Drive>, drive: &mut Drive) -> anyhow::Result<()> {
@@ -104,8 +110,19 @@ fn update_drive(drives: &Rx<Drive>, drive: &mut Drive) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn run(mut args: ChildArgs) -> anyhow::Result<()> {
-    let (rig, node) = child::join_stack(&args, "control-proc")?;
+fn run(args: ChildArgs) -> anyhow::Result<()> {
+    let (rig, node) = child::join_stack_any(&args, "control-proc")?;
+    match rig {
+        AnyRig::Suspension(rig) => run_suspension(args, &rig, node),
+        AnyRig::PushPull(rig) => pushpull::run(args, &rig, node),
+        AnyRig::Bearing(_) => anyhow::bail!(
+            "the bearing rig does not run as processes yet; use `supervisor design --rig bearing`"
+        ),
+    }
+}
+
+fn run_suspension(mut args: ChildArgs, rig: &RigFile, node: BusNode) -> anyhow::Result<()> {
+    let rig = rig.clone();
     let measurements = node.subscriber(MEASUREMENT, 16)?;
     let drives = node.subscriber(DRIVE, 16)?;
     let trigger = match args.clock {

@@ -15,7 +15,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use crate::error::BusError;
-use crate::samples::{Command, Drive, LoopStats, Measurement, PlantState, Telemetry};
+use crate::samples::{Command, Drive, LoopStats, Measurement, PlantState, Telemetry, TuneLaw};
 use crate::stack::StackName;
 
 /// Publishers per topic: the owner, plus one spare (supervisor, tests).
@@ -96,6 +96,8 @@ pub const PLANT_STATE: Topic<PlantState> = Topic::new("plant/state");
 pub const MEASUREMENT: Topic<Measurement> = Topic::new("sensor/measurement");
 /// Controller → plant, supervisor: the voltage command.
 pub const COMMAND: Topic<Command> = Topic::new("control/command");
+/// Supervisor → controller on the push-pull rig: the law to run next.
+pub const LAW: Topic<TuneLaw> = Topic::new("control/law");
 /// Each child → supervisor: its loop statistics, a few times a second.
 /// One topic per process, because a topic admits two publishers.
 /// Their samples are 80 kB: a buffer of 4 keeps each publisher's shared
@@ -108,8 +110,9 @@ pub const CONTROL_STATS: Topic<LoopStats> = Topic::with_max_buffer("stats/contro
 /// supervisor never waits for it.
 pub const TELEMETRY: Topic<Telemetry> = Topic::with_max_buffer("telemetry", 64);
 /// The names of the topics of a stack, for tools that list them.
-pub const TOPIC_NAMES: [&str; 8] = [
+pub const TOPIC_NAMES: [&str; 9] = [
     TELEMETRY.name(),
+    LAW.name(),
     DRIVE.name(),
     PLANT_STATE.name(),
     MEASUREMENT.name(),

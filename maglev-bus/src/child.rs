@@ -12,7 +12,7 @@ use crate::rt::RtMode;
 use crate::samples::{LoopStats, Trigger};
 use crate::stack::StackName;
 use clap::Parser;
-use maglev::rig::RigFile;
+use maglev::rig::{AnyRig, RigFile};
 use std::io::{BufRead, Write};
 
 pub const READY_LINE: &str = "READY";
@@ -82,6 +82,16 @@ pub fn join_stack(args: &ChildArgs, process: &str) -> anyhow::Result<(RigFile, B
     die_with_parent();
     crate::signals::install_shutdown_handler()?;
     let rig = RigFile::load(&args.rig)?;
+    let stack = StackName::new(&args.name)?;
+    let node = BusNode::new(&stack, process)?;
+    Ok((rig, node))
+}
+
+/// [`join_stack`] for a rig of any kind.
+pub fn join_stack_any(args: &ChildArgs, process: &str) -> anyhow::Result<(AnyRig, BusNode)> {
+    die_with_parent();
+    crate::signals::install_shutdown_handler()?;
+    let rig = AnyRig::load(&args.rig)?;
     let stack = StackName::new(&args.name)?;
     let node = BusNode::new(&stack, process)?;
     Ok((rig, node))

@@ -9,6 +9,7 @@ use thiserror::Error;
 pub const BUILT_IN: &[(&str, &str)] = &[
     ("suspension", include_str!("../../rigs/suspension.toml")),
     ("pushpull", crate::pushpull::BUILT_IN_TEXT),
+    (crate::bearing::BUILT_IN_NAME, crate::bearing::BUILT_IN_TEXT),
 ];
 
 #[derive(Debug, Error)]
@@ -42,6 +43,7 @@ pub enum RigError {
 pub enum AnyRig {
     Suspension(Box<RigFile>),
     PushPull(Box<crate::pushpull::PushPullRig>),
+    Bearing(Box<crate::bearing::BearingRig>),
 }
 
 impl AnyRig {
@@ -55,11 +57,9 @@ impl AnyRig {
             RigKind::PushPull => Ok(AnyRig::PushPull(Box::new(
                 crate::pushpull::PushPullRig::parse(&text, &origin)?,
             ))),
-            RigKind::Bearing => Err(RigError::WrongKind {
-                origin,
-                found: "bearing",
-                wanted: "the bearing rig is not runnable yet".to_string(),
-            }),
+            RigKind::Bearing => Ok(AnyRig::Bearing(Box::new(
+                crate::bearing::BearingRig::parse(&text, &origin)?,
+            ))),
         }
     }
 
@@ -67,6 +67,7 @@ impl AnyRig {
         match self {
             AnyRig::Suspension(_) => RigKind::Suspension,
             AnyRig::PushPull(_) => RigKind::PushPull,
+            AnyRig::Bearing(_) => RigKind::Bearing,
         }
     }
 }
@@ -695,5 +696,41 @@ mod tests {
     fn unknown_name_lists_the_built_ins() {
         let e = RigFile::load("suspensoin").unwrap_err().to_string();
         assert!(e.contains("suspension"), "{e}");
+        assert!(e.contains("bearing"), "{e}");
+    }
+
+    #[test]
+    fn the_bearing_rig_loads_by_name_as_any_rig() {
+        let rig = match AnyRig::load("bearing").unwrap() {
+            AnyRig::Bearing(r) => r,
+            other => panic!("built-in 'bearing' loaded as a {:?} rig", other.kind()),
+        };
+        assert_eq!(rig.rotor.mass_kg, 13.9);
+        assert_eq!(
+            *rig,
+            crate::bearing::BearingRig::built_in().unwrap(),
+            "the built-in list and BearingRig::built_in are the same file"
+        );
+        assert_eq!(AnyRig::Bearing(rig).kind(), RigKind::Bearing);
+    }
+
+    #[test]
+    fn the_suspension_loader_refuses_the_bearing_by_kind() {
+        let e = RigFile::load("bearing").unwrap_err();
+        assert!(
+            matches!(
+                e,
+                RigError::WrongKind {
+                    found: "bearing",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let e = e.to_string();
+        assert!(
+            e.contains("bearing rig") && e.contains("supervisor design"),
+            "{e}"
+        );
     }
 }

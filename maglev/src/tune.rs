@@ -131,9 +131,11 @@ pub struct Report {
 }
 
 /// Measurements between a tuner's decision and the tick its new law acts
-/// on: time for the law to reach `control-proc` over the bus, the same in
-/// lock-step so that both clocks run the same sequence.
-pub const LAW_DELAY_TICKS: u64 = 10;
+/// on (100 ms at 5 kHz): time for the law to reach `control-proc` over
+/// the bus even when the decision took a response fit of some tens of
+/// milliseconds, during which the tuner's measurements queue up. The same
+/// in lock-step, so that both clocks run the same sequence.
+pub const LAW_DELAY_TICKS: u64 = 500;
 
 /// The state of the running stage.
 #[derive(Debug)]
@@ -183,6 +185,8 @@ struct TunePhase {
     /// Reference before and after the step, m.
     from: f64,
     to: f64,
+    /// False once a measurement of the window went missing.
+    whole: bool,
 }
 
 /// A law the tuner has decided on, and the tick it acts from.
@@ -217,6 +221,10 @@ pub struct Tuner {
     pending: Option<LawChange>,
     /// Decided since the last [`Tuner::take_change`].
     outbox: Option<LawChange>,
+    /// Step responses of stage (e) measured again (disturbed or unfit).
+    retries: u32,
+    /// When the acting law began to act, s.
+    law_t: f64,
     /// t0 of the identified wn0, s.
     t0: f64,
     kp_star: f64,
@@ -310,6 +318,8 @@ impl Tuner {
                 law: first,
                 calibration: SensorCalibration::IDENTITY,
             }),
+            retries: 0,
+            law_t: 0.0,
             t0: f64::NAN,
             kp_star: rig.tuning.levitation_kp_star,
             kd_star: rig.tuning.levitation_kd_star,
@@ -337,6 +347,23 @@ impl Tuner {
         &self.runner
     }
 
+    /// `missing` measurements went missing before the next one (a host
+    /// stall in real time): a step response that loses more than a
+    /// millisecond is measured again (the plant's time stands still in a
+    /// stall, so a short gap costs the response nothing).
+    pub fn note_gap(&mut self, missing: u64) {
+        if let Phase::Tune(p) = &mut self.phase {
+            if missing as f64 * self.dt > 1e-3 {
+                p.whole = false;
+            }
+        }
+    }
+
+    /// Measurements the tuner has taken so far.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
     /// The law decided since the last call, for `control-proc`.
     pub fn take_change(&mut self) -> Option<LawChange> {
         self.outbox.take()
@@ -344,6 +371,15 @@ impl Tuner {
 
     fn elapsed(&self) -> f64 {
         self.t - self.stage_start
+    }
+
+    /// Time the acting law has acted, s; `None` while a decided law is
+    /// still on its way (a stage measures only what its own law does).
+    fn law_elapsed(&self) -> Option<f64> {
+        match self.pending {
+            Some(_) => None,
+            None => Some(self.t - self.law_t),
+        }
     }
 
     /// Decides on `law`, acting `LAW_DELAY_TICKS` measurements from now
@@ -407,6 +443,7 @@ impl Tuner {
         if let Some(p) = self.pending.filter(|p| p.from_tick <= self.ticks) {
             self.runner.set(p.law, p.calibration);
             self.pending = None;
+            self.law_t = self.t;
         }
         self.ticks += 1;
         self.t += self.dt;
@@ -450,7 +487,10 @@ impl Tuner {
 
     fn calibrate(&mut self, reading: f64, first: bool, sum: f64, n: u32) {
         let period = self.cfg.calibration_s;
-        let e = self.elapsed() - if first { 0.0 } else { period };
+        let Some(e) = self.law_elapsed() else {
+            self.phase = Phase::Calibrate { first, sum, n };
+            return;
+        };
         let (mut sum, mut n) = (sum, n);
         if e > period * 2.0 / 3.0 {
             sum += reading;
@@ -521,8 +561,11 @@ impl Tuner {
     }
 
     fn relay(&mut self, x: f64, mut r: Box<RelayPhase>) {
+        let Some(el) = self.law_elapsed() else {
+            self.phase = Phase::Relay(r);
+            return;
+        };
         let c = &self.cfg;
-        let el = self.elapsed();
         if el > c.relay_settle_s {
             if x.abs() > 0.9 * self.touchdown {
                 let msg = format!(
@@ -642,13 +685,16 @@ impl Tuner {
     fn levitate(&mut self, x: f64) {
         self.phase = Phase::Levitate;
         let settle = self.cfg.levitation_s;
-        if self.elapsed() > settle / 3.0 && self.touched_down(x, "auto-levitation") {
+        let Some(el) = self.law_elapsed() else {
+            return;
+        };
+        if el > settle / 3.0 && self.touched_down(x, "auto-levitation") {
             return;
         }
-        if self.elapsed() > settle - 0.05 {
+        if el > settle - 0.05 {
             self.window.push(x);
         }
-        if self.elapsed() < settle {
+        if el < settle {
             return;
         }
         let (Some(mean), Some(spread)) = (self.window.mean(), self.window.spread()) else {
@@ -678,13 +724,17 @@ impl Tuner {
         if self.touched_down(x, "bias adjustment") {
             return;
         }
+        let Some(el) = self.law_elapsed() else {
+            self.phase = Phase::Bias { since_s };
+            return;
+        };
         self.window.push(x);
         let before = self.report.offset_before_m.unwrap_or(0.0).abs();
         // Below the noise floor of a 50 ms mean there is nothing to remove.
         let goal = (self.cfg.bias_tolerance * before).max(2e-8);
         let mean = self.window.mean();
         if let Some(m) = mean {
-            if m.abs() <= goal && self.t - since_s > 0.1 {
+            if m.abs() <= goal && el > 0.1 {
                 // The integrator stops where it is: the law's bias is the
                 // replica's now, sent with the law that starts stage (e).
                 let bias = self.runner.pd.bias_p;
@@ -705,7 +755,7 @@ impl Tuner {
                 return;
             }
         }
-        if self.elapsed() > self.cfg.bias_max_s {
+        if el > self.cfg.bias_max_s {
             let msg = format!(
                 "the offset did not fall below {:.3} µm within {} s (now {:.3} µm)",
                 goal * 1e6,
@@ -740,6 +790,7 @@ impl Tuner {
             from_tick: self.ticks + LAW_DELAY_TICKS,
             from,
             to,
+            whole: true,
         }
     }
 
@@ -754,12 +805,25 @@ impl Tuner {
             self.phase = Phase::Tune(p);
             return;
         }
-        let fit = fit_second_order(&p.samples, p.from, p.to, self.dt / self.t0);
-        let Some((zeta, wn)) = fit else {
-            self.end_stage(
-                false,
-                "the initial-value response could not be fitted by a second-order model".into(),
-            );
+        let fit = fit_second_order(&p.samples, p.from, p.to, self.dt / self.t0)
+            .filter(|f| p.whole && f.plausible());
+        let Some(SecondOrderFit { zeta, wn, .. }) = fit else {
+            // A disturbed or unfit response is measured again with the same
+            // gains, never integrated into them.
+            self.retries += 1;
+            if self.retries > self.cfg.tune_max_iterations {
+                self.end_stage(
+                    false,
+                    format!(
+                        "{} step responses were disturbed (missing measurements) or fitted no second-order model",
+                        self.retries
+                    ),
+                );
+                return;
+            }
+            let up = p.to == 0.0;
+            let next = self.start_step(up, None);
+            self.phase = Phase::Tune(next);
             return;
         };
         let (kp, kd) = (self.kp_star, self.kd_star);
@@ -820,8 +884,9 @@ impl Tuner {
 /// sensor, amplifier and sample lags, which are not part of the reference
 /// model), to samples `dt` apart (normalised time), by Nelder–Mead on
 /// (zeta, wn, tau) with the final value and start as free linear terms.
-/// Returns (zeta, wn) in the same normalised time.
-pub fn fit_second_order(samples: &[f64], from: f64, to: f64, dt: f64) -> Option<(f64, f64)> {
+/// Returns zeta and wn in the same normalised time, with the fit's rms
+/// residual relative to the step.
+pub fn fit_second_order(samples: &[f64], from: f64, to: f64, dt: f64) -> Option<SecondOrderFit> {
     if samples.len() < 20 || (to - from).abs() == 0.0 {
         return None;
     }
@@ -858,8 +923,37 @@ pub fn fit_second_order(samples: &[f64], from: f64, to: f64, dt: f64) -> Option<
             }
         }
     }
+    let n = y.len() as f64;
     best.filter(|(_, c)| c.is_finite())
-        .map(|(p, _)| (p[0], p[1]))
+        .map(|(p, c)| SecondOrderFit {
+            zeta: p[0],
+            wn: p[1],
+            tau: p[2],
+            rms_residual: (c / n).sqrt(),
+        })
+}
+
+/// What [`fit_second_order`] found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SecondOrderFit {
+    pub zeta: f64,
+    pub wn: f64,
+    /// Dead time, normalised.
+    pub tau: f64,
+    /// Root-mean-square residual, as a fraction of the step.
+    pub rms_residual: f64,
+}
+
+impl SecondOrderFit {
+    /// Inside the search's bounds (not stuck on one) and close to the data.
+    pub fn plausible(&self) -> bool {
+        self.zeta > 0.03
+            && self.zeta < 4.5
+            && self.wn > 0.06
+            && self.wn < 19.0
+            && self.tau < 1.9
+            && self.rms_residual < 0.25
+    }
 }
 
 /// Unit step response of the normalised second-order model with dead time,
@@ -995,6 +1089,21 @@ fn nelder_mead(
     pts[0]
 }
 
+/// The longest the whole sequence can take, s: every stage's own limit
+/// and the laws' delays, with a second to spare.
+pub fn sequence_bound_s(rig: &PushPullRig) -> f64 {
+    let c = &rig.tuning;
+    let decisions = 6.0 + 2.0 * c.tune_max_iterations as f64;
+    2.0 * c.calibration_s
+        + c.relay_settle_s
+        + c.relay_measure_s
+        + c.levitation_s
+        + c.bias_max_s
+        + c.tune_max_iterations as f64
+        + decisions * LAW_DELAY_TICKS as f64 * rig.sensor_period_s()
+        + 1.0
+}
+
 /// One tick of a lock-step tuning run, for plots and checks.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TraceRow {
@@ -1029,14 +1138,7 @@ pub fn run_lockstep_reporting(
     let mut tuner = Tuner::new(rig, targets);
     let dt = rig.sensor_period_s();
     // Generous bound on the sequence, so that a bug cannot run forever.
-    let c = &rig.tuning;
-    let max_s = 2.0 * c.calibration_s
-        + c.relay_settle_s
-        + c.relay_measure_s
-        + c.levitation_s
-        + c.bias_max_s
-        + c.tune_max_iterations as f64 * 1.0
-        + 1.0;
+    let max_s = sequence_bound_s(rig);
     let mut rows = Vec::new();
     let mut hold_until = None;
     let mut k = 0u64;
@@ -1092,7 +1194,9 @@ mod tests {
             let dt = 0.04;
             let s = step_response(zeta, wn, 0.1, dt, 600);
             let x: Vec<f64> = s.iter().map(|v| 2e-6 + 1e-5 * v).collect();
-            let (z, w) = fit_second_order(&x, 2e-6, 1.2e-5, dt).expect("fits");
+            let f = fit_second_order(&x, 2e-6, 1.2e-5, dt).expect("fits");
+            let (z, w) = (f.zeta, f.wn);
+            assert!(f.plausible() && f.rms_residual < 1e-3, "{f:?}");
             assert!((z / zeta - 1.0).abs() < 0.01, "zeta {z} vs {zeta}");
             assert!((w / wn - 1.0).abs() < 0.01, "wn {w} vs {wn}");
         }

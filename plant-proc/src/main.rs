@@ -1,9 +1,13 @@
 //! plant-proc: the rig's nonlinear physics and its chopper amplifier.
 //! Thin wiring of `maglev::sim` to the bus; see `maglev_bus::child`.
 
+mod pushpull;
+
+use maglev::rig::{AnyRig, RigFile};
 use maglev::sim::SuspensionSim;
 use maglev_bus::bus::{COMMAND, DRIVE, PLANT_STATE, PLANT_STATS};
 use maglev_bus::child::{self, ChildArgs, ClockMode, StatsPublisher};
+use maglev_bus::BusNode;
 use maglev_bus::{
     monotonic_ns, AppliedCommand, Command, Drive, FixedRate, PlantState, Rx, Trigger, Tx, Wake,
 };
@@ -68,6 +72,7 @@ impl PlantLoop {
             voltage_v: self.sim.voltage_now(),
             force_n: drive.force_n,
             applied: self.applied,
+            current_n_a: 0.0,
         })?;
         self.sim.advance(drive.force_n);
         Ok(())
@@ -75,7 +80,18 @@ impl PlantLoop {
 }
 
 fn run(args: ChildArgs) -> anyhow::Result<()> {
-    let (rig, node) = child::join_stack(&args, "plant-proc")?;
+    let (rig, node) = child::join_stack_any(&args, "plant-proc")?;
+    match rig {
+        AnyRig::Suspension(rig) => run_suspension(args, &rig, node),
+        AnyRig::PushPull(rig) => pushpull::run(args, &rig, node),
+        AnyRig::Bearing(_) => anyhow::bail!(
+            "the bearing rig does not run as processes yet; use `supervisor design --rig bearing`"
+        ),
+    }
+}
+
+fn run_suspension(args: ChildArgs, rig: &RigFile, node: BusNode) -> anyhow::Result<()> {
+    let rig = rig.clone();
     let drives = node.subscriber(DRIVE, 16)?;
     let mut plant = PlantLoop {
         sim: SuspensionSim::new(&rig),

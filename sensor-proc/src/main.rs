@@ -1,10 +1,12 @@
 //! sensor-proc: the rig's sensors, sampled at the sensor rate.
 //! Thin wiring of `maglev::sensors` to the bus.
 
-use maglev::rig::RigFile;
+use maglev::pushpull::{DisplacementSensor, PushPullRig};
+use maglev::rig::{AnyRig, RigFile};
 use maglev::sensors::{SensorSuite, Truth};
 use maglev_bus::bus::{DRIVE, MEASUREMENT, PLANT_STATE, SENSOR_STATS};
 use maglev_bus::child::{self, ChildArgs, ClockMode, StatsPublisher};
+use maglev_bus::BusNode;
 use maglev_bus::{monotonic_ns, FixedRate, Measurement, PlantState, Trigger, Tx, Wake};
 use std::time::Duration;
 
@@ -42,7 +44,67 @@ fn measure(
 const SENSOR_PHASE_NS: u64 = 50_000;
 
 fn run(args: ChildArgs) -> anyhow::Result<()> {
-    let (rig, node) = child::join_stack(&args, "sensor-proc")?;
+    let (rig, node) = child::join_stack_any(&args, "sensor-proc")?;
+    match rig {
+        AnyRig::Suspension(rig) => run_suspension(args, &rig, node),
+        AnyRig::PushPull(rig) => run_pushpull(args, &rig, node),
+        AnyRig::Bearing(_) => anyhow::bail!(
+            "the bearing rig does not run as processes yet; use `supervisor design --rig bearing`"
+        ),
+    }
+}
+
+/// The push-pull rig's displacement sensor, in real time.
+fn run_pushpull(args: ChildArgs, rig: &PushPullRig, node: BusNode) -> anyhow::Result<()> {
+    if args.clock == ClockMode::Lockstep {
+        anyhow::bail!("the push-pull rig runs lock-step in one process (`supervisor tune`)");
+    }
+    let states = node.subscriber(PLANT_STATE, 16)?;
+    let drives = node.subscriber(DRIVE, 16)?;
+    let tx = node.publisher(MEASUREMENT)?;
+    let mut rig = rig.clone();
+    if let Some(seed) = args.seed {
+        rig.sensors.seed = seed;
+    }
+    let mut sensor = DisplacementSensor::new(&rig);
+    let period_ns = (rig.sensor_period_s() * 1e9).round() as u64;
+    let mut stats = StatsPublisher::new(&node, SENSOR_STATS, Trigger::Timer, 1000)?;
+    let started = child::start(&args, "sensor-proc")?;
+    stats.stats.rt = started.rt;
+    let mut rate = FixedRate::new(started.epoch_ns, period_ns, SENSOR_PHASE_NS)?;
+    rate.skip_to_now();
+    let mut last: Option<PlantState> = None;
+    loop {
+        let t = rate.wait_next();
+        let stop = drives.latest()?.is_some_and(|d| d.stop != 0);
+        if t.shutdown || maglev_bus::shutdown_requested() || stop {
+            break;
+        }
+        stats.woke(&t);
+        if let Some(s) = states.latest()? {
+            last = Some(s);
+        }
+        if let Some(s) = last {
+            let t_sample = monotonic_ns();
+            tx.send(&Measurement {
+                seq: t.k,
+                t_sim_ns: t.k * period_ns,
+                state_seq: s.seq,
+                t_plant_publish_ns: s.t_publish_ns,
+                t_sensor_sample_ns: t_sample,
+                gap_m: sensor.read(s.gap_m),
+                velocity_m_s: 0.0,
+                current_a: s.current_a,
+            })?;
+        }
+        stats.done(&t, period_ns)?;
+    }
+    stats.publish()?;
+    Ok(())
+}
+
+fn run_suspension(args: ChildArgs, rig: &RigFile, node: BusNode) -> anyhow::Result<()> {
+    let rig = rig.clone();
     let states = node.subscriber(PLANT_STATE, 16)?;
     let drives = node.subscriber(DRIVE, 16)?;
     let tx = node.publisher(MEASUREMENT)?;

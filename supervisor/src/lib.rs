@@ -3,6 +3,7 @@
 //! `main.rs` only parses the command line.
 
 pub mod baseline;
+pub mod bearing_design;
 pub mod ctl;
 pub mod daemon;
 pub mod design;

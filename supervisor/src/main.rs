@@ -152,13 +152,22 @@ enum Cmd {
         plot: Option<PathBuf>,
     },
     /// Print the design of a rig: Table 2 (seed 000) for the suspension,
-    /// the model's wn0 for the push-pull axis.
+    /// the model's wn0 for the push-pull axis, K_LSDP (appendix B of seed
+    /// 002) for the bearing.
     Design {
         #[arg(long, default_value = "suspension")]
         rig: String,
         /// One JSON object instead of the table.
         #[arg(long)]
         json: bool,
+        /// Bearing only: spin of the plant the margin, stability and
+        /// sensitivity peaks are evaluated on, rev/min (default 0).
+        #[arg(long, allow_hyphen_values = true)]
+        spin_rpm: Option<f64>,
+        /// Bearing only: write the controller (continuous, and Tustin at the
+        /// rig's control rate) to this TOML file.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Remove what a stack left in /dev/shm and its root path.
     Clean {
@@ -374,8 +383,21 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             };
             supervisor::monitor::run_tui(&name, Some(&mut send))
         }
-        Cmd::Design { rig, json } => {
-            let (v, text) = match AnyRig::load(&rig)? {
+        Cmd::Design {
+            rig,
+            json,
+            spin_rpm,
+            out,
+        } => {
+            let loaded = AnyRig::load(&rig)?;
+            if !matches!(loaded, AnyRig::Bearing(_)) {
+                supervisor::bearing_design::refuse_bearing_flags(
+                    loaded.kind().as_str(),
+                    spin_rpm,
+                    out.as_deref(),
+                )?;
+            }
+            let (v, text) = match loaded {
                 AnyRig::Suspension(rig) => {
                     let v = design::report(&rig);
                     let t = design::text(&v);
@@ -385,6 +407,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                     let v = supervisor::tune::design_report(&rig);
                     let t = supervisor::tune::design_text(&v);
                     (v, t)
+                }
+                AnyRig::Bearing(r) => {
+                    supervisor::bearing_design::run(&r, &rig, spin_rpm, out.as_ref())?
                 }
             };
             if json {
@@ -404,6 +429,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             plot,
         } => {
             StackName::new(&name)?;
+            let rig_arg = rig.clone();
             let rig = match AnyRig::load(&rig)? {
                 AnyRig::PushPull(r) => r,
                 other => anyhow::bail!(
@@ -411,9 +437,16 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                     other.kind().as_str()
                 ),
             };
-            let targets = maglev::tune::Targets { zeta, wn_star };
-            let report =
-                supervisor::tune::run(&rig, targets, clock, json.as_deref(), plot.as_deref())?;
+            let opts = supervisor::tune::TuneOptions {
+                rig_arg: rig_arg.clone(),
+                name,
+                clock,
+                targets: maglev::tune::Targets { zeta, wn_star },
+                json,
+                plot,
+                bin_dir: launch::default_bin_dir()?,
+            };
+            let report = supervisor::tune::run(&rig, &opts)?;
             if !report.succeeded {
                 std::process::exit(1);
             }

@@ -2,13 +2,20 @@
 //! rig, its summary, JSON and plot (the paper's Figs. 5-7); and the
 //! push-pull part of `supervisor design`.
 
-use anyhow::{bail, Context};
+use crate::launch::{check_binaries, ChildConfig, Children};
+use anyhow::Context;
 use maglev::pushpull::{Params, PushPullRig};
+use maglev::tune::Tuner;
 use maglev::tune::{run_lockstep_reporting, Report, Stage, StageOutcome, Targets, TraceRow};
+use maglev_bus::bus::{DRIVE, LAW, MEASUREMENT, PLANT_STATE};
+use maglev_bus::child::ClockMode;
+use maglev_bus::{monotonic_ns, BusNode, Drive, PlantState, StackName, Trigger, TuneLaw};
 use plotters::prelude::*;
 use serde_json::json;
 use std::f64::consts::PI;
 use std::path::Path;
+use std::path::PathBuf;
+use std::time::Duration;
 
 /// Which clock the sequence runs in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -91,35 +98,214 @@ fn progress_line(o: &StageOutcome) -> String {
     )
 }
 
+/// Where and how `supervisor tune` runs.
+#[derive(Debug, Clone)]
+pub struct TuneOptions {
+    /// The rig as the user named it (the children load it the same way).
+    pub rig_arg: String,
+    pub name: String,
+    pub clock: Clock,
+    pub targets: Targets,
+    pub json: Option<PathBuf>,
+    pub plot: Option<PathBuf>,
+    pub bin_dir: PathBuf,
+}
+
 /// Runs the sequence; prints one line per stage and a summary. Returns
 /// the report (a failed stage is a report with `succeeded == false`).
-pub fn run(
-    rig: &PushPullRig,
-    targets: Targets,
-    clock: Clock,
-    json_path: Option<&Path>,
-    plot_path: Option<&Path>,
-) -> anyhow::Result<Report> {
-    targets.validate().map_err(anyhow::Error::msg)?;
-    if clock == Clock::Realtime {
-        bail!(
-            "--clock realtime is not available for the push-pull rig yet: its plant, sensor \
-             and PD do not run as separate processes; use --clock lockstep"
-        );
-    }
-    let (report, rows) = run_lockstep_reporting(rig, targets, 0.2, &mut |o| {
-        println!("{}", progress_line(o));
-    });
-    if let Some(path) = json_path {
-        let v = report_json(rig, &report, clock);
+pub fn run(rig: &PushPullRig, opts: &TuneOptions) -> anyhow::Result<Report> {
+    opts.targets.validate().map_err(anyhow::Error::msg)?;
+    let mut print = |o: &StageOutcome| println!("{}", progress_line(o));
+    let (report, rows) = match opts.clock {
+        Clock::Lockstep => run_lockstep_reporting(rig, opts.targets, 0.2, &mut print),
+        Clock::Realtime => {
+            let stack = StackName::new(&opts.name)?;
+            run_realtime(rig, opts, &stack, &mut print)?
+        }
+    };
+    if let Some(path) = &opts.json {
+        let v = report_json(rig, &report, opts.clock);
         std::fs::write(path, serde_json::to_string_pretty(&v)? + "\n")
             .with_context(|| format!("writing {}", path.display()))?;
     }
-    if let Some(path) = plot_path {
+    if let Some(path) = &opts.plot {
         plot(path, &rows, &report).with_context(|| format!("drawing {}", path.display()))?;
     }
     print!("{}", summary(rig, &report));
     Ok(report)
+}
+
+/// The sequence against the rig's three processes in real time: the
+/// children run the plant, the sensor and the law on their own deadlines;
+/// the supervisor reads every measurement, decides, and sends each new
+/// law to control-proc over the bus.
+fn run_realtime(
+    rig: &PushPullRig,
+    opts: &TuneOptions,
+    stack: &StackName,
+    on_stage: &mut dyn FnMut(&StageOutcome),
+) -> anyhow::Result<(Report, Vec<TraceRow>)> {
+    check_binaries(&opts.bin_dir)?;
+    let reclaimed = maglev_bus::reclaim(stack)?;
+    if reclaimed.files > 0 || reclaimed.dead_nodes > 0 {
+        eprintln!(
+            "supervisor: removed what an earlier stack '{stack}' left behind ({} dead nodes, {} files)",
+            reclaimed.dead_nodes, reclaimed.files
+        );
+    }
+    struct CleanOnDrop<'a>(&'a StackName);
+    impl Drop for CleanOnDrop<'_> {
+        fn drop(&mut self) {
+            let _ = maglev_bus::clean(self.0);
+        }
+    }
+    let _guard = CleanOnDrop(stack);
+    let result = realtime_inner(rig, opts, stack, on_stage);
+    maglev_bus::clean(stack).context("removing the stack's files")?;
+    result
+}
+
+fn realtime_inner(
+    rig: &PushPullRig,
+    opts: &TuneOptions,
+    stack: &StackName,
+    on_stage: &mut dyn FnMut(&StageOutcome),
+) -> anyhow::Result<(Report, Vec<TraceRow>)> {
+    let node = BusNode::new(stack, "supervisor")?;
+    let drives = node.publisher(DRIVE)?;
+    let laws = node.publisher(LAW)?;
+    let buffer = maglev_bus::bus::SUBSCRIBER_MAX_BUFFER;
+    let measurements = node.subscriber(MEASUREMENT, buffer)?;
+    let states = node.subscriber(PLANT_STATE, buffer)?;
+    drives.send(&Drive::default())?;
+    let cores = crate::run::allowed_cpus();
+    let cfg = ChildConfig {
+        rig: opts.rig_arg.clone(),
+        name: stack.to_string(),
+        clock: ClockMode::Realtime,
+        seed: None,
+        rt: "warn".to_string(),
+        placement: crate::run::placement(&cores, Some(80)),
+        trigger: Trigger::Event,
+    };
+    let mut children = Children::start(&opts.bin_dir, &cfg, Duration::from_secs(10))?;
+    // The tuner reads every measurement: below the loops, above the rest
+    // of the machine, so that a busy host does not overflow its buffer.
+    match maglev_bus::rt::apply_rt_outcome(maglev_bus::RtMode::Warn, Some(TUNER_PRIORITY), None) {
+        Ok(o) => o.warnings.iter().for_each(|w| eprintln!("supervisor: {w}")),
+        Err(e) => eprintln!("supervisor: real-time setup of the tuner: {e}"),
+    }
+    children.start_run(monotonic_ns() + 20_000_000)?;
+    let mut tuner = Tuner::new(rig, opts.targets);
+    let dt = rig.sensor_period_s();
+    // Wall-clock bound on the sequence, as in lock-step plus start-up.
+    let max_s = maglev::tune::sequence_bound_s(rig) + 2.0;
+    let started = std::time::Instant::now();
+    let mut rows = Vec::new();
+    let mut seq0: Option<u64> = None;
+    let mut next_seq = 0u64;
+    let mut law_seq = 0u64;
+    let mut lost = 0u64;
+    let mut last_state = PlantState::default();
+    let mut hold_until: Option<u64> = None;
+    let mut problem: Option<String> = None;
+    loop {
+        if started.elapsed().as_secs_f64() > max_s {
+            problem = Some(format!(
+                "stage {} did not finish within {max_s:.1} s",
+                tuner.stage().label()
+            ));
+            break;
+        }
+        if let Some((name, status)) = children.first_exited() {
+            problem = Some(format!(
+                "{name} exited ({status}) during stage {}",
+                tuner.stage().label()
+            ));
+            break;
+        }
+        if maglev_bus::shutdown_requested() {
+            problem = Some("interrupted".into());
+            break;
+        }
+        measurements.wait(Duration::from_millis(100))?;
+        while let Some(s) = states.try_recv()? {
+            last_state = s;
+        }
+        while let Some(m) = measurements.try_recv()? {
+            let base = *seq0.get_or_insert(m.seq);
+            if m.seq < base + next_seq {
+                continue;
+            }
+            // Deadlines the sensor skipped (host stalls, in which the
+            // plant's time stood still too), or samples the buffer lost.
+            let missing = m.seq - (base + next_seq);
+            if missing > 0 {
+                lost += missing;
+                tuner.note_gap(missing);
+            }
+            next_seq = m.seq - base + 1;
+            let ended = tuner.report.stages.len();
+            let step = tuner.step(m.gap_m);
+            for o in &tuner.report.stages[ended..] {
+                on_stage(o);
+            }
+            if let Some(ch) = tuner.take_change() {
+                // In measurement numbers: as many after this one as the
+                // tuner's ticks say (deadlines the sensor skipped in host
+                // stalls are no time for the rig, nor for the tuner).
+                let this_tick = tuner.ticks() - 1;
+                let from_seq = m.seq + ch.from_tick.saturating_sub(this_tick);
+                law_seq += 1;
+                laws.send(&TuneLaw::new(law_seq, from_seq, &ch.law, &ch.calibration))?;
+            }
+            let (ip, in_) = (last_state.current_a, last_state.current_n_a);
+            rows.push(TraceRow {
+                t_s: (m.seq - base) as f64 * dt,
+                stage: step.stage,
+                x_m: last_state.gap_m,
+                x_meas_m: step.x,
+                reference_m: step.reference,
+                ip_a: ip,
+                in_a: in_,
+                in_contact: last_state.gap_m.abs() >= rig.rotor.touchdown_m,
+            });
+            if tuner.finished() && hold_until.is_none() {
+                hold_until = Some(m.seq + (0.2 / dt) as u64);
+            }
+        }
+        if hold_until.is_some_and(|h| base_seq(seq0, next_seq) >= h) {
+            break;
+        }
+    }
+    drives.send(&Drive {
+        stop: 1,
+        ..Drive::default()
+    })?;
+    let problems = children.stop(Duration::from_secs(2));
+    let mut report = tuner.report;
+    if lost > 0 {
+        eprintln!(
+            "supervisor: {lost} measurement number(s) never reached the tuner (deadlines the sensor skipped in host stalls)"
+        );
+    }
+    if let Some(p) = problem {
+        report.succeeded = false;
+        report.failure.get_or_insert(p);
+    }
+    for p in problems {
+        eprintln!("supervisor: {p}");
+    }
+    Ok((report, rows))
+}
+
+/// SCHED_FIFO priority of the supervisor's tuner in real time (the
+/// children run at 80).
+const TUNER_PRIORITY: i32 = 70;
+
+/// The sequence number of the newest measurement read.
+fn base_seq(seq0: Option<u64>, next: u64) -> u64 {
+    seq0.map_or(0, |b| b + next.saturating_sub(1))
 }
 
 pub fn summary(rig: &PushPullRig, r: &Report) -> String {
@@ -321,14 +507,5 @@ mod tests {
         // beta = 0.024 needs the paper's 0.2964 A.
         let bias = v["balancing_bias_a"].as_f64().unwrap_or(0.0);
         assert!((bias - 0.2964).abs() < 0.0002, "{bias}");
-    }
-
-    #[test]
-    fn realtime_clock_is_refused_clearly() {
-        let rig = PushPullRig::built_in().expect("rig");
-        let e = run(&rig, Targets::PAPER, Clock::Realtime, None, None)
-            .expect_err("refused")
-            .to_string();
-        assert!(e.contains("--clock lockstep"), "{e}");
     }
 }

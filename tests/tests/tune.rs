@@ -160,3 +160,55 @@ fn bad_rig_files_and_targets_are_refused_before_anything_runs() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The sequence over the bus in real time: plant, sensor and the laws in
+/// their own processes, the tuner in the supervisor. On these shared,
+/// noisy machines a host stall can spoil stage (e) for good; what must
+/// hold every time is that the run ends cleanly, stages (a)-(d) succeed,
+/// nothing is left behind, and a success meets the targets.
+#[test]
+fn tune_runs_in_real_time_over_the_bus() {
+    let name = maglev_tests::unique_name("tune-rt");
+    let dir = scratch("tune-rt");
+    let json = dir.join("rt.json");
+    let out = supervisor(&[
+        "tune",
+        "--clock",
+        "realtime",
+        "--name",
+        &name,
+        "--json",
+        json.to_str().expect("utf-8"),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let v = json_of(&json);
+    assert_eq!(v["clock"], "realtime");
+    let stages = v["stages"].as_array().expect("stages");
+    assert!(stages.len() >= 4, "{stdout}\n{stderr}");
+    for s in &stages[..4] {
+        assert_eq!(s["ok"], true, "{s}\n{stdout}\n{stderr}");
+    }
+    let id = v["identified_wn0_hz"].as_f64().unwrap_or(0.0);
+    assert!((id / 34.0 - 1.0).abs() < 0.1, "identified {id} Hz");
+    let before = v["offset_before_m"].as_f64().unwrap_or(0.0).abs();
+    let after = v["offset_after_m"].as_f64().unwrap_or(f64::NAN).abs();
+    assert!(after <= 0.1 * before, "offset {before} -> {after}");
+    if out.status.success() {
+        assert_eq!(v["succeeded"], true);
+        let zeta = v["measured_zeta"].as_f64().unwrap_or(0.0);
+        let wn = v["measured_wn_star"].as_f64().unwrap_or(0.0);
+        assert!(
+            (zeta / 0.5 - 1.0).abs() < 0.1 && (wn - 1.0).abs() < 0.1,
+            "{zeta} {wn}"
+        );
+    } else {
+        assert_eq!(out.status.code(), Some(1), "{stderr}");
+        assert!(
+            stdout.contains("stage (e)") && stdout.contains("coils are off"),
+            "{stdout}"
+        );
+    }
+    maglev_tests::assert_nothing_left(&name);
+    let _ = std::fs::remove_dir_all(&dir);
+}

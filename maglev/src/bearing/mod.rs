@@ -21,12 +21,16 @@
 //! at most 2 clearance / (ll + lr) ≈ 2 mrad).
 
 pub mod closed_loop;
+pub mod controller_file;
+pub mod design;
 pub mod linear;
 pub mod sim;
 
 pub use closed_loop::{
     run_closed_loop, ClosedLoopTrace, ControllerError, ControllerRunner, DiscreteController, Timing,
 };
+pub use controller_file::{ControllerFile, ControllerFileError, LoadedController};
+pub use design::{k_lsdp, sampled_closed_loop, SampledLoop};
 pub use linear::{
     gyroscopic_block, horizontal_block, linear_model, vertical_block, LinearModel, INPUT_NAMES,
     OUTPUT_NAMES, STATE_NAMES,

@@ -1,0 +1,114 @@
+//! The push-pull rig's controller: runs, on every measurement, the law
+//! the supervisor's tuner has sent (`maglev::pushpull::LawRunner`), from
+//! the measurement the law names on. Real time, woken by each measurement.
+
+use maglev::pushpull::{Law, LawRunner, PushPullRig};
+use maglev_bus::bus::{COMMAND, CONTROL_STATS, DRIVE, LAW, MEASUREMENT};
+use maglev_bus::child::{self, ChildArgs, ClockMode, StatsPublisher};
+use maglev_bus::{monotonic_ns, BusNode, Command, Trigger, TuneLaw, Wake};
+
+pub fn run(args: ChildArgs, rig: &PushPullRig, node: BusNode) -> anyhow::Result<()> {
+    if args.clock == ClockMode::Lockstep {
+        anyhow::bail!("the push-pull rig runs lock-step in one process (`supervisor tune`)");
+    }
+    if args.trigger != Trigger::Event {
+        anyhow::bail!("the push-pull controller is woken by each measurement: use --trigger event");
+    }
+    let measurements = node.subscriber(MEASUREMENT, 16)?;
+    let drives = node.subscriber(DRIVE, 16)?;
+    let laws = node.subscriber(LAW, 16)?;
+    let tx = node.publisher(COMMAND)?;
+    let mut stats = StatsPublisher::new(&node, CONTROL_STATS, Trigger::Event, 1000)?;
+    let period_ns = (rig.sensor_period_s() * 1e9).round() as u64;
+    let max_current = rig.amplifier.max_current_a;
+    // Until the supervisor sends a law, and whenever its law is unusable,
+    // the coils stay off.
+    let mut runner = LawRunner::new(rig);
+    let mut pending: Option<TuneLaw> = None;
+    let mut last_law_seq: Option<u64> = None;
+    let mut refused: Option<String> = None;
+    let mut last_seq: Option<u64> = None;
+    let started = child::start(&args, "control-proc")?;
+    stats.stats.rt = started.rt;
+    loop {
+        let woke = measurements.wait(crate::STALE_INPUT)?;
+        let woke_ns = monotonic_ns();
+        let stop = drives.latest()?.is_some_and(|d| d.stop != 0);
+        if stop || woke == Wake::Interrupted || maglev_bus::shutdown_requested() {
+            break;
+        }
+        laws.drain(|l| {
+            if last_law_seq.is_none_or(|s| l.seq > s) {
+                last_law_seq = Some(l.seq);
+                pending = Some(*l);
+            }
+        })?;
+        if woke == Wake::TimedOut {
+            runner.set(Law::Safe, runner.calibration());
+            let now = monotonic_ns();
+            tx.send(&Command {
+                seq: last_seq.map_or(0, |s| s + 1),
+                t_ctrl_receive_ns: now,
+                t_ctrl_publish_ns: now,
+                reference_m: f64::NAN,
+                safe: 1,
+                ..Command::default()
+            })?;
+            continue;
+        }
+        let Some(m) = measurements
+            .latest()?
+            .filter(|m| last_seq.is_none_or(|s| m.seq > s))
+        else {
+            continue;
+        };
+        let t_receive = monotonic_ns();
+        if let Some(l) = pending.filter(|l| l.from_seq <= m.seq) {
+            pending = None;
+            match l.law(max_current) {
+                Ok((law, cal)) => runner.set(law, cal),
+                Err(e) => {
+                    runner.set(Law::Safe, runner.calibration());
+                    // Said once, when the loop ends: no log inside the loop.
+                    refused.get_or_insert(format!("law {} refused: {e}", l.seq));
+                }
+            }
+        }
+        let out = runner.step(m.gap_m);
+        let t_publish = monotonic_ns();
+        tx.send(&Command {
+            seq: m.seq,
+            t_sim_ns: m.t_sim_ns,
+            t_sensor_sample_ns: m.t_sensor_sample_ns,
+            t_ctrl_receive_ns: t_receive,
+            t_ctrl_publish_ns: t_publish,
+            voltage_v: 0.0,
+            reference_m: match runner.law {
+                Law::Pd { reference_m, .. } => reference_m,
+                _ => f64::NAN,
+            },
+            safe: u32::from(out.safe),
+            _pad: 0,
+            current_p_a: out.ip,
+            current_n_a: out.in_,
+            bias_p_a: out.bias_p,
+        })?;
+        let s = &mut stats.stats;
+        s.wakeup
+            .record(woke_ns.saturating_sub(m.t_sensor_sample_ns));
+        if let Some(last) = last_seq {
+            s.wakeup.misses += m.seq.saturating_sub(last + 1);
+        }
+        s.compute.record(t_publish.saturating_sub(t_receive));
+        if t_publish.saturating_sub(m.t_sensor_sample_ns) > period_ns {
+            s.compute.record_miss();
+        }
+        last_seq = Some(m.seq);
+        stats.tick()?;
+    }
+    stats.publish()?;
+    if let Some(r) = refused {
+        eprintln!("control-proc: {r}; the coils were switched off");
+    }
+    Ok(())
+}

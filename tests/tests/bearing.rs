@@ -1,0 +1,233 @@
+//! `supervisor design --rig bearing` as a user runs it: the numbers of the
+//! thesis's appendix B in its JSON, the controller file of `--out` (which
+//! the loader a controller process uses accepts), and refusals of bad
+//! arguments with nothing written.
+
+use maglev::bearing::controller_file;
+use maglev_tests::{scratch, supervisor};
+use serde_json::Value;
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+fn design_json(args: &[&str]) -> Value {
+    let mut all = vec!["design", "--rig", "bearing", "--json"];
+    all.extend_from_slice(args);
+    let out = supervisor(&all);
+    assert!(
+        out.status.success(),
+        "supervisor {all:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "not one JSON object ({e}):\n{}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    })
+}
+
+fn num(v: &Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{key} is not a number: {}", v[key]))
+}
+
+#[test]
+fn design_json_has_the_numbers_of_appendix_b() {
+    let v = design_json(&[]);
+    // Thesis (B.3), (B.7), (B.9), issue 6: within 0.5 %.
+    for (key, want) in [
+        ("eps_max_vertical", 0.1483),
+        ("eps_max_horizontal", 0.2374),
+        ("gamma_min_vertical", 6.743),
+        ("gamma_min_horizontal", 4.212),
+        ("margin", 0.1414),
+    ] {
+        let got = num(&v, key);
+        assert!(rel(got, want) < 0.005, "{key} = {got}, thesis {want}");
+    }
+    assert_eq!(num(&v, "gamma_vertical"), 7.0796);
+    assert_eq!(num(&v, "gamma_horizontal"), 4.4222);
+    assert_eq!(v["spin_rpm"], 0.0);
+    assert_eq!(v["controller_order"], 36);
+    let poles = v["controller_poles"].as_array().expect("controller_poles");
+    assert_eq!(poles.len(), 36);
+    for p in poles {
+        let pair = p.as_array().expect("[re, im]");
+        assert_eq!(pair.len(), 2, "{p}");
+        let (re, im) = (pair[0].as_f64().unwrap(), pair[1].as_f64().unwrap());
+        assert!(re < 0.0 && im.is_finite(), "{p}");
+    }
+    // Table B.1's fastest pole, -8.3003e3, and its complex pairs.
+    assert!(poles
+        .iter()
+        .any(|p| rel(p[0].as_f64().unwrap(), -8.3003e3) < 0.005));
+    assert_eq!(
+        poles
+            .iter()
+            .filter(|p| p[1].as_f64().unwrap() > 1.0)
+            .count(),
+        4
+    );
+    assert_eq!(v["closed_loop_stable"], true);
+    assert!(num(&v, "closed_loop_abscissa_rad_s") < -40.0);
+    assert_eq!(v["sampled"]["stable"], true);
+    assert_eq!(v["sampled"]["method"], "tustin");
+    assert_eq!(v["sampled"]["sample_time_s"], 2e-4);
+    assert_eq!(v["sampled"]["timing"], "one-step delay");
+    let peaks = v["sensitivity_peaks"]
+        .as_array()
+        .expect("sensitivity_peaks");
+    let zones: Vec<&str> = peaks.iter().map(|p| p["zone"].as_str().unwrap()).collect();
+    let axes: Vec<&str> = peaks.iter().map(|p| p["axis"].as_str().unwrap()).collect();
+    assert_eq!(axes, ["g_l1", "g_r1", "g_l3", "g_r3"]);
+    assert_eq!(zones, ["B", "B", "A", "A"]);
+    // python-control's linfnorm of S_ii (maglev/tests/loopshape.rs).
+    assert!(rel(peaks[0]["peak"].as_f64().unwrap(), 3.0478276037852137) < 1e-6);
+    assert!(rel(peaks[2]["peak"].as_f64().unwrap(), 1.7604190400047528) < 1e-6);
+    let t = num(&v, "design_seconds");
+    assert!(t > 0.0 && t < 5.0, "design_seconds {t}");
+    assert!(v["out"].is_null());
+}
+
+#[test]
+fn the_margin_and_stability_follow_the_spin() {
+    // Python (AB13DD) margins b(Ps, K∞) at 10000 and 20000 rpm.
+    for (rpm, want) in [
+        ("10000", 0.12282570569405604),
+        ("20000", 0.09185673632921063),
+    ] {
+        let v = design_json(&["--spin-rpm", rpm]);
+        assert_eq!(v["spin_rpm"].as_f64(), rpm.parse().ok());
+        assert!(
+            rel(num(&v, "margin"), want) < 1e-6,
+            "{rpm}: {}",
+            v["margin"]
+        );
+        assert!(rel(num(&v, "margin_design_plant"), 0.1414393232116596) < 1e-6);
+        assert_eq!(v["closed_loop_stable"], true, "{rpm}");
+        // The design is the same at every spin.
+        assert_eq!(v["controller_order"], 36);
+        assert_eq!(
+            num(&v, "eps_max_vertical"),
+            num(&design_json(&[]), "eps_max_vertical")
+        );
+    }
+    // A negative spin turns the rotor the other way: accepted, and by the
+    // rotor's mirror symmetry the same margin.
+    let minus = design_json(&["--spin-rpm", "-10000"]);
+    let plus = design_json(&["--spin-rpm", "10000"]);
+    assert!(rel(num(&minus, "margin"), num(&plus, "margin")) < 1e-9);
+    // Far beyond the thesis's speeds the loop is lost: reported, not hidden.
+    let v = design_json(&["--spin-rpm", "200000"]);
+    assert_eq!(v["closed_loop_stable"], false);
+    assert_eq!(v["margin"], 0.0);
+    assert!(v["sensitivity_peaks"].is_null());
+}
+
+#[test]
+fn text_output_names_each_quantity() {
+    let out = supervisor(&["design", "--rig", "bearing"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for want in [
+        "K_LSDP",
+        "eps_max (vertical, horizontal)    0.1483  0.2374",
+        "gamma (vertical, horizontal)      7.0796  4.4222",
+        "controller order                  36",
+        "margin (B.9)                      0.1414",
+        "zone B",
+        "zone A",
+        "controller poles",
+    ] {
+        assert!(text.contains(want), "{want:?} missing from\n{text}");
+    }
+    assert!(!text.trim_start().starts_with('{'));
+}
+
+#[test]
+fn out_writes_a_controller_file_the_loader_accepts() {
+    let dir = scratch("bearing-out");
+    let path = dir.join("k_lsdp.toml");
+    let p = path.to_str().expect("utf-8");
+    let v = design_json(&["--spin-rpm", "10000", "--out", p]);
+    assert_eq!(v["out"], p);
+    let k = controller_file::load(p).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(k.discrete().order(), 36);
+    assert_eq!(k.sample_time_s(), 2e-4);
+    assert_eq!(k.file.rig.source, "bearing");
+    assert_eq!(k.file.provenance.margin_spin_rpm, Some(10000.0));
+    assert!(rel(k.file.provenance.margin.unwrap(), num(&v, "margin")) < 1e-15);
+    assert_eq!(k.file.provenance.gamma_vertical, Some(7.0796));
+    assert!(k.checks.iter().all(|c| c.is_stable()));
+    // The same design in this process: the file holds exactly its
+    // Tustin discretisation.
+    let rig = maglev::bearing::BearingRig::built_in().unwrap();
+    let d = maglev::bearing::k_lsdp(&rig).unwrap();
+    let want = maglev::bearing::design::tustin(&d.controller, 2e-4).unwrap();
+    let diff = (&k.discrete().ac - &want.ac).amax() / want.ac.amax();
+    assert!(diff < 1e-12, "discrete A differs by {diff}");
+    // A rig given as a file is recorded by its absolute path, so the
+    // controller file loads from any directory.
+    let rig_file = dir.join("my_bearing.toml");
+    std::fs::write(&rig_file, maglev::bearing::BUILT_IN_TEXT).unwrap();
+    let out2 = dir.join("k2.toml");
+    let o = supervisor(&[
+        "design",
+        "--rig",
+        rig_file.to_str().unwrap(),
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let k2 = controller_file::load(out2.to_str().unwrap()).unwrap_or_else(|e| panic!("{e}"));
+    assert!(std::path::Path::new(&k2.file.rig.source).is_absolute());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_arguments_are_refused_and_nothing_is_written() {
+    let dir = scratch("bearing-bad");
+    let path = dir.join("k.toml");
+    let p = path.to_str().expect("utf-8");
+    for bad in ["NaN", "inf", "-inf"] {
+        let out = supervisor(&["design", "--rig", "bearing", "--spin-rpm", bad, "--out", p]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{bad}: {err}");
+        assert!(
+            err.contains("--spin-rpm") && err.contains("finite number of rev/min"),
+            "{bad}: {err}"
+        );
+        assert!(!path.exists(), "{bad}: a file was written");
+    }
+    let out = supervisor(&["design", "--rig", "bearing", "--spin-rpm", "fast"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("fast"));
+    // The bearing's flags on another rig.
+    let out = supervisor(&["design", "--spin-rpm", "1000"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(err.contains("--spin-rpm is for the bearing rig"), "{err}");
+    let out = supervisor(&["design", "--rig", "pushpull", "--out", p]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(err.contains("--out writes a bearing controller"), "{err}");
+    assert!(!path.exists());
+    // An --out that cannot be written: named.
+    let out = supervisor(&[
+        "design",
+        "--rig",
+        "bearing",
+        "--out",
+        "/nonexistent/dir/k.toml",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        err.contains("cannot write the controller file /nonexistent/dir/k.toml"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
