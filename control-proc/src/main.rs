@@ -3,6 +3,7 @@
 //! sensor's (`timer`), or polling (`busy`). Thin wiring of
 //! `maglev::control` to the bus.
 
+mod bearing;
 mod pushpull;
 
 use maglev::control::SuspensionController;
@@ -115,9 +116,7 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
     match rig {
         AnyRig::Suspension(rig) => run_suspension(args, &rig, node),
         AnyRig::PushPull(rig) => pushpull::run(args, &rig, node),
-        AnyRig::Bearing(_) => anyhow::bail!(
-            "the bearing rig does not run as processes yet; use `supervisor design --rig bearing`"
-        ),
+        AnyRig::Bearing(rig) => bearing::run(args, &rig, node),
     }
 }
 

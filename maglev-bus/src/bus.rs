@@ -15,7 +15,10 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use crate::error::BusError;
-use crate::samples::{Command, Drive, LoopStats, Measurement, PlantState, Telemetry, TuneLaw};
+use crate::samples::{
+    BearingCommand, BearingMeasurement, BearingState, Command, Drive, LoopStats, Measurement,
+    PlantState, Telemetry, TuneLaw,
+};
 use crate::stack::StackName;
 
 /// Publishers per topic: the owner, plus one spare (supervisor, tests).
@@ -96,6 +99,10 @@ pub const PLANT_STATE: Topic<PlantState> = Topic::new("plant/state");
 pub const MEASUREMENT: Topic<Measurement> = Topic::new("sensor/measurement");
 /// Controller → plant, supervisor: the voltage command.
 pub const COMMAND: Topic<Command> = Topic::new("control/command");
+/// The bearing's three streams (four gaps, four voltages).
+pub const BEARING_STATE: Topic<BearingState> = Topic::new("bearing/state");
+pub const BEARING_MEASUREMENT: Topic<BearingMeasurement> = Topic::new("bearing/measurement");
+pub const BEARING_COMMAND: Topic<BearingCommand> = Topic::new("bearing/command");
 /// Supervisor → controller on the push-pull rig: the law to run next.
 pub const LAW: Topic<TuneLaw> = Topic::new("control/law");
 /// Each child → supervisor: its loop statistics, a few times a second.
@@ -110,9 +117,12 @@ pub const CONTROL_STATS: Topic<LoopStats> = Topic::with_max_buffer("stats/contro
 /// supervisor never waits for it.
 pub const TELEMETRY: Topic<Telemetry> = Topic::with_max_buffer("telemetry", 64);
 /// The names of the topics of a stack, for tools that list them.
-pub const TOPIC_NAMES: [&str; 9] = [
+pub const TOPIC_NAMES: [&str; 12] = [
     TELEMETRY.name(),
     LAW.name(),
+    BEARING_STATE.name(),
+    BEARING_MEASUREMENT.name(),
+    BEARING_COMMAND.name(),
     DRIVE.name(),
     PLANT_STATE.name(),
     MEASUREMENT.name(),

@@ -61,6 +61,9 @@ pub struct ChildArgs {
     /// How control-proc's loop is woken (the others run on their timer).
     #[arg(long, value_enum, default_value_t = Trigger::Event)]
     pub trigger: Trigger,
+    /// Controller file (control-proc on the bearing rig).
+    #[arg(long)]
+    pub controller: Option<String>,
 }
 
 /// A child's `main`: parses its command line, runs it, and on error

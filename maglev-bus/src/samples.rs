@@ -233,6 +233,47 @@ impl TuneLaw {
     }
 }
 
+/// Bearing plant → sensor, supervisor: the rotor's state at `seq`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::BearingState")]
+#[repr(C)]
+pub struct BearingState {
+    pub seq: u64,
+    pub t_sim_ns: u64,
+    pub t_publish_ns: u64,
+    /// Gap deviations g'_l1, g'_r1, g'_l3, g'_r3, m.
+    pub gaps_m: [f64; 4],
+    /// Current deviations of the same coils, A.
+    pub current_deviations_a: [f64; 4],
+    /// Voltage deviations applied from this tick on, V.
+    pub applied_v: [f64; 4],
+    /// Impacts on the retainer bearings so far.
+    pub touchdowns: u64,
+}
+
+/// Bearing sensor → controller, supervisor: the four gaps as read.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::BearingMeasurement")]
+#[repr(C)]
+pub struct BearingMeasurement {
+    pub seq: u64,
+    pub t_sim_ns: u64,
+    pub t_sensor_sample_ns: u64,
+    pub gaps_m: [f64; 4],
+}
+
+/// Bearing controller → plant, supervisor: the four voltage deviations
+/// answering measurement `seq`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::BearingCommand")]
+#[repr(C)]
+pub struct BearingCommand {
+    pub seq: u64,
+    pub t_sensor_sample_ns: u64,
+    pub t_ctrl_publish_ns: u64,
+    pub voltages_v: [f64; 4],
+}
+
 /// How a loop is woken.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "lowercase")]

@@ -1,6 +1,7 @@
 //! plant-proc: the rig's nonlinear physics and its chopper amplifier.
 //! Thin wiring of `maglev::sim` to the bus; see `maglev_bus::child`.
 
+mod bearing;
 mod pushpull;
 
 use maglev::rig::{AnyRig, RigFile};
@@ -84,9 +85,7 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
     match rig {
         AnyRig::Suspension(rig) => run_suspension(args, &rig, node),
         AnyRig::PushPull(rig) => pushpull::run(args, &rig, node),
-        AnyRig::Bearing(_) => anyhow::bail!(
-            "the bearing rig does not run as processes yet; use `supervisor design --rig bearing`"
-        ),
+        AnyRig::Bearing(rig) => bearing::run(args, &rig, node),
     }
 }
 

@@ -1,6 +1,8 @@
 //! sensor-proc: the rig's sensors, sampled at the sensor rate.
 //! Thin wiring of `maglev::sensors` to the bus.
 
+mod bearing;
+
 use maglev::pushpull::{DisplacementSensor, PushPullRig};
 use maglev::rig::{AnyRig, RigFile};
 use maglev::sensors::{SensorSuite, Truth};
@@ -48,9 +50,7 @@ fn run(args: ChildArgs) -> anyhow::Result<()> {
     match rig {
         AnyRig::Suspension(rig) => run_suspension(args, &rig, node),
         AnyRig::PushPull(rig) => run_pushpull(args, &rig, node),
-        AnyRig::Bearing(_) => anyhow::bail!(
-            "the bearing rig does not run as processes yet; use `supervisor design --rig bearing`"
-        ),
+        AnyRig::Bearing(rig) => bearing::run(args, &rig, node),
     }
 }
 

@@ -46,6 +46,8 @@ pub struct ChildConfig {
     pub rt: String,
     pub placement: crate::run::Placement,
     pub trigger: maglev_bus::Trigger,
+    /// Controller file for control-proc (the bearing rig).
+    pub controller: Option<String>,
 }
 
 pub struct ChildProc {
@@ -113,6 +115,9 @@ impl Children {
         }
         if name == "control-proc" {
             cmd.args(["--trigger", cfg.trigger.as_str()]);
+            if let Some(c) = &cfg.controller {
+                cmd.args(["--controller", c]);
+            }
         }
         cmd.stdin(Stdio::piped())
             .stdout(Stdio::piped())

@@ -4,6 +4,7 @@
 
 pub mod baseline;
 pub mod bearing_design;
+pub mod bearing_run;
 pub mod ctl;
 pub mod daemon;
 pub mod design;

@@ -68,6 +68,10 @@ enum Cmd {
         /// rig file's; none with --rt off).
         #[arg(long)]
         priority: Option<i32>,
+        /// Bearing rig: the controller file control-proc runs
+        /// (`supervisor design --rig bearing --out FILE`).
+        #[arg(long)]
+        controller: Option<String>,
     },
     /// Measure every loop and hop in real time against the 5 kHz and 500 Hz
     /// budgets, then cyclictest and a raw iceoryx2 hop on the same cores.
@@ -218,6 +222,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         pid_file: None,
         cores: None,
         priority: None,
+        controller: None,
     });
     match cmd {
         Cmd::Run {
@@ -235,8 +240,50 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             record,
             seed,
             rt,
+            controller,
         } => {
             maglev_bus::install_shutdown_handler()?;
+            if let Ok(AnyRig::Bearing(b)) = AnyRig::load(&rig) {
+                if clock != ClockMode::Lockstep {
+                    anyhow::bail!(
+                        "the bearing rig runs as processes in lock-step only: add --clock lockstep"
+                    );
+                }
+                if reference.is_some() || force.is_some() || daemon || seed.is_some() {
+                    anyhow::bail!(
+                        "--reference, --force, --seed and --daemon are for the suspension rig; \
+                         the bearing's disturbances and spin are in its rig file"
+                    );
+                }
+                let Some(controller) = controller else {
+                    anyhow::bail!(
+                        "the bearing rig needs --controller FILE (write one with `supervisor design --rig bearing --out FILE`)"
+                    );
+                };
+                let Some(duration_s) = duration else {
+                    anyhow::bail!("the bearing rig needs --duration SECONDS");
+                };
+                let s = supervisor::bearing_run::run(
+                    &b,
+                    &supervisor::bearing_run::BearingRunArgs {
+                        rig_arg: rig.clone(),
+                        name,
+                        controller,
+                        duration_s,
+                        record,
+                        bin_dir: launch::default_bin_dir()?,
+                    },
+                )?;
+                let p = s.peak_gaps_m;
+                println!(
+                    "bearing: {} ticks, peak gap deviations l1 {:.1} r1 {:.1} l3 {:.1} r3 {:.1} µm, {} touch-down(s)",
+                    s.ticks, p[0] * 1e6, p[1] * 1e6, p[2] * 1e6, p[3] * 1e6, s.touchdowns
+                );
+                return Ok(());
+            }
+            if controller.is_some() {
+                anyhow::bail!("--controller is for the bearing rig");
+            }
             let plan = run::plan(run::RunArgs {
                 rig,
                 name,

@@ -586,6 +586,7 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
             ClockMode::Lockstep => Placement::default(),
         },
         trigger: plan.args.trigger,
+        controller: None,
     };
     let mut console = Console {
         server: CtlServer::new(&node)?,

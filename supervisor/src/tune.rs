@@ -187,6 +187,7 @@ fn realtime_inner(
         rt: "warn".to_string(),
         placement: crate::run::placement(&cores, Some(80)),
         trigger: Trigger::Event,
+        controller: None,
     };
     let mut children = Children::start(&opts.bin_dir, &cfg, Duration::from_secs(10))?;
     // The tuner reads every measurement: below the loops, above the rest

@@ -231,3 +231,136 @@ fn bad_arguments_are_refused_and_nothing_is_written() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The bearing as four processes in lock-step, with K_LSDP from `--out`
+/// in control-proc at 5 kHz and the thesis's 100 N left-end step at
+/// 0.5 s, 10000 rpm, magnets linearised as the thesis simulated them:
+/// the recording equals the in-process closed loop with the same one-step
+/// delay to the last bit (which `maglev/tests/bearing_lsdp.rs` checks
+/// against the continuous linear loop), the rotor stays inside the
+/// clearance, and the cross-coupled horizontal response is there.
+#[test]
+fn k_lsdp_runs_in_control_proc_and_matches_the_in_process_loop() {
+    use maglev::bearing::{run_closed_loop, BearingRig, BearingSim, Timing};
+    let dir = scratch("bearing-procs");
+    let rig_text = maglev::bearing::BUILT_IN_TEXT
+        .replace("magnets = \"nonlinear\"", "magnets = \"linearised\"")
+        .replace("clearance_m = 0.25e-3", "clearance_m = 0.54e-3");
+    assert_ne!(rig_text, maglev::bearing::BUILT_IN_TEXT);
+    let rig_path = dir.join("bearing-linear.toml");
+    std::fs::write(&rig_path, &rig_text).expect("rig written");
+    let rig_arg = rig_path.to_str().expect("utf-8");
+    let k_path = dir.join("k_lsdp.toml");
+    let out = supervisor(&[
+        "design",
+        "--rig",
+        rig_arg,
+        "--out",
+        k_path.to_str().expect("utf-8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rec = dir.join("run.csv");
+    let name = maglev_tests::unique_name("bearing-procs");
+    let duration = 0.8;
+    let out = supervisor(&[
+        "run",
+        "--rig",
+        rig_arg,
+        "--clock",
+        "lockstep",
+        "--name",
+        &name,
+        "--controller",
+        k_path.to_str().expect("utf-8"),
+        "--duration",
+        &duration.to_string(),
+        "--record",
+        rec.to_str().expect("utf-8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    maglev_tests::assert_nothing_left(&name);
+    let rows = supervisor::bearing_run::read_recording(&rec).expect("recording");
+
+    let rig = BearingRig::parse(&rig_text, "test").expect("rig");
+    let loaded =
+        controller_file::load_for_rig(k_path.to_str().expect("utf-8"), &rig).expect("loads");
+    let mut sim = BearingSim::new(&rig);
+    let periods = (duration / rig.control_period_s()).round() as usize;
+    let reference = run_closed_loop(&mut sim, loaded.discrete(), periods, Timing::OneStepDelay);
+    assert_eq!(rows.len(), periods);
+    for (k, row) in rows.iter().enumerate() {
+        assert!((row[0] - reference.t_s[k]).abs() < 1e-12, "t at row {k}");
+        for a in 0..4 {
+            assert_eq!(
+                row[1 + a].to_bits(),
+                reference.gaps[k][a].to_bits(),
+                "gap {a} at row {k}"
+            );
+            assert_eq!(
+                row[9 + a].to_bits(),
+                reference.voltages[k][a].to_bits(),
+                "voltage {a} at row {k}"
+            );
+        }
+    }
+    let peak = reference.peak_gaps();
+    assert!(
+        peak.iter().all(|p| *p < rig.touchdown.clearance_m),
+        "peaks {peak:?}"
+    );
+    assert!(
+        peak[0] > 300e-6,
+        "the 100 N step moves the left end: {peak:?}"
+    );
+    // Horizontal (cross-coupled through the spin): present, smaller.
+    assert!(peak[2] > 1e-6 && peak[2] < peak[0], "horizontal {peak:?}");
+    assert_eq!(rows.last().map(|r| r[13]), Some(0.0), "no touch-down");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_bearing_run_refuses_a_missing_controller_and_real_time() {
+    let out = supervisor(&[
+        "run",
+        "--rig",
+        "bearing",
+        "--clock",
+        "lockstep",
+        "--duration",
+        "0.1",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--controller"));
+    let out = supervisor(&[
+        "run",
+        "--rig",
+        "bearing",
+        "--duration",
+        "0.1",
+        "--controller",
+        "x.toml",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("lock-step"));
+    let out = supervisor(&[
+        "run",
+        "--rig",
+        "bearing",
+        "--clock",
+        "lockstep",
+        "--duration",
+        "0.1",
+        "--controller",
+        "/nonexistent/k.toml",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/k.toml"));
+}

@@ -13,6 +13,7 @@
 
 pub mod analysis;
 pub mod discretize;
+pub mod hadamard;
 pub mod hinf;
 pub mod linalg;
 pub mod loopshape;
@@ -25,6 +26,7 @@ pub use analysis::{
     rga, rga_number, sensitivity_peaks, Iso14839Zone, SensitivityPeak, SensitivityPoint,
 };
 pub use discretize::{c2d_tustin, c2d_zoh};
+pub use hadamard::{hadamard_design, hadamard_design_with, HadamardDesign, HadamardOptions};
 pub use hinf::{hinf_norm, HinfNorm};
 pub use loopshape::{
     central_controller, closed_loop_poles_positive, four_block_positive, lsdp_design,

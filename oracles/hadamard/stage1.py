@@ -1,0 +1,15 @@
+from hadamard_ref import *
+Ps, P = shaped(P_RPM); g = setup(Ps)
+print("gmin coupled", g["gmin"], 1/g["gmin"], flush=True)
+W = weight(0.0); Gb = gbar(g, W)
+t0=time.time(); X,F,R,res = fi_riccati(Gb, 20.0); print("one riccati", time.time()-t0, "res", res, flush=True)
+sG, _, _ = hsv((Gb[0], np.hstack([Gb[1], Gb[2]]), Gb[3], np.hstack([Gb[4], Gb[5]])))
+print("Gbar hsv", sG[:5], sG[[50,100,150,200,250,287]], "n>1e-10", np.sum(sG > 1e-10*sG[0]), "n>1e-13", np.sum(sG>1e-13*sG[0]), flush=True)
+t0=time.time(); go = gamma_opt(Gb, rtol=1e-4); print("gamma_opt", go, time.time()-t0, flush=True)
+for fac in [1.0001, 1.001, 1.01, 1.05]:
+    cl, q, X, res = affine_cl(g, Gb, 0.0, go*fac)
+    print(" fac", fac, "res", res, "q stable", np.linalg.eigvals(q[0]).real.max(), "Xmin eig", np.linalg.eigvalsh(X).min(), flush=True)
+    nrm, wpk = hinf_grid(lambda w: np.linalg.svd(mat_fr(cl, w), compute_uv=False)[0], np.logspace(-3, 5, 300))
+    fro, wf = hinf_grid(lambda w: np.linalg.norm(mat_fr(cl, w, W)), np.logspace(-3, 5, 300))
+    sq, _, _ = hsv(q)
+    print("  margin", 1/nrm, "at", wpk, "wF", fro, "at", wf, "q hsv n>1e-10", np.sum(sq>1e-10*sq[0]), sq[:6], flush=True)
