@@ -1056,6 +1056,15 @@ fn nelder_mead(
     };
     for _ in 0..iterations {
         pts.sort_by(|a, b| a.1.total_cmp(&b.1));
+        // Converged: the simplex has shrunk to nothing and so has the
+        // spread of its values.
+        let size = pts[1..]
+            .iter()
+            .flat_map(|p| p.0.iter().zip(&pts[0].0).map(|(a, b)| (a - b).abs()))
+            .fold(0.0, f64::max);
+        if size < 1e-7 && (pts[3].1 - pts[0].1).abs() <= 1e-12 * (1.0 + pts[0].1.abs()) {
+            break;
+        }
         let mut c = [0.0; 3];
         for p in &pts[..3] {
             for (cj, pj) in c.iter_mut().zip(p.0) {

@@ -239,7 +239,8 @@ fn realtime_inner(
                 continue;
             }
             // Deadlines the sensor skipped (host stalls, in which the
-            // plant's time stood still too), or samples the buffer lost.
+            // plant's time stood still too), or samples the buffer lost
+            // while the tuner lagged.
             let missing = m.seq - (base + next_seq);
             if missing > 0 {
                 lost += missing;
@@ -287,7 +288,7 @@ fn realtime_inner(
     let mut report = tuner.report;
     if lost > 0 {
         eprintln!(
-            "supervisor: {lost} measurement number(s) never reached the tuner (deadlines the sensor skipped in host stalls)"
+            "supervisor: {lost} measurement number(s) never reached the tuner (deadlines the sensor skipped in host stalls, or its buffer overflowed)"
         );
     }
     if let Some(p) = problem {

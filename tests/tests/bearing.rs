@@ -234,18 +234,25 @@ fn bad_arguments_are_refused_and_nothing_is_written() {
 
 /// The bearing as four processes in lock-step, with K_LSDP from `--out`
 /// in control-proc at 5 kHz and the thesis's 100 N left-end step at
-/// 0.5 s, 10000 rpm, magnets linearised as the thesis simulated them:
+/// 0.5 s, at 10000 and 20000 rpm, magnets linearised as the thesis simulated them:
 /// the recording equals the in-process closed loop with the same one-step
 /// delay to the last bit (which `maglev/tests/bearing_lsdp.rs` checks
 /// against the continuous linear loop), the rotor stays inside the
 /// clearance, and the cross-coupled horizontal response is there.
 #[test]
 fn k_lsdp_runs_in_control_proc_and_matches_the_in_process_loop() {
+    for rpm in ["10000.0", "20000.0"] {
+        run_bearing_in_processes(rpm);
+    }
+}
+
+fn run_bearing_in_processes(rpm: &str) {
     use maglev::bearing::{run_closed_loop, BearingRig, BearingSim, Timing};
-    let dir = scratch("bearing-procs");
+    let dir = scratch(&format!("bearing-procs-{}", &rpm[..5]));
     let rig_text = maglev::bearing::BUILT_IN_TEXT
         .replace("magnets = \"nonlinear\"", "magnets = \"linearised\"")
-        .replace("clearance_m = 0.25e-3", "clearance_m = 0.54e-3");
+        .replace("clearance_m = 0.25e-3", "clearance_m = 0.54e-3")
+        .replace("rpm = 10000.0", &format!("rpm = {rpm}"));
     assert_ne!(rig_text, maglev::bearing::BUILT_IN_TEXT);
     let rig_path = dir.join("bearing-linear.toml");
     std::fs::write(&rig_path, &rig_text).expect("rig written");
@@ -264,7 +271,7 @@ fn k_lsdp_runs_in_control_proc_and_matches_the_in_process_loop() {
         String::from_utf8_lossy(&out.stderr)
     );
     let rec = dir.join("run.csv");
-    let name = maglev_tests::unique_name("bearing-procs");
+    let name = maglev_tests::unique_name(&format!("brg{}", &rpm[..5]));
     let duration = 0.8;
     let out = supervisor(&[
         "run",
