@@ -8,6 +8,7 @@ pub mod bearing_run;
 pub mod ctl;
 pub mod daemon;
 pub mod design;
+pub mod hadamard_design;
 pub mod latency;
 pub mod launch;
 pub mod monitor;

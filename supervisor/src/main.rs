@@ -172,6 +172,15 @@ enum Cmd {
         /// rig's control rate) to this TOML file.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Bearing only: K_LSDP (appendix B) or the Hadamard-weighted design.
+        #[arg(long, value_enum, default_value = "lsdp")]
+        method: supervisor::hadamard_design::Method,
+        /// Hadamard: the weight on the vertical-horizontal cross terms.
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        alpha: f64,
+        /// Hadamard: the order K_h is reduced to.
+        #[arg(long, default_value_t = 24)]
+        order: usize,
     },
     /// Remove what a stack left in /dev/shm and its root path.
     Clean {
@@ -435,8 +444,30 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             json,
             spin_rpm,
             out,
+            method,
+            alpha,
+            order,
         } => {
             let loaded = AnyRig::load(&rig)?;
+            use supervisor::hadamard_design::Method;
+            if method == Method::Hadamard {
+                if !matches!(loaded, AnyRig::Bearing(_)) {
+                    anyhow::bail!("--method hadamard is for the bearing rig (--rig bearing)");
+                }
+                if out.is_some() || spin_rpm.is_some() {
+                    anyhow::bail!(
+                        "--out and --spin-rpm are for --method lsdp: the Hadamard design is \
+                         evaluated at 10000 rpm and not written as a controller file yet"
+                    );
+                }
+                let (v, text) = supervisor::hadamard_design::report(alpha, order)?;
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&v)?);
+                } else {
+                    print!("{text}");
+                }
+                return Ok(());
+            }
             if !matches!(loaded, AnyRig::Bearing(_)) {
                 supervisor::bearing_design::refuse_bearing_flags(
                     loaded.kind().as_str(),

@@ -371,3 +371,44 @@ fn the_bearing_run_refuses_a_missing_controller_and_real_time() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/k.toml"));
 }
+
+/// The Hadamard-weighted design from the command line (issue 7): the JSON
+/// keys the issue names, the thesis's alpha = 0 margins within 3 %, the
+/// orders of the synthesis and the reduction. About a minute in release.
+#[test]
+fn design_method_hadamard_reports_the_issues_keys() {
+    let v = design_json(&["--method", "hadamard", "--alpha", "0"]);
+    for key in [
+        "alpha",
+        "synthesis_order",
+        "reduced_order",
+        "margin_full",
+        "margin_reduced",
+    ] {
+        assert!(v[key].is_number(), "{key}: {}", v[key]);
+    }
+    let hsv = v["hankel_singular_values"].as_array().expect("hsv");
+    assert!(hsv.len() >= 30, "{} Hankel singular values", hsv.len());
+    assert!(
+        rel(num(&v, "margin_full"), 0.1408) < 0.03,
+        "{}",
+        v["margin_full"]
+    );
+    assert!(
+        rel(num(&v, "margin_reduced"), 0.1408) < 0.03,
+        "{}",
+        v["margin_reduced"]
+    );
+    assert_eq!(num(&v, "reduced_order"), 24.0);
+    for k in ["at_1hz", "at_10hz", "at_100hz", "peak"] {
+        assert!(
+            v["rga_number"][k].as_f64().is_some_and(f64::is_finite),
+            "{k}"
+        );
+    }
+    let out = supervisor(&[
+        "design", "--rig", "bearing", "--method", "hadamard", "--alpha", "-1",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--alpha"));
+}
