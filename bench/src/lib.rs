@@ -22,6 +22,8 @@
 //! busy-polling; the baseline is the same ping-pong over a Unix datagram
 //! socket pair.
 
+pub mod synthesis;
+
 use std::hint::black_box;
 use std::io::ErrorKind;
 use std::os::unix::net::UnixDatagram;

@@ -30,6 +30,13 @@ struct Args {
     /// Timed round trips per hop benchmark (default 20000, 2000 with --quick).
     #[arg(long)]
     round_trips: Option<usize>,
+    /// Only the Hadamard-weighted synthesis and reduction of the bearing,
+    /// for alpha 0, 10 and 100 (about 20 s each), against K_LSDP.
+    #[arg(long)]
+    synthesis: bool,
+    /// Repetitions per alpha with --synthesis.
+    #[arg(long, default_value_t = 3)]
+    repeats: usize,
     /// The bench's own iceoryx2 stack (default bench-<pid>); reclaimed
     /// before and removed after the run.
     #[arg(long)]
@@ -48,6 +55,15 @@ fn main() -> ExitCode {
 
 fn real_main() -> Result<()> {
     let args = Args::parse();
+    if args.synthesis {
+        let (table, v) = maglev_bench::synthesis::run(&[0.0, 10.0, 100.0], args.repeats.max(1))?;
+        print!("{table}");
+        if let Some(path) = args.json {
+            std::fs::write(&path, serde_json::to_string_pretty(&v)? + "\n")
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+        return Ok(());
+    }
     // Ctrl-C / SIGTERM end the run through an error, so the stack is cleaned.
     maglev_bus::install_shutdown_handler()?;
     let stack = args.name.unwrap_or_else(Config::default_stack);

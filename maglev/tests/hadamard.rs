@@ -8,7 +8,9 @@
 //! secant on the escaping eigenvalue, the 1176-state K_h = F_l(J, vec⁻¹ q)
 //! formed in full, its Hankel singular values by the square-root method on
 //! scipy Lyapunov solutions, margins on a 400-point grid refined by golden
-//! section. γ = 1.01 γopt throughout.
+//! section. γ = 1.01 γopt throughout. stage4.py checks the α = 10, 100
+//! γ brackets and full-order margins (stage3.py crashed there: its plain
+//! secant stepped into a γ where scipy refuses the Hamiltonian).
 
 use std::f64::consts::PI;
 
@@ -264,6 +266,12 @@ const PY_HSV_ALPHA0: [f64; 8] = [
     3.363071, 3.29819, 3.180732, 3.110107, 1.749632, 1.717925, 1.596148, 1.560804,
 ];
 
+/// Python σ9…σ18 of the same full-order K_h (check_min.py, stage3.py).
+const PY_HSV_ALPHA0_9_18: [f64; 10] = [
+    0.270072, 0.263806, 0.161841, 0.154906, 0.09571014, 0.09379952, 0.05501482, 0.05184588,
+    0.01523074, 0.01099470,
+];
+
 #[test]
 fn design_alpha0_orders_margins_hankel_values_and_checks() {
     let d = hadamard_design(0.0, 24).unwrap();
@@ -276,12 +284,21 @@ fn design_alpha0_orders_margins_hankel_values_and_checks() {
     assert_eq!(d.reduced_controller_order, 36);
     assert_eq!(d.controller.nstates(), 36);
     // γ: python secant 11.122360761 (γopt); bracket and factor.
+    // The iteration stops at a bracket of relative width 1e-3, which must
+    // contain python's value.
     assert!(
-        rel(d.gamma_opt, 11.122360761) < 1e-4,
+        rel(d.gamma_opt, 11.122360761) < 1e-3,
         "γopt {}",
         d.gamma_opt
     );
-    assert!(d.gamma_lower <= d.gamma_opt);
+    assert!(d.gamma_lower <= 11.122360761 * (1.0 + 1e-9) && 11.122360761 <= d.gamma_opt);
+    assert!(d.gamma_opt - d.gamma_lower <= 1e-3 * d.gamma_opt);
+    assert!(
+        d.gamma_evaluations <= 12,
+        "{} Riccati equations",
+        d.gamma_evaluations
+    );
+    assert!(d.timings.total < 30.0, "design took {} s", d.timings.total);
     assert!(rel(d.gamma, 1.01 * d.gamma_opt) < 1e-12);
     assert!(d.weighted_norm <= d.gamma * (1.0 + 1e-6) && d.weighted_norm > d.gamma_opt * 0.999);
     assert!(d.riccati_residual < 1e-8 && d.riccati_residual_max < 1e-8);
@@ -311,6 +328,18 @@ fn design_alpha0_orders_margins_hankel_values_and_checks() {
             PY_HSV_ALPHA0[i]
         );
     }
+    // σ9…σ18 (run-to-run and cut-dependent before the state scaling of
+    // q and K_h,m): within 2 % of python's full-order K_h (stage3.py,
+    // out_stage3_a0.txt; its γ is 3e-4 lower, which accounts for most of
+    // the difference).
+    for (i, py) in PY_HSV_ALPHA0_9_18.iter().enumerate() {
+        assert!(
+            rel(h[8 + i], *py) < 0.02,
+            "σ{} {} vs py {py}",
+            i + 9,
+            h[8 + i]
+        );
+    }
     let tail: f64 = 2.0 * h[24..].iter().sum::<f64>();
     assert!(rel(d.error_bound, tail) < 1e-12);
     assert!(d.kh_realisation_error < 1e-6, "{}", d.kh_realisation_error);
@@ -326,9 +355,8 @@ fn design_alpha0_orders_margins_hankel_values_and_checks() {
     assert!(d.rga.at_10hz > 0.0 && d.rga.peak >= d.rga.at_10hz);
 }
 
-/// Slow (three designs, ~1 min each here): run with `--ignored`.
+/// Three designs, 17–23 s each here (the whole test ~56 s alone).
 #[test]
-#[ignore]
 fn alpha_sweep_margins_rga_and_disturbance_against_k_lsdp() {
     let params = BearingRig::built_in().unwrap().params();
     let lsdp = lsdp_design_from_plant(&plant_at(0.0), &LsdpSpec::thesis()).unwrap();
@@ -350,15 +378,37 @@ fn alpha_sweep_margins_rga_and_disturbance_against_k_lsdp() {
             .map(|r| disturbance_peaks(&params, *r, &d.controller, 100.0).unwrap())
             .collect();
         eprintln!(
-            "α {alpha}: γopt {} γ {} margin {} {} hsv {:?} bound {} rga {:?} peaks {pk:?} t {:?}",
+            "α {alpha}: γopt {} ({} Riccati) γ {} q order {} (cut {:e}) K_h,m {} margin {} {} hsv {:?} bound {} rga {:?} peaks {pk:?} t {:?}",
             d.gamma_opt,
+            d.gamma_evaluations,
             d.gamma,
+            d.q_numerical_order,
+            d.q_hsv_cut,
+            d.kh_numerical_order,
             d.margin_full,
             d.margin_reduced,
             &d.hankel_singular_values[..30],
             d.error_bound,
             d.rga,
             d.timings
+        );
+        assert!(
+            d.kh_abscissa < 0.0,
+            "α {alpha}: K_h,m abscissa {}",
+            d.kh_abscissa
+        );
+        assert!(d.riccati_residual_max < 1e-8, "α {alpha}");
+        // The 30 s budget is checked on the α = 0 test; here, run in
+        // parallel with it, a looser bound against a slow γ-iteration.
+        assert!(
+            d.gamma_evaluations <= 12,
+            "α {alpha}: {}",
+            d.gamma_evaluations
+        );
+        assert!(
+            d.timings.total < 45.0,
+            "α {alpha}: design took {} s",
+            d.timings.total
         );
         assert!(
             rel(d.margin_full, full) < 0.03,

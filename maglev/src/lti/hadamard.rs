@@ -21,11 +21,20 @@
 //! (`γ0 = σ̄(D̄⊥ᵀ D̄11)`, below which no `q` exists). The stabilising solution
 //! `X(μ)` grows with `μ` and, for the bearing, leaves the positive
 //! semidefinite cone by one eigenvalue escaping to `+∞` (and returning from
-//! `−∞`): `f(μ) = 1/λ(X)` of the eigenvalue of largest modulus is smooth
-//! through the optimum and nearly linear near it, so a safeguarded secant
-//! (regula falsi with the Illinois modification, bisection when a Riccati
-//! equation has no stabilising solution) finds `γopt` in about eight
-//! Riccati equations, where bisection needs twenty.
+//! `−∞`): `f(μ) = (μ − μref)/λ(X − Xref)` of the eigenvalue of largest
+//! modulus is smooth through the optimum and, for the bearing, linear in `μ`
+//! to about 1 % over `γ ∈ [11, 50]`. A safeguarded secant (regula falsi with
+//! the Illinois modification, bisection only when a Riccati equation has no
+//! stabilising solution) therefore lands next to the root; each step then
+//! aims a quarter of the tolerance past the model's root, so that the next
+//! one closes the bracket. With the default relative tolerance 1e-3 that is
+//! 5–10 Riccati equations for α = 0…100 from γ = 25 (reference, two points
+//! for the first secant, the rest in the bracket), where the earlier
+//! version needed 13–17 from γ = 100:
+//! its bisection guard (no step within 2 % of a bracket end) rejected the
+//! regula-falsi point every time, because the root lies within 1 % of the
+//! infeasible end of the first bracket, and turned the iteration into
+//! bisection. Every Riccati solution keeps its residual check.
 //!
 //! Realisation of `K_h`: `Q = vec⁻¹(q)` has 4 copies of the 288 states of
 //! `q` (one per input), `K_h = F_l(J, Q)` the 24 of `J` more: 1176 states,
@@ -34,13 +43,40 @@
 //! Hankel singular values and the balanced truncation are computed on
 //! `K_h,m = F_l(J, vec⁻¹(q_m))` with `q_m` the balanced truncation of `q` to
 //! its numerical order (all Hankel singular values above
-//! [`HadamardOptions::q_hsv_tolerance`] · σ₁): `‖q − q_m‖∞ ≤ 2 Σ_tail` and
+//! [`HadamardOptions::q_hsv_tolerance`] · σ₁, default 1e-8 ≈ √ε, since the
+//! gramians come from Lyapunov solutions and values below √ε·σ₁ are
+//! rounding): `‖q − q_m‖∞ ≤ 2 Σ_tail` and
 //! `‖Q − Q_m‖∞ ≤ ‖q − q_m‖∞` (the Frobenius norm of `vec⁻¹` is the 2-norm),
 //! and Hankel singular values move by at most the H∞ change of the system
 //! (`|σ_i(G) − σ_i(G')| ≤ ‖G − G'‖_H ≤ ‖G − G'‖∞`), so the leading values
 //! and the truncation are those of the 1176-state `K_h` to that accuracy;
 //! the difference of `K_h,m` and `K_h` is also measured on a frequency grid
 //! (evaluating `K_h = F_l(J, Q)` pointwise from `q`) and reported.
+//!
+//! Why α = 10, 100 failed before, and the fix (checked at γ = 1.01–1.2 γopt):
+//! the 1176-state `K_h` is stable for α = 10 (no pole right of −1; its
+//! eigenvalues computed in full), and so is `q`. The unstable "K_h,m" (pole
+//! +11.9, or +0.03…+500 depending on γ and the cut) came from cutting `q`
+//! at 1e-10·σ₁ on an unscaled realisation: the Lyapunov solutions of `q`
+//! had a noise floor near 1e-6·σ₁ (a plateau of Hankel values ≈ 5e-6), the
+//! states kept under it are rounding, and the "balanced truncation" `q_m`
+//! itself came out unstable (the unstable poles of `K_h,m` were 4-fold:
+//! poles of `q_m` repeated by `vec⁻¹`). The same noise made `K_h`'s Hankel
+//! values from the 9th on move with the cut (σ₉ at α = 0: 0.27…1.04). Now
+//! (1) `q` and `K_h,m` are given an exact power-of-two diagonal state
+//! scaling before their gramians are formed (σ₉…σ₁₄ then agree to 7
+//! digits for every cut 1e-6…1e-8, and σ₁…σ₁₈ lie within 2 % of python's
+//! full-order `K_h`, whose γ is 3e-4 lower);
+//! (2) the cut is `q_hsv_tolerance` = 1e-8 and, should `q_m` or `K_h,m`
+//! still have an unstable pole, moves up a decade at a time to at most
+//! [`Q_HSV_TOLERANCE_MAX`] = 1e-5 (reported as `q_hsv_cut`, with
+//! `q_truncation_bound` and `kh_realisation_error`; for α = 0, 10, 100 the
+//! cut stays at 1e-8: `q_m` of order 10, 34, 45, `K_h,m` of 64, 160, 204). The
+//! margin (2.28) of the full design never depends on the cut (it comes from
+//! the affine closed loop). `γ = 1.01 γopt` is kept for all α: it gives
+//! stable `K_h,m` for α = 0, 10, 100, and margins within 1 % of Table 4.2
+//! (a larger factor costs margin: α = 0 falls to 0.1379 at 1.05 γopt).
+//! Truncating only the stable part was not needed.
 //!
 //! The full-order margin (2.28) is evaluated from the affine closed loop
 //! `T11 + T12 Q T21` (the 288-state closed loop of `Ḡ` with `q`, reshaped
@@ -705,7 +741,7 @@ fn classify(
 /// of `X` passes through infinity), bisection where no value is available
 /// (a Riccati equation without an accurate stabilising solution).
 /// `gamma_start` must be feasible (it is doubled, up to 40 times, until it
-/// is).
+/// is). Returns with a bracket `γopt − γinfeasible ≤ rtol·γopt`.
 pub fn fi_gamma_search(
     fi: &FullInformation,
     gamma_start: f64,
@@ -750,6 +786,7 @@ pub fn fi_gamma_search(
     let mut prev: Option<(f64, f64)> = None;
     let mut hi: Option<(f64, f64)> = None;
     let mut last_side = 0i8;
+    let mut forced = false;
     while steps.len() < max_steps {
         if let Some((mh, _)) = hi {
             if gamma_of(lo.0) - gamma_of(mh) <= rtol * gamma_of(lo.0) {
@@ -760,9 +797,9 @@ pub fn fi_gamma_search(
             // The model is nearly linear: the secant through the two latest
             // feasible points first, regula falsi when it leaves the bracket.
             (Some((mh, fh)), Some((m1, f1)))
-                if f1.is_finite() && lo.1.is_finite() && f1 != lo.1 && {
+                if fh.is_nan() && f1.is_finite() && lo.1.is_finite() && f1 != lo.1 && {
                     let m = lo.0 - lo.1 * (lo.0 - m1) / (lo.1 - f1);
-                    m > lo.0 && m < mh && (fh.is_nan() || (m - lo.0) < 0.5 * (mh - lo.0))
+                    m > lo.0 && m < mh && (m - lo.0) < 0.5 * (mh - lo.0)
                 } =>
             {
                 lo.0 - lo.1 * (lo.0 - m1) / (lo.1 - f1)
@@ -770,17 +807,28 @@ pub fn fi_gamma_search(
             (Some((mh, fh)), _) if fh.is_finite() && lo.1.is_finite() => {
                 ml_secant(lo.0, lo.1, mh, fh)
             }
-            (Some((mh, _)), _) => 0.5 * (lo.0 + mh),
+            // No value at the infeasible end (X indefinite through another
+            // eigenvalue, or no stabilising solution): bisect in log μ, the
+            // bracket can span two decades of μ after a long extrapolation.
+            (Some((mh, _)), _) => (lo.0 * mh).sqrt(),
             (None, Some((m1, f1))) if f1.is_finite() && lo.1.is_finite() && f1 != lo.1 => {
                 lo.0 - lo.1 * (lo.0 - m1) / (lo.1 - f1)
             }
             _ => 2.0 * lo.0,
         };
         match hi {
-            Some((mh, _)) => {
+            Some((mh, fh)) => {
+                // Regula falsi may land next to an end (the model is nearly
+                // linear and the root often lies close to the infeasible
+                // end); bisection only without a usable value.
                 let w = mh - lo.0;
-                if !(mu.is_finite() && mu > lo.0 + 0.02 * w && mu < mh - 0.02 * w) {
-                    mu = 0.5 * (lo.0 + mh);
+                let margin = if fh.is_finite() { 1e-6 } else { 0.02 };
+                if !(mu.is_finite() && mu > lo.0 + margin * w && mu < mh - margin * w) {
+                    mu = if fh.is_finite() {
+                        0.5 * (lo.0 + mh)
+                    } else {
+                        (lo.0 * mh).sqrt()
+                    };
                 }
             }
             None => {
@@ -790,6 +838,39 @@ pub fn fi_gamma_search(
                 mu = mu.min(1000.0 * lo.0);
             }
         }
+        // Aim to close the bracket: the model's root `γ̂` is accurate to well
+        // under `rtol` near the optimum, so step just below it (likely
+        // infeasible), then just above the infeasible end (likely feasible,
+        // closing the bracket to `0.9 rtol`), or just below the feasible end.
+        // A forced step is never taken twice in a row (no creeping).
+        let g_est = gamma_of(mu);
+        let g_lo = gamma_of(lo.0);
+        let tol = rtol * g_lo;
+        let mut g_try = g_est;
+        let mut this_forced = false;
+        if let Some((mh, _)) = hi {
+            let g_hi = gamma_of(mh);
+            if !forced && g_est - g_hi < 0.5 * tol && g_lo - g_hi > tol {
+                g_try = (g_est + 0.25 * tol).min(g_hi + 0.9 * tol);
+                this_forced = true;
+            } else if !forced && g_lo - g_est < 0.5 * tol && g_lo - g_hi > tol {
+                g_try = (g_est - 0.25 * tol).max(g_lo - 0.9 * tol);
+                this_forced = true;
+            } else {
+                g_try = (g_est * (1.0 - 0.25 * rtol)).max(g_hi + 0.05 * (g_est - g_hi));
+            }
+        } else if !forced && g_lo - g_est < 0.5 * tol {
+            g_try = (g_est - 0.25 * tol).max(g_lo - 0.9 * tol);
+            this_forced = true;
+        } else if g_est < g_lo {
+            g_try = g_est * (1.0 - 0.25 * rtol);
+        }
+        if g_try > g0 && g_try < g_lo && g_try.is_finite() {
+            mu = mu_of(g_try);
+        } else {
+            this_forced = false;
+        }
+        forced = this_forced;
         let (s, _) = classify(fi, gamma_of(mu), Some(&x_ref));
         // `λ(X − X_ref) ≈ c (μ − μ_ref)/(μ* − μ)` (one escaping direction),
         // so `(μ − μ_ref)/λ` is nearly linear in `μ` with its root at `μ*`.
@@ -824,6 +905,17 @@ pub fn fi_gamma_search(
         gamma_floor: g0,
         steps,
     })
+}
+
+/// `sys` after the exact diagonal similarity of [`linalg::balance_system`]
+/// (powers of two: no rounding).
+fn diagonally_scaled(sys: &StateSpace) -> Result<StateSpace> {
+    let d = linalg::balance_system(sys.a(), sys.b(), sys.c());
+    let n = sys.nstates();
+    let a = DMatrix::from_fn(n, n, |i, j| sys.a()[(i, j)] * d[j] / d[i]);
+    let b = DMatrix::from_fn(n, sys.ninputs(), |i, j| sys.b()[(i, j)] / d[i]);
+    let c = DMatrix::from_fn(sys.noutputs(), n, |i, j| sys.c()[(i, j)] * d[j]);
+    StateSpace::new(a, b, c, sys.d().clone())
 }
 
 fn ml_secant(ml: f64, fl: f64, mh: f64, fh: f64) -> f64 {
@@ -1335,8 +1427,13 @@ pub struct HadamardOptions {
     /// `γ = gamma_factor · γopt` (> 1: at `γopt` itself the central
     /// controller degenerates).
     pub gamma_factor: f64,
-    /// Relative tolerance of the γ-iteration.
+    /// Relative tolerance of the γ-iteration (width of the final bracket).
     pub gamma_rtol: f64,
+    /// First `γ` of the iteration (doubled until feasible). The secant model
+    /// is linear only near the optimum: from 100 the first extrapolation at
+    /// α = 100 overshoots to γ = 4.2 and costs 5 more Riccati equations;
+    /// from 25 (≈ 2.2 γopt for α = 0…100) α = 0 needs 5, α = 100 10.
+    pub gamma_start: f64,
     /// Hankel singular values of `q` below this times σ₁ are dropped to get
     /// the numerically minimal `q_m` (see the module notes).
     pub q_hsv_tolerance: f64,
@@ -1351,12 +1448,17 @@ impl HadamardOptions {
             reduced_order,
             spin_rpm: 10000.0,
             gamma_factor: DEFAULT_GAMMA_FACTOR,
-            gamma_rtol: 2e-5,
-            q_hsv_tolerance: 1e-10,
+            gamma_rtol: 1e-3,
+            gamma_start: 25.0,
+            q_hsv_tolerance: 1e-8,
             regularity: true,
         }
     }
 }
+
+/// Largest relative Hankel cut of `q` tried when the numerically minimal
+/// `q_m` comes out unstable (see [`hadamard_design_with`]).
+pub const Q_HSV_TOLERANCE_MAX: f64 = 1e-5;
 
 /// Default `γ/γopt`.
 pub const DEFAULT_GAMMA_FACTOR: f64 = 1.01;
@@ -1396,6 +1498,8 @@ pub struct HadamardDesign {
     pub controller_order_full: usize,
     /// Numerical order of `q` and of `K_h,m = F_l(J, vec⁻¹ q_m)`.
     pub q_numerical_order: usize,
+    /// Relative Hankel cut of `q` actually used (≥ the option).
+    pub q_hsv_cut: f64,
     pub kh_numerical_order: usize,
     /// `2 Σ_tail` of `q`'s truncation, and the largest relative difference
     /// between `K_h,m(jω)` and `K_h(jω)` on a grid.
@@ -1492,7 +1596,7 @@ pub fn hadamard_design_with(opts: &HadamardOptions) -> Result<HadamardDesign> {
     let t_reg = t1.elapsed().as_secs_f64();
 
     let t2 = Instant::now();
-    let search = fi_gamma_search(&fi, 100.0, opts.gamma_rtol, 40)?;
+    let search = fi_gamma_search(&fi, opts.gamma_start, opts.gamma_rtol, 40)?;
     let riccati_residual_max = search
         .steps
         .iter()
@@ -1549,16 +1653,34 @@ pub fn hadamard_design_with(opts: &HadamardOptions) -> Result<HadamardDesign> {
     let controller_order_full = synthesis_order + cpre.nstates() + cpost.nstates();
     drop(kh_full);
 
-    // Numerically minimal q, K_h,m, balanced truncation.
+    // Numerically minimal q, K_h,m, balanced truncation. The cut starts at
+    // `opts.q_hsv_tolerance` (≈ √ε: the gramians come from Lyapunov
+    // solutions, so Hankel values below √ε·σ₁ are rounding noise and the
+    // states behind them are not a reliable realisation) and moves up a
+    // decade at a time, to at most `Q_HSV_TOLERANCE_MAX`, while `q_m` or
+    // `K_h,m` has an unstable pole (always a spurious pole of `q_m`,
+    // repeated by `vec⁻¹`: the full `q` and the 1176-state `K_h` are stable).
+    // Both go through an exact diagonal (power-of-two) state scaling first:
+    // the shaped plant's entries span 1e-2…1e8, and without it the Lyapunov
+    // solutions lose enough accuracy that `K_h`'s Hankel values from the 9th
+    // on moved by 30 % with the cut of `q` (0.27…1.04 for σ₉ at α = 0).
+    let q = diagonally_scaled(&q)?;
     let q_hsv = hankel_singular_values(&q)?;
     let s1 = q_hsv.first().copied().unwrap_or(0.0);
-    let rq = q_hsv
-        .iter()
-        .filter(|s| **s > opts.q_hsv_tolerance * s1)
-        .count()
-        .max(1);
-    let qbt = balanced_truncation(&q, rq)?;
-    let kh_m = youla_controller(&gp, &par, &vec_inverse(&qbt.reduced, m2, p2)?)?;
+    let mut q_tol = opts.q_hsv_tolerance;
+    let (rq, qbt, kh_m) = loop {
+        let rq = q_hsv.iter().filter(|s| **s > q_tol * s1).count().max(1);
+        let qbt = balanced_truncation(&q, rq)?;
+        let kh_m = diagonally_scaled(&youla_controller(
+            &gp,
+            &par,
+            &vec_inverse(&qbt.reduced, m2, p2)?,
+        )?)?;
+        if (qbt.reduced.is_stable()? && kh_m.is_stable()?) || q_tol >= Q_HSV_TOLERANCE_MAX {
+            break (rq, qbt, kh_m);
+        }
+        q_tol *= 10.0;
+    };
     // Pointwise check of K_h,m against K_h = F_l(J, vec⁻¹ q).
     let je = FreqEvaluator::new(&j_system(&gp, &par)?);
     let qe = FreqEvaluator::new(&q);
@@ -1599,6 +1721,7 @@ pub fn hadamard_design_with(opts: &HadamardOptions) -> Result<HadamardDesign> {
         synthesis_order,
         controller_order_full,
         q_numerical_order: rq,
+        q_hsv_cut: q_tol,
         kh_numerical_order: kh_m.nstates(),
         q_truncation_bound: qbt.error_bound,
         kh_realisation_error: kh_err,
