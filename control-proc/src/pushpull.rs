@@ -26,7 +26,7 @@ pub fn run(args: ChildArgs, rig: &PushPullRig, node: BusNode) -> anyhow::Result<
     let mut runner = LawRunner::new(rig);
     let mut pending: Option<TuneLaw> = None;
     let mut last_law_seq: Option<u64> = None;
-    let mut refused: Option<String> = None;
+    let mut refused: Option<(u64, maglev::pushpull::LawError)> = None;
     let mut last_seq: Option<u64> = None;
     let started = child::start(&args, "control-proc")?;
     stats.stats.rt = started.rt;
@@ -69,8 +69,11 @@ pub fn run(args: ChildArgs, rig: &PushPullRig, node: BusNode) -> anyhow::Result<
                 Ok((law, cal)) => runner.set(law, cal),
                 Err(e) => {
                     runner.set(Law::Safe, runner.calibration());
-                    // Said once, when the loop ends: no log inside the loop.
-                    refused.get_or_insert(format!("law {} refused: {e}", l.seq));
+                    // Said once, when the loop ends: no log or allocation
+                    // inside the loop.
+                    if refused.is_none() {
+                        refused = Some((l.seq, e));
+                    }
                 }
             }
         }
@@ -107,8 +110,8 @@ pub fn run(args: ChildArgs, rig: &PushPullRig, node: BusNode) -> anyhow::Result<
         stats.tick()?;
     }
     stats.publish()?;
-    if let Some(r) = refused {
-        eprintln!("control-proc: {r}; the coils were switched off");
+    if let Some((seq, e)) = refused {
+        eprintln!("control-proc: law {seq} refused: {e}; the coils were switched off");
     }
     Ok(())
 }

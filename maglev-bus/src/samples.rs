@@ -192,8 +192,11 @@ impl TuneLaw {
     pub fn law(
         &self,
         max_current_a: f64,
-    ) -> Result<(maglev::pushpull::Law, maglev::pushpull::SensorCalibration), String> {
-        use maglev::pushpull::{Law, SensorCalibration};
+    ) -> Result<
+        (maglev::pushpull::Law, maglev::pushpull::SensorCalibration),
+        maglev::pushpull::LawError,
+    > {
+        use maglev::pushpull::{Law, LawError, SensorCalibration};
         let v = self.values;
         let law = match self.kind {
             law_kind::SAFE => Law::Safe,
@@ -216,18 +219,32 @@ impl TuneLaw {
                 bias_gain: v[5],
                 reference_m: v[6],
             },
-            k => return Err(format!("unknown law kind {k}")),
+            k => {
+                return Err(LawError {
+                    what: "law kind",
+                    value: k as f64,
+                    why: "is unknown",
+                })
+            }
         };
         law.validate(max_current_a)?;
         let cal = SensorCalibration {
             offset_m: self.calibration_offset_m,
             gain: self.calibration_gain,
         };
-        if !cal.offset_m.is_finite() || !cal.gain.is_finite() || cal.gain <= 0.0 {
-            return Err(format!(
-                "calibration offset {} m, gain {} is not usable",
-                cal.offset_m, cal.gain
-            ));
+        if !cal.offset_m.is_finite() {
+            return Err(LawError {
+                what: "calibration offset",
+                value: cal.offset_m,
+                why: "m is not finite",
+            });
+        }
+        if !(cal.gain.is_finite() && cal.gain > 0.0) {
+            return Err(LawError {
+                what: "calibration gain",
+                value: cal.gain,
+                why: "must be positive and finite",
+            });
         }
         Ok((law, cal))
     }

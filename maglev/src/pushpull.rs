@@ -111,12 +111,7 @@ impl PushPullRig {
 
     /// Checks every value a user can get wrong; the error names the field.
     pub fn validate(&self, origin: &str) -> Result<(), RigError> {
-        let invalid = |field: &'static str, value: f64, why: &str| RigError::Invalid {
-            origin: origin.to_string(),
-            field,
-            value: format!("{value}"),
-            why: why.to_string(),
-        };
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
         let (r, a, s, c, t) = (
             &self.rotor,
             &self.amplifier,
@@ -648,20 +643,21 @@ impl Law {
     /// Whether every number in the law is finite and sensible for a rig
     /// with current limit `max_current_a`: a law from another process is
     /// checked before it drives a coil.
-    pub fn validate(&self, max_current_a: f64) -> Result<(), String> {
-        let finite = |name: &str, v: f64| {
+    pub fn validate(&self, max_current_a: f64) -> Result<(), LawError> {
+        let err = |what, value, why| Err(LawError { what, value, why });
+        let finite = |what, v: f64| {
             if v.is_finite() {
                 Ok(())
             } else {
-                Err(format!("{name} = {v} is not finite"))
+                err(what, v, "is not finite")
             }
         };
-        let current = |name: &str, v: f64| {
-            finite(name, v)?;
+        let current = |what, v: f64| {
+            finite(what, v)?;
             if (0.0..=max_current_a).contains(&v) {
                 Ok(())
             } else {
-                Err(format!("{name} = {v} A is outside 0 .. {max_current_a} A"))
+                err(what, v, "A is outside 0 .. amplifier.max_current_a")
             }
         };
         match *self {
@@ -691,13 +687,13 @@ impl Law {
                 reference_m,
             } => {
                 if !(kp_star > 1.0 && kp_star.is_finite()) {
-                    return Err(format!("Kp* = {kp_star} must exceed 1"));
+                    return err("Kp*", kp_star, "must exceed 1");
                 }
                 if !(kd_star > 0.0 && kd_star.is_finite()) {
-                    return Err(format!("Kd* = {kd_star} must be positive"));
+                    return err("Kd*", kd_star, "must be positive");
                 }
                 if !(t0_s > 0.0 && t0_s.is_finite()) {
-                    return Err(format!("t0 = {t0_s} s must be positive"));
+                    return err("t0", t0_s, "s must be positive");
                 }
                 if let Some(b) = bias_p_a {
                     current("bias p", b)?;
@@ -707,6 +703,21 @@ impl Law {
                 finite("reference", reference_m)
             }
         }
+    }
+}
+
+/// Why a [`Law`] cannot drive a coil. Plain data, so that refusing a law
+/// inside a real-time loop allocates nothing; it is formatted afterwards.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LawError {
+    pub what: &'static str,
+    pub value: f64,
+    pub why: &'static str,
+}
+
+impl std::fmt::Display for LawError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} = {} {}", self.what, self.value, self.why)
     }
 }
 

@@ -38,6 +38,19 @@ pub enum RigError {
     },
 }
 
+impl RigError {
+    /// A field of rig file `origin` whose `value` is refused, and why: the
+    /// one constructor every kind of rig file validates with.
+    pub fn invalid(origin: &str, field: &'static str, value: f64, why: &str) -> RigError {
+        RigError::Invalid {
+            origin: origin.to_string(),
+            field,
+            value: format!("{value}"),
+            why: why.to_string(),
+        }
+    }
+}
+
 /// Any of the rigs, as its file's `[rig] kind` says.
 #[derive(Debug, Clone, PartialEq)]
 pub enum AnyRig {
@@ -333,12 +346,7 @@ impl RigFile {
     }
 
     fn validate(&self, origin: &str) -> Result<(), RigError> {
-        let invalid = |field: &'static str, value: f64, why: &str| RigError::Invalid {
-            origin: origin.to_string(),
-            field,
-            value: format!("{value}"),
-            why: why.to_string(),
-        };
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
         if self.rig.kind != RigKind::Suspension {
             return Err(RigError::WrongKind {
                 origin: origin.to_string(),

@@ -149,9 +149,8 @@ enum Phase {
     },
     Relay(Box<RelayPhase>),
     Levitate,
-    Bias {
-        since_s: f64,
-    },
+    /// The bias integrator runs (timed from when its law acts).
+    Bias,
     Tune(TunePhase),
     /// The sequence is over; PD keeps levitating (success) or the coils
     /// are off (failure).
@@ -472,7 +471,7 @@ impl Tuner {
                 Phase::Calibrate { first, sum, n } => self.calibrate(reading, first, sum, n),
                 Phase::Relay(r) => self.relay(x, r),
                 Phase::Levitate => self.levitate(x),
-                Phase::Bias { since_s } => self.adjust_bias(x, since_s),
+                Phase::Bias => self.adjust_bias(x),
                 Phase::Tune(p) => self.tune(x, p),
                 Phase::Finished => {}
             }
@@ -717,15 +716,15 @@ impl Tuner {
         self.window.clear();
         let law = self.pd_law(None, self.cfg.bias_gain);
         self.decide(law);
-        self.phase = Phase::Bias { since_s: self.t };
+        self.phase = Phase::Bias;
     }
 
-    fn adjust_bias(&mut self, x: f64, since_s: f64) {
+    fn adjust_bias(&mut self, x: f64) {
         if self.touched_down(x, "bias adjustment") {
             return;
         }
         let Some(el) = self.law_elapsed() else {
-            self.phase = Phase::Bias { since_s };
+            self.phase = Phase::Bias;
             return;
         };
         self.window.push(x);
@@ -765,7 +764,7 @@ impl Tuner {
             self.end_stage(false, msg);
             return;
         }
-        self.phase = Phase::Bias { since_s };
+        self.phase = Phase::Bias;
     }
 
     /// Response window, in samples: long enough for the slowest expected

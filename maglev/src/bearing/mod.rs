@@ -308,12 +308,7 @@ impl BearingRig {
 
     /// Refuses non-physical values, naming the field and the reason.
     pub fn validate(&self, origin: &str) -> Result<(), RigError> {
-        let invalid = |field: &'static str, value: f64, why: &str| RigError::Invalid {
-            origin: origin.to_string(),
-            field,
-            value: format!("{value}"),
-            why: why.to_string(),
-        };
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
         let r = &self.rotor;
         let m = &self.magnets;
         let positive: [(&'static str, f64); 12] = [
