@@ -298,7 +298,8 @@ fn design_alpha0_orders_margins_hankel_values_and_checks() {
         "{} Riccati equations",
         d.gamma_evaluations
     );
-    assert!(d.timings.total < 30.0, "design took {} s", d.timings.total);
+    // The 30 s budget is a benchmark's (`maglev-bench --synthesis`), not a
+    // test's: these machines are shared.
     assert!(rel(d.gamma, 1.01 * d.gamma_opt) < 1e-12);
     assert!(d.weighted_norm <= d.gamma * (1.0 + 1e-6) && d.weighted_norm > d.gamma_opt * 0.999);
     assert!(d.riccati_residual < 1e-8 && d.riccati_residual_max < 1e-8);
@@ -398,17 +399,12 @@ fn alpha_sweep_margins_rga_and_disturbance_against_k_lsdp() {
             d.kh_abscissa
         );
         assert!(d.riccati_residual_max < 1e-8, "α {alpha}");
-        // The 30 s budget is checked on the α = 0 test; here, run in
-        // parallel with it, a looser bound against a slow γ-iteration.
+        // The work, not the time (the benchmark measures that): a slow
+        // γ-iteration shows as Riccati equations.
         assert!(
             d.gamma_evaluations <= 12,
             "α {alpha}: {}",
             d.gamma_evaluations
-        );
-        assert!(
-            d.timings.total < 45.0,
-            "α {alpha}: design took {} s",
-            d.timings.total
         );
         assert!(
             rel(d.margin_full, full) < 0.03,
@@ -441,4 +437,47 @@ fn alpha_sweep_margins_rga_and_disturbance_against_k_lsdp() {
         );
     }
     let _ = PI;
+}
+
+/// The curves `--plot` draws agree with the numbers the reports give, and
+/// the singular values of a known system are its own.
+#[test]
+fn plotted_curves_agree_with_the_reported_numbers() {
+    let params = BearingRig::built_in().unwrap().params();
+    let lsdp = lsdp_design_from_plant(&plant_at(0.0), &LsdpSpec::thesis()).unwrap();
+    let p = plant_at(10000.0);
+    let r = rga_numbers(&p, &lsdp.controller).unwrap();
+    let curve = rga_curve(&p, &lsdp.controller, &[1.0, 10.0, 100.0, r.peak_hz]).unwrap();
+    for (got, want) in curve.iter().zip([r.at_1hz, r.at_10hz, r.at_100hz, r.peak]) {
+        assert!(
+            (got - want).abs() <= 1e-12 * want.abs().max(1e-12),
+            "{got} vs {want}"
+        );
+    }
+    // diag(3/(s+1), 1/(s+1)) at 1/(2π) Hz (ω = 1): 3/√2 and 1/√2.
+    let sys = StateSpace::new(
+        DMatrix::from_diagonal_element(2, 2, -1.0),
+        DMatrix::from_row_slice(2, 2, &[3.0, 0.0, 0.0, 1.0]),
+        DMatrix::identity(2, 2),
+        DMatrix::zeros(2, 2),
+    )
+    .unwrap();
+    let s = sigma_curve(&sys, &[1.0 / (2.0 * PI)]).unwrap();
+    assert!((s[0][0] - 3.0 / 2f64.sqrt()).abs() < 1e-12, "{s:?}");
+    assert!((s[0][1] - 1.0 / 2f64.sqrt()).abs() < 1e-12, "{s:?}");
+    let grid = log_grid_hz(0.1, 1000.0, 5);
+    assert_eq!(grid.len(), 5);
+    assert!((grid[0] - 0.1).abs() < 1e-15 && (grid[4] - 1000.0).abs() < 1e-9);
+    assert!((grid[2] - 10.0).abs() < 1e-12);
+    // The traced response and its peaks.
+    let resp = disturbance_response(&params, 10000.0, &lsdp.controller, 100.0).unwrap();
+    let pk = disturbance_peaks(&params, 10000.0, &lsdp.controller, 100.0).unwrap();
+    assert_eq!(resp.peaks(), pk);
+    assert_eq!(resp.gaps_m.len(), resp.t_s().len());
+    assert_eq!(
+        resp.t_s().last().copied(),
+        Some(DISTURBANCE_DURATION_S).map(|t| (t / DISTURBANCE_STEP_S).round() * DISTURBANCE_STEP_S)
+    );
+    let max_v = resp.gaps_m.iter().map(|g| g[0].abs()).fold(0.0, f64::max);
+    assert!(max_v > 300e-6 && max_v <= pk.vertical_peak);
 }

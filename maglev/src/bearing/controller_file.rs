@@ -28,7 +28,7 @@ use super::design::{rig_spins_rpm, sampled_closed_loop, timing_name, SampledLoop
 use super::linear::{INPUT_NAMES, OUTPUT_NAMES};
 use super::BearingRig;
 use crate::lti::linalg::C64;
-use crate::lti::{c2d_tustin, LsdpDesign, StateSpace};
+use crate::lti::{c2d_tustin, HadamardDesign, LsdpDesign, StateSpace};
 use crate::rig::{AnyRig, RigError};
 use nalgebra::DMatrix;
 use serde::Deserialize;
@@ -203,7 +203,17 @@ pub struct Provenance {
     pub eps_max_vertical: Option<f64>,
     #[serde(default)]
     pub eps_max_horizontal: Option<f64>,
-    /// The margin (B.9) at `margin_spin_rpm`.
+    /// Hadamard designs: the cross-coupling weight, `γopt` and `γ` of
+    /// (2.22), and the order `K_h` was reduced to.
+    #[serde(default)]
+    pub alpha: Option<f64>,
+    #[serde(default)]
+    pub gamma_opt: Option<f64>,
+    #[serde(default)]
+    pub gamma: Option<f64>,
+    #[serde(default)]
+    pub reduced_order: Option<u32>,
+    /// The stability margin (B.9 / 2.28) at `margin_spin_rpm`.
     #[serde(default)]
     pub margin: Option<f64>,
     #[serde(default)]
@@ -278,34 +288,73 @@ impl ControllerFile {
         rig_source: &str,
         margin: Option<(f64, f64)>,
     ) -> Result<ControllerFile, crate::lti::LtiError> {
+        let provenance = Provenance {
+            method: "McFarlane-Glover H-infinity loop shaping (LSDP), thesis appendix B: \
+                     K = Cpre Kinf Cpost, vertical and horizontal designed apart at p = 0, \
+                     joined block-diagonally"
+                .to_string(),
+            design_spin_rpm: 0.0,
+            gamma_vertical: Some(design.gamma_v),
+            gamma_horizontal: Some(design.gamma_h),
+            gamma_min_vertical: Some(design.gamma_min_v),
+            gamma_min_horizontal: Some(design.gamma_min_h),
+            eps_max_vertical: Some(design.eps_max_v),
+            eps_max_horizontal: Some(design.eps_max_h),
+            margin: margin.map(|m| m.1),
+            margin_spin_rpm: margin.map(|m| m.0),
+            ..Provenance::default()
+        };
+        Self::tustin(&design.controller, provenance, rig, rig_source)
+    }
+
+    /// The file of a Hadamard-weighted design (its reduced controller
+    /// `K_r = Cpre K_h,r Cpost`), discretised like [`Self::from_lsdp`]; the
+    /// margin recorded is (2.28) of the reduced `K_h` at the design spin.
+    pub fn from_hadamard(
+        design: &HadamardDesign,
+        design_spin_rpm: f64,
+        rig: &BearingRig,
+        rig_source: &str,
+    ) -> Result<ControllerFile, crate::lti::LtiError> {
+        let provenance = Provenance {
+            method: format!(
+                "Hadamard-weighted H-infinity-Frobenius loop shaping, thesis sections 2.3, 4.1-4.2: \
+                 K = Cpre K_h,r Cpost, K_h balanced-truncated to {} states, alpha = {}",
+                design.reduced_order, design.alpha
+            ),
+            design_spin_rpm,
+            alpha: Some(design.alpha),
+            gamma_opt: Some(design.gamma_opt),
+            gamma: Some(design.gamma),
+            reduced_order: u32::try_from(design.reduced_order).ok(),
+            margin: Some(design.margin_reduced),
+            margin_spin_rpm: Some(design_spin_rpm),
+            ..Provenance::default()
+        };
+        Self::tustin(&design.controller, provenance, rig, rig_source)
+    }
+
+    /// `controller` with its Tustin transform at `rig`'s control period.
+    fn tustin(
+        controller: &StateSpace,
+        mut provenance: Provenance,
+        rig: &BearingRig,
+        rig_source: &str,
+    ) -> Result<ControllerFile, crate::lti::LtiError> {
         let ts = rig.control_period_s();
-        let discrete = super::design::tustin(&design.controller, ts)?;
+        let discrete = super::design::tustin(controller, ts)?;
+        provenance.created_by = Some(format!(
+            "supervisor design (maglev {})",
+            env!("CARGO_PKG_VERSION")
+        ));
         Ok(ControllerFile {
             rig: RigRef {
                 name: rig.rig.name.clone(),
                 source: rig_source.to_string(),
                 control_rate_hz: rig.simulation.control_rate_hz,
             },
-            provenance: Provenance {
-                method: "McFarlane-Glover H-infinity loop shaping (LSDP), thesis appendix B: \
-                         K = Cpre Kinf Cpost, vertical and horizontal designed apart at p = 0, \
-                         joined block-diagonally"
-                    .to_string(),
-                design_spin_rpm: 0.0,
-                gamma_vertical: Some(design.gamma_v),
-                gamma_horizontal: Some(design.gamma_h),
-                gamma_min_vertical: Some(design.gamma_min_v),
-                gamma_min_horizontal: Some(design.gamma_min_h),
-                eps_max_vertical: Some(design.eps_max_v),
-                eps_max_horizontal: Some(design.eps_max_h),
-                margin: margin.map(|m| m.1),
-                margin_spin_rpm: margin.map(|m| m.0),
-                created_by: Some(format!(
-                    "supervisor design (maglev {})",
-                    env!("CARGO_PKG_VERSION")
-                )),
-            },
-            continuous: design.controller.clone(),
+            provenance,
+            continuous: controller.clone(),
             discretisation: Discretisation {
                 method: "tustin".to_string(),
                 sample_time_s: ts,
@@ -364,12 +413,18 @@ impl ControllerFile {
             ("gamma_min_horizontal", p.gamma_min_horizontal),
             ("eps_max_vertical", p.eps_max_vertical),
             ("eps_max_horizontal", p.eps_max_horizontal),
+            ("alpha", p.alpha),
+            ("gamma_opt", p.gamma_opt),
+            ("gamma", p.gamma),
             ("margin", p.margin),
             ("margin_spin_rpm", p.margin_spin_rpm),
         ] {
             if let Some(v) = v {
                 let _ = writeln!(s, "{key} = {}", toml_f64(v));
             }
+        }
+        if let Some(n) = p.reduced_order {
+            let _ = writeln!(s, "reduced_order = {n}");
         }
         if let Some(c) = &p.created_by {
             let _ = writeln!(s, "created_by = {}", toml_str(c));

@@ -1343,19 +1343,60 @@ pub struct DisturbancePeaks {
     pub horizontal_peak: f64,
 }
 
+/// The linear response to a step force at one bearing end: the four gap
+/// deviations every [`DISTURBANCE_STEP_S`] for [`DISTURBANCE_DURATION_S`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct DisturbanceResponse {
+    pub spin_rpm: f64,
+    pub step_s: f64,
+    /// `g_l1, g_r1, g_l3, g_r3` (m) at `t = (k + 1) · step_s`.
+    pub gaps_m: Vec<[f64; 4]>,
+}
+
+impl DisturbanceResponse {
+    pub fn peaks(&self) -> DisturbancePeaks {
+        let (mut pv, mut ph) = (0.0f64, 0.0f64);
+        for g in &self.gaps_m {
+            pv = pv.max(g[0].abs()).max(g[1].abs());
+            ph = ph.max(g[2].abs()).max(g[3].abs());
+        }
+        DisturbancePeaks {
+            spin_rpm: self.spin_rpm,
+            vertical_peak: pv,
+            horizontal_peak: ph,
+        }
+    }
+
+    pub fn t_s(&self) -> Vec<f64> {
+        (1..=self.gaps_m.len())
+            .map(|k| k as f64 * self.step_s)
+            .collect()
+    }
+}
+
 /// Duration and step of the disturbance simulation, s.
 pub const DISTURBANCE_DURATION_S: f64 = 0.5;
 pub const DISTURBANCE_STEP_S: f64 = 5e-5;
 
-/// Linear closed loop of the 12-state bearing at `spin_rpm` with `u = K y`,
-/// a `force_n` N downward step at the left end at t = 0 (column 0 of
-/// `b_force`), exact ZOH stepping for `DISTURBANCE_DURATION_S`.
+/// Peaks of [`disturbance_response`].
 pub fn disturbance_peaks(
     params: &bearing::BearingParams,
     spin_rpm: f64,
     controller: &StateSpace,
     force_n: f64,
 ) -> Result<DisturbancePeaks> {
+    Ok(disturbance_response(params, spin_rpm, controller, force_n)?.peaks())
+}
+
+/// Linear closed loop of the 12-state bearing at `spin_rpm` with `u = K y`,
+/// a `force_n` N downward step at the left end at t = 0 (column 0 of
+/// `b_force`), exact ZOH stepping for `DISTURBANCE_DURATION_S`.
+pub fn disturbance_response(
+    params: &bearing::BearingParams,
+    spin_rpm: f64,
+    controller: &StateSpace,
+    force_n: f64,
+) -> Result<DisturbanceResponse> {
     if !(spin_rpm.is_finite() && force_n.is_finite()) {
         return Err(LtiError::InvalidParameter(
             "spin and force must be finite".into(),
@@ -1400,20 +1441,53 @@ pub fn disturbance_peaks(
     let d = c2d_zoh(&cl, DISTURBANCE_STEP_S)?;
     let steps = (DISTURBANCE_DURATION_S / DISTURBANCE_STEP_S).round() as usize;
     let mut x = DVector::zeros(n + nk);
-    let (mut pv, mut ph) = (0.0f64, 0.0f64);
     let u = DVector::from_element(1, 1.0);
     let bu = d.b() * &u;
+    let mut gaps_m = Vec::with_capacity(steps);
     for _ in 0..steps {
         x = d.a() * &x + &bu;
         let y = d.c() * &x;
-        pv = pv.max(y[0].abs()).max(y[1].abs());
-        ph = ph.max(y[2].abs()).max(y[3].abs());
+        gaps_m.push([y[0], y[1], y[2], y[3]]);
     }
-    Ok(DisturbancePeaks {
+    Ok(DisturbanceResponse {
         spin_rpm,
-        vertical_peak: pv,
-        horizontal_peak: ph,
+        step_s: DISTURBANCE_STEP_S,
+        gaps_m,
     })
+}
+
+/// Logarithmic frequency grid from `hz_lo` to `hz_hi`, `points` points, Hz.
+pub fn log_grid_hz(hz_lo: f64, hz_hi: f64, points: usize) -> Vec<f64> {
+    let (l0, l1) = (hz_lo.ln(), hz_hi.ln());
+    let n = points.max(2);
+    (0..n)
+        .map(|i| (l0 + (l1 - l0) * i as f64 / (n - 1) as f64).exp())
+        .collect()
+}
+
+/// The RGA number of `(I − P K)⁻¹ P` at each frequency of `hz` (Figs.
+/// 5.9–5.12), `u = K y`.
+pub fn rga_curve(plant: &StateSpace, controller: &StateSpace, hz: &[f64]) -> Result<Vec<f64>> {
+    let pe = FreqEvaluator::new(plant);
+    let ke = FreqEvaluator::new(controller);
+    hz.iter()
+        .map(|f| {
+            rga_number(&disturbance_map_at(
+                &pe,
+                &ke,
+                2.0 * std::f64::consts::PI * f,
+            )?)
+        })
+        .collect()
+}
+
+/// The singular values (descending) of `sys(j 2π f)` at each `f` of `hz`
+/// (Figs. 4.3–4.5).
+pub fn sigma_curve(sys: &StateSpace, hz: &[f64]) -> Result<Vec<Vec<f64>>> {
+    let ev = FreqEvaluator::new(sys);
+    hz.iter()
+        .map(|f| linalg::singular_values(&ev.freq_resp(2.0 * std::f64::consts::PI * f)?))
+        .collect()
 }
 
 /// Settings of a design; [`HadamardOptions::thesis`] gives the defaults.
@@ -1526,6 +1600,9 @@ pub struct HadamardDesign {
     /// all Riccati equations solved in the iteration.
     pub riccati_residual: f64,
     pub riccati_residual_max: f64,
+    /// `K_h,m`: `K_h` of numerical order (the full design, see the module
+    /// notes), for the shaped plant.
+    pub k_h: StateSpace,
     /// `K_h` truncated to `reduced_order` states, for the shaped plant.
     pub k_hr: StateSpace,
     /// `K_r = Cpre K_h,r Cpost`, for `u = K y` on the bearing.
@@ -1543,12 +1620,22 @@ pub fn hadamard_design(alpha: f64, order: usize) -> Result<HadamardDesign> {
     hadamard_design_with(&HadamardOptions::thesis(alpha, order))
 }
 
-/// Hadamard-weighted H∞-Frobenius loop shaping of the built-in bearing at
-/// `opts.spin_rpm`: `Ps = Cpost P Cpre` with the thesis's compensators,
-/// generalised plant (4.6), weight (4.8–4.9), Kronecker plant, γ-iteration,
-/// central `q`, `K_h = F_l(J, vec⁻¹ q)`, balanced truncation, margins (2.28)
-/// and RGA numbers.
+/// [`hadamard_design_on`] the built-in bearing.
 pub fn hadamard_design_with(opts: &HadamardOptions) -> Result<HadamardDesign> {
+    let rig = BearingRig::built_in()
+        .map_err(|e| LtiError::InvalidParameter(format!("built-in bearing rig: {e}")))?;
+    hadamard_design_on(&rig.params(), opts)
+}
+
+/// Hadamard-weighted H∞-Frobenius loop shaping of the bearing with
+/// `params` at `opts.spin_rpm`: `Ps = Cpost P Cpre` with the thesis's
+/// compensators, generalised plant (4.6), weight (4.8–4.9), Kronecker
+/// plant, γ-iteration, central `q`, `K_h = F_l(J, vec⁻¹ q)`, balanced
+/// truncation, margins (2.28) and RGA numbers.
+pub fn hadamard_design_on(
+    params: &bearing::BearingParams,
+    opts: &HadamardOptions,
+) -> Result<HadamardDesign> {
     let t0 = Instant::now();
     if !(opts.gamma_factor.is_finite() && opts.gamma_factor > 1.0) {
         return Err(LtiError::InvalidParameter(format!(
@@ -1569,10 +1656,7 @@ pub fn hadamard_design_with(opts: &HadamardOptions) -> Result<HadamardDesign> {
         return Err(LtiError::InvalidParameter("spin must be finite".into()));
     }
     let w = bearing_hadamard_weight(opts.alpha)?;
-    let rig = BearingRig::built_in()
-        .map_err(|e| LtiError::InvalidParameter(format!("built-in bearing rig: {e}")))?;
-    let params = rig.params();
-    let lm = bearing::linear_model(&params, bearing::rpm_to_rad_s(opts.spin_rpm));
+    let lm = bearing::linear_model(params, bearing::rpm_to_rad_s(opts.spin_rpm));
     let plant = StateSpace::new(lm.a, lm.b, lm.c, lm.d)?;
     let spec = LsdpSpec::thesis();
     let cv = spec.vertical.cpre.to_state_space()?;
@@ -1737,6 +1821,7 @@ pub fn hadamard_design_with(opts: &HadamardOptions) -> Result<HadamardDesign> {
         regularity,
         riccati_residual: ric.care.residual,
         riccati_residual_max: riccati_residual_max.max(ric.care.residual),
+        k_h: kh_m,
         k_hr,
         controller,
         cpre,
