@@ -7,13 +7,19 @@
 //! rig file has no design section, and the spin only changes the plant it
 //! is evaluated on, never the design (done at p = 0).
 
+use crate::bearing_plot::{DesignPlot, DisturbanceTrace, SigmaCurve};
 use anyhow::{bail, Context, Result};
 use maglev::bearing::controller_file::{self, ControllerFile, CHECK_TIMING};
 use maglev::bearing::design::{plant, sampled_closed_loop, timing_name};
 use maglev::bearing::{k_lsdp, BearingRig, OUTPUT_NAMES};
-use maglev::lti::{four_block_positive, lsdp_margin, sensitivity_peaks, SensitivityPoint};
+use maglev::lti::hadamard::{
+    disturbance_peaks, disturbance_response, log_grid_hz, rga_curve, rga_numbers, sigma_curve,
+};
+use maglev::lti::{
+    four_block_positive, lsdp_margin, sensitivity_peaks, LtiError, SensitivityPoint,
+};
 use serde_json::{json, Value};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 /// Checks `--spin-rpm`: any finite number (negative spins the rotor the
@@ -29,7 +35,18 @@ pub fn check_spin_rpm(spin_rpm: f64) -> Result<f64> {
 }
 
 /// Refuses the bearing-only flags for another rig.
-pub fn refuse_bearing_flags(kind: &str, spin_rpm: Option<f64>, out: Option<&Path>) -> Result<()> {
+pub fn refuse_bearing_flags(
+    kind: &str,
+    spin_rpm: Option<f64>,
+    out: Option<&Path>,
+    plot: Option<&Path>,
+) -> Result<()> {
+    if plot.is_some() {
+        bail!(
+            "--plot draws a bearing design (--rig bearing); a {kind} rig's design has no plot \
+             (`supervisor tune --plot` draws the push-pull tuning)"
+        );
+    }
     if spin_rpm.is_some() {
         bail!("--spin-rpm is for the bearing rig (--rig bearing); this is a {kind} rig");
     }
@@ -46,6 +63,7 @@ pub fn refuse_bearing_flags(kind: &str, spin_rpm: Option<f64>, out: Option<&Path
 pub struct BearingDesign {
     pub json: Value,
     pub file: ControllerFile,
+    pub plot: PlotInputs,
 }
 
 /// What `--rig` named, as the controller file records it: a built-in name
@@ -58,6 +76,97 @@ pub fn rig_source(rig_arg: &str) -> String {
     std::fs::canonicalize(rig_arg)
         .map(|p| p.display().to_string())
         .unwrap_or_else(|_| rig_arg.to_string())
+}
+
+/// Spins of the 100 N left-end disturbance responses (thesis Figs. 5.1-5.8).
+pub const DISTURBANCE_SPINS_RPM: [f64; 2] = [10000.0, 20000.0];
+/// The disturbance: a 100 N downward step at the left bearing end.
+pub const DISTURBANCE_FORCE_N: f64 = 100.0;
+
+/// What is evaluated of any bearing controller (`u = K y`, `controller`
+/// continuous, `discrete` what runs): the closed loop with the plant at
+/// `spin_rpm`, its sensitivity peaks with their ISO 14839-3 zones and its
+/// RGA numbers, the sampled loop as the stack runs it, and the linear
+/// responses to the 100 N left-end step at 10000 and 20000 rpm.
+pub fn evaluate(
+    rig: &BearingRig,
+    controller: &maglev::lti::StateSpace,
+    discrete: &maglev::bearing::DiscreteController,
+    spin_rpm: f64,
+) -> Result<Value> {
+    let params = rig.params();
+    let p = plant(&params, spin_rpm)?;
+    let cl = four_block_positive(&p, controller)?;
+    let abscissa = cl.stability_abscissa()?;
+    let stable = abscissa < 0.0;
+    let (peaks, rga) = if stable {
+        let s = sensitivity_peaks(&p, controller, SensitivityPoint::Output)?;
+        let peaks = Value::Array(
+            s.iter()
+                .map(|sp| {
+                    json!({
+                        "axis": OUTPUT_NAMES[sp.axis],
+                        "peak": sp.peak,
+                        "peak_db": sp.peak_db,
+                        "frequency_hz": sp.frequency_hz,
+                        "zone": sp.zone.as_str(),
+                    })
+                })
+                .collect(),
+        );
+        let r = rga_numbers(&p, controller)?;
+        let rga = json!({
+            "at_1hz": r.at_1hz,
+            "at_10hz": r.at_10hz,
+            "at_100hz": r.at_100hz,
+            "peak": r.peak,
+            "peak_hz": r.peak_hz,
+        });
+        (peaks, rga)
+    } else {
+        (Value::Null, Value::Null)
+    };
+    let ts = rig.control_period_s();
+    let sampled = sampled_closed_loop(&params, spin_rpm, discrete, ts, CHECK_TIMING)?;
+    let mut disturbance = Vec::new();
+    for rpm in DISTURBANCE_SPINS_RPM {
+        disturbance.push(
+            match disturbance_peaks(&params, rpm, controller, DISTURBANCE_FORCE_N) {
+                Ok(pk) => json!({
+                    "spin_rpm": rpm,
+                    "vertical_peak_m": pk.vertical_peak,
+                    "horizontal_peak_m": pk.horizontal_peak,
+                }),
+                Err(LtiError::Unstable { .. }) => json!({ "spin_rpm": rpm, "unstable": true }),
+                Err(e) => return Err(e.into()),
+            },
+        );
+    }
+    Ok(json!({
+        "spin_rpm": spin_rpm,
+        "controller_order": controller.nstates(),
+        "closed_loop_stable": stable,
+        "closed_loop_abscissa_rad_s": abscissa,
+        "sampled": {
+            "method": "tustin",
+            "sample_time_s": ts,
+            "control_rate_hz": rig.simulation.control_rate_hz,
+            "timing": timing_name(CHECK_TIMING),
+            "spectral_radius": sampled.spectral_radius(),
+            "stable": sampled.is_stable(),
+        },
+        "sensitivity_peaks": peaks,
+        "rga_number": rga,
+        "disturbance_force_n": DISTURBANCE_FORCE_N,
+        "disturbance": disturbance,
+    }))
+}
+
+/// Adds every key of `extra` to the object `v`.
+pub fn merge(v: &mut Value, extra: Value) {
+    if let (Some(o), Value::Object(e)) = (v.as_object_mut(), extra) {
+        o.extend(e);
+    }
 }
 
 /// Designs `K_LSDP` for `rig` and evaluates it on the plant at `spin_rpm`.
@@ -74,82 +183,85 @@ pub fn design(rig: &BearingRig, rig_arg: &str, spin_rpm: f64) -> Result<BearingD
     let params = rig.params();
     let p = plant(&params, spin_rpm)?;
     let margin = lsdp_margin(&d, &p).context("margin (B.9)")?;
-    let cl = four_block_positive(&p, &d.controller)?;
-    let abscissa = cl.stability_abscissa()?;
-    let stable = abscissa < 0.0;
-    let peaks = if stable {
-        let s = sensitivity_peaks(&p, &d.controller, SensitivityPoint::Output)?;
-        Value::Array(
-            s.iter()
-                .map(|sp| {
-                    json!({
-                        "axis": OUTPUT_NAMES[sp.axis],
-                        "peak": sp.peak,
-                        "peak_db": sp.peak_db,
-                        "frequency_hz": sp.frequency_hz,
-                        "zone": sp.zone.as_str(),
-                    })
-                })
-                .collect(),
-        )
-    } else {
-        Value::Null
-    };
     let file = ControllerFile::from_lsdp(&d, rig, &rig_source(rig_arg), Some((spin_rpm, margin)))?;
-    let ts = file.discretisation.sample_time_s;
-    let sampled = sampled_closed_loop(&params, spin_rpm, &file.discrete, ts, CHECK_TIMING)?;
     let poles: Vec<Value> = d
         .controller
         .poles()?
         .iter()
         .map(|z| json!([z.re, z.im]))
         .collect();
-    let json = json!({
+    let mut json = json!({
         "rig": rig.rig.name,
         "method": "McFarlane-Glover loop shaping, K_LSDP of appendix B (vertical and horizontal designed apart at p = 0, block-diagonal)",
-        "spin_rpm": spin_rpm,
         "eps_max_vertical": d.eps_max_v,
         "eps_max_horizontal": d.eps_max_h,
         "gamma_min_vertical": d.gamma_min_v,
         "gamma_min_horizontal": d.gamma_min_h,
         "gamma_vertical": d.gamma_v,
         "gamma_horizontal": d.gamma_h,
-        "controller_order": d.controller.nstates(),
         "controller_poles": poles,
         "margin": margin,
         "margin_design_plant": d.margin,
-        "closed_loop_stable": stable,
-        "closed_loop_abscissa_rad_s": abscissa,
-        "sampled": {
-            "method": file.discretisation.method,
-            "sample_time_s": ts,
-            "control_rate_hz": rig.simulation.control_rate_hz,
-            "timing": timing_name(CHECK_TIMING),
-            "spectral_radius": sampled.spectral_radius(),
-            "stable": sampled.is_stable(),
-        },
-        "sensitivity_peaks": peaks,
         "design_seconds": design_seconds,
     });
-    Ok(BearingDesign { json, file })
+    merge(
+        &mut json,
+        evaluate(rig, &d.controller, &file.discrete, spin_rpm)?,
+    );
+    let plot = PlotInputs {
+        label: "K_LSDP".to_string(),
+        full: d.k_inf.clone(),
+        reduced: None,
+        controller: d.controller.clone(),
+    };
+    Ok(BearingDesign { json, file, plot })
 }
 
-impl BearingDesign {
-    /// Writes the controller file after loading it back the way a
-    /// controller process will: a file the loader would refuse (e.g. a
-    /// rig whose sampled loop is unstable) is not written.
-    pub fn write(&mut self, path: &Path) -> Result<()> {
-        let text = self.file.to_toml();
-        controller_file::load(&text).with_context(|| {
-            format!(
-                "the controller was not written to {}: the loader refuses it",
-                path.display()
-            )
-        })?;
-        std::fs::write(path, &text)
-            .with_context(|| format!("cannot write the controller file {}", path.display()))?;
-        self.json["out"] = json!(path.display().to_string());
-        Ok(())
+/// What `--plot` draws of one design: the singular values of the
+/// shaped-plant controller as designed (`full`: `K_inf` of `K_LSDP`, `K_h`
+/// of a Hadamard design) and reduced, as Figs. 4.3-4.5 draw them (the
+/// compensators `Cpre`, `Cpost` are common to all designs and would only
+/// hide the difference), and the RGA number and disturbance responses of
+/// `controller` (`u = K y` on the bearing).
+pub struct PlotInputs {
+    pub label: String,
+    pub full: maglev::lti::StateSpace,
+    pub reduced: Option<maglev::lti::StateSpace>,
+    pub controller: maglev::lti::StateSpace,
+}
+
+/// Frequency range and points of the plotted curves, Hz.
+const PLOT_HZ: (f64, f64, usize) = (0.1, 1000.0, 200);
+
+impl PlotInputs {
+    /// The curves of the plot, RGA number at `spin_rpm`; a disturbance
+    /// spin at which the loop is unstable is left out.
+    pub fn curves(&self, rig: &BearingRig, spin_rpm: f64) -> Result<DesignPlot> {
+        let hz = log_grid_hz(PLOT_HZ.0, PLOT_HZ.1, PLOT_HZ.2);
+        let params = rig.params();
+        let sigma = |sys: &maglev::lti::StateSpace| -> Result<SigmaCurve> {
+            Ok(hz.iter().copied().zip(sigma_curve(sys, &hz)?).collect())
+        };
+        let rga = rga_curve(&plant(&params, spin_rpm)?, &self.controller, &hz)?;
+        let mut disturbance = Vec::new();
+        for rpm in DISTURBANCE_SPINS_RPM {
+            match disturbance_response(&params, rpm, &self.controller, DISTURBANCE_FORCE_N) {
+                Ok(r) => disturbance.push(DisturbanceTrace {
+                    spin_rpm: rpm,
+                    t_s: r.t_s(),
+                    gaps_m: r.gaps_m,
+                }),
+                Err(LtiError::Unstable { .. }) => {}
+                Err(e) => return Err(e.into()),
+            }
+        }
+        Ok(DesignPlot {
+            label: self.label.clone(),
+            sigma_full: sigma(&self.full)?,
+            sigma_reduced: self.reduced.as_ref().map(sigma).transpose()?,
+            rga: hz.iter().copied().zip(rga).collect(),
+            disturbance,
+        })
     }
 }
 
@@ -163,9 +275,7 @@ pub fn text(v: &Value) -> String {
          gamma (vertical, horizontal)      {gv:.4}  {gh:.4}\n\
          controller order                  {order}\n\
          plant evaluated at                {spin} rpm\n\
-         margin (B.9)                      {margin:.4}   (design plant, 0 rpm: {m0:.4})\n\
-         closed loop                       {stable} (largest pole real part {abs:.2} rad/s)\n\
-         sampled loop                      {sstable} ({method} at {rate} Hz, {timing}: spectral radius {rho:.6})\n",
+         margin (B.9)                      {margin:.4}   (design plant, 0 rpm: {m0:.4})\n",
         rig = v["rig"].as_str().unwrap_or("?"),
         ev = f("eps_max_vertical"),
         eh = f("eps_max_horizontal"),
@@ -177,38 +287,8 @@ pub fn text(v: &Value) -> String {
         spin = f("spin_rpm"),
         margin = f("margin"),
         m0 = f("margin_design_plant"),
-        stable = if v["closed_loop_stable"].as_bool() == Some(true) {
-            "stable"
-        } else {
-            "UNSTABLE"
-        },
-        abs = f("closed_loop_abscissa_rad_s"),
-        method = v["sampled"]["method"].as_str().unwrap_or("?"),
-        rate = v["sampled"]["control_rate_hz"].as_f64().unwrap_or(f64::NAN),
-        timing = v["sampled"]["timing"].as_str().unwrap_or("?"),
-        sstable = if v["sampled"]["stable"].as_bool() == Some(true) {
-            "stable"
-        } else {
-            "UNSTABLE"
-        },
-        rho = v["sampled"]["spectral_radius"].as_f64().unwrap_or(f64::NAN),
     );
-    match v["sensitivity_peaks"].as_array() {
-        Some(peaks) => {
-            s.push_str("sensitivity peaks (ISO 14839-3 zone)\n");
-            for p in peaks {
-                s.push_str(&format!(
-                    "  {:<5} {:.3} ({:.2} dB) at {:.2} Hz, zone {}\n",
-                    p["axis"].as_str().unwrap_or("?"),
-                    p["peak"].as_f64().unwrap_or(f64::NAN),
-                    p["peak_db"].as_f64().unwrap_or(f64::NAN),
-                    p["frequency_hz"].as_f64().unwrap_or(f64::NAN),
-                    p["zone"].as_str().unwrap_or("?"),
-                ));
-            }
-        }
-        None => s.push_str("sensitivity peaks                 none: the closed loop is unstable\n"),
-    }
+    s.push_str(&evaluation_text(v));
     s.push_str("controller poles (rad/s)\n");
     if let Some(poles) = v["controller_poles"].as_array() {
         for chunk in poles.chunks(4) {
@@ -231,24 +311,158 @@ pub fn text(v: &Value) -> String {
         "design time                       {:.1} ms\n",
         f("design_seconds") * 1e3
     ));
-    if let Some(out) = v["out"].as_str() {
-        s.push_str(&format!("controller written to             {out}\n"));
+    s.push_str(&outputs_text(v));
+    s
+}
+
+/// The lines of [`evaluate`]'s keys in a report.
+pub fn evaluation_text(v: &Value) -> String {
+    let f = |x: &Value| x.as_f64().unwrap_or(f64::NAN);
+    let stable = |x: &Value| {
+        if x.as_bool() == Some(true) {
+            "stable"
+        } else {
+            "UNSTABLE"
+        }
+    };
+    let sm = &v["sampled"];
+    let mut s = format!(
+        "closed loop                       {st} (largest pole real part {abs:.2} rad/s)\n\
+         sampled loop                      {sst} ({method} at {rate} Hz, {timing}: spectral radius {rho:.6})\n",
+        st = stable(&v["closed_loop_stable"]),
+        abs = f(&v["closed_loop_abscissa_rad_s"]),
+        sst = stable(&sm["stable"]),
+        method = sm["method"].as_str().unwrap_or("?"),
+        rate = f(&sm["control_rate_hz"]),
+        timing = sm["timing"].as_str().unwrap_or("?"),
+        rho = f(&sm["spectral_radius"]),
+    );
+    match v["sensitivity_peaks"].as_array() {
+        Some(peaks) => {
+            s.push_str("sensitivity peaks (ISO 14839-3 zone)\n");
+            for p in peaks {
+                s.push_str(&format!(
+                    "  {:<5} {:.3} ({:.2} dB) at {:.2} Hz, zone {}\n",
+                    p["axis"].as_str().unwrap_or("?"),
+                    f(&p["peak"]),
+                    f(&p["peak_db"]),
+                    f(&p["frequency_hz"]),
+                    p["zone"].as_str().unwrap_or("?"),
+                ));
+            }
+        }
+        None => s.push_str("sensitivity peaks                 none: the closed loop is unstable\n"),
+    }
+    let r = &v["rga_number"];
+    if r.is_object() {
+        s.push_str(&format!(
+            "RGA number of (I-PK)^-1 P         1 Hz {:.4}, 10 Hz {:.4}, 100 Hz {:.4}, peak {:.4} at {:.1} Hz\n",
+            f(&r["at_1hz"]),
+            f(&r["at_10hz"]),
+            f(&r["at_100hz"]),
+            f(&r["peak"]),
+            f(&r["peak_hz"]),
+        ));
+    }
+    if let Some(ds) = v["disturbance"].as_array() {
+        s.push_str(&format!(
+            "{} N step at the left end          peak gap deviation, vertical / horizontal\n",
+            f(&v["disturbance_force_n"])
+        ));
+        for d in ds {
+            if d["unstable"].as_bool() == Some(true) {
+                s.push_str(&format!(
+                    "  {:>6} rpm                      UNSTABLE\n",
+                    f(&d["spin_rpm"])
+                ));
+            } else {
+                s.push_str(&format!(
+                    "  {:>6} rpm                      {:.2} µm / {:.3} µm\n",
+                    f(&d["spin_rpm"]),
+                    f(&d["vertical_peak_m"]) * 1e6,
+                    f(&d["horizontal_peak_m"]) * 1e6,
+                ));
+            }
+        }
     }
     s
 }
 
+/// The lines naming the files a report wrote.
+pub fn outputs_text(v: &Value) -> String {
+    let mut s = String::new();
+    if let Some(out) = v["out"].as_str() {
+        s.push_str(&format!("controller written to             {out}\n"));
+    }
+    if let Some(p) = v["plot"].as_str() {
+        s.push_str(&format!("plot written to                   {p}\n"));
+    }
+    s
+}
+
+/// Draws `designs` (their RGA numbers at `spin_rpm`) into the PNG `path`.
+pub fn write_plot(
+    path: &Path,
+    rig: &BearingRig,
+    spin_rpm: f64,
+    designs: &[&PlotInputs],
+) -> Result<()> {
+    let curves = designs
+        .iter()
+        .map(|d| {
+            d.curves(rig, spin_rpm)
+                .with_context(|| format!("the curves of {} for the plot", d.label))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    crate::bearing_plot::draw(path, &curves)
+        .with_context(|| format!("cannot draw the plot {}", path.display()))
+}
+
+impl BearingDesign {
+    /// Checks the controller file by loading it back the way a controller
+    /// process will, draws the plot, then writes the file: a file the
+    /// loader would refuse (e.g. a rig whose sampled loop is unstable) is
+    /// not written, and neither is anything when the plot cannot be drawn.
+    pub fn write_outputs(
+        &mut self,
+        rig: &BearingRig,
+        out: Option<&Path>,
+        plot: Option<&Path>,
+    ) -> Result<()> {
+        let text = self.file.to_toml();
+        if let Some(p) = out {
+            controller_file::load(&text).with_context(|| {
+                format!(
+                    "the controller was not written to {}: the loader refuses it",
+                    p.display()
+                )
+            })?;
+        }
+        if let Some(p) = plot {
+            let spin = self.json["spin_rpm"].as_f64().unwrap_or(0.0);
+            write_plot(p, rig, spin, &[&self.plot])?;
+            self.json["plot"] = json!(p.display().to_string());
+        }
+        if let Some(p) = out {
+            std::fs::write(p, &text)
+                .with_context(|| format!("cannot write the controller file {}", p.display()))?;
+            self.json["out"] = json!(p.display().to_string());
+        }
+        Ok(())
+    }
+}
+
 /// `supervisor design` for the bearing rig: the report (JSON value and
-/// text), after writing the controller to `out` if given.
+/// text), after drawing `plot` and writing the controller to `out` if given.
 pub fn run(
     rig: &BearingRig,
     rig_arg: &str,
     spin_rpm: Option<f64>,
-    out: Option<&PathBuf>,
+    out: Option<&Path>,
+    plot: Option<&Path>,
 ) -> Result<(Value, String)> {
     let mut d = design(rig, rig_arg, spin_rpm.unwrap_or(0.0))?;
-    if let Some(p) = out {
-        d.write(p)?;
-    }
+    d.write_outputs(rig, out, plot)?;
     let t = text(&d.json);
     Ok((d.json, t))
 }
@@ -269,12 +483,12 @@ mod tests {
 
     #[test]
     fn bearing_flags_are_refused_for_other_rigs_by_name() {
-        assert!(refuse_bearing_flags("suspension", None, None).is_ok());
-        let e = refuse_bearing_flags("pushpull", Some(1.0), None)
+        assert!(refuse_bearing_flags("suspension", None, None, None).is_ok());
+        let e = refuse_bearing_flags("pushpull", Some(1.0), None, None)
             .unwrap_err()
             .to_string();
         assert!(e.contains("pushpull") && e.contains("--spin-rpm"), "{e}");
-        let e = refuse_bearing_flags("suspension", None, Some(Path::new("k.toml")))
+        let e = refuse_bearing_flags("suspension", None, Some(Path::new("k.toml")), None)
             .unwrap_err()
             .to_string();
         assert!(e.contains("--out") && e.contains("suspension"), "{e}");

@@ -1,10 +1,19 @@
 //! `supervisor design --rig bearing --method hadamard [--alpha A]
-//! [--order N]`: the Hadamard-weighted design of seed 002 (sections 2.3,
-//! 4.1-4.2) and its reduction, reported as JSON and text.
+//! [--order N] [--spin-rpm N] [--out FILE] [--plot FILE.png]`: the
+//! Hadamard-weighted design of seed 002 (sections 2.3, 4.1-4.2), its
+//! reduction and the evaluation every bearing controller gets, reported as
+//! JSON and text; the reduced controller as a controller file.
 
-use anyhow::{bail, Result};
-use maglev::lti::hadamard_design;
+use crate::bearing_design::{
+    check_spin_rpm, evaluate, evaluation_text, merge, outputs_text, rig_source, BearingDesign,
+    PlotInputs,
+};
+use anyhow::{bail, Context, Result};
+use maglev::bearing::controller_file::ControllerFile;
+use maglev::bearing::BearingRig;
+use maglev::lti::{hadamard_design_on, HadamardOptions};
 use serde_json::{json, Value};
+use std::path::Path;
 
 /// The design methods of `supervisor design --rig bearing`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -26,67 +35,138 @@ pub fn check(alpha: f64, order: usize) -> Result<()> {
     Ok(())
 }
 
-pub fn report(alpha: f64, order: usize) -> Result<(Value, String)> {
+/// The design spin of the Hadamard designs (thesis section 4.1).
+pub const DESIGN_SPIN_RPM: f64 = 10000.0;
+
+/// Designs the Hadamard-weighted controller for `rig` at 10000 rpm, reduces
+/// `K_h` to `order` states and evaluates the reduced controller on the
+/// plant at `spin_rpm` (see [`crate::bearing_design::evaluate`]).
+pub fn design(
+    rig: &BearingRig,
+    rig_arg: &str,
+    alpha: f64,
+    order: usize,
+    spin_rpm: f64,
+) -> Result<BearingDesign> {
     check(alpha, order)?;
-    let d = hadamard_design(alpha, order)?;
+    let spin_rpm = check_spin_rpm(spin_rpm)?;
+    let opts = HadamardOptions::thesis(alpha, order);
+    let d = hadamard_design_on(&rig.params(), &opts).with_context(|| {
+        format!(
+            "the Hadamard-weighted design (alpha = {alpha}, K_h reduced to {order} states) for rig '{}'",
+            rig.rig.name
+        )
+    })?;
+    let file = ControllerFile::from_hadamard(&d, opts.spin_rpm, rig, &rig_source(rig_arg))?;
     let hsv: Vec<f64> = d.hankel_singular_values.iter().take(40).copied().collect();
-    let v = json!({
+    let regularity = d.regularity.as_ref().map(|r| r.passed);
+    let mut json = json!({
+        "rig": rig.rig.name,
         "method": "hadamard",
         "alpha": d.alpha,
+        "design_spin_rpm": opts.spin_rpm,
         "gamma_opt": d.gamma_opt,
         "gamma": d.gamma,
+        "gamma_evaluations": d.gamma_evaluations,
+        "regularity_checks_passed": regularity,
         "synthesis_order": d.synthesis_order,
         "controller_order_full": d.controller_order_full,
+        "kh_numerical_order": d.kh_numerical_order,
         "reduced_order": d.reduced_order,
         "reduced_controller_order": d.reduced_controller_order,
         "hankel_singular_values": hsv,
         "error_bound": d.error_bound,
         "margin_full": d.margin_full,
         "margin_reduced": d.margin_reduced,
-        "rga_number": {
-            "at_1hz": d.rga.at_1hz,
-            "at_10hz": d.rga.at_10hz,
-            "at_100hz": d.rga.at_100hz,
-            "peak": d.rga.peak,
-            "peak_hz": d.rga.peak_hz,
-        },
         "riccati_residual_max": d.riccati_residual_max,
         "design_seconds": d.timings.total,
     });
-    let text = format!(
-        "bearing: Hadamard-weighted loop shaping, alpha = {a}\n\
-         gamma_opt {go:.5}, gamma {g:.5}\n\
-         orders: K_h {so}, with compensators {co}; reduced K_h {ro}, controller {rco}\n\
-         Hankel singular values {hsv}\n\
-         error bound (C.5) {eb:.3e}\n\
-         margin (2.28): full {mf:.4}, reduced {mr:.4}\n\
-         RGA number: 1 Hz {r1:.4}, 10 Hz {r10:.4}, 100 Hz {r100:.4}, peak {rp:.4} at {rph:.1} Hz\n\
-         designed in {t:.1} s\n",
-        a = d.alpha,
-        go = d.gamma_opt,
-        g = d.gamma,
-        so = d.synthesis_order,
-        co = d.controller_order_full,
-        ro = d.reduced_order,
-        rco = d.reduced_controller_order,
-        hsv = d
-            .hankel_singular_values
-            .iter()
-            .take(8)
-            .map(|h| format!("{h:.4}"))
-            .collect::<Vec<_>>()
-            .join(", "),
-        eb = d.error_bound,
-        mf = d.margin_full,
-        mr = d.margin_reduced,
-        r1 = d.rga.at_1hz,
-        r10 = d.rga.at_10hz,
-        r100 = d.rga.at_100hz,
-        rp = d.rga.peak,
-        rph = d.rga.peak_hz,
-        t = d.timings.total,
+    merge(
+        &mut json,
+        evaluate(rig, &d.controller, &file.discrete, spin_rpm)?,
     );
-    Ok((v, text))
+    let plot = PlotInputs {
+        label: format!("alpha = {}", d.alpha),
+        full: d.k_h.clone(),
+        reduced: Some(d.k_hr.clone()),
+        controller: d.controller.clone(),
+    };
+    Ok(BearingDesign { json, file, plot })
+}
+
+/// The report as text.
+pub fn text(v: &Value) -> String {
+    let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    let hsv = v["hankel_singular_values"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .take(8)
+                .map(|h| format!("{:.4}", h.as_f64().unwrap_or(f64::NAN)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
+        .unwrap_or_default();
+    let mut s = format!(
+        "rig {rig}: Hadamard-weighted loop shaping, alpha = {a}, designed at {ds} rpm\n\
+         gamma_opt, gamma                  {go:.5}, {g:.5} ({ge} Riccati equations; regularity checks A.1-A.7 {reg})\n\
+         orders                            K_h {so}, with compensators {co}; K_h numerically {km}\n\
+         reduced                           K_h {ro}, controller {rco}\n\
+         Hankel singular values            {hsv} ...\n\
+         error bound (C.5)                 {eb:.3e}\n\
+         margin (2.28)                     full {mf:.4}, reduced {mr:.4}\n\
+         plant evaluated at                {spin} rpm\n",
+        rig = v["rig"].as_str().unwrap_or("?"),
+        a = f("alpha"),
+        ds = f("design_spin_rpm"),
+        go = f("gamma_opt"),
+        g = f("gamma"),
+        ge = v["gamma_evaluations"],
+        reg = match v["regularity_checks_passed"].as_bool() {
+            Some(true) => "passed",
+            Some(false) => "FAILED",
+            None => "not run",
+        },
+        so = v["synthesis_order"],
+        co = v["controller_order_full"],
+        km = v["kh_numerical_order"],
+        ro = v["reduced_order"],
+        rco = v["reduced_controller_order"],
+        eb = f("error_bound"),
+        mf = f("margin_full"),
+        mr = f("margin_reduced"),
+        spin = f("spin_rpm"),
+    );
+    s.push_str(&evaluation_text(v));
+    s.push_str(&format!(
+        "design time                       {:.1} s\n",
+        f("design_seconds")
+    ));
+    s.push_str(&outputs_text(v));
+    s
+}
+
+/// `supervisor design --rig bearing --method hadamard`: the report (JSON
+/// and text) after drawing `plot` and writing the controller to `out`.
+pub fn run(
+    rig: &BearingRig,
+    rig_arg: &str,
+    alpha: f64,
+    order: usize,
+    spin_rpm: Option<f64>,
+    out: Option<&Path>,
+    plot: Option<&Path>,
+) -> Result<(Value, String)> {
+    let mut d = design(
+        rig,
+        rig_arg,
+        alpha,
+        order,
+        spin_rpm.unwrap_or(DESIGN_SPIN_RPM),
+    )?;
+    d.write_outputs(rig, out, plot)?;
+    let t = text(&d.json);
+    Ok((d.json, t))
 }
 
 #[cfg(test)]

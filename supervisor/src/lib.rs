@@ -3,7 +3,9 @@
 //! `main.rs` only parses the command line.
 
 pub mod baseline;
+pub mod bearing_compare;
 pub mod bearing_design;
+pub mod bearing_plot;
 pub mod bearing_run;
 pub mod ctl;
 pub mod daemon;

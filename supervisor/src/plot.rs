@@ -2,7 +2,9 @@
 //! distribution ("fraction of samples slower than x") of one or more
 //! [`LatencyHistogram`]s on log-log axes, with the loop budgets drawn as
 //! vertical dashed lines. A tail that matters (1 in 10⁵ late) is as visible
-//! on such a plot as the bulk, which a linear histogram hides.
+//! on such a plot as the bulk, which a linear histogram hides. Also
+//! [`line_panel`], the line chart (linear or log axes) that the tuning and
+//! bearing plots are made of.
 //!
 //! Drawn with `plotters` into a PNG. The text uses DejaVu Sans embedded
 //! from the `dejavu` crate through plotters' `ab_glyph` font backend, so the
@@ -14,6 +16,10 @@ use std::sync::OnceLock;
 
 use anyhow::{anyhow, Context};
 use maglev_bus::stats::{LatencyHistogram, HIST_BUCKETS};
+use plotters::coord::ranged1d::{KeyPointHint, NoDefaultFormatting, ValueFormatter};
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
 /// The PNG's size in pixels.
@@ -22,11 +28,11 @@ pub const HEIGHT: u32 = 700;
 
 /// The font family name the plot's text uses (registered from the embedded
 /// DejaVu Sans).
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 /// Colours of the series, in order (the Tableau 10 palette: distinct for
 /// most colour vision, and legible on white).
-const COLOURS: [RGBColor; 8] = [
+pub(crate) const COLOURS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -234,6 +240,305 @@ fn draw(
     Ok(())
 }
 
+/// How a [`line_panel`] draws: its title, axis names, whether an axis is
+/// log10, and where its legend goes (none by default).
+pub(crate) struct Panel<'a> {
+    pub title: &'a str,
+    pub x_desc: &'a str,
+    pub y_desc: &'a str,
+    pub x_log: bool,
+    pub y_log: bool,
+    pub legend: Option<SeriesLabelPosition>,
+}
+
+impl<'a> Panel<'a> {
+    /// Linear axes, no legend.
+    pub fn new(title: &'a str, x_desc: &'a str, y_desc: &'a str) -> Self {
+        Panel {
+            title,
+            x_desc,
+            y_desc,
+            x_log: false,
+            y_log: false,
+            legend: None,
+        }
+    }
+
+    pub fn log_x(mut self) -> Self {
+        self.x_log = true;
+        self
+    }
+
+    pub fn log_y(mut self) -> Self {
+        self.y_log = true;
+        self
+    }
+
+    /// A legend of the labelled lines at `position`.
+    pub fn legend(mut self, position: SeriesLabelPosition) -> Self {
+        self.legend = Some(position);
+        self
+    }
+}
+
+/// One line of a [`line_panel`].
+pub(crate) struct Line {
+    /// Its legend entry; `None` draws the line without one, so that several
+    /// lines (e.g. all singular values of one controller) share an entry.
+    pub label: Option<String>,
+    pub points: Vec<(f64, f64)>,
+    pub colour: RGBColor,
+    pub dashed: bool,
+}
+
+impl Line {
+    /// A solid line with a legend entry.
+    pub fn new(label: impl Into<String>, points: Vec<(f64, f64)>, colour: RGBColor) -> Self {
+        Line {
+            label: Some(label.into()),
+            points,
+            colour,
+            dashed: false,
+        }
+    }
+
+    /// A solid line without a legend entry.
+    pub fn unlabelled(points: Vec<(f64, f64)>, colour: RGBColor) -> Self {
+        Line {
+            label: None,
+            points,
+            colour,
+            dashed: false,
+        }
+    }
+
+    pub fn dashed(mut self) -> Self {
+        self.dashed = true;
+        self
+    }
+}
+
+/// Draws `lines` into `area` as one chart, scaled to the data (y padded by
+/// 8 %). On a log axis the data are drawn as their log10, and points that
+/// axis cannot show (≤ 0) are left out; non-finite points are always left
+/// out.
+pub(crate) fn line_panel(
+    area: &DrawingArea<BitMapBackend, Shift>,
+    panel: &Panel,
+    lines: &[Line],
+) -> anyhow::Result<()> {
+    let to_axis = |v: f64, log: bool| match log {
+        false => Some(v),
+        true => (v > 0.0).then(|| v.log10()),
+    };
+    let drawn: Vec<Vec<(f64, f64)>> = lines
+        .iter()
+        .map(|l| {
+            l.points
+                .iter()
+                .filter_map(|&(x, y)| Some((to_axis(x, panel.x_log)?, to_axis(y, panel.y_log)?)))
+                .filter(|(x, y)| x.is_finite() && y.is_finite())
+                .collect()
+        })
+        .collect();
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for (x, y) in drawn.iter().flatten() {
+        x0 = x0.min(*x);
+        x1 = x1.max(*x);
+        y0 = y0.min(*y);
+        y1 = y1.max(*y);
+    }
+    if x0 >= x1 {
+        (x0, x1) = (0.0, 1.0);
+    }
+    if y0 >= y1 {
+        (y0, y1) = (-1.0, 1.0);
+    }
+    let pad = (y1 - y0) * 0.08;
+    // A log x axis is nudged out by a hair so that an end on a decade keeps
+    // its tick despite rounding in log10.
+    let x_nudge = if panel.x_log { 1e-9 } else { 0.0 };
+    let mut chart = ChartBuilder::on(area)
+        .caption(panel.title, (FONT, 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(56)
+        .build_cartesian_2d(
+            Axis::new(x0 - x_nudge..x1 + x_nudge, panel.x_log),
+            Axis::new((y0 - pad)..(y1 + pad), panel.y_log),
+        )?;
+    chart
+        .configure_mesh()
+        .x_desc(panel.x_desc)
+        .y_desc(panel.y_desc)
+        .label_style((FONT, 14))
+        .draw()?;
+    for (line, points) in lines.iter().zip(drawn) {
+        let (c, dashed) = (line.colour, line.dashed);
+        let style = c.stroke_width(2);
+        let series = if dashed {
+            chart.draw_series(DashedLineSeries::new(points, 8, 5, style))?
+        } else {
+            chart.draw_series(LineSeries::new(points, style))?
+        };
+        if let Some(label) = &line.label {
+            series.label(label).legend(move |(x, y)| {
+                let style = c.stroke_width(3);
+                let ends = [(x, y), (x + 20, y)];
+                if dashed {
+                    DashedPathElement::new(ends, 6, 4, style).into_dyn()
+                } else {
+                    PathElement::new(ends, style).into_dyn()
+                }
+            });
+        }
+    }
+    if let Some(position) = &panel.legend {
+        if lines.iter().any(|l| l.label.is_some()) {
+            chart
+                .configure_series_labels()
+                .position(position.clone())
+                .label_font((FONT, 14))
+                .background_style(WHITE.mix(0.85))
+                .draw()?;
+        }
+    }
+    Ok(())
+}
+
+/// An axis of a [`line_panel`]: plotters' linear f64 axis, or the same
+/// over log10 of the data with ticks where a log axis has them and
+/// labelled with the values they stand for ("0.1", "1", "10").
+#[derive(Clone)]
+struct Axis {
+    linear: RangedCoordf64,
+    log: bool,
+}
+
+impl Axis {
+    fn new(range: std::ops::Range<f64>, log: bool) -> Self {
+        Axis {
+            linear: range.into(),
+            log,
+        }
+    }
+}
+
+impl Ranged for Axis {
+    type FormatOption = NoDefaultFormatting;
+    type ValueType = f64;
+
+    fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
+        self.linear.map(value, limit)
+    }
+
+    fn key_points<Hint: KeyPointHint>(&self, hint: Hint) -> Vec<f64> {
+        if !self.log {
+            return self.linear.key_points(hint);
+        }
+        let range = self.linear.range();
+        let light = hint.weight().allow_light_points();
+        log_ticks(range.start, range.end, hint.max_num_points(), light)
+    }
+
+    fn range(&self) -> std::ops::Range<f64> {
+        self.linear.range()
+    }
+}
+
+impl ValueFormatter<f64> for Axis {
+    fn format(value: &f64) -> String {
+        RangedCoordf64::format(value)
+    }
+
+    fn format_ext(&self, value: &f64) -> String {
+        if self.log {
+            log_tick_label(*value)
+        } else {
+            RangedCoordf64::format(value)
+        }
+    }
+}
+
+/// Ticks of a log axis spanning log10 values `lo..hi`, as log10 values, at
+/// most `max` of them. Bold: the decades (every 2nd, 3rd, … if too many);
+/// a span with fewer than two decades in it gets 1-2-5 or 1…9 steps.
+/// Light (`light`): 1…9 in each decade, unless that is more than `max`.
+fn log_ticks(lo: f64, hi: f64, max: usize, light: bool) -> Vec<f64> {
+    let decades = lo.floor() as i32..=hi.ceil() as i32;
+    let within = |mantissas: &[u32]| -> Vec<f64> {
+        decades
+            .clone()
+            .flat_map(|n| {
+                mantissas
+                    .iter()
+                    .map(move |&m| n as f64 + f64::from(m).log10())
+            })
+            .filter(|&x| x >= lo && x <= hi)
+            .collect()
+    };
+    const ALL: [u32; 9] = [1, 2, 3, 4, 5, 6, 7, 8, 9];
+    if light {
+        let ticks = within(&ALL);
+        return if ticks.len() <= max {
+            ticks
+        } else {
+            Vec::new()
+        };
+    }
+    let whole = within(&[1]);
+    if whole.len() >= 2 {
+        let step = whole.len().div_ceil(max.max(1));
+        return whole.into_iter().step_by(step).collect();
+    }
+    let coarse = within(&[1, 2, 5]);
+    if coarse.len() >= 2 {
+        return coarse;
+    }
+    within(&ALL)
+}
+
+/// The label of a log axis's tick at log10 value `x`: the value, plainly
+/// from 0.001 to 10000 ("0.05", "1", "200"), else as m·10ⁿ ("10⁵", "2·10⁻⁶").
+fn log_tick_label(x: f64) -> String {
+    // The ticks are at log10(m·10ⁿ) for a whole m; round away log10's error.
+    let n = (x + 1e-9).floor();
+    let m = 10f64.powf(x - n).round();
+    let (m, n) = if m >= 10.0 { (1.0, n + 1.0) } else { (m, n) };
+    let n = n as i32;
+    if (-3..=4).contains(&n) {
+        let decimals = (-n).max(0) as usize;
+        return format!("{:.decimals$}", m * 10f64.powi(n));
+    }
+    const SUPERSCRIPT: [char; 10] = ['⁰', '¹', '²', '³', '⁴', '⁵', '⁶', '⁷', '⁸', '⁹'];
+    let digits: String = n
+        .unsigned_abs()
+        .to_string()
+        .chars()
+        .filter_map(|d| d.to_digit(10).map(|d| SUPERSCRIPT[d as usize]))
+        .collect();
+    let sign = if n < 0 { "⁻" } else { "" };
+    let mantissa = if m == 1.0 {
+        String::new()
+    } else {
+        format!("{m:.0}·")
+    };
+    format!("{mantissa}10{sign}{digits}")
+}
+
+/// Width and height of the PNG at `path`, from its IHDR chunk; panics
+/// (for tests) if it is not a PNG.
+#[cfg(test)]
+pub(crate) fn png_size(path: &Path) -> (u32, u32) {
+    let bytes = std::fs::read(path).unwrap();
+    assert!(bytes.len() > 24, "PNG of {} bytes", bytes.len());
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    assert_eq!(&bytes[12..16], b"IHDR");
+    let width = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+    let height = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
+    (width, height)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -309,6 +614,46 @@ mod tests {
     }
 
     #[test]
+    fn log_tick_labels_are_the_values() {
+        let label = |v: f64| log_tick_label(v.log10());
+        assert_eq!(label(0.1), "0.1");
+        assert_eq!(label(1.0), "1");
+        assert_eq!(label(10.0), "10");
+        assert_eq!(label(100.0), "100");
+        assert_eq!(label(0.05), "0.05");
+        assert_eq!(label(0.001), "0.001");
+        assert_eq!(label(200.0), "200");
+        assert_eq!(label(10_000.0), "10000");
+        assert_eq!(label(1e5), "10⁵");
+        assert_eq!(label(3e7), "3·10⁷");
+        assert_eq!(label(1e-4), "10⁻⁴");
+        assert_eq!(label(2e-6), "2·10⁻⁶");
+    }
+
+    #[test]
+    fn log_ticks_on_decades_else_finer() {
+        let values = |t: Vec<f64>| -> Vec<f64> {
+            t.iter()
+                .map(|x| (10f64.powf(*x) * 1e6).round() / 1e6)
+                .collect()
+        };
+        // 0.1 … 1000 Hz: the five decades.
+        let t = log_ticks(-1.0 - 1e-9, 3.0 + 1e-9, 10, false);
+        assert_eq!(values(t), [0.1, 1.0, 10.0, 100.0, 1000.0]);
+        // Nineteen decades in at most ten labels: every other one.
+        let t = log_ticks(0.0, 18.0, 10, false);
+        assert_eq!(t, [0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0]);
+        // Less than a decade: 1-2-5 steps, or every mantissa.
+        let t = log_ticks(0.2f64.log10(), 6f64.log10(), 10, false);
+        assert_eq!(values(t), [0.2, 0.5, 1.0, 2.0, 5.0]);
+        let t = log_ticks(2.5f64.log10(), 4.5f64.log10(), 10, false);
+        assert_eq!(values(t), [3.0, 4.0]);
+        // Light lines at every mantissa of 1 … 100, none if too many.
+        assert_eq!(log_ticks(0.0, 2.0, 100, true).len(), 19);
+        assert!(log_ticks(0.0, 20.0, 100, true).is_empty());
+    }
+
+    #[test]
     fn writes_a_png_of_the_expected_size() {
         let (fast, slow) = histograms();
         let empty = LatencyHistogram::new();
@@ -321,13 +666,7 @@ mod tests {
             &[("sensor period", 200.0), ("chopper period", 2000.0)],
         )
         .unwrap();
-        let bytes = std::fs::read(&path).unwrap();
-        assert!(bytes.len() > 24, "PNG of {} bytes", bytes.len());
-        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
-        assert_eq!(&bytes[12..16], b"IHDR");
-        let width = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
-        let height = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
-        assert_eq!((width, height), (WIDTH, HEIGHT));
+        assert_eq!(crate::plot::png_size(&path), (WIDTH, HEIGHT));
         if let Ok(keep) = std::env::var("MAGLEV_PLOT_KEEP") {
             std::fs::copy(&path, keep).unwrap();
         }

@@ -3,6 +3,7 @@
 //! push-pull part of `supervisor design`.
 
 use crate::launch::{check_binaries, ChildConfig, Children};
+use crate::plot::{line_panel, Line, Panel, COLOURS};
 use anyhow::Context;
 use maglev::pushpull::{Params, PushPullRig};
 use maglev::tune::Tuner;
@@ -366,21 +367,18 @@ pub fn plot(path: &Path, rows: &[TraceRow], report: &Report) -> anyhow::Result<(
         .filter(|p| p.0 >= relay_end - 0.1)
         .map(|(t, x)| ((t - relay_end + 0.1) * 1e3, x))
         .collect();
-    panel(
+    line_panel(
         &panels[0],
-        "(b) relay oscillation",
-        "t (ms)",
-        "x (µm)",
-        &[("x", relay)],
+        &Panel::new("(b) relay oscillation", "t (ms)", "x (µm)"),
+        &lines(vec![("x", relay)]),
     )?;
     let bias = in_stage(Stage::BiasAdjustment);
     let smooth = moving_mean(&bias, 50);
-    panel(
+    line_panel(
         &panels[1],
-        "(d) bias adjustment",
-        "t (s)",
-        "x (µm)",
-        &[("x", bias), ("10 ms mean", smooth)],
+        &Panel::new("(d) bias adjustment", "t (s)", "x (µm)")
+            .legend(SeriesLabelPosition::LowerRight),
+        &lines(vec![("x", bias), ("10 ms mean", smooth)]),
     )?;
     // Responses of stage (e): segments between reference changes.
     let tuning: Vec<&TraceRow> = rows.iter().filter(|r| r.stage == Stage::PdTuning).collect();
@@ -417,13 +415,11 @@ pub fn plot(path: &Path, rows: &[TraceRow], report: &Report) -> anyhow::Result<(
         (Some(z), Some(w)) => format!("(e) responses: zeta {z:.2}, wn* {w:.2}"),
         _ => "(e) responses".to_string(),
     };
-    panel(
-        &panels[2],
-        &title,
-        "t after the step (ms)",
-        "x, normalised",
-        &series,
-    )?;
+    let mut panel = Panel::new(&title, "t after the step (ms)", "x, normalised");
+    if series.len() > 1 {
+        panel = panel.legend(SeriesLabelPosition::LowerRight);
+    }
+    line_panel(&panels[2], &panel, &lines(series))?;
     root.present()?;
     Ok(())
 }
@@ -443,57 +439,14 @@ fn moving_mean(pts: &[(f64, f64)], n: usize) -> Vec<(f64, f64)> {
         .collect()
 }
 
-fn panel(
-    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
-    title: &str,
-    x_desc: &str,
-    y_desc: &str,
-    series: &[(&str, Vec<(f64, f64)>)],
-) -> anyhow::Result<()> {
-    let pts = series.iter().flat_map(|(_, s)| s.iter());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for (x, y) in pts {
-        x0 = x0.min(*x);
-        x1 = x1.max(*x);
-        y0 = y0.min(*y);
-        y1 = y1.max(*y);
-    }
-    if x0 >= x1 {
-        (x0, x1) = (0.0, 1.0);
-    }
-    if y0 >= y1 {
-        (y0, y1) = (-1.0, 1.0);
-    }
-    let pad = (y1 - y0) * 0.08;
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(56)
-        .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
-    chart
-        .configure_mesh()
-        .x_desc(x_desc)
-        .y_desc(y_desc)
-        .label_style(("sans-serif", 14))
-        .draw()?;
-    let colours = [RGBColor(31, 119, 180), RGBColor(214, 39, 40)];
-    for (i, (name, s)) in series.iter().enumerate() {
-        let c = colours[i % colours.len()];
-        chart
-            .draw_series(LineSeries::new(s.iter().copied(), c.stroke_width(2)))?
-            .label(*name)
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(3)));
-    }
-    if series.len() > 1 {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .label_font(("sans-serif", 14))
-            .background_style(WHITE.mix(0.85))
-            .draw()?;
-    }
-    Ok(())
+/// The lines of a panel, blue then red.
+fn lines(series: Vec<(&str, Vec<(f64, f64)>)>) -> Vec<Line> {
+    let colours = [COLOURS[0], COLOURS[3]];
+    series
+        .into_iter()
+        .zip(colours.into_iter().cycle())
+        .map(|((name, points), colour)| Line::new(name, points, colour))
+        .collect()
 }
 
 #[cfg(test)]

@@ -242,13 +242,56 @@ fn bad_arguments_are_refused_and_nothing_is_written() {
 #[test]
 fn k_lsdp_runs_in_control_proc_and_matches_the_in_process_loop() {
     for rpm in ["10000.0", "20000.0"] {
-        run_bearing_in_processes(rpm);
+        let dir = scratch(&format!("bearing-procs-{}", &rpm[..5]));
+        let rig_path = linear_rig(&dir, rpm);
+        let k_path = dir.join("k_lsdp.toml");
+        design_to(&rig_path, &k_path, &[]);
+        let peak = run_in_processes(&rig_path, &k_path, &format!("brg{}", &rpm[..5]));
+        assert!(
+            peak[0] > 300e-6,
+            "the 100 N step moves the left end: {peak:?}"
+        );
+        // Horizontal (cross-coupled through the spin): present, smaller.
+        assert!(peak[2] > 1e-6 && peak[2] < peak[0], "horizontal {peak:?}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
 
-fn run_bearing_in_processes(rpm: &str) {
-    use maglev::bearing::{run_closed_loop, BearingRig, BearingSim, Timing};
-    let dir = scratch(&format!("bearing-procs-{}", &rpm[..5]));
+/// Issue 7: the reduced Hadamard controller (alpha = 100, 24-state K_h)
+/// from `--out` runs in control-proc, and in the four-process lock-step
+/// run the thesis's finding holds: the 100 N vertical step moves the rotor
+/// less horizontally than with K_LSDP, at 10000 and 20000 rpm. The
+/// controller is designed once, at the design spin, and checked by the
+/// loader against each rig it runs on.
+#[test]
+fn hadamard_controller_runs_in_control_proc_with_less_cross_coupling_than_k_lsdp() {
+    let dir = scratch("bearing-hadamard-procs");
+    let k_h = dir.join("k_hadamard100.toml");
+    design_to(
+        &linear_rig(&dir, "10000.0"),
+        &k_h,
+        &["--method", "hadamard", "--alpha", "100"],
+    );
+    for rpm in ["10000.0", "20000.0"] {
+        let sub = dir.join(&rpm[..5]);
+        std::fs::create_dir_all(&sub).expect("scratch");
+        let rig_path = linear_rig(&sub, rpm);
+        let k_l = sub.join("k_lsdp.toml");
+        design_to(&rig_path, &k_l, &[]);
+        let lsdp = run_in_processes(&rig_path, &k_l, &format!("bl{}", &rpm[..5]));
+        let had = run_in_processes(&rig_path, &k_h, &format!("bh{}", &rpm[..5]));
+        assert!(had[0] > 300e-6, "{rpm}: vertical {had:?}");
+        assert!(
+            had[2] < lsdp[2] && had[3] < lsdp[3],
+            "{rpm}: horizontal peaks, Hadamard {had:?}, K_LSDP {lsdp:?}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The built-in bearing with linearised magnets and the thesis's 0.54 mm
+/// stops, spinning at `rpm`, written into `dir`.
+fn linear_rig(dir: &std::path::Path, rpm: &str) -> std::path::PathBuf {
     let rig_text = maglev::bearing::BUILT_IN_TEXT
         .replace("magnets = \"nonlinear\"", "magnets = \"linearised\"")
         .replace("clearance_m = 0.25e-3", "clearance_m = 0.54e-3")
@@ -256,22 +299,36 @@ fn run_bearing_in_processes(rpm: &str) {
     assert_ne!(rig_text, maglev::bearing::BUILT_IN_TEXT);
     let rig_path = dir.join("bearing-linear.toml");
     std::fs::write(&rig_path, &rig_text).expect("rig written");
-    let rig_arg = rig_path.to_str().expect("utf-8");
-    let k_path = dir.join("k_lsdp.toml");
-    let out = supervisor(&[
+    rig_path
+}
+
+/// `supervisor design --rig RIG --out K ARGS..`, which must succeed.
+fn design_to(rig: &std::path::Path, k: &std::path::Path, args: &[&str]) {
+    let mut all = vec![
         "design",
         "--rig",
-        rig_arg,
+        rig.to_str().expect("utf-8"),
         "--out",
-        k_path.to_str().expect("utf-8"),
-    ]);
+        k.to_str().expect("utf-8"),
+    ];
+    all.extend_from_slice(args);
+    let out = supervisor(&all);
     assert!(
         out.status.success(),
-        "{}",
+        "supervisor {all:?}: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let rec = dir.join("run.csv");
-    let name = maglev_tests::unique_name(&format!("brg{}", &rpm[..5]));
+}
+
+/// Runs the rig with the controller file as four processes in lock-step
+/// for 0.8 s; checks that the recording equals the in-process closed loop
+/// to the last bit, that nothing is left in /dev/shm, and that the rotor
+/// stays inside the clearance; returns the peak gap deviations.
+fn run_in_processes(rig_path: &std::path::Path, k_path: &std::path::Path, tag: &str) -> [f64; 4] {
+    use maglev::bearing::{run_closed_loop, BearingRig, BearingSim, Timing};
+    let rig_arg = rig_path.to_str().expect("utf-8");
+    let rec = rig_path.with_file_name(format!("{tag}.csv"));
+    let name = maglev_tests::unique_name(tag);
     let duration = 0.8;
     let out = supervisor(&[
         "run",
@@ -296,6 +353,7 @@ fn run_bearing_in_processes(rpm: &str) {
     maglev_tests::assert_nothing_left(&name);
     let rows = supervisor::bearing_run::read_recording(&rec).expect("recording");
 
+    let rig_text = std::fs::read_to_string(rig_path).expect("rig");
     let rig = BearingRig::parse(&rig_text, "test").expect("rig");
     let loaded =
         controller_file::load_for_rig(k_path.to_str().expect("utf-8"), &rig).expect("loads");
@@ -323,14 +381,8 @@ fn run_bearing_in_processes(rpm: &str) {
         peak.iter().all(|p| *p < rig.touchdown.clearance_m),
         "peaks {peak:?}"
     );
-    assert!(
-        peak[0] > 300e-6,
-        "the 100 N step moves the left end: {peak:?}"
-    );
-    // Horizontal (cross-coupled through the spin): present, smaller.
-    assert!(peak[2] > 1e-6 && peak[2] < peak[0], "horizontal {peak:?}");
     assert_eq!(rows.last().map(|r| r[13]), Some(0.0), "no touch-down");
-    let _ = std::fs::remove_dir_all(&dir);
+    peak
 }
 
 #[test]
@@ -374,10 +426,18 @@ fn the_bearing_run_refuses_a_missing_controller_and_real_time() {
 
 /// The Hadamard-weighted design from the command line (issue 7): the JSON
 /// keys the issue names, the thesis's alpha = 0 margins within 3 %, the
-/// orders of the synthesis and the reduction. About a minute in release.
+/// orders of the synthesis and the reduction, the evaluation every bearing
+/// controller gets, the reduced controller as a file the loader accepts
+/// and the plot. About half a minute in release.
 #[test]
 fn design_method_hadamard_reports_the_issues_keys() {
-    let v = design_json(&["--method", "hadamard", "--alpha", "0"]);
+    let dir = scratch("bearing-hadamard-cli");
+    let k = dir.join("k_h0.toml");
+    let png = dir.join("h0.png");
+    let (kp, pp) = (k.to_str().expect("utf-8"), png.to_str().expect("utf-8"));
+    let v = design_json(&[
+        "--method", "hadamard", "--alpha", "0", "--out", kp, "--plot", pp,
+    ]);
     for key in [
         "alpha",
         "synthesis_order",
@@ -400,15 +460,131 @@ fn design_method_hadamard_reports_the_issues_keys() {
         v["margin_reduced"]
     );
     assert_eq!(num(&v, "reduced_order"), 24.0);
+    assert_eq!(num(&v, "controller_order"), 36.0);
     for k in ["at_1hz", "at_10hz", "at_100hz", "peak"] {
         assert!(
             v["rga_number"][k].as_f64().is_some_and(f64::is_finite),
             "{k}"
         );
     }
+    // Evaluated on the design plant (10000 rpm) by default; stable there,
+    // sampled too, with a zone per axis and both disturbance spins.
+    assert_eq!(num(&v, "spin_rpm"), 10000.0);
+    assert_eq!(v["closed_loop_stable"], true);
+    assert_eq!(v["sampled"]["stable"], true);
+    assert_eq!(v["regularity_checks_passed"], true);
+    let zones = v["sensitivity_peaks"].as_array().expect("peaks");
+    assert_eq!(zones.len(), 4);
+    let dist = v["disturbance"].as_array().expect("disturbance");
+    assert_eq!(dist.len(), 2);
+    for d in dist {
+        let (vert, horiz) = (num(d, "vertical_peak_m"), num(d, "horizontal_peak_m"));
+        assert!(vert > 100e-6 && horiz > 0.0 && horiz < vert, "{d}");
+    }
+    // The file holds the reduced controller and the design's provenance.
+    let loaded = controller_file::load(kp).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(loaded.discrete().order(), 36);
+    let prov = &loaded.file.provenance;
+    assert_eq!(prov.alpha, Some(0.0));
+    assert_eq!(prov.reduced_order, Some(24));
+    assert_eq!(prov.margin, v["margin_reduced"].as_f64());
+    assert_eq!(prov.design_spin_rpm, 10000.0);
+    assert!(loaded.checks.iter().all(|c| c.is_stable()));
+    let bytes = std::fs::read(&png).expect("plot written");
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    assert_eq!(v["plot"], pp);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `--compare`: K_LSDP and alpha = 0, 10, 100 in one report, evaluated
+/// alike; the thesis's findings hold across it (margins fall with alpha,
+/// the RGA number at 10 Hz and the horizontal disturbance peaks are lowest
+/// for alpha = 100 and below K_LSDP's). About a minute in release.
+#[test]
+fn compare_puts_k_lsdp_and_the_three_alphas_side_by_side() {
+    let v = design_json(&["--compare"]);
+    let d = v["designs"].as_array().expect("designs");
+    assert_eq!(d.len(), 4);
+    assert!(d[0]["margin_design_plant"].is_number(), "K_LSDP first");
+    let alphas: Vec<f64> = d[1..].iter().map(|x| num(x, "alpha")).collect();
+    assert_eq!(alphas, [0.0, 10.0, 100.0]);
+    let m: Vec<f64> = d[1..].iter().map(|x| num(x, "margin_reduced")).collect();
+    assert!(m[0] > m[1] && m[1] > m[2], "margins {m:?}");
+    let rga10: Vec<f64> = d.iter().map(|x| num(&x["rga_number"], "at_10hz")).collect();
+    assert!(
+        rga10[3] < rga10[1] && rga10[3] < rga10[0],
+        "RGA at 10 Hz {rga10:?}"
+    );
+    for spin in 0..2 {
+        let h: Vec<f64> = d
+            .iter()
+            .map(|x| num(&x["disturbance"][spin], "horizontal_peak_m"))
+            .collect();
+        assert!(h[3] < h[1] && h[3] < h[0], "spin {spin}: horizontal {h:?}");
+    }
+    // Every design evaluated on the same plant.
+    assert!(d.iter().all(|x| num(x, "spin_rpm") == 10000.0));
+}
+
+/// The bearing design's new flags are refused where they do not apply,
+/// before anything is designed or written.
+#[test]
+fn compare_plot_and_method_are_refused_where_they_do_not_apply() {
+    let dir = scratch("bearing-refuse");
+    let png = dir.join("x.png");
+    let pp = png.to_str().expect("utf-8");
+    for (args, want) in [
+        (
+            vec!["design", "--plot", pp],
+            "--plot draws a bearing design",
+        ),
+        (
+            vec!["design", "--method", "hadamard"],
+            "--method and --compare are for the bearing rig",
+        ),
+        (
+            vec!["design", "--rig", "pushpull", "--compare"],
+            "--method and --compare are for the bearing rig",
+        ),
+        (
+            vec!["design", "--rig", "bearing", "--compare", "--out", "k.toml"],
+            "cannot be used with",
+        ),
+        (
+            vec![
+                "design", "--rig", "bearing", "--method", "hadamard", "--order", "0",
+            ],
+            "--order 0",
+        ),
+        (
+            vec![
+                "design", "--rig", "bearing", "--method", "hadamard", "--alpha", "-1",
+            ],
+            "--alpha",
+        ),
+    ] {
+        let out = supervisor(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+    assert!(!png.exists());
+    assert!(!std::path::Path::new("k.toml").exists());
+    // A plot that cannot be written: named, and the controller file of the
+    // same command is not written either.
+    let k = dir.join("k.toml");
     let out = supervisor(&[
-        "design", "--rig", "bearing", "--method", "hadamard", "--alpha", "-1",
+        "design",
+        "--rig",
+        "bearing",
+        "--out",
+        k.to_str().expect("utf-8"),
+        "--plot",
+        "/nonexistent/dir/p.png",
     ]);
+    let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--alpha"));
+    assert!(err.contains("/nonexistent/dir/p.png"), "{err}");
+    assert!(!k.exists(), "the controller file was written");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
