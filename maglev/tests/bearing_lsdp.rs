@@ -402,3 +402,29 @@ fn the_sampled_loop_is_stable_at_both_spins_with_the_stacks_timing() {
     // least damped mode move towards the unit circle as the spin grows.
     assert!(radii[0] < radii[1] && radii[1] < radii[2], "{radii:?}");
 }
+
+/// `lti::hadamard::disturbance_response` (what `supervisor design` reports
+/// and plots: the closed loop discretised by `c2d_zoh`, the force as an
+/// input) against [`continuous_reference`] (the force as a state, one
+/// matrix exponential of the augmented system): the same response at every
+/// sample of the first 0.1 s (the peak is near 20 ms), at both spins.
+#[test]
+fn the_reported_disturbance_response_is_the_continuous_linear_loop() {
+    use maglev::lti::hadamard::{disturbance_response, DISTURBANCE_STEP_S};
+    let rig = BearingRig::built_in().unwrap();
+    let k = &design_k().controller;
+    for rpm in [10000.0, 20000.0] {
+        let r = disturbance_response(&rig.params(), rpm, k, 100.0).unwrap();
+        assert_eq!(r.step_s, DISTURBANCE_STEP_S);
+        let n = 2000;
+        let (reference, _) = continuous_reference(&rig, rpm, k, 100.0, DISTURBANCE_STEP_S, n + 1);
+        // r.gaps_m[i] is at t = (i + 1) step, reference[i] at t = i step.
+        let err = max_error(&r.gaps_m[..n], &reference[1..=n]);
+        let peak = reference.iter().map(|g| g[0].abs()).fold(0.0, f64::max);
+        assert!(peak > 300e-6, "{rpm}: peak {peak}");
+        assert!(
+            err < 1e-9 * peak,
+            "{rpm}: differs by {err:e} (peak {peak:e})"
+        );
+    }
+}

@@ -439,21 +439,28 @@ fn alpha_sweep_margins_rga_and_disturbance_against_k_lsdp() {
     let _ = PI;
 }
 
-/// The curves `--plot` draws agree with the numbers the reports give, and
-/// the singular values of a known system are its own.
+/// The curves `--plot` draws: the RGA number of a system worked by hand,
+/// the singular values of a known system, the grid.
 #[test]
-fn plotted_curves_agree_with_the_reported_numbers() {
-    let params = BearingRig::built_in().unwrap().params();
-    let lsdp = lsdp_design_from_plant(&plant_at(0.0), &LsdpSpec::thesis()).unwrap();
-    let p = plant_at(10000.0);
-    let r = rga_numbers(&p, &lsdp.controller).unwrap();
-    let curve = rga_curve(&p, &lsdp.controller, &[1.0, 10.0, 100.0, r.peak_hz]).unwrap();
-    for (got, want) in curve.iter().zip([r.at_1hz, r.at_10hz, r.at_100hz, r.peak]) {
-        assert!(
-            (got - want).abs() <= 1e-12 * want.abs().max(1e-12),
-            "{got} vs {want}"
-        );
-    }
+fn plotted_curves_of_known_systems() {
+    // K = 0: the map is P itself. P = [[1, 2], [3, 4]] (static):
+    // Λ = P ∘ P⁻ᵀ = [[-2, 3], [3, -2]], Σ|Λ − I| = 3 + 3 + 3 + 3 = 12.
+    let p = StateSpace::new(
+        DMatrix::zeros(0, 0),
+        DMatrix::zeros(0, 2),
+        DMatrix::zeros(2, 0),
+        DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 3.0, 4.0]),
+    )
+    .unwrap();
+    let k0 = StateSpace::new(
+        DMatrix::zeros(0, 0),
+        DMatrix::zeros(0, 2),
+        DMatrix::zeros(2, 0),
+        DMatrix::zeros(2, 2),
+    )
+    .unwrap();
+    let r = rga_curve(&p, &k0, &[0.1, 10.0]).unwrap();
+    assert!(r.iter().all(|v| (v - 12.0).abs() < 1e-12), "{r:?}");
     // diag(3/(s+1), 1/(s+1)) at 1/(2π) Hz (ω = 1): 3/√2 and 1/√2.
     let sys = StateSpace::new(
         DMatrix::from_diagonal_element(2, 2, -1.0),
@@ -469,15 +476,4 @@ fn plotted_curves_agree_with_the_reported_numbers() {
     assert_eq!(grid.len(), 5);
     assert!((grid[0] - 0.1).abs() < 1e-15 && (grid[4] - 1000.0).abs() < 1e-9);
     assert!((grid[2] - 10.0).abs() < 1e-12);
-    // The traced response and its peaks.
-    let resp = disturbance_response(&params, 10000.0, &lsdp.controller, 100.0).unwrap();
-    let pk = disturbance_peaks(&params, 10000.0, &lsdp.controller, 100.0).unwrap();
-    assert_eq!(resp.peaks(), pk);
-    assert_eq!(resp.gaps_m.len(), resp.t_s().len());
-    assert_eq!(
-        resp.t_s().last().copied(),
-        Some(DISTURBANCE_DURATION_S).map(|t| (t / DISTURBANCE_STEP_S).round() * DISTURBANCE_STEP_S)
-    );
-    let max_v = resp.gaps_m.iter().map(|g| g[0].abs()).fold(0.0, f64::max);
-    assert!(max_v > 300e-6 && max_v <= pk.vertical_peak);
 }

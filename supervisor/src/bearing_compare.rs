@@ -3,9 +3,9 @@
 //! Tables 4.2 and chapter 5), each evaluated as
 //! [`crate::bearing_design::evaluate`] evaluates any bearing controller.
 
-use crate::bearing_design::{self, write_plot, PlotInputs};
+use crate::bearing_design::{self, write_plot, PlotInputs, Staged};
 use crate::hadamard_design::{self, DESIGN_SPIN_RPM};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use maglev::bearing::BearingRig;
 use serde_json::{json, Value};
 use std::path::Path;
@@ -14,18 +14,18 @@ use std::path::Path;
 pub const ALPHAS: [f64; 3] = [0.0, 10.0, 100.0];
 
 /// Designs `K_LSDP` and the three Hadamard designs (`K_h` reduced to
-/// `order`), evaluates them on the plant at `spin_rpm` (default 10000, the
-/// Hadamard design spin), draws them into `plot` if given; returns the JSON
-/// (`designs`, one report each) and the table.
+/// `order`), evaluates them all on the plant at 10000 rpm (the Hadamard
+/// design spin, where every margin in the table is then taken), draws them
+/// into `plot` if given; returns the JSON (`designs`, one report each) and
+/// the table.
 pub fn run(
     rig: &BearingRig,
     rig_arg: &str,
     order: usize,
-    spin_rpm: Option<f64>,
     plot: Option<&Path>,
 ) -> Result<(Value, String)> {
     hadamard_design::check(0.0, order)?;
-    let spin = bearing_design::check_spin_rpm(spin_rpm.unwrap_or(DESIGN_SPIN_RPM))?;
+    let spin = DESIGN_SPIN_RPM;
     eprintln!("designing K_LSDP ...");
     let mut designs = vec![bearing_design::design(rig, rig_arg, spin)?];
     for alpha in ALPHAS {
@@ -39,7 +39,11 @@ pub fn run(
     });
     if let Some(p) = plot {
         let inputs: Vec<&PlotInputs> = designs.iter().map(|d| &d.plot).collect();
-        write_plot(p, rig, spin, &inputs)?;
+        let mut staged = Staged::default();
+        let tmp = staged.add(p);
+        write_plot(&tmp, rig, spin, &inputs)
+            .with_context(|| format!("cannot draw the plot {}", p.display()))?;
+        staged.commit()?;
         v["plot"] = json!(p.display().to_string());
     }
     let labels: Vec<String> = designs.iter().map(|d| d.plot.label.clone()).collect();
@@ -123,9 +127,9 @@ pub fn table(v: &Value, labels: &[String]) -> String {
         ));
     }
     s.push_str(
-        "margin: (B.9) for K_LSDP at the plant's spin, (2.28) of the reduced K_h at 10000 rpm \
-         for the Hadamard designs.\nRGA number of (I - P K)^-1 P; disturbance: peak gap \
-         deviation for a 100 N step at the left end (linear loop).\n",
+        "margin: (B.9) for K_LSDP, (2.28) of the reduced K_h for the Hadamard designs, both on \
+         the 10000 rpm plant.\nRGA number of (I - P K)^-1 P; disturbance: peak gap deviation, \
+         the larger of the two ends, for a 100 N step at the left end (linear loop).\n",
     );
     if let Some(p) = v["plot"].as_str() {
         s.push_str(&format!("plot written to {p}\n"));

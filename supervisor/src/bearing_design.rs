@@ -13,7 +13,7 @@ use maglev::bearing::controller_file::{self, ControllerFile, CHECK_TIMING};
 use maglev::bearing::design::{plant, sampled_closed_loop, timing_name};
 use maglev::bearing::{k_lsdp, BearingRig, OUTPUT_NAMES};
 use maglev::lti::hadamard::{
-    disturbance_peaks, disturbance_response, log_grid_hz, rga_curve, rga_numbers, sigma_curve,
+    disturbance_response, log_grid_hz, rga_curve, rga_numbers, sigma_curve, DisturbanceResponse,
 };
 use maglev::lti::{
     four_block_positive, lsdp_margin, sensitivity_peaks, LtiError, SensitivityPoint,
@@ -34,36 +34,13 @@ pub fn check_spin_rpm(spin_rpm: f64) -> Result<f64> {
     Ok(spin_rpm)
 }
 
-/// Refuses the bearing-only flags for another rig.
-pub fn refuse_bearing_flags(
-    kind: &str,
-    spin_rpm: Option<f64>,
-    out: Option<&Path>,
-    plot: Option<&Path>,
-) -> Result<()> {
-    if plot.is_some() {
-        bail!(
-            "--plot draws a bearing design (--rig bearing); a {kind} rig's design has no plot \
-             (`supervisor tune --plot` draws the push-pull tuning)"
-        );
-    }
-    if spin_rpm.is_some() {
-        bail!("--spin-rpm is for the bearing rig (--rig bearing); this is a {kind} rig");
-    }
-    if out.is_some() {
-        bail!(
-            "--out writes a bearing controller file (--rig bearing); a {kind} rig's design is \
-             its gains, printed by `supervisor design` (--json for a file)"
-        );
-    }
-    Ok(())
-}
-
 /// The design and what was evaluated of it.
 pub struct BearingDesign {
     pub json: Value,
     pub file: ControllerFile,
     pub plot: PlotInputs,
+    /// The spin of the plant it was evaluated on, rpm.
+    pub spin_rpm: f64,
 }
 
 /// What `--rig` named, as the controller file records it: a built-in name
@@ -93,7 +70,7 @@ pub fn evaluate(
     controller: &maglev::lti::StateSpace,
     discrete: &maglev::bearing::DiscreteController,
     spin_rpm: f64,
-) -> Result<Value> {
+) -> Result<Evaluation> {
     let params = rig.params();
     let p = plant(&params, spin_rpm)?;
     let cl = four_block_positive(&p, controller)?;
@@ -129,20 +106,25 @@ pub fn evaluate(
     let ts = rig.control_period_s();
     let sampled = sampled_closed_loop(&params, spin_rpm, discrete, ts, CHECK_TIMING)?;
     let mut disturbance = Vec::new();
+    let mut responses = Vec::new();
     for rpm in DISTURBANCE_SPINS_RPM {
         disturbance.push(
-            match disturbance_peaks(&params, rpm, controller, DISTURBANCE_FORCE_N) {
-                Ok(pk) => json!({
-                    "spin_rpm": rpm,
-                    "vertical_peak_m": pk.vertical_peak,
-                    "horizontal_peak_m": pk.horizontal_peak,
-                }),
+            match disturbance_response(&params, rpm, controller, DISTURBANCE_FORCE_N) {
+                Ok(r) => {
+                    let pk = r.peaks();
+                    responses.push(r);
+                    json!({
+                        "spin_rpm": rpm,
+                        "vertical_peak_m": pk.vertical_peak,
+                        "horizontal_peak_m": pk.horizontal_peak,
+                    })
+                }
                 Err(LtiError::Unstable { .. }) => json!({ "spin_rpm": rpm, "unstable": true }),
                 Err(e) => return Err(e.into()),
             },
         );
     }
-    Ok(json!({
+    let json = json!({
         "spin_rpm": spin_rpm,
         "controller_order": controller.nstates(),
         "closed_loop_stable": stable,
@@ -159,7 +141,15 @@ pub fn evaluate(
         "rga_number": rga,
         "disturbance_force_n": DISTURBANCE_FORCE_N,
         "disturbance": disturbance,
-    }))
+    });
+    Ok(Evaluation { json, responses })
+}
+
+/// [`evaluate`]'s numbers, and the disturbance responses behind them (at
+/// the spins where the loop is stable) for the plot.
+pub struct Evaluation {
+    pub json: Value,
+    pub responses: Vec<DisturbanceResponse>,
 }
 
 /// Adds every key of `extra` to the object `v`.
@@ -190,7 +180,7 @@ pub fn design(rig: &BearingRig, rig_arg: &str, spin_rpm: f64) -> Result<BearingD
         .iter()
         .map(|z| json!([z.re, z.im]))
         .collect();
-    let mut json = json!({
+    let json = json!({
         "rig": rig.rig.name,
         "method": "McFarlane-Glover loop shaping, K_LSDP of appendix B (vertical and horizontal designed apart at p = 0, block-diagonal)",
         "eps_max_vertical": d.eps_max_v,
@@ -204,17 +194,36 @@ pub fn design(rig: &BearingRig, rig_arg: &str, spin_rpm: f64) -> Result<BearingD
         "margin_design_plant": d.margin,
         "design_seconds": design_seconds,
     });
-    merge(
-        &mut json,
-        evaluate(rig, &d.controller, &file.discrete, spin_rpm)?,
-    );
     let plot = PlotInputs {
         label: "K_LSDP".to_string(),
         full: d.k_inf.clone(),
         reduced: None,
         controller: d.controller.clone(),
+        responses: Vec::new(),
     };
-    Ok(BearingDesign { json, file, plot })
+    BearingDesign::evaluated(rig, json, file, spin_rpm, plot)
+}
+
+impl BearingDesign {
+    /// A design's own report `json` completed by [`evaluate`] of
+    /// `plot.controller` (whose responses the plot then draws).
+    pub fn evaluated(
+        rig: &BearingRig,
+        mut json: Value,
+        file: ControllerFile,
+        spin_rpm: f64,
+        mut plot: PlotInputs,
+    ) -> Result<BearingDesign> {
+        let e = evaluate(rig, &plot.controller, &file.discrete, spin_rpm)?;
+        merge(&mut json, e.json);
+        plot.responses = e.responses;
+        Ok(BearingDesign {
+            json,
+            file,
+            plot,
+            spin_rpm,
+        })
+    }
 }
 
 /// What `--plot` draws of one design: the singular values of the
@@ -228,33 +237,30 @@ pub struct PlotInputs {
     pub full: maglev::lti::StateSpace,
     pub reduced: Option<maglev::lti::StateSpace>,
     pub controller: maglev::lti::StateSpace,
+    /// From [`evaluate`].
+    pub responses: Vec<DisturbanceResponse>,
 }
 
 /// Frequency range and points of the plotted curves, Hz.
 const PLOT_HZ: (f64, f64, usize) = (0.1, 1000.0, 200);
 
 impl PlotInputs {
-    /// The curves of the plot, RGA number at `spin_rpm`; a disturbance
-    /// spin at which the loop is unstable is left out.
+    /// The curves of the plot, RGA number at `spin_rpm`.
     pub fn curves(&self, rig: &BearingRig, spin_rpm: f64) -> Result<DesignPlot> {
         let hz = log_grid_hz(PLOT_HZ.0, PLOT_HZ.1, PLOT_HZ.2);
-        let params = rig.params();
         let sigma = |sys: &maglev::lti::StateSpace| -> Result<SigmaCurve> {
             Ok(hz.iter().copied().zip(sigma_curve(sys, &hz)?).collect())
         };
-        let rga = rga_curve(&plant(&params, spin_rpm)?, &self.controller, &hz)?;
-        let mut disturbance = Vec::new();
-        for rpm in DISTURBANCE_SPINS_RPM {
-            match disturbance_response(&params, rpm, &self.controller, DISTURBANCE_FORCE_N) {
-                Ok(r) => disturbance.push(DisturbanceTrace {
-                    spin_rpm: rpm,
-                    t_s: r.t_s(),
-                    gaps_m: r.gaps_m,
-                }),
-                Err(LtiError::Unstable { .. }) => {}
-                Err(e) => return Err(e.into()),
-            }
-        }
+        let rga = rga_curve(&plant(&rig.params(), spin_rpm)?, &self.controller, &hz)?;
+        let disturbance = self
+            .responses
+            .iter()
+            .map(|r| DisturbanceTrace {
+                spin_rpm: r.spin_rpm,
+                t_s: r.t_s(),
+                gaps_m: r.gaps_m.clone(),
+            })
+            .collect();
         Ok(DesignPlot {
             label: self.label.clone(),
             sigma_full: sigma(&self.full)?,
@@ -415,40 +421,87 @@ pub fn write_plot(
         })
         .collect::<Result<Vec<_>>>()?;
     crate::bearing_plot::draw(path, &curves)
-        .with_context(|| format!("cannot draw the plot {}", path.display()))
 }
 
 impl BearingDesign {
     /// Checks the controller file by loading it back the way a controller
-    /// process will, draws the plot, then writes the file: a file the
-    /// loader would refuse (e.g. a rig whose sampled loop is unstable) is
-    /// not written, and neither is anything when the plot cannot be drawn.
+    /// process will, draws the plot, and only when both succeeded puts
+    /// both in place: a file the loader would refuse (e.g. a rig whose
+    /// sampled loop is unstable), a plot that cannot be drawn or a file
+    /// that cannot be written leaves neither behind.
     pub fn write_outputs(
         &mut self,
         rig: &BearingRig,
         out: Option<&Path>,
         plot: Option<&Path>,
     ) -> Result<()> {
-        let text = self.file.to_toml();
+        let mut staged = Staged::default();
         if let Some(p) = out {
+            let text = self.file.to_toml();
             controller_file::load(&text).with_context(|| {
                 format!(
                     "the controller was not written to {}: the loader refuses it",
                     p.display()
                 )
             })?;
+            let tmp = staged.add(p);
+            std::fs::write(&tmp, &text)
+                .with_context(|| format!("cannot write the controller file {}", p.display()))?;
         }
         if let Some(p) = plot {
-            let spin = self.json["spin_rpm"].as_f64().unwrap_or(0.0);
-            write_plot(p, rig, spin, &[&self.plot])?;
-            self.json["plot"] = json!(p.display().to_string());
+            let tmp = staged.add(p);
+            write_plot(&tmp, rig, self.spin_rpm, &[&self.plot])
+                .with_context(|| format!("cannot draw the plot {}", p.display()))?;
         }
+        staged.commit()?;
         if let Some(p) = out {
-            std::fs::write(p, &text)
-                .with_context(|| format!("cannot write the controller file {}", p.display()))?;
             self.json["out"] = json!(p.display().to_string());
         }
+        if let Some(p) = plot {
+            self.json["plot"] = json!(p.display().to_string());
+        }
         Ok(())
+    }
+}
+
+/// Files written under a temporary name beside their own and renamed into
+/// place together by [`Staged::commit`]; dropped uncommitted, it removes
+/// them.
+#[derive(Default)]
+pub struct Staged {
+    files: Vec<(std::path::PathBuf, std::path::PathBuf)>,
+}
+
+impl Staged {
+    /// The temporary path for `path` (same directory and extension, so
+    /// that the PNG encoder still recognises it).
+    pub fn add(&mut self, path: &Path) -> std::path::PathBuf {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let tmp = path.with_file_name(format!(".{}-partial-{name}", std::process::id()));
+        self.files.push((tmp.clone(), path.to_path_buf()));
+        tmp
+    }
+
+    /// Renames each file into place; on a failure the ones not yet
+    /// renamed are removed (by `drop`).
+    pub fn commit(mut self) -> Result<()> {
+        while let Some((tmp, path)) = self.files.first().cloned() {
+            std::fs::rename(&tmp, &path)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            self.files.remove(0);
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        for (tmp, _) in &self.files {
+            let _ = std::fs::remove_file(tmp);
+        }
     }
 }
 
@@ -479,19 +532,6 @@ mod tests {
         }
         assert_eq!(check_spin_rpm(-10000.0).unwrap(), -10000.0);
         assert_eq!(check_spin_rpm(0.0).unwrap(), 0.0);
-    }
-
-    #[test]
-    fn bearing_flags_are_refused_for_other_rigs_by_name() {
-        assert!(refuse_bearing_flags("suspension", None, None, None).is_ok());
-        let e = refuse_bearing_flags("pushpull", Some(1.0), None, None)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("pushpull") && e.contains("--spin-rpm"), "{e}");
-        let e = refuse_bearing_flags("suspension", None, Some(Path::new("k.toml")), None)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("--out") && e.contains("suspension"), "{e}");
     }
 
     #[test]

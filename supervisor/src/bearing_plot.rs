@@ -221,6 +221,8 @@ fn spins(designs: &[DesignPlot]) -> Vec<f64> {
             spins.push(trace.spin_rpm);
         }
     }
+    // Slowest first, whichever design has a response at which spin.
+    spins.sort_by(f64::total_cmp);
     spins
 }
 

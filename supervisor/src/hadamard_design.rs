@@ -5,8 +5,7 @@
 //! JSON and text; the reduced controller as a controller file.
 
 use crate::bearing_design::{
-    check_spin_rpm, evaluate, evaluation_text, merge, outputs_text, rig_source, BearingDesign,
-    PlotInputs,
+    check_spin_rpm, evaluation_text, outputs_text, rig_source, BearingDesign, PlotInputs,
 };
 use anyhow::{bail, Context, Result};
 use maglev::bearing::controller_file::ControllerFile;
@@ -60,7 +59,7 @@ pub fn design(
     let file = ControllerFile::from_hadamard(&d, opts.spin_rpm, rig, &rig_source(rig_arg))?;
     let hsv: Vec<f64> = d.hankel_singular_values.iter().take(40).copied().collect();
     let regularity = d.regularity.as_ref().map(|r| r.passed);
-    let mut json = json!({
+    let json = json!({
         "rig": rig.rig.name,
         "method": "hadamard",
         "alpha": d.alpha,
@@ -81,17 +80,14 @@ pub fn design(
         "riccati_residual_max": d.riccati_residual_max,
         "design_seconds": d.timings.total,
     });
-    merge(
-        &mut json,
-        evaluate(rig, &d.controller, &file.discrete, spin_rpm)?,
-    );
     let plot = PlotInputs {
         label: format!("alpha = {}", d.alpha),
         full: d.k_h.clone(),
         reduced: Some(d.k_hr.clone()),
         controller: d.controller.clone(),
+        responses: Vec::new(),
     };
-    Ok(BearingDesign { json, file, plot })
+    BearingDesign::evaluated(rig, json, file, spin_rpm, plot)
 }
 
 /// The report as text.
@@ -114,7 +110,7 @@ pub fn text(v: &Value) -> String {
          reduced                           K_h {ro}, controller {rco}\n\
          Hankel singular values            {hsv} ...\n\
          error bound (C.5)                 {eb:.3e}\n\
-         margin (2.28)                     full {mf:.4}, reduced {mr:.4}\n\
+         margin (2.28) at {ds} rpm        full {mf:.4}, reduced {mr:.4}\n\
          plant evaluated at                {spin} rpm\n",
         rig = v["rig"].as_str().unwrap_or("?"),
         a = f("alpha"),

@@ -10,6 +10,7 @@ pub mod bearing_run;
 pub mod ctl;
 pub mod daemon;
 pub mod design;
+pub mod design_args;
 pub mod hadamard_design;
 pub mod latency;
 pub mod launch;

@@ -164,35 +164,8 @@ enum Cmd {
         /// One JSON object instead of the table.
         #[arg(long)]
         json: bool,
-        /// Bearing only: spin of the plant the stability, sensitivity peaks
-        /// and RGA numbers are evaluated on, rev/min (default 0 for lsdp,
-        /// 10000, the design spin, for hadamard and --compare). The 100 N
-        /// disturbance responses are always at 10000 and 20000 rpm.
-        #[arg(long, allow_hyphen_values = true)]
-        spin_rpm: Option<f64>,
-        /// Bearing only: write the controller (continuous, and Tustin at the
-        /// rig's control rate) to this TOML file; for hadamard, the reduced one.
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Bearing only: draw the controller's singular values (full and
-        /// reduced), the RGA number over frequency and the 100 N disturbance
-        /// responses into this PNG.
-        #[arg(long)]
-        plot: Option<PathBuf>,
-        /// Bearing only: K_LSDP (appendix B, the default) or the
-        /// Hadamard-weighted design.
-        #[arg(long, value_enum)]
-        method: Option<supervisor::hadamard_design::Method>,
-        /// Bearing only: K_LSDP and the Hadamard designs for alpha = 0, 10,
-        /// 100 side by side in one table (about a minute).
-        #[arg(long, conflicts_with_all = ["method", "out", "alpha"])]
-        compare: bool,
-        /// Hadamard: the weight on the vertical-horizontal cross terms.
-        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-        alpha: f64,
-        /// Hadamard: the order K_h is reduced to.
-        #[arg(long, default_value_t = 24)]
-        order: usize,
+        #[command(flatten)]
+        args: supervisor::design_args::DesignArgs,
     },
     /// Remove what a stack left in /dev/shm and its root path.
     Clean {
@@ -451,63 +424,19 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             };
             supervisor::monitor::run_tui(&name, Some(&mut send))
         }
-        Cmd::Design {
-            rig,
-            json,
-            spin_rpm,
-            out,
-            plot,
-            method,
-            compare,
-            alpha,
-            order,
-        } => {
-            use supervisor::hadamard_design::Method;
+        Cmd::Design { rig, json, args } => {
             let loaded = AnyRig::load(&rig)?;
             let kind = loaded.kind();
-            let refuse_bearing_flags = |kind: &str| -> anyhow::Result<()> {
-                if method.is_some() || compare {
-                    anyhow::bail!(
-                        "--method and --compare are for the bearing rig (--rig bearing); this is a {kind} rig"
-                    );
-                }
-                supervisor::bearing_design::refuse_bearing_flags(
-                    kind,
-                    spin_rpm,
-                    out.as_deref(),
-                    plot.as_deref(),
-                )
-            };
             let (v, text) = match loaded {
-                AnyRig::Bearing(r) if compare => {
-                    supervisor::bearing_compare::run(&r, &rig, order, spin_rpm, plot.as_deref())?
-                }
-                AnyRig::Bearing(r) => match method.unwrap_or(Method::Lsdp) {
-                    Method::Lsdp => supervisor::bearing_design::run(
-                        &r,
-                        &rig,
-                        spin_rpm,
-                        out.as_deref(),
-                        plot.as_deref(),
-                    )?,
-                    Method::Hadamard => supervisor::hadamard_design::run(
-                        &r,
-                        &rig,
-                        alpha,
-                        order,
-                        spin_rpm,
-                        out.as_deref(),
-                        plot.as_deref(),
-                    )?,
-                },
+                AnyRig::Bearing(r) => supervisor::design_args::run_bearing(&r, &rig, &args)?,
                 AnyRig::Suspension(r) => {
-                    refuse_bearing_flags(kind.as_str())?;
+                    args.refuse_for(kind.as_str())?;
                     let v = design::report(&r);
                     let t = design::text(&v);
                     (v, t)
                 }
                 AnyRig::PushPull(r) => {
-                    refuse_bearing_flags(kind.as_str())?;
+                    args.refuse_for(kind.as_str())?;
                     let v = supervisor::tune::design_report(&r);
                     let t = supervisor::tune::design_text(&v);
                     (v, t)

@@ -152,8 +152,15 @@ fn out_writes_a_controller_file_the_loader_accepts() {
     let dir = scratch("bearing-out");
     let path = dir.join("k_lsdp.toml");
     let p = path.to_str().expect("utf-8");
-    let v = design_json(&["--spin-rpm", "10000", "--out", p]);
+    let png = dir.join("k_lsdp.png");
+    let pp = png.to_str().expect("utf-8");
+    let v = design_json(&["--spin-rpm", "10000", "--out", p, "--plot", pp]);
     assert_eq!(v["out"], p);
+    assert_eq!(v["plot"], pp);
+    assert_eq!(
+        &std::fs::read(&png).expect("plot")[..8],
+        b"\x89PNG\r\n\x1a\n"
+    );
     let k = controller_file::load(p).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(k.discrete().order(), 36);
     assert_eq!(k.sample_time_s(), 2e-4);
@@ -213,7 +220,7 @@ fn bad_arguments_are_refused_and_nothing_is_written() {
     let out = supervisor(&["design", "--rig", "pushpull", "--out", p]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1));
-    assert!(err.contains("--out writes a bearing controller"), "{err}");
+    assert!(err.contains("--out is for the bearing rig"), "{err}");
     assert!(!path.exists());
     // An --out that cannot be written: named.
     let out = supervisor(&[
@@ -226,7 +233,9 @@ fn bad_arguments_are_refused_and_nothing_is_written() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1));
     assert!(
-        err.contains("cannot write the controller file /nonexistent/dir/k.toml"),
+        err.contains(
+            "--out /nonexistent/dir/k.toml: the directory /nonexistent/dir does not exist"
+        ),
         "{err}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
@@ -502,7 +511,14 @@ fn design_method_hadamard_reports_the_issues_keys() {
 /// for alpha = 100 and below K_LSDP's). About a minute in release.
 #[test]
 fn compare_puts_k_lsdp_and_the_three_alphas_side_by_side() {
-    let v = design_json(&["--compare"]);
+    let dir = scratch("bearing-compare");
+    let png = dir.join("compare.png");
+    let pp = png.to_str().expect("utf-8");
+    let v = design_json(&["--compare", "--plot", pp]);
+    assert_eq!(
+        &std::fs::read(&png).expect("plot")[..8],
+        b"\x89PNG\r\n\x1a\n"
+    );
     let d = v["designs"].as_array().expect("designs");
     assert_eq!(d.len(), 4);
     assert!(d[0]["margin_design_plant"].is_number(), "K_LSDP first");
@@ -510,20 +526,23 @@ fn compare_puts_k_lsdp_and_the_three_alphas_side_by_side() {
     assert_eq!(alphas, [0.0, 10.0, 100.0]);
     let m: Vec<f64> = d[1..].iter().map(|x| num(x, "margin_reduced")).collect();
     assert!(m[0] > m[1] && m[1] > m[2], "margins {m:?}");
+    // K_LSDP's margin (B.9) on the same 10000 rpm plant.
+    assert_eq!(num(&d[0], "spin_rpm"), 10000.0);
+    assert!(num(&d[0], "margin") < num(&d[0], "margin_design_plant"));
+    // Lowest for alpha = 100: below alpha = 0, 10 and K_LSDP.
+    let lowest = |v: &[f64]| v[3] < v[0] && v[3] < v[1] && v[3] < v[2];
     let rga10: Vec<f64> = d.iter().map(|x| num(&x["rga_number"], "at_10hz")).collect();
-    assert!(
-        rga10[3] < rga10[1] && rga10[3] < rga10[0],
-        "RGA at 10 Hz {rga10:?}"
-    );
+    assert!(lowest(&rga10), "RGA at 10 Hz {rga10:?}");
     for spin in 0..2 {
         let h: Vec<f64> = d
             .iter()
             .map(|x| num(&x["disturbance"][spin], "horizontal_peak_m"))
             .collect();
-        assert!(h[3] < h[1] && h[3] < h[0], "spin {spin}: horizontal {h:?}");
+        assert!(lowest(&h), "spin {spin}: horizontal {h:?}");
     }
     // Every design evaluated on the same plant.
     assert!(d.iter().all(|x| num(x, "spin_rpm") == 10000.0));
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// The bearing design's new flags are refused where they do not apply,
@@ -533,22 +552,36 @@ fn compare_plot_and_method_are_refused_where_they_do_not_apply() {
     let dir = scratch("bearing-refuse");
     let png = dir.join("x.png");
     let pp = png.to_str().expect("utf-8");
+    let svg = dir.join("x.svg");
+    let sp = svg.to_str().expect("utf-8");
     for (args, want) in [
         (
             vec!["design", "--plot", pp],
-            "--plot draws a bearing design",
+            "--plot is for the bearing rig",
         ),
         (
             vec!["design", "--method", "hadamard"],
-            "--method and --compare are for the bearing rig",
+            "--method is for the bearing rig",
         ),
         (
             vec!["design", "--rig", "pushpull", "--compare"],
-            "--method and --compare are for the bearing rig",
+            "--compare is for the bearing rig",
         ),
         (
             vec!["design", "--rig", "bearing", "--compare", "--out", "k.toml"],
-            "cannot be used with",
+            "--out does not apply to it",
+        ),
+        (
+            vec!["design", "--rig", "bearing", "--compare", "--spin-rpm", "0"],
+            "--spin-rpm does not apply to it",
+        ),
+        (
+            vec!["design", "--rig", "bearing", "--alpha", "100"],
+            "--alpha and --order are for --method hadamard",
+        ),
+        (
+            vec!["design", "--rig", "bearing", "--plot", sp],
+            "ending in .png",
         ),
         (
             vec![
@@ -586,5 +619,29 @@ fn compare_plot_and_method_are_refused_where_they_do_not_apply() {
     assert!(!out.status.success());
     assert!(err.contains("/nonexistent/dir/p.png"), "{err}");
     assert!(!k.exists(), "the controller file was written");
+    // A controller file that cannot be put in place (its name is a
+    // directory) after the plot was drawn: neither is left, nor a
+    // temporary file.
+    let taken = dir.join("taken");
+    std::fs::create_dir(&taken).expect("dir");
+    let out = supervisor(&[
+        "design",
+        "--rig",
+        "bearing",
+        "--out",
+        taken.to_str().expect("utf-8"),
+        "--plot",
+        pp,
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("cannot write"), "{err}");
+    assert!(!png.exists(), "the plot was left behind");
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .expect("dir")
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name())
+        .collect();
+    assert_eq!(left, [std::ffi::OsString::from("taken")], "{left:?}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
