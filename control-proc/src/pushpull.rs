@@ -56,28 +56,36 @@ pub fn run(args: ChildArgs, rig: &PushPullRig, node: BusNode) -> anyhow::Result<
             })?;
             continue;
         }
-        let Some(m) = measurements
-            .latest()?
-            .filter(|m| last_seq.is_none_or(|s| m.seq > s))
-        else {
-            continue;
-        };
+        // Every new measurement is stepped, in order, and the newest is
+        // answered: the rate estimate and the relay then see each sample
+        // once, as the tuner's copy of the law does. Answering only the
+        // newest (stepping it alone) would take the difference over two
+        // periods for one after a stall, doubling the rate estimate.
         let t_receive = monotonic_ns();
-        if let Some(l) = pending.filter(|l| l.from_seq <= m.seq) {
-            pending = None;
-            match l.law(max_current) {
-                Ok((law, cal)) => runner.set(law, cal),
-                Err(e) => {
-                    runner.set(Law::Safe, runner.calibration());
-                    // Said once, when the loop ends: no log or allocation
-                    // inside the loop.
-                    if refused.is_none() {
-                        refused = Some((l.seq, e));
+        let mut newest = None;
+        measurements.drain(|m| {
+            if last_seq.is_some_and(|s| m.seq <= s) {
+                return;
+            }
+            if let Some(l) = pending.filter(|l| l.from_seq <= m.seq) {
+                pending = None;
+                match l.law(max_current) {
+                    Ok((law, cal)) => runner.set(law, cal),
+                    Err(e) => {
+                        runner.set(Law::Safe, runner.calibration());
+                        // Said once, when the loop ends: no log or
+                        // allocation inside the loop.
+                        if refused.is_none() {
+                            refused = Some((l.seq, e));
+                        }
                     }
                 }
             }
-        }
-        let out = runner.step(m.gap_m);
+            newest = Some((*m, runner.step(m.gap_m)));
+        })?;
+        let Some((m, out)) = newest else {
+            continue;
+        };
         let t_publish = monotonic_ns();
         tx.send(&Command {
             seq: m.seq,
@@ -99,6 +107,7 @@ pub fn run(args: ChildArgs, rig: &PushPullRig, node: BusNode) -> anyhow::Result<
         let s = &mut stats.stats;
         s.wakeup
             .record(woke_ns.saturating_sub(m.t_sensor_sample_ns));
+        // Measurements stepped but not answered, or never received.
         if let Some(last) = last_seq {
             s.wakeup.misses += m.seq.saturating_sub(last + 1);
         }
