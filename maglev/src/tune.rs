@@ -159,6 +159,11 @@ enum Phase {
 
 #[derive(Debug)]
 struct RelayPhase {
+    /// `law_elapsed` when this measurement began (later than 0 once a
+    /// host stall made it begin again).
+    from_s: f64,
+    /// A host stall fell into it (see [`Tuner::note_gap`]).
+    disturbed: bool,
     min: f64,
     max: f64,
     /// Upward crossings of the window's running mean, s.
@@ -172,6 +177,30 @@ struct RelayPhase {
     p2p_sum: f64,
     cycles: u32,
 }
+
+impl RelayPhase {
+    fn new(from_s: f64) -> Box<RelayPhase> {
+        Box::new(RelayPhase {
+            from_s,
+            disturbed: false,
+            min: f64::MAX,
+            max: f64::MIN,
+            crossings: Vec::with_capacity(MAX_CROSSINGS),
+            last: None,
+            cycle_min: f64::MAX,
+            cycle_max: f64::MIN,
+            p2p_sum: 0.0,
+            cycles: 0,
+        })
+    }
+}
+
+/// How many times the relay stage starts its settling and measuring again
+/// after host stalls disturbed it, before it fails.
+pub const RELAY_REMEASURES: u32 = 2;
+
+/// A gap longer than this (in the plant's time) disturbs a measurement.
+const GAP_DISTURBS_S: f64 = 1e-3;
 
 #[derive(Debug)]
 struct TunePhase {
@@ -222,6 +251,8 @@ pub struct Tuner {
     outbox: Option<LawChange>,
     /// Step responses of stage (e) measured again (disturbed or unfit).
     retries: u32,
+    /// Times the relay measurement began again after host stalls.
+    relay_remeasures: u32,
     /// When the acting law began to act, s.
     law_t: f64,
     /// t0 of the identified wn0, s.
@@ -318,6 +349,7 @@ impl Tuner {
                 calibration: SensorCalibration::IDENTITY,
             }),
             retries: 0,
+            relay_remeasures: 0,
             law_t: 0.0,
             t0: f64::NAN,
             kp_star: rig.tuning.levitation_kp_star,
@@ -347,14 +379,19 @@ impl Tuner {
     }
 
     /// `missing` measurements went missing before the next one (a host
-    /// stall in real time): a step response that loses more than a
-    /// millisecond is measured again (the plant's time stands still in a
-    /// stall, so a short gap costs the response nothing).
+    /// stall in real time): a relay cycle or a step response that loses
+    /// more than a millisecond is measured again (a short gap costs
+    /// nothing). While the controller misses its deadlines the plant runs
+    /// on with the last command, which is a longer loop delay: the relay
+    /// cycle grows, even to the bearings, and settles back afterwards.
     pub fn note_gap(&mut self, missing: u64) {
-        if let Phase::Tune(p) = &mut self.phase {
-            if missing as f64 * self.dt > 1e-3 {
-                p.whole = false;
-            }
+        if (missing as f64 * self.dt) <= GAP_DISTURBS_S {
+            return;
+        }
+        match &mut self.phase {
+            Phase::Tune(p) => p.whole = false,
+            Phase::Relay(r) => r.disturbed = true,
+            _ => {}
         }
     }
 
@@ -547,16 +584,7 @@ impl Tuner {
             hysteresis_m: c.relay_hysteresis_m,
             bias_a: self.bias,
         });
-        self.phase = Phase::Relay(Box::new(RelayPhase {
-            min: f64::MAX,
-            max: f64::MIN,
-            crossings: Vec::with_capacity(MAX_CROSSINGS),
-            last: None,
-            cycle_min: f64::MAX,
-            cycle_max: f64::MIN,
-            p2p_sum: 0.0,
-            cycles: 0,
-        }));
+        self.phase = Phase::Relay(RelayPhase::new(0.0));
     }
 
     fn relay(&mut self, x: f64, mut r: Box<RelayPhase>) {
@@ -564,6 +592,23 @@ impl Tuner {
             self.phase = Phase::Relay(r);
             return;
         };
+        if r.disturbed {
+            if self.relay_remeasures >= RELAY_REMEASURES {
+                self.end_stage(
+                    false,
+                    format!(
+                        "host stalls disturbed the relay cycle {} times; run it again on a \
+                         quieter machine (`supervisor latency` shows the stalls)",
+                        RELAY_REMEASURES + 1
+                    ),
+                );
+                return;
+            }
+            // Settle and measure again from now.
+            self.relay_remeasures += 1;
+            r = RelayPhase::new(el);
+        }
+        let el = el - r.from_s;
         let c = &self.cfg;
         if el > c.relay_settle_s {
             if x.abs() > 0.9 * self.touchdown {
@@ -648,10 +693,14 @@ impl Tuner {
         }
         let wn0 = wd / q.sqrt();
         self.report.identified_wn0_hz = Some(wn0 / (2.0 * PI));
+        let again = match self.relay_remeasures {
+            0 => String::new(),
+            n => format!(" (measured again after {n} host stall(s))"),
+        };
         self.end_stage(
             true,
             format!(
-                "period {:.2} ms, amplitude {:.1} µm: wn0 = {:.2} Hz",
+                "period {:.2} ms, amplitude {:.1} µm: wn0 = {:.2} Hz{again}",
                 period * 1e3,
                 amplitude * 1e6,
                 wn0 / (2.0 * PI)
@@ -1103,8 +1152,7 @@ pub fn sequence_bound_s(rig: &PushPullRig) -> f64 {
     let c = &rig.tuning;
     let decisions = 6.0 + 2.0 * c.tune_max_iterations as f64;
     2.0 * c.calibration_s
-        + c.relay_settle_s
-        + c.relay_measure_s
+        + (1.0 + RELAY_REMEASURES as f64) * (c.relay_settle_s + c.relay_measure_s)
         + c.levitation_s
         + c.bias_max_s
         + c.tune_max_iterations as f64
@@ -1140,6 +1188,28 @@ pub fn run_lockstep_reporting(
     hold_s: f64,
     on_stage: &mut dyn FnMut(&StageOutcome),
 ) -> (Report, Vec<TraceRow>) {
+    run_lockstep_stalled(rig, targets, hold_s, &[], on_stage)
+}
+
+/// A host stall of the controller side, in a lock-step run: from `at_s`
+/// (the plant's time) on, `ticks` measurements are never taken while the
+/// plant runs on with the last command, as when sensor-proc or
+/// control-proc misses its deadlines in real time and plant-proc does not.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stall {
+    pub at_s: f64,
+    pub ticks: u64,
+}
+
+/// [`run_lockstep_reporting`] with `stalls` (which the tuner learns of as
+/// the real-time supervisor tells it: [`Tuner::note_gap`]).
+pub fn run_lockstep_stalled(
+    rig: &PushPullRig,
+    targets: Targets,
+    hold_s: f64,
+    stalls: &[Stall],
+    on_stage: &mut dyn FnMut(&StageOutcome),
+) -> (Report, Vec<TraceRow>) {
     use crate::pushpull::{DisplacementSensor, PushPullSim};
     let mut plant = PushPullSim::new(rig);
     let mut sensor = DisplacementSensor::new(rig);
@@ -1157,6 +1227,17 @@ pub fn run_lockstep_reporting(
         }
         if hold_until.is_some_and(|h| t >= h) || t > max_s + hold_s {
             break;
+        }
+        if let Some(st) = stalls
+            .iter()
+            .find(|st| (st.at_s / dt).round() as u64 == k && st.ticks > 0)
+        {
+            for _ in 0..st.ticks {
+                plant.advance();
+            }
+            k += st.ticks;
+            tuner.note_gap(st.ticks);
+            continue;
         }
         let reading = sensor.read(plant.x());
         let ended = tuner.report.stages.len();

@@ -271,3 +271,91 @@ fn targets_outside_the_sensible_range_are_refused() {
     .is_err());
     assert!(Targets::PAPER.validate().is_ok());
 }
+
+/// Host stalls in real time, reproduced in lock-step: the controller side
+/// misses `ticks` deadlines while the plant runs on with the last command.
+fn run_stalled(stalls: &[maglev::tune::Stall]) -> (Report, Vec<TraceRow>) {
+    maglev::tune::run_lockstep_stalled(&rig(), Targets::PAPER, 0.2, stalls, &mut |_| {})
+}
+
+fn relay_start(r: &Report) -> f64 {
+    r.stage_starts_s
+        .iter()
+        .find(|(s, _)| *s == Stage::Relay)
+        .map(|(_, t)| *t)
+        .unwrap_or(f64::NAN)
+}
+
+#[test]
+fn a_host_stall_in_the_relay_cycle_is_measured_again_not_failed_or_used() {
+    use maglev::tune::Stall;
+    let r = rig();
+    let (clean, _) = run(&r, Targets::PAPER);
+    let model_hz = r.params().wn0() / (2.0 * PI);
+    // 6 ms without the controller, 0.1 s into the measuring window.
+    let at = relay_start(&clean) + r.tuning.relay_settle_s + 0.1;
+    let stall = Stall {
+        at_s: at,
+        ticks: 30,
+    };
+    let (report, rows) = run_stalled(&[stall]);
+    assert!(report.succeeded, "{:?}", report.failure);
+    let relay = report
+        .stages
+        .iter()
+        .find(|o| o.stage == Stage::Relay)
+        .expect("relay stage");
+    assert!(
+        relay.message.contains("measured again after 1 host stall"),
+        "{}",
+        relay.message
+    );
+    // It measured again from the stall: longer by the time it had run.
+    let clean_relay = clean
+        .stages
+        .iter()
+        .find(|o| o.stage == Stage::Relay)
+        .expect("relay stage");
+    assert!(
+        relay.duration_s > clean_relay.duration_s + 0.09,
+        "{} vs {}",
+        relay.duration_s,
+        clean_relay.duration_s
+    );
+    let id = report.identified_wn0_hz.expect("identified");
+    assert!((id / model_hz - 1.0).abs() < 0.10, "{id} Hz");
+    // The stall did disturb the cycle: the rotor moved more right after it
+    // than anywhere in the clean run's measuring window.
+    let peak_after = rows
+        .iter()
+        .filter(|row| row.t_s > at && row.t_s < at + 0.05)
+        .map(|row| row.x_m.abs())
+        .fold(0.0, f64::max);
+    let clean_amp = clean.relay_amplitude_m.unwrap_or(f64::NAN);
+    assert!(peak_after > 1.5 * clean_amp, "{peak_after} vs {clean_amp}");
+}
+
+#[test]
+fn relay_cycles_stalled_again_and_again_fail_stage_b_with_the_coils_off() {
+    use maglev::tune::{Stall, RELAY_REMEASURES};
+    let r = rig();
+    let (clean, _) = run(&r, Targets::PAPER);
+    let first = relay_start(&clean) + r.tuning.relay_settle_s + 0.1;
+    let stalls: Vec<Stall> = (0..=RELAY_REMEASURES)
+        .map(|i| Stall {
+            at_s: first + 0.2 * i as f64,
+            ticks: 30,
+        })
+        .collect();
+    let (report, rows) = run_stalled(&stalls);
+    assert!(!report.succeeded);
+    let failure = report.failure.clone().unwrap_or_default();
+    assert!(
+        failure.contains("(b) relay")
+            && failure.contains("host stalls disturbed the relay cycle 3 times"),
+        "{failure}"
+    );
+    assert!(report.identified_wn0_hz.is_none());
+    let end = rows.last().expect("rows");
+    assert!(end.ip_a.abs() < 1e-3 && end.in_a.abs() < 1e-3, "{end:?}");
+}
