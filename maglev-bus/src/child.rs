@@ -111,6 +111,17 @@ pub struct Started {
 /// Once all ports exist: the real-time setup of the calling (loop) thread,
 /// then the handshake. Setting up first makes a refusal under `--rt strict`
 /// fail the start, before the supervisor starts the run.
+/// Says, after a real-time loop, how many deadlines host stalls swallowed
+/// (the rig's time stood still through them); nothing if none.
+pub fn report_frozen(process: &str, frozen_ticks: u64, period_ns: u64) {
+    if frozen_ticks > 0 {
+        eprintln!(
+            "{process}: host stalls swallowed {frozen_ticks} deadlines: the rig's time stood still for {:.1} ms",
+            (frozen_ticks * period_ns) as f64 * 1e-6
+        );
+    }
+}
+
 pub fn start(args: &ChildArgs, process: &str) -> anyhow::Result<Started> {
     let outcome = crate::rt::apply_rt_outcome(args.rt, args.priority, args.cpu)?;
     for w in &outcome.warnings {

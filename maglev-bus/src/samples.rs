@@ -266,6 +266,17 @@ pub struct BearingState {
     pub applied_v: [f64; 4],
     /// Impacts on the retainer bearings so far.
     pub touchdowns: u64,
+    /// The command applied from this tick on: its `seq` (`u64::MAX`: none
+    /// yet, or the watchdog's zero deviation), and when its measurement was
+    /// taken and it was published. In lock-step the answer to `seq - 1`;
+    /// in real time the newest that arrived, which is that answer when the
+    /// loop kept its deadline.
+    pub applied_seq: u64,
+    pub applied_sensor_sample_ns: u64,
+    pub applied_ctrl_publish_ns: u64,
+    /// Deadlines the plant swallowed in host stalls so far (real time;
+    /// the rig's time stood still through them).
+    pub frozen_ticks: u64,
 }
 
 /// Bearing sensor → controller, supervisor: the four gaps as read.

@@ -93,11 +93,6 @@ pub fn run(args: ChildArgs, rig: &PushPullRig, node: BusNode) -> anyhow::Result<
         stats.done(&t, period_ns)?;
     }
     stats.publish()?;
-    if frozen_ticks > 0 {
-        eprintln!(
-            "plant-proc: host stalls swallowed {frozen_ticks} deadlines: the rig's time stood still for {:.1} ms",
-            (frozen_ticks * period_ns) as f64 * 1e-6
-        );
-    }
+    child::report_frozen("plant-proc", frozen_ticks, period_ns);
     Ok(())
 }

@@ -1,17 +1,28 @@
-//! `supervisor run --rig bearing --clock lockstep --controller FILE`: the
-//! bearing as four processes in lock-step, one CSV row per control period.
-//! Tick k: the supervisor sends the drive, the plant publishes the state
-//! sampled at k and integrates with the answer to k - 1, the sensor reads
-//! it, the controller answers; the supervisor waits for that answer before
-//! the next drive. The result equals `maglev::bearing::run_closed_loop`
-//! with `Timing::OneStepDelay` to the last bit (tested).
+//! `supervisor run --rig bearing --clock lockstep|realtime --controller
+//! FILE`: the bearing as four processes, one CSV row per control period.
+//!
+//! Lock-step, tick k: the supervisor sends the drive, the plant publishes
+//! the state sampled at k and integrates with the answer to k - 1, the
+//! sensor reads it, the controller answers; the supervisor waits for that
+//! answer before the next drive. The result equals
+//! `maglev::bearing::run_closed_loop` with `Timing::OneStepDelay` to the
+//! last bit (tested).
+//!
+//! Real time: the plant runs on its own deadlines at the control rate, the
+//! sensor and the controller are woken by each sample, and the supervisor
+//! records every state and measures the loop from the samples: the plant's
+//! state at tick k to the command answering it (the budget is one control
+//! period: the answer must be there for tick k + 1), and the ticks at
+//! which the plant had to hold an older command.
 
 use crate::launch::{check_binaries, ChildConfig, Children};
+use crate::run::Placement;
 use anyhow::{bail, Context};
 use maglev::bearing::BearingRig;
 use maglev_bus::bus::{BEARING_COMMAND, BEARING_STATE, DRIVE, SUBSCRIBER_MAX_BUFFER};
 use maglev_bus::child::ClockMode;
 use maglev_bus::samples::{BearingCommand, BearingState};
+use maglev_bus::RtMode;
 use maglev_bus::{monotonic_ns, BusNode, Drive, StackName, Trigger, Wake};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -25,6 +36,10 @@ pub struct BearingRunArgs {
     pub duration_s: f64,
     pub record: Option<PathBuf>,
     pub bin_dir: PathBuf,
+    pub clock: ClockMode,
+    /// Real time: the children's real-time setup and placement.
+    pub rt: RtMode,
+    pub placement: Placement,
 }
 
 /// What a run measured.
@@ -34,6 +49,77 @@ pub struct BearingRunSummary {
     /// Largest |gap deviation| per axis, m.
     pub peak_gaps_m: [f64; 4],
     pub touchdowns: u64,
+    /// Real time only.
+    pub timing: Option<LoopTiming>,
+}
+
+/// The real-time loop as its samples tell it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopTiming {
+    pub control_period_ns: u64,
+    /// State k published → command answering k published, ns, over every
+    /// command the plant applied (on time or late): median, 99th
+    /// percentile, largest.
+    pub round_trip_ns: Percentiles,
+    /// Measurement taken → command published (the controller's part).
+    pub control_ns: Percentiles,
+    /// Ticks from which the plant applied an older command than the answer
+    /// to the previous tick (the loop missed its deadline), and ticks
+    /// without any (none yet at start-up, or the watchdog's zero deviation).
+    pub late_ticks: u64,
+    pub uncommanded_ticks: u64,
+    /// Deadlines the plant swallowed in host stalls (its time stood still).
+    pub frozen_ticks: u64,
+    /// States the supervisor did not receive (its buffer overflowed).
+    pub unrecorded: u64,
+}
+
+/// Median, 99th percentile and largest of a sample of durations, ns.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Percentiles {
+    pub count: usize,
+    pub median: u64,
+    pub p99: u64,
+    pub max: u64,
+}
+
+impl Percentiles {
+    /// Of `v` (sorted in place); all zero for an empty sample.
+    pub fn of(v: &mut [u64]) -> Percentiles {
+        if v.is_empty() {
+            return Percentiles::default();
+        }
+        v.sort_unstable();
+        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+        Percentiles {
+            count: v.len(),
+            median: at(0.5),
+            p99: at(0.99),
+            max: v[v.len() - 1],
+        }
+    }
+}
+
+/// Where the children run in real time: `cores` (default: the first two
+/// this process may use), SCHED_FIFO `priority` (default 80; none with
+/// `--rt off`).
+pub fn realtime_placement(
+    rt: RtMode,
+    cores: Option<&str>,
+    priority: Option<i32>,
+) -> anyhow::Result<Placement> {
+    let cores = match cores {
+        Some(text) => crate::run::parse_cores(text)?,
+        None => crate::run::allowed_cpus(),
+    };
+    let priority = match rt {
+        RtMode::Off => None,
+        _ => Some(priority.unwrap_or(80)),
+    };
+    if let Some(p) = priority.filter(|p| !(1..=99).contains(p)) {
+        bail!("--priority {p} is not a SCHED_FIFO priority: use 1 to 99");
+    }
+    Ok(crate::run::placement(&cores, priority))
 }
 
 /// The CSV header of a bearing recording.
@@ -43,7 +129,7 @@ pub const HEADER: &str = "t_s,g_l1_m,g_r1_m,g_l3_m,g_r3_m,i_l1_a,i_r1_a,i_l3_a,i
 pub fn run(rig: &BearingRig, args: &BearingRunArgs) -> anyhow::Result<BearingRunSummary> {
     if !args.duration_s.is_finite() || args.duration_s <= 0.0 {
         bail!(
-            "--duration {} must be a positive number of seconds (the bearing runs lock-step)",
+            "--duration {} must be a positive number of seconds",
             args.duration_s
         );
     }
@@ -60,25 +146,20 @@ pub fn run(rig: &BearingRig, args: &BearingRunArgs) -> anyhow::Result<BearingRun
         }
     }
     let _guard = CleanOnDrop(&stack);
-    let result = run_inner(rig, args, &stack);
+    let result = match args.clock {
+        ClockMode::Lockstep => run_lockstep(rig, args, &stack),
+        ClockMode::Realtime => run_realtime(rig, args, &stack),
+    };
     maglev_bus::clean(&stack).context("removing the stack's files")?;
     result
 }
 
-fn run_inner(
+fn run_lockstep(
     rig: &BearingRig,
     args: &BearingRunArgs,
     stack: &StackName,
 ) -> anyhow::Result<BearingRunSummary> {
-    let mut out = match &args.record {
-        Some(p) => Some(std::io::BufWriter::new(
-            std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
-        )),
-        None => None,
-    };
-    if let Some(o) = out.as_mut() {
-        writeln!(o, "{HEADER}")?;
-    }
+    let mut out = recording(args.record.as_deref())?;
     let node = BusNode::new(stack, "supervisor")?;
     let drives = node.publisher(DRIVE)?;
     let states = node.subscriber(BEARING_STATE, SUBSCRIBER_MAX_BUFFER)?;
@@ -107,7 +188,7 @@ fn run_inner(
                 t_sim_ns: (k as f64 * dt * 1e9).round() as u64,
                 ..Drive::default()
             })?;
-            let answer = wait_for(&commands, k, &mut children, "command")?;
+            wait_for(&commands, k, &mut children, "command")?;
             while let Some(s) = states.try_recv()? {
                 if s.seq == k {
                     state = Some(s);
@@ -121,11 +202,28 @@ fn run_inner(
             }
             touchdowns = s.touchdowns;
             if let Some(o) = out.as_mut() {
-                write_row(o, k as f64 * dt, &s, &answer)?;
+                write_row(o, k as f64 * dt, &s)?;
             }
         }
         Ok(())
     })();
+    finish(&drives, &mut children, result, out)?;
+    Ok(BearingRunSummary {
+        ticks,
+        peak_gaps_m: peak,
+        touchdowns,
+        timing: None,
+    })
+}
+
+/// Stops the children, then gives the run's `result` and flushes the
+/// recording.
+fn finish(
+    drives: &maglev_bus::Tx<Drive>,
+    children: &mut Children,
+    result: anyhow::Result<()>,
+    out: Option<std::io::BufWriter<std::fs::File>>,
+) -> anyhow::Result<()> {
     drives.send(&Drive {
         stop: 1,
         ..Drive::default()
@@ -137,11 +235,169 @@ fn run_inner(
     if let Some(mut o) = out {
         o.flush()?;
     }
+    Ok(())
+}
+
+/// Creates the recording and writes its header.
+fn recording(path: Option<&Path>) -> anyhow::Result<Option<std::io::BufWriter<std::fs::File>>> {
+    let Some(p) = path else {
+        return Ok(None);
+    };
+    let mut o = std::io::BufWriter::new(
+        std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
+    );
+    writeln!(o, "{HEADER}")?;
+    Ok(Some(o))
+}
+
+fn run_realtime(
+    rig: &BearingRig,
+    args: &BearingRunArgs,
+    stack: &StackName,
+) -> anyhow::Result<BearingRunSummary> {
+    let mut out = recording(args.record.as_deref())?;
+    let node = BusNode::new(stack, "supervisor")?;
+    let drives = node.publisher(DRIVE)?;
+    let states = node.subscriber(BEARING_STATE, SUBSCRIBER_MAX_BUFFER)?;
+    drives.send(&Drive::default())?;
+    let cfg = ChildConfig {
+        rig: args.rig_arg.clone(),
+        name: stack.to_string(),
+        clock: ClockMode::Realtime,
+        seed: None,
+        rt: args.rt.to_string(),
+        placement: args.placement,
+        trigger: Trigger::Event,
+        controller: Some(args.controller.clone()),
+    };
+    let mut children = Children::start(&args.bin_dir, &cfg, Duration::from_secs(10))?;
+    children.start_run(monotonic_ns() + 20_000_000)?;
+    let dt = rig.control_period_s();
+    let period_ns = (dt * 1e9).round() as u64;
+    let ticks = (args.duration_s / dt).round() as u64;
+    // Wall-clock bound: the rig's time plus start-up and host stalls.
+    let deadline = Instant::now() + Duration::from_secs_f64(args.duration_s + 10.0);
+    let mut peak = [0.0f64; 4];
+    let mut touchdowns = 0;
+    let mut received = 0u64;
+    let mut last: Option<BearingState> = None;
+    let (mut round_trip, mut control) = (Vec::new(), Vec::new());
+    // Publish times of the latest states, by seq: an answer later than
+    // this many ticks has no round trip (it shows as late ticks).
+    const RING: u64 = 256;
+    let mut published: [Option<(u64, u64)>; RING as usize] = [None; RING as usize];
+    let (mut late, mut uncommanded, mut frozen, mut unrecorded) = (0u64, 0u64, 0u64, 0u64);
+    let result = (|| -> anyhow::Result<()> {
+        loop {
+            if let Some((name, status)) = children.first_exited() {
+                bail!("{name} exited ({status}) after {received} ticks");
+            }
+            if Instant::now() > deadline {
+                bail!(
+                    "{received} of {ticks} ticks within {:.0} s: the plant fell behind",
+                    args.duration_s + 10.0
+                );
+            }
+            if maglev_bus::shutdown_requested() {
+                bail!("interrupted after {received} ticks");
+            }
+            states.wait(Duration::from_millis(50))?;
+            while let Some(s) = states.try_recv()? {
+                if let Some(p) = &last {
+                    unrecorded += s.seq.saturating_sub(p.seq + 1);
+                }
+                if s.seq > 0 {
+                    if s.applied_seq == u64::MAX {
+                        uncommanded += 1;
+                    } else if s.applied_seq + 1 != s.seq {
+                        late += 1;
+                    }
+                }
+                // A command applied for the first time: its round trip from
+                // the state it answers (late ones too, from the ring).
+                let first_use = s.applied_seq != u64::MAX
+                    && last.is_none_or(|p| p.applied_seq != s.applied_seq);
+                if first_use {
+                    if let Some(t) = published[(s.applied_seq % RING) as usize]
+                        .filter(|(seq, _)| *seq == s.applied_seq)
+                        .map(|(_, t)| t)
+                    {
+                        round_trip.push(s.applied_ctrl_publish_ns.saturating_sub(t));
+                    }
+                    control.push(
+                        s.applied_ctrl_publish_ns
+                            .saturating_sub(s.applied_sensor_sample_ns),
+                    );
+                }
+                published[(s.seq % RING) as usize] = Some((s.seq, s.t_publish_ns));
+                for (pk, g) in peak.iter_mut().zip(s.gaps_m) {
+                    *pk = pk.max(g.abs());
+                }
+                touchdowns = s.touchdowns;
+                frozen = s.frozen_ticks;
+                if let Some(o) = out.as_mut() {
+                    write_row(o, s.t_sim_ns as f64 * 1e-9, &s)?;
+                }
+                received += 1;
+                last = Some(s);
+            }
+            if last.is_some_and(|s| s.seq + 1 >= ticks) {
+                return Ok(());
+            }
+        }
+    })();
+    finish(&drives, &mut children, result, out)?;
     Ok(BearingRunSummary {
-        ticks,
+        ticks: received,
         peak_gaps_m: peak,
         touchdowns,
+        timing: Some(LoopTiming {
+            control_period_ns: period_ns,
+            round_trip_ns: Percentiles::of(&mut round_trip),
+            control_ns: Percentiles::of(&mut control),
+            late_ticks: late,
+            uncommanded_ticks: uncommanded,
+            frozen_ticks: frozen,
+            unrecorded,
+        }),
     })
+}
+
+/// The summary as text.
+pub fn summary_text(s: &BearingRunSummary) -> String {
+    let p = s.peak_gaps_m;
+    let mut t = format!(
+        "bearing: {} ticks, peak gap deviations l1 {:.1} r1 {:.1} l3 {:.1} r3 {:.1} µm, {} touch-down(s)\n",
+        s.ticks,
+        p[0] * 1e6,
+        p[1] * 1e6,
+        p[2] * 1e6,
+        p[3] * 1e6,
+        s.touchdowns
+    );
+    if let Some(l) = &s.timing {
+        let us = |ns: u64| ns as f64 / 1e3;
+        let pct = |n: u64| 100.0 * n as f64 / s.ticks.max(1) as f64;
+        t.push_str(&format!(
+            "loop (state -> answering command, budget {:.0} µs): median {:.1} µs, p99 {:.1} µs, max {:.1} µs over {} ticks\n\
+             controller (measurement -> command): median {:.1} µs, p99 {:.1} µs, max {:.1} µs\n\
+             late answers {} ({:.3} %), ticks without a command (start-up, watchdog) {}, deadlines frozen by host stalls {}, states not recorded {}\n",
+            us(l.control_period_ns),
+            us(l.round_trip_ns.median),
+            us(l.round_trip_ns.p99),
+            us(l.round_trip_ns.max),
+            l.round_trip_ns.count,
+            us(l.control_ns.median),
+            us(l.control_ns.p99),
+            us(l.control_ns.max),
+            l.late_ticks,
+            pct(l.late_ticks),
+            l.uncommanded_ticks,
+            l.frozen_ticks,
+            l.unrecorded,
+        ));
+    }
+    t
 }
 
 /// Waits for the command answering tick `k`; a child that exits or a
@@ -174,12 +430,7 @@ fn wait_for(
 /// One row: the state sampled at t, the current deviations, the voltages
 /// applied from t on (the answer to the previous tick), touch-downs so far.
 /// Rust's shortest round-trip formatting keeps every bit.
-fn write_row(
-    o: &mut impl Write,
-    t: f64,
-    s: &BearingState,
-    _answer: &BearingCommand,
-) -> anyhow::Result<()> {
+fn write_row(o: &mut impl Write, t: f64, s: &BearingState) -> anyhow::Result<()> {
     let g = s.gaps_m;
     let i = s.current_deviations_a;
     let e = s.applied_v;
@@ -215,4 +466,34 @@ pub fn read_recording(path: &Path) -> anyhow::Result<Vec<[f64; 14]>> {
         rows.push(row);
     }
     Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_of_a_known_sample() {
+        let mut v: Vec<u64> = (1..=101).rev().collect();
+        let p = Percentiles::of(&mut v);
+        assert_eq!((p.count, p.median, p.p99, p.max), (101, 51, 100, 101));
+        assert_eq!(Percentiles::of(&mut []), Percentiles::default());
+    }
+
+    #[test]
+    fn placement_defaults_and_refusals() {
+        let p = realtime_placement(RtMode::Warn, None, None).unwrap();
+        assert_eq!(p.priority, Some(80));
+        assert_eq!(
+            realtime_placement(RtMode::Off, None, Some(50))
+                .unwrap()
+                .priority,
+            None
+        );
+        let e = realtime_placement(RtMode::Warn, None, Some(0))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--priority 0"), "{e}");
+        assert!(realtime_placement(RtMode::Warn, Some("x"), None).is_err());
+    }
 }

@@ -238,9 +238,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         } => {
             maglev_bus::install_shutdown_handler()?;
             if let Ok(AnyRig::Bearing(b)) = AnyRig::load(&rig) {
-                if clock != ClockMode::Lockstep {
+                if trigger != Trigger::Event {
                     anyhow::bail!(
-                        "the bearing rig runs as processes in lock-step only: add --clock lockstep"
+                        "the bearing's controller is woken by each measurement: --trigger event"
                     );
                 }
                 if reference.is_some() || force.is_some() || daemon || seed.is_some() {
@@ -266,13 +266,16 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                         duration_s,
                         record,
                         bin_dir: launch::default_bin_dir()?,
+                        clock,
+                        rt,
+                        placement: supervisor::bearing_run::realtime_placement(
+                            rt,
+                            cores.as_deref(),
+                            priority,
+                        )?,
                     },
                 )?;
-                let p = s.peak_gaps_m;
-                println!(
-                    "bearing: {} ticks, peak gap deviations l1 {:.1} r1 {:.1} l3 {:.1} r3 {:.1} µm, {} touch-down(s)",
-                    s.ticks, p[0] * 1e6, p[1] * 1e6, p[2] * 1e6, p[3] * 1e6, s.touchdowns
-                );
+                print!("{}", supervisor::bearing_run::summary_text(&s));
                 return Ok(());
             }
             if controller.is_some() {

@@ -395,7 +395,7 @@ fn run_in_processes(rig_path: &std::path::Path, k_path: &std::path::Path, tag: &
 }
 
 #[test]
-fn the_bearing_run_refuses_a_missing_controller_and_real_time() {
+fn the_bearing_run_refuses_a_missing_controller_and_a_timer_trigger() {
     let out = supervisor(&[
         "run",
         "--rig",
@@ -413,24 +413,79 @@ fn the_bearing_run_refuses_a_missing_controller_and_real_time() {
         "bearing",
         "--duration",
         "0.1",
+        "--trigger",
+        "timer",
         "--controller",
         "x.toml",
     ]);
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("lock-step"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--trigger event"));
+    for clock in ["lockstep", "realtime"] {
+        let out = supervisor(&[
+            "run",
+            "--rig",
+            "bearing",
+            "--clock",
+            clock,
+            "--duration",
+            "0.1",
+            "--controller",
+            "/nonexistent/k.toml",
+        ]);
+        assert!(!out.status.success());
+        assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/k.toml"));
+    }
+}
+
+/// The bearing in real time: the plant on its own 5 kHz deadlines, sensor
+/// and controller woken by each sample, K_LSDP from its file. Timing is
+/// measured, not asserted (these machines stall): the test checks that the
+/// run completes, records every tick of the rig's time in order, reports
+/// its loop from the samples and leaves nothing in /dev/shm.
+#[test]
+fn the_bearing_runs_in_real_time_and_reports_its_loop() {
+    let dir = scratch("bearing-realtime");
+    let rig_path = linear_rig(&dir, "10000.0");
+    let k = dir.join("k_lsdp.toml");
+    design_to(&rig_path, &k, &[]);
+    let rec = dir.join("rt.csv");
+    let name = maglev_tests::unique_name("brgrt");
     let out = supervisor(&[
         "run",
         "--rig",
-        "bearing",
+        rig_path.to_str().expect("utf-8"),
         "--clock",
-        "lockstep",
-        "--duration",
-        "0.1",
+        "realtime",
+        "--name",
+        &name,
         "--controller",
-        "/nonexistent/k.toml",
+        k.to_str().expect("utf-8"),
+        "--duration",
+        "0.4",
+        "--record",
+        rec.to_str().expect("utf-8"),
     ]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/k.toml"));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    maglev_tests::assert_nothing_left(&name);
+    for want in [
+        "bearing: 2000 ticks",
+        "loop (state -> answering command, budget 200 µs): median",
+        "late answers",
+    ] {
+        assert!(stdout.contains(want), "{want}: {stdout}");
+    }
+    let rows = supervisor::bearing_run::read_recording(&rec).expect("recording");
+    assert_eq!(rows.len(), 2000, "one row per tick of the rig's time");
+    for (i, r) in rows.iter().enumerate() {
+        assert!((r[0] - i as f64 * 2e-4).abs() < 1e-9, "row {i}: t {}", r[0]);
+        assert!(r.iter().all(|v| v.is_finite()), "row {i}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// The Hadamard-weighted design from the command line (issue 7): the JSON
