@@ -58,9 +58,12 @@ pub fn run(args: ChildArgs, rig: &PushPullRig, node: BusNode) -> anyhow::Result<
         }
         // Every new measurement is stepped, in order, and the newest is
         // answered: the rate estimate and the relay then see each sample
-        // once, as the tuner's copy of the law does. Answering only the
-        // newest (stepping it alone) would take the difference over two
-        // periods for one after a stall, doubling the rate estimate.
+        // once, as the tuner's copy of the law does (answering only the
+        // newest, stepping it alone, took the difference over two periods
+        // for one). Numbers the sensor skipped are missing for both (the
+        // tuner is told of the gap); should this 16-sample buffer overflow
+        // (a 3 ms stall of this process), the replicas differ by what it
+        // lost.
         let t_receive = monotonic_ns();
         let mut newest = None;
         measurements.drain(|m| {
@@ -107,7 +110,7 @@ pub fn run(args: ChildArgs, rig: &PushPullRig, node: BusNode) -> anyhow::Result<
         let s = &mut stats.stats;
         s.wakeup
             .record(woke_ns.saturating_sub(m.t_sensor_sample_ns));
-        // Measurements stepped but not answered, or never received.
+        // Numbers not answered: stepped but superseded, or never received.
         if let Some(last) = last_seq {
             s.wakeup.misses += m.seq.saturating_sub(last + 1);
         }

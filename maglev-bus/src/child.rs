@@ -108,9 +108,6 @@ pub struct Started {
     pub rt: u32,
 }
 
-/// Once all ports exist: the real-time setup of the calling (loop) thread,
-/// then the handshake. Setting up first makes a refusal under `--rt strict`
-/// fail the start, before the supervisor starts the run.
 /// Says, after a real-time loop, how many deadlines host stalls swallowed
 /// (the rig's time stood still through them); nothing if none.
 pub fn report_frozen(process: &str, frozen_ticks: u64, period_ns: u64) {
@@ -122,6 +119,9 @@ pub fn report_frozen(process: &str, frozen_ticks: u64, period_ns: u64) {
     }
 }
 
+/// Once all ports exist: the real-time setup of the calling (loop) thread,
+/// then the handshake. Setting up first makes a refusal under `--rt strict`
+/// fail the start, before the supervisor starts the run.
 pub fn start(args: &ChildArgs, process: &str) -> anyhow::Result<Started> {
     let outcome = crate::rt::apply_rt_outcome(args.rt, args.priority, args.cpu)?;
     for w in &outcome.warnings {

@@ -9,8 +9,8 @@
 //! Real time: the same, on absolute deadlines at the control rate; the
 //! voltages applied from tick k are those of the newest command that has
 //! arrived (the answer to k - 1 when the loop kept its deadline; the
-//! amplifiers hold the last one otherwise), zero deviation once none has
-//! arrived for [`WATCHDOG_TICKS`]. A host stall of the plant freezes the
+//! amplifiers hold the last one otherwise), zero deviation once the newest
+//! answers a state more than [`WATCHDOG_TICKS`] old. A host stall of the plant freezes the
 //! rig's time, as on the other rigs.
 
 use maglev::bearing::{BearingRig, BearingSim};
@@ -20,10 +20,10 @@ use maglev_bus::samples::{BearingCommand, BearingState};
 use maglev_bus::{monotonic_ns, BusNode, Drive, FixedRate, Rx, Trigger, Tx, Wake};
 use std::time::Duration;
 
-/// No fresh command for this many control periods (2 ms at 5 kHz) and the
-/// amplifiers fall back to the steady voltages (zero deviation): longer
-/// than the loops' usual jitter, short against the rotor's unstable time
-/// constant (about 10 ms).
+/// A command answering a state more than this many control periods old
+/// (2 ms at 5 kHz) is dropped and the amplifiers fall back to the steady
+/// voltages (zero deviation): longer than the loops' usual jitter, short
+/// against the rotor's unstable time constant (about 10 ms).
 pub const WATCHDOG_TICKS: u64 = 10;
 
 /// The plant's ends of the bus and its rotor, in either clock.
@@ -115,7 +115,6 @@ fn run_realtime(args: ChildArgs, mut p: Plant, node: &BusNode) -> anyhow::Result
     let mut rate = FixedRate::new(started.epoch_ns, p.period_ns, 0)?;
     rate.skip_to_now();
     let mut newest: Option<BearingCommand> = None;
-    let mut fresh_tick = 0u64;
     let mut frozen_ticks = 0u64;
     // Ticks the rig has run: its time, which stands still in a stall.
     let mut n = 0u64;
@@ -132,10 +131,10 @@ fn run_realtime(args: ChildArgs, mut p: Plant, node: &BusNode) -> anyhow::Result
         p.commands.drain(|c| {
             if newest.is_none_or(|prev| c.seq > prev.seq) {
                 newest = Some(*c);
-                fresh_tick = n;
             }
         })?;
-        if n.saturating_sub(fresh_tick) > WATCHDOG_TICKS {
+        // By the age of what it answers: the answer to tick n - 1 is 1 old.
+        if newest.is_some_and(|c| n.saturating_sub(c.seq) > WATCHDOG_TICKS) {
             newest = None;
         }
         let s = state(&p.sim, n, n * p.period_ns, newest.as_ref(), frozen_ticks);

@@ -19,9 +19,13 @@ use crate::launch::{check_binaries, ChildConfig, Children};
 use crate::run::Placement;
 use anyhow::{bail, Context};
 use maglev::bearing::BearingRig;
-use maglev_bus::bus::{BEARING_COMMAND, BEARING_STATE, DRIVE, SUBSCRIBER_MAX_BUFFER};
+use maglev_bus::bus::{
+    BEARING_COMMAND, BEARING_STATE, CONTROL_STATS, DRIVE, PLANT_STATS, SENSOR_STATS,
+    SUBSCRIBER_MAX_BUFFER,
+};
 use maglev_bus::child::ClockMode;
 use maglev_bus::samples::{BearingCommand, BearingState};
+use maglev_bus::stats::Summary;
 use maglev_bus::RtMode;
 use maglev_bus::{monotonic_ns, BusNode, Drive, StackName, Trigger, Wake};
 use std::io::Write;
@@ -58,10 +62,10 @@ pub struct BearingRunSummary {
 pub struct LoopTiming {
     pub control_period_ns: u64,
     /// State k published → command answering k published, ns, over every
-    /// command the plant applied (on time or late): median, 99th
-    /// percentile, largest.
+    /// command (on time or late): median, 99th percentile, largest.
     pub round_trip_ns: Percentiles,
-    /// Measurement taken → command published (the controller's part).
+    /// Measurement taken → command published: the controller's wake-up
+    /// and its computation.
     pub control_ns: Percentiles,
     /// Ticks from which the plant applied an older command than the answer
     /// to the previous tick (the loop missed its deadline), and ticks
@@ -72,7 +76,13 @@ pub struct LoopTiming {
     pub frozen_ticks: u64,
     /// States the supervisor did not receive (its buffer overflowed).
     pub unrecorded: u64,
+    /// Each loop's own statistics (plant, sensor, controller), as it last
+    /// published them: wake-up latency and work, with their misses.
+    pub loops: [Option<(Summary, Summary)>; 3],
 }
+
+/// The loops' names, in [`LoopTiming::loops`] order.
+pub const LOOP_NAMES: [&str; 3] = ["plant-proc", "sensor-proc", "control-proc"];
 
 /// Median, 99th percentile and largest of a sample of durations, ns.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -259,6 +269,13 @@ fn run_realtime(
     let node = BusNode::new(stack, "supervisor")?;
     let drives = node.publisher(DRIVE)?;
     let states = node.subscriber(BEARING_STATE, SUBSCRIBER_MAX_BUFFER)?;
+    let commands = node.subscriber(BEARING_COMMAND, SUBSCRIBER_MAX_BUFFER)?;
+    let stats_rx = [
+        node.subscriber(PLANT_STATS, 4)?,
+        node.subscriber(SENSOR_STATS, 4)?,
+        node.subscriber(CONTROL_STATS, 4)?,
+    ];
+    let mut loops: [Option<(Summary, Summary)>; 3] = [None; 3];
     drives.send(&Drive::default())?;
     let cfg = ChildConfig {
         rig: args.rig_arg.clone(),
@@ -286,6 +303,9 @@ fn run_realtime(
     // this many ticks has no round trip (it shows as late ticks).
     const RING: u64 = 256;
     let mut published: [Option<(u64, u64)>; RING as usize] = [None; RING as usize];
+    // Commands read before the state they answer (both queues are read in
+    // turn), timed once it is.
+    let mut waiting: Vec<BearingCommand> = Vec::new();
     let (mut late, mut uncommanded, mut frozen, mut unrecorded) = (0u64, 0u64, 0u64, 0u64);
     let result = (|| -> anyhow::Result<()> {
         loop {
@@ -303,6 +323,11 @@ fn run_realtime(
             }
             states.wait(Duration::from_millis(50))?;
             while let Some(s) = states.try_recv()? {
+                // The run ends at tick `ticks - 1`; a supervisor that fell
+                // behind may find later ones queued.
+                if s.seq >= ticks {
+                    continue;
+                }
                 if let Some(p) = &last {
                     unrecorded += s.seq.saturating_sub(p.seq + 1);
                 }
@@ -312,22 +337,6 @@ fn run_realtime(
                     } else if s.applied_seq + 1 != s.seq {
                         late += 1;
                     }
-                }
-                // A command applied for the first time: its round trip from
-                // the state it answers (late ones too, from the ring).
-                let first_use = s.applied_seq != u64::MAX
-                    && last.is_none_or(|p| p.applied_seq != s.applied_seq);
-                if first_use {
-                    if let Some(t) = published[(s.applied_seq % RING) as usize]
-                        .filter(|(seq, _)| *seq == s.applied_seq)
-                        .map(|(_, t)| t)
-                    {
-                        round_trip.push(s.applied_ctrl_publish_ns.saturating_sub(t));
-                    }
-                    control.push(
-                        s.applied_ctrl_publish_ns
-                            .saturating_sub(s.applied_sensor_sample_ns),
-                    );
                 }
                 published[(s.seq % RING) as usize] = Some((s.seq, s.t_publish_ns));
                 for (pk, g) in peak.iter_mut().zip(s.gaps_m) {
@@ -340,6 +349,24 @@ fn run_realtime(
                 }
                 received += 1;
                 last = Some(s);
+            }
+            // Every command, timed against the state it answers.
+            commands.drain(|c| waiting.push(*c))?;
+            let newest = last.map_or(0, |s| s.seq);
+            waiting.retain(|c| {
+                match published[(c.seq % RING) as usize].filter(|(seq, _)| *seq == c.seq) {
+                    Some((_, t)) => {
+                        round_trip.push(c.t_ctrl_publish_ns.saturating_sub(t));
+                        control.push(c.t_ctrl_publish_ns.saturating_sub(c.t_sensor_sample_ns));
+                        false
+                    }
+                    // Its state not read yet: keep it, unless it fell out
+                    // of the ring.
+                    None => c.seq > newest && c.seq < newest + RING,
+                }
+            });
+            for (slot, rx) in loops.iter_mut().zip(&stats_rx) {
+                rx.drain(|l| *slot = Some((l.wakeup.summary(), l.compute.summary())))?;
             }
             if last.is_some_and(|s| s.seq + 1 >= ticks) {
                 return Ok(());
@@ -359,6 +386,7 @@ fn run_realtime(
             uncommanded_ticks: uncommanded,
             frozen_ticks: frozen,
             unrecorded,
+            loops,
         }),
     })
 }
@@ -379,8 +407,8 @@ pub fn summary_text(s: &BearingRunSummary) -> String {
         let us = |ns: u64| ns as f64 / 1e3;
         let pct = |n: u64| 100.0 * n as f64 / s.ticks.max(1) as f64;
         t.push_str(&format!(
-            "loop (state -> answering command, budget {:.0} µs): median {:.1} µs, p99 {:.1} µs, max {:.1} µs over {} ticks\n\
-             controller (measurement -> command): median {:.1} µs, p99 {:.1} µs, max {:.1} µs\n\
+            "loop (state -> answering command, budget {:.0} µs): median {:.1} µs, p99 {:.1} µs, max {:.1} µs over {} commands\n\
+             measurement -> command (controller wake-up and work): median {:.1} µs, p99 {:.1} µs, max {:.1} µs\n\
              late answers {} ({:.3} %), ticks without a command (start-up, watchdog) {}, deadlines frozen by host stalls {}, states not recorded {}\n",
             us(l.control_period_ns),
             us(l.round_trip_ns.median),
@@ -396,6 +424,14 @@ pub fn summary_text(s: &BearingRunSummary) -> String {
             l.frozen_ticks,
             l.unrecorded,
         ));
+        for (name, lp) in LOOP_NAMES.iter().zip(&l.loops) {
+            if let Some((w, c)) = lp {
+                t.push_str(&format!(
+                    "{name}: wake-up p99 {:.1} µs, max {:.1} µs, {} missed; work p99 {:.1} µs, max {:.1} µs, {} over budget\n",
+                    w.p99_us, w.max_us, w.misses, c.p99_us, c.max_us, c.misses
+                ));
+            }
+        }
     }
     t
 }

@@ -268,11 +268,15 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                         bin_dir: launch::default_bin_dir()?,
                         clock,
                         rt,
-                        placement: supervisor::bearing_run::realtime_placement(
-                            rt,
-                            cores.as_deref(),
-                            priority,
-                        )?,
+                        // Lock-step ignores placement, as for the suspension.
+                        placement: match clock {
+                            ClockMode::Realtime => supervisor::bearing_run::realtime_placement(
+                                rt,
+                                cores.as_deref(),
+                                priority,
+                            )?,
+                            ClockMode::Lockstep => Default::default(),
+                        },
                     },
                 )?;
                 print!("{}", supervisor::bearing_run::summary_text(&s));

@@ -6,6 +6,7 @@ use maglev::record::Recording;
 use maglev_bus::StackName;
 use std::path::PathBuf;
 use std::process::{Command, Output};
+use std::time::{Duration, Instant};
 
 /// Directory holding the workspace's binaries (target/<profile>/).
 pub fn bin_dir() -> PathBuf {
@@ -74,4 +75,67 @@ pub fn read_recording(path: &std::path::Path) -> Recording {
 pub fn column<'a>(rec: &'a Recording, name: &str) -> &'a [f64] {
     rec.column(name)
         .unwrap_or_else(|| panic!("recording has no column {name}"))
+}
+
+/// Pids of the children running for stack `name` (by their command line).
+pub fn children_of(name: &str) -> Vec<u32> {
+    let mut pids = vec![];
+    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmd) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmd
+            .split(|b| *b == 0)
+            .map(|a| String::from_utf8_lossy(a).to_string())
+            .collect();
+        let is_child = args.first().is_some_and(|a| a.ends_with("-proc"));
+        let same_stack = args.windows(2).any(|w| w[0] == "--name" && w[1] == name);
+        if is_child && same_stack {
+            pids.push(pid);
+        }
+    }
+    pids
+}
+
+/// Polls `cond` every 20 ms until it holds or `timeout` passes.
+pub fn wait_for(mut cond: impl FnMut() -> bool, timeout: Duration) -> bool {
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        if cond() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    false
+}
+
+/// Pid of `process` (e.g. "control-proc") of stack `name`.
+pub fn pid_of(name: &str, process: &str) -> u32 {
+    children_of(name)
+        .into_iter()
+        .find(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .map(|c| String::from_utf8_lossy(&c).contains(process))
+                .unwrap_or(false)
+        })
+        .unwrap_or_else(|| panic!("no {process}"))
+}
+
+/// Waits for `child` to exit; panics after `timeout`.
+pub fn wait_exit(child: &mut std::process::Child, timeout: Duration) -> std::process::ExitStatus {
+    let mut status = None;
+    assert!(
+        wait_for(
+            || {
+                status = child.try_wait().ok().flatten();
+                status.is_some()
+            },
+            timeout
+        ),
+        "the supervisor did not exit within {timeout:?}"
+    );
+    status.expect("exit status")
 }

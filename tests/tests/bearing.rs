@@ -461,7 +461,7 @@ fn the_bearing_runs_in_real_time_and_reports_its_loop() {
         "--controller",
         k.to_str().expect("utf-8"),
         "--duration",
-        "0.4",
+        "0.6",
         "--record",
         rec.to_str().expect("utf-8"),
     ]);
@@ -473,18 +473,94 @@ fn the_bearing_runs_in_real_time_and_reports_its_loop() {
     );
     maglev_tests::assert_nothing_left(&name);
     for want in [
-        "bearing: 2000 ticks",
+        "bearing: 3000 ticks",
         "loop (state -> answering command, budget 200 µs): median",
         "late answers",
     ] {
         assert!(stdout.contains(want), "{want}: {stdout}");
     }
     let rows = supervisor::bearing_run::read_recording(&rec).expect("recording");
-    assert_eq!(rows.len(), 2000, "one row per tick of the rig's time");
+    assert_eq!(rows.len(), 3000, "one row per tick of the rig's time");
     for (i, r) in rows.iter().enumerate() {
         assert!((r[0] - i as f64 * 2e-4).abs() < 1e-9, "row {i}: t {}", r[0]);
         assert!(r.iter().all(|v| v.is_finite()), "row {i}");
     }
+    // The controller was in the loop: after the 100 N step at 0.5 s (the
+    // rotor rests at equilibrium before it, where u = 0) most ticks
+    // applied a command of its (a stalled host may cost some, not most).
+    let after: Vec<_> = rows.iter().filter(|r| r[0] > 0.5).collect();
+    let commanded = after
+        .iter()
+        .filter(|r| r[9..13].iter().any(|v| *v != 0.0))
+        .count();
+    assert!(
+        commanded > after.len() / 2,
+        "{commanded} of {} ticks after the step commanded",
+        after.len()
+    );
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("loop ("))
+        .expect("loop line");
+    let commands: usize = line
+        .rsplit("over ")
+        .next()
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no command count in: {line}"));
+    assert!(commands > 1000, "{line}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A process of a real-time bearing stack killed mid-run: the run ends
+/// with an error naming it, no child outlives the supervisor, and nothing
+/// of the stack is left in /dev/shm.
+#[test]
+fn a_killed_bearing_process_ends_the_real_time_run_and_leaves_nothing() {
+    use maglev_tests::{bin_dir, children_of, pid_of, wait_exit, wait_for};
+    use std::time::Duration;
+    let dir = scratch("bearing-kill");
+    let rig_path = linear_rig(&dir, "10000.0");
+    let k = dir.join("k_lsdp.toml");
+    design_to(&rig_path, &k, &[]);
+    let name = maglev_tests::unique_name("brgkill");
+    let mut sup = std::process::Command::new(bin_dir().join("supervisor"))
+        .args([
+            "run",
+            "--rig",
+            rig_path.to_str().expect("utf-8"),
+            "--name",
+            &name,
+            "--rt",
+            "off",
+            "--controller",
+            k.to_str().expect("utf-8"),
+            "--duration",
+            "30",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("supervisor");
+    assert!(
+        wait_for(|| children_of(&name).len() == 3, Duration::from_secs(10)),
+        "children did not start"
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let victim = pid_of(&name, "control-proc");
+    // SAFETY: SIGKILL to a process of this test's own stack.
+    unsafe { libc::kill(victim as libc::pid_t, libc::SIGKILL) };
+    let status = wait_exit(&mut sup, Duration::from_secs(10));
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut sup.stderr.take().expect("stderr"), &mut err)
+        .expect("stderr");
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(err.contains("control-proc exited"), "{err}");
+    assert!(
+        children_of(&name).is_empty(),
+        "children outlived the supervisor"
+    );
+    maglev_tests::assert_nothing_left(&name);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

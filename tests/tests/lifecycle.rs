@@ -2,9 +2,11 @@
 //! is killed it stops with an error naming it. Either way nothing of the
 //! stack remains and no child outlives it.
 
-use maglev_tests::{assert_nothing_left, bin_dir, unique_name};
+use maglev_tests::{
+    assert_nothing_left, bin_dir, children_of, pid_of, unique_name, wait_exit, wait_for,
+};
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// The tests of this file run one at a time: the real-time ones need both
 /// cores, and the fault detection must not see load from the others.
@@ -21,55 +23,6 @@ fn start(name: &str, clock: &str) -> Child {
         .stderr(Stdio::piped())
         .spawn()
         .expect("start supervisor")
-}
-
-/// Pids of the children running for stack `name` (by their command line).
-fn children_of(name: &str) -> Vec<u32> {
-    let mut pids = vec![];
-    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(cmd) = std::fs::read(entry.path().join("cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = cmd
-            .split(|b| *b == 0)
-            .map(|a| String::from_utf8_lossy(a).to_string())
-            .collect();
-        let is_child = args.first().is_some_and(|a| a.ends_with("-proc"));
-        let same_stack = args.windows(2).any(|w| w[0] == "--name" && w[1] == name);
-        if is_child && same_stack {
-            pids.push(pid);
-        }
-    }
-    pids
-}
-
-fn wait_for(mut cond: impl FnMut() -> bool, timeout: Duration) -> bool {
-    let end = Instant::now() + timeout;
-    while Instant::now() < end {
-        if cond() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    false
-}
-
-fn wait_exit(child: &mut Child, timeout: Duration) -> std::process::ExitStatus {
-    let mut status = None;
-    assert!(
-        wait_for(
-            || {
-                status = child.try_wait().ok().flatten();
-                status.is_some()
-            },
-            timeout
-        ),
-        "the supervisor did not exit within {timeout:?}"
-    );
-    status.expect("exit status")
 }
 
 #[test]
@@ -106,14 +59,7 @@ fn a_killed_child_ends_the_run_with_its_name_and_leaves_nothing() {
             "children did not start"
         );
         std::thread::sleep(Duration::from_millis(300));
-        let pid = children_of(&name)
-            .into_iter()
-            .find(|pid| {
-                std::fs::read(format!("/proc/{pid}/cmdline"))
-                    .map(|c| String::from_utf8_lossy(&c).contains(victim))
-                    .unwrap_or(false)
-            })
-            .expect("victim pid");
+        let pid = pid_of(&name, victim);
         // SAFETY: SIGKILL to a process of this test's stack.
         unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
         let status = wait_exit(&mut sup, Duration::from_secs(10));
@@ -144,14 +90,7 @@ fn a_stopped_child_stalls_lockstep_with_a_message_naming_what_is_missing() {
         "children did not start"
     );
     std::thread::sleep(Duration::from_millis(300));
-    let sensor = children_of(&name)
-        .into_iter()
-        .find(|pid| {
-            std::fs::read(format!("/proc/{pid}/cmdline"))
-                .map(|c| String::from_utf8_lossy(&c).contains("sensor-proc"))
-                .unwrap_or(false)
-        })
-        .expect("sensor pid");
+    let sensor = pid_of(&name, "sensor-proc");
     // SAFETY: SIGSTOP to a process of this test's stack.
     unsafe { libc::kill(sensor as libc::pid_t, libc::SIGSTOP) };
     let status = wait_exit(&mut sup, Duration::from_secs(20));
@@ -232,17 +171,6 @@ fn realtime_with_fault(
         })
         .collect();
     (maglev_tests::read_recording(&csv), events)
-}
-
-fn pid_of(name: &str, process: &str) -> u32 {
-    children_of(name)
-        .into_iter()
-        .find(|pid| {
-            std::fs::read(format!("/proc/{pid}/cmdline"))
-                .map(|c| String::from_utf8_lossy(&c).contains(process))
-                .unwrap_or(false)
-        })
-        .unwrap_or_else(|| panic!("no {process}"))
 }
 
 fn signal(name: &str, process: &str, sig: libc::c_int) {

@@ -3,23 +3,12 @@
 //! tmux) shows the stack and its processes and keeps changing, q quits it,
 //! and the stack still stops cleanly afterwards with nothing left behind.
 
-use maglev_tests::{assert_nothing_left, bin_dir, scratch, unique_name};
+use maglev_tests::{assert_nothing_left, bin_dir, scratch, unique_name, wait_for};
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
-
-fn wait_for(mut cond: impl FnMut() -> bool, timeout: Duration) -> bool {
-    let end = Instant::now() + timeout;
-    while Instant::now() < end {
-        if cond() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    false
-}
 
 fn wait_exit(child: &mut Child, timeout: Duration, what: &str) -> ExitStatus {
     let mut status = None;
