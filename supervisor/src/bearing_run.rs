@@ -25,7 +25,8 @@ use maglev_bus::bus::{
 };
 use maglev_bus::child::ClockMode;
 use maglev_bus::samples::{BearingCommand, BearingState};
-use maglev_bus::stats::Summary;
+use maglev_bus::stats::LatencyHistogram;
+use maglev_bus::LoopStats;
 use maglev_bus::RtMode;
 use maglev_bus::{monotonic_ns, BusNode, Drive, StackName, Trigger, Wake};
 use std::io::Write;
@@ -47,7 +48,7 @@ pub struct BearingRunArgs {
 }
 
 /// What a run measured.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct BearingRunSummary {
     pub ticks: u64,
     /// Largest |gap deviation| per axis, m.
@@ -58,15 +59,15 @@ pub struct BearingRunSummary {
 }
 
 /// The real-time loop as its samples tell it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct LoopTiming {
     pub control_period_ns: u64,
-    /// State k published → command answering k published, ns, over every
-    /// command (on time or late): median, 99th percentile, largest.
-    pub round_trip_ns: Percentiles,
+    /// State k published → command answering k published, over every
+    /// command (on time or late).
+    pub round_trip: Box<LatencyHistogram>,
     /// Measurement taken → command published: the controller's wake-up
     /// and its computation.
-    pub control_ns: Percentiles,
+    pub measurement_to_command: Box<LatencyHistogram>,
     /// Ticks from which the plant applied an older command than the answer
     /// to the previous tick (the loop missed its deadline), and ticks
     /// without any (none yet at start-up, or the watchdog's zero deviation).
@@ -77,51 +78,22 @@ pub struct LoopTiming {
     /// States the supervisor did not receive (its buffer overflowed).
     pub unrecorded: u64,
     /// Each loop's own statistics (plant, sensor, controller), as it last
-    /// published them: wake-up latency and work, with their misses.
-    pub loops: [Option<(Summary, Summary)>; 3],
+    /// published them (every 1000 ticks): wake-up latency and work.
+    pub loops: [Option<Box<LoopStats>>; 3],
 }
 
 /// The loops' names, in [`LoopTiming::loops`] order.
 pub const LOOP_NAMES: [&str; 3] = ["plant-proc", "sensor-proc", "control-proc"];
-
-/// Median, 99th percentile and largest of a sample of durations, ns.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Percentiles {
-    pub count: usize,
-    pub median: u64,
-    pub p99: u64,
-    pub max: u64,
-}
-
-impl Percentiles {
-    /// Of `v` (sorted in place); all zero for an empty sample.
-    pub fn of(v: &mut [u64]) -> Percentiles {
-        if v.is_empty() {
-            return Percentiles::default();
-        }
-        v.sort_unstable();
-        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
-        Percentiles {
-            count: v.len(),
-            median: at(0.5),
-            p99: at(0.99),
-            max: v[v.len() - 1],
-        }
-    }
-}
 
 /// Where the children run in real time: `cores` (default: the first two
 /// this process may use), SCHED_FIFO `priority` (default 80; none with
 /// `--rt off`).
 pub fn realtime_placement(
     rt: RtMode,
-    cores: Option<&str>,
+    cores: Option<Vec<usize>>,
     priority: Option<i32>,
 ) -> anyhow::Result<Placement> {
-    let cores = match cores {
-        Some(text) => crate::run::parse_cores(text)?,
-        None => crate::run::allowed_cpus(),
-    };
+    let cores = cores.unwrap_or_else(crate::run::allowed_cpus);
     let priority = match rt {
         RtMode::Off => None,
         _ => Some(priority.unwrap_or(80)),
@@ -275,7 +247,7 @@ fn run_realtime(
         node.subscriber(SENSOR_STATS, 4)?,
         node.subscriber(CONTROL_STATS, 4)?,
     ];
-    let mut loops: [Option<(Summary, Summary)>; 3] = [None; 3];
+    let mut loops: [Option<Box<LoopStats>>; 3] = [None, None, None];
     drives.send(&Drive::default())?;
     let cfg = ChildConfig {
         rig: args.rig_arg.clone(),
@@ -298,7 +270,8 @@ fn run_realtime(
     let mut touchdowns = 0;
     let mut received = 0u64;
     let mut last: Option<BearingState> = None;
-    let (mut round_trip, mut control) = (Vec::new(), Vec::new());
+    let mut round_trip = Box::new(LatencyHistogram::new());
+    let mut control = Box::new(LatencyHistogram::new());
     // Publish times of the latest states, by seq: an answer later than
     // this many ticks has no round trip (it shows as late ticks).
     const RING: u64 = 256;
@@ -356,8 +329,8 @@ fn run_realtime(
             waiting.retain(|c| {
                 match published[(c.seq % RING) as usize].filter(|(seq, _)| *seq == c.seq) {
                     Some((_, t)) => {
-                        round_trip.push(c.t_ctrl_publish_ns.saturating_sub(t));
-                        control.push(c.t_ctrl_publish_ns.saturating_sub(c.t_sensor_sample_ns));
+                        round_trip.record(c.t_ctrl_publish_ns.saturating_sub(t));
+                        control.record(c.t_ctrl_publish_ns.saturating_sub(c.t_sensor_sample_ns));
                         false
                     }
                     // Its state not read yet: keep it, unless it fell out
@@ -366,7 +339,10 @@ fn run_realtime(
                 }
             });
             for (slot, rx) in loops.iter_mut().zip(&stats_rx) {
-                rx.drain(|l| *slot = Some((l.wakeup.summary(), l.compute.summary())))?;
+                rx.drain(|l| match slot {
+                    Some(b) => **b = *l,
+                    None => *slot = Some(Box::new(*l)),
+                })?;
             }
             if last.is_some_and(|s| s.seq + 1 >= ticks) {
                 return Ok(());
@@ -380,8 +356,8 @@ fn run_realtime(
         touchdowns,
         timing: Some(LoopTiming {
             control_period_ns: period_ns,
-            round_trip_ns: Percentiles::of(&mut round_trip),
-            control_ns: Percentiles::of(&mut control),
+            round_trip,
+            measurement_to_command: control,
             late_ticks: late,
             uncommanded_ticks: uncommanded,
             frozen_ticks: frozen,
@@ -404,20 +380,20 @@ pub fn summary_text(s: &BearingRunSummary) -> String {
         s.touchdowns
     );
     if let Some(l) = &s.timing {
-        let us = |ns: u64| ns as f64 / 1e3;
         let pct = |n: u64| 100.0 * n as f64 / s.ticks.max(1) as f64;
+        let (r, c) = (l.round_trip.summary(), l.measurement_to_command.summary());
         t.push_str(&format!(
             "loop (state -> answering command, budget {:.0} µs): median {:.1} µs, p99 {:.1} µs, max {:.1} µs over {} commands\n\
              measurement -> command (controller wake-up and work): median {:.1} µs, p99 {:.1} µs, max {:.1} µs\n\
              late answers {} ({:.3} %), ticks without a command (start-up, watchdog) {}, deadlines frozen by host stalls {}, states not recorded {}\n",
-            us(l.control_period_ns),
-            us(l.round_trip_ns.median),
-            us(l.round_trip_ns.p99),
-            us(l.round_trip_ns.max),
-            l.round_trip_ns.count,
-            us(l.control_ns.median),
-            us(l.control_ns.p99),
-            us(l.control_ns.max),
+            l.control_period_ns as f64 / 1e3,
+            r.p50_us,
+            r.p99_us,
+            r.max_us,
+            r.count,
+            c.p50_us,
+            c.p99_us,
+            c.max_us,
             l.late_ticks,
             pct(l.late_ticks),
             l.uncommanded_ticks,
@@ -425,7 +401,8 @@ pub fn summary_text(s: &BearingRunSummary) -> String {
             l.unrecorded,
         ));
         for (name, lp) in LOOP_NAMES.iter().zip(&l.loops) {
-            if let Some((w, c)) = lp {
+            if let Some(st) = lp {
+                let (w, c) = (st.wakeup.summary(), st.compute.summary());
                 t.push_str(&format!(
                     "{name}: wake-up p99 {:.1} µs, max {:.1} µs, {} missed; work p99 {:.1} µs, max {:.1} µs, {} over budget\n",
                     w.p99_us, w.max_us, w.misses, c.p99_us, c.max_us, c.misses
@@ -509,14 +486,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn percentiles_of_a_known_sample() {
-        let mut v: Vec<u64> = (1..=101).rev().collect();
-        let p = Percentiles::of(&mut v);
-        assert_eq!((p.count, p.median, p.p99, p.max), (101, 51, 100, 101));
-        assert_eq!(Percentiles::of(&mut []), Percentiles::default());
-    }
-
-    #[test]
     fn placement_defaults_and_refusals() {
         let p = realtime_placement(RtMode::Warn, None, None).unwrap();
         assert_eq!(p.priority, Some(80));
@@ -530,6 +499,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("--priority 0"), "{e}");
-        assert!(realtime_placement(RtMode::Warn, Some("x"), None).is_err());
+        let p = realtime_placement(RtMode::Warn, Some(vec![1, 0]), None).unwrap();
+        assert_eq!(p.cpus, [Some(1), Some(0), Some(0)]);
     }
 }

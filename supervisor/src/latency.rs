@@ -51,8 +51,32 @@ pub struct Measured {
 /// The rows of a real-time run: each loop's wake-up and compute, the
 /// supervisor's loop, then the hops in path order.
 pub fn rows(summary: &RunSummary) -> Vec<Row> {
+    let mut rows = loop_rows(&summary.loops);
+    rows.push(Row {
+        path: "loops.supervisor.wakeup".into(),
+        histogram: *summary.supervisor_wakeup,
+        against: Against::Cyclictest,
+    });
+    for (name, h) in summary.hops.named() {
+        let against = if name == "controller_compute" {
+            Against::Budget
+        } else {
+            Against::Iceoryx2Hop
+        };
+        rows.push(Row {
+            path: format!("hops.{name}"),
+            histogram: *h,
+            against,
+        });
+    }
+    rows
+}
+
+/// Each loop's wake-up (against cyclictest for a timer loop, the raw hop
+/// for an event-woken one) and its work.
+fn loop_rows(loops: &[Option<Box<LoopStats>>; 3]) -> Vec<Row> {
     let mut rows = Vec::new();
-    for (name, stats) in LOOPS.iter().zip(&summary.loops) {
+    for (name, stats) in LOOPS.iter().zip(loops) {
         let Some(s) = stats else { continue };
         let trigger = Trigger::from_u32(s.trigger).unwrap_or(Trigger::Timer);
         let wake_against = if trigger == Trigger::Timer {
@@ -69,23 +93,6 @@ pub fn rows(summary: &RunSummary) -> Vec<Row> {
             path: format!("loops.{name}.compute"),
             histogram: s.compute,
             against: Against::Budget,
-        });
-    }
-    rows.push(Row {
-        path: "loops.supervisor.wakeup".into(),
-        histogram: *summary.supervisor_wakeup,
-        against: Against::Cyclictest,
-    });
-    for (name, h) in summary.hops.named() {
-        let against = if name == "controller_compute" {
-            Against::Budget
-        } else {
-            Against::Iceoryx2Hop
-        };
-        rows.push(Row {
-            path: format!("hops.{name}"),
-            histogram: *h,
-            against,
         });
     }
     rows
@@ -220,11 +227,16 @@ impl Measured {
             &self.iceoryx2_hop.histogram.summary(),
             self.iceoryx2_hop.label.clone(),
         );
+        // The bearing has no chopper: its amplifiers follow each command.
+        let chopper = if self.chopper_period_us.is_finite() {
+            format!(", chopper period {:.0} µs", self.chopper_period_us)
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             out,
-            "budgets: sensor period {:.0} µs, chopper period {:.0} µs; controller trigger: {}",
+            "budgets: sensor period {:.0} µs{chopper}; controller trigger: {}",
             self.sensor_period_us,
-            self.chopper_period_us,
             self.trigger.as_str()
         );
         out
@@ -321,6 +333,8 @@ pub struct LatencyArgs {
     /// `--priority`; default the rig file's, else [`DEFAULT_PRIORITY`].
     pub priority: Option<i32>,
     pub bin_dir: PathBuf,
+    /// The bearing rig: the controller file control-proc runs.
+    pub controller: Option<String>,
 }
 
 /// SCHED_FIFO priority of loops and baselines when neither flag nor rig
@@ -334,6 +348,12 @@ pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
             "--duration {} must be between 0 and 3600 seconds",
             a.duration_s
         );
+    }
+    if let Ok(maglev::rig::AnyRig::Bearing(rig)) = maglev::rig::AnyRig::load(&a.rig) {
+        return measure_bearing(a, &rig);
+    }
+    if a.controller.is_some() {
+        bail!("--controller is for the bearing rig (--rig bearing)");
     }
     let all_cores: Vec<usize> =
         (0..std::thread::available_parallelism().map_or(1, |n| n.get())).collect();
@@ -424,6 +444,112 @@ pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
             "rt_achieved": { "plant": rt_bits[0], "sensor": rt_bits[1], "control": rt_bits[2] },
             "rows_recorded": summary.rows,
             "supervisor_overruns": summary.overruns,
+        }),
+    })
+}
+
+/// [`measure`] for the bearing: its real-time run (`bearing_run`), then
+/// the same baselines at its control rate on the same cores.
+fn measure_bearing(a: &LatencyArgs, rig: &maglev::bearing::BearingRig) -> anyhow::Result<Measured> {
+    use crate::bearing_run::{self, BearingRunArgs};
+    let Some(controller) = a.controller.clone() else {
+        bail!(
+            "the bearing rig needs --controller FILE (write one with `supervisor design --rig bearing --out FILE`)"
+        );
+    };
+    if a.trigger != Trigger::Event {
+        bail!("the bearing's controller is woken by each measurement: --trigger event");
+    }
+    let placement = bearing_run::realtime_placement(a.rt, a.cores.clone(), a.priority)?;
+    let cores: Vec<usize> = a.cores.clone().unwrap_or_else(run::allowed_cpus);
+    let load = match a.load {
+        Load::None => None,
+        Load::Cpu => Some(CpuLoad::start(&cores)?),
+    };
+    let duration = Duration::from_secs_f64(a.duration_s);
+    eprintln!(
+        "latency: the bearing, {:.0} s in real time ...",
+        a.duration_s
+    );
+    let s = bearing_run::run(
+        rig,
+        &BearingRunArgs {
+            rig_arg: a.rig.clone(),
+            name: a.name.clone(),
+            controller,
+            duration_s: a.duration_s,
+            record: None,
+            bin_dir: a.bin_dir.clone(),
+            clock: maglev_bus::child::ClockMode::Realtime,
+            rt: a.rt,
+            placement,
+        },
+    )?;
+    let Some(timing) = s.timing else {
+        bail!("the bearing's real-time run reported no timing");
+    };
+    let period_ns = timing.control_period_ns;
+    eprintln!("latency: the timer baseline, {:.0} s ...", a.duration_s);
+    let priority = placement.priority;
+    let cyclictest =
+        baseline::cyclictest(duration, &cores, priority.unwrap_or(0), period_ns / 1000)?;
+    eprintln!(
+        "latency: the iceoryx2 hop baseline, {:.0} s ...",
+        a.duration_s
+    );
+    let hop_name: String = a.name.chars().take(20).collect::<String>() + "-hop";
+    // On the core of the controller's event wake-up, as for the suspension.
+    let hop_core = [placement.cpus[2].unwrap_or(0)];
+    let iceoryx2_hop = baseline::iceoryx2_hop(
+        &hop_name,
+        duration,
+        &hop_core,
+        priority,
+        1e9 / period_ns as f64,
+    )?;
+    let load_label = load.as_ref().map(|l| l.label().to_string());
+    drop(load);
+    let mut rows = loop_rows(&timing.loops);
+    for (path, h) in [
+        ("hops.state_to_command", &timing.round_trip),
+        (
+            "hops.measurement_to_command",
+            &timing.measurement_to_command,
+        ),
+    ] {
+        rows.push(Row {
+            path: path.into(),
+            histogram: **h,
+            against: Against::Iceoryx2Hop,
+        });
+    }
+    let rt_bits: Vec<u32> = timing
+        .loops
+        .iter()
+        .map(|l| l.as_ref().map_or(0, |s| s.rt))
+        .collect();
+    Ok(Measured {
+        rows,
+        cyclictest,
+        iceoryx2_hop,
+        trigger: Trigger::Event,
+        sensor_period_us: period_ns as f64 / 1000.0,
+        chopper_period_us: f64::NAN,
+        meta: json!({
+            "rig": rig.rig.name,
+            "controller": a.controller,
+            "duration_s": a.duration_s,
+            "load": load_label,
+            "cores": cores,
+            "rt": a.rt.to_string(),
+            "priority": priority,
+            "placement": { "plant": placement.cpus[0], "sensor": placement.cpus[1], "control": placement.cpus[2] },
+            "rt_achieved": { "plant": rt_bits[0], "sensor": rt_bits[1], "control": rt_bits[2] },
+            "ticks": s.ticks,
+            "late_ticks": timing.late_ticks,
+            "uncommanded_ticks": timing.uncommanded_ticks,
+            "frozen_ticks": timing.frozen_ticks,
+            "touchdowns": s.touchdowns,
         }),
     })
 }

@@ -109,6 +109,10 @@ enum Cmd {
         /// Draw the distributions (log scale, budgets marked) as a PNG.
         #[arg(long)]
         plot: Option<PathBuf>,
+        /// Bearing rig: the controller file control-proc runs
+        /// (`supervisor design --rig bearing --out FILE`).
+        #[arg(long)]
+        controller: Option<String>,
     },
     /// Send a command to a running stack: status | setpoint 5.5mm | force 2N |
     /// stop | restart control-proc.
@@ -272,7 +276,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                         placement: match clock {
                             ClockMode::Realtime => supervisor::bearing_run::realtime_placement(
                                 rt,
-                                cores.as_deref(),
+                                cores.as_deref().map(run::parse_cores).transpose()?,
                                 priority,
                             )?,
                             ClockMode::Lockstep => Default::default(),
@@ -338,6 +342,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             json,
             histogram,
             plot,
+            controller,
         } => {
             maglev_bus::install_shutdown_handler()?;
             let args = latency::LatencyArgs {
@@ -350,6 +355,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 rt,
                 priority,
                 bin_dir: launch::default_bin_dir()?,
+                controller,
             };
             let m = latency::measure(&args)?;
             print!("{}", m.table());
@@ -362,10 +368,13 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                     .with_context(|| format!("cannot write {}", p.display()))?;
             }
             if let Some(p) = plot {
-                let budgets = [
+                let budgets: Vec<(&str, f64)> = [
                     ("sensor period", m.sensor_period_us),
                     ("chopper period", m.chopper_period_us),
-                ];
+                ]
+                .into_iter()
+                .filter(|(_, us)| us.is_finite())
+                .collect();
                 supervisor::plot::latency_plot(
                     &p,
                     "maglev latency: loops, hops and baselines",

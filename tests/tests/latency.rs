@@ -160,3 +160,59 @@ fn strict_rt_refuses_to_start_when_the_system_refuses() {
     );
     assert_nothing_left(&name);
 }
+
+/// The bearing (`--rig bearing --controller K`): its loops, its own two
+/// hops from the samples, both baselines at its 5 kHz control rate, and no
+/// chopper budget (its amplifiers follow each command).
+#[test]
+fn the_bearing_is_measured_against_the_same_baselines() {
+    let name = unique_name("latb");
+    let dir = scratch("latb");
+    let (k, json) = (dir.join("k.toml"), dir.join("b.json"));
+    let d = Command::new(bin_dir().join("supervisor"))
+        .args(["design", "--rig", "bearing", "--out", k.to_str().unwrap()])
+        .output()
+        .expect("design");
+    assert!(d.status.success(), "{}", String::from_utf8_lossy(&d.stderr));
+    let out = latency(
+        &name,
+        &[
+            "--rig",
+            "bearing",
+            "--controller",
+            k.to_str().unwrap(),
+            "--json",
+            json.to_str().unwrap(),
+        ],
+        &[],
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for (s, baseline) in [
+        (&v["loops"]["plant"]["wakeup"], "cyclictest"),
+        (&v["loops"]["sensor"]["wakeup"], "iceoryx2_hop"),
+        (&v["loops"]["control"]["wakeup"], "iceoryx2_hop"),
+        (&v["hops"]["state_to_command"], "iceoryx2_hop"),
+        (&v["hops"]["measurement_to_command"], "iceoryx2_hop"),
+    ] {
+        assert!(
+            s["count"].as_u64().unwrap_or(0) > 0,
+            "nothing measured: {s}"
+        );
+        assert_eq!(s["baseline"], baseline, "{s}");
+        assert!(s["p50_ratio"].is_number(), "{s}");
+    }
+    assert_eq!(v["budgets_us"]["sensor_period"], 200.0);
+    assert!(v["budgets_us"]["chopper_period"].is_null());
+    assert_eq!(v["run"]["rig"], "bearing");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("budgets: sensor period 200 µs;"));
+    assert_nothing_left(&name);
+    assert_nothing_left(&format!("{name}-hop"));
+    // Without a controller file: refused, naming the flag.
+    let out = latency(&unique_name("latc"), &["--rig", "bearing"], &[]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--controller"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
