@@ -112,16 +112,15 @@ fn update_drive(drives: &Rx<Drive>, drive: &mut Drive) -> anyhow::Result<()> {
 }
 
 fn run(args: ChildArgs) -> anyhow::Result<()> {
-    let (rig, node) = child::join_stack_any(&args, "control-proc")?;
+    let (rig, node) = child::join_stack(&args, "control-proc")?;
     match rig {
-        AnyRig::Suspension(rig) => run_suspension(args, &rig, node),
+        AnyRig::Suspension(rig) => run_suspension(args, *rig, node),
         AnyRig::PushPull(rig) => pushpull::run(args, &rig, node),
         AnyRig::Bearing(rig) => bearing::run(args, &rig, node),
     }
 }
 
-fn run_suspension(mut args: ChildArgs, rig: &RigFile, node: BusNode) -> anyhow::Result<()> {
-    let rig = rig.clone();
+fn run_suspension(mut args: ChildArgs, rig: RigFile, node: BusNode) -> anyhow::Result<()> {
     let measurements = node.subscriber(MEASUREMENT, 16)?;
     let drives = node.subscriber(DRIVE, 16)?;
     let trigger = match args.clock {

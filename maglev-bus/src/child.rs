@@ -12,7 +12,7 @@ use crate::rt::RtMode;
 use crate::samples::{LoopStats, Trigger};
 use crate::stack::StackName;
 use clap::Parser;
-use maglev::rig::{AnyRig, RigFile};
+use maglev::rig::AnyRig;
 use std::io::{BufRead, Write};
 
 pub const READY_LINE: &str = "READY";
@@ -80,18 +80,9 @@ pub fn main(process: &'static str, run: fn(ChildArgs) -> anyhow::Result<()>) -> 
 }
 
 /// What every child does first: die with the supervisor, take SIGTERM as
-/// shutdown, load the rig and join the stack's bus as node `process`.
-pub fn join_stack(args: &ChildArgs, process: &str) -> anyhow::Result<(RigFile, BusNode)> {
-    die_with_parent();
-    crate::signals::install_shutdown_handler()?;
-    let rig = RigFile::load(&args.rig)?;
-    let stack = StackName::new(&args.name)?;
-    let node = BusNode::new(&stack, process)?;
-    Ok((rig, node))
-}
-
-/// [`join_stack`] for a rig of any kind.
-pub fn join_stack_any(args: &ChildArgs, process: &str) -> anyhow::Result<(AnyRig, BusNode)> {
+/// shutdown, load the rig (of any kind) and join the stack's bus as node
+/// `process`.
+pub fn join_stack(args: &ChildArgs, process: &str) -> anyhow::Result<(AnyRig, BusNode)> {
     die_with_parent();
     crate::signals::install_shutdown_handler()?;
     let rig = AnyRig::load(&args.rig)?;

@@ -26,4 +26,4 @@ pub use samples::{
     AppliedCommand, Command, Drive, LoopStats, Measurement, PlantState, Trigger, TuneLaw,
 };
 pub use signals::{install_shutdown_handler, shutdown_requested};
-pub use stack::{clean, leftovers, reclaim, Reclaimed, StackName, StackNameError};
+pub use stack::{clean, leftovers, reclaim, CleanOnDrop, Reclaimed, StackName, StackNameError};

@@ -130,6 +130,17 @@ pub fn leftovers(stack: &StackName) -> Vec<PathBuf> {
     found
 }
 
+/// Removes the stack's files when dropped: after a normal end, an error
+/// or a panic of whoever holds it (declare it after the stack's processes
+/// and nodes, so that it drops after them).
+pub struct CleanOnDrop<'a>(pub &'a StackName);
+
+impl Drop for CleanOnDrop<'_> {
+    fn drop(&mut self) {
+        let _ = clean(self.0);
+    }
+}
+
 /// Removes every leftover of `stack` (see [`leftovers`]) and returns how many
 /// of those entries it removed. Only call it when no process of the stack
 /// runs: it pulls the shared memory from under live processes.

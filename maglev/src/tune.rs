@@ -180,18 +180,34 @@ struct RelayPhase {
 
 impl RelayPhase {
     fn new(from_s: f64) -> Box<RelayPhase> {
-        Box::new(RelayPhase {
+        Box::new(RelayPhase::with_buffer(
+            from_s,
+            Vec::with_capacity(MAX_CROSSINGS),
+        ))
+    }
+
+    /// A fresh measurement from `from_s`, its crossings kept in `crossings`
+    /// (emptied).
+    fn with_buffer(from_s: f64, mut crossings: Vec<f64>) -> RelayPhase {
+        crossings.clear();
+        RelayPhase {
             from_s,
             disturbed: false,
             min: f64::MAX,
             max: f64::MIN,
-            crossings: Vec::with_capacity(MAX_CROSSINGS),
+            crossings,
             last: None,
             cycle_min: f64::MAX,
             cycle_max: f64::MIN,
             p2p_sum: 0.0,
             cycles: 0,
-        })
+        }
+    }
+
+    /// Begins the measurement again at `from_s`, keeping the buffer.
+    fn restart(&mut self, from_s: f64) {
+        let crossings = std::mem::take(&mut self.crossings);
+        *self = RelayPhase::with_buffer(from_s, crossings);
     }
 }
 
@@ -606,7 +622,7 @@ impl Tuner {
             }
             // Settle and measure again from now.
             self.relay_remeasures += 1;
-            r = RelayPhase::new(el);
+            r.restart(el);
         }
         let el = el - r.from_s;
         let c = &self.cfg;

@@ -506,7 +506,7 @@ fn plotted_curves_of_known_systems() {
     let s = sigma_curve(&sys, &[1.0 / (2.0 * PI)]).unwrap();
     assert!((s[0][0] - 3.0 / 2f64.sqrt()).abs() < 1e-12, "{s:?}");
     assert!((s[0][1] - 1.0 / 2f64.sqrt()).abs() < 1e-12, "{s:?}");
-    let grid = log_grid_hz(0.1, 1000.0, 5);
+    let grid = log_grid(0.1, 1000.0, 5);
     assert_eq!(grid.len(), 5);
     assert!((grid[0] - 0.1).abs() < 1e-15 && (grid[4] - 1000.0).abs() < 1e-9);
     assert!((grid[2] - 10.0).abs() < 1e-12);

@@ -81,16 +81,15 @@ impl PlantLoop {
 }
 
 fn run(args: ChildArgs) -> anyhow::Result<()> {
-    let (rig, node) = child::join_stack_any(&args, "plant-proc")?;
+    let (rig, node) = child::join_stack(&args, "plant-proc")?;
     match rig {
-        AnyRig::Suspension(rig) => run_suspension(args, &rig, node),
+        AnyRig::Suspension(rig) => run_suspension(args, *rig, node),
         AnyRig::PushPull(rig) => pushpull::run(args, &rig, node),
         AnyRig::Bearing(rig) => bearing::run(args, &rig, node),
     }
 }
 
-fn run_suspension(args: ChildArgs, rig: &RigFile, node: BusNode) -> anyhow::Result<()> {
-    let rig = rig.clone();
+fn run_suspension(args: ChildArgs, rig: RigFile, node: BusNode) -> anyhow::Result<()> {
     let drives = node.subscriber(DRIVE, 16)?;
     let mut plant = PlantLoop {
         sim: SuspensionSim::new(&rig),

@@ -46,23 +46,22 @@ fn measure(
 const SENSOR_PHASE_NS: u64 = 50_000;
 
 fn run(args: ChildArgs) -> anyhow::Result<()> {
-    let (rig, node) = child::join_stack_any(&args, "sensor-proc")?;
+    let (rig, node) = child::join_stack(&args, "sensor-proc")?;
     match rig {
-        AnyRig::Suspension(rig) => run_suspension(args, &rig, node),
-        AnyRig::PushPull(rig) => run_pushpull(args, &rig, node),
+        AnyRig::Suspension(rig) => run_suspension(args, *rig, node),
+        AnyRig::PushPull(rig) => run_pushpull(args, *rig, node),
         AnyRig::Bearing(rig) => bearing::run(args, &rig, node),
     }
 }
 
 /// The push-pull rig's displacement sensor, in real time.
-fn run_pushpull(args: ChildArgs, rig: &PushPullRig, node: BusNode) -> anyhow::Result<()> {
+fn run_pushpull(args: ChildArgs, mut rig: PushPullRig, node: BusNode) -> anyhow::Result<()> {
     if args.clock == ClockMode::Lockstep {
         anyhow::bail!("the push-pull rig runs lock-step in one process (`supervisor tune`)");
     }
     let states = node.subscriber(PLANT_STATE, 16)?;
     let drives = node.subscriber(DRIVE, 16)?;
     let tx = node.publisher(MEASUREMENT)?;
-    let mut rig = rig.clone();
     if let Some(seed) = args.seed {
         rig.sensors.seed = seed;
     }
@@ -103,8 +102,7 @@ fn run_pushpull(args: ChildArgs, rig: &PushPullRig, node: BusNode) -> anyhow::Re
     Ok(())
 }
 
-fn run_suspension(args: ChildArgs, rig: &RigFile, node: BusNode) -> anyhow::Result<()> {
-    let rig = rig.clone();
+fn run_suspension(args: ChildArgs, rig: RigFile, node: BusNode) -> anyhow::Result<()> {
     let states = node.subscriber(PLANT_STATE, 16)?;
     let drives = node.subscriber(DRIVE, 16)?;
     let tx = node.publisher(MEASUREMENT)?;

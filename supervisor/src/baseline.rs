@@ -430,15 +430,6 @@ pub fn iceoryx2_hop(
     iceoryx2_hop_with_exe(&exe, stack_name, duration, cores, priority, rate_hz)
 }
 
-/// Removes a stack's files when dropped (after its probes are gone).
-struct StackGuard(StackName);
-
-impl Drop for StackGuard {
-    fn drop(&mut self) {
-        let _ = maglev_bus::clean(&self.0);
-    }
-}
-
 /// A probe process; killed and reaped if still running when dropped.
 struct Probe {
     role: HopRole,
@@ -492,7 +483,8 @@ pub fn iceoryx2_hop_with_exe(
     let stack = StackName::new(stack_name)?;
     maglev_bus::reclaim(&stack)
         .with_context(|| format!("cannot prepare stack '{stack}' for the iceoryx2 hop"))?;
-    let _guard = StackGuard(stack.clone());
+    // Dropped after the probes below (declared before them).
+    let _guard = maglev_bus::CleanOnDrop(&stack);
 
     let cpus = [cores[0], cores[1 % cores.len()]];
     let (tx, rx) = mpsc::channel::<(usize, String)>();

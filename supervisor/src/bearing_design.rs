@@ -13,7 +13,7 @@ use maglev::bearing::controller_file::{self, ControllerFile, CHECK_TIMING};
 use maglev::bearing::design::{plant, sampled_closed_loop, timing_name};
 use maglev::bearing::{k_lsdp, BearingRig, OUTPUT_NAMES};
 use maglev::lti::hadamard::{
-    disturbance_response, log_grid_hz, rga_curve, rga_numbers, sigma_curve, DisturbanceResponse,
+    disturbance_response, log_grid, rga_curve, rga_numbers, sigma_curve, DisturbanceResponse,
 };
 use maglev::lti::{
     four_block_positive, lsdp_margin, sensitivity_peaks, LtiError, SensitivityPoint,
@@ -247,7 +247,7 @@ const PLOT_HZ: (f64, f64, usize) = (0.1, 1000.0, 200);
 impl PlotInputs {
     /// The curves of the plot, RGA number at `spin_rpm`.
     pub fn curves(&self, rig: &BearingRig, spin_rpm: f64) -> Result<DesignPlot> {
-        let hz = log_grid_hz(PLOT_HZ.0, PLOT_HZ.1, PLOT_HZ.2);
+        let hz = log_grid(PLOT_HZ.0, PLOT_HZ.1, PLOT_HZ.2);
         let sigma = |sys: &maglev::lti::StateSpace| -> Result<SigmaCurve> {
             Ok(hz.iter().copied().zip(sigma_curve(sys, &hz)?).collect())
         };
@@ -505,19 +505,20 @@ impl Drop for Staged {
     }
 }
 
-/// `supervisor design` for the bearing rig: the report (JSON value and
-/// text), after drawing `plot` and writing the controller to `out` if given.
-pub fn run(
-    rig: &BearingRig,
-    rig_arg: &str,
-    spin_rpm: Option<f64>,
-    out: Option<&Path>,
-    plot: Option<&Path>,
-) -> Result<(Value, String)> {
-    let mut d = design(rig, rig_arg, spin_rpm.unwrap_or(0.0))?;
-    d.write_outputs(rig, out, plot)?;
-    let t = text(&d.json);
-    Ok((d.json, t))
+impl BearingDesign {
+    /// The report `supervisor design` prints (JSON and `text` of it),
+    /// after drawing `plot` and writing the controller to `out` if given.
+    pub fn report(
+        mut self,
+        rig: &BearingRig,
+        out: Option<&Path>,
+        plot: Option<&Path>,
+        text: fn(&Value) -> String,
+    ) -> Result<(Value, String)> {
+        self.write_outputs(rig, out, plot)?;
+        let t = text(&self.json);
+        Ok((self.json, t))
+    }
 }
 
 #[cfg(test)]

@@ -120,14 +120,8 @@ pub fn run(rig: &BearingRig, args: &BearingRunArgs) -> anyhow::Result<BearingRun
     // refused before any process starts.
     maglev::bearing::controller_file::load_for_rig(&args.controller, rig)?;
     let stack = StackName::new(&args.name)?;
-    maglev_bus::reclaim(&stack)?;
-    struct CleanOnDrop<'a>(&'a StackName);
-    impl Drop for CleanOnDrop<'_> {
-        fn drop(&mut self) {
-            let _ = maglev_bus::clean(self.0);
-        }
-    }
-    let _guard = CleanOnDrop(&stack);
+    crate::launch::reclaim_reporting(&stack)?;
+    let _guard = maglev_bus::CleanOnDrop(&stack);
     let result = match args.clock {
         ClockMode::Lockstep => run_lockstep(rig, args, &stack),
         ClockMode::Realtime => run_realtime(rig, args, &stack),
@@ -142,21 +136,9 @@ fn run_lockstep(
     stack: &StackName,
 ) -> anyhow::Result<BearingRunSummary> {
     let mut out = recording(args.record.as_deref())?;
-    let node = BusNode::new(stack, "supervisor")?;
-    let drives = node.publisher(DRIVE)?;
-    let states = node.subscriber(BEARING_STATE, SUBSCRIBER_MAX_BUFFER)?;
-    let commands = node.subscriber(BEARING_COMMAND, SUBSCRIBER_MAX_BUFFER)?;
-    let cfg = ChildConfig {
-        rig: args.rig_arg.clone(),
-        name: stack.to_string(),
-        clock: ClockMode::Lockstep,
-        seed: None,
-        rt: "off".to_string(),
-        placement: crate::run::Placement::default(),
-        trigger: Trigger::Event,
-        controller: Some(args.controller.clone()),
-    };
-    let mut children = Children::start(&args.bin_dir, &cfg, Duration::from_secs(10))?;
+    let ends = SupervisorEnds::open(stack)?;
+    let (drives, states, commands) = (&ends.drives, &ends.states, &ends.commands);
+    let mut children = start_children(args, stack, ClockMode::Lockstep)?;
     children.start_run(monotonic_ns())?;
     let dt = rig.control_period_s();
     let ticks = (args.duration_s / dt).round() as u64;
@@ -170,7 +152,7 @@ fn run_lockstep(
                 t_sim_ns: (k as f64 * dt * 1e9).round() as u64,
                 ..Drive::default()
             })?;
-            wait_for(&commands, k, &mut children, "command")?;
+            wait_for(commands, k, &mut children, "command")?;
             while let Some(s) = states.try_recv()? {
                 if s.seq == k {
                     state = Some(s);
@@ -189,13 +171,58 @@ fn run_lockstep(
         }
         Ok(())
     })();
-    finish(&drives, &mut children, result, out)?;
+    finish(drives, &mut children, result, out)?;
     Ok(BearingRunSummary {
         ticks,
         peak_gaps_m: peak,
         touchdowns,
         timing: None,
     })
+}
+
+/// The supervisor's ends of a bearing stack, in either clock.
+struct SupervisorEnds {
+    node: BusNode,
+    drives: maglev_bus::Tx<Drive>,
+    states: maglev_bus::Rx<BearingState>,
+    commands: maglev_bus::Rx<BearingCommand>,
+}
+
+impl SupervisorEnds {
+    fn open(stack: &StackName) -> anyhow::Result<SupervisorEnds> {
+        let node = BusNode::new(stack, "supervisor")?;
+        Ok(SupervisorEnds {
+            drives: node.publisher(DRIVE)?,
+            states: node.subscriber(BEARING_STATE, SUBSCRIBER_MAX_BUFFER)?,
+            commands: node.subscriber(BEARING_COMMAND, SUBSCRIBER_MAX_BUFFER)?,
+            node,
+        })
+    }
+}
+
+/// Starts the three children with the controller file; in real time with
+/// `args`' real-time setup and placement, in lock-step without either.
+fn start_children(
+    args: &BearingRunArgs,
+    stack: &StackName,
+    clock: ClockMode,
+) -> anyhow::Result<Children> {
+    let realtime = clock == ClockMode::Realtime;
+    let cfg = ChildConfig {
+        rig: args.rig_arg.clone(),
+        name: stack.to_string(),
+        clock,
+        seed: None,
+        rt: if realtime { args.rt } else { RtMode::Off }.to_string(),
+        placement: if realtime {
+            args.placement
+        } else {
+            Placement::default()
+        },
+        trigger: Trigger::Event,
+        controller: Some(args.controller.clone()),
+    };
+    Children::start(&args.bin_dir, &cfg, Duration::from_secs(10))
 }
 
 /// Stops the children, then gives the run's `result` and flushes the
@@ -238,28 +265,16 @@ fn run_realtime(
     stack: &StackName,
 ) -> anyhow::Result<BearingRunSummary> {
     let mut out = recording(args.record.as_deref())?;
-    let node = BusNode::new(stack, "supervisor")?;
-    let drives = node.publisher(DRIVE)?;
-    let states = node.subscriber(BEARING_STATE, SUBSCRIBER_MAX_BUFFER)?;
-    let commands = node.subscriber(BEARING_COMMAND, SUBSCRIBER_MAX_BUFFER)?;
+    let ends = SupervisorEnds::open(stack)?;
+    let (drives, states, commands) = (&ends.drives, &ends.states, &ends.commands);
     let stats_rx = [
-        node.subscriber(PLANT_STATS, 4)?,
-        node.subscriber(SENSOR_STATS, 4)?,
-        node.subscriber(CONTROL_STATS, 4)?,
+        ends.node.subscriber(PLANT_STATS, 4)?,
+        ends.node.subscriber(SENSOR_STATS, 4)?,
+        ends.node.subscriber(CONTROL_STATS, 4)?,
     ];
     let mut loops: [Option<Box<LoopStats>>; 3] = [None, None, None];
     drives.send(&Drive::default())?;
-    let cfg = ChildConfig {
-        rig: args.rig_arg.clone(),
-        name: stack.to_string(),
-        clock: ClockMode::Realtime,
-        seed: None,
-        rt: args.rt.to_string(),
-        placement: args.placement,
-        trigger: Trigger::Event,
-        controller: Some(args.controller.clone()),
-    };
-    let mut children = Children::start(&args.bin_dir, &cfg, Duration::from_secs(10))?;
+    let mut children = start_children(args, stack, ClockMode::Realtime)?;
     children.start_run(monotonic_ns() + 20_000_000)?;
     let dt = rig.control_period_s();
     let period_ns = (dt * 1e9).round() as u64;
@@ -349,7 +364,7 @@ fn run_realtime(
             }
         }
     })();
-    finish(&drives, &mut children, result, out)?;
+    finish(drives, &mut children, result, out)?;
     Ok(BearingRunSummary {
         ticks: received,
         peak_gaps_m: peak,

@@ -145,11 +145,19 @@ pub fn run_bearing(
     rig_arg: &str,
     args: &DesignArgs,
 ) -> Result<(serde_json::Value, String)> {
+    use crate::bearing_design;
     let (out, plot) = (args.out.as_deref(), args.plot.as_deref());
     match args.bearing_choice()? {
-        BearingChoice::Lsdp => crate::bearing_design::run(rig, rig_arg, args.spin_rpm, out, plot),
+        BearingChoice::Lsdp => bearing_design::design(rig, rig_arg, args.spin_rpm.unwrap_or(0.0))?
+            .report(rig, out, plot, bearing_design::text),
         BearingChoice::Hadamard { alpha, order } => {
-            hadamard_design::run(rig, rig_arg, alpha, order, args.spin_rpm, out, plot)
+            let spin = args.spin_rpm.unwrap_or(hadamard_design::DESIGN_SPIN_RPM);
+            hadamard_design::design(rig, rig_arg, alpha, order, spin)?.report(
+                rig,
+                out,
+                plot,
+                hadamard_design::text,
+            )
         }
         BearingChoice::Compare { order } => crate::bearing_compare::run(rig, rig_arg, order, plot),
     }

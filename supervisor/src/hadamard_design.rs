@@ -12,7 +12,6 @@ use maglev::bearing::controller_file::ControllerFile;
 use maglev::bearing::BearingRig;
 use maglev::lti::{hadamard_design_on, HadamardOptions};
 use serde_json::{json, Value};
-use std::path::Path;
 
 /// The design methods of `supervisor design --rig bearing`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -140,29 +139,6 @@ pub fn text(v: &Value) -> String {
     ));
     s.push_str(&outputs_text(v));
     s
-}
-
-/// `supervisor design --rig bearing --method hadamard`: the report (JSON
-/// and text) after drawing `plot` and writing the controller to `out`.
-pub fn run(
-    rig: &BearingRig,
-    rig_arg: &str,
-    alpha: f64,
-    order: usize,
-    spin_rpm: Option<f64>,
-    out: Option<&Path>,
-    plot: Option<&Path>,
-) -> Result<(Value, String)> {
-    let mut d = design(
-        rig,
-        rig_arg,
-        alpha,
-        order,
-        spin_rpm.unwrap_or(DESIGN_SPIN_RPM),
-    )?;
-    d.write_outputs(rig, out, plot)?;
-    let t = text(&d.json);
-    Ok((d.json, t))
 }
 
 #[cfg(test)]

@@ -325,3 +325,17 @@ impl Drop for Children {
         }
     }
 }
+
+/// Removes what an earlier run of `stack` left behind (dead nodes, files of
+/// a crashed supervisor) before a new one starts, and says so if there was
+/// anything.
+pub fn reclaim_reporting(stack: &maglev_bus::StackName) -> anyhow::Result<()> {
+    let reclaimed = maglev_bus::reclaim(stack)?;
+    if reclaimed.files > 0 || reclaimed.dead_nodes > 0 {
+        eprintln!(
+            "supervisor: removed what an earlier stack '{stack}' left behind ({} dead nodes, {} files)",
+            reclaimed.dead_nodes, reclaimed.files
+        );
+    }
+    Ok(())
+}

@@ -540,21 +540,9 @@ fn status_text(
 
 /// Runs the plan. The stack's files are removed at the end in every case.
 pub fn run(plan: &RunPlan) -> anyhow::Result<RunSummary> {
-    let reclaimed = maglev_bus::reclaim(&plan.stack)?;
-    if reclaimed.files > 0 || reclaimed.dead_nodes > 0 {
-        eprintln!(
-            "supervisor: removed what an earlier stack '{}' left behind ({} dead nodes, {} files)",
-            plan.stack, reclaimed.dead_nodes, reclaimed.files
-        );
-    }
+    crate::launch::reclaim_reporting(&plan.stack)?;
     // Removes the stack's files also if run_inner panics.
-    struct CleanOnDrop<'a>(&'a StackName);
-    impl Drop for CleanOnDrop<'_> {
-        fn drop(&mut self) {
-            let _ = maglev_bus::clean(self.0);
-        }
-    }
-    let _guard = CleanOnDrop(&plan.stack);
+    let _guard = maglev_bus::CleanOnDrop(&plan.stack);
     let result = run_inner(plan);
     let cleaned = maglev_bus::clean(&plan.stack);
     let mut summary = result?;

@@ -147,20 +147,8 @@ fn run_realtime(
     on_stage: &mut dyn FnMut(&StageOutcome),
 ) -> anyhow::Result<(Report, Vec<TraceRow>)> {
     check_binaries(&opts.bin_dir)?;
-    let reclaimed = maglev_bus::reclaim(stack)?;
-    if reclaimed.files > 0 || reclaimed.dead_nodes > 0 {
-        eprintln!(
-            "supervisor: removed what an earlier stack '{stack}' left behind ({} dead nodes, {} files)",
-            reclaimed.dead_nodes, reclaimed.files
-        );
-    }
-    struct CleanOnDrop<'a>(&'a StackName);
-    impl Drop for CleanOnDrop<'_> {
-        fn drop(&mut self) {
-            let _ = maglev_bus::clean(self.0);
-        }
-    }
-    let _guard = CleanOnDrop(stack);
+    crate::launch::reclaim_reporting(stack)?;
+    let _guard = maglev_bus::CleanOnDrop(stack);
     let result = realtime_inner(rig, opts, stack, on_stage);
     maglev_bus::clean(stack).context("removing the stack's files")?;
     result

@@ -46,16 +46,23 @@ pub fn supervisor(args: &[&str]) -> Output {
         .expect("start supervisor")
 }
 
+/// Runs the supervisor with `args` and asserts it succeeded, showing its
+/// stderr if not.
+pub fn supervisor_ok(args: &[&str]) -> Output {
+    let out = supervisor(args);
+    assert!(
+        out.status.success(),
+        "supervisor {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// Runs `supervisor run --name NAME ARGS…` and asserts it succeeded and left nothing.
 pub fn run_ok(name: &str, args: &[&str]) -> Output {
     let mut all = vec!["run", "--name", name, "--rt", "off"];
     all.extend_from_slice(args);
-    let out = supervisor(&all);
-    assert!(
-        out.status.success(),
-        "supervisor {all:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = supervisor_ok(&all);
     assert_nothing_left(name);
     out
 }

@@ -4,7 +4,7 @@
 //! arguments with nothing written.
 
 use maglev::bearing::controller_file;
-use maglev_tests::{scratch, supervisor};
+use maglev_tests::{scratch, supervisor, supervisor_ok};
 use serde_json::Value;
 
 fn rel(a: f64, b: f64) -> f64 {
@@ -14,12 +14,7 @@ fn rel(a: f64, b: f64) -> f64 {
 fn design_json(args: &[&str]) -> Value {
     let mut all = vec!["design", "--rig", "bearing", "--json"];
     all.extend_from_slice(args);
-    let out = supervisor(&all);
-    assert!(
-        out.status.success(),
-        "supervisor {all:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = supervisor_ok(&all);
     serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
         panic!(
             "not one JSON object ({e}):\n{}",
@@ -321,12 +316,7 @@ fn design_to(rig: &std::path::Path, k: &std::path::Path, args: &[&str]) {
         k.to_str().expect("utf-8"),
     ];
     all.extend_from_slice(args);
-    let out = supervisor(&all);
-    assert!(
-        out.status.success(),
-        "supervisor {all:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    supervisor_ok(&all);
 }
 
 /// Runs the rig with the controller file as four processes in lock-step
@@ -339,27 +329,21 @@ fn run_in_processes(rig_path: &std::path::Path, k_path: &std::path::Path, tag: &
     let rec = rig_path.with_file_name(format!("{tag}.csv"));
     let name = maglev_tests::unique_name(tag);
     let duration = 0.8;
-    let out = supervisor(&[
-        "run",
-        "--rig",
-        rig_arg,
-        "--clock",
-        "lockstep",
-        "--name",
+    maglev_tests::run_ok(
         &name,
-        "--controller",
-        k_path.to_str().expect("utf-8"),
-        "--duration",
-        &duration.to_string(),
-        "--record",
-        rec.to_str().expect("utf-8"),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        &[
+            "--rig",
+            rig_arg,
+            "--clock",
+            "lockstep",
+            "--controller",
+            k_path.to_str().expect("utf-8"),
+            "--duration",
+            &duration.to_string(),
+            "--record",
+            rec.to_str().expect("utf-8"),
+        ],
     );
-    maglev_tests::assert_nothing_left(&name);
     let rows = supervisor::bearing_run::read_recording(&rec).expect("recording");
 
     let rig_text = std::fs::read_to_string(rig_path).expect("rig");

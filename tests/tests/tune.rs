@@ -102,13 +102,7 @@ fn a_relay_reaching_the_bearings_fails_stage_b_and_says_so() {
     );
     std::fs::write(&rig, text).expect("rig written");
     let json = dir.join("fail.json");
-    let out = supervisor(&[
-        "tune",
-        "--rig",
-        rig.to_str().expect("utf-8"),
-        "--json",
-        json.to_str().expect("utf-8"),
-    ]);
+    let out = tune_rig_file(&rig, &json);
     assert_eq!(out.status.code(), Some(1));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
@@ -133,13 +127,7 @@ fn bad_rig_files_and_targets_are_refused_before_anything_runs() {
         maglev::pushpull::BUILT_IN_TEXT.replace("[tuning]", "[tuning]\nrelay_curent_a = 0.2");
     std::fs::write(&rig, text).expect("rig written");
     let json = dir.join("never.json");
-    let out = supervisor(&[
-        "tune",
-        "--rig",
-        rig.to_str().expect("utf-8"),
-        "--json",
-        json.to_str().expect("utf-8"),
-    ]);
+    let out = tune_rig_file(&rig, &json);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("relay_curent_a"), "{err}");
@@ -227,4 +215,15 @@ fn tune_runs_in_real_time_over_the_bus() {
     }
     maglev_tests::assert_nothing_left(&name);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `supervisor tune --rig RIG --json JSON` in lock-step.
+fn tune_rig_file(rig: &std::path::Path, json: &std::path::Path) -> std::process::Output {
+    supervisor(&[
+        "tune",
+        "--rig",
+        rig.to_str().expect("utf-8"),
+        "--json",
+        json.to_str().expect("utf-8"),
+    ])
 }

@@ -88,6 +88,7 @@ use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};
 
+use super::hinf::golden_max_log;
 use super::linalg::{self, C64};
 use super::loopshape::{ncf_margin, shape_plant, LsdpSpec};
 use super::reduce::{balanced_truncation, hankel_singular_values};
@@ -1035,10 +1036,8 @@ fn grid_peak(
     points: usize,
     value: &dyn Fn(f64) -> Result<f64>,
 ) -> Result<(f64, f64)> {
-    let (l0, l1) = (w_lo.ln(), w_hi.ln());
-    let ws: Vec<f64> = (0..points)
-        .map(|i| (l0 + (l1 - l0) * i as f64 / (points - 1) as f64).exp())
-        .collect();
+    let ws = log_grid(w_lo, w_hi, points);
+    let points = ws.len();
     let vals: Vec<f64> = ws.iter().map(|w| value(*w)).collect::<Result<_>>()?;
     let mut maxima: Vec<usize> = (0..points)
         .filter(|&i| {
@@ -1052,33 +1051,10 @@ fn grid_peak(
     });
     let mut best = (f64::NEG_INFINITY, 0.0);
     for &i in maxima.iter().take(3) {
-        let lo = ws[i.saturating_sub(1)].ln();
-        let hi = ws[(i + 1).min(points - 1)].ln();
-        let phi = (5f64.sqrt() - 1.0) / 2.0;
-        let (mut a, mut b) = (lo, hi);
-        let mut x1 = b - phi * (b - a);
-        let mut x2 = a + phi * (b - a);
-        let mut f1 = value(x1.exp())?;
-        let mut f2 = value(x2.exp())?;
-        for _ in 0..60 {
-            if f1 < f2 {
-                a = x1;
-                x1 = x2;
-                f1 = f2;
-                x2 = a + phi * (b - a);
-                f2 = value(x2.exp())?;
-            } else {
-                b = x2;
-                x2 = x1;
-                f2 = f1;
-                x1 = b - phi * (b - a);
-                f1 = value(x1.exp())?;
-            }
-            if b - a < 1e-10 {
-                break;
-            }
-        }
-        for (v, x) in [(f1, x1.exp()), (f2, x2.exp()), (vals[i], ws[i])] {
+        let lo = ws[i.saturating_sub(1)];
+        let hi = ws[(i + 1).min(points - 1)];
+        let (x, v) = golden_max_log(lo, hi, 1e-10, value)?;
+        for (v, x) in [(v, x), (vals[i], ws[i])] {
             if v > best.0 {
                 best = (v, x);
             }
@@ -1456,9 +1432,10 @@ pub fn disturbance_response(
     })
 }
 
-/// Logarithmic frequency grid from `hz_lo` to `hz_hi`, `points` points, Hz.
-pub fn log_grid_hz(hz_lo: f64, hz_hi: f64, points: usize) -> Vec<f64> {
-    let (l0, l1) = (hz_lo.ln(), hz_hi.ln());
+/// Logarithmic grid from `lo` to `hi` (any unit: Hz, rad/s), `points`
+/// points (at least 2).
+pub fn log_grid(lo: f64, hi: f64, points: usize) -> Vec<f64> {
+    let (l0, l1) = (lo.ln(), hi.ln());
     let n = points.max(2);
     (0..n)
         .map(|i| (l0 + (l1 - l0) * i as f64 / (n - 1) as f64).exp())

@@ -180,32 +180,46 @@ fn hinf_continuous(sys: &StateSpace) -> Result<HinfNorm> {
 /// scale): guards the last digits against an axis eigenvalue lost to
 /// rounding in the final iterations.
 fn polish_peak(fe: &FreqEvaluator, w: f64, g: f64) -> Result<(f64, f64)> {
+    let (t, best) = golden_max_log(w / 1.02, w * 1.02, 1e-12, &|w| sigma_at(fe, w))?;
+    Ok(if best > g { (t, best) } else { (w, g) })
+}
+
+/// The maximum of a unimodal `f` on `[lo, hi]` by golden-section search in
+/// `ln ω`, to a bracket of `tol` in `ln ω` (60 steps at most): `(ω, f(ω))`.
+pub(crate) fn golden_max_log(
+    lo: f64,
+    hi: f64,
+    tol: f64,
+    f: &dyn Fn(f64) -> Result<f64>,
+) -> Result<(f64, f64)> {
     let phi = (5f64.sqrt() - 1.0) / 2.0;
-    let (mut lo, mut hi) = ((w / 1.02).ln(), (w * 1.02).ln());
-    let f = |t: f64| sigma_at(fe, t.exp());
-    let mut x1 = hi - phi * (hi - lo);
-    let mut x2 = lo + phi * (hi - lo);
-    let (mut f1, mut f2) = (f(x1)?, f(x2)?);
+    let (mut a, mut b) = (lo.ln(), hi.ln());
+    let mut x1 = b - phi * (b - a);
+    let mut x2 = a + phi * (b - a);
+    let (mut f1, mut f2) = (f(x1.exp())?, f(x2.exp())?);
     for _ in 0..60 {
         if f1 < f2 {
-            lo = x1;
+            a = x1;
             x1 = x2;
             f1 = f2;
-            x2 = lo + phi * (hi - lo);
-            f2 = f(x2)?;
+            x2 = a + phi * (b - a);
+            f2 = f(x2.exp())?;
         } else {
-            hi = x2;
+            b = x2;
             x2 = x1;
             f2 = f1;
-            x1 = hi - phi * (hi - lo);
-            f1 = f(x1)?;
+            x1 = b - phi * (b - a);
+            f1 = f(x1.exp())?;
         }
-        if hi - lo < 1e-12 {
+        if b - a < tol {
             break;
         }
     }
-    let (t, best) = if f1 > f2 { (x1, f1) } else { (x2, f2) };
-    Ok(if best > g { (t.exp(), best) } else { (w, g) })
+    Ok(if f1 > f2 {
+        (x1.exp(), f1)
+    } else {
+        (x2.exp(), f2)
+    })
 }
 
 /// Positive frequencies `ω` with `jω` an eigenvalue of `H(γ)`, sorted.

@@ -248,16 +248,7 @@ impl StateSpace {
     /// Response `G(jω)` (continuous) or `G(e^{jωT})` (discrete) at `w`
     /// rad/s. Errors at a pole.
     pub fn freq_resp(&self, w: f64) -> Result<DMatrix<C64>> {
-        if !w.is_finite() {
-            return Err(LtiError::NonFinite {
-                what: "frequency".into(),
-            });
-        }
-        let s = match self.ts {
-            None => C64::new(0.0, w),
-            Some(t) => C64::new(0.0, w * t).exp(),
-        };
-        self.eval(s)
+        self.eval(response_point(w, self.ts)?)
     }
 
     /// `G(s)` at a complex point.
@@ -330,36 +321,18 @@ impl StateSpace {
     /// Indices of the states [`Self::prune_structural`] keeps.
     pub fn structural_states(&self) -> Vec<usize> {
         let n = self.nstates();
-        let mut reach = vec![false; n];
-        let mut stack: Vec<usize> = (0..n)
-            .filter(|i| self.b.row(*i).iter().any(|v| *v != 0.0))
-            .collect();
-        for i in &stack {
-            reach[*i] = true;
-        }
-        while let Some(j) = stack.pop() {
-            for (i, r) in reach.iter_mut().enumerate() {
-                if !*r && self.a[(i, j)] != 0.0 {
-                    *r = true;
-                    stack.push(i);
-                }
-            }
-        }
-        let mut obs = vec![false; n];
-        let mut stack: Vec<usize> = (0..n)
-            .filter(|j| self.c.column(*j).iter().any(|v| *v != 0.0))
-            .collect();
-        for j in &stack {
-            obs[*j] = true;
-        }
-        while let Some(i) = stack.pop() {
-            for (j, o) in obs.iter_mut().enumerate() {
-                if !*o && self.a[(i, j)] != 0.0 {
-                    *o = true;
-                    stack.push(j);
-                }
-            }
-        }
+        // Reached from an input: j → i where a_ij ≠ 0; seen by an output:
+        // i → j where a_ij ≠ 0.
+        let reach = closure(
+            n,
+            (0..n).filter(|i| self.b.row(*i).iter().any(|v| *v != 0.0)),
+            |from, to| self.a[(to, from)] != 0.0,
+        );
+        let obs = closure(
+            n,
+            (0..n).filter(|j| self.c.column(*j).iter().any(|v| *v != 0.0)),
+            |from, to| self.a[(from, to)] != 0.0,
+        );
         (0..n).filter(|i| reach[*i] && obs[*i]).collect()
     }
 
@@ -593,6 +566,42 @@ fn feedback_signed(g: &StateSpace, k: &StateSpace, sign: f64) -> Result<StateSpa
     StateSpace::build(a, b, c, dy_r, ts)
 }
 
+/// The nodes of `0..n` reached from `seeds` along the edges `edge(from, to)`.
+fn closure(
+    n: usize,
+    seeds: impl Iterator<Item = usize>,
+    edge: impl Fn(usize, usize) -> bool,
+) -> Vec<bool> {
+    let mut seen = vec![false; n];
+    let mut stack: Vec<usize> = seeds.collect();
+    for i in &stack {
+        seen[*i] = true;
+    }
+    while let Some(from) = stack.pop() {
+        for (to, s) in seen.iter_mut().enumerate() {
+            if !*s && edge(from, to) {
+                *s = true;
+                stack.push(to);
+            }
+        }
+    }
+    seen
+}
+
+/// The point a frequency response is evaluated at: `jω` (continuous) or
+/// `e^{jωT}` (sample time `T`).
+fn response_point(w: f64, ts: Option<f64>) -> Result<C64> {
+    if !w.is_finite() {
+        return Err(LtiError::NonFinite {
+            what: "frequency".into(),
+        });
+    }
+    Ok(match ts {
+        None => C64::new(0.0, w),
+        Some(t) => C64::new(0.0, w * t).exp(),
+    })
+}
+
 /// Evaluates `C (sI − A)⁻¹ B + D` at many points: `A = Q H Qᵀ` with `H`
 /// upper Hessenberg is computed once, each point then costs a Hessenberg
 /// solve. For sweeps (RGA number over frequency, σ-plots) and the H∞ norm.
@@ -643,16 +652,7 @@ impl FreqEvaluator {
 
     /// `G(jω)` or `G(e^{jωT})`.
     pub fn freq_resp(&self, w: f64) -> Result<DMatrix<C64>> {
-        if !w.is_finite() {
-            return Err(LtiError::NonFinite {
-                what: "frequency".into(),
-            });
-        }
-        let s = match self.ts {
-            None => C64::new(0.0, w),
-            Some(t) => C64::new(0.0, w * t).exp(),
-        };
-        self.eval(s)
+        self.eval(response_point(w, self.ts)?)
     }
 
     /// `G(s)`; errors at a pole.
