@@ -359,3 +359,24 @@ fn relay_cycles_stalled_again_and_again_fail_stage_b_with_the_coils_off() {
     let end = rows.last().expect("rows");
     assert!(end.ip_a.abs() < 1e-3 && end.in_a.abs() < 1e-3, "{end:?}");
 }
+
+/// The whole lock-step tuning run, report and trace, to the last bit, as
+/// it was before the loops moved into one runtime: a change that alters
+/// one bit fails here (update the digest only for a change meant to alter
+/// the physics or the tuner, and say why in its commit).
+#[test]
+fn lockstep_tuning_is_unchanged_to_the_bit() {
+    use sha2::{Digest, Sha256};
+    let (report, rows) = run(&rig(), Targets::PAPER);
+    let mut h = Sha256::new();
+    h.update(format!("{report:?}").as_bytes());
+    for r in &rows {
+        for v in [r.t_s, r.x_m, r.x_meas_m, r.reference_m, r.ip_a, r.in_a] {
+            h.update(v.to_bits().to_le_bytes());
+        }
+        h.update(format!("{:?}{}", r.stage, r.in_contact).as_bytes());
+    }
+    assert_eq!(hex::encode(h.finalize()), TUNE_SHA256);
+}
+
+const TUNE_SHA256: &str = "71afd7041adf4d08ddcf96955a2a97ad151816025772f7adb7326e7bff56715f";
