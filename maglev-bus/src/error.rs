@@ -5,8 +5,6 @@ use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::port::notifier::NotifierNotifyError;
 use iceoryx2::port::{LoanError, ReceiveError, SendError};
 
-use crate::stack::StackNameError;
-
 /// Everything that can go wrong in `maglev-bus`.
 ///
 /// Hot-path variants (`Loan`, `Send`, `Notify`, `Receive`, `Wait`) hold the
@@ -128,4 +126,18 @@ pub enum BusError {
 
     #[error("invalid argument: {0}")]
     InvalidArgument(String),
+}
+
+/// Longest stack name: keeps shared-memory file names well below NAME_MAX.
+pub const MAX_STACK_NAME_LEN: usize = 24;
+
+/// Why a string is not a valid stack name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum StackNameError {
+    #[error("stack name is empty; use 1 to {MAX_STACK_NAME_LEN} characters of [A-Za-z0-9_-]")]
+    Empty,
+    #[error("stack name {name:?} has {len} characters, at most {MAX_STACK_NAME_LEN} are allowed")]
+    TooLong { name: String, len: usize },
+    #[error("stack name {name:?} contains {bad:?}; only [A-Za-z0-9_-] are allowed")]
+    InvalidChar { name: String, bad: char },
 }

@@ -1,12 +1,12 @@
 //! The iceoryx2 plumbing of the maglev stack: sample types, topics, clocks,
-//! real-time setup and shutdown signals, shared by all four processes.
+//! real-time setup and shutdown signals, shared by all four processes. The
+//! loops themselves are `maglev-runtime`'s.
 //!
 //! Everything a control loop calls per tick (`Tx::send`, `Rx::latest`,
 //! `Rx::wait`, `FixedRate::wait_next`) is free of allocation; errors
 //! allocate only when they are built.
 
 pub mod bus;
-pub mod child;
 pub mod clock;
 pub mod ctl;
 pub mod error;

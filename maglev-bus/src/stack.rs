@@ -9,27 +9,15 @@ use iceoryx2::config::Config;
 use iceoryx2::node::{NodeCleanupFailure, NodeView};
 use iceoryx2::prelude::*;
 
-use crate::error::BusError;
+pub use crate::error::{StackNameError, MAX_STACK_NAME_LEN};
 
-/// Longest stack name: keeps shared-memory file names well below NAME_MAX.
-pub const MAX_STACK_NAME_LEN: usize = 24;
+use crate::error::BusError;
 
 /// Where iceoryx2 puts its shared-memory files on Linux.
 pub const SHM_DIR: &str = "/dev/shm";
 
 /// Parent of every stack's iceoryx2 root directory.
 pub const ROOT_BASE: &str = "/tmp/maglev";
-
-/// Why a string is not a valid stack name.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum StackNameError {
-    #[error("stack name is empty; use 1 to {MAX_STACK_NAME_LEN} characters of [A-Za-z0-9_-]")]
-    Empty,
-    #[error("stack name {name:?} has {len} characters, at most {MAX_STACK_NAME_LEN} are allowed")]
-    TooLong { name: String, len: usize },
-    #[error("stack name {name:?} contains {bad:?}; only [A-Za-z0-9_-] are allowed")]
-    InvalidChar { name: String, bad: char },
-}
 
 /// A validated stack name (1..=24 characters of `[A-Za-z0-9_-]`).
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]

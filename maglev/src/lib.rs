@@ -10,6 +10,7 @@ pub mod lti;
 pub mod pushpull;
 pub mod record;
 pub mod rig;
+pub mod rigs;
 pub mod sensors;
 pub mod sim;
 pub mod spec;

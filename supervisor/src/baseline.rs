@@ -13,7 +13,7 @@
 use anyhow::{anyhow, bail, Context};
 use iceoryx2::prelude::ZeroCopySend;
 use maglev_bus::bus::Topic;
-use maglev_bus::child::{die_with_parent, ready_and_wait_for_start, START_WORD};
+use maglev_runtime::child::{die_with_parent, ready_and_wait_for_start, START_WORD};
 use maglev_bus::rt::{pin_to_cpu, set_fifo_priority, set_timer_slack_ns};
 use maglev_bus::stats::{LatencyHistogram, HIST_BUCKETS};
 use maglev_bus::{monotonic_ns, BusNode, FixedRate, RtMode, StackName, Wake};
@@ -575,7 +575,7 @@ pub fn iceoryx2_hop_with_exe(
 
     let mut ready = [false; 2];
     wait_for(&mut probes, READY_TIMEOUT, "READY", &mut |idx, line| {
-        if line.trim() == maglev_bus::child::READY_LINE {
+        if line.trim() == maglev_runtime::child::READY_LINE {
             ready[idx] = true;
         }
         ready.iter().all(|r| *r)
@@ -728,7 +728,7 @@ pub fn hop_probe(
                     }
                 })?;
             }
-            println!("{}", serde_json::to_string(&HistogramJson::from(&h))?);
+            crate::output::println(&serde_json::to_string(&HistogramJson::from(&h))?)?;
         }
     }
     Ok(())

@@ -23,7 +23,7 @@ use maglev_bus::bus::{
     BEARING_COMMAND, BEARING_STATE, CONTROL_STATS, DRIVE, PLANT_STATS, SENSOR_STATS,
     SUBSCRIBER_MAX_BUFFER,
 };
-use maglev_bus::child::ClockMode;
+use maglev_runtime::child::ClockMode;
 use maglev_bus::samples::{BearingCommand, BearingState};
 use maglev_bus::stats::LatencyHistogram;
 use maglev_bus::LoopStats;

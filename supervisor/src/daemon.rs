@@ -50,13 +50,12 @@ pub fn detach(stack: &StackName, pid_file: Option<PathBuf>) -> anyhow::Result<()
     let child = cmd
         .spawn()
         .context("cannot start the detached supervisor")?;
-    println!(
+    crate::output::println(&format!(
         "supervisor: stack '{stack}' runs detached as pid {}; log {}; pid file {}; stop it with `supervisor ctl --name {stack} stop`",
         child.id(),
         log_path.display(),
         pid_file.display()
-    );
-    Ok(())
+    ))
 }
 
 /// The pid file of a running supervisor; removed when dropped.

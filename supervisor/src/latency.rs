@@ -360,7 +360,7 @@ pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
     let plan = run::plan(RunArgs {
         rig: a.rig.clone(),
         name: a.name.clone(),
-        clock: maglev_bus::child::ClockMode::Realtime,
+        clock: maglev_runtime::child::ClockMode::Realtime,
         duration: Some(a.duration_s),
         reference: None,
         force: None,
@@ -480,7 +480,7 @@ fn measure_bearing(a: &LatencyArgs, rig: &maglev::bearing::BearingRig) -> anyhow
             duration_s: a.duration_s,
             record: None,
             bin_dir: a.bin_dir.clone(),
-            clock: maglev_bus::child::ClockMode::Realtime,
+            clock: maglev_runtime::child::ClockMode::Realtime,
             rt: a.rt,
             placement,
         },

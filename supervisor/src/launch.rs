@@ -1,8 +1,8 @@
 //! Starting the child processes of a stack and the READY/START handshake
-//! (see `maglev_bus::child`).
+//! (see `maglev_runtime::child`).
 
 use anyhow::{anyhow, bail, Context};
-use maglev_bus::child::{ClockMode, READY_LINE, START_WORD};
+use maglev_runtime::child::{ClockMode, READY_LINE, START_WORD};
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
@@ -22,16 +22,65 @@ pub fn default_bin_dir() -> anyhow::Result<PathBuf> {
     })
 }
 
-/// Refuses to start unless every child binary exists.
+/// Refuses to start unless every child binary exists. Started by `cargo
+/// run` (which sets `CARGO` and `CARGO_MANIFEST_DIR`), it first builds the
+/// missing ones with the same cargo, profile and target directory, so that
+/// `cargo run -p supervisor` works on a fresh clone.
 pub fn check_binaries(dir: &Path) -> anyhow::Result<()> {
-    for name in CHILDREN {
-        let p = dir.join(name);
-        if !p.is_file() {
-            bail!(
-                "child binary {} is missing: build all of them with `cargo build --release --workspace`",
-                p.display()
-            );
+    let cargo = std::env::var_os("CARGO").zip(std::env::var_os("CARGO_MANIFEST_DIR"));
+    check_binaries_with(
+        dir,
+        cargo.as_ref().map(|(c, m)| (Path::new(c), Path::new(m))),
+    )
+}
+
+/// [`check_binaries`] with `cargo` and the manifest directory given.
+fn check_binaries_with(dir: &Path, cargo: Option<(&Path, &Path)>) -> anyhow::Result<()> {
+    let missing = |dir: &Path| CHILDREN.iter().map(|n| dir.join(n)).find(|p| !p.is_file());
+    if let (Some(_), Some((cargo, manifest_dir))) = (missing(dir), cargo) {
+        build_children(cargo, manifest_dir, dir)?;
+    }
+    if let Some(p) = missing(dir) {
+        bail!(
+            "child binary {} is missing: build all of them with `cargo build --release --workspace`",
+            p.display()
+        );
+    }
+    Ok(())
+}
+
+/// `cargo build -p plant-proc -p sensor-proc -p control-proc` into
+/// `bin_dir` (`<target>/<profile>`), from the workspace of the package at
+/// `manifest_dir`.
+fn build_children(cargo: &Path, manifest_dir: &Path, bin_dir: &Path) -> anyhow::Result<()> {
+    let (Some(profile), Some(target)) = (
+        bin_dir.file_name().and_then(|p| p.to_str()),
+        bin_dir.parent(),
+    ) else {
+        bail!("cannot tell the cargo profile of {}", bin_dir.display());
+    };
+    let mut cmd = Command::new(cargo);
+    cmd.arg("build").current_dir(manifest_dir);
+    match profile {
+        "debug" => {}
+        "release" => {
+            cmd.arg("--release");
         }
+        other => {
+            cmd.args(["--profile", other]);
+        }
+    }
+    cmd.arg("--target-dir").arg(target);
+    for name in CHILDREN {
+        cmd.args(["-p", name]);
+    }
+    eprintln!("supervisor: building the child binaries ({} build -p plant-proc -p sensor-proc -p control-proc)", cargo.display());
+    let status = cmd
+        .stdin(Stdio::null())
+        .status()
+        .with_context(|| format!("cannot run {} to build the child binaries", cargo.display()))?;
+    if !status.success() {
+        bail!("building the child binaries failed ({status}): see cargo's messages above");
     }
     Ok(())
 }
@@ -338,4 +387,66 @@ pub fn reclaim_reporting(stack: &maglev_bus::StackName) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A stand-in for cargo that "builds" by creating the files in
+    /// `--target-dir`/release and records its arguments.
+    fn fake_cargo(dir: &Path, exit: i32) -> PathBuf {
+        use std::os::unix::fs::PermissionsExt;
+        let script = dir.join("cargo");
+        std::fs::write(
+            &script,
+            format!(
+                "#!/bin/sh\necho \"$@\" > {args}\nwhile [ $# -gt 0 ]; do [ \"$1\" = --target-dir ] && t=$2; shift; done\n\
+                 for n in plant-proc sensor-proc control-proc; do touch $t/release/$n; done\nexit {exit}\n",
+                args = dir.join("args").display()
+            ),
+        )
+        .unwrap();
+        std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).unwrap();
+        script
+    }
+
+    #[test]
+    fn missing_children_are_built_with_the_same_profile_and_target() {
+        let dir = std::env::temp_dir().join(format!("maglev-launch-{}", std::process::id()));
+        let bin = dir.join("target/release");
+        std::fs::create_dir_all(&bin).unwrap();
+        // Without cargo: refused, naming the binary and the command.
+        let e = check_binaries_with(&bin, None).unwrap_err().to_string();
+        assert!(
+            e.contains("plant-proc is missing") && e.contains("cargo build"),
+            "{e}"
+        );
+        let cargo = fake_cargo(&dir, 0);
+        check_binaries_with(&bin, Some((&cargo, &dir))).unwrap();
+        let args = std::fs::read_to_string(dir.join("args")).unwrap();
+        assert!(args.starts_with("build --release --target-dir"), "{args}");
+        assert!(
+            args.contains(&dir.join("target").display().to_string()),
+            "{args}"
+        );
+        assert!(
+            args.contains("-p plant-proc -p sensor-proc -p control-proc"),
+            "{args}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_failed_build_is_reported() {
+        let dir = std::env::temp_dir().join(format!("maglev-launch-fail-{}", std::process::id()));
+        let bin = dir.join("target/release");
+        std::fs::create_dir_all(&bin).unwrap();
+        let cargo = fake_cargo(&dir, 3);
+        let e = check_binaries_with(&bin, Some((&cargo, &dir)))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("building the child binaries failed"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -15,6 +15,7 @@ pub mod hadamard_design;
 pub mod latency;
 pub mod launch;
 pub mod monitor;
+pub mod output;
 pub mod plot;
 pub mod run;
 pub mod tune;

@@ -3,7 +3,7 @@
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use maglev::rig::{AnyRig, RigFile};
-use maglev_bus::child::ClockMode;
+use maglev_runtime::child::ClockMode;
 use maglev_bus::{RtMode, StackName, Trigger};
 use std::path::PathBuf;
 use supervisor::{design, latency, launch, run};
@@ -283,7 +283,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                         },
                     },
                 )?;
-                print!("{}", supervisor::bearing_run::summary_text(&s));
+                supervisor::output::print(&supervisor::bearing_run::summary_text(&s))?;
                 return Ok(());
             }
             if controller.is_some() {
@@ -358,7 +358,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 controller,
             };
             let m = latency::measure(&args)?;
-            print!("{}", m.table());
+            supervisor::output::print(&m.table())?;
             if let Some(p) = json {
                 std::fs::write(&p, serde_json::to_string_pretty(&m.json())?)
                     .with_context(|| format!("cannot write {}", p.display()))?;
@@ -387,7 +387,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Cmd::Ctl { name, words } => {
             let (ok, text) = supervisor::ctl::send(&name, &words)?;
             if ok {
-                println!("{text}");
+                supervisor::output::println(&text)?;
                 Ok(())
             } else {
                 anyhow::bail!("{text}")
@@ -459,9 +459,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 }
             };
             if json {
-                println!("{}", serde_json::to_string_pretty(&v)?);
+                supervisor::output::println(&serde_json::to_string_pretty(&v)?)?;
             } else {
-                print!("{text}");
+                supervisor::output::print(&text)?;
             }
             Ok(())
         }
@@ -501,11 +501,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Cmd::Clean { name } => {
             let stack = StackName::new(&name)?;
             let r = maglev_bus::reclaim(&stack).context("cleaning")?;
-            println!(
+            supervisor::output::println(&format!(
                 "removed {} file(s) and {} dead node(s) of stack '{}'",
                 r.files, r.dead_nodes, stack
-            );
-            Ok(())
+            ))
         }
         Cmd::HopProbe {
             role,

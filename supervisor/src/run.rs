@@ -13,7 +13,7 @@ use maglev_bus::bus::TELEMETRY;
 use maglev_bus::bus::{
     COMMAND, CONTROL_STATS, DRIVE, MEASUREMENT, PLANT_STATE, PLANT_STATS, SENSOR_STATS,
 };
-use maglev_bus::child::ClockMode;
+use maglev_runtime::child::ClockMode;
 use maglev_bus::ctl::{CtlResponse, CtlServer};
 use maglev_bus::hops::Hops;
 use maglev_bus::join::Joiner;

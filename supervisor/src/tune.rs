@@ -9,7 +9,7 @@ use maglev::pushpull::{Params, PushPullRig};
 use maglev::tune::Tuner;
 use maglev::tune::{run_lockstep_reporting, Report, Stage, StageOutcome, Targets, TraceRow};
 use maglev_bus::bus::{DRIVE, LAW, MEASUREMENT, PLANT_STATE};
-use maglev_bus::child::ClockMode;
+use maglev_runtime::child::ClockMode;
 use maglev_bus::{monotonic_ns, BusNode, Drive, PlantState, StackName, Trigger, TuneLaw};
 use plotters::prelude::*;
 use serde_json::json;
@@ -116,7 +116,10 @@ pub struct TuneOptions {
 /// the report (a failed stage is a report with `succeeded == false`).
 pub fn run(rig: &PushPullRig, opts: &TuneOptions) -> anyhow::Result<Report> {
     opts.targets.validate().map_err(anyhow::Error::msg)?;
-    let mut print = |o: &StageOutcome| println!("{}", progress_line(o));
+    // Progress to a closed stdout is dropped; the run goes on.
+    let mut print = |o: &StageOutcome| {
+        let _ = crate::output::println(&progress_line(o));
+    };
     let (report, rows) = match opts.clock {
         Clock::Lockstep => run_lockstep_reporting(rig, opts.targets, 0.2, &mut print),
         Clock::Realtime => {
@@ -132,7 +135,7 @@ pub fn run(rig: &PushPullRig, opts: &TuneOptions) -> anyhow::Result<Report> {
     if let Some(path) = &opts.plot {
         plot(path, &rows, &report).with_context(|| format!("drawing {}", path.display()))?;
     }
-    print!("{}", summary(rig, &report));
+    crate::output::print(&summary(rig, &report))?;
     Ok(report)
 }
 

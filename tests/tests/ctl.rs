@@ -16,6 +16,19 @@ fn ctl(name: &str, words: &[&str]) -> (bool, String, String) {
     )
 }
 
+/// `supervisor ARGS` with its stdout a pipe whose reading end is closed at
+/// once, as `supervisor ctl status | head -1` leaves it.
+fn into_closed_pipe(args: &[&str]) -> std::process::Output {
+    let mut child = Command::new(bin_dir().join("supervisor"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start supervisor");
+    drop(child.stdout.take());
+    child.wait_with_output().expect("supervisor exits")
+}
+
 fn wait_until(mut f: impl FnMut() -> bool) -> bool {
     let end = Instant::now() + Duration::from_secs(10);
     while Instant::now() < end {
@@ -45,6 +58,21 @@ fn commands_and_refusals() {
         ok && text.contains("plant-proc") && text.contains("reference 6.000 mm"),
         "{text}"
     );
+    // No command panics on a closed pipe: the output is dropped, the exit
+    // code is the command's own.
+    for args in [
+        vec!["ctl", "--name", &name, "status"],
+        vec!["design", "--rig", "suspension"],
+        vec!["design", "--rig", "suspension", "--json"],
+    ] {
+        let out = into_closed_pipe(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            out.status.success() && !err.contains("panicked"),
+            "{args:?}: {:?} {err}",
+            out.status
+        );
+    }
 
     let (ok, text, err) = ctl(&name, &["setpoint", "5.5mm"]);
     assert!(ok, "{err}");

@@ -1,18 +1,19 @@
 //! What the three child processes of a stack share: their command line,
-//! the start handshake with the supervisor, and dying with it.
+//! the start handshake with the supervisor, dying with it, and the one
+//! `main` that runs a role on whichever rig the rig file describes.
 //!
 //! Handshake: a child creates all its ports, prints `READY` on stdout and
 //! waits for `START <epoch_ns>` on stdin. The supervisor starts the run only
 //! when every child is ready, so no sample of tick 0 is lost, and hands all
 //! of them one epoch on the monotonic clock for their absolute deadlines.
 
-use crate::bus::{BusNode, Topic, Tx};
-use crate::clock::Tick;
-use crate::rt::RtMode;
-use crate::samples::{LoopStats, Trigger};
-use crate::stack::StackName;
 use clap::Parser;
 use maglev::rig::AnyRig;
+use maglev::rigs::registry::RigVisitor;
+use maglev::rigs::Rig;
+use maglev_bus::clock::Tick;
+use maglev_bus::samples::{LoopStats, Trigger};
+use maglev_bus::{BusNode, RtMode, StackName, Topic, Tx};
 use std::io::{BufRead, Write};
 
 pub const READY_LINE: &str = "READY";
@@ -66,36 +67,76 @@ pub struct ChildArgs {
     pub controller: Option<String>,
 }
 
-/// A child's `main`: parses its command line, runs it, and on error
+/// What a child process is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Plant,
+    Sensor,
+    Control,
+}
+
+impl Role {
+    /// The process's name, also its iceoryx2 node's.
+    pub fn process(self) -> &'static str {
+        match self {
+            Role::Plant => "plant-proc",
+            Role::Sensor => "sensor-proc",
+            Role::Control => "control-proc",
+        }
+    }
+}
+
+/// A child's `main`: parses its command line, runs its role, and on error
 /// prints the whole cause chain and exits with 1.
-pub fn main(process: &'static str, run: fn(ChildArgs) -> anyhow::Result<()>) -> ! {
+pub fn main(role: Role) -> ! {
     let args = ChildArgs::parse();
-    match run(args) {
+    match run(role, &args) {
         Ok(()) => std::process::exit(0),
         Err(e) => {
-            eprintln!("{process}: {e:#}");
+            eprintln!("{}: {e:#}", role.process());
             std::process::exit(1);
         }
     }
 }
 
-/// What every child does first: die with the supervisor, take SIGTERM as
-/// shutdown, load the rig (of any kind) and join the stack's bus as node
-/// `process`.
-pub fn join_stack(args: &ChildArgs, process: &str) -> anyhow::Result<(AnyRig, BusNode)> {
+/// Dies with the supervisor, takes SIGTERM as shutdown, loads the rig (of
+/// any kind), joins the stack's bus and runs `role`'s loop on it.
+pub fn run(role: Role, args: &ChildArgs) -> anyhow::Result<()> {
     die_with_parent();
-    crate::signals::install_shutdown_handler()?;
+    maglev_bus::install_shutdown_handler()?;
     let rig = AnyRig::load(&args.rig)?;
     let stack = StackName::new(&args.name)?;
-    let node = BusNode::new(&stack, process)?;
-    Ok((rig, node))
+    let node = BusNode::new(&stack, role.process())?;
+    rig.visit(RoleRun {
+        role,
+        args,
+        node: &node,
+    })
+}
+
+struct RoleRun<'a> {
+    role: Role,
+    args: &'a ChildArgs,
+    node: &'a BusNode,
+}
+
+impl RigVisitor for RoleRun<'_> {
+    type Output = anyhow::Result<()>;
+
+    fn visit<R: Rig>(self, rig: R) -> anyhow::Result<()> {
+        match self.role {
+            Role::Plant => crate::plant::run(&rig, self.args, self.node),
+            Role::Sensor => crate::sensor::run(&rig, self.args, self.node),
+            Role::Control => crate::control::run(&rig, self.args, self.node),
+        }
+    }
 }
 
 /// What [`start`] hands the loop.
 #[derive(Debug, Clone, Copy)]
 pub struct Started {
     pub epoch_ns: u64,
-    /// [`crate::samples::rt_bits`] the real-time setup achieved.
+    /// [`maglev_bus::samples::rt_bits`] the real-time setup achieved.
     pub rt: u32,
 }
 
@@ -114,7 +155,7 @@ pub fn report_frozen(process: &str, frozen_ticks: u64, period_ns: u64) {
 /// then the handshake. Setting up first makes a refusal under `--rt strict`
 /// fail the start, before the supervisor starts the run.
 pub fn start(args: &ChildArgs, process: &str) -> anyhow::Result<Started> {
-    let outcome = crate::rt::apply_rt_outcome(args.rt, args.priority, args.cpu)?;
+    let outcome = maglev_bus::rt::apply_rt_outcome(args.rt, args.priority, args.cpu)?;
     for w in &outcome.warnings {
         eprintln!("{process}: {w}");
     }
@@ -171,7 +212,7 @@ impl StatsPublisher {
     /// A timer loop finished the work of `t`: its compute time, a miss if
     /// it ran past the next deadline; publishes when due.
     pub fn done(&mut self, t: &Tick, period_ns: u64) -> anyhow::Result<()> {
-        let now = crate::clock::monotonic_ns();
+        let now = maglev_bus::monotonic_ns();
         self.stats.compute.record(now.saturating_sub(t.woke_ns));
         if now > t.scheduled_ns + period_ns {
             self.stats.compute.record_miss();

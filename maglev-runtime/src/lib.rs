@@ -1,0 +1,42 @@
+//! The loops of the stack, once, for every rig: each child process hands
+//! its role (plant, sensor, controller) to [`child::main`], which loads the
+//! rig, joins the stack, does the start handshake and runs the role's loop
+//! in the clock the supervisor asked for:
+//!
+//! - lock-step: one tick at a time, gated by the supervisor's drive (the
+//!   plant) or by the upstream sample (sensor, controller), every sample
+//!   in order, as fast as the machine allows and bit-for-bit reproducible;
+//! - real time: absolute deadlines on the monotonic clock (the plant, a
+//!   timer-clocked sensor, a timer-triggered controller) or wake-ups on
+//!   each sample (event), or polling (busy), with statistics, the plant's
+//!   watchdog and the controller's stale-input safe state.
+//!
+//! Nothing inside a loop allocates, locks, logs or blocks beyond its wait.
+
+pub mod child;
+pub mod control;
+pub mod plant;
+pub mod sensor;
+
+use maglev::rigs::Rig;
+use maglev_bus::Topic;
+
+/// The rig's state topic.
+pub fn state_topic<R: Rig>() -> Topic<R::State> {
+    Topic::new(R::TOPICS.state)
+}
+
+/// The rig's measurement topic.
+pub fn measurement_topic<R: Rig>() -> Topic<R::Measurement> {
+    Topic::new(R::TOPICS.measurement)
+}
+
+/// The rig's command topic.
+pub fn command_topic<R: Rig>() -> Topic<R::Command> {
+    Topic::new(R::TOPICS.command)
+}
+
+/// The rig's parameter topic, if its controller takes parameters.
+pub fn param_topic<R: Rig>() -> Option<Topic<R::Param>> {
+    R::TOPICS.param.map(Topic::new)
+}

@@ -1,0 +1,209 @@
+//! One way for a rig to be a rig. Each kind implements [`Rig`]: its three
+//! sample types (the plant's state, the sensors' measurement, the
+//! controller's command), and the three models the processes step (plant,
+//! sensors, controller). The runtime (`maglev-runtime`) runs any of them,
+//! in either clock, from this trait alone; [`registry`] is the one place
+//! that lists the kinds.
+//!
+//! Nothing here does IPC or calls the operating system: timestamps come in
+//! as arguments, so every model is testable in one process.
+
+pub mod bearing;
+pub mod pushpull;
+pub mod registry;
+pub mod suspension;
+
+pub use iceoryx2_bb_derive_macros::ZeroCopySend;
+pub use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+
+use crate::rig::RigKind;
+use std::fmt::Debug;
+
+/// Supervisor → plant (and controller): the inputs for sensor tick `tick`.
+///
+/// In lock-step one `Drive` per tick gates the plant; in real time the
+/// supervisor publishes the newest values at its own rate and every process
+/// reads the newest one.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::Drive")]
+#[repr(C)]
+pub struct Drive {
+    pub tick: u64,
+    pub t_sim_ns: u64,
+    /// Reference for the controller (a gap, m, where the rig takes one).
+    pub reference_m: f64,
+    /// External force on the rig, N (downward on the suspension).
+    pub force_n: f64,
+    /// Non-zero: every process finishes its current tick and exits.
+    pub stop: u32,
+    pub _pad: u32,
+}
+
+/// What every sample that crosses a process boundary is: fixed size,
+/// `Copy`, `#[repr(C)]` and numbered.
+pub trait Sample: Debug + Copy + Default + ZeroCopySend + 'static {
+    /// Sequence number: the tick it belongs to (a command: the measurement
+    /// it answers).
+    fn seq(&self) -> u64;
+}
+
+/// The plant's state sample.
+pub trait StateSample: Sample {
+    /// When the plant published it (monotonic ns).
+    fn t_publish_ns(&self) -> u64;
+}
+
+/// The sensors' measurement sample.
+pub trait MeasurementSample: Sample {
+    /// When the sensors took it (monotonic ns).
+    fn t_sample_ns(&self) -> u64;
+}
+
+/// A sample type for rigs whose controller takes no parameters at run time.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::NoParam")]
+#[repr(C)]
+pub struct NoParam {
+    pub seq: u64,
+}
+
+impl Sample for NoParam {
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+}
+
+/// The names of a rig's topics (the bus adds the stack's prefix).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Topics {
+    pub state: &'static str,
+    pub measurement: &'static str,
+    pub command: &'static str,
+    /// Supervisor → controller: run-time parameters ([`Rig::Param`]).
+    pub param: Option<&'static str>,
+}
+
+/// How the sensors are woken in real time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SensorClock {
+    /// Their own absolute deadlines, `phase_ns` after the plant's: they read
+    /// the newest state at each (a sampled sensor with its own clock).
+    Timer { phase_ns: u64 },
+    /// Each state as it arrives (sensors without dynamics of their own).
+    Event,
+}
+
+/// How a real-time plant numbers its states after a host stall froze it
+/// (the rig's time stands still through a stall either way).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StateNumbering {
+    /// By the wall-clock deadline: the frozen ticks have no state, and a
+    /// sensor on its own timer reads under the same number.
+    WallClock,
+    /// By the ticks the rig has run: numbers stay contiguous, and the
+    /// answer to state k is always numbered k.
+    RigTicks,
+}
+
+/// One tick of a plant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PlantTick {
+    /// The wall-clock deadline this tick serves (lock-step: the tick).
+    pub wall: u64,
+    /// Ticks the rig has run before this one.
+    pub run: u64,
+    /// Deadlines host stalls swallowed so far (real time).
+    pub frozen: u64,
+}
+
+impl PlantTick {
+    /// The number of this tick's state under `numbering`.
+    pub fn seq(&self, numbering: StateNumbering) -> u64 {
+        match numbering {
+            StateNumbering::WallClock => self.wall,
+            StateNumbering::RigTicks => self.run,
+        }
+    }
+}
+
+/// Which controller a rig's control process runs, as the command line
+/// gives it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ControllerChoice {
+    /// A controller file (the bearing) or gains file (the push-pull axis).
+    pub file: Option<String>,
+}
+
+/// A rig kind: what the runtime needs to run it in processes, in either
+/// clock.
+pub trait Rig: Clone + Debug + Send + 'static {
+    const KIND: RigKind;
+    const TOPICS: Topics;
+    const SENSOR_CLOCK: SensorClock;
+    const STATE_NUMBERING: StateNumbering;
+    type State: StateSample;
+    type Measurement: MeasurementSample;
+    type Command: Sample;
+    /// Run-time parameters of the controller ([`NoParam`] if none).
+    type Param: Sample;
+    type Plant: Plant<Self>;
+    type Sensors: Sensors<Self>;
+    type Controller: Controller<Self>;
+
+    /// The tick of plant, sensors and controller, ns.
+    fn period_ns(&self) -> u64;
+    /// A command answering a state more than this many ticks old is
+    /// dropped and the plant goes to its safe state; `None`: the plant's
+    /// amplifier model has a watchdog of its own.
+    fn watchdog_ticks(&self) -> Option<u64>;
+    /// The drive before the supervisor's first one arrives.
+    fn initial_drive(&self) -> Drive;
+    fn plant(&self) -> Self::Plant;
+    /// `seed`: overrides the rig file's noise seed.
+    fn sensors(&self, seed: Option<u64>) -> Self::Sensors;
+    /// The controller, or why it cannot run on this rig (checked before
+    /// the stack starts).
+    fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<Self::Controller>;
+}
+
+/// The plant side of one tick: commands arrive, the state is published,
+/// the physics is integrated to the next tick.
+pub trait Plant<R: Rig> {
+    /// A command newer than any before has arrived (at `now_ns`).
+    fn receive(&mut self, c: &R::Command, now_ns: u64);
+    /// The newest command has grown older than [`Rig::watchdog_ticks`].
+    fn expire(&mut self);
+    /// The state of tick `t`, numbered `seq`, published at `now_ns`.
+    fn state(&mut self, seq: u64, t: &PlantTick, drive: &Drive, now_ns: u64) -> R::State;
+    /// Integrates to the next tick.
+    fn advance(&mut self, drive: &Drive);
+}
+
+/// The sensors: one reading of a state.
+pub trait Sensors<R: Rig> {
+    /// Reads `s` as measurement `seq` at `now_ns`.
+    fn measure(&mut self, seq: u64, s: &R::State, now_ns: u64) -> R::Measurement;
+}
+
+/// The controller: steps every measurement in order and answers the newest.
+pub trait Controller<R: Rig> {
+    /// A parameter sample from the supervisor.
+    fn param(&mut self, _p: &R::Param) {}
+    /// Steps the law with `m`.
+    fn step(&mut self, m: &R::Measurement, drive: &Drive);
+    /// The command answering `m`, the last measurement stepped.
+    fn command(
+        &self,
+        m: &R::Measurement,
+        drive: &Drive,
+        t_receive_ns: u64,
+        t_publish_ns: u64,
+    ) -> R::Command;
+    /// No measurement for too long: the command that asks for the safe
+    /// state, numbered `seq`.
+    fn stale(&mut self, seq: u64, now_ns: u64) -> R::Command;
+    /// Anything to say once the loop has ended (never said inside it).
+    fn report(&self) -> Option<String> {
+        None
+    }
+}

@@ -1,0 +1,267 @@
+//! Rig 2, the push-pull current-controlled axis, as the runtime runs it.
+//! Its controller runs the law the supervisor's tuner sends (a
+//! [`TuneLaw`] on the param topic), from the measurement the law names on;
+//! until one arrives, and whenever one is unusable, the coils stay off.
+
+mod samples;
+
+pub use samples::{law_kind, TuneLaw};
+
+use super::suspension::{AppliedCommand, Command, Measurement, PlantState};
+use super::{ControllerChoice, Drive, PlantTick, Rig, SensorClock, StateNumbering, Topics};
+use crate::pushpull::{
+    DisplacementSensor, Law, LawError, LawOutput, LawRunner, PushPullRig, PushPullSim,
+};
+use crate::rig::RigKind;
+
+/// No fresh command for this many sensor periods (2 ms) and both coils go
+/// off. Longer than the loops' usual jitter (p99 under 0.1 ms here), short
+/// against the rotor's time constant (t0 = 4.7 ms).
+pub const WATCHDOG_TICKS: u64 = 10;
+
+/// Phase of the sensor's deadlines after the plant's.
+pub const SENSOR_PHASE_NS: u64 = 50_000;
+
+impl Rig for PushPullRig {
+    const KIND: RigKind = RigKind::PushPull;
+    const TOPICS: Topics = Topics {
+        state: "plant/state",
+        measurement: "sensor/measurement",
+        command: "control/command",
+        param: Some("control/law"),
+    };
+    const SENSOR_CLOCK: SensorClock = SensorClock::Timer {
+        phase_ns: SENSOR_PHASE_NS,
+    };
+    const STATE_NUMBERING: StateNumbering = StateNumbering::WallClock;
+    type State = PlantState;
+    type Measurement = Measurement;
+    type Command = Command;
+    type Param = TuneLaw;
+    type Plant = PushPullPlant;
+    type Sensors = PushPullSensor;
+    type Controller = PushPullControl;
+
+    fn period_ns(&self) -> u64 {
+        (self.sensor_period_s() * 1e9).round() as u64
+    }
+
+    fn watchdog_ticks(&self) -> Option<u64> {
+        Some(WATCHDOG_TICKS)
+    }
+
+    fn initial_drive(&self) -> Drive {
+        Drive::default()
+    }
+
+    fn plant(&self) -> PushPullPlant {
+        PushPullPlant {
+            sim: PushPullSim::new(self),
+            newest: None,
+            applied: AppliedCommand {
+                seq: u64::MAX,
+                safe: 1,
+                ..AppliedCommand::default()
+            },
+            period_ns: self.period_ns(),
+        }
+    }
+
+    fn sensors(&self, seed: Option<u64>) -> PushPullSensor {
+        let mut rig = self.clone();
+        if let Some(seed) = seed {
+            rig.sensors.seed = seed;
+        }
+        PushPullSensor {
+            sensor: DisplacementSensor::new(&rig),
+            period_ns: self.period_ns(),
+        }
+    }
+
+    fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<PushPullControl> {
+        if let Some(f) = &choice.file {
+            anyhow::bail!(
+                "the push-pull controller runs the laws `supervisor tune` sends; it takes no controller file ({f})"
+            );
+        }
+        Ok(PushPullControl {
+            runner: LawRunner::new(self),
+            max_current_a: self.amplifier.max_current_a,
+            pending: None,
+            last_law_seq: None,
+            refused: None,
+            out: None,
+        })
+    }
+}
+
+/// Rotor, touch-down bearings, two current amplifiers.
+#[derive(Debug, Clone)]
+pub struct PushPullPlant {
+    pub sim: PushPullSim,
+    newest: Option<Command>,
+    applied: AppliedCommand,
+    period_ns: u64,
+}
+
+impl super::Plant<PushPullRig> for PushPullPlant {
+    fn receive(&mut self, c: &Command, now_ns: u64) {
+        self.newest = Some(*c);
+        self.applied = AppliedCommand {
+            seq: c.seq,
+            t_sensor_sample_ns: c.t_sensor_sample_ns,
+            t_ctrl_receive_ns: c.t_ctrl_receive_ns,
+            t_ctrl_publish_ns: c.t_ctrl_publish_ns,
+            t_plant_receive_ns: now_ns,
+            t_apply_ns: now_ns,
+            mean_voltage_v: 0.0,
+            safe: c.safe,
+            _pad: 0,
+        };
+    }
+
+    fn expire(&mut self) {
+        self.newest = None;
+    }
+
+    fn state(&mut self, seq: u64, _t: &PlantTick, drive: &Drive, now_ns: u64) -> PlantState {
+        match self.newest {
+            Some(c) if c.safe == 0 => self.sim.command(c.current_p_a, c.current_n_a),
+            _ => {
+                self.sim.command(0.0, 0.0);
+                self.applied.safe = 1;
+            }
+        }
+        self.sim.external_force = drive.force_n;
+        let s = self.sim.state;
+        PlantState {
+            seq,
+            t_sim_ns: seq * self.period_ns,
+            t_publish_ns: now_ns,
+            gap_m: s[0],
+            velocity_m_s: s[1],
+            current_a: s[2],
+            voltage_v: 0.0,
+            force_n: drive.force_n,
+            applied: self.applied,
+            current_n_a: s[3],
+        }
+    }
+
+    fn advance(&mut self, _drive: &Drive) {
+        self.sim.advance();
+    }
+}
+
+/// The displacement sensor (gain error, offset, noise, ADC).
+#[derive(Debug, Clone)]
+pub struct PushPullSensor {
+    pub sensor: DisplacementSensor,
+    period_ns: u64,
+}
+
+impl super::Sensors<PushPullRig> for PushPullSensor {
+    fn measure(&mut self, seq: u64, s: &PlantState, now_ns: u64) -> Measurement {
+        Measurement {
+            seq,
+            t_sim_ns: seq * self.period_ns,
+            state_seq: s.seq,
+            t_plant_publish_ns: s.t_publish_ns,
+            t_sensor_sample_ns: now_ns,
+            gap_m: self.sensor.read(s.gap_m),
+            velocity_m_s: 0.0,
+            current_a: s.current_a,
+        }
+    }
+}
+
+/// The tuner's laws, stepped on every measurement.
+#[derive(Debug, Clone)]
+pub struct PushPullControl {
+    pub runner: LawRunner,
+    max_current_a: f64,
+    pending: Option<TuneLaw>,
+    last_law_seq: Option<u64>,
+    /// The first law refused, said when the loop ends.
+    refused: Option<(u64, LawError)>,
+    out: Option<LawOutput>,
+}
+
+impl super::Controller<PushPullRig> for PushPullControl {
+    fn param(&mut self, l: &TuneLaw) {
+        if self.last_law_seq.is_none_or(|s| l.seq > s) {
+            self.last_law_seq = Some(l.seq);
+            self.pending = Some(*l);
+        }
+    }
+
+    /// A pending law takes over at the measurement it names; every
+    /// measurement is stepped, so the rate estimate and the relay see each
+    /// sample once, as the tuner's copy of the law does.
+    fn step(&mut self, m: &Measurement, _drive: &Drive) {
+        if let Some(l) = self.pending.filter(|l| l.from_seq <= m.seq) {
+            self.pending = None;
+            match l.law(self.max_current_a) {
+                Ok((law, cal)) => self.runner.set(law, cal),
+                Err(e) => {
+                    self.runner.set(Law::Safe, self.runner.calibration());
+                    if self.refused.is_none() {
+                        self.refused = Some((l.seq, e));
+                    }
+                }
+            }
+        }
+        self.out = Some(self.runner.step(m.gap_m));
+    }
+
+    fn command(
+        &self,
+        m: &Measurement,
+        _drive: &Drive,
+        t_receive_ns: u64,
+        t_publish_ns: u64,
+    ) -> Command {
+        let out = self.out.unwrap_or(LawOutput {
+            x: f64::NAN,
+            ip: 0.0,
+            in_: 0.0,
+            bias_p: 0.0,
+            safe: true,
+        });
+        Command {
+            seq: m.seq,
+            t_sim_ns: m.t_sim_ns,
+            t_sensor_sample_ns: m.t_sensor_sample_ns,
+            t_ctrl_receive_ns: t_receive_ns,
+            t_ctrl_publish_ns: t_publish_ns,
+            voltage_v: 0.0,
+            reference_m: match self.runner.law {
+                Law::Pd { reference_m, .. } => reference_m,
+                _ => f64::NAN,
+            },
+            safe: u32::from(out.safe),
+            _pad: 0,
+            current_p_a: out.ip,
+            current_n_a: out.in_,
+            bias_p_a: out.bias_p,
+        }
+    }
+
+    fn stale(&mut self, seq: u64, now_ns: u64) -> Command {
+        self.runner.set(Law::Safe, self.runner.calibration());
+        Command {
+            seq,
+            t_ctrl_receive_ns: now_ns,
+            t_ctrl_publish_ns: now_ns,
+            reference_m: f64::NAN,
+            safe: 1,
+            ..Command::default()
+        }
+    }
+
+    fn report(&self) -> Option<String> {
+        self.refused
+            .as_ref()
+            .map(|(seq, e)| format!("law {seq} refused: {e}; the coils were switched off"))
+    }
+}

@@ -1,0 +1,149 @@
+//! The push-pull axis's run-time parameter: the law the supervisor's tuner
+//! sends to control-proc.
+
+use crate::rigs::{Sample, ZeroCopySend};
+
+/// Supervisor → control-proc on the push-pull rig: the control law to run
+/// from measurement `from_seq` on (see [`crate::pushpull::Law`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::TuneLaw")]
+#[repr(C)]
+pub struct TuneLaw {
+    pub seq: u64,
+    pub from_seq: u64,
+    /// [`law_kind`].
+    pub kind: u32,
+    pub _pad: u32,
+    /// Open: coil currents p and n; relay: amplitude, lead, hysteresis,
+    /// bias; PD: Kp*, Kd*, t0, bias p (NaN: keep), bias n, bias gain,
+    /// reference. In that order.
+    pub values: [f64; 7],
+    pub calibration_offset_m: f64,
+    pub calibration_gain: f64,
+}
+
+/// Values of [`TuneLaw::kind`].
+pub mod law_kind {
+    pub const SAFE: u32 = 0;
+    pub const OPEN: u32 = 1;
+    pub const RELAY: u32 = 2;
+    pub const PD: u32 = 3;
+}
+
+impl TuneLaw {
+    pub fn new(
+        seq: u64,
+        from_seq: u64,
+        law: &crate::pushpull::Law,
+        cal: &crate::pushpull::SensorCalibration,
+    ) -> TuneLaw {
+        use crate::pushpull::Law;
+        let (kind, values) = match *law {
+            Law::Safe => (law_kind::SAFE, [0.0; 7]),
+            Law::Open { ip, in_ } => (law_kind::OPEN, [ip, in_, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            Law::Relay {
+                current_a,
+                lead_s,
+                hysteresis_m,
+                bias_a,
+            } => (
+                law_kind::RELAY,
+                [current_a, lead_s, hysteresis_m, bias_a, 0.0, 0.0, 0.0],
+            ),
+            Law::Pd {
+                kp_star,
+                kd_star,
+                t0_s,
+                bias_p_a,
+                bias_n_a,
+                bias_gain,
+                reference_m,
+            } => (
+                law_kind::PD,
+                [
+                    kp_star,
+                    kd_star,
+                    t0_s,
+                    bias_p_a.unwrap_or(f64::NAN),
+                    bias_n_a,
+                    bias_gain,
+                    reference_m,
+                ],
+            ),
+        };
+        TuneLaw {
+            seq,
+            from_seq,
+            kind,
+            _pad: 0,
+            values,
+            calibration_offset_m: cal.offset_m,
+            calibration_gain: cal.gain,
+        }
+    }
+
+    /// The law and calibration, or why they cannot drive a coil.
+    pub fn law(
+        &self,
+        max_current_a: f64,
+    ) -> Result<(crate::pushpull::Law, crate::pushpull::SensorCalibration), crate::pushpull::LawError>
+    {
+        use crate::pushpull::{Law, LawError, SensorCalibration};
+        let v = self.values;
+        let law = match self.kind {
+            law_kind::SAFE => Law::Safe,
+            law_kind::OPEN => Law::Open {
+                ip: v[0],
+                in_: v[1],
+            },
+            law_kind::RELAY => Law::Relay {
+                current_a: v[0],
+                lead_s: v[1],
+                hysteresis_m: v[2],
+                bias_a: v[3],
+            },
+            law_kind::PD => Law::Pd {
+                kp_star: v[0],
+                kd_star: v[1],
+                t0_s: v[2],
+                bias_p_a: (!v[3].is_nan()).then_some(v[3]),
+                bias_n_a: v[4],
+                bias_gain: v[5],
+                reference_m: v[6],
+            },
+            k => {
+                return Err(LawError {
+                    what: "law kind",
+                    value: k as f64,
+                    why: "is unknown",
+                })
+            }
+        };
+        law.validate(max_current_a)?;
+        let cal = SensorCalibration {
+            offset_m: self.calibration_offset_m,
+            gain: self.calibration_gain,
+        };
+        if !cal.offset_m.is_finite() {
+            return Err(LawError {
+                what: "calibration offset",
+                value: cal.offset_m,
+                why: "m is not finite",
+            });
+        }
+        if !(cal.gain.is_finite() && cal.gain > 0.0) {
+            return Err(LawError {
+                what: "calibration gain",
+                value: cal.gain,
+                why: "must be positive and finite",
+            });
+        }
+        Ok((law, cal))
+    }
+}
+
+impl Sample for TuneLaw {
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+}

@@ -1,0 +1,117 @@
+//! The suspension's samples. The push-pull axis shares them for now
+//! (`PlantState::current_n_a`, `Command::current_p_a`, `current_n_a`,
+//! `bias_p_a`).
+
+use crate::rigs::{MeasurementSample, Sample, StateSample, ZeroCopySend};
+
+/// The command the plant applied at its last chopper boundary, with the
+/// timestamps of its whole path, so that every hop is measurable from the
+/// plant's stream alone.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::AppliedCommand")]
+#[repr(C)]
+pub struct AppliedCommand {
+    /// Sequence number of the command (= the measurement it answered); `u64::MAX` when none.
+    pub seq: u64,
+    pub t_sensor_sample_ns: u64,
+    pub t_ctrl_receive_ns: u64,
+    pub t_ctrl_publish_ns: u64,
+    pub t_plant_receive_ns: u64,
+    pub t_apply_ns: u64,
+    /// Mean voltage the chopper produces over this period, V.
+    pub mean_voltage_v: f64,
+    /// Non-zero when the amplifier is in its safe state (no fresh command).
+    pub safe: u32,
+    pub _pad: u32,
+}
+
+/// Plant → sensor and supervisor: the true physical state at `t_sim_ns`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::PlantState")]
+#[repr(C)]
+pub struct PlantState {
+    pub seq: u64,
+    pub t_sim_ns: u64,
+    pub t_publish_ns: u64,
+    pub gap_m: f64,
+    pub velocity_m_s: f64,
+    pub current_a: f64,
+    /// Coil terminal voltage at this instant, V.
+    pub voltage_v: f64,
+    /// External force acting now, N.
+    pub force_n: f64,
+    pub applied: AppliedCommand,
+    /// Push-pull rig: coil current of magnet n, A (`current_a` is magnet p's).
+    pub current_n_a: f64,
+}
+
+/// Sensor → controller and supervisor: what the sensors read.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::Measurement")]
+#[repr(C)]
+pub struct Measurement {
+    pub seq: u64,
+    pub t_sim_ns: u64,
+    /// `seq` of the plant state this reading was taken from.
+    pub state_seq: u64,
+    pub t_plant_publish_ns: u64,
+    pub t_sensor_sample_ns: u64,
+    pub gap_m: f64,
+    pub velocity_m_s: f64,
+    pub current_a: f64,
+}
+
+/// Controller → plant and supervisor: the voltage command.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::Command")]
+#[repr(C)]
+pub struct Command {
+    /// Equal to the `seq` of the measurement it answers.
+    pub seq: u64,
+    pub t_sim_ns: u64,
+    pub t_sensor_sample_ns: u64,
+    pub t_ctrl_receive_ns: u64,
+    pub t_ctrl_publish_ns: u64,
+    /// Commanded mean coil voltage, V (before the amplifier's limits).
+    pub voltage_v: f64,
+    /// The reference the controller used, m.
+    pub reference_m: f64,
+    /// Non-zero: the controller asks for the safe state (stale input).
+    pub safe: u32,
+    pub _pad: u32,
+    /// Push-pull rig: coil current commands of magnets p and n, A.
+    pub current_p_a: f64,
+    pub current_n_a: f64,
+    /// Push-pull rig: the bias of magnet p the law holds now, A.
+    pub bias_p_a: f64,
+}
+
+impl Sample for PlantState {
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+}
+
+impl StateSample for PlantState {
+    fn t_publish_ns(&self) -> u64 {
+        self.t_publish_ns
+    }
+}
+
+impl Sample for Measurement {
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+}
+
+impl MeasurementSample for Measurement {
+    fn t_sample_ns(&self) -> u64 {
+        self.t_sensor_sample_ns
+    }
+}
+
+impl Sample for Command {
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+}
