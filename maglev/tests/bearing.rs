@@ -271,7 +271,7 @@ fn open_loop_poles_at_rest_and_at_20000_rpm() {
     .collect();
     rest.extend([-37.5438596491; 4]);
     assert_real_poles(&linear_model(&p, 0.0).a, &rest, 1e-9, "0 rpm");
-    // PHYSICS.md: ±244.3, ±243.1, ±152.5, ±151.7.
+    // docs/rigs.md: ±244.3, ±243.1, ±152.5, ±151.7.
     for (got, want) in [244.3, 243.1, 152.5, 151.7]
         .iter()
         .zip(rest.iter().step_by(2))

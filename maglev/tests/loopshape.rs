@@ -1,9 +1,9 @@
 //! McFarlane–Glover loop shaping on the bearing (rig 3) against the thesis
 //! (seed 002, appendix B) and an independent Python implementation.
 //!
-//! Python references: /tmp/lti_ref/lsdp.py, ref_loopshape.py and
-//! ref_loopshape2.py (numpy 2.4, scipy 1.17, python-control 0.10.2, slycot
-//! 0.7.1): the 12-state model built from PHYSICS.md, Riccati equations by
+//! Python references: oracles/lti/loopshape_ref.py, with the model of
+//! oracles/lti/bearing_model.py (numpy 2.4, scipy 1.17, python-control 0.10.2, slycot
+//! 0.7.1): the 12-state model built from docs/rigs.md, Riccati equations by
 //! scipy.linalg.solve_continuous_are, the central controller (2.15) in
 //! numpy, margins and sensitivity peaks by control.linfnorm (SLICOT AB13DD)
 //! on the closed loop, positive feedback `u = K y`.

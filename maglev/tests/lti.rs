@@ -1,6 +1,6 @@
 //! Linear-systems toolkit against independent implementations.
 //!
-//! Every reference number below was computed by /tmp/lti_ref/ref_lti.py
+//! Every reference number below was computed by oracles/lti/lti_ref.py
 //! (numpy 2.4, scipy 1.17, python-control 0.10.2, slycot 0.7.1) and pasted
 //! here; the methods are named at each test: numpy.linalg.eigvals,
 //! python-control `ss(...)(jω)`, `series`, `parallel`, `feedback(sign=±1)`,

@@ -1,13 +1,14 @@
-//! Independent-oracle numerics tests for Rig 1 (PHYSICS.md eq. 3, 10, 17-19).
+//! Independent-oracle numerics tests for Rig 1 (seed 000, eq. 3, 10, 17-19; docs/rigs.md).
 //!
 //! The reference literals below come from scipy 1.17.1 / numpy 2.4.6, not from
 //! this crate: `solve_ivp` (DOP853, rtol = 1e-12, atol = [1e-17 m, 1e-15 m/s,
 //! 1e-15 A], integrated exactly to each output time; Radau with the same
 //! settings agrees to < 2e-16 m / 5e-16 m/s open loop and < 2e-15 m / 4e-14 m/s
 //! closed loop) and `signal.step` of eq. (19) on a 1e-4 grid over 0..40
-//! (normalised time). Regenerate with `python3 oracle.py` (the script, verbatim):
+//! (normalised time). Regenerate with `python3 oracles/suspension/suspension_ref.py` (the
+//! script, verbatim but for this comment):
 //!
-//!     # Independent oracle for maglev/tests/oracle.rs (Rig 1, PHYSICS.md eq. 3, 5, 17-19).
+//!     # Independent oracle for maglev/tests/oracle.rs (Rig 1, seed 000 eq. 3, 5, 17-19; docs/rigs.md).
 //!     import numpy as np; from scipy.integrate import solve_ivp; from scipy import signal
 //!     M, X0, R, L00, L0, g = 5.10, 0.006, 35.6, 1.50, 1.15, 9.80665
 //!     T0 = L0 / R; V0 = g * T0; I0 = float(np.sqrt(2 * M * g * X0 / L0)); E0 = R * I0

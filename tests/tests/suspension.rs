@@ -41,7 +41,7 @@ fn design_json_reproduces_section_6_1() {
         ("Kv0", 5.22),
         ("Ki0", 4.25),
         ("natural_frequency_rad_s", 35.3),
-        // eq. (11') evaluated; the paper prints 2.74e4 and 433 (PHYSICS.md).
+        // eq. (11') evaluated; the paper prints 2.74e4 and 433 (docs/rigs.md).
         ("K_v_per_m", 2.68e4),
         ("Kv_v_per_m_s", 424.0),
         ("Ki_v_per_a", 151.0),

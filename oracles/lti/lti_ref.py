@@ -1,7 +1,22 @@
-"""Reference values for maglev/tests/lti.rs.
-Methods: numpy.linalg.eigvals, scipy.linalg.solve_continuous_are / solve_continuous_lyapunov /
-solve_sylvester, python-control hinfnorm-equivalent ct.norm(p='inf') (slycot ab13dd),
-ct.sample_system (scipy cont2discrete), ct.hsvd / ct.balred (slycot ab09ad), ct.feedback."""
+"""Reference values for maglev/tests/lti.rs: the linear-systems toolkit
+against independent implementations, printed as Rust literals to paste.
+
+Methods: numpy.linalg.eigvals (poles), python-control ss(...)(jw), series,
+parallel, feedback(sign=+-1) (frequency responses at w = 3.7), a lead-lag
+(c1 of appendix B) and a transfer function's response,
+scipy.linalg.solve_continuous_are (stable and unstable A) /
+solve_continuous_lyapunov / solve_sylvester, control.linfnorm (SLICOT
+AB13DD; continuous, resonant MIMO, ZOH-discrete, 8-state G4),
+control.sample_system (scipy cont2discrete: ZOH, Tustin, Tustin prewarped at
+30 rad/s), control.hsvd / control.balred (SLICOT AB09AD) and the RGA of a
+complex 3x3 matrix. The test systems are random (numpy
+default_rng(20240611)), rounded to 6 decimals before the references are
+computed.
+
+Run from anywhere: python3 oracles/lti/lti_ref.py
+Dependencies: pip install numpy scipy control slycot (the test's numbers:
+numpy 2.4, scipy 1.17, python-control 0.10.2, slycot 0.7.1).
+"""
 import numpy as np, scipy.linalg as sl, control as ct
 np.set_printoptions(precision=17)
 rng=np.random.default_rng(20240611)

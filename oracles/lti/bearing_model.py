@@ -1,4 +1,12 @@
-"""Rig-3 bearing model (PHYSICS.md, thesis eq. 3.1 / appendix A, Jy corrected) and LSDP reference."""
+"""Rig-3 bearing model (seed 002, thesis eq. 3.1 / appendix A, built from
+Table 3.1 with Jy = 2.326e-1 corrected), in gap coordinates as the Rust
+`maglev::bearing::linear_model`, and the lead-lag pre-compensators of
+appendix B.
+
+A module, not a script: imported by `loopshape_ref.py` (this directory) and
+`../hadamard/hadamard_ref.py`. Dependencies: pip install numpy scipy control
+slycot.
+"""
 import numpy as np, scipy.linalg as sl
 import control as ct
 
