@@ -4,8 +4,7 @@
 //! in the same run.
 
 use anyhow::Result;
-use maglev::bearing::{k_lsdp, BearingRig};
-use maglev::lti::hadamard_design;
+use maglev::bearing::{hadamard_design, k_lsdp, BearingRig};
 use serde_json::{json, Value};
 use std::time::Instant;
 

@@ -403,14 +403,14 @@ fn the_sampled_loop_is_stable_at_both_spins_with_the_stacks_timing() {
     assert!(radii[0] < radii[1] && radii[1] < radii[2], "{radii:?}");
 }
 
-/// `lti::hadamard::disturbance_response` (what `supervisor design` reports
+/// `bearing::hadamard::disturbance_response` (what `supervisor design` reports
 /// and plots: the closed loop discretised by `c2d_zoh`, the force as an
 /// input) against [`continuous_reference`] (the force as a state, one
 /// matrix exponential of the augmented system): the same response at every
 /// sample of the first 0.1 s (the peak is near 20 ms), at both spins.
 #[test]
 fn the_reported_disturbance_response_is_the_continuous_linear_loop() {
-    use maglev::lti::hadamard::{disturbance_response, DISTURBANCE_STEP_S};
+    use maglev::bearing::hadamard::{disturbance_response, DISTURBANCE_STEP_S};
     let rig = BearingRig::built_in().unwrap();
     let k = &design_k().controller;
     for rpm in [10000.0, 20000.0] {

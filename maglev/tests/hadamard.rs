@@ -14,6 +14,9 @@
 
 use std::f64::consts::PI;
 
+use maglev::bearing::hadamard::{
+    bearing_hadamard_weight, disturbance_peaks, hadamard_design, DisturbancePeaks,
+};
 use maglev::bearing::{self, BearingRig};
 use maglev::lti::hadamard::*;
 use maglev::lti::{

@@ -11,10 +11,10 @@ use crate::bearing_plot::{DesignPlot, DisturbanceTrace, SigmaCurve};
 use anyhow::{bail, Context, Result};
 use maglev::bearing::controller_file::{self, ControllerFile, CHECK_TIMING};
 use maglev::bearing::design::{plant, sampled_closed_loop, timing_name};
-use maglev::bearing::{k_lsdp, BearingRig, OUTPUT_NAMES};
-use maglev::lti::hadamard::{
-    disturbance_response, log_grid, rga_curve, rga_numbers, sigma_curve, DisturbanceResponse,
+use maglev::bearing::{
+    disturbance_response, k_lsdp, BearingRig, DisturbanceResponse, OUTPUT_NAMES,
 };
+use maglev::lti::hadamard::{log_grid, rga_curve, rga_numbers, sigma_curve};
 use maglev::lti::{
     four_block_positive, lsdp_margin, sensitivity_peaks, LtiError, SensitivityPoint,
 };

@@ -9,8 +9,7 @@ use crate::bearing_design::{
 };
 use anyhow::{bail, Context, Result};
 use maglev::bearing::controller_file::ControllerFile;
-use maglev::bearing::BearingRig;
-use maglev::lti::{hadamard_design_on, HadamardOptions};
+use maglev::bearing::{hadamard_design_on, BearingRig, HadamardOptions};
 use serde_json::{json, Value};
 
 /// The design methods of `supervisor design --rig bearing`.

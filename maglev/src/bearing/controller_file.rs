@@ -25,10 +25,11 @@
 
 use super::closed_loop::{ControllerRunner, DiscreteController, Timing};
 use super::design::{rig_spins_rpm, sampled_closed_loop, timing_name, SampledLoop};
+use super::hadamard::HadamardDesign;
 use super::linear::{INPUT_NAMES, OUTPUT_NAMES};
 use super::BearingRig;
 use crate::lti::linalg::C64;
-use crate::lti::{c2d_tustin, HadamardDesign, LsdpDesign, StateSpace};
+use crate::lti::{c2d_tustin, LsdpDesign, StateSpace};
 use crate::rig::{AnyRig, RigError};
 use nalgebra::DMatrix;
 use serde::Deserialize;

@@ -23,6 +23,7 @@
 pub mod closed_loop;
 pub mod controller_file;
 pub mod design;
+pub mod hadamard;
 pub mod linear;
 pub mod sim;
 
@@ -31,6 +32,11 @@ pub use closed_loop::{
 };
 pub use controller_file::{ControllerFile, ControllerFileError, LoadedController};
 pub use design::{k_lsdp, sampled_closed_loop, SampledLoop};
+pub use hadamard::{
+    bearing_hadamard_weight, disturbance_peaks, disturbance_response, hadamard_design,
+    hadamard_design_on, hadamard_design_with, DisturbancePeaks, DisturbanceResponse,
+    HadamardDesign, HadamardOptions, DISTURBANCE_DURATION_S, DISTURBANCE_STEP_S,
+};
 pub use linear::{
     gyroscopic_block, horizontal_block, linear_model, vertical_block, LinearModel, INPUT_NAMES,
     OUTPUT_NAMES, STATE_NAMES,

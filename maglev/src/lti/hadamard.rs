@@ -1,6 +1,10 @@
 //! Hadamard-weighted H∞-Frobenius loop shaping (thesis seed 002, §2.3.1,
 //! §4.1–4.2, appendix C; van Diggelen & Glover 1992/1994) and the reduction
-//! of the controller it yields by balanced truncation.
+//! of the controller it yields by balanced truncation. The plant, the
+//! compensators and the weight are the caller's: [`hadamard_loop_shaping`]
+//! takes them as arguments. The numbers quoted below are those of the
+//! thesis's magnetic bearing, a 24-state shaped plant with 4 inputs and 4
+//! outputs.
 //!
 //! The problem: find `K` stabilising the generalised plant `G` with
 //! `‖W ∘ F_l(G, K)‖∞F ≤ γ`. With the Youla parametrisation built on two
@@ -8,13 +12,13 @@
 //! controller is `K = F_l(J, Q)` and the closed loop is affine in `Q`:
 //! `T = T11 + T12 Q T21`. Vectorising, `W̄ vec T = W̄ vec T11 +
 //! W̄ (T21ᵀ ⊗ T12) vec Q`, a system with one disturbance input `w̄` and the
-//! 16-vector `q = vec Q` as control: the Kronecker plant `Ḡ` (288 states for
-//! the 24-state shaped bearing plant). Its measurement is `w̄` itself
-//! (`C̄2 = 0`, `D̄21 = 1`) and `Ā` is stable, so (2.22) is a
-//! *full-information* H∞ problem: its filter Riccati equation has the
-//! solution `Y = 0`, one Riccati equation per `γ` remains, and the central
-//! `q` rebuilds the state of `Ḡ` by running a copy of it driven by `w̄` and
-//! its own output.
+//! vector `q = vec Q` (16 entries for a 4×4 plant) as control: the
+//! Kronecker plant `Ḡ` (288 states for a 24-state, 4×4 shaped plant). Its
+//! measurement is `w̄` itself (`C̄2 = 0`, `D̄21 = 1`) and `Ā` is stable, so
+//! (2.22) is a *full-information* H∞ problem: its filter Riccati equation
+//! has the solution `Y = 0`, one Riccati equation per `γ` remains, and the
+//! central `q` rebuilds the state of `Ḡ` by running a copy of it driven by
+//! `w̄` and its own output.
 //!
 //! The γ-iteration: with `R = D̄ᵀD̄ − diag(γ²I, 0)` the `γ`-dependence of the
 //! Riccati equation is a rank-`m1` term scaled by `μ = 1/(γ² − γ0²)`
@@ -29,12 +33,12 @@
 //! aims a quarter of the tolerance past the model's root, so that the next
 //! one closes the bracket. With the default relative tolerance 1e-3 that is
 //! 5–10 Riccati equations for α = 0…100 from γ = 25 (reference, two points
-//! for the first secant, the rest in the bracket), where the earlier
-//! version needed 13–17 from γ = 100:
-//! its bisection guard (no step within 2 % of a bracket end) rejected the
-//! regula-falsi point every time, because the root lies within 1 % of the
-//! infeasible end of the first bracket, and turned the iteration into
-//! bisection. Every Riccati solution keeps its residual check.
+//! for the first secant, the rest in the bracket). The regula-falsi point
+//! is accepted up to 1e-6 of the bracket's width from either end: the root
+//! lies within 1 % of the infeasible end of the first bracket, so a guard
+//! refusing steps within 2 % of an end would reject the secant point every
+//! time and reduce the iteration to bisection (13–17 Riccati equations from
+//! γ = 100). Every Riccati solution keeps its residual check.
 //!
 //! Realisation of `K_h`: `Q = vec⁻¹(q)` has 4 copies of the 288 states of
 //! `q` (one per input), `K_h = F_l(J, Q)` the 24 of `J` more: 1176 states,
@@ -43,7 +47,7 @@
 //! Hankel singular values and the balanced truncation are computed on
 //! `K_h,m = F_l(J, vec⁻¹(q_m))` with `q_m` the balanced truncation of `q` to
 //! its numerical order (all Hankel singular values above
-//! [`HadamardOptions::q_hsv_tolerance`] · σ₁, default 1e-8 ≈ √ε, since the
+//! [`HadamardSettings::q_hsv_tolerance`] · σ₁, default 1e-8 ≈ √ε, since the
 //! gramians come from Lyapunov solutions and values below √ε·σ₁ are
 //! rounding): `‖q − q_m‖∞ ≤ 2 Σ_tail` and
 //! `‖Q − Q_m‖∞ ≤ ‖q − q_m‖∞` (the Frobenius norm of `vec⁻¹` is the 2-norm),
@@ -53,16 +57,16 @@
 //! the difference of `K_h,m` and `K_h` is also measured on a frequency grid
 //! (evaluating `K_h = F_l(J, Q)` pointwise from `q`) and reported.
 //!
-//! Why α = 10, 100 failed before, and the fix (checked at γ = 1.01–1.2 γopt):
-//! the 1176-state `K_h` is stable for α = 10 (no pole right of −1; its
-//! eigenvalues computed in full), and so is `q`. The unstable "K_h,m" (pole
-//! +11.9, or +0.03…+500 depending on γ and the cut) came from cutting `q`
-//! at 1e-10·σ₁ on an unscaled realisation: the Lyapunov solutions of `q`
-//! had a noise floor near 1e-6·σ₁ (a plateau of Hankel values ≈ 5e-6), the
-//! states kept under it are rounding, and the "balanced truncation" `q_m`
-//! itself came out unstable (the unstable poles of `K_h,m` were 4-fold:
-//! poles of `q_m` repeated by `vec⁻¹`). The same noise made `K_h`'s Hankel
-//! values from the 9th on move with the cut (σ₉ at α = 0: 0.27…1.04). Now
+//! The cut of `q` and the state scaling (checked at γ = 1.01–1.2 γopt): the
+//! 1176-state `K_h` is stable (for α = 10 no pole right of −1, its
+//! eigenvalues computed in full), and so is `q`. On an unscaled realisation
+//! the Lyapunov solutions of `q` have a noise floor near 1e-6·σ₁ (a plateau
+//! of Hankel values ≈ 5e-6); states kept under it are rounding, and a cut
+//! there (1e-10·σ₁) gives a "balanced truncation" `q_m` that is itself
+//! unstable, whose unstable poles `vec⁻¹` repeats 4-fold in `K_h,m` (pole
+//! +11.9, or +0.03…+500 depending on γ and the cut, for α = 10, 100). The
+//! same noise makes `K_h`'s Hankel values from the 9th on move with the cut
+//! (σ₉ at α = 0: 0.27…1.04). Hence
 //! (1) `q` and `K_h,m` are given an exact power-of-two diagonal state
 //! scaling before their gramians are formed (σ₉…σ₁₄ then agree to 7
 //! digits for every cut 1e-6…1e-8, and σ₁…σ₁₈ lie within 2 % of python's
@@ -73,10 +77,11 @@
 //! `q_truncation_bound` and `kh_realisation_error`; for α = 0, 10, 100 the
 //! cut stays at 1e-8: `q_m` of order 10, 34, 45, `K_h,m` of 64, 160, 204). The
 //! margin (2.28) of the full design never depends on the cut (it comes from
-//! the affine closed loop). `γ = 1.01 γopt` is kept for all α: it gives
+//! the affine closed loop). `γ = 1.01 γopt` ([`DEFAULT_GAMMA_FACTOR`]) gives
 //! stable `K_h,m` for α = 0, 10, 100, and margins within 1 % of Table 4.2
 //! (a larger factor costs margin: α = 0 falls to 0.1379 at 1.05 γopt).
-//! Truncating only the stable part was not needed.
+//! With `K_h,m` stable, the balanced truncation applies to all of it (no
+//! split into stable and unstable parts).
 //!
 //! The full-order margin (2.28) is evaluated from the affine closed loop
 //! `T11 + T12 Q T21` (the 288-state closed loop of `Ḡ` with `q`, reshaped
@@ -90,12 +95,11 @@ use nalgebra::{DMatrix, DVector};
 
 use super::hinf::golden_max_log;
 use super::linalg::{self, C64};
-use super::loopshape::{ncf_margin, shape_plant, LsdpSpec};
+use super::loopshape::{ncf_margin, shape_plant};
 use super::reduce::{balanced_truncation, hankel_singular_values};
 use super::riccati::{care, care_general, CareSolution};
 use super::ss::{FreqEvaluator, StateSpace};
 use super::{analysis::rga_number, c2d_zoh, check_finite, dim_err, LtiError, Result};
-use crate::bearing::{self, BearingRig};
 
 /// Generalised plant (2.20) with `D22 = 0`:
 /// `ẋ = A x + B1 w + B2 u`, `z = C1 x + D11 w + D12 u`, `y = C2 x + D21 w`.
@@ -175,7 +179,7 @@ impl GeneralizedPlant {
     }
 
     /// (4.6) for a strictly proper shaped plant `Ps` (`p` outputs, `m`
-    /// inputs, square for the bearing): inputs `[d1 d2 u1]`, outputs
+    /// inputs): inputs `[d1 d2 u1]`, outputs
     /// `[u1 y1 y1]`, `y1 = d1 + Ps (d2 + u1)`. `F_l(G, K)` is then the
     /// four-block map `[K; I](I − Ps K)⁻¹ [I Ps]` of (2.28).
     pub fn loop_shaping(ps: &StateSpace) -> Result<Self> {
@@ -227,26 +231,6 @@ impl GeneralizedPlant {
             self.b2.ncols(),
         )
     }
-}
-
-/// (4.8–4.9): ones on the 8×8 closed-loop map of the bearing, plus `α` on
-/// the vertical↔horizontal cross terms (axes {0, 1} vs {2, 3}) of the
-/// `d2 → y1` block (rows 4–7, columns 4–7).
-pub fn bearing_hadamard_weight(alpha: f64) -> Result<DMatrix<f64>> {
-    if !(alpha.is_finite() && alpha >= 0.0) {
-        return Err(LtiError::InvalidParameter(format!(
-            "Hadamard weight alpha must be finite and non-negative, got {alpha}"
-        )));
-    }
-    let mut w = DMatrix::from_element(8, 8, 1.0);
-    for i in 0..4 {
-        for j in 0..4 {
-            if (i < 2) != (j < 2) {
-                w[(4 + i, 4 + j)] += alpha;
-            }
-        }
-    }
-    Ok(w)
 }
 
 /// The stabilising gains of the parametrisation `J`: `A + B2 F0` and
@@ -1157,7 +1141,7 @@ pub fn regularity_checks(
     kp: &KroneckerPlant,
 ) -> Result<RegularityChecks> {
     // Exact diagonal state scaling first (a similarity: ranks unchanged;
-    // the shaped plant's entries span 1e-2…1e8).
+    // a shaped plant's entries can span 1e-2…1e8, as the bearing's do).
     let bb = DMatrix::from_fn(gp.nstates(), gp.b1.ncols() + gp.b2.ncols(), |i, j| {
         if j < gp.b1.ncols() {
             gp.b1[(i, j)]
@@ -1262,7 +1246,7 @@ pub fn regularity_checks(
     })
 }
 
-/// RGA number `Σ|Λ(G) − I|` of the disturbance-to-gap map `(I − P K)⁻¹ P`
+/// RGA number `Σ|Λ(G) − I|` of the disturbance-to-output map `(I − P K)⁻¹ P`
 /// (eq. 2.2–2.3) at 1, 10, 100 Hz and its peak over 0.1–1000 Hz.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RgaNumbers {
@@ -1309,87 +1293,51 @@ pub fn rga_numbers(plant: &StateSpace, controller: &StateSpace) -> Result<RgaNum
     })
 }
 
-/// Peaks of the linear response to a step force at one bearing end.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DisturbancePeaks {
-    pub spin_rpm: f64,
-    /// `max_t max(|g_l1|, |g_r1|)`, m.
-    pub vertical_peak: f64,
-    /// `max_t max(|g_l3|, |g_r3|)`, m.
-    pub horizontal_peak: f64,
-}
-
-/// The linear response to a step force at one bearing end: the four gap
-/// deviations every [`DISTURBANCE_STEP_S`] for [`DISTURBANCE_DURATION_S`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct DisturbanceResponse {
-    pub spin_rpm: f64,
-    pub step_s: f64,
-    /// `g_l1, g_r1, g_l3, g_r3` (m) at `t = (k + 1) · step_s`.
-    pub gaps_m: Vec<[f64; 4]>,
-}
-
-impl DisturbanceResponse {
-    pub fn peaks(&self) -> DisturbancePeaks {
-        let (mut pv, mut ph) = (0.0f64, 0.0f64);
-        for g in &self.gaps_m {
-            pv = pv.max(g[0].abs()).max(g[1].abs());
-            ph = ph.max(g[2].abs()).max(g[3].abs());
-        }
-        DisturbancePeaks {
-            spin_rpm: self.spin_rpm,
-            vertical_peak: pv,
-            horizontal_peak: ph,
-        }
-    }
-
-    pub fn t_s(&self) -> Vec<f64> {
-        (1..=self.gaps_m.len())
-            .map(|k| k as f64 * self.step_s)
-            .collect()
-    }
-}
-
-/// Duration and step of the disturbance simulation, s.
-pub const DISTURBANCE_DURATION_S: f64 = 0.5;
-pub const DISTURBANCE_STEP_S: f64 = 5e-5;
-
-/// Peaks of [`disturbance_response`].
-pub fn disturbance_peaks(
-    params: &bearing::BearingParams,
-    spin_rpm: f64,
+/// The loop `u = K y` around a strictly proper continuous `plant` driven by
+/// a disturbance entering its state through `b_w` (`n × m_w`): the system
+/// from the disturbance to the plant's output, states `[x; x_K]`,
+/// `[A + B D_K C, B C_K; B_K C, A_K | b_w; 0; C, 0 | 0]`.
+pub fn disturbance_loop_positive(
+    plant: &StateSpace,
     controller: &StateSpace,
-    force_n: f64,
-) -> Result<DisturbancePeaks> {
-    Ok(disturbance_response(params, spin_rpm, controller, force_n)?.peaks())
-}
-
-/// Linear closed loop of the 12-state bearing at `spin_rpm` with `u = K y`,
-/// a `force_n` N downward step at the left end at t = 0 (column 0 of
-/// `b_force`), exact ZOH stepping for `DISTURBANCE_DURATION_S`.
-pub fn disturbance_response(
-    params: &bearing::BearingParams,
-    spin_rpm: f64,
-    controller: &StateSpace,
-    force_n: f64,
-) -> Result<DisturbanceResponse> {
-    if !(spin_rpm.is_finite() && force_n.is_finite()) {
-        return Err(LtiError::InvalidParameter(
-            "spin and force must be finite".into(),
+    b_w: &DMatrix<f64>,
+) -> Result<StateSpace> {
+    if plant.is_discrete() {
+        return Err(LtiError::Unsupported(
+            "disturbance loop of a discrete plant".into(),
         ));
     }
-    let lm = bearing::linear_model(params, bearing::rpm_to_rad_s(spin_rpm));
-    let (n, nk) = (lm.a.nrows(), controller.nstates());
-    if controller.ninputs() != lm.c.nrows() || controller.noutputs() != lm.b.ncols() {
+    if controller.is_discrete() {
+        return Err(LtiError::SampleTimeMismatch(
+            "disturbance loop: the plant is continuous, the controller discrete".into(),
+        ));
+    }
+    if plant.d().iter().any(|v| *v != 0.0) {
+        return Err(LtiError::Unsupported(
+            "disturbance loop of a plant with feed-through (D ≠ 0)".into(),
+        ));
+    }
+    let (n, nk) = (plant.nstates(), controller.nstates());
+    let (ny, nw) = (plant.noutputs(), b_w.ncols());
+    if controller.ninputs() != ny || controller.noutputs() != plant.ninputs() {
         return Err(dim_err(
-            "disturbance simulation",
+            "disturbance loop",
             format!(
-                "controller is {}x{}, the bearing needs 4x4",
+                "controller is {}x{}, the plant needs {}x{ny}",
                 controller.noutputs(),
-                controller.ninputs()
+                controller.ninputs(),
+                plant.ninputs()
             ),
         ));
     }
+    if b_w.nrows() != n {
+        return Err(dim_err(
+            "disturbance loop",
+            format!("b_w has {} rows, the plant {n} states", b_w.nrows()),
+        ));
+    }
+    check_finite("disturbance input matrix b_w", b_w)?;
+    let (ap, bp, cp) = (plant.a(), plant.b(), plant.c());
     let (ak, bk, ck, dk) = (
         controller.a(),
         controller.b(),
@@ -1397,39 +1345,56 @@ pub fn disturbance_response(
         controller.d(),
     );
     let mut a = DMatrix::zeros(n + nk, n + nk);
-    a.view_mut((0, 0), (n, n))
-        .copy_from(&(&lm.a + &lm.b * dk * &lm.c));
-    a.view_mut((0, n), (n, nk)).copy_from(&(&lm.b * ck));
-    a.view_mut((n, 0), (nk, n)).copy_from(&(bk * &lm.c));
+    a.view_mut((0, 0), (n, n)).copy_from(&(ap + bp * dk * cp));
+    a.view_mut((0, n), (n, nk)).copy_from(&(bp * ck));
+    a.view_mut((n, 0), (nk, n)).copy_from(&(bk * cp));
     a.view_mut((n, n), (nk, nk)).copy_from(ak);
-    let mut b = DMatrix::zeros(n + nk, 1);
-    b.view_mut((0, 0), (n, 1))
-        .copy_from(&(lm.b_force.column(0) * force_n));
-    let mut c = DMatrix::zeros(4, n + nk);
-    c.view_mut((0, 0), (4, n)).copy_from(&lm.c);
-    let cl = StateSpace::new(a, b, c, DMatrix::zeros(4, 1))?;
-    if !cl.is_stable()? {
-        return Err(LtiError::Unstable {
-            what: format!("bearing closed loop at {spin_rpm} rpm"),
-            max_real: cl.stability_abscissa()?,
+    let mut b = DMatrix::zeros(n + nk, nw);
+    b.view_mut((0, 0), (n, nw)).copy_from(b_w);
+    let mut c = DMatrix::zeros(ny, n + nk);
+    c.view_mut((0, 0), (ny, n)).copy_from(cp);
+    StateSpace::new(a, b, c, DMatrix::zeros(ny, nw))
+}
+
+/// The outputs of a continuous `sys` at `t = (k + 1) h`, `k < steps`, for
+/// the constant input `u` from `t = 0` and a zero initial state: exact
+/// (ZOH) stepping, so the samples are those of the continuous response.
+pub fn step_response_zoh(
+    sys: &StateSpace,
+    u: &DVector<f64>,
+    h: f64,
+    steps: usize,
+) -> Result<Vec<DVector<f64>>> {
+    if u.len() != sys.ninputs() {
+        return Err(dim_err(
+            "step response",
+            format!(
+                "u has {} entries, the system {} inputs",
+                u.len(),
+                sys.ninputs()
+            ),
+        ));
+    }
+    if u.iter().any(|v| !v.is_finite()) {
+        return Err(LtiError::NonFinite {
+            what: "step input".into(),
         });
     }
-    let d = c2d_zoh(&cl, DISTURBANCE_STEP_S)?;
-    let steps = (DISTURBANCE_DURATION_S / DISTURBANCE_STEP_S).round() as usize;
-    let mut x = DVector::zeros(n + nk);
-    let u = DVector::from_element(1, 1.0);
-    let bu = d.b() * &u;
-    let mut gaps_m = Vec::with_capacity(steps);
+    let d = c2d_zoh(sys, h)?;
+    let bu = d.b() * u;
+    let du = d.d() * u;
+    let feedthrough = du.iter().any(|v| *v != 0.0);
+    let mut x = DVector::zeros(sys.nstates());
+    let mut ys = Vec::with_capacity(steps);
     for _ in 0..steps {
         x = d.a() * &x + &bu;
-        let y = d.c() * &x;
-        gaps_m.push([y[0], y[1], y[2], y[3]]);
+        let mut y = d.c() * &x;
+        if feedthrough {
+            y += &du;
+        }
+        ys.push(y);
     }
-    Ok(DisturbanceResponse {
-        spin_rpm,
-        step_s: DISTURBANCE_STEP_S,
-        gaps_m,
-    })
+    Ok(ys)
 }
 
 /// Logarithmic grid from `lo` to `hi` (any unit: Hz, rad/s), `points`
@@ -1467,48 +1432,52 @@ pub fn sigma_curve(sys: &StateSpace, hz: &[f64]) -> Result<Vec<Vec<f64>>> {
         .collect()
 }
 
-/// Settings of a design; [`HadamardOptions::thesis`] gives the defaults.
+/// Settings of a synthesis ([`hadamard_loop_shaping`]).
 #[derive(Debug, Clone, PartialEq)]
-pub struct HadamardOptions {
-    pub alpha: f64,
-    /// States kept in `K_h` by balanced truncation (thesis: 24).
+pub struct HadamardSettings {
+    /// States kept in `K_h` by balanced truncation.
     pub reduced_order: usize,
-    /// Design spin, rpm (thesis: 10000).
-    pub spin_rpm: f64,
     /// `γ = gamma_factor · γopt` (> 1: at `γopt` itself the central
     /// controller degenerates).
     pub gamma_factor: f64,
     /// Relative tolerance of the γ-iteration (width of the final bracket).
     pub gamma_rtol: f64,
-    /// First `γ` of the iteration (doubled until feasible). The secant model
-    /// is linear only near the optimum: from 100 the first extrapolation at
-    /// α = 100 overshoots to γ = 4.2 and costs 5 more Riccati equations;
-    /// from 25 (≈ 2.2 γopt for α = 0…100) α = 0 needs 5, α = 100 10.
+    /// First `γ` of the iteration (doubled until feasible); the secant model
+    /// is linear only near the optimum, so a start near it saves Riccati
+    /// equations.
     pub gamma_start: f64,
     /// Hankel singular values of `q` below this times σ₁ are dropped to get
     /// the numerically minimal `q_m` (see the module notes).
     pub q_hsv_tolerance: f64,
-    /// Compute the regularity checks A.1–A.7 (about a second).
+    /// Compute the regularity checks A.1–A.7.
     pub regularity: bool,
 }
 
-impl HadamardOptions {
-    pub fn thesis(alpha: f64, reduced_order: usize) -> Self {
-        HadamardOptions {
-            alpha,
-            reduced_order,
-            spin_rpm: 10000.0,
-            gamma_factor: DEFAULT_GAMMA_FACTOR,
-            gamma_rtol: 1e-3,
-            gamma_start: 25.0,
-            q_hsv_tolerance: 1e-8,
-            regularity: true,
+impl HadamardSettings {
+    /// Refuses a gamma factor not above 1 and a Hankel cut of `q` outside
+    /// (0, 1e-3).
+    pub fn validate(&self) -> Result<()> {
+        if !(self.gamma_factor.is_finite() && self.gamma_factor > 1.0) {
+            return Err(LtiError::InvalidParameter(format!(
+                "gamma factor must exceed 1, got {}",
+                self.gamma_factor
+            )));
         }
+        if !(self.q_hsv_tolerance.is_finite()
+            && self.q_hsv_tolerance > 0.0
+            && self.q_hsv_tolerance < 1e-3)
+        {
+            return Err(LtiError::InvalidParameter(format!(
+                "q Hankel tolerance must lie in (0, 1e-3), got {}",
+                self.q_hsv_tolerance
+            )));
+        }
+        Ok(())
     }
 }
 
 /// Largest relative Hankel cut of `q` tried when the numerically minimal
-/// `q_m` comes out unstable (see [`hadamard_design_with`]).
+/// `q_m` comes out unstable (see [`hadamard_loop_shaping`]).
 pub const Q_HSV_TOLERANCE_MAX: f64 = 1e-5;
 
 /// Default `γ/γopt`.
@@ -1527,10 +1496,9 @@ pub struct HadamardTimings {
     pub total: f64,
 }
 
-/// One Hadamard-weighted loop-shaping design of the bearing.
+/// One Hadamard-weighted loop-shaping synthesis.
 #[derive(Debug, Clone)]
-pub struct HadamardDesign {
-    pub alpha: f64,
+pub struct HadamardSynthesis {
     /// Optimal `γ` of (2.22) (upper bound from the iteration) and the lower
     /// bound bracketing it.
     pub gamma_opt: f64,
@@ -1541,15 +1509,15 @@ pub struct HadamardDesign {
     pub gamma_evaluations: usize,
     /// Achieved `sup_ω ‖W ∘ F_l(G, K_h)‖F` (≤ γ).
     pub weighted_norm: f64,
-    /// States of `Ḡ` (288) and of `q` (288).
+    /// States of `Ḡ` and of `q` (equal; 288 for the bearing).
     pub kronecker_order: usize,
-    /// Order of the realisation `K_h = F_l(J, vec⁻¹ q)` (1176) and of
-    /// `Cpre K_h Cpost` (1188).
+    /// Order of the realisation `K_h = F_l(J, vec⁻¹ q)` (1176 for the
+    /// bearing) and of `Cpre K_h Cpost` (1188).
     pub synthesis_order: usize,
     pub controller_order_full: usize,
     /// Numerical order of `q` and of `K_h,m = F_l(J, vec⁻¹ q_m)`.
     pub q_numerical_order: usize,
-    /// Relative Hankel cut of `q` actually used (≥ the option).
+    /// Relative Hankel cut of `q` actually used (≥ the setting).
     pub q_hsv_cut: f64,
     pub kh_numerical_order: usize,
     /// `2 Σ_tail` of `q`'s truncation, and the largest relative difference
@@ -1559,7 +1527,7 @@ pub struct HadamardDesign {
     /// Largest real part of the poles of `K_h,m`.
     pub kh_abscissa: f64,
     pub reduced_order: usize,
-    /// Order of `K_r = Cpre K_h,r Cpost` (36 for order 24).
+    /// Order of `K_r = Cpre K_h,r Cpost` (36 for the bearing at order 24).
     pub reduced_controller_order: usize,
     /// Hankel singular values of `K_h` (of `K_h,m`, all of them).
     pub hankel_singular_values: Vec<f64>,
@@ -1570,7 +1538,7 @@ pub struct HadamardDesign {
     pub margin_reduced: f64,
     /// Frequency of the full-order margin's peak, rad/s.
     pub margin_full_peak_rad_s: f64,
-    /// RGA number of `(I − P K)⁻¹ P` at the design spin, reduced controller.
+    /// RGA number of `(I − P K)⁻¹ P` on the plant, reduced controller.
     pub rga: RgaNumbers,
     pub regularity: Option<RegularityChecks>,
     /// Relative residual of the final Riccati equation, largest residual of
@@ -1582,7 +1550,7 @@ pub struct HadamardDesign {
     pub k_h: StateSpace,
     /// `K_h` truncated to `reduced_order` states, for the shaped plant.
     pub k_hr: StateSpace,
-    /// `K_r = Cpre K_h,r Cpost`, for `u = K y` on the bearing.
+    /// `K_r = Cpre K_h,r Cpost`, for `u = K y` on the plant.
     pub controller: StateSpace,
     /// `Cpre`, `Cpost`, `Ps` used.
     pub cpre: StateSpace,
@@ -1591,73 +1559,39 @@ pub struct HadamardDesign {
     pub timings: HadamardTimings,
 }
 
-/// The thesis's design (α, 24-state `K_h` for order 24) with the default
-/// options: see [`hadamard_design_with`].
-pub fn hadamard_design(alpha: f64, order: usize) -> Result<HadamardDesign> {
-    hadamard_design_with(&HadamardOptions::thesis(alpha, order))
-}
-
-/// [`hadamard_design_on`] the built-in bearing.
-pub fn hadamard_design_with(opts: &HadamardOptions) -> Result<HadamardDesign> {
-    let rig = BearingRig::built_in()
-        .map_err(|e| LtiError::InvalidParameter(format!("built-in bearing rig: {e}")))?;
-    hadamard_design_on(&rig.params(), opts)
-}
-
-/// Hadamard-weighted H∞-Frobenius loop shaping of the bearing with
-/// `params` at `opts.spin_rpm`: `Ps = Cpost P Cpre` with the thesis's
-/// compensators, generalised plant (4.6), weight (4.8–4.9), Kronecker
-/// plant, γ-iteration, central `q`, `K_h = F_l(J, vec⁻¹ q)`, balanced
-/// truncation, margins (2.28) and RGA numbers.
-pub fn hadamard_design_on(
-    params: &bearing::BearingParams,
-    opts: &HadamardOptions,
-) -> Result<HadamardDesign> {
+/// Hadamard-weighted H∞-Frobenius loop shaping of `plant` (continuous,
+/// strictly proper, `u = K y`) with the compensators `cpre`, `cpost` and the
+/// weight `w` on the closed-loop map of (4.6): `Ps = Cpost P Cpre`,
+/// generalised plant (4.6), Kronecker plant, γ-iteration, central `q`,
+/// `K_h = F_l(J, vec⁻¹ q)`, balanced truncation, margins (2.28) and RGA
+/// numbers of `(I − P K)⁻¹ P`.
+pub fn hadamard_loop_shaping(
+    plant: &StateSpace,
+    cpre: &StateSpace,
+    cpost: &StateSpace,
+    w: &DMatrix<f64>,
+    settings: &HadamardSettings,
+) -> Result<HadamardSynthesis> {
     let t0 = Instant::now();
-    if !(opts.gamma_factor.is_finite() && opts.gamma_factor > 1.0) {
-        return Err(LtiError::InvalidParameter(format!(
-            "gamma factor must exceed 1, got {}",
-            opts.gamma_factor
-        )));
-    }
-    if !(opts.q_hsv_tolerance.is_finite()
-        && opts.q_hsv_tolerance > 0.0
-        && opts.q_hsv_tolerance < 1e-3)
-    {
-        return Err(LtiError::InvalidParameter(format!(
-            "q Hankel tolerance must lie in (0, 1e-3), got {}",
-            opts.q_hsv_tolerance
-        )));
-    }
-    if !opts.spin_rpm.is_finite() {
-        return Err(LtiError::InvalidParameter("spin must be finite".into()));
-    }
-    let w = bearing_hadamard_weight(opts.alpha)?;
-    let lm = bearing::linear_model(params, bearing::rpm_to_rad_s(opts.spin_rpm));
-    let plant = StateSpace::new(lm.a, lm.b, lm.c, lm.d)?;
-    let spec = LsdpSpec::thesis();
-    let cv = spec.vertical.cpre.to_state_space()?;
-    let ch = spec.horizontal.cpre.to_state_space()?;
-    let cpre = super::ss::block_diag(&[&cv, &cv, &ch, &ch])?;
-    let cpost = StateSpace::scalar_gain(spec.vertical.cpost_gain, 4)?;
-    let ps = shape_plant(&cpost, &plant, &cpre)?;
+    settings.validate()?;
+    let ps = shape_plant(cpost, plant, cpre)?;
     let gp = GeneralizedPlant::loop_shaping(&ps)?;
     let par = lq_parametrisation(&gp)?;
-    let kp = kronecker_plant(&gp, &par, &w)?;
+    let kp = kronecker_plant(&gp, &par, w)?;
     let fi = kp.weighted();
     let (_, _, p2, m2) = gp.sizes();
     let t_setup = t0.elapsed().as_secs_f64();
 
     let t1 = Instant::now();
-    let regularity = if opts.regularity {
-        Some(regularity_checks(&gp, &par, &w, &kp)?)
+    let regularity = if settings.regularity {
+        Some(regularity_checks(&gp, &par, w, &kp)?)
     } else {
         None
     };
     let t_reg = t1.elapsed().as_secs_f64();
 
     let t2 = Instant::now();
-    let search = fi_gamma_search(&fi, opts.gamma_start, opts.gamma_rtol, 40)?;
+    let search = fi_gamma_search(&fi, settings.gamma_start, settings.gamma_rtol, 40)?;
     let riccati_residual_max = search
         .steps
         .iter()
@@ -1666,7 +1600,7 @@ pub fn hadamard_design_on(
     let t_gamma = t2.elapsed().as_secs_f64();
 
     let t3 = Instant::now();
-    let gamma = opts.gamma_factor * search.gamma_opt;
+    let gamma = settings.gamma_factor * search.gamma_opt;
     let ric = fi.riccati(gamma)?;
     if ric.x_eig_min < -1e-9 * ric.x_eig_max.abs().max(1.0) {
         return Err(LtiError::NoStabilizingSolution(format!(
@@ -1715,20 +1649,21 @@ pub fn hadamard_design_on(
     drop(kh_full);
 
     // Numerically minimal q, K_h,m, balanced truncation. The cut starts at
-    // `opts.q_hsv_tolerance` (≈ √ε: the gramians come from Lyapunov
+    // `settings.q_hsv_tolerance` (≈ √ε: the gramians come from Lyapunov
     // solutions, so Hankel values below √ε·σ₁ are rounding noise and the
     // states behind them are not a reliable realisation) and moves up a
     // decade at a time, to at most `Q_HSV_TOLERANCE_MAX`, while `q_m` or
-    // `K_h,m` has an unstable pole (always a spurious pole of `q_m`,
-    // repeated by `vec⁻¹`: the full `q` and the 1176-state `K_h` are stable).
-    // Both go through an exact diagonal (power-of-two) state scaling first:
-    // the shaped plant's entries span 1e-2…1e8, and without it the Lyapunov
-    // solutions lose enough accuracy that `K_h`'s Hankel values from the 9th
-    // on moved by 30 % with the cut of `q` (0.27…1.04 for σ₉ at α = 0).
+    // `K_h,m` has an unstable pole (on the bearing always a spurious pole of
+    // `q_m`, repeated by `vec⁻¹`: the full `q` and the 1176-state `K_h` are
+    // stable). Both go through an exact diagonal (power-of-two) state
+    // scaling first: the bearing's shaped plant has entries over 1e-2…1e8,
+    // and without the scaling the Lyapunov solutions lose enough accuracy
+    // that `K_h`'s Hankel values from the 9th on move by 30 % with the cut
+    // of `q` (0.27…1.04 for σ₉ at α = 0).
     let q = diagonally_scaled(&q)?;
     let q_hsv = hankel_singular_values(&q)?;
     let s1 = q_hsv.first().copied().unwrap_or(0.0);
-    let mut q_tol = opts.q_hsv_tolerance;
+    let mut q_tol = settings.q_hsv_tolerance;
     let (rq, qbt, kh_m) = loop {
         let rq = q_hsv.iter().filter(|s| **s > q_tol * s1).count().max(1);
         let qbt = balanced_truncation(&q, rq)?;
@@ -1761,18 +1696,17 @@ pub fn hadamard_design_on(
             max_real: kh_m.stability_abscissa()?,
         });
     }
-    let bt = balanced_truncation(&kh_m, opts.reduced_order)?;
+    let bt = balanced_truncation(&kh_m, settings.reduced_order)?;
     let k_hr = bt.reduced;
-    let controller = cpre.mul(&k_hr.mul(&cpost)?)?;
+    let controller = cpre.mul(&k_hr.mul(cpost)?)?;
     let t_red = t5.elapsed().as_secs_f64();
 
     let t6 = Instant::now();
     let margin_reduced = ncf_margin(&ps, &k_hr)?;
-    let rga = rga_numbers(&plant, &controller)?;
+    let rga = rga_numbers(plant, &controller)?;
     let t_an = t6.elapsed().as_secs_f64();
 
-    Ok(HadamardDesign {
-        alpha: opts.alpha,
+    Ok(HadamardSynthesis {
         gamma_opt: search.gamma_opt,
         gamma_lower: search.gamma_infeasible,
         gamma,
@@ -1787,7 +1721,7 @@ pub fn hadamard_design_on(
         q_truncation_bound: qbt.error_bound,
         kh_realisation_error: kh_err,
         kh_abscissa: kh_m.stability_abscissa()?,
-        reduced_order: opts.reduced_order,
+        reduced_order: settings.reduced_order,
         reduced_controller_order: controller.nstates(),
         hankel_singular_values: bt.hankel_singular_values,
         error_bound: bt.error_bound,
@@ -1801,8 +1735,8 @@ pub fn hadamard_design_on(
         k_h: kh_m,
         k_hr,
         controller,
-        cpre,
-        cpost,
+        cpre: cpre.clone(),
+        cpost: cpost.clone(),
         shaped_plant: ps,
         timings: HadamardTimings {
             setup: t_setup,

@@ -26,9 +26,7 @@ pub use analysis::{
     rga, rga_number, sensitivity_peaks, Iso14839Zone, SensitivityPeak, SensitivityPoint,
 };
 pub use discretize::{c2d_tustin, c2d_zoh};
-pub use hadamard::{
-    hadamard_design, hadamard_design_on, hadamard_design_with, HadamardDesign, HadamardOptions,
-};
+pub use hadamard::{hadamard_loop_shaping, HadamardSettings, HadamardSynthesis};
 pub use hinf::{hinf_norm, HinfNorm};
 pub use loopshape::{
     central_controller, closed_loop_poles_positive, four_block_positive, lsdp_design,
