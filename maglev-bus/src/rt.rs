@@ -4,6 +4,11 @@
 
 use std::io;
 
+use thread_priority::{
+    set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy, ThreadPriority,
+    ThreadPriorityValue, ThreadSchedulePolicy,
+};
+
 use crate::error::BusError;
 
 fn rt_error(what: String, hint: &'static str) -> BusError {
@@ -42,20 +47,65 @@ pub fn lock_memory() -> Result<(), BusError> {
     Ok(())
 }
 
+/// SCHED_FIFO as `thread-priority` names it.
+const FIFO: ThreadSchedulePolicy =
+    ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo);
+
+const FIFO_HINT: &str = "grant CAP_SYS_NICE (`setcap cap_sys_nice+ep <binary>`), raise rtprio (`ulimit -r 99`, rtprio in /etc/security/limits.conf), or run with --rt off";
+
 fn check_fifo_priority(prio: i32) -> Result<(), BusError> {
-    // SAFETY: plain syscalls.
-    let (min, max) = unsafe {
-        (
-            libc::sched_get_priority_min(libc::SCHED_FIFO),
-            libc::sched_get_priority_max(libc::SCHED_FIFO),
-        )
+    // sched_get_priority_min/max(SCHED_FIFO), through thread-priority.
+    let edge = |r: Result<i32, thread_priority::Error>| {
+        r.map_err(|e| BusError::Rt {
+            what: "query the SCHED_FIFO priority range".to_string(),
+            source: priority_io_error(e),
+            hint: "sched_get_priority_min/max(SCHED_FIFO) should always work on Linux",
+        })
     };
+    let min = edge(ThreadPriority::min_value_for_policy(FIFO))?;
+    let max = edge(ThreadPriority::max_value_for_policy(FIFO))?;
     if prio < min || prio > max {
         return Err(BusError::InvalidArgument(format!(
             "SCHED_FIFO priority {prio} is outside {min}..={max}"
         )));
     }
     Ok(())
+}
+
+/// A `thread-priority` error as the `io::Error` it stands for: the errno
+/// itself when the system refused, so the message reads as before
+/// ("Operation not permitted (os error 1)").
+fn priority_io_error(e: thread_priority::Error) -> io::Error {
+    match e {
+        thread_priority::Error::OS(code) => io::Error::from_raw_os_error(code),
+        other => io::Error::other(format!("thread-priority: {other}")),
+    }
+}
+
+/// Maps a failure of `set_thread_priority_and_policy` for `prio` into
+/// [`BusError`], naming the priority and what to do.
+fn fifo_error(prio: i32, e: thread_priority::Error) -> BusError {
+    let what = format!("set SCHED_FIFO priority {prio}");
+    match e {
+        thread_priority::Error::OS(_) => BusError::Rt {
+            what,
+            source: priority_io_error(e),
+            hint: FIFO_HINT,
+        },
+        thread_priority::Error::PriorityNotInRange(range) => {
+            BusError::InvalidArgument(format!(
+                "SCHED_FIFO priority {prio} is outside {}..={}",
+                range.start(),
+                range.end()
+            ))
+        }
+        // Priority/Ffi: thread-priority could not express the request.
+        other => BusError::Rt {
+            what,
+            source: priority_io_error(other),
+            hint: "thread-priority could not express this priority; this is a bug in maglev-bus, please report it",
+        },
+    }
 }
 
 fn check_cpu(cpu: usize) -> Result<(), BusError> {
@@ -71,18 +121,30 @@ fn check_cpu(cpu: usize) -> Result<(), BusError> {
 /// Switches the calling thread to SCHED_FIFO at `prio` (1..=99 on Linux).
 pub fn set_fifo_priority(prio: i32) -> Result<(), BusError> {
     check_fifo_priority(prio)?;
-    let param = libc::sched_param {
-        sched_priority: prio,
-    };
-    // SAFETY: `param` is a valid sched_param; pid 0 is the calling thread.
-    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-    if rc != 0 {
-        return Err(rt_error(
-            format!("set SCHED_FIFO priority {prio}"),
-            "grant CAP_SYS_NICE (`setcap cap_sys_nice+ep <binary>`), raise rtprio (`ulimit -r 99`, rtprio in /etc/security/limits.conf), or run with --rt off",
-        ));
-    }
-    Ok(())
+    // For a real-time policy thread-priority passes a `Crossplatform` value
+    // through unchanged as sched_priority (`ThreadPriority::to_posix` only
+    // checks it against sched_get_priority_min/max; the 0..=99 → niceness
+    // scaling is for the normal policies), so the thread gets exactly
+    // `prio`. `ThreadPriority::Os` would say so more plainly, but its value
+    // cannot be built on Unix (private field, constructor on Windows only).
+    let value = u8::try_from(prio)
+        .ok()
+        .and_then(|p| ThreadPriorityValue::try_from(p).ok())
+        .ok_or_else(|| {
+            BusError::InvalidArgument(format!(
+                "SCHED_FIFO priority {prio} is outside {}..={}",
+                ThreadPriorityValue::MIN,
+                ThreadPriorityValue::MAX
+            ))
+        })?;
+    // pthread_setschedparam(pthread_self(), SCHED_FIFO, ..): the calling
+    // thread only, as sched_setscheduler(0, ..) did.
+    set_thread_priority_and_policy(
+        thread_native_id(),
+        ThreadPriority::Crossplatform(value),
+        FIFO,
+    )
+    .map_err(|e| fifo_error(prio, e))
 }
 
 /// Pins the calling thread to CPU `cpu`.
@@ -258,6 +320,63 @@ mod tests {
             pin_to_cpu(1 << 20),
             Err(BusError::InvalidArgument(_))
         ));
+    }
+
+    /// The policy and priority of the calling thread, read back with libc
+    /// (not through thread-priority, which set them).
+    fn own_policy_and_priority() -> (i32, i32) {
+        // SAFETY: pid 0 is the calling thread; `param` is a valid out-pointer.
+        unsafe {
+            let policy = libc::sched_getscheduler(0);
+            let mut param = libc::sched_param { sched_priority: -1 };
+            assert_eq!(libc::sched_getparam(0, &mut param), 0);
+            (policy, param.sched_priority)
+        }
+    }
+
+    #[test]
+    fn fifo_priority_is_exactly_the_one_asked_for() {
+        let before = own_policy_and_priority();
+        for prio in [1, 10, 50, 99] {
+            // A thread of its own, which ends with its SCHED_FIFO.
+            let got = std::thread::spawn(move || match set_fifo_priority(prio) {
+                Err(BusError::Rt { source, .. }) if source.raw_os_error() == Some(libc::EPERM) => {
+                    None
+                }
+                r => {
+                    r.unwrap();
+                    Some(own_policy_and_priority())
+                }
+            })
+            .join()
+            .unwrap();
+            match got {
+                None => {
+                    eprintln!("skipped: SCHED_FIFO refused (EPERM); run as root or with CAP_SYS_NICE to check it");
+                    return;
+                }
+                Some(got) => assert_eq!(got, (libc::SCHED_FIFO, prio), "priority {prio}"),
+            }
+        }
+        // Only the calling thread changed.
+        assert_eq!(own_policy_and_priority(), before);
+    }
+
+    #[test]
+    fn refusal_names_the_priority_and_the_remedy() {
+        let e = fifo_error(10, thread_priority::Error::OS(libc::EPERM)).to_string();
+        assert!(
+            e.starts_with("cannot set SCHED_FIFO priority 10: ")
+                && e.contains("os error 1")
+                && e.contains("CAP_SYS_NICE"),
+            "{e}"
+        );
+        match fifo_error(0, thread_priority::Error::PriorityNotInRange(1..=99)) {
+            BusError::InvalidArgument(m) => {
+                assert!(m.contains("priority 0 is outside 1..=99"), "{m}")
+            }
+            other => panic!("{other}"),
+        }
     }
 
     #[test]

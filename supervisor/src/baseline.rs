@@ -11,17 +11,17 @@
 //! format) with a label saying what actually ran.
 
 use anyhow::{anyhow, bail, Context};
+use crossbeam::channel::{self, RecvTimeoutError};
 use iceoryx2::prelude::ZeroCopySend;
 use maglev_bus::bus::Topic;
-use maglev_runtime::child::{die_with_parent, ready_and_wait_for_start, START_WORD};
 use maglev_bus::rt::{pin_to_cpu, set_fifo_priority, set_timer_slack_ns};
 use maglev_bus::stats::{LatencyHistogram, HIST_BUCKETS};
 use maglev_bus::{monotonic_ns, BusNode, FixedRate, RtMode, StackName, Wake};
+use maglev_runtime::child::{die_with_parent, ready_and_wait_for_start, START_WORD};
 use serde::{Deserialize, Serialize};
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 /// One baseline measurement and what produced it.
@@ -487,7 +487,10 @@ pub fn iceoryx2_hop_with_exe(
     let _guard = maglev_bus::CleanOnDrop(&stack);
 
     let cpus = [cores[0], cores[1 % cores.len()]];
-    let (tx, rx) = mpsc::channel::<(usize, String)>();
+    // The probes print a few lines (warnings, READY, one result), and
+    // `wait_for` reads all the time they run: 1024 lines of room means a
+    // reader thread never blocks a probe's writes for long.
+    let (tx, rx) = channel::bounded::<(usize, String)>(1024);
     let mut probes = Vec::new();
     for (idx, role) in [HopRole::Sub, HopRole::Pub].into_iter().enumerate() {
         let cpu = if role == HopRole::Pub {
@@ -552,8 +555,8 @@ pub fn iceoryx2_hop_with_exe(
                     }
                     continue;
                 }
-                Err(mpsc::RecvTimeoutError::Timeout) => {}
-                Err(mpsc::RecvTimeoutError::Disconnected) => {
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => {
                     bail!("both hop probes closed their output before {what}: see their messages above")
                 }
             }

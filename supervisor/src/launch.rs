@@ -2,14 +2,22 @@
 //! (see `maglev_runtime::child`).
 
 use anyhow::{anyhow, bail, Context};
+use crossbeam::channel::{self, Receiver, RecvTimeoutError, Sender};
 use maglev_runtime::child::{ClockMode, READY_LINE, START_WORD};
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 pub const CHILDREN: [&str; 3] = ["plant-proc", "sensor-proc", "control-proc"];
+
+/// Lines from the children's stdout that may wait for the supervisor. A
+/// child prints only `READY` there, so 1024 is far more than a handshake
+/// ever queues; and since the supervisor reads only during a handshake,
+/// a reader never waits on a full channel but drops the line instead
+/// (nobody would read it), so it never stops draining the pipe and never
+/// blocks the child's writes, however much it prints.
+const LINES_BOUND: usize = 1024;
 
 /// Where the child binaries are: beside the supervisor's own executable.
 pub fn default_bin_dir() -> anyhow::Result<PathBuf> {
@@ -23,15 +31,19 @@ pub fn default_bin_dir() -> anyhow::Result<PathBuf> {
 }
 
 /// Refuses to start unless every child binary exists. Started by `cargo
-/// run` (which sets `CARGO` and `CARGO_MANIFEST_DIR`), it first builds the
+/// run -p supervisor` (which sets `CARGO`, `CARGO_MANIFEST_DIR` and
+/// `CARGO_PKG_NAME`) from a cargo target directory, it first builds the
 /// missing ones with the same cargo, profile and target directory, so that
-/// `cargo run -p supervisor` works on a fresh clone.
+/// the README's run command works on a fresh clone. A supervisor that only
+/// inherited those variables (a test's child, say) does not build.
 pub fn check_binaries(dir: &Path) -> anyhow::Result<()> {
+    let ours = std::env::var("CARGO_PKG_NAME").is_ok_and(|p| p == env!("CARGO_PKG_NAME"));
+    let in_target = dir
+        .parent()
+        .is_some_and(|t| t.join("CACHEDIR.TAG").is_file());
     let cargo = std::env::var_os("CARGO").zip(std::env::var_os("CARGO_MANIFEST_DIR"));
-    check_binaries_with(
-        dir,
-        cargo.as_ref().map(|(c, m)| (Path::new(c), Path::new(m))),
-    )
+    let cargo = cargo.filter(|_| ours && in_target);
+    check_binaries_with(dir, cargo.as_ref().map(|(c, m)| (Path::new(c), Path::new(m))))
 }
 
 /// [`check_binaries`] with `cargo` and the manifest directory given.
@@ -115,14 +127,14 @@ pub struct Children {
     pub procs: Vec<ChildProc>,
     dir: PathBuf,
     cfg: ChildConfig,
-    lines_tx: mpsc::Sender<(usize, String)>,
-    lines: mpsc::Receiver<(usize, String)>,
+    lines_tx: Sender<(usize, String)>,
+    lines: Receiver<(usize, String)>,
 }
 
 impl Children {
     /// Starts all three and waits until each has printed READY.
     pub fn start(dir: &Path, cfg: &ChildConfig, timeout: Duration) -> anyhow::Result<Children> {
-        let (lines_tx, lines) = mpsc::channel::<(usize, String)>();
+        let (lines_tx, lines) = channel::bounded::<(usize, String)>(LINES_BOUND);
         let mut children = Children {
             procs: Vec::new(),
             dir: dir.to_path_buf(),
@@ -180,9 +192,10 @@ impl Children {
             let tx = self.lines_tx.clone();
             std::thread::spawn(move || {
                 // Drain to the end even when nobody listens any more, so a
-                // child never writes into a closed pipe.
+                // child never writes into a closed pipe; never wait on a
+                // full channel (see LINES_BOUND), so it never blocks either.
                 for line in BufReader::new(out).lines().map_while(Result::ok) {
-                    let _ = tx.send((idx, line));
+                    let _ = tx.try_send((idx, line));
                 }
             });
         }
@@ -222,7 +235,7 @@ impl Children {
             match self.lines.recv_timeout(left.min(Duration::from_millis(50))) {
                 Ok((idx, line)) if line.trim() == READY_LINE => ready[idx] = true,
                 Ok(_) => {}
-                Err(mpsc::RecvTimeoutError::Timeout) if left.is_zero() => {
+                Err(RecvTimeoutError::Timeout) if left.is_zero() => {
                     let late: Vec<&str> = CHILDREN
                         .iter()
                         .zip(ready)
@@ -248,6 +261,9 @@ impl Children {
             }
         }
         let restarts = self.procs[idx].restarts + 1;
+        // Lines queued since the last handshake: nobody read them, and an
+        // empty channel leaves the new child's READY all the room.
+        while self.lines.try_recv().is_ok() {}
         let fresh = self.spawn(idx)?;
         self.procs[idx] = fresh;
         self.procs[idx].restarts = restarts;
