@@ -1,22 +1,57 @@
 //! Joins the three streams of one tick (plant state, measurement, command)
 //! into one recording row, by sequence number.
 
-use crate::samples::{Command, Measurement, PlantState};
-use maglev::record::Row;
+use maglev::rigs::{Rig, Sample};
 use std::collections::BTreeMap;
 
-#[derive(Debug, Default, Clone, Copy)]
-struct Parts {
-    state: Option<PlantState>,
-    meas: Option<Measurement>,
-    cmd: Option<Command>,
+/// Columns a row may have, for every rig.
+pub const MAX_COLUMNS: usize = 16;
+
+/// One recording row: the rig's columns, in order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Row {
+    pub seq: u64,
+    pub values: [f64; MAX_COLUMNS],
+    pub len: usize,
+}
+
+impl Row {
+    pub fn values(&self) -> &[f64] {
+        &self.values[..self.len]
+    }
+
+    /// Appends the row as CSV.
+    pub fn write_csv(&self, out: &mut String) {
+        maglev::record::write_csv(self.values(), out);
+    }
+}
+
+struct Parts<R: Rig> {
+    state: Option<R::State>,
+    meas: Option<R::Measurement>,
+    cmd: Option<R::Command>,
+}
+
+impl<R: Rig> Default for Parts<R> {
+    fn default() -> Self {
+        Parts {
+            state: None,
+            meas: None,
+            cmd: None,
+        }
+    }
+}
+
+impl<R: Rig> Parts<R> {
+    fn whole(&self) -> bool {
+        self.state.is_some() && self.meas.is_some() && self.cmd.is_some()
+    }
 }
 
 /// Buffers samples until a tick is complete, then yields its row in order.
-#[derive(Debug)]
-pub struct Joiner {
-    pending: BTreeMap<u64, Parts>,
-    period_s: f64,
+pub struct Joiner<R: Rig> {
+    rig: R,
+    pending: BTreeMap<u64, Parts<R>>,
     /// Rows whose parts did not all arrive (real time: dropped samples, or
     /// ticks the plant was frozen through).
     pub incomplete: u64,
@@ -24,62 +59,63 @@ pub struct Joiner {
     emitted: Option<u64>,
 }
 
-impl Joiner {
-    /// `period_s`: the sensor period; a row's time is its tick times it,
-    /// exactly as `RigFile::tick_time` computes it.
-    pub fn new(period_s: f64) -> Joiner {
+impl<R: Rig> Joiner<R> {
+    /// A row's time is its tick times the rig's period.
+    pub fn new(rig: &R) -> Joiner<R> {
+        assert!(
+            R::COLUMNS.len() <= MAX_COLUMNS,
+            "a rig has at most {MAX_COLUMNS} columns"
+        );
         Joiner {
+            rig: rig.clone(),
             pending: BTreeMap::new(),
-            period_s,
             incomplete: 0,
             emitted: None,
         }
     }
 
     /// The entry of tick `seq`, or `None` when its row is already out.
-    fn entry(&mut self, seq: u64) -> Option<&mut Parts> {
+    fn entry(&mut self, seq: u64) -> Option<&mut Parts<R>> {
         if self.emitted.is_some_and(|e| seq <= e) {
             return None;
         }
         Some(self.pending.entry(seq).or_default())
     }
 
-    pub fn state(&mut self, s: &PlantState) {
-        if let Some(p) = self.entry(s.seq) {
+    pub fn state(&mut self, s: &R::State) {
+        if let Some(p) = self.entry(s.seq()) {
             p.state = Some(*s);
         }
     }
 
-    pub fn measurement(&mut self, m: &Measurement) {
-        if let Some(p) = self.entry(m.seq) {
+    pub fn measurement(&mut self, m: &R::Measurement) {
+        if let Some(p) = self.entry(m.seq()) {
             p.meas = Some(*m);
         }
     }
 
-    pub fn command(&mut self, c: &Command) {
-        if let Some(p) = self.entry(c.seq) {
+    pub fn command(&mut self, c: &R::Command) {
+        if let Some(p) = self.entry(c.seq()) {
             p.cmd = Some(*c);
         }
     }
 
     /// Whether tick `seq` has all three parts.
     pub fn complete(&self, seq: u64) -> bool {
-        self.pending
-            .get(&seq)
-            .is_some_and(|p| p.state.is_some() && p.meas.is_some() && p.cmd.is_some())
+        self.pending.get(&seq).is_some_and(Parts::whole)
     }
 
     /// What tick `seq` still lacks, in path order.
     pub fn missing(&self, seq: u64) -> Vec<&'static str> {
-        let p = self.pending.get(&seq).copied().unwrap_or_default();
         let mut out = Vec::new();
-        if p.state.is_none() {
+        let p = self.pending.get(&seq);
+        if p.is_none_or(|p| p.state.is_none()) {
             out.push("plant state");
         }
-        if p.meas.is_none() {
+        if p.is_none_or(|p| p.meas.is_none()) {
             out.push("measurement");
         }
-        if p.cmd.is_none() {
+        if p.is_none_or(|p| p.cmd.is_none()) {
             out.push("command");
         }
         out
@@ -90,22 +126,36 @@ impl Joiner {
     pub fn flush(&mut self, keep: u64, mut emit: impl FnMut(Row)) {
         let newest = self.pending.keys().next_back().copied().unwrap_or(0);
         while let Some((&seq, parts)) = self.pending.first_key_value() {
-            let whole = parts.state.is_some() && parts.meas.is_some() && parts.cmd.is_some();
+            let whole = parts.whole();
             if !whole && seq + keep > newest {
                 break;
             }
-            let parts = *parts;
-            self.pending.remove(&seq);
+            let Some(parts) = self.pending.remove(&seq) else {
+                break;
+            };
             self.emitted = Some(seq);
-            if parts.state.is_none() {
+            let Some(state) = parts.state else {
                 // A row without the plant's state has no time or truth: skip it.
                 self.incomplete += 1;
                 continue;
-            }
+            };
             if !whole {
                 self.incomplete += 1;
             }
-            emit(row(&parts, seq as f64 * self.period_s));
+            let mut row = Row {
+                seq,
+                values: [f64::NAN; MAX_COLUMNS],
+                len: R::COLUMNS.len(),
+            };
+            let t_s = seq as f64 * self.rig.period_s();
+            self.rig.row(
+                t_s,
+                &state,
+                parts.meas.as_ref(),
+                parts.cmd.as_ref(),
+                &mut row.values,
+            );
+            emit(row);
         }
     }
 
@@ -115,33 +165,31 @@ impl Joiner {
     }
 }
 
-fn row(p: &Parts, t_s: f64) -> Row {
-    let nan = f64::NAN;
-    let s = p.state.unwrap_or_default();
-    Row {
-        t_s,
-        gap_m: s.gap_m,
-        velocity_m_s: s.velocity_m_s,
-        current_a: s.current_a,
-        voltage_v: s.voltage_v,
-        reference_m: p.cmd.map_or(nan, |c| c.reference_m),
-        force_n: s.force_n,
-        gap_meas_m: p.meas.map_or(nan, |m| m.gap_m),
-        velocity_meas_m_s: p.meas.map_or(nan, |m| m.velocity_m_s),
-        current_meas_a: p.meas.map_or(nan, |m| m.current_a),
-        command_v: p.cmd.map_or(nan, |c| c.voltage_v),
-        amp_mean_v: s.applied.mean_voltage_v,
-        amp_safe: f64::from(s.applied.safe),
-    }
+/// The CSV header of rig `R`'s recording.
+pub fn header<R: Rig>() -> String {
+    let mut h = R::COLUMNS.join(",");
+    h.push('\n');
+    h
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use maglev::rig::RigFile;
+    use maglev::rigs::suspension::{Command, Measurement, PlantState};
+
+    fn col(r: &Row, name: &str) -> f64 {
+        let i = RigFile::COLUMNS.iter().position(|c| *c == name).unwrap();
+        r.values()[i]
+    }
+
+    fn joiner() -> Joiner<RigFile> {
+        Joiner::new(&RigFile::load("suspension").unwrap())
+    }
 
     #[test]
     fn rows_come_out_in_order_once_complete() {
-        let mut j = Joiner::new(0.0002);
+        let mut j = joiner();
         let mut out = vec![];
         for seq in [1u64, 0] {
             j.state(&PlantState {
@@ -170,14 +218,14 @@ mod tests {
         });
         j.flush(100, |r| out.push(r));
         assert_eq!(out.len(), 2);
-        assert_eq!(out[0].command_v, 24.0);
-        assert_eq!(out[1].t_s, 0.0002);
-        assert_eq!(out[1].gap_meas_m, 0.0061);
+        assert_eq!(col(&out[0], "command_v"), 24.0);
+        assert_eq!(col(&out[1], "t_s"), 0.0002);
+        assert_eq!(col(&out[1], "gap_meas_m"), 0.0061);
     }
 
     #[test]
     fn parts_arriving_after_their_row_are_dropped() {
-        let mut j = Joiner::new(0.0002);
+        let mut j = joiner();
         let mut out = vec![];
         j.state(&PlantState {
             seq: 0,
@@ -204,7 +252,7 @@ mod tests {
 
     #[test]
     fn stale_incomplete_rows_are_emitted_with_nan() {
-        let mut j = Joiner::new(0.0002);
+        let mut j = joiner();
         let mut out = vec![];
         j.state(&PlantState {
             seq: 0,
@@ -218,7 +266,7 @@ mod tests {
         }
         j.flush(3, |r| out.push(r));
         assert_eq!(out.len(), 3);
-        assert!(out[0].command_v.is_nan());
+        assert!(col(&out[0], "command_v").is_nan());
         assert_eq!(j.incomplete, 3);
     }
 }

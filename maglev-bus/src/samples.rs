@@ -128,31 +128,54 @@ pub const TELEMETRY_LATENCY: [&str; 5] = [
     "hops.sensor_to_actuator",
 ];
 
-/// Supervisor → monitors and recorders, decimated (100 Hz): the newest tick
-/// it has joined, the process table and the latest latency summary.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+/// Values a telemetry sample carries: the columns of the rig's recording.
+pub const TELEMETRY_VALUES: usize = crate::join::MAX_COLUMNS;
+
+/// Supervisor → monitors and recorders, decimated (100 Hz): the newest row
+/// it has joined (the rig's recording columns, `values[0]` is `t_s`), the
+/// process table and the latest latency summary.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("maglev::Telemetry")]
 #[repr(C)]
 pub struct Telemetry {
     pub seq: u64,
-    /// Run time of the row, s.
-    pub t_s: f64,
-    pub gap_m: f64,
-    pub velocity_m_s: f64,
-    pub current_a: f64,
-    pub voltage_v: f64,
-    pub reference_m: f64,
-    pub force_n: f64,
-    pub gap_meas_m: f64,
-    pub velocity_meas_m_s: f64,
-    pub current_meas_a: f64,
-    pub command_v: f64,
-    pub amp_mean_v: f64,
-    pub amp_safe: u32,
+    /// [`maglev::rig::RigKind::code`] of the rig: it names the values.
+    pub kind: u32,
+    /// How many of `values` are the rig's columns.
+    pub len: u32,
+    pub values: [f64; TELEMETRY_VALUES],
     /// [`proc_state`] of the run: 0 running, 2 stopping.
     pub run_state: u32,
+    pub _pad: u32,
     /// plant-proc, sensor-proc, control-proc.
     pub procs: [ProcInfo; 3],
     /// See [`TELEMETRY_LATENCY`].
     pub latency: [LatencyBrief; 5],
+}
+
+impl Default for Telemetry {
+    fn default() -> Self {
+        Telemetry {
+            seq: 0,
+            kind: 0,
+            len: 0,
+            values: [f64::NAN; TELEMETRY_VALUES],
+            run_state: 0,
+            _pad: 0,
+            procs: [ProcInfo::default(); 3],
+            latency: [LatencyBrief::default(); 5],
+        }
+    }
+}
+
+impl Telemetry {
+    /// Run time of the row, s.
+    pub fn t_s(&self) -> f64 {
+        self.values[0]
+    }
+
+    /// The rig's values.
+    pub fn values(&self) -> &[f64] {
+        &self.values[..(self.len as usize).min(TELEMETRY_VALUES)]
+    }
 }

@@ -96,8 +96,10 @@ pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<
         },
         ClockMode::Realtime => {
             let mut rate = FixedRate::new(started.epoch_ns, period_ns, 0)?;
-            // A restarted plant joins the running stack at the current tick.
+            // A restarted plant joins the running stack at the current tick,
+            // and numbers its states on from there.
             rate.skip_to_now();
+            lp.run = rate.next_k();
             let mut drive = drives.latest()?.unwrap_or_else(|| rig.initial_drive());
             loop {
                 let t = rate.wait_next();

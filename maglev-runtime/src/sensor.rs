@@ -87,6 +87,11 @@ pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<
                 let Some(s) = states.latest()?.filter(|s| s.seq() >= next) else {
                     continue;
                 };
+                // A sensor that joins a running stack (a restart) starts at
+                // the state it finds, having missed nothing of its own.
+                if stats.stats.wakeup.count == 0 {
+                    next = s.seq();
+                }
                 let t_sample = monotonic_ns();
                 tx.send(&sensors.measure(s.seq(), &s, t_sample))?;
                 let st = &mut stats.stats;

@@ -38,7 +38,8 @@ pub struct Row {
 }
 
 impl Row {
-    fn values(&self) -> [f64; 13] {
+    /// The values in [`COLUMNS`] order.
+    pub fn values(&self) -> [f64; 13] {
         [
             self.t_s,
             self.gap_m,
@@ -56,17 +57,22 @@ impl Row {
         ]
     }
 
-    /// Appends the row as CSV (shortest round-trip decimal form, so equal
-    /// runs give equal bytes).
+    /// Appends the row as CSV.
     pub fn write_csv(&self, out: &mut String) {
-        for (n, v) in self.values().iter().enumerate() {
-            if n > 0 {
-                out.push(',');
-            }
-            let _ = write!(out, "{v}");
-        }
-        out.push('\n');
+        write_csv(&self.values(), out);
     }
+}
+
+/// Appends `values` as one CSV line (shortest round-trip decimal form, so
+/// equal runs give equal bytes).
+pub fn write_csv(values: &[f64], out: &mut String) {
+    for (n, v) in values.iter().enumerate() {
+        if n > 0 {
+            out.push(',');
+        }
+        let _ = write!(out, "{v}");
+    }
+    out.push('\n');
 }
 
 pub fn header() -> String {
@@ -110,6 +116,14 @@ impl Recording {
             }
         }
         Ok(Recording { columns, data })
+    }
+
+    /// The rows, each in column order.
+    pub fn rows(&self) -> Vec<Vec<f64>> {
+        let n = self.data.first().map_or(0, Vec::len);
+        (0..n)
+            .map(|r| self.data.iter().map(|c| c[r]).collect())
+            .collect()
     }
 
     pub fn column(&self, name: &str) -> Option<&[f64]> {

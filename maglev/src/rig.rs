@@ -197,6 +197,18 @@ pub enum RigKind {
 }
 
 impl RigKind {
+    /// Every kind, in the order of their codes.
+    pub const ALL: [RigKind; 3] = [RigKind::Suspension, RigKind::PushPull, RigKind::Bearing];
+
+    /// A number for samples that cross the bus.
+    pub fn code(self) -> u32 {
+        self as u32
+    }
+
+    pub fn from_code(code: u32) -> Option<RigKind> {
+        Self::ALL.get(code as usize).copied()
+    }
+
     pub fn as_str(self) -> &'static str {
         match self {
             RigKind::Suspension => "suspension",

@@ -1,22 +1,20 @@
-//! The supervisor's logic as a library: starting a stack's processes,
-//! driving a run in either clock, recording it, and the design report.
-//! `main.rs` only parses the command line.
+//! The supervisor's logic as a library; `main.rs` only parses the command
+//! line.
+//!
+//! - [`stack`]: control of a running stack: start and watch the children,
+//!   restart them, drive the run in either clock, record it, serve `ctl`
+//!   and the telemetry, detach as a daemon.
+//! - [`tools`]: what is built on top: designs and their reports and plots,
+//!   the push-pull tuner, the latency report and its baselines, the monitor.
+//!
+//! Both are re-exported here by module name (`supervisor::run`, …).
 
-pub mod baseline;
-pub mod bearing_compare;
-pub mod bearing_design;
-pub mod bearing_plot;
-pub mod bearing_run;
-pub mod ctl;
-pub mod daemon;
-pub mod design;
-pub mod design_args;
-pub mod hadamard_design;
-pub mod latency;
-pub mod launch;
-pub mod monitor;
 pub mod output;
-pub mod plot;
-pub mod run;
-pub mod tune;
-pub mod watch;
+pub mod stack;
+pub mod tools;
+
+pub use stack::{ctl, daemon, launch, placement, run, watch};
+pub use tools::{
+    baseline, bearing_compare, bearing_design, bearing_plot, design, design_args, hadamard_design,
+    latency, monitor, plot, tune,
+};

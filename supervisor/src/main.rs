@@ -3,8 +3,10 @@
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use maglev::rig::{AnyRig, RigFile};
-use maglev_runtime::child::ClockMode;
+use maglev::rigs::registry::RigVisitor;
+use maglev::rigs::Rig;
 use maglev_bus::{RtMode, StackName, Trigger};
+use maglev_runtime::child::ClockMode;
 use std::path::PathBuf;
 use supervisor::{design, latency, launch, run};
 
@@ -196,6 +198,47 @@ enum Cmd {
     },
 }
 
+/// `supervisor run` on whichever rig the rig file describes.
+struct RunCommand {
+    args: run::RunArgs,
+    daemon: bool,
+    pid_file: Option<PathBuf>,
+}
+
+impl RigVisitor for RunCommand {
+    type Output = anyhow::Result<()>;
+
+    fn visit<R: Rig>(self, rig: R) -> anyhow::Result<()> {
+        let clock = self.args.clock;
+        let plan = run::plan(rig, self.args)?;
+        eprintln!(
+            "supervisor: stack '{}', rig '{}' ({}), {} clock, {}; watch it with `supervisor monitor --name {}`",
+            plan.stack,
+            plan.rig.name(),
+            R::KIND.as_str(),
+            clock.as_str(),
+            match plan.ticks {
+                Some(n) => format!("{:.3} s", n as f64 * plan.rig.period_s()),
+                None => "until stopped (Ctrl-C)".to_string(),
+            },
+            plan.stack
+        );
+        if self.daemon {
+            return supervisor::daemon::detach(&plan.stack, self.pid_file);
+        }
+        let _pid = self
+            .pid_file
+            .map(supervisor::daemon::PidFile::create)
+            .transpose()?;
+        let s = run::run(&plan)?;
+        supervisor::output::print(&run::summary_text(&s))?;
+        if !s.problems.is_empty() {
+            anyhow::bail!("{}", s.problems.join("; "));
+        }
+        Ok(())
+    }
+}
+
 fn main() {
     let cli = Cli::parse();
     if let Err(e) = dispatch(cli) {
@@ -241,56 +284,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             controller,
         } => {
             maglev_bus::install_shutdown_handler()?;
-            if let Ok(AnyRig::Bearing(b)) = AnyRig::load(&rig) {
-                if trigger != Trigger::Event {
-                    anyhow::bail!(
-                        "the bearing's controller is woken by each measurement: --trigger event"
-                    );
-                }
-                if reference.is_some() || force.is_some() || daemon || seed.is_some() {
-                    anyhow::bail!(
-                        "--reference, --force, --seed and --daemon are for the suspension rig; \
-                         the bearing's disturbances and spin are in its rig file"
-                    );
-                }
-                let Some(controller) = controller else {
-                    anyhow::bail!(
-                        "the bearing rig needs --controller FILE (write one with `supervisor design --rig bearing --out FILE`)"
-                    );
-                };
-                let Some(duration_s) = duration else {
-                    anyhow::bail!("the bearing rig needs --duration SECONDS");
-                };
-                let s = supervisor::bearing_run::run(
-                    &b,
-                    &supervisor::bearing_run::BearingRunArgs {
-                        rig_arg: rig.clone(),
-                        name,
-                        controller,
-                        duration_s,
-                        record,
-                        bin_dir: launch::default_bin_dir()?,
-                        clock,
-                        rt,
-                        // Lock-step ignores placement, as for the suspension.
-                        placement: match clock {
-                            ClockMode::Realtime => supervisor::bearing_run::realtime_placement(
-                                rt,
-                                cores.as_deref().map(run::parse_cores).transpose()?,
-                                priority,
-                            )?,
-                            ClockMode::Lockstep => Default::default(),
-                        },
-                    },
-                )?;
-                supervisor::output::print(&supervisor::bearing_run::summary_text(&s))?;
-                return Ok(());
-            }
-            if controller.is_some() {
-                anyhow::bail!("--controller is for the bearing rig");
-            }
-            let plan = run::plan(run::RunArgs {
-                rig,
+            let args = run::RunArgs {
+                rig: rig.clone(),
                 name,
                 clock,
                 duration,
@@ -301,34 +296,18 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 rt,
                 bin_dir: launch::default_bin_dir()?,
                 trigger,
-                cores: cores.as_deref().map(run::parse_cores).transpose()?,
+                cores: cores
+                    .as_deref()
+                    .map(supervisor::placement::parse_cores)
+                    .transpose()?,
                 priority,
-            })?;
-            eprintln!(
-                "supervisor: stack '{}', rig '{}', {} clock, {}",
-                plan.stack,
-                plan.rig.rig.name,
-                clock.as_str(),
-                match plan.ticks {
-                    Some(n) => format!("{:.3} s", n as f64 / plan.rig.sensors.rate_hz),
-                    None => "until stopped (Ctrl-C)".to_string(),
-                }
-            );
-            if daemon {
-                return supervisor::daemon::detach(&plan.stack, pid_file);
-            }
-            let _pid = pid_file
-                .map(supervisor::daemon::PidFile::create)
-                .transpose()?;
-            let s = run::run(&plan)?;
-            eprintln!(
-                "supervisor: {:.3} s simulated in {:.3} s, {} rows recorded ({} incomplete), {} supervisor overruns",
-                s.sim_time_s, s.wall_time_s, s.rows, s.incomplete_rows, s.overruns
-            );
-            if !s.problems.is_empty() {
-                anyhow::bail!("{}", s.problems.join("; "));
-            }
-            Ok(())
+                controller,
+            };
+            AnyRig::load(&rig)?.visit(RunCommand {
+                args,
+                daemon,
+                pid_file,
+            })
         }
         Cmd::Latency {
             rig,
@@ -350,7 +329,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 name,
                 duration_s: duration,
                 load,
-                cores: cores.as_deref().map(run::parse_cores).transpose()?,
+                cores: cores
+                    .as_deref()
+                    .map(supervisor::placement::parse_cores)
+                    .transpose()?,
                 trigger,
                 rt,
                 priority,

@@ -344,7 +344,7 @@ fn run_in_processes(rig_path: &std::path::Path, k_path: &std::path::Path, tag: &
             rec.to_str().expect("utf-8"),
         ],
     );
-    let rows = supervisor::bearing_run::read_recording(&rec).expect("recording");
+    let rows = maglev_tests::read_recording(&rec).rows();
 
     let rig_text = std::fs::read_to_string(rig_path).expect("rig");
     let rig = BearingRig::parse(&rig_text, "test").expect("rig");
@@ -378,32 +378,36 @@ fn run_in_processes(rig_path: &std::path::Path, k_path: &std::path::Path, tag: &
     peak
 }
 
+/// Without `--controller` the bearing runs the thesis's `K_LSDP`, designed
+/// for the rig: the recording equals a run with the file `design --out`
+/// writes, bit for bit. A controller file that is not there, and what the
+/// bearing does not take (a reference, a force), are refused before
+/// anything starts.
 #[test]
-fn the_bearing_run_refuses_a_missing_controller_and_a_timer_trigger() {
-    let out = supervisor(&[
-        "run",
-        "--rig",
-        "bearing",
-        "--clock",
-        "lockstep",
-        "--duration",
-        "0.1",
-    ]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--controller"));
-    let out = supervisor(&[
-        "run",
-        "--rig",
-        "bearing",
-        "--duration",
-        "0.1",
-        "--trigger",
-        "timer",
-        "--controller",
-        "x.toml",
-    ]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--trigger event"));
+fn the_bearing_runs_k_lsdp_by_default_and_refuses_what_it_cannot_take() {
+    let dir = scratch("bearing-default");
+    let k = dir.join("k.toml");
+    design_to(std::path::Path::new("bearing"), &k, &[]);
+    let run = |tag: &str, extra: &[&str]| {
+        let csv = dir.join(format!("{tag}.csv"));
+        let mut args = vec![
+            "--rig",
+            "bearing",
+            "--clock",
+            "lockstep",
+            "--duration",
+            "0.2",
+            "--record",
+            csv.to_str().expect("utf-8"),
+        ];
+        args.extend_from_slice(extra);
+        maglev_tests::run_ok(&maglev_tests::unique_name(tag), &args);
+        std::fs::read(&csv).expect("recording")
+    };
+    let default = run("bdef", &[]);
+    let file = run("bfile", &["--controller", k.to_str().expect("utf-8")]);
+    assert!(default.len() > 10_000);
+    assert!(default == file, "the default is not K_LSDP");
     for clock in ["lockstep", "realtime"] {
         let out = supervisor(&[
             "run",
@@ -419,6 +423,15 @@ fn the_bearing_run_refuses_a_missing_controller_and_a_timer_trigger() {
         assert!(!out.status.success());
         assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/k.toml"));
     }
+    for (flag, value, says) in [
+        ("--reference", "const:0.1mm", "takes no reference"),
+        ("--force", "const:1N", "takes no external force"),
+    ] {
+        let out = supervisor(&["run", "--rig", "bearing", "--duration", "0.1", flag, value]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(says), "{flag}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// The bearing in real time: the plant on its own 5 kHz deadlines, sensor
@@ -463,7 +476,7 @@ fn the_bearing_runs_in_real_time_and_reports_its_loop() {
     ] {
         assert!(stdout.contains(want), "{want}: {stdout}");
     }
-    let rows = supervisor::bearing_run::read_recording(&rec).expect("recording");
+    let rows = maglev_tests::read_recording(&rec).rows();
     assert_eq!(rows.len(), 3000, "one row per tick of the rig's time");
     for (i, r) in rows.iter().enumerate() {
         assert!((r[0] - i as f64 * 2e-4).abs() < 1e-9, "row {i}: t {}", r[0]);
@@ -493,58 +506,6 @@ fn the_bearing_runs_in_real_time_and_reports_its_loop() {
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("no command count in: {line}"));
     assert!(commands > 1000, "{line}");
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// A process of a real-time bearing stack killed mid-run: the run ends
-/// with an error naming it, no child outlives the supervisor, and nothing
-/// of the stack is left in /dev/shm.
-#[test]
-fn a_killed_bearing_process_ends_the_real_time_run_and_leaves_nothing() {
-    use maglev_tests::{bin_dir, children_of, pid_of, wait_exit, wait_for};
-    use std::time::Duration;
-    let dir = scratch("bearing-kill");
-    let rig_path = linear_rig(&dir, "10000.0");
-    let k = dir.join("k_lsdp.toml");
-    design_to(&rig_path, &k, &[]);
-    let name = maglev_tests::unique_name("brgkill");
-    let mut sup = std::process::Command::new(bin_dir().join("supervisor"))
-        .args([
-            "run",
-            "--rig",
-            rig_path.to_str().expect("utf-8"),
-            "--name",
-            &name,
-            "--rt",
-            "off",
-            "--controller",
-            k.to_str().expect("utf-8"),
-            "--duration",
-            "30",
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("supervisor");
-    assert!(
-        wait_for(|| children_of(&name).len() == 3, Duration::from_secs(10)),
-        "children did not start"
-    );
-    std::thread::sleep(Duration::from_millis(500));
-    let victim = pid_of(&name, "control-proc");
-    // SAFETY: SIGKILL to a process of this test's own stack.
-    unsafe { libc::kill(victim as libc::pid_t, libc::SIGKILL) };
-    let status = wait_exit(&mut sup, Duration::from_secs(10));
-    let mut err = String::new();
-    std::io::Read::read_to_string(&mut sup.stderr.take().expect("stderr"), &mut err)
-        .expect("stderr");
-    assert_eq!(status.code(), Some(1), "{err}");
-    assert!(err.contains("control-proc exited"), "{err}");
-    assert!(
-        children_of(&name).is_empty(),
-        "children outlived the supervisor"
-    );
-    maglev_tests::assert_nothing_left(&name);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

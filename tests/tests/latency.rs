@@ -210,9 +210,14 @@ fn the_bearing_is_measured_against_the_same_baselines() {
     assert!(String::from_utf8_lossy(&out.stdout).contains("budgets: sensor period 200 µs;"));
     assert_nothing_left(&name);
     assert_nothing_left(&format!("{name}-hop"));
-    // Without a controller file: refused, naming the flag.
-    let out = latency(&unique_name("latc"), &["--rig", "bearing"], &[]);
+    // A controller file that is not there: refused, naming it, before
+    // anything runs (without one the bearing runs K_LSDP).
+    let out = latency(
+        &unique_name("latc"),
+        &["--rig", "bearing", "--controller", "/nonexistent/k.toml"],
+        &[],
+    );
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--controller"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/k.toml"));
     let _ = std::fs::remove_dir_all(&dir);
 }

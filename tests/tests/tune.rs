@@ -138,14 +138,25 @@ fn bad_rig_files_and_targets_are_refused_before_anything_runs() {
     let out = supervisor(&["tune", "--rig", "suspension"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("push-pull"));
-    // The four-process stack refuses a push-pull rig by its kind.
-    let out = supervisor(&["run", "--rig", "pushpull", "--duration", "1"]);
-    assert!(!out.status.success());
-    assert!(
-        String::from_utf8_lossy(&out.stderr).contains("pushpull rig"),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    // `run` refuses the same rig file, and what the axis does not take.
+    let rig_arg = rig.to_str().expect("utf-8");
+    for (args, says) in [
+        (
+            vec!["run", "--rig", rig_arg, "--duration", "1"],
+            "relay_curent_a",
+        ),
+        (
+            vec!["run", "--rig", "pushpull", "--reference", "const:0mm"],
+            "takes no reference",
+        ),
+    ] {
+        let out = supervisor(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(says),
+            "{args:?}: {err}"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

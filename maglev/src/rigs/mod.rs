@@ -16,7 +16,7 @@ pub mod suspension;
 pub use iceoryx2_bb_derive_macros::ZeroCopySend;
 pub use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
-use crate::rig::RigKind;
+use crate::rig::{RealtimeSection, RigKind, SupervisionSection};
 use std::fmt::Debug;
 
 /// Supervisor → plant (and controller): the inputs for sensor tick `tick`.
@@ -134,13 +134,61 @@ pub struct ControllerChoice {
     pub file: Option<String>,
 }
 
+/// The command a state says the plant applies from its tick on, with the
+/// timestamps of its path (0: not taken), for the supervisor's hops.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Applied {
+    /// The measurement it answers; `None`: no command acts (none yet, or
+    /// the watchdog's or the controller's safe state).
+    pub seq: Option<u64>,
+    pub t_sensor_sample_ns: u64,
+    pub t_ctrl_publish_ns: u64,
+    pub t_plant_receive_ns: u64,
+    /// When the plant applied it; a new value marks a new application.
+    pub t_apply_ns: u64,
+}
+
+/// A measurement's timestamps (0: not taken).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MeasurementStamps {
+    pub t_state_publish_ns: u64,
+    pub t_sample_ns: u64,
+}
+
+/// A command's timestamps (0: not taken).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct CommandStamps {
+    pub t_sample_ns: u64,
+    pub t_receive_ns: u64,
+    pub t_publish_ns: u64,
+}
+
+/// One chart of a monitor: columns of the recording drawn together, each
+/// times `scale`, in `unit`, as (column, label).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Chart {
+    pub traces: &'static [(&'static str, &'static str)],
+    pub scale: f64,
+    pub unit: &'static str,
+    pub decimals: usize,
+}
+
 /// A rig kind: what the runtime needs to run it in processes, in either
-/// clock.
+/// clock, and what the supervisor records, shows and accepts of it.
 pub trait Rig: Clone + Debug + Send + 'static {
     const KIND: RigKind;
     const TOPICS: Topics;
     const SENSOR_CLOCK: SensorClock;
     const STATE_NUMBERING: StateNumbering;
+    /// The recording's columns, one row per tick (the first is `t_s`);
+    /// telemetry carries the same values.
+    const COLUMNS: &'static [&'static str];
+    /// Columns that hold a flag (0 or 1).
+    const FLAGS: &'static [&'static str];
+    /// The flag that says the amplifiers are in their safe state.
+    const SAFE_FLAG: Option<&'static str>;
+    /// What a monitor draws.
+    const CHARTS: &'static [Chart];
     type State: StateSample;
     type Measurement: MeasurementSample;
     type Command: Sample;
@@ -152,12 +200,58 @@ pub trait Rig: Clone + Debug + Send + 'static {
 
     /// The tick of plant, sensors and controller, ns.
     fn period_ns(&self) -> u64;
+    /// The same, s: a row's time is its tick times it.
+    fn period_s(&self) -> f64;
+    /// The amplifier's switching period (the suspension's chopper), s;
+    /// `None`: it follows every command.
+    fn amplifier_period_s(&self) -> Option<f64> {
+        None
+    }
+    /// The rig file's `[rig] name`.
+    fn name(&self) -> &str;
+    /// How the supervisor watches and restarts the children.
+    fn supervision(&self) -> SupervisionSection {
+        SupervisionSection::default()
+    }
+    /// Where the children run in real time, if the rig file says.
+    fn realtime(&self) -> Option<RealtimeSection> {
+        None
+    }
+    /// The open interval a reference may take, m; `None`: the rig takes none.
+    fn reference_range(&self) -> Option<(f64, f64)> {
+        None
+    }
+    /// The largest external force the rig accepts, N; `None`: it takes none.
+    fn force_limit(&self) -> Option<f64> {
+        None
+    }
+    /// Fills `out[..COLUMNS.len()]` with the row of tick `t_s`; what is
+    /// missing is NaN.
+    fn row(
+        &self,
+        t_s: f64,
+        s: &Self::State,
+        m: Option<&Self::Measurement>,
+        c: Option<&Self::Command>,
+        out: &mut [f64],
+    );
+    /// The command `s` says is applied.
+    fn applied(s: &Self::State) -> Applied;
+    fn measurement_stamps(m: &Self::Measurement) -> MeasurementStamps;
+    fn command_stamps(c: &Self::Command) -> CommandStamps;
+    /// What the supervisor sends the controller before a plain run starts
+    /// (the push-pull axis: the PD law of its design); `None`: nothing.
+    fn initial_param(&self) -> Option<Self::Param> {
+        None
+    }
     /// A command answering a state more than this many ticks old is
     /// dropped and the plant goes to its safe state; `None`: the plant's
     /// amplifier model has a watchdog of its own.
     fn watchdog_ticks(&self) -> Option<u64>;
     /// The drive before the supervisor's first one arrives.
-    fn initial_drive(&self) -> Drive;
+    fn initial_drive(&self) -> Drive {
+        Drive::default()
+    }
     fn plant(&self) -> Self::Plant;
     /// `seed`: overrides the rig file's noise seed.
     fn sensors(&self, seed: Option<u64>) -> Self::Sensors;

@@ -7,8 +7,12 @@ mod samples;
 
 pub use samples::{BearingCommand, BearingMeasurement, BearingState};
 
-use super::{ControllerChoice, Drive, PlantTick, Rig, SensorClock, StateNumbering, Topics};
+use super::{
+    Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick, Rig,
+    SensorClock, StateNumbering, Topics,
+};
 use crate::bearing::{controller_file, BearingRig, BearingSim, ControllerRunner};
+use crate::rig::RealtimeSection;
 use crate::rig::RigKind;
 
 /// A command answering a state more than this many control periods old
@@ -27,6 +31,61 @@ impl Rig for BearingRig {
     };
     const SENSOR_CLOCK: SensorClock = SensorClock::Event;
     const STATE_NUMBERING: StateNumbering = StateNumbering::RigTicks;
+    /// The state sampled at t, the current deviations, the voltages
+    /// applied from t on (the answer to the previous tick), touch-downs so far.
+    const COLUMNS: &'static [&'static str] = &[
+        "t_s",
+        "g_l1_m",
+        "g_r1_m",
+        "g_l3_m",
+        "g_r3_m",
+        "i_l1_a",
+        "i_r1_a",
+        "i_l3_a",
+        "i_r3_a",
+        "e_l1_v",
+        "e_r1_v",
+        "e_l3_v",
+        "e_r3_v",
+        "touchdowns",
+    ];
+    const FLAGS: &'static [&'static str] = &[];
+    const SAFE_FLAG: Option<&'static str> = None;
+    const CHARTS: &'static [Chart] = &[
+        Chart {
+            traces: &[
+                ("g_l1_m", "gap l1"),
+                ("g_r1_m", "r1"),
+                ("g_l3_m", "l3"),
+                ("g_r3_m", "r3"),
+            ],
+            scale: 1e6,
+            unit: "µm",
+            decimals: 1,
+        },
+        Chart {
+            traces: &[
+                ("i_l1_a", "current l1"),
+                ("i_r1_a", "r1"),
+                ("i_l3_a", "l3"),
+                ("i_r3_a", "r3"),
+            ],
+            scale: 1.0,
+            unit: "A",
+            decimals: 3,
+        },
+        Chart {
+            traces: &[
+                ("e_l1_v", "voltage l1"),
+                ("e_r1_v", "r1"),
+                ("e_l3_v", "l3"),
+                ("e_r3_v", "r3"),
+            ],
+            scale: 1.0,
+            unit: "V",
+            decimals: 2,
+        },
+    ];
     type State = BearingState;
     type Measurement = BearingMeasurement;
     type Command = BearingCommand;
@@ -43,8 +102,74 @@ impl Rig for BearingRig {
         Some(WATCHDOG_TICKS)
     }
 
-    fn initial_drive(&self) -> Drive {
-        Drive::default()
+    fn period_s(&self) -> f64 {
+        self.control_period_s()
+    }
+
+    fn name(&self) -> &str {
+        &self.rig.name
+    }
+
+    /// SCHED_FIFO 80 on the first two cores: the rotor's unstable time
+    /// constant (about 10 ms) leaves no room for an unprioritised loop.
+    fn realtime(&self) -> Option<RealtimeSection> {
+        Some(RealtimeSection {
+            priority: 80,
+            cores: vec![0, 1],
+        })
+    }
+
+    fn row(
+        &self,
+        t_s: f64,
+        s: &BearingState,
+        _m: Option<&BearingMeasurement>,
+        _c: Option<&BearingCommand>,
+        out: &mut [f64],
+    ) {
+        let (g, i, e) = (s.gaps_m, s.current_deviations_a, s.applied_v);
+        let values = [
+            t_s,
+            g[0],
+            g[1],
+            g[2],
+            g[3],
+            i[0],
+            i[1],
+            i[2],
+            i[3],
+            e[0],
+            e[1],
+            e[2],
+            e[3],
+            s.touchdowns as f64,
+        ];
+        out[..values.len()].copy_from_slice(&values);
+    }
+
+    fn applied(s: &BearingState) -> Applied {
+        Applied {
+            seq: (s.applied_seq != u64::MAX).then_some(s.applied_seq),
+            t_sensor_sample_ns: s.applied_sensor_sample_ns,
+            t_ctrl_publish_ns: s.applied_ctrl_publish_ns,
+            t_plant_receive_ns: 0,
+            t_apply_ns: s.t_publish_ns,
+        }
+    }
+
+    fn measurement_stamps(m: &BearingMeasurement) -> MeasurementStamps {
+        MeasurementStamps {
+            t_state_publish_ns: m.t_plant_publish_ns,
+            t_sample_ns: m.t_sensor_sample_ns,
+        }
+    }
+
+    fn command_stamps(c: &BearingCommand) -> CommandStamps {
+        CommandStamps {
+            t_sample_ns: c.t_sensor_sample_ns,
+            t_receive_ns: c.t_ctrl_receive_ns,
+            t_publish_ns: c.t_ctrl_publish_ns,
+        }
     }
 
     fn plant(&self) -> BearingPlant {
@@ -61,15 +186,23 @@ impl Rig for BearingRig {
         BearingSensors
     }
 
-    /// Refuses wrong dimensions, non-finite entries and a loop this rig's
-    /// plant makes unstable, before the stack starts.
+    /// A controller file, or the thesis's `K_LSDP` designed for this rig
+    /// when none is given. Refuses wrong dimensions, non-finite entries and
+    /// a loop this rig's plant makes unstable, before the stack starts.
     fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<BearingControl> {
-        let Some(path) = choice.file.as_deref() else {
-            anyhow::bail!(
-                "the bearing rig needs --controller FILE (write one with `supervisor design --rig bearing --out FILE`)"
-            );
+        let loaded = match choice.file.as_deref() {
+            Some(path) => controller_file::load_for_rig(path, self)?,
+            None => {
+                let design = crate::bearing::k_lsdp(self)?;
+                let file = controller_file::ControllerFile::from_lsdp(
+                    &design,
+                    self,
+                    "built-in K_LSDP",
+                    None,
+                )?;
+                controller_file::load_for_rig(&file.to_toml(), self)?
+            }
         };
-        let loaded = controller_file::load_for_rig(path, self)?;
         Ok(BearingControl {
             runner: loaded.runner(),
             u: [0.0; 4],
@@ -129,6 +262,7 @@ impl super::Sensors<BearingRig> for BearingSensors {
         BearingMeasurement {
             seq,
             t_sim_ns: s.t_sim_ns,
+            t_plant_publish_ns: s.t_publish_ns,
             t_sensor_sample_ns: now_ns,
             gaps_m: s.gaps_m,
         }
@@ -151,12 +285,13 @@ impl super::Controller<BearingRig> for BearingControl {
         &self,
         m: &BearingMeasurement,
         _drive: &Drive,
-        _t_receive_ns: u64,
+        t_receive_ns: u64,
         t_publish_ns: u64,
     ) -> BearingCommand {
         BearingCommand {
             seq: m.seq,
             t_sensor_sample_ns: m.t_sensor_sample_ns,
+            t_ctrl_receive_ns: t_receive_ns,
             t_ctrl_publish_ns: t_publish_ns,
             voltages_v: self.u,
         }
@@ -167,6 +302,7 @@ impl super::Controller<BearingRig> for BearingControl {
         BearingCommand {
             seq,
             t_sensor_sample_ns: 0,
+            t_ctrl_receive_ns: now_ns,
             t_ctrl_publish_ns: now_ns,
             voltages_v: [0.0; 4],
         }

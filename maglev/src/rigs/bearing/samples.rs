@@ -38,6 +38,8 @@ pub struct BearingState {
 pub struct BearingMeasurement {
     pub seq: u64,
     pub t_sim_ns: u64,
+    /// When the state it read was published.
+    pub t_plant_publish_ns: u64,
     pub t_sensor_sample_ns: u64,
     pub gaps_m: [f64; 4],
 }
@@ -50,6 +52,7 @@ pub struct BearingMeasurement {
 pub struct BearingCommand {
     pub seq: u64,
     pub t_sensor_sample_ns: u64,
+    pub t_ctrl_receive_ns: u64,
     pub t_ctrl_publish_ns: u64,
     pub voltages_v: [f64; 4],
 }

@@ -8,7 +8,11 @@ mod samples;
 pub use samples::{law_kind, TuneLaw};
 
 use super::suspension::{AppliedCommand, Command, Measurement, PlantState};
-use super::{ControllerChoice, Drive, PlantTick, Rig, SensorClock, StateNumbering, Topics};
+use super::{
+    Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick, Rig,
+    SensorClock, StateNumbering, Topics,
+};
+use crate::pushpull::SensorCalibration;
 use crate::pushpull::{
     DisplacementSensor, Law, LawError, LawOutput, LawRunner, PushPullRig, PushPullSim,
 };
@@ -34,6 +38,42 @@ impl Rig for PushPullRig {
         phase_ns: SENSOR_PHASE_NS,
     };
     const STATE_NUMBERING: StateNumbering = StateNumbering::WallClock;
+    const COLUMNS: &'static [&'static str] = &[
+        "t_s",
+        "x_m",
+        "velocity_m_s",
+        "current_p_a",
+        "current_n_a",
+        "force_n",
+        "x_meas_m",
+        "command_p_a",
+        "command_n_a",
+        "bias_p_a",
+        "reference_m",
+        "amp_safe",
+    ];
+    const FLAGS: &'static [&'static str] = &["amp_safe"];
+    const SAFE_FLAG: Option<&'static str> = Some("amp_safe");
+    const CHARTS: &'static [Chart] = &[
+        Chart {
+            traces: &[("x_m", "x"), ("x_meas_m", "x (sensor)")],
+            scale: 1e6,
+            unit: "µm",
+            decimals: 1,
+        },
+        Chart {
+            traces: &[("current_p_a", "coil p"), ("current_n_a", "coil n")],
+            scale: 1.0,
+            unit: "A",
+            decimals: 3,
+        },
+        Chart {
+            traces: &[("command_p_a", "command p"), ("command_n_a", "command n")],
+            scale: 1.0,
+            unit: "A",
+            decimals: 3,
+        },
+    ];
     type State = PlantState;
     type Measurement = Measurement;
     type Command = Command;
@@ -50,8 +90,81 @@ impl Rig for PushPullRig {
         Some(WATCHDOG_TICKS)
     }
 
-    fn initial_drive(&self) -> Drive {
-        Drive::default()
+    fn period_s(&self) -> f64 {
+        self.sensor_period_s()
+    }
+
+    fn name(&self) -> &str {
+        &self.rig.name
+    }
+
+    /// The law carries the reference (the tuner's steps).
+    fn reference_range(&self) -> Option<(f64, f64)> {
+        None
+    }
+
+    /// Along the axis; ten times what the magnets pull at bias is far
+    /// beyond anything they hold.
+    fn force_limit(&self) -> Option<f64> {
+        let p = self.params();
+        Some(10.0 * p.kp * (p.bias / p.gap).powi(2))
+    }
+
+    fn row(
+        &self,
+        t_s: f64,
+        s: &PlantState,
+        m: Option<&Measurement>,
+        c: Option<&Command>,
+        out: &mut [f64],
+    ) {
+        let nan = f64::NAN;
+        let values = [
+            t_s,
+            s.gap_m,
+            s.velocity_m_s,
+            s.current_a,
+            s.current_n_a,
+            s.force_n,
+            m.map_or(nan, |m| m.gap_m),
+            c.map_or(nan, |c| c.current_p_a),
+            c.map_or(nan, |c| c.current_n_a),
+            c.map_or(nan, |c| c.bias_p_a),
+            c.map_or(nan, |c| c.reference_m),
+            f64::from(s.applied.safe),
+        ];
+        out[..values.len()].copy_from_slice(&values);
+    }
+
+    fn applied(s: &PlantState) -> Applied {
+        super::suspension::applied_stamps(&s.applied)
+    }
+
+    fn measurement_stamps(m: &Measurement) -> MeasurementStamps {
+        MeasurementStamps {
+            t_state_publish_ns: m.t_plant_publish_ns,
+            t_sample_ns: m.t_sensor_sample_ns,
+        }
+    }
+
+    fn command_stamps(c: &Command) -> CommandStamps {
+        super::suspension::command_stamps(c)
+    }
+
+    /// The PD law of the rig file's `[controller]` gains around the
+    /// nominal bias, uncalibrated (what `supervisor tune` improves on).
+    fn initial_param(&self) -> Option<TuneLaw> {
+        let p = self.params();
+        let law = Law::Pd {
+            kp_star: self.controller.kp_star,
+            kd_star: self.controller.kd_star,
+            t0_s: 1.0 / p.wn0(),
+            bias_p_a: Some(p.bias),
+            bias_n_a: p.bias,
+            bias_gain: 0.0,
+            reference_m: 0.0,
+        };
+        Some(TuneLaw::new(0, 0, &law, &SensorCalibration::IDENTITY))
     }
 
     fn plant(&self) -> PushPullPlant {
@@ -247,8 +360,9 @@ impl super::Controller<PushPullRig> for PushPullControl {
         }
     }
 
+    /// The coils off while no measurement comes; the law resumes with
+    /// the next one (the tuner, or a plain run, need not send it again).
     fn stale(&mut self, seq: u64, now_ns: u64) -> Command {
-        self.runner.set(Law::Safe, self.runner.calibration());
         Command {
             seq,
             t_ctrl_receive_ns: now_ns,

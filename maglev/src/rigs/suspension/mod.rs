@@ -5,9 +5,13 @@ mod samples;
 
 pub use samples::{AppliedCommand, Command, Measurement, PlantState};
 
-use super::{ControllerChoice, Drive, PlantTick, Rig, SensorClock, StateNumbering, Topics};
+use super::{
+    Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick, Rig,
+    SensorClock, StateNumbering, Topics,
+};
 use crate::control::ControlOutput;
 use crate::control::SuspensionController;
+use crate::rig::{RealtimeSection, SupervisionSection};
 use crate::rig::{RigFile, RigKind};
 use crate::sensors::{SensorSuite, Truth};
 use crate::sim::SuspensionSim;
@@ -28,6 +32,29 @@ impl Rig for RigFile {
         phase_ns: SENSOR_PHASE_NS,
     };
     const STATE_NUMBERING: StateNumbering = StateNumbering::WallClock;
+    const COLUMNS: &'static [&'static str] = crate::record::COLUMNS;
+    const FLAGS: &'static [&'static str] = &["amp_safe"];
+    const SAFE_FLAG: Option<&'static str> = Some("amp_safe");
+    const CHARTS: &'static [Chart] = &[
+        Chart {
+            traces: &[("gap_m", "gap"), ("reference_m", "reference")],
+            scale: 1e3,
+            unit: "mm",
+            decimals: 3,
+        },
+        Chart {
+            traces: &[("current_a", "current")],
+            scale: 1.0,
+            unit: "A",
+            decimals: 3,
+        },
+        Chart {
+            traces: &[("amp_mean_v", "coil (mean)"), ("command_v", "command")],
+            scale: 1.0,
+            unit: "V",
+            decimals: 2,
+        },
+    ];
     type State = PlantState;
     type Measurement = Measurement;
     type Command = Command;
@@ -38,6 +65,78 @@ impl Rig for RigFile {
 
     fn period_ns(&self) -> u64 {
         self.sensor_period_ns()
+    }
+
+    fn period_s(&self) -> f64 {
+        self.sensor_period_s()
+    }
+
+    fn amplifier_period_s(&self) -> Option<f64> {
+        Some(self.amplifier.period_s)
+    }
+
+    fn name(&self) -> &str {
+        &self.rig.name
+    }
+
+    fn supervision(&self) -> SupervisionSection {
+        self.supervision.clone()
+    }
+
+    fn realtime(&self) -> Option<RealtimeSection> {
+        self.realtime.clone()
+    }
+
+    /// Between the magnet face and the support.
+    fn reference_range(&self) -> Option<(f64, f64)> {
+        Some((self.mechanics.min_gap_m, self.mechanics.rest_gap_m))
+    }
+
+    /// Ten times the weight is far beyond anything the magnet holds.
+    fn force_limit(&self) -> Option<f64> {
+        Some(10.0 * self.magnet.mass_kg * self.magnet.gravity_m_s2)
+    }
+
+    fn row(
+        &self,
+        t_s: f64,
+        s: &PlantState,
+        m: Option<&Measurement>,
+        c: Option<&Command>,
+        out: &mut [f64],
+    ) {
+        let nan = f64::NAN;
+        let row = crate::record::Row {
+            t_s,
+            gap_m: s.gap_m,
+            velocity_m_s: s.velocity_m_s,
+            current_a: s.current_a,
+            voltage_v: s.voltage_v,
+            reference_m: c.map_or(nan, |c| c.reference_m),
+            force_n: s.force_n,
+            gap_meas_m: m.map_or(nan, |m| m.gap_m),
+            velocity_meas_m_s: m.map_or(nan, |m| m.velocity_m_s),
+            current_meas_a: m.map_or(nan, |m| m.current_a),
+            command_v: c.map_or(nan, |c| c.voltage_v),
+            amp_mean_v: s.applied.mean_voltage_v,
+            amp_safe: f64::from(s.applied.safe),
+        };
+        out[..Self::COLUMNS.len()].copy_from_slice(&row.values());
+    }
+
+    fn applied(s: &PlantState) -> Applied {
+        applied_stamps(&s.applied)
+    }
+
+    fn measurement_stamps(m: &Measurement) -> MeasurementStamps {
+        MeasurementStamps {
+            t_state_publish_ns: m.t_plant_publish_ns,
+            t_sample_ns: m.t_sensor_sample_ns,
+        }
+    }
+
+    fn command_stamps(c: &Command) -> CommandStamps {
+        command_stamps(c)
     }
 
     /// The chopper's own watchdog (`amplifier.watchdog_periods`) is part of
@@ -231,5 +330,25 @@ impl super::Controller<RigFile> for SuspensionControl {
             safe: 1,
             ..Command::default()
         }
+    }
+}
+
+/// The stamps of a chopper period's command (shared with the push-pull
+/// axis, whose state carries the same record).
+pub(crate) fn applied_stamps(a: &AppliedCommand) -> Applied {
+    Applied {
+        seq: (a.safe == 0 && a.seq != u64::MAX).then_some(a.seq),
+        t_sensor_sample_ns: a.t_sensor_sample_ns,
+        t_ctrl_publish_ns: a.t_ctrl_publish_ns,
+        t_plant_receive_ns: a.t_plant_receive_ns,
+        t_apply_ns: a.t_apply_ns,
+    }
+}
+
+pub(crate) fn command_stamps(c: &Command) -> CommandStamps {
+    CommandStamps {
+        t_sample_ns: c.t_sensor_sample_ns,
+        t_receive_ns: c.t_ctrl_receive_ns,
+        t_publish_ns: c.t_ctrl_publish_ns,
     }
 }

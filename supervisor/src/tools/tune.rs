@@ -9,8 +9,8 @@ use maglev::pushpull::{Params, PushPullRig};
 use maglev::tune::Tuner;
 use maglev::tune::{run_lockstep_reporting, Report, Stage, StageOutcome, Targets, TraceRow};
 use maglev_bus::bus::{DRIVE, LAW, MEASUREMENT, PLANT_STATE};
-use maglev_runtime::child::ClockMode;
 use maglev_bus::{monotonic_ns, BusNode, Drive, PlantState, StackName, Trigger, TuneLaw};
+use maglev_runtime::child::ClockMode;
 use plotters::prelude::*;
 use serde_json::json;
 use std::f64::consts::PI;
@@ -170,14 +170,14 @@ fn realtime_inner(
     let measurements = node.subscriber(MEASUREMENT, buffer)?;
     let states = node.subscriber(PLANT_STATE, buffer)?;
     drives.send(&Drive::default())?;
-    let cores = crate::run::allowed_cpus();
+    let cores = crate::placement::allowed_cpus();
     let cfg = ChildConfig {
         rig: opts.rig_arg.clone(),
         name: stack.to_string(),
         clock: ClockMode::Realtime,
         seed: None,
         rt: "warn".to_string(),
-        placement: crate::run::placement(&cores, Some(80)),
+        placement: crate::placement::placement(&cores, Some(80)),
         trigger: Trigger::Event,
         controller: None,
     };

@@ -43,7 +43,10 @@ pub fn check_binaries(dir: &Path) -> anyhow::Result<()> {
         .is_some_and(|t| t.join("CACHEDIR.TAG").is_file());
     let cargo = std::env::var_os("CARGO").zip(std::env::var_os("CARGO_MANIFEST_DIR"));
     let cargo = cargo.filter(|_| ours && in_target);
-    check_binaries_with(dir, cargo.as_ref().map(|(c, m)| (Path::new(c), Path::new(m))))
+    check_binaries_with(
+        dir,
+        cargo.as_ref().map(|(c, m)| (Path::new(c), Path::new(m))),
+    )
 }
 
 /// [`check_binaries`] with `cargo` and the manifest directory given.
@@ -105,7 +108,7 @@ pub struct ChildConfig {
     pub clock: ClockMode,
     pub seed: Option<u64>,
     pub rt: String,
-    pub placement: crate::run::Placement,
+    pub placement: crate::placement::Placement,
     pub trigger: maglev_bus::Trigger,
     /// Controller file for control-proc (the bearing rig).
     pub controller: Option<String>,

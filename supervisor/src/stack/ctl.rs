@@ -4,12 +4,12 @@
 
 use crate::launch::CHILDREN;
 use anyhow::bail;
-use maglev::rig::RigFile;
+use maglev::rigs::Rig;
 use maglev::spec::{parse_quantity, Dimension};
 use maglev_bus::ctl::{kind, CtlRequest};
 
 /// The usage line, for errors.
-pub const USAGE: &str = "supervisor ctl [--name STACK] status | setpoint 5.5mm | force 2N | stop | restart plant-proc|sensor-proc|control-proc";
+pub const USAGE: &str = "supervisor ctl [--name STACK] status [--json] | setpoint 5.5mm | force 2N | stop | restart plant-proc|sensor-proc|control-proc";
 
 /// Parses the words after `supervisor ctl` into a request.
 pub fn parse(words: &[String]) -> anyhow::Result<CtlRequest> {
@@ -21,6 +21,8 @@ pub fn parse(words: &[String]) -> anyhow::Result<CtlRequest> {
     };
     Ok(match w.as_slice() {
         ["status"] => req(kind::STATUS, 0, 0.0),
+        // `target` 1: the answer as one JSON object.
+        ["status", "--json"] | ["--json", "status"] => req(kind::STATUS, 1, 0.0),
         ["stop"] => req(kind::STOP, 0, 0.0),
         ["setpoint", v] => req(kind::SETPOINT, 0, parse_quantity(v, Dimension::Length)?),
         ["force", v] => req(kind::FORCE, 0, parse_quantity(v, Dimension::Force)?),
@@ -39,38 +41,62 @@ pub fn parse(words: &[String]) -> anyhow::Result<CtlRequest> {
 /// What an accepted request changes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Change {
-    Status,
+    /// `true`: as JSON.
+    Status(bool),
     Setpoint(f64),
     Force(f64),
     Stop,
     Restart(usize),
 }
 
+/// What a rig lets `ctl` (and the command line) set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// The rig's kind, for messages.
+    pub rig: &'static str,
+    /// The open interval a setpoint may take, m; `None`: no setpoint.
+    pub reference: Option<(f64, f64)>,
+    /// The largest |force|, N; `None`: no force.
+    pub force: Option<f64>,
+}
+
+impl Limits {
+    pub fn of<R: Rig>(rig: &R) -> Limits {
+        Limits {
+            rig: R::KIND.as_str(),
+            reference: rig.reference_range(),
+            force: rig.force_limit(),
+        }
+    }
+}
+
 /// Checks a request against the rig, as the supervisor receives it (a
 /// client of another build could send anything).
-pub fn decide(req: &CtlRequest, rig: &RigFile) -> Result<Change, String> {
-    let (lo, hi) = (rig.mechanics.min_gap_m, rig.mechanics.rest_gap_m);
+pub fn decide(req: &CtlRequest, limits: &Limits) -> Result<Change, String> {
+    let rig = limits.rig;
     match req.kind {
-        kind::STATUS => Ok(Change::Status),
+        kind::STATUS => Ok(Change::Status(req.target == 1)),
         kind::STOP => Ok(Change::Stop),
         kind::SETPOINT if !req.value.is_finite() => Err("refused: the setpoint is not a number".into()),
-        kind::SETPOINT if req.value <= lo || req.value >= hi => Err(format!(
-            "refused: setpoint {:.3} mm lies outside the gap ({:.3} mm at the magnet face to {:.3} mm on the support); nothing changed",
-            req.value * 1e3,
-            lo * 1e3,
-            hi * 1e3
-        )),
-        kind::SETPOINT => Ok(Change::Setpoint(req.value)),
+        kind::SETPOINT => match limits.reference {
+            None => Err(format!("refused: the {rig} rig takes no setpoint; nothing changed")),
+            Some((lo, hi)) if req.value <= lo || req.value >= hi => Err(format!(
+                "refused: setpoint {:.3} mm lies outside the gap ({:.3} mm at the magnet face to {:.3} mm on the support); nothing changed",
+                req.value * 1e3,
+                lo * 1e3,
+                hi * 1e3
+            )),
+            Some(_) => Ok(Change::Setpoint(req.value)),
+        },
         kind::FORCE if !req.value.is_finite() => Err("refused: the force is not a number".into()),
-        kind::FORCE => {
-            // Ten times the weight is far beyond anything the magnet holds.
-            let limit = 10.0 * rig.magnet.mass_kg * rig.magnet.gravity_m_s2;
-            if req.value.abs() > limit {
-                Err(format!("refused: force {:.1} N exceeds ±{limit:.0} N (ten times the weight); nothing changed", req.value))
-            } else {
-                Ok(Change::Force(req.value))
-            }
-        }
+        kind::FORCE => match limits.force {
+            None => Err(format!("refused: the {rig} rig takes no external force; nothing changed")),
+            Some(limit) if req.value.abs() > limit => Err(format!(
+                "refused: force {:.1} N exceeds ±{limit:.0} N; nothing changed",
+                req.value
+            )),
+            Some(_) => Ok(Change::Force(req.value)),
+        },
         kind::RESTART if (req.target as usize) < CHILDREN.len() => Ok(Change::Restart(req.target as usize)),
         kind::RESTART => Err(format!("refused: no process number {}", req.target)),
         other => Err(format!("refused: unknown request kind {other}; this supervisor knows: {USAGE}")),
@@ -115,6 +141,7 @@ mod tests {
         assert_eq!(parse(&words("force 2N")).unwrap().value, 2.0);
         assert_eq!(parse(&words("restart control-proc")).unwrap().target, 2);
         assert_eq!(parse(&words("status")).unwrap().kind, kind::STATUS);
+        assert_eq!(parse(&words("status --json")).unwrap().target, 1);
         for (bad, says) in [
             ("setpoint 5.5", "length"),
             ("setpoint 5.5N", "length"),
@@ -131,33 +158,45 @@ mod tests {
 
     #[test]
     fn the_supervisor_refuses_what_the_rig_cannot_do() {
-        let rig = RigFile::load("suspension").unwrap();
+        let rig = &Limits::of(&maglev::rig::RigFile::load("suspension").unwrap());
         let r = |k, v| CtlRequest {
             kind: k,
             target: 0,
             value: v,
         };
         assert_eq!(
-            decide(&r(kind::SETPOINT, 0.0055), &rig),
+            decide(&r(kind::SETPOINT, 0.0055), rig),
             Ok(Change::Setpoint(0.0055))
         );
         for v in [0.0001, 0.012, 0.013, -1.0, f64::NAN] {
-            let e = decide(&r(kind::SETPOINT, v), &rig).unwrap_err();
+            let e = decide(&r(kind::SETPOINT, v), rig).unwrap_err();
             assert!(e.starts_with("refused"), "{v}: {e}");
         }
-        assert!(decide(&r(kind::FORCE, 1e4), &rig).is_err());
-        assert_eq!(decide(&r(kind::FORCE, -2.0), &rig), Ok(Change::Force(-2.0)));
+        assert!(decide(&r(kind::FORCE, 1e4), rig).is_err());
+        assert_eq!(decide(&r(kind::FORCE, -2.0), rig), Ok(Change::Force(-2.0)));
         assert!(decide(
             &CtlRequest {
                 kind: kind::RESTART,
                 target: 7,
                 value: 0.0
             },
-            &rig
+            rig
         )
         .is_err());
-        assert!(decide(&r(99, 0.0), &rig)
+        assert!(decide(&r(99, 0.0), rig)
             .unwrap_err()
             .contains("unknown request"));
+        // The bearing takes neither; the push-pull axis a force only.
+        let bearing = Limits::of(&maglev::bearing::BearingRig::built_in().unwrap());
+        for k in [kind::SETPOINT, kind::FORCE] {
+            let e = decide(&r(k, 0.001), &bearing).unwrap_err();
+            assert!(e.contains("bearing rig takes no"), "{e}");
+        }
+        let pushpull = Limits::of(&maglev::pushpull::PushPullRig::built_in().unwrap());
+        assert!(decide(&r(kind::SETPOINT, 0.0), &pushpull).is_err());
+        assert_eq!(
+            decide(&r(kind::FORCE, 0.5), &pushpull),
+            Ok(Change::Force(0.5))
+        );
     }
 }

@@ -6,6 +6,8 @@
 use crate::baseline::{self, Baseline, CpuLoad};
 use crate::run::{self, RunArgs, RunSummary};
 use anyhow::bail;
+use maglev::rigs::registry::RigVisitor;
+use maglev::rigs::Rig;
 use maglev_bus::stats::{LatencyHistogram, Summary, HIST_BUCKETS};
 use maglev_bus::RtMode;
 use maglev_bus::{LoopStats, Trigger};
@@ -349,35 +351,52 @@ pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
             a.duration_s
         );
     }
-    if let Ok(maglev::rig::AnyRig::Bearing(rig)) = maglev::rig::AnyRig::load(&a.rig) {
-        return measure_bearing(a, &rig);
+    maglev::rig::AnyRig::load(&a.rig)?.visit(Measure { a })
+}
+
+struct Measure<'a> {
+    a: &'a LatencyArgs,
+}
+
+impl RigVisitor for Measure<'_> {
+    type Output = anyhow::Result<Measured>;
+
+    fn visit<R: Rig>(self, rig: R) -> anyhow::Result<Measured> {
+        measure_rig(self.a, rig)
     }
-    if a.controller.is_some() {
-        bail!("--controller is for the bearing rig (--rig bearing)");
-    }
+}
+
+fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
     let all_cores: Vec<usize> =
         (0..std::thread::available_parallelism().map_or(1, |n| n.get())).collect();
-    let plan = run::plan(RunArgs {
-        rig: a.rig.clone(),
-        name: a.name.clone(),
-        clock: maglev_runtime::child::ClockMode::Realtime,
-        duration: Some(a.duration_s),
-        reference: None,
-        force: None,
-        record: None,
-        seed: None,
-        rt: a.rt,
-        bin_dir: a.bin_dir.clone(),
-        trigger: a.trigger,
-        cores: a.cores.clone(),
-        priority: a.priority,
-    })?;
+    let plan = run::plan(
+        rig.clone(),
+        RunArgs {
+            rig: a.rig.clone(),
+            name: a.name.clone(),
+            clock: maglev_runtime::child::ClockMode::Realtime,
+            duration: Some(a.duration_s),
+            reference: None,
+            force: None,
+            record: None,
+            seed: None,
+            rt: a.rt,
+            bin_dir: a.bin_dir.clone(),
+            trigger: a.trigger,
+            cores: a.cores.clone(),
+            priority: a.priority,
+            controller: a.controller.clone(),
+        },
+    )?;
     // Measure on the cores the stack used; a rig without any runs on all.
     let plan = if plan.cores.is_empty() {
-        run::plan(RunArgs {
-            cores: Some(all_cores),
-            ..plan.args.clone()
-        })?
+        run::plan(
+            rig,
+            RunArgs {
+                cores: Some(all_cores),
+                ..plan.args.clone()
+            },
+        )?
     } else {
         plan
     };
@@ -387,7 +406,7 @@ pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
         .priority
         .or((a.rt != RtMode::Off).then_some(DEFAULT_PRIORITY));
     let plan = run::RunPlan {
-        placement: run::placement(&cores, priority),
+        placement: crate::placement::placement(&cores, priority),
         ..plan
     };
     let load = match a.load {
@@ -395,14 +414,19 @@ pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
         Load::Cpu => Some(CpuLoad::start(&cores)?),
     };
     let duration = Duration::from_secs_f64(a.duration_s);
-    eprintln!("latency: the stack, {:.0} s in real time ...", a.duration_s);
+    eprintln!(
+        "latency: the {} stack, {:.0} s in real time ...",
+        R::KIND.as_str(),
+        a.duration_s
+    );
     let summary = run::run(&plan)?;
     if !summary.problems.is_empty() {
         bail!("the stack's run failed: {}", summary.problems.join("; "));
     }
     eprintln!("latency: the timer baseline, {:.0} s ...", a.duration_s);
-    let period_us = plan.rig.sensor_period_ns() / 1000;
-    let cyclictest = baseline::cyclictest(duration, &cores, priority.unwrap_or(0), period_us)?;
+    let period_ns = plan.rig.period_ns();
+    let cyclictest =
+        baseline::cyclictest(duration, &cores, priority.unwrap_or(0), period_ns / 1000)?;
     eprintln!(
         "latency: the iceoryx2 hop baseline, {:.0} s ...",
         a.duration_s
@@ -416,7 +440,7 @@ pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
         duration,
         &hop_core,
         priority,
-        plan.rig.sensors.rate_hz,
+        1e9 / period_ns as f64,
     )?;
     let load_label = load.as_ref().map(|l| l.label().to_string());
     drop(load);
@@ -431,10 +455,12 @@ pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
         cyclictest,
         iceoryx2_hop,
         trigger,
-        sensor_period_us: plan.rig.sensor_period_ns() as f64 / 1000.0,
-        chopper_period_us: plan.rig.amplifier.period_s * 1e6,
+        sensor_period_us: period_ns as f64 / 1000.0,
+        chopper_period_us: plan.rig.amplifier_period_s().map_or(f64::NAN, |p| p * 1e6),
         meta: json!({
-            "rig": plan.rig.rig.name,
+            "rig": plan.rig.name(),
+            "kind": R::KIND.as_str(),
+            "controller": a.controller,
             "duration_s": a.duration_s,
             "load": load_label,
             "cores": cores,
@@ -444,112 +470,8 @@ pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
             "rt_achieved": { "plant": rt_bits[0], "sensor": rt_bits[1], "control": rt_bits[2] },
             "rows_recorded": summary.rows,
             "supervisor_overruns": summary.overruns,
-        }),
-    })
-}
-
-/// [`measure`] for the bearing: its real-time run (`bearing_run`), then
-/// the same baselines at its control rate on the same cores.
-fn measure_bearing(a: &LatencyArgs, rig: &maglev::bearing::BearingRig) -> anyhow::Result<Measured> {
-    use crate::bearing_run::{self, BearingRunArgs};
-    let Some(controller) = a.controller.clone() else {
-        bail!(
-            "the bearing rig needs --controller FILE (write one with `supervisor design --rig bearing --out FILE`)"
-        );
-    };
-    if a.trigger != Trigger::Event {
-        bail!("the bearing's controller is woken by each measurement: --trigger event");
-    }
-    let placement = bearing_run::realtime_placement(a.rt, a.cores.clone(), a.priority)?;
-    let cores: Vec<usize> = a.cores.clone().unwrap_or_else(run::allowed_cpus);
-    let load = match a.load {
-        Load::None => None,
-        Load::Cpu => Some(CpuLoad::start(&cores)?),
-    };
-    let duration = Duration::from_secs_f64(a.duration_s);
-    eprintln!(
-        "latency: the bearing, {:.0} s in real time ...",
-        a.duration_s
-    );
-    let s = bearing_run::run(
-        rig,
-        &BearingRunArgs {
-            rig_arg: a.rig.clone(),
-            name: a.name.clone(),
-            controller,
-            duration_s: a.duration_s,
-            record: None,
-            bin_dir: a.bin_dir.clone(),
-            clock: maglev_runtime::child::ClockMode::Realtime,
-            rt: a.rt,
-            placement,
-        },
-    )?;
-    let Some(timing) = s.timing else {
-        bail!("the bearing's real-time run reported no timing");
-    };
-    let period_ns = timing.control_period_ns;
-    eprintln!("latency: the timer baseline, {:.0} s ...", a.duration_s);
-    let priority = placement.priority;
-    let cyclictest =
-        baseline::cyclictest(duration, &cores, priority.unwrap_or(0), period_ns / 1000)?;
-    eprintln!(
-        "latency: the iceoryx2 hop baseline, {:.0} s ...",
-        a.duration_s
-    );
-    let hop_name: String = a.name.chars().take(20).collect::<String>() + "-hop";
-    // On the core of the controller's event wake-up, as for the suspension.
-    let hop_core = [placement.cpus[2].unwrap_or(0)];
-    let iceoryx2_hop = baseline::iceoryx2_hop(
-        &hop_name,
-        duration,
-        &hop_core,
-        priority,
-        1e9 / period_ns as f64,
-    )?;
-    let load_label = load.as_ref().map(|l| l.label().to_string());
-    drop(load);
-    let mut rows = loop_rows(&timing.loops);
-    for (path, h) in [
-        ("hops.state_to_command", &timing.round_trip),
-        (
-            "hops.measurement_to_command",
-            &timing.measurement_to_command,
-        ),
-    ] {
-        rows.push(Row {
-            path: path.into(),
-            histogram: **h,
-            against: Against::Iceoryx2Hop,
-        });
-    }
-    let rt_bits: Vec<u32> = timing
-        .loops
-        .iter()
-        .map(|l| l.as_ref().map_or(0, |s| s.rt))
-        .collect();
-    Ok(Measured {
-        rows,
-        cyclictest,
-        iceoryx2_hop,
-        trigger: Trigger::Event,
-        sensor_period_us: period_ns as f64 / 1000.0,
-        chopper_period_us: f64::NAN,
-        meta: json!({
-            "rig": rig.rig.name,
-            "controller": a.controller,
-            "duration_s": a.duration_s,
-            "load": load_label,
-            "cores": cores,
-            "rt": a.rt.to_string(),
-            "priority": priority,
-            "placement": { "plant": placement.cpus[0], "sensor": placement.cpus[1], "control": placement.cpus[2] },
-            "rt_achieved": { "plant": rt_bits[0], "sensor": rt_bits[1], "control": rt_bits[2] },
-            "ticks": s.ticks,
-            "late_ticks": timing.late_ticks,
-            "uncommanded_ticks": timing.uncommanded_ticks,
-            "frozen_ticks": timing.frozen_ticks,
-            "touchdowns": s.touchdowns,
+            "late_applications": summary.hops.late_applications,
+            "uncommanded_applications": summary.hops.uncommanded_applications,
         }),
     })
 }

@@ -19,6 +19,8 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
+use maglev::rig::RigKind;
+use maglev::rigs::registry::Presentation;
 use maglev_bus::bus::TELEMETRY;
 use maglev_bus::samples::{proc_state, Telemetry, TELEMETRY_LATENCY};
 use maglev_bus::{BusNode, Rx, StackName, Wake};
@@ -137,26 +139,34 @@ pub fn json_line(t: &Telemetry) -> String {
             }),
         );
     }
-    json!({
-        "seq": t.seq,
-        "t_s": t.t_s,
-        "gap_m": t.gap_m,
-        "reference_m": t.reference_m,
-        "velocity_m_s": t.velocity_m_s,
-        "current_a": t.current_a,
-        "voltage_v": t.voltage_v,
-        "force_n": t.force_n,
-        "gap_meas_m": t.gap_meas_m,
-        "velocity_meas_m_s": t.velocity_meas_m_s,
-        "current_meas_a": t.current_meas_a,
-        "command_v": t.command_v,
-        "amp_mean_v": t.amp_mean_v,
-        "amp_safe": t.amp_safe != 0,
-        "run_state": state_name(t.run_state),
-        "procs": procs,
-        "latency": latency,
-    })
-    .to_string()
+    let mut v = Map::new();
+    v.insert("seq".into(), json!(t.seq));
+    if let Some(p) = presentation(t) {
+        v.insert("rig".into(), json!(p.kind.as_str()));
+        for (name, x) in p.columns.iter().zip(t.values()) {
+            let value = if p.flags.contains(name) {
+                json!(*x != 0.0)
+            } else {
+                f64_value(*x)
+            };
+            v.insert((*name).to_string(), value);
+        }
+    }
+    v.insert("run_state".into(), json!(state_name(t.run_state)));
+    v.insert("procs".into(), Value::Array(procs));
+    v.insert("latency".into(), Value::Object(latency));
+    Value::Object(v).to_string()
+}
+
+/// How the rig of `t` names and draws its values (`None`: a kind this
+/// monitor does not know).
+pub fn presentation(t: &Telemetry) -> Option<Presentation> {
+    RigKind::from_code(t.kind).map(Presentation::for_kind)
+}
+
+/// An `f64` as JSON; `null` when not finite.
+fn f64_value(x: f64) -> Value {
+    serde_json::Number::from_f64(x).map_or(Value::Null, Value::Number)
 }
 
 fn no_telemetry(name: &str) -> anyhow::Error {
@@ -298,15 +308,15 @@ impl History {
     /// Appends `t`, dropping what fell out of the window or the capacity.
     /// A sample older than the newest one means a new run: starts over.
     pub fn push(&mut self, t: Telemetry) {
-        if self.latest().is_some_and(|last| t.t_s < last.t_s) {
+        if self.latest().is_some_and(|last| t.t_s() < last.t_s()) {
             self.samples.clear();
         }
         self.samples.push_back(t);
         while self.samples.len() > self.capacity {
             self.samples.pop_front();
         }
-        let oldest = t.t_s - self.window_s;
-        while self.samples.front().is_some_and(|s| s.t_s < oldest) {
+        let oldest = t.t_s() - self.window_s;
+        while self.samples.front().is_some_and(|s| s.t_s() < oldest) {
             self.samples.pop_front();
         }
     }
@@ -332,7 +342,7 @@ impl History {
     pub fn series(&self, value: impl Fn(&Telemetry) -> f64) -> Vec<(f64, f64)> {
         self.samples
             .iter()
-            .map(|s| (s.t_s, value(s)))
+            .map(|s| (s.t_s(), value(s)))
             .filter(|(t, v)| t.is_finite() && v.is_finite())
             .collect()
     }
@@ -342,7 +352,7 @@ impl History {
     pub fn time_bounds(&self) -> [f64; 2] {
         let end = self
             .latest()
-            .map_or(0.0, |t| t.t_s)
+            .map_or(0.0, |t| t.t_s())
             .max(self.window_s)
             .max(0.0);
         [end - self.window_s, end]
@@ -449,11 +459,18 @@ pub fn header_line(name: &str, latest: Option<&Telemetry>, age: Option<Duration>
             Style::default().fg(Color::Yellow),
         )),
         Some(t) => {
-            spans.push(Span::raw(format!("  run {:.2} s  amplifier ", t.t_s)));
-            if t.amp_safe != 0 {
-                spans.push(Span::styled("SAFE (off)", bold.fg(Color::Red)));
-            } else {
-                spans.push(Span::styled("active", Style::default().fg(Color::Green)));
+            spans.push(Span::raw(format!("  run {:.2} s", t.t_s())));
+            let p = presentation(t);
+            if let Some(flag) = p.and_then(|p| p.safe_flag.map(|f| p.value(t.values(), f))) {
+                spans.push(Span::raw("  amplifier "));
+                if flag != 0.0 {
+                    spans.push(Span::styled("SAFE (off)", bold.fg(Color::Red)));
+                } else {
+                    spans.push(Span::styled("active", Style::default().fg(Color::Green)));
+                }
+            }
+            if let Some(p) = p {
+                spans.push(Span::raw(format!("  {}", p.kind.as_str())));
             }
             let run = state_name(t.run_state);
             let run = if t.run_state == proc_state::EXITED {
@@ -600,43 +617,29 @@ impl App {
             header,
         );
 
-        let [current, voltage] =
+        let [second, third] =
             Layout::horizontal([Constraint::Fill(1), Constraint::Fill(1)]).areas(row2);
-        for (area, traces) in [
-            (
-                gap,
-                vec![
-                    Trace::new(&self.history, "gap", "mm", 3, Color::Cyan, |t| {
-                        t.gap_m * 1e3
-                    }),
-                    Trace::new(&self.history, "reference", "mm", 3, Color::Yellow, |t| {
-                        t.reference_m * 1e3
-                    }),
-                ],
-            ),
-            (
-                current,
-                vec![Trace::new(
-                    &self.history,
-                    "current",
-                    "A",
-                    3,
-                    Color::Green,
-                    |t| t.current_a,
-                )],
-            ),
-            (
-                voltage,
-                vec![
-                    Trace::new(&self.history, "coil (mean)", "V", 2, Color::Magenta, |t| {
-                        t.amp_mean_v
-                    }),
-                    Trace::new(&self.history, "command", "V", 2, Color::LightBlue, |t| {
-                        t.command_v
-                    }),
-                ],
-            ),
-        ] {
+        let charts = latest.and_then(presentation).map_or(&[][..], |p| p.charts);
+        for (area, chart_spec) in [gap, second, third].into_iter().zip(charts) {
+            let traces: Vec<Trace> = chart_spec
+                .traces
+                .iter()
+                .zip(TRACE_COLORS.iter().cycle())
+                .map(|((column, label), color)| {
+                    let scale = chart_spec.scale;
+                    Trace::new(
+                        &self.history,
+                        label,
+                        chart_spec.unit,
+                        chart_spec.decimals,
+                        *color,
+                        move |t| {
+                            presentation(t).map_or(f64::NAN, |p| p.value(t.values(), column))
+                                * scale
+                        },
+                    )
+                })
+                .collect();
             frame.render_widget(chart(&traces, self.history.time_bounds()), area);
         }
 
@@ -687,6 +690,9 @@ impl App {
         frame.render_widget(Paragraph::new(msg), m);
     }
 }
+
+/// The colours of a chart's traces, in order.
+const TRACE_COLORS: [Color; 4] = [Color::Cyan, Color::Yellow, Color::Green, Color::Magenta];
 
 /// One line of a chart: its points and its newest value.
 pub struct Trace {
@@ -866,25 +872,46 @@ mod tests {
     use ratatui::backend::TestBackend;
     use ratatui::Terminal;
 
+    /// Column `name` of the suspension's telemetry.
+    fn idx(name: &str) -> usize {
+        Presentation::for_kind(RigKind::Suspension)
+            .column(name)
+            .unwrap()
+    }
+
+    fn set(t: &mut Telemetry, name: &str, v: f64) {
+        t.values[idx(name)] = v;
+    }
+
+    fn get(t: &Telemetry, name: &str) -> f64 {
+        t.values[idx(name)]
+    }
+
     fn sample(t_s: f64) -> Telemetry {
         let mut t = Telemetry {
             seq: (t_s * 100.0) as u64,
-            t_s,
-            gap_m: 6.01e-3,
-            velocity_m_s: -0.002,
-            current_a: 3.25,
-            voltage_v: 60.0,
-            reference_m: 6.0e-3,
-            force_n: 0.5,
-            gap_meas_m: 6.02e-3,
-            velocity_meas_m_s: -0.001,
-            current_meas_a: 3.2,
-            command_v: 17.5,
-            amp_mean_v: 17.0,
-            amp_safe: 0,
+            kind: RigKind::Suspension.code(),
+            len: maglev::record::COLUMNS.len() as u32,
             run_state: proc_state::RUNNING,
             ..Telemetry::default()
         };
+        for (name, v) in [
+            ("t_s", t_s),
+            ("gap_m", 6.01e-3),
+            ("velocity_m_s", -0.002),
+            ("current_a", 3.25),
+            ("voltage_v", 60.0),
+            ("reference_m", 6.0e-3),
+            ("force_n", 0.5),
+            ("gap_meas_m", 6.02e-3),
+            ("velocity_meas_m_s", -0.001),
+            ("current_meas_a", 3.2),
+            ("command_v", 17.5),
+            ("amp_mean_v", 17.0),
+            ("amp_safe", 0.0),
+        ] {
+            set(&mut t, name, v);
+        }
         t.procs = [
             ProcInfo {
                 pid: 101,
@@ -963,9 +990,9 @@ mod tests {
     #[test]
     fn json_line_writes_missing_values_as_null() {
         let mut t = sample(0.5);
-        t.gap_meas_m = f64::NAN;
-        t.command_v = f64::NAN;
-        t.amp_safe = 1;
+        set(&mut t, "gap_meas_m", f64::NAN);
+        set(&mut t, "command_v", f64::NAN);
+        set(&mut t, "amp_safe", 1.0);
         t.procs[0].state = 7;
         t.latency[0].p99_us = f32::NAN;
         let v: Value = serde_json::from_str(&json_line(&t)).unwrap();
@@ -986,8 +1013,8 @@ mod tests {
         }
         // The last 10 s: 14.5 … 24.5.
         assert_eq!(h.len(), 21);
-        assert_eq!(h.iter().next().unwrap().t_s, 14.5);
-        assert_eq!(h.latest().unwrap().t_s, 24.5);
+        assert_eq!(h.iter().next().unwrap().t_s(), 14.5);
+        assert_eq!(h.latest().unwrap().t_s(), 24.5);
         assert_eq!(h.time_bounds(), [14.5, 24.5]);
 
         let mut h = History::new(10.0, 8);
@@ -995,7 +1022,7 @@ mod tests {
             h.push(sample(f64::from(i) * 0.01));
         }
         assert_eq!(h.len(), 8);
-        assert_eq!(h.iter().next().unwrap().t_s, 0.12);
+        assert_eq!(h.iter().next().unwrap().t_s(), 0.12);
 
         // A new run (time goes back) starts over.
         h.push(sample(0.0));
@@ -1007,10 +1034,10 @@ mod tests {
         let mut h = History::new(10.0, 100);
         h.push(sample(0.0));
         let mut t = sample(0.01);
-        t.gap_m = f64::NAN;
+        set(&mut t, "gap_m", f64::NAN);
         h.push(t);
         h.push(sample(0.02));
-        let s = h.series(|t| t.gap_m * 1e3);
+        let s = h.series(|t| get(t, "gap_m") * 1e3);
         assert_eq!(s.len(), 2);
         assert_eq!(s[0], (0.0, 6.01));
         assert_eq!(s[1].0, 0.02);
@@ -1067,7 +1094,7 @@ mod tests {
             "{h}"
         );
         assert!(!h.contains("no telemetry"));
-        t.amp_safe = 1;
+        set(&mut t, "amp_safe", 1.0);
         t.run_state = proc_state::EXITED;
         let h = header_line("rig7", Some(&t), Some(Duration::from_secs(3))).to_string();
         assert!(h.contains("SAFE") && h.contains("stopping"), "{h}");
@@ -1090,12 +1117,12 @@ mod tests {
         assert_eq!(msg.to_string(), "setpoint 6.1 mm");
 
         let mut h = History::new(10.0, 10);
-        let empty = Trace::new(&h, "gap", "mm", 3, Color::Cyan, |t| t.gap_m * 1e3);
+        let empty = Trace::new(&h, "gap", "mm", 3, Color::Cyan, |t| get(t, "gap_m") * 1e3);
         assert_eq!(chart_title(&[empty]).to_string(), " gap - mm  ");
         h.push(sample(0.0));
         let traces = [
-            Trace::new(&h, "gap", "mm", 3, Color::Cyan, |t| t.gap_m * 1e3),
-            Trace::new(&h, "current", "A", 2, Color::Green, |t| t.current_a),
+            Trace::new(&h, "gap", "mm", 3, Color::Cyan, |t| get(t, "gap_m") * 1e3),
+            Trace::new(&h, "current", "A", 2, Color::Green, |t| get(t, "current_a")),
         ];
         assert_eq!(traces[0].data, [(0.0, 6.01)]);
         assert_eq!(
@@ -1190,7 +1217,7 @@ mod tests {
         assert!(waiting.contains("rig-ui") && waiting.contains("waiting for telemetry"));
         for i in 0..500 {
             let mut t = sample(f64::from(i) * 0.01);
-            t.gap_m = 6e-3 + 0.5e-3 * (f64::from(i) * 0.05).sin();
+            set(&mut t, "gap_m", 6e-3 + 0.5e-3 * (f64::from(i) * 0.05).sin());
             app.push(t, now);
         }
         let s = screen(&app, now);

@@ -1,28 +1,26 @@
 //! `supervisor run`: checks every input, starts the three children, drives
-//! the run in real time or lock-step, records it, and removes every file
-//! of the stack when it ends, however it ends.
+//! the run in real time or lock-step, records it, serves `ctl` and the
+//! monitors, restarts what dies, and removes every file of the stack when
+//! it ends, however it ends. One driver for every rig.
 
-use crate::ctl::{decide, Change};
+use crate::ctl::{decide, Change, Limits};
 use crate::launch::{check_binaries, ChildConfig, Children, CHILDREN};
+use crate::placement::{allowed_cpus, placement, Placement};
 use crate::watch::{Action, Event, Watch};
 use anyhow::{bail, Context};
-use maglev::record::{header, Row};
-use maglev::rig::RigFile;
+use maglev::rigs::{ControllerChoice, Rig, Sample};
 use maglev::spec::{Dimension, Profile};
-use maglev_bus::bus::TELEMETRY;
-use maglev_bus::bus::{
-    COMMAND, CONTROL_STATS, DRIVE, MEASUREMENT, PLANT_STATE, PLANT_STATS, SENSOR_STATS,
-};
-use maglev_runtime::child::ClockMode;
+use maglev_bus::bus::{CONTROL_STATS, DRIVE, PLANT_STATS, SENSOR_STATS, TELEMETRY};
 use maglev_bus::ctl::{CtlResponse, CtlServer};
 use maglev_bus::hops::Hops;
-use maglev_bus::join::Joiner;
+use maglev_bus::join::{header, Joiner, Row, MAX_COLUMNS};
 use maglev_bus::samples::{proc_state, LatencyBrief, ProcInfo, Telemetry};
 use maglev_bus::stats::LatencyHistogram;
 use maglev_bus::Tx;
 use maglev_bus::{
     monotonic_ns, BusNode, Drive, FixedRate, LoopStats, RtMode, StackName, Trigger, Wake,
 };
+use maglev_runtime::child::ClockMode;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -47,6 +45,8 @@ pub struct RunArgs {
     pub cores: Option<Vec<usize>>,
     /// `--priority`: overrides the rig file's `realtime.priority`.
     pub priority: Option<i32>,
+    /// `--controller`: the controller file control-proc runs (the bearing).
+    pub controller: Option<String>,
 }
 
 /// Where the faults and recoveries of a recording go: `run.csv` →
@@ -79,19 +79,11 @@ fn log_events(events: &[Event], logged: &mut usize) {
 /// How long one lock-step tick may take before the run is declared stalled.
 pub const LOCKSTEP_STALL: Duration = Duration::from_secs(10);
 
-/// Where and how the children's loops run in real time: one SCHED_FIFO
-/// priority for all three and a CPU for each of plant, sensor, controller.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Placement {
-    pub priority: Option<i32>,
-    pub cpus: [Option<usize>; 3],
-}
-
 /// A run whose every input has been checked.
 #[derive(Debug, Clone)]
-pub struct RunPlan {
+pub struct RunPlan<R: Rig> {
     pub args: RunArgs,
-    pub rig: RigFile,
+    pub rig: R,
     pub stack: StackName,
     pub reference: Profile,
     pub force: Profile,
@@ -103,88 +95,41 @@ pub struct RunPlan {
     pub placement: Placement,
 }
 
-/// Where the children run on `cores`: the plant alone on the first, sensor
-/// and controller together on the second (the controller then wakes on the
-/// core that just published its measurement, without a cross-core
-/// wake-up), all at one SCHED_FIFO priority.
-pub fn placement(cores: &[usize], priority: Option<i32>) -> Placement {
-    let first = cores.first().copied();
-    let second = cores.get(1).copied().or(first);
-    Placement {
-        priority,
-        cpus: [first, second, second],
-    }
-}
-
-/// Parses `0,1` into core indices and checks them against this machine.
-pub fn parse_cores(text: &str) -> anyhow::Result<Vec<usize>> {
-    let mut cores = Vec::new();
-    for part in text.split(',') {
-        let c: usize = part.trim().parse().with_context(|| {
-            format!("--cores {text}: '{part}' is not a core number (e.g. --cores 0,1)")
-        })?;
-        if !cores.contains(&c) {
-            cores.push(c);
-        }
-    }
-    check_cores("--cores", &cores)?;
-    Ok(cores)
-}
-
-/// The CPUs this process may run on (its affinity mask, which a cgroup or
-/// `taskset` may have narrowed), in order.
-pub fn allowed_cpus() -> Vec<usize> {
-    // SAFETY: a zeroed cpu_set_t is valid; sched_getaffinity fills it and
-    // CPU_ISSET only reads it.
-    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    let rc =
-        unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
-    if rc != 0 {
-        let n = std::thread::available_parallelism().map_or(1, |n| n.get());
-        return (0..n).collect();
-    }
-    (0..libc::CPU_SETSIZE as usize)
-        .filter(|c| unsafe { libc::CPU_ISSET(*c, &set) })
-        .collect()
-}
-
-fn check_cores(what: &str, cores: &[usize]) -> anyhow::Result<()> {
-    let allowed = allowed_cpus();
-    if let Some(c) = cores.iter().find(|c| !allowed.contains(c)) {
-        bail!("{what}: this process may not run on core {c}; it may use {allowed:?}");
-    }
-    Ok(())
-}
-
 /// Checks everything a user can get wrong, before anything starts.
-pub fn plan(args: RunArgs) -> anyhow::Result<RunPlan> {
-    let rig = RigFile::load(&args.rig)?;
+pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
     let stack = StackName::new(&args.name)?;
-    let reference = match &args.reference {
-        Some(s) => Profile::parse(s, Dimension::Length).context("--reference")?,
-        None => Profile::Const(rig.magnet.nominal_gap_m),
+    let kind = R::KIND.as_str();
+    let reference = match (&args.reference, rig.reference_range()) {
+        (Some(_), None) => bail!(
+            "--reference: the {kind} rig takes no reference (its controller's reference is its own)"
+        ),
+        (Some(s), Some((lo, hi))) => {
+            let p = Profile::parse(s, Dimension::Length).context("--reference")?;
+            p.check_within("--reference", lo, hi, "mm", 1e-3).context(
+                "the reference must lie inside the gap, between the magnet face and the support",
+            )?;
+            p
+        }
+        (None, _) => Profile::Const(rig.initial_drive().reference_m),
     };
-    reference
-        .check_within(
-            "--reference",
-            rig.mechanics.min_gap_m,
-            rig.mechanics.rest_gap_m,
-            "mm",
-            1e-3,
-        )
-        .context(
-            "the reference must lie inside the gap, between the magnet face and the support",
-        )?;
-    let force = match &args.force {
-        Some(s) => Profile::parse(s, Dimension::Force).context("--force")?,
-        None => Profile::Const(0.0),
+    let force = match (&args.force, rig.force_limit()) {
+        (Some(_), None) => {
+            bail!("--force: the {kind} rig takes no external force (its disturbances are in its rig file)")
+        }
+        (Some(s), Some(limit)) => {
+            let p = Profile::parse(s, Dimension::Force).context("--force")?;
+            p.check_within("--force", -limit, limit, "N", 1.0)
+                .with_context(|| format!("the force must stay within ±{limit:.0} N"))?;
+            p
+        }
+        (None, _) => Profile::Const(0.0),
     };
     let ticks = match args.duration {
         None => None,
-        Some(d) if d.is_finite() && d > 0.0 => Some((d * rig.sensors.rate_hz).round() as u64),
+        Some(d) if d.is_finite() && d > 0.0 => Some((d / rig.period_s()).round() as u64),
         Some(d) => bail!("--duration {d} must be a positive number of seconds"),
     };
-    let from_rig = rig.realtime.clone();
+    let from_rig = rig.realtime();
     let realtime = args.clock == ClockMode::Realtime && args.rt != RtMode::Off;
     let cores = match (&args.cores, &from_rig) {
         (Some(c), _) => c.clone(),
@@ -200,7 +145,7 @@ pub fn plan(args: RunArgs) -> anyhow::Result<RunPlan> {
                 .collect();
             if usable.len() < r.cores.len() {
                 eprintln!(
-                    "supervisor: the rig file's realtime.cores {:?} are not all usable here (allowed: {allowed:?}); using {usable:?}",
+                    "supervisor: the rig's realtime.cores {:?} are not all usable here (allowed: {allowed:?}); using {usable:?}",
                     r.cores
                 );
             }
@@ -216,6 +161,11 @@ pub fn plan(args: RunArgs) -> anyhow::Result<RunPlan> {
         bail!("--priority {p} is not a SCHED_FIFO priority: use 1 to 99");
     }
     let placement = placement(&cores, priority);
+    // A controller the rig refuses (a missing or bad file) is refused
+    // here, before any process starts.
+    rig.controller(&ControllerChoice {
+        file: args.controller.clone(),
+    })?;
     check_binaries(&args.bin_dir)?;
     Ok(RunPlan {
         args,
@@ -232,8 +182,15 @@ pub fn plan(args: RunArgs) -> anyhow::Result<RunPlan> {
 /// What a run did.
 #[derive(Debug, Clone, Default)]
 pub struct RunSummary {
+    /// The rig file's name.
+    pub rig: String,
+    pub clock: Option<ClockMode>,
+    /// Sample period, ns (the budget of an answer).
+    pub period_ns: u64,
     pub rows: u64,
     pub incomplete_rows: u64,
+    /// The largest |value| of each recorded column, with its name.
+    pub peaks: Vec<(&'static str, f64)>,
     pub sim_time_s: f64,
     pub wall_time_s: f64,
     pub overruns: u64,
@@ -252,17 +209,18 @@ struct Recorder {
     out: Option<BufWriter<File>>,
     line: String,
     rows: u64,
+    peaks: [f64; MAX_COLUMNS],
 }
 
 impl Recorder {
-    fn create(path: Option<&Path>) -> anyhow::Result<Recorder> {
+    fn create<R: Rig>(path: Option<&Path>) -> anyhow::Result<Recorder> {
         let out = match path {
             Some(p) => {
                 let mut w = BufWriter::new(
                     File::create(p)
                         .with_context(|| format!("cannot create the recording {}", p.display()))?,
                 );
-                w.write_all(header().as_bytes())?;
+                w.write_all(header::<R>().as_bytes())?;
                 Some(w)
             }
             None => None,
@@ -271,11 +229,17 @@ impl Recorder {
             out,
             line: String::new(),
             rows: 0,
+            peaks: [0.0; MAX_COLUMNS],
         })
     }
 
-    fn row(&mut self, r: Row) {
+    fn row(&mut self, r: &Row) {
         self.rows += 1;
+        for (p, v) in self.peaks.iter_mut().zip(r.values()) {
+            if v.is_finite() {
+                *p = p.max(v.abs());
+            }
+        }
         if let Some(w) = &mut self.out {
             self.line.clear();
             r.write_csv(&mut self.line);
@@ -299,12 +263,11 @@ pub struct Overrides {
     pub force: Option<f64>,
 }
 
-fn drive(plan: &RunPlan, tick: u64, stop: bool, ov: &Overrides) -> Drive {
-    let period_ns = plan.rig.sensor_period_ns();
-    let t = plan.rig.tick_time(tick);
+fn drive<R: Rig>(plan: &RunPlan<R>, tick: u64, stop: bool, ov: &Overrides) -> Drive {
+    let t = tick as f64 * plan.rig.period_s();
     Drive {
         tick,
-        t_sim_ns: tick.saturating_mul(period_ns),
+        t_sim_ns: tick.saturating_mul(plan.rig.period_ns()),
         reference_m: ov.reference.unwrap_or_else(|| plan.reference.at(t)),
         force_n: ov.force.unwrap_or_else(|| plan.force.at(t)),
         stop: u32::from(stop),
@@ -365,7 +328,7 @@ fn brief(h: &LatencyHistogram) -> LatencyBrief {
 }
 
 /// The telemetry sample of the newest row.
-fn telemetry(
+fn telemetry<R: Rig>(
     seq: u64,
     r: &Row,
     children: &mut Children,
@@ -397,20 +360,11 @@ fn telemetry(
     };
     Telemetry {
         seq,
-        t_s: r.t_s,
-        gap_m: r.gap_m,
-        velocity_m_s: r.velocity_m_s,
-        current_a: r.current_a,
-        voltage_v: r.voltage_v,
-        reference_m: r.reference_m,
-        force_n: r.force_n,
-        gap_meas_m: r.gap_meas_m,
-        velocity_meas_m_s: r.velocity_meas_m_s,
-        current_meas_a: r.current_meas_a,
-        command_v: r.command_v,
-        amp_mean_v: r.amp_mean_v,
-        amp_safe: r.amp_safe as u32,
+        kind: R::KIND.code(),
+        len: r.len as u32,
+        values: r.values,
         run_state: 0,
+        _pad: 0,
         procs,
         latency: [
             wake(0),
@@ -443,12 +397,19 @@ enum Asked {
 impl Console {
     /// Answers pending requests. Setpoint and force take effect with the
     /// next drive; stop and restart are the caller's to carry out.
-    fn serve(&mut self, plan: &RunPlan, children: &Children, run_s: f64) -> anyhow::Result<Asked> {
+    fn serve<R: Rig>(
+        &mut self,
+        plan: &RunPlan<R>,
+        children: &Children,
+        run_s: f64,
+    ) -> anyhow::Result<Asked> {
         let mut asked = Asked::Nothing;
+        let limits = Limits::of(&plan.rig);
         let (ov, last) = (&mut self.overrides, &self.last);
-        self.server.serve(|req| match decide(req, &plan.rig) {
+        self.server.serve(|req| match decide(req, &limits) {
             Err(why) => CtlResponse::new(false, &why),
-            Ok(Change::Status) => CtlResponse::new(true, &status_text(plan, children, ov, last, run_s)),
+            Ok(Change::Status(false)) => CtlResponse::new(true, &status_text(plan, children, ov, last, run_s)),
+            Ok(Change::Status(true)) => CtlResponse::new(true, &status_json(plan, children, ov, last, run_s)),
             Ok(Change::Setpoint(x)) => {
                 ov.reference = Some(x);
                 CtlResponse::new(true, &format!("setpoint {:.3} mm", x * 1e3))
@@ -472,56 +433,77 @@ impl Console {
         Ok(asked)
     }
 
-    fn publish(
+    fn publish<R: Rig>(
         &mut self,
         children: &mut Children,
         restarting: [bool; 3],
         s: &RunSummary,
     ) -> anyhow::Result<()> {
         self.seq += 1;
-        let t = telemetry(self.seq, &self.last, children, restarting, &mut self.cpu, s);
+        let t = telemetry::<R>(self.seq, &self.last, children, restarting, &mut self.cpu, s);
         self.telemetry.send(&t)?;
         Ok(())
     }
 }
 
+/// A column's value as `ctl status` shows it: the name without its unit
+/// suffix, the value in the unit a user reads it in.
+fn show(name: &str, v: f64, flag: bool) -> String {
+    let (base, text) = if flag {
+        (name, if v != 0.0 { "yes" } else { "no" }.to_string())
+    } else if let Some(b) = name.strip_suffix("_m_s") {
+        (b, format!("{v:.4} m/s"))
+    } else if let Some(b) = name.strip_suffix("_m") {
+        (b, format!("{:.3} mm", v * 1e3))
+    } else if let Some(b) = name.strip_suffix("_n") {
+        (b, format!("{v:.2} N"))
+    } else if let Some(b) = name.strip_suffix("_a") {
+        (b, format!("{v:.3} A"))
+    } else if let Some(b) = name.strip_suffix("_v") {
+        (b, format!("{v:.2} V"))
+    } else if let Some(b) = name.strip_suffix("_s") {
+        (b, format!("{v:.3} s"))
+    } else {
+        (name, format!("{v}"))
+    };
+    format!("{} {text}", base.replace('_', " "))
+}
+
 /// The text `supervisor ctl status` prints.
-fn status_text(
-    plan: &RunPlan,
+fn status_text<R: Rig>(
+    plan: &RunPlan<R>,
     children: &Children,
     ov: &Overrides,
     last: &Row,
     run_s: f64,
 ) -> String {
     let mut t = format!(
-        "stack {}: rig {}, {} clock, running for {:.1} s\n",
+        "stack {}: rig {} ({}), {} clock, running for {:.1} s\n",
         plan.stack,
-        plan.rig.rig.name,
+        plan.rig.name(),
+        R::KIND.as_str(),
         plan.args.clock.as_str(),
         run_s
     );
-    t += &format!(
-        "gap {:.3} mm, reference {:.3} mm{}, force {:.2} N{}, coil {:.3} A, chopper {}\n",
-        last.gap_m * 1e3,
-        last.reference_m * 1e3,
-        if ov.reference.is_some() {
-            " (set by ctl)"
-        } else {
-            ""
-        },
-        last.force_n,
-        if ov.force.is_some() {
-            " (set by ctl)"
-        } else {
-            ""
-        },
-        last.current_a,
-        if last.amp_safe != 0.0 {
-            "SAFE (off)"
-        } else {
-            "on"
-        }
-    );
+    let values: Vec<String> = R::COLUMNS
+        .iter()
+        .zip(last.values())
+        .skip(1)
+        .map(|(name, v)| {
+            let mut s = show(name, *v, R::FLAGS.contains(name));
+            let set = match *name {
+                "reference_m" => ov.reference.is_some(),
+                "force_n" => ov.force.is_some(),
+                _ => false,
+            };
+            if set {
+                s.push_str(" (set by ctl)");
+            }
+            s
+        })
+        .collect();
+    t += &values.join(", ");
+    t.push('\n');
     for p in &children.procs {
         t += &format!(
             "{:<13} pid {:>7}  {}  restarts {}\n",
@@ -538,8 +520,55 @@ fn status_text(
     t
 }
 
+/// `supervisor ctl status --json`: the same as one JSON object.
+fn status_json<R: Rig>(
+    plan: &RunPlan<R>,
+    children: &Children,
+    ov: &Overrides,
+    last: &Row,
+    run_s: f64,
+) -> String {
+    let number =
+        |v: f64| serde_json::Number::from_f64(v).map_or(serde_json::Value::Null, Into::into);
+    let values: serde_json::Map<String, serde_json::Value> = R::COLUMNS
+        .iter()
+        .zip(last.values())
+        .map(|(name, v)| {
+            let value = if R::FLAGS.contains(name) {
+                serde_json::Value::Bool(*v != 0.0)
+            } else {
+                number(*v)
+            };
+            ((*name).to_string(), value)
+        })
+        .collect();
+    let procs: Vec<serde_json::Value> = children
+        .procs
+        .iter()
+        .map(|p| {
+            serde_json::json!({
+                "name": p.name,
+                "pid": p.child.id(),
+                "state": if p.status.is_some() { "exited" } else { "running" },
+                "restarts": p.restarts,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "stack": plan.stack.to_string(),
+        "rig": plan.rig.name(),
+        "kind": R::KIND.as_str(),
+        "clock": plan.args.clock.as_str(),
+        "run_s": number(run_s),
+        "values": values,
+        "set_by_ctl": { "reference_m": ov.reference, "force_n": ov.force },
+        "procs": procs,
+    })
+    .to_string()
+}
+
 /// Runs the plan. The stack's files are removed at the end in every case.
-pub fn run(plan: &RunPlan) -> anyhow::Result<RunSummary> {
+pub fn run<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
     crate::launch::reclaim_reporting(&plan.stack)?;
     // Removes the stack's files also if run_inner panics.
     let _guard = maglev_bus::CleanOnDrop(&plan.stack);
@@ -554,14 +583,18 @@ pub fn run(plan: &RunPlan) -> anyhow::Result<RunSummary> {
     Ok(summary)
 }
 
-fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
-    let mut recorder = Recorder::create(plan.args.record.as_deref())?;
+fn run_inner<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
+    let mut recorder = Recorder::create::<R>(plan.args.record.as_deref())?;
     let node = BusNode::new(&plan.stack, "supervisor")?;
     let drives = node.publisher(DRIVE)?;
+    let params = match maglev_runtime::param_topic::<R>() {
+        Some(t) => Some(node.publisher(t)?),
+        None => None,
+    };
     let buffer = maglev_bus::bus::SUBSCRIBER_MAX_BUFFER;
-    let states = node.subscriber(PLANT_STATE, buffer)?;
-    let measurements = node.subscriber(MEASUREMENT, buffer)?;
-    let commands = node.subscriber(COMMAND, buffer)?;
+    let states = node.subscriber(maglev_runtime::state_topic::<R>(), buffer)?;
+    let measurements = node.subscriber(maglev_runtime::measurement_topic::<R>(), buffer)?;
+    let commands = node.subscriber(maglev_runtime::command_topic::<R>(), buffer)?;
     let cfg = ChildConfig {
         rig: plan.args.rig.clone(),
         name: plan.stack.to_string(),
@@ -574,14 +607,18 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
             ClockMode::Lockstep => Placement::default(),
         },
         trigger: plan.args.trigger,
-        controller: None,
+        controller: plan.args.controller.clone(),
     };
     let mut console = Console {
         server: CtlServer::new(&node)?,
         telemetry: node.publisher(TELEMETRY)?,
         overrides: Overrides::default(),
         cpu: CpuMeter::default(),
-        last: Row::default(),
+        last: Row {
+            seq: 0,
+            values: [f64::NAN; MAX_COLUMNS],
+            len: R::COLUMNS.len(),
+        },
         seq: 0,
     };
     let mut children = Children::start(&plan.args.bin_dir, &cfg, Duration::from_secs(10))?;
@@ -590,47 +627,74 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
         node.subscriber(SENSOR_STATS, 4)?,
         node.subscriber(CONTROL_STATS, 4)?,
     ];
-    let mut joiner = Joiner::new(plan.rig.sensor_period_s());
+    let mut joiner = Joiner::new(&plan.rig);
+    let period_ns = plan.rig.period_ns();
     let mut summary = RunSummary {
-        hops: Hops::new(plan.rig.sensor_period_ns()),
+        rig: plan.rig.name().to_string(),
+        clock: Some(plan.args.clock),
+        period_ns,
+        hops: Hops::new(period_ns),
         ..RunSummary::default()
     };
     let started = Instant::now();
+    // Every child's ports exist: what the controller starts from, then
+    // the first drive.
+    if let (Some(tx), Some(p)) = (&params, plan.rig.initial_param()) {
+        tx.send(&p)?;
+    }
     drives.send(&drive(plan, 0, false, &console.overrides))?;
-    let period_ns = plan.rig.sensor_period_ns();
     // The newest sequence number seen from plant, sensor and controller.
     let mut newest: [Option<u64>; 3] = [None; 3];
+    let end = plan.ticks.unwrap_or(u64::MAX);
     let (states, measurements, commands_rx, stats_rx) =
         (&states, &measurements, &commands, &stats_rx);
-    let mut collect =
-        move |joiner: &mut Joiner, summary: &mut RunSummary| -> anyhow::Result<[Option<u64>; 3]> {
-            let hops = &mut summary.hops;
-            let seen =
-                |slot: &mut Option<u64>, seq: u64| *slot = Some(slot.map_or(seq, |s| s.max(seq)));
-            let [n_state, n_meas, n_cmd] = &mut newest;
-            states.drain(|s| {
-                seen(n_state, s.seq);
-                hops.state(s);
+    let mut collect = move |joiner: &mut Joiner<R>,
+                            summary: &mut RunSummary|
+          -> anyhow::Result<[Option<u64>; 3]> {
+        let hops = &mut summary.hops;
+        let seen =
+            |slot: &mut Option<u64>, seq: u64| *slot = Some(slot.map_or(seq, |s| s.max(seq)));
+        let [n_state, n_meas, n_cmd] = &mut newest;
+        // The run ends at tick `end - 1`; a supervisor that fell
+        // behind may find later ones queued.
+        states.drain(|s| {
+            seen(n_state, s.seq());
+            if s.seq() < end {
+                hops.state::<R>(s);
                 joiner.state(s)
-            })?;
-            measurements.drain(|m| {
-                seen(n_meas, m.seq);
-                hops.measurement(m);
-                joiner.measurement(m)
-            })?;
-            commands_rx.drain(|c| {
-                seen(n_cmd, c.seq);
-                hops.command(c);
-                joiner.command(c)
-            })?;
-            for (slot, rx) in summary.loops.iter_mut().zip(stats_rx.iter()) {
-                rx.drain(|s| match slot {
-                    Some(b) => **b = *s,
-                    None => *slot = Some(Box::new(*s)),
-                })?;
             }
-            Ok(newest)
-        };
+        })?;
+        measurements.drain(|m| {
+            seen(n_meas, m.seq());
+            if m.seq() < end {
+                hops.measurement::<R>(m);
+                joiner.measurement(m)
+            }
+        })?;
+        commands_rx.drain(|c| {
+            seen(n_cmd, c.seq());
+            if c.seq() < end {
+                hops.command::<R>(c);
+                joiner.command(c)
+            }
+        })?;
+        for (slot, rx) in summary.loops.iter_mut().zip(stats_rx.iter()) {
+            rx.drain(|s| match slot {
+                Some(b) => **b = *s,
+                None => *slot = Some(Box::new(*s)),
+            })?;
+        }
+        Ok(newest)
+    };
+    // A restarted controller starts from nothing: it is sent what the
+    // first one was.
+    let restart = |children: &mut Children, idx: usize, epoch: u64| -> anyhow::Result<()> {
+        children.restart(idx, epoch, Duration::from_secs(10))?;
+        if let (2, Some(tx), Some(p)) = (idx, &params, plan.rig.initial_param()) {
+            tx.send(&p)?;
+        }
+        Ok(())
+    };
     let outcome: anyhow::Result<()> = (|| {
         match plan.args.clock {
             ClockMode::Lockstep => {
@@ -669,12 +733,13 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                     }
                     joiner.flush(0, |r| {
                         console.last = r;
-                        recorder.row(r)
+                        recorder.row(&r)
                     });
                     // 100 Hz of simulated time for monitors and ctl.
-                    if k.is_multiple_of(50) {
-                        console.publish(&mut children, [false; 3], &summary)?;
-                        let run_s = plan.rig.tick_time(k);
+                    let every = ((0.01 / plan.rig.period_s()).round() as u64).max(1);
+                    if k.is_multiple_of(every) {
+                        console.publish::<R>(&mut children, [false; 3], &summary)?;
+                        let run_s = k as f64 * plan.rig.period_s();
                         if console.serve(plan, &children, run_s)? == Asked::Stop {
                             k += 1;
                             break;
@@ -690,9 +755,15 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                 children.start_run(epoch)?;
                 let mut rate = FixedRate::new(epoch, 1_000_000, 0)?;
                 let mut last_check = Instant::now();
-                let mut watch = Watch::new(plan.rig.supervision.clone(), epoch, monotonic_ns());
+                let mut watch = Watch::new(plan.rig.supervision(), epoch, monotonic_ns());
+                let supervision = plan.rig.supervision();
                 let mut logged = 0usize;
                 let mut checks = 0u64;
+                // Wall-clock bound for a rig whose states count the ticks
+                // it ran: its time plus start-up and host stalls.
+                let give_up = plan.ticks.map(|n| {
+                    started + Duration::from_secs_f64(n as f64 * plan.rig.period_s() + 10.0)
+                });
                 let result = (|| -> anyhow::Result<()> {
                     loop {
                         let t = rate.wait_next();
@@ -704,16 +775,30 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                             .record(t.woke_ns.saturating_sub(t.scheduled_ns));
                         summary.supervisor_wakeup.misses += t.missed;
                         let tick = t.woke_ns.saturating_sub(epoch) / period_ns;
-                        if plan.ticks.is_some_and(|n| tick >= n) {
-                            summary.sim_time_s = (tick * period_ns) as f64 * 1e-9;
-                            break;
-                        }
                         drives.send(&drive(plan, tick, false, &console.overrides))?;
                         let seen = collect(&mut joiner, &mut summary)?;
                         joiner.flush(500, |r| {
                             console.last = r;
-                            recorder.row(r)
+                            recorder.row(&r)
                         });
+                        // The run's end: its last tick by the wall clock, or
+                        // (a rig counting the ticks it ran) its last state.
+                        let done = match R::STATE_NUMBERING {
+                            maglev::rigs::StateNumbering::WallClock => tick >= end,
+                            maglev::rigs::StateNumbering::RigTicks => {
+                                seen[0].is_some_and(|s| s + 1 >= end)
+                            }
+                        };
+                        if done {
+                            summary.sim_time_s = (end.min(tick) * period_ns) as f64 * 1e-9;
+                            break;
+                        }
+                        if give_up.is_some_and(|g| Instant::now() > g) {
+                            bail!(
+                                "the plant reached tick {} of {end} within the run's time and 10 s more: it fell behind",
+                                seen[0].unwrap_or(0)
+                            );
+                        }
                         let now = monotonic_ns();
                         for (idx, seq) in seen.iter().enumerate() {
                             if let Some(seq) = seq {
@@ -722,7 +807,7 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                         }
                         // One late wake-up of a quarter of the stall time
                         // means the host stalled us too: nobody is blamed.
-                        if t.missed as f64 >= plan.rig.supervision.stall_ms / 4.0 {
+                        if t.missed as f64 >= supervision.stall_ms / 4.0 {
                             watch.host_stalled(now);
                         }
                         let run_s = now.saturating_sub(epoch) as f64 * 1e-9;
@@ -731,12 +816,12 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                             Asked::Stop => break,
                             Asked::Restart(idx) => {
                                 watch.note(now, idx, "restarting on request (ctl)".into());
-                                children.restart(idx, epoch, Duration::from_secs(10))?;
+                                restart(&mut children, idx, epoch)?;
                             }
                         }
                         // 100 Hz for monitors.
                         if t.k.is_multiple_of(10) {
-                            console.publish(&mut children, watch.restarting(), &summary)?;
+                            console.publish::<R>(&mut children, watch.restarting(), &summary)?;
                         }
                         if last_check.elapsed() > Duration::from_millis(100) {
                             for (idx, status) in children.newly_exited() {
@@ -750,9 +835,7 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
                             while let Some(action) = watch.next(monotonic_ns()) {
                                 match action {
                                     Action::Kill(idx) => children.kill(idx),
-                                    Action::Restart(idx) => {
-                                        children.restart(idx, epoch, Duration::from_secs(10))?
-                                    }
+                                    Action::Restart(idx) => restart(&mut children, idx, epoch)?,
                                     Action::GiveUp(_, why) => bail!("{why}"),
                                 }
                             }
@@ -781,7 +864,7 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
     summary.problems = children.stop(Duration::from_secs(2));
     let _ = collect(&mut joiner, &mut summary);
     if plan.args.clock == ClockMode::Realtime {
-        joiner.finish(|r| recorder.row(r));
+        joiner.finish(|r| recorder.row(&r));
     }
     recorder.finish()?;
     if let Some(path) = plan.args.record.as_deref() {
@@ -790,6 +873,76 @@ fn run_inner(plan: &RunPlan) -> anyhow::Result<RunSummary> {
     outcome?;
     summary.rows = recorder.rows;
     summary.incomplete_rows = joiner.incomplete;
+    summary.peaks = R::COLUMNS
+        .iter()
+        .copied()
+        .zip(recorder.peaks)
+        .skip(1)
+        .collect();
     summary.wall_time_s = started.elapsed().as_secs_f64();
     Ok(summary)
+}
+
+/// What `supervisor run` prints when the run has ended.
+pub fn summary_text(s: &RunSummary) -> String {
+    let mut t = format!(
+        "{}: {} ticks recorded ({} incomplete), {:.3} s simulated in {:.3} s, {} supervisor overruns\n",
+        s.rig, s.rows, s.incomplete_rows, s.sim_time_s, s.wall_time_s, s.overruns
+    );
+    let peaks: Vec<String> = s
+        .peaks
+        .iter()
+        .map(|(name, v)| format!("{name} {v:.4e}"))
+        .collect();
+    t += &format!("peak |value|: {}\n", peaks.join(", "));
+    if s.clock != Some(ClockMode::Realtime) {
+        return t;
+    }
+    let h = &s.hops;
+    let (r, c) = (
+        h.state_to_command.summary(),
+        h.measurement_to_command.summary(),
+    );
+    t += &format!(
+        "loop (state -> answering command, budget {:.0} µs): median {:.1} µs, p99 {:.1} µs, max {:.1} µs over {} commands\n\
+         measurement -> command (controller wake-up and work): median {:.1} µs, p99 {:.1} µs, max {:.1} µs\n\
+         late answers {} ({:.3} % of {} applications), applications without a command (start-up, watchdog, safe state) {}\n",
+        s.period_ns as f64 / 1e3,
+        r.p50_us,
+        r.p99_us,
+        r.max_us,
+        r.count,
+        c.p50_us,
+        c.p99_us,
+        c.max_us,
+        h.late_applications,
+        100.0 * h.late_applications as f64 / h.sensor_to_actuator.count.max(1) as f64,
+        h.sensor_to_actuator.count + h.uncommanded_applications,
+        h.uncommanded_applications,
+    );
+    for (name, lp) in CHILDREN.iter().zip(&s.loops) {
+        if let Some(st) = lp {
+            let (w, c) = (st.wakeup.summary(), st.compute.summary());
+            t += &format!(
+                "{name}: wake-up p99 {:.1} µs, max {:.1} µs, {} missed; work p99 {:.1} µs, max {:.1} µs, {} over budget\n",
+                w.p99_us, w.max_us, w.misses, c.p99_us, c.max_us, c.misses
+            );
+        }
+    }
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn status_values_read_in_their_units() {
+        assert_eq!(show("reference_m", 0.0055, false), "reference 5.500 mm");
+        assert_eq!(show("force_n", 1.5, false), "force 1.50 N");
+        assert_eq!(show("velocity_m_s", 0.01, false), "velocity 0.0100 m/s");
+        assert_eq!(show("current_a", 0.7, false), "current 0.700 A");
+        assert_eq!(show("amp_safe", 1.0, true), "amp safe yes");
+        assert_eq!(show("touchdowns", 2.0, false), "touchdowns 2");
+    }
 }

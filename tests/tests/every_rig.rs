@@ -1,0 +1,355 @@
+//! Every rig gets every feature of the stack: `run` in both clocks with a
+//! recording, `monitor --json` and `ctl status --json` on a running stack,
+//! and a `kill -9` of each child in real time that the supervisor answers
+//! with a restart and the rig with a return to operation.
+
+use maglev_tests::{
+    assert_nothing_left, bin_dir, children_of, pid_of, read_recording, run_ok, scratch, supervisor,
+    unique_name, wait_exit, wait_for,
+};
+use serde_json::Value;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+/// The real-time tests of this file run one at a time: they need both
+/// cores, and fault detection must not see load from the others.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn alone() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// `supervisor run --name NAME ARGS…` in the background.
+fn start(name: &str, args: &[&str]) -> Child {
+    Command::new(bin_dir().join("supervisor"))
+        .args(["run", "--name", name])
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start supervisor")
+}
+
+fn ctl(name: &str, words: &[&str]) -> std::process::Output {
+    let mut args = vec!["ctl", "--name", name];
+    args.extend_from_slice(words);
+    supervisor(&args)
+}
+
+/// The push-pull axis as four processes in lock-step, with the PD gains
+/// of its rig file: two runs give the same bytes, the rotor lifts off its
+/// touch-down bearing and settles clear of both.
+#[test]
+fn pushpull_runs_in_lockstep_reproducibly_and_levitates() {
+    let dir = scratch("pp-lockstep");
+    let mut files = vec![];
+    for n in 0..2 {
+        let csv = dir.join(format!("p{n}.csv"));
+        run_ok(
+            &unique_name(&format!("ppl{n}")),
+            &[
+                "--rig",
+                "pushpull",
+                "--clock",
+                "lockstep",
+                "--duration",
+                "2",
+                "--record",
+                csv.to_str().expect("utf-8"),
+            ],
+        );
+        files.push(std::fs::read(&csv).expect("recording"));
+    }
+    assert!(files[0] == files[1], "two lock-step runs differ");
+    let rec = read_recording(&dir.join("p0.csv"));
+    assert_eq!(
+        rec.columns,
+        [
+            "t_s",
+            "x_m",
+            "velocity_m_s",
+            "current_p_a",
+            "current_n_a",
+            "force_n",
+            "x_meas_m",
+            "command_p_a",
+            "command_n_a",
+            "bias_p_a",
+            "reference_m",
+            "amp_safe"
+        ]
+    );
+    let x = maglev_tests::column(&rec, "x_m");
+    let safe = maglev_tests::column(&rec, "amp_safe");
+    assert_eq!(x.len(), 10_000);
+    // It starts on a touch-down bearing (±0.12 mm) ...
+    assert!((x[0].abs() - 0.12e-3).abs() < 1e-9, "x0 {}", x[0]);
+    // ... and holds still, clear of both, over the last 0.5 s.
+    let last = &x[7500..];
+    let (lo, hi) = last
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
+    assert!(lo > -0.06e-3 && hi < 0.06e-3, "x in [{lo}, {hi}]");
+    assert!(hi - lo < 2e-6, "still moving: {lo}..{hi}");
+    assert!(safe[7500..].iter().all(|s| *s == 0.0));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A running stack of each rig answers `monitor --json` at the telemetry
+/// rate (100 Hz; at least 50 samples a second) with its own quantities,
+/// and `ctl status --json` with its rig, columns and processes; `ctl stop`
+/// ends it cleanly.
+#[test]
+fn monitor_and_ctl_answer_for_every_rig() {
+    let _alone = alone();
+    for (rig, columns) in [
+        ("suspension", maglev::record::COLUMNS.to_vec()),
+        ("pushpull", vec!["t_s", "x_m", "current_p_a", "amp_safe"]),
+        ("bearing", vec!["t_s", "g_l1_m", "e_r3_v", "touchdowns"]),
+    ] {
+        let name = unique_name(&format!("mon{}", &rig[..3]));
+        let mut sup = start(&name, &["--rig", rig, "--rt", "off", "--duration", "30"]);
+        assert!(
+            wait_for(
+                || ctl(&name, &["status"]).status.success(),
+                Duration::from_secs(15)
+            ),
+            "{rig}: the stack never answered status"
+        );
+        let out = supervisor(&["monitor", "--name", &name, "--json", "--duration", "2"]);
+        assert!(
+            out.status.success(),
+            "{rig}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let lines: Vec<Value> = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("a JSON line"))
+            .collect();
+        assert!(lines.len() >= 100, "{rig}: {} samples in 2 s", lines.len());
+        for v in &lines {
+            assert_eq!(v["rig"], rig);
+            for c in &columns {
+                assert!(v.get(*c).is_some(), "{rig}: no {c} in {v}");
+            }
+        }
+        let t: Vec<f64> = lines.iter().filter_map(|v| v["t_s"].as_f64()).collect();
+        assert!(t.windows(2).all(|w| w[1] >= w[0]), "{rig}: time goes back");
+        let st = ctl(&name, &["status", "--json"]);
+        assert!(st.status.success(), "{rig}");
+        let v: Value = serde_json::from_slice(&st.stdout).expect("status JSON");
+        assert_eq!(v["kind"], rig);
+        assert_eq!(v["clock"], "realtime");
+        for c in &columns {
+            assert!(
+                v["values"].get(*c).is_some(),
+                "{rig}: status lacks {c}: {v}"
+            );
+        }
+        let procs = v["procs"].as_array().expect("procs");
+        assert_eq!(procs.len(), 3);
+        assert!(procs.iter().all(|p| p["state"] == "running"), "{v}");
+        // The text form names the rig too.
+        let text = String::from_utf8_lossy(&ctl(&name, &["status"]).stdout).to_string();
+        assert!(text.contains(&format!("({rig})")), "{text}");
+        assert!(ctl(&name, &["stop"]).status.success());
+        let status = wait_exit(&mut sup, Duration::from_secs(20));
+        assert!(status.success(), "{rig}: {status:?}");
+        assert!(children_of(&name).is_empty());
+        assert_nothing_left(&name);
+    }
+}
+
+/// A real-time run of `rig` with a recording; each of `victims` is
+/// `kill -9`ed in turn, the next once the previous one has recovered.
+/// Returns the recording and the events (t_s, process, what).
+fn kill_each(
+    tag: &str,
+    rig: &str,
+    duration: &str,
+    first_kill_s: f64,
+    victims: &[&str],
+) -> (maglev::record::Recording, Vec<(f64, String, String)>) {
+    let name = unique_name(tag);
+    let dir = scratch(tag);
+    let csv = dir.join("run.csv");
+    let mut sup = start(
+        &name,
+        &[
+            "--rig",
+            rig,
+            "--duration",
+            duration,
+            "--record",
+            csv.to_str().expect("utf-8"),
+        ],
+    );
+    assert!(
+        wait_for(|| children_of(&name).len() == 3, Duration::from_secs(15)),
+        "{rig}: children did not start"
+    );
+    std::thread::sleep(Duration::from_secs_f64(first_kill_s));
+    for victim in victims {
+        let before = pid_of(&name, victim);
+        // SAFETY: SIGKILL to a process of this test's own stack.
+        unsafe { libc::kill(before as libc::pid_t, libc::SIGKILL) };
+        let restarted = || {
+            children_of(&name).into_iter().any(|pid| {
+                pid != before
+                    && std::fs::read(format!("/proc/{pid}/cmdline"))
+                        .is_ok_and(|c| String::from_utf8_lossy(&c).contains(victim))
+            })
+        };
+        assert!(
+            wait_for(restarted, Duration::from_secs(10)),
+            "{rig}: {victim} was not restarted"
+        );
+        // Time to recover and return to operation before the next fault.
+        std::thread::sleep(Duration::from_millis(1500));
+    }
+    let status = wait_exit(&mut sup, Duration::from_secs(60));
+    let mut err = String::new();
+    use std::io::Read;
+    sup.stderr
+        .take()
+        .expect("stderr")
+        .read_to_string(&mut err)
+        .expect("stderr");
+    assert!(status.success(), "{rig}: {err}");
+    assert!(
+        children_of(&name).is_empty(),
+        "children outlived the supervisor"
+    );
+    assert_nothing_left(&name);
+    let events = std::fs::read_to_string(dir.join("run.events.csv"))
+        .expect("events file")
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let mut f = l.splitn(3, ',');
+            let t: f64 = f.next().expect("t").parse().expect("t_s");
+            (
+                t,
+                f.next().expect("process").to_string(),
+                f.next().expect("event").trim_matches('"').to_string(),
+            )
+        })
+        .collect();
+    (read_recording(&csv), events)
+}
+
+/// When `victim` exited, and that it was restarted and recovered.
+fn exit_and_recovery(events: &[(f64, String, String)], victim: &str) -> f64 {
+    let exited = events
+        .iter()
+        .find(|e| e.1 == victim && e.2.starts_with("exited"))
+        .unwrap_or_else(|| panic!("no exit of {victim}: {events:?}"));
+    for what in ["restarting", "recovered"] {
+        assert!(
+            events
+                .iter()
+                .any(|e| e.1 == victim && e.2.starts_with(what) && e.0 >= exited.0),
+            "{victim} not {what}: {events:?}"
+        );
+    }
+    exited.0
+}
+
+/// Largest |value| of `column` over rows with t in [a, b).
+fn peak(rec: &maglev::record::Recording, column: &str, a: f64, b: f64) -> f64 {
+    let t = maglev_tests::column(rec, "t_s");
+    let v = maglev_tests::column(rec, column);
+    let w: Vec<f64> = t
+        .iter()
+        .zip(v)
+        .filter(|(t, _)| **t >= a && **t < b)
+        .map(|(_, v)| v.abs())
+        .collect();
+    assert!(!w.is_empty(), "no rows of {column} in [{a}, {b})");
+    w.into_iter().fold(0.0, f64::max)
+}
+
+/// Mean of `column` over rows with t in [a, b).
+fn mean(rec: &maglev::record::Recording, column: &str, a: f64, b: f64) -> f64 {
+    let t = maglev_tests::column(rec, "t_s");
+    let v = maglev_tests::column(rec, column);
+    let w: Vec<f64> = t
+        .iter()
+        .zip(v)
+        .filter(|(t, _)| **t >= a && **t < b)
+        .map(|(_, v)| *v)
+        .collect();
+    assert!(!w.is_empty(), "no rows of {column} in [{a}, {b})");
+    w.iter().sum::<f64>() / w.len() as f64
+}
+
+/// The push-pull axis in real time: each child killed once, each
+/// restarted, and the rotor back in the air, clear of its touch-down
+/// bearings and with the coils on, a second after each fault.
+#[test]
+fn kill_9_of_each_pushpull_child_restarts_and_relevitates() {
+    let _alone = alone();
+    let victims = ["control-proc", "sensor-proc", "plant-proc"];
+    let (rec, events) = kill_each("k9pp", "pushpull", "7", 1.0, &victims);
+    for victim in victims {
+        let t = exit_and_recovery(&events, victim);
+        let x = peak(&rec, "x_m", t + 1.0, t + 1.4);
+        assert!(
+            x < 0.08e-3,
+            "{victim}: |x| up to {x} m a second after the fault"
+        );
+        // On, but for a tick or two a host stall may cost (the plant's
+        // 2 ms watchdog).
+        let off = mean(&rec, "amp_safe", t + 1.0, t + 1.4);
+        assert!(
+            off < 0.1,
+            "{victim}: the coils are off {:.0} % of the time",
+            off * 100.0
+        );
+    }
+}
+
+/// The bearing in real time under a 10 N step at the left end, which
+/// K_LSDP holds within a micrometre: killing control-proc leaves the
+/// amplifiers at their steady voltages and the rotor touches down; each
+/// child killed once is restarted, and the restarted controller lifts
+/// the rotor off its retainer bearing again.
+#[test]
+fn kill_9_of_each_bearing_child_restarts_and_lifts_the_rotor_again() {
+    let _alone = alone();
+    let dir = scratch("k9b-rig");
+    let rig = dir.join("bearing-10n.toml");
+    let text = maglev::bearing::BUILT_IN_TEXT
+        .replace("down_n = 100.0", "down_n = 10.0")
+        .replace("at_s = 0.5", "at_s = 0.2");
+    assert_ne!(text, maglev::bearing::BUILT_IN_TEXT);
+    std::fs::write(&rig, text).expect("rig file");
+    let victims = ["control-proc", "sensor-proc", "plant-proc"];
+    let (rec, events) = kill_each("k9b", rig.to_str().expect("utf-8"), "8", 1.0, &victims);
+    let touchdowns = maglev_tests::column(&rec, "touchdowns");
+    let t_s = maglev_tests::column(&rec, "t_s");
+    let t_ctl = exit_and_recovery(&events, "control-proc");
+    // Held before the fault ...
+    let held = peak(&rec, "g_l1_m", 0.5, t_ctl - 0.1);
+    assert!(held < 5e-6, "not held before the fault: {held} m");
+    // ... down on the retainer bearing after it ...
+    let at = |t: f64| {
+        t_s.iter()
+            .position(|x| *x >= t)
+            .map_or(*touchdowns.last().expect("rows"), |i| touchdowns[i])
+    };
+    assert!(
+        at(t_ctl + 0.5) > at(t_ctl - 0.1),
+        "the rotor did not touch down without its controller"
+    );
+    // ... and lifted again by the restarted controller.
+    for victim in victims {
+        let t = exit_and_recovery(&events, victim);
+        let g = peak(&rec, "g_l1_m", t + 1.0, t + 1.4);
+        assert!(
+            g < 5e-6,
+            "{victim}: |g_l1| up to {g} m a second after the fault"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
