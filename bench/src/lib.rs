@@ -33,7 +33,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
-use maglev::bearing::controller_file::{self, ControllerFile};
+use maglev::bearing::controller_file::ControllerFile;
 use maglev::bearing::{
     k_lsdp, run_closed_loop, BearingRig, BearingSim, ControllerRunner, EndForces, Timing,
 };
@@ -878,7 +878,8 @@ fn bearing_entries(cfg: &Config, batches: usize) -> Result<Vec<Entry>> {
     let design = k_lsdp(&rig).map_err(|e| anyhow!("K_LSDP design: {e}"))?;
     let file = ControllerFile::from_lsdp(&design, &rig, "bearing", None)
         .map_err(|e| anyhow!("K_LSDP controller file: {e}"))?;
-    let loaded = controller_file::load(&file.to_toml()).map_err(|e| anyhow!("{e}"))?;
+    let loaded =
+        maglev::rigs::registry::load_controller(&file.to_toml()).map_err(|e| anyhow!("{e}"))?;
     let k = loaded.discrete().clone();
     // Recorded inputs: K_LSDP holding a 20 N step at the left end, at the
     // rig's 10000 rpm, one period of delay as the stack runs it.

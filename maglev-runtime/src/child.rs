@@ -1,19 +1,15 @@
 //! What the three child processes of a stack share: their command line,
-//! the start handshake with the supervisor, dying with it, and the one
-//! `main` that runs a role on whichever rig the rig file describes.
+//! the start handshake with the supervisor, dying with it, and the
+//! statistics their loops publish.
 //!
 //! Handshake: a child creates all its ports, prints `READY` on stdout and
 //! waits for `START <epoch_ns>` on stdin. The supervisor starts the run only
 //! when every child is ready, so no sample of tick 0 is lost, and hands all
 //! of them one epoch on the monotonic clock for their absolute deadlines.
 
-use clap::Parser;
-use maglev::rig::AnyRig;
-use maglev::rigs::registry::RigVisitor;
-use maglev::rigs::Rig;
 use maglev_bus::clock::Tick;
 use maglev_bus::samples::{LoopStats, Trigger};
-use maglev_bus::{BusNode, RtMode, StackName, Topic, Tx};
+use maglev_bus::{BusNode, RtMode, Topic, Tx};
 use std::io::{BufRead, Write};
 
 pub const READY_LINE: &str = "READY";
@@ -65,71 +61,6 @@ pub struct ChildArgs {
     /// Controller file (control-proc on the bearing rig).
     #[arg(long)]
     pub controller: Option<String>,
-}
-
-/// What a child process is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Role {
-    Plant,
-    Sensor,
-    Control,
-}
-
-impl Role {
-    /// The process's name, also its iceoryx2 node's.
-    pub fn process(self) -> &'static str {
-        match self {
-            Role::Plant => "plant-proc",
-            Role::Sensor => "sensor-proc",
-            Role::Control => "control-proc",
-        }
-    }
-}
-
-/// A child's `main`: parses its command line, runs its role, and on error
-/// prints the whole cause chain and exits with 1.
-pub fn main(role: Role) -> ! {
-    let args = ChildArgs::parse();
-    match run(role, &args) {
-        Ok(()) => std::process::exit(0),
-        Err(e) => {
-            eprintln!("{}: {e:#}", role.process());
-            std::process::exit(1);
-        }
-    }
-}
-
-/// Dies with the supervisor, takes SIGTERM as shutdown, loads the rig (of
-/// any kind), joins the stack's bus and runs `role`'s loop on it.
-pub fn run(role: Role, args: &ChildArgs) -> anyhow::Result<()> {
-    die_with_parent();
-    maglev_bus::install_shutdown_handler()?;
-    let rig = AnyRig::load(&args.rig)?;
-    let stack = StackName::new(&args.name)?;
-    let node = BusNode::new(&stack, role.process())?;
-    rig.visit(RoleRun {
-        role,
-        args,
-        node: &node,
-    })
-}
-
-struct RoleRun<'a> {
-    role: Role,
-    args: &'a ChildArgs,
-    node: &'a BusNode,
-}
-
-impl RigVisitor for RoleRun<'_> {
-    type Output = anyhow::Result<()>;
-
-    fn visit<R: Rig>(self, rig: R) -> anyhow::Result<()> {
-        match self.role {
-            Role::Plant => crate::plant::run(&rig, self.args, self.node),
-            Role::Sensor => crate::sensor::run(&rig, self.args, self.node),
-            Role::Control => crate::control::run(&rig, self.args, self.node),
-        }
-    }
 }
 
 /// What [`start`] hands the loop.

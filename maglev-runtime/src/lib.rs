@@ -1,5 +1,5 @@
 //! The loops of the stack, once, for every rig: each child process hands
-//! its role (plant, sensor, controller) to [`child::main`], which loads the
+//! its role (plant, sensor, controller) to [`role::main`], which loads the
 //! rig, joins the stack, does the start handshake and runs the role's loop
 //! in the clock the supervisor asked for:
 //!
@@ -16,6 +16,7 @@
 pub mod child;
 pub mod control;
 pub mod plant;
+pub mod role;
 pub mod sensor;
 
 use maglev::rigs::Rig;

@@ -5,12 +5,9 @@
 use serde::Deserialize;
 use thiserror::Error;
 
-/// The rig files that ship with the project, usable by name from anywhere.
-pub const BUILT_IN: &[(&str, &str)] = &[
-    ("suspension", include_str!("../../rigs/suspension.toml")),
-    ("pushpull", crate::pushpull::BUILT_IN_TEXT),
-    (crate::bearing::BUILT_IN_NAME, crate::bearing::BUILT_IN_TEXT),
-];
+/// The suspension rig file that ships with the project (built-in
+/// `suspension`).
+pub const BUILT_IN_TEXT: &str = include_str!("../../rigs/suspension.toml");
 
 #[derive(Debug, Error)]
 pub enum RigError {
@@ -49,84 +46,6 @@ impl RigError {
             why: why.to_string(),
         }
     }
-}
-
-/// Any of the rigs, as its file's `[rig] kind` says.
-#[derive(Debug, Clone, PartialEq)]
-pub enum AnyRig {
-    Suspension(Box<RigFile>),
-    PushPull(Box<crate::pushpull::PushPullRig>),
-    Bearing(Box<crate::bearing::BearingRig>),
-}
-
-impl AnyRig {
-    /// A built-in rig by name, or else a rig file at that path, of any kind.
-    pub fn load(name_or_path: &str) -> Result<AnyRig, RigError> {
-        let (text, origin) = rig_text(name_or_path)?;
-        match peek_kind(&text, &origin)? {
-            RigKind::Suspension => Ok(AnyRig::Suspension(Box::new(RigFile::parse(
-                &text, &origin,
-            )?))),
-            RigKind::PushPull => Ok(AnyRig::PushPull(Box::new(
-                crate::pushpull::PushPullRig::parse(&text, &origin)?,
-            ))),
-            RigKind::Bearing => Ok(AnyRig::Bearing(Box::new(
-                crate::bearing::BearingRig::parse(&text, &origin)?,
-            ))),
-        }
-    }
-
-    pub fn kind(&self) -> RigKind {
-        match self {
-            AnyRig::Suspension(_) => RigKind::Suspension,
-            AnyRig::PushPull(_) => RigKind::PushPull,
-            AnyRig::Bearing(_) => RigKind::Bearing,
-        }
-    }
-}
-
-/// The text of a built-in rig or of a rig file, and how to name it.
-fn rig_text(name_or_path: &str) -> Result<(String, String), RigError> {
-    if let Some((_, text)) = BUILT_IN.iter().find(|(n, _)| *n == name_or_path) {
-        return Ok((text.to_string(), format!("built-in '{name_or_path}'")));
-    }
-    let path = std::path::Path::new(name_or_path);
-    if !path.exists() && !name_or_path.contains('/') && !name_or_path.ends_with(".toml") {
-        let names: Vec<&str> = BUILT_IN.iter().map(|(n, _)| *n).collect();
-        return Err(RigError::UnknownName(
-            name_or_path.to_string(),
-            names.join(", "),
-        ));
-    }
-    let text = std::fs::read_to_string(path).map_err(|source| RigError::Read {
-        path: name_or_path.to_string(),
-        source,
-    })?;
-    Ok((text, name_or_path.to_string()))
-}
-
-/// `[rig] kind` of a rig file, read before the rest so that each kind's
-/// own parser reports its own fields.
-fn peek_kind(text: &str, origin: &str) -> Result<RigKind, RigError> {
-    #[derive(Deserialize)]
-    struct Head {
-        rig: Kind,
-    }
-    #[derive(Deserialize)]
-    struct Kind {
-        kind: RigKind,
-    }
-    let v: toml::Table = toml::from_str(text).map_err(|e| RigError::Parse {
-        origin: origin.to_string(),
-        message: e.to_string(),
-    })?;
-    let head: Head = toml::Value::Table(v)
-        .try_into()
-        .map_err(|e: toml::de::Error| RigError::Parse {
-            origin: origin.to_string(),
-            message: format!("[rig] kind: {e}"),
-        })?;
-    Ok(head.rig.kind)
 }
 
 #[derive(Debug, Clone, Deserialize, PartialEq)]
@@ -339,22 +258,6 @@ impl RigFile {
         })?;
         rig.validate(origin)?;
         Ok(rig)
-    }
-
-    /// A built-in rig by name, or else a rig file at that path.
-    /// A built-in suspension rig by name, or else a rig file at that path;
-    /// a rig of another kind is refused with its kind named.
-    pub fn load(name_or_path: &str) -> Result<RigFile, RigError> {
-        match AnyRig::load(name_or_path)? {
-            AnyRig::Suspension(r) => Ok(*r),
-            other => Err(RigError::WrongKind {
-                origin: name_or_path.to_string(),
-                found: other.kind().as_str(),
-                wanted: "the four-process stack runs the suspension rig; \
-                         use `supervisor tune` or `supervisor design` for this one"
-                    .to_string(),
-            }),
-        }
     }
 
     fn validate(&self, origin: &str) -> Result<(), RigError> {
@@ -653,7 +556,7 @@ mod tests {
     use super::*;
 
     fn built_in() -> String {
-        BUILT_IN[0].1.to_string()
+        BUILT_IN_TEXT.to_string()
     }
 
     #[test]
@@ -717,21 +620,6 @@ mod tests {
         let e = RigFile::load("suspensoin").unwrap_err().to_string();
         assert!(e.contains("suspension"), "{e}");
         assert!(e.contains("bearing"), "{e}");
-    }
-
-    #[test]
-    fn the_bearing_rig_loads_by_name_as_any_rig() {
-        let rig = match AnyRig::load("bearing").unwrap() {
-            AnyRig::Bearing(r) => r,
-            other => panic!("built-in 'bearing' loaded as a {:?} rig", other.kind()),
-        };
-        assert_eq!(rig.rotor.mass_kg, 13.9);
-        assert_eq!(
-            *rig,
-            crate::bearing::BearingRig::built_in().unwrap(),
-            "the built-in list and BearingRig::built_in are the same file"
-        );
-        assert_eq!(AnyRig::Bearing(rig).kind(), RigKind::Bearing);
     }
 
     #[test]

@@ -430,7 +430,7 @@ fn alpha_sweep_margins_rga_and_disturbance_against_k_lsdp() {
             &d, 10000.0, &rig, "bearing",
         )
         .unwrap();
-        let loaded = maglev::bearing::controller_file::load(&file.to_toml())
+        let loaded = maglev::rigs::registry::load_controller(&file.to_toml())
             .unwrap_or_else(|e| panic!("α {alpha}: {e}"));
         assert_eq!(loaded.file.provenance.alpha, Some(alpha));
         let linear = BearingRig::parse(

@@ -2,5 +2,5 @@
 //! rig file describes. The loop is `maglev_runtime`'s.
 
 fn main() {
-    maglev_runtime::child::main(maglev_runtime::child::Role::Plant)
+    maglev_runtime::role::main(maglev_runtime::role::Role::Plant)
 }

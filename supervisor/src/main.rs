@@ -2,7 +2,8 @@
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use maglev::rig::{AnyRig, RigFile};
+use maglev::rig::RigFile;
+use maglev::rigs::registry::AnyRig;
 use maglev::rigs::registry::RigVisitor;
 use maglev::rigs::Rig;
 use maglev_bus::{RtMode, StackName, Trigger};

@@ -156,7 +156,7 @@ fn out_writes_a_controller_file_the_loader_accepts() {
         &std::fs::read(&png).expect("plot")[..8],
         b"\x89PNG\r\n\x1a\n"
     );
-    let k = controller_file::load(p).unwrap_or_else(|e| panic!("{e}"));
+    let k = maglev::rigs::registry::load_controller(p).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(k.discrete().order(), 36);
     assert_eq!(k.sample_time_s(), 2e-4);
     assert_eq!(k.file.rig.source, "bearing");
@@ -184,7 +184,8 @@ fn out_writes_a_controller_file_the_loader_accepts() {
         out2.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let k2 = controller_file::load(out2.to_str().unwrap()).unwrap_or_else(|e| panic!("{e}"));
+    let k2 = maglev::rigs::registry::load_controller(out2.to_str().unwrap())
+        .unwrap_or_else(|e| panic!("{e}"));
     assert!(std::path::Path::new(&k2.file.rig.source).is_absolute());
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -567,7 +568,7 @@ fn design_method_hadamard_reports_the_issues_keys() {
         assert!(vert > 100e-6 && horiz > 0.0 && horiz < vert, "{d}");
     }
     // The file holds the reduced controller and the design's provenance.
-    let loaded = controller_file::load(kp).unwrap_or_else(|e| panic!("{e}"));
+    let loaded = maglev::rigs::registry::load_controller(kp).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(loaded.discrete().order(), 36);
     let prov = &loaded.file.provenance;
     assert_eq!(prov.alpha, Some(0.0));

@@ -30,7 +30,7 @@ use super::linear::{INPUT_NAMES, OUTPUT_NAMES};
 use super::BearingRig;
 use crate::lti::linalg::C64;
 use crate::lti::{c2d_tustin, LsdpDesign, StateSpace};
-use crate::rig::{AnyRig, RigError};
+use crate::rig::RigError;
 use nalgebra::DMatrix;
 use serde::Deserialize;
 use std::fmt::Write as _;
@@ -540,47 +540,26 @@ fn read_source(path_or_text: &str) -> Result<(String, String), ControllerFileErr
     Ok((text, path_or_text.to_string()))
 }
 
-/// Reads and checks a controller file (a path, or the text itself), and
-/// checks its closed loop with the rig it names (`[rig] source`).
-pub fn load(path_or_text: &str) -> Result<LoadedController, ControllerFileError> {
+/// Reads and parses a controller file (a path, or the text itself): the
+/// file and how to name it. `rigs::registry::load_controller` then checks
+/// it against the rig it names, [`load_for_rig`] against a given one.
+pub fn read(path_or_text: &str) -> Result<(ControllerFile, String), ControllerFileError> {
     let (text, origin) = read_source(path_or_text)?;
     let file = parse(&text, &origin)?;
-    let rig = match AnyRig::load(&file.rig.source) {
-        Ok(AnyRig::Bearing(r)) => *r,
-        Ok(other) => {
-            return Err(ControllerFileError::Rig {
-                origin,
-                rig: file.rig.source.clone(),
-                error: Box::new(RigError::WrongKind {
-                    origin: file.rig.source.clone(),
-                    found: other.kind().as_str(),
-                    wanted: "a bearing controller needs a bearing rig".to_string(),
-                }),
-            })
-        }
-        Err(error) => {
-            return Err(ControllerFileError::Rig {
-                origin,
-                rig: file.rig.source.clone(),
-                error: Box::new(error),
-            })
-        }
-    };
-    finish(file, rig, origin)
+    Ok((file, origin))
 }
 
-/// As [`load`], but checked against `rig` (the rig a process runs) instead
+/// Reads a controller file and checks it against `rig` (the rig a process runs) instead
 /// of the one the file names.
 pub fn load_for_rig(
     path_or_text: &str,
     rig: &BearingRig,
 ) -> Result<LoadedController, ControllerFileError> {
-    let (text, origin) = read_source(path_or_text)?;
-    let file = parse(&text, &origin)?;
+    let (file, origin) = read(path_or_text)?;
     finish(file, rig.clone(), origin)
 }
 
-fn finish(
+pub(crate) fn finish(
     file: ControllerFile,
     rig: BearingRig,
     origin: String,

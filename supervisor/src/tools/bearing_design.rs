@@ -9,7 +9,7 @@
 
 use crate::bearing_plot::{DesignPlot, DisturbanceTrace, SigmaCurve};
 use anyhow::{bail, Context, Result};
-use maglev::bearing::controller_file::{self, ControllerFile, CHECK_TIMING};
+use maglev::bearing::controller_file::{ControllerFile, CHECK_TIMING};
 use maglev::bearing::design::{plant, sampled_closed_loop, timing_name};
 use maglev::bearing::{
     disturbance_response, k_lsdp, BearingRig, DisturbanceResponse, OUTPUT_NAMES,
@@ -47,7 +47,10 @@ pub struct BearingDesign {
 /// as is, a rig file by its absolute path (so that the file loads from
 /// anywhere).
 pub fn rig_source(rig_arg: &str) -> String {
-    if maglev::rig::BUILT_IN.iter().any(|(n, _)| *n == rig_arg) {
+    if maglev::rigs::registry::BUILT_IN
+        .iter()
+        .any(|(n, _)| *n == rig_arg)
+    {
         return rig_arg.to_string();
     }
     std::fs::canonicalize(rig_arg)
@@ -438,7 +441,7 @@ impl BearingDesign {
         let mut staged = Staged::default();
         if let Some(p) = out {
             let text = self.file.to_toml();
-            controller_file::load(&text).with_context(|| {
+            maglev::rigs::registry::load_controller(&text).with_context(|| {
                 format!(
                     "the controller was not written to {}: the loader refuses it",
                     p.display()

@@ -351,7 +351,7 @@ pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
             a.duration_s
         );
     }
-    maglev::rig::AnyRig::load(&a.rig)?.visit(Measure { a })
+    maglev::rigs::registry::AnyRig::load(&a.rig)?.visit(Measure { a })
 }
 
 struct Measure<'a> {
