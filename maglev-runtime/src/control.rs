@@ -153,6 +153,11 @@ pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<
             }
             while let Some(m) = measurements.try_recv()? {
                 if m.seq() == lp.last_seq.map_or(0, |s| s + 1) {
+                    // The drive of this tick went out before its state, so
+                    // it is here now, and the next cannot be: read it after
+                    // the measurement, not before (a wake-up that timed out
+                    // would answer with the previous tick's reference).
+                    lp.update()?;
                     let t_receive = monotonic_ns();
                     lp.ctrl.step(&m, &lp.drive);
                     lp.answer(&m, t_receive, None)?;
