@@ -72,9 +72,13 @@ enum Cmd {
         #[arg(long)]
         priority: Option<i32>,
         /// Bearing rig: the controller file control-proc runs
-        /// (`supervisor design --rig bearing --out FILE`).
+        /// (`supervisor design --rig bearing --out FILE`; default K_LSDP).
         #[arg(long)]
         controller: Option<String>,
+        /// Push-pull rig: the gains `supervisor tune --out FILE` wrote
+        /// (default: the rig file's PD gains, uncalibrated).
+        #[arg(long)]
+        gains: Option<String>,
     },
     /// Measure every loop and hop in real time against the 5 kHz and 500 Hz
     /// budgets, then cyclictest and a raw iceoryx2 hop on the same cores.
@@ -161,6 +165,9 @@ enum Cmd {
         /// Draw the relay oscillation, the bias adjustment and the responses before and after tuning.
         #[arg(long)]
         plot: Option<PathBuf>,
+        /// Write the tuned gains for `supervisor run --rig pushpull --gains FILE`.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Print the design of a rig: Table 2 (seed 000) for the suspension,
     /// the model's wn0 for the push-pull axis, K_LSDP (appendix B of seed
@@ -265,6 +272,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         cores: None,
         priority: None,
         controller: None,
+        gains: None,
     });
     match cmd {
         Cmd::Run {
@@ -283,8 +291,20 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             seed,
             rt,
             controller,
+            gains,
         } => {
             maglev_bus::install_shutdown_handler()?;
+            let loaded = AnyRig::load(&rig)?;
+            let pushpull = loaded.kind() == maglev::rig::RigKind::PushPull;
+            let controller = match (controller, gains) {
+                (Some(_), _) if pushpull => anyhow::bail!(
+                    "--controller is for the bearing; the push-pull axis takes --gains FILE (`supervisor tune --out FILE`)"
+                ),
+                (_, Some(_)) if !pushpull => {
+                    anyhow::bail!("--gains is for the push-pull axis (--rig pushpull)")
+                }
+                (c, g) => c.or(g),
+            };
             let args = run::RunArgs {
                 rig: rig.clone(),
                 name,
@@ -304,7 +324,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 priority,
                 controller,
             };
-            AnyRig::load(&rig)?.visit(RunCommand {
+            loaded.visit(RunCommand {
                 args,
                 daemon,
                 pid_file,
@@ -456,6 +476,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             wn_star,
             json,
             plot,
+            out,
         } => {
             StackName::new(&name)?;
             let rig_arg = rig.clone();
@@ -476,6 +497,16 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 bin_dir: launch::default_bin_dir()?,
             };
             let report = supervisor::tune::run(&rig, &opts)?;
+            if let Some(path) = out {
+                match maglev::rigs::pushpull::Gains::from_report(&rig, &report) {
+                    Some(g) => std::fs::write(&path, g.to_toml())
+                        .with_context(|| format!("cannot write {}", path.display()))?,
+                    None => eprintln!(
+                        "supervisor: the tuning did not succeed: no gains written to {}",
+                        path.display()
+                    ),
+                }
+            }
             if !report.succeeded {
                 std::process::exit(1);
             }

@@ -238,3 +238,76 @@ fn tune_rig_file(rig: &std::path::Path, json: &std::path::Path) -> std::process:
         json.to_str().expect("utf-8"),
     ])
 }
+
+/// `tune --out FILE` writes the gains it found; `run --rig pushpull
+/// --gains FILE` runs them as four processes. The tuned, calibrated law
+/// holds the rotor centred where the rig file's uncalibrated gains leave
+/// it off centre (the sensor's offset and the magnets' mismatch).
+#[test]
+fn tuned_gains_run_as_processes_and_centre_the_rotor() {
+    let dir = scratch("tune-gains");
+    let gains = dir.join("g.toml");
+    let out = supervisor(&["tune", "--out", gains.to_str().expect("utf-8")]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&gains).expect("gains written");
+    assert!(
+        text.contains("[gains]") && text.contains("calibration_gain"),
+        "{text}"
+    );
+    let settled_x = |tag: &str, extra: &[&str]| -> f64 {
+        let csv = dir.join(format!("{tag}.csv"));
+        let mut args = vec![
+            "--rig",
+            "pushpull",
+            "--clock",
+            "lockstep",
+            "--duration",
+            "1.5",
+            "--record",
+            csv.to_str().expect("utf-8"),
+        ];
+        args.extend_from_slice(extra);
+        maglev_tests::run_ok(&maglev_tests::unique_name(tag), &args);
+        let rec = maglev_tests::read_recording(&csv);
+        let t = maglev_tests::column(&rec, "t_s");
+        let x = maglev_tests::column(&rec, "x_m");
+        let last: Vec<f64> = t
+            .iter()
+            .zip(x)
+            .filter(|(t, _)| **t > 1.2)
+            .map(|(_, x)| *x)
+            .collect();
+        last.iter().sum::<f64>() / last.len() as f64
+    };
+    let design = settled_x("pgd", &[]);
+    let tuned = settled_x("pgt", &["--gains", gains.to_str().expect("utf-8")]);
+    assert!(design.abs() > 10e-6, "the design's offset: {design}");
+    assert!(tuned.abs() < 2e-6, "tuned gains leave x at {tuned} m");
+    // A gains file on another rig, or a controller file on this one: refused.
+    for (args, says) in [
+        (
+            vec!["run", "--rig", "bearing", "--gains", "g.toml"],
+            "--gains is for the push-pull",
+        ),
+        (
+            vec!["run", "--rig", "pushpull", "--controller", "k.toml"],
+            "takes --gains",
+        ),
+        (
+            vec!["run", "--rig", "pushpull", "--gains", "/nonexistent/g.toml"],
+            "/nonexistent/g.toml",
+        ),
+    ] {
+        let out = supervisor(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(says),
+            "{args:?}: {err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

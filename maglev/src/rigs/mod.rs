@@ -239,9 +239,10 @@ pub trait Rig: Clone + Debug + Send + 'static {
     fn applied(s: &Self::State) -> Applied;
     fn measurement_stamps(m: &Self::Measurement) -> MeasurementStamps;
     fn command_stamps(c: &Self::Command) -> CommandStamps;
-    /// What the supervisor sends the controller before a plain run starts
-    /// (the push-pull axis: the PD law of its design); `None`: nothing.
-    fn initial_param(&self) -> Option<Self::Param> {
+    /// What the supervisor sends the controller of a plain run with
+    /// `choice` before it starts (the push-pull axis: the PD law of its
+    /// design, unless a gains file gives one); `None`: nothing.
+    fn initial_param(&self, _choice: &ControllerChoice) -> Option<Self::Param> {
         None
     }
     /// A command answering a state more than this many ticks old is

@@ -639,7 +639,10 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
     let started = Instant::now();
     // Every child's ports exist: what the controller starts from, then
     // the first drive.
-    if let (Some(tx), Some(p)) = (&params, plan.rig.initial_param()) {
+    let choice = ControllerChoice {
+        file: plan.args.controller.clone(),
+    };
+    if let (Some(tx), Some(p)) = (&params, plan.rig.initial_param(&choice)) {
         tx.send(&p)?;
     }
     drives.send(&drive(plan, 0, false, &console.overrides))?;
@@ -690,7 +693,7 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
     // first one was.
     let restart = |children: &mut Children, idx: usize, epoch: u64| -> anyhow::Result<()> {
         children.restart(idx, epoch, Duration::from_secs(10))?;
-        if let (2, Some(tx), Some(p)) = (idx, &params, plan.rig.initial_param()) {
+        if let (2, Some(tx), Some(p)) = (idx, &params, plan.rig.initial_param(&choice)) {
             tx.send(&p)?;
         }
         Ok(())

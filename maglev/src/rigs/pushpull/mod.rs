@@ -3,8 +3,10 @@
 //! [`TuneLaw`] on the param topic), from the measurement the law names on;
 //! until one arrives, and whenever one is unusable, the coils stay off.
 
+mod gains;
 mod samples;
 
+pub use gains::{Gains, GainsError};
 pub use samples::{law_kind, TuneLaw};
 
 use super::suspension::{AppliedCommand, Command, Measurement, PlantState};
@@ -152,8 +154,12 @@ impl Rig for PushPullRig {
     }
 
     /// The PD law of the rig file's `[controller]` gains around the
-    /// nominal bias, uncalibrated (what `supervisor tune` improves on).
-    fn initial_param(&self) -> Option<TuneLaw> {
+    /// nominal bias, uncalibrated (what `supervisor tune` improves on);
+    /// nothing with a gains file, which the controller loads itself.
+    fn initial_param(&self, choice: &ControllerChoice) -> Option<TuneLaw> {
+        if choice.file.is_some() {
+            return None;
+        }
         let p = self.params();
         let law = Law::Pd {
             kp_star: self.controller.kp_star,
@@ -191,14 +197,17 @@ impl Rig for PushPullRig {
         }
     }
 
+    /// The laws the supervisor sends (the tuner's, or the design's PD law
+    /// of a plain run), or from the start the one of a gains file
+    /// (`supervisor tune --out FILE`).
     fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<PushPullControl> {
-        if let Some(f) = &choice.file {
-            anyhow::bail!(
-                "the push-pull controller runs the laws `supervisor tune` sends; it takes no controller file ({f})"
-            );
+        let mut runner = LawRunner::new(self);
+        if let Some(path) = &choice.file {
+            let (law, cal) = Gains::load(path, self)?.law();
+            runner.set(law, cal);
         }
         Ok(PushPullControl {
-            runner: LawRunner::new(self),
+            runner,
             max_current_a: self.amplifier.max_current_a,
             pending: None,
             last_law_seq: None,
