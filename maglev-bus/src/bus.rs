@@ -15,10 +15,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use crate::error::BusError;
-use crate::samples::{
-    BearingCommand, BearingMeasurement, BearingState, Command, Drive, LoopStats, Measurement,
-    PlantState, Telemetry, TuneLaw,
-};
+use crate::samples::{Command, Drive, LoopStats, Measurement, Telemetry};
 use crate::stack::StackName;
 
 /// Publishers per topic: the owner, plus one spare (supervisor, tests).
@@ -93,18 +90,13 @@ impl<T> Debug for Topic<T> {
 
 /// Supervisor → plant, controller: inputs per tick.
 pub const DRIVE: Topic<Drive> = Topic::new("drive");
-/// Plant → sensor, supervisor: the true state.
-pub const PLANT_STATE: Topic<PlantState> = Topic::new("plant/state");
-/// Sensor → controller, supervisor: what the sensors read.
-pub const MEASUREMENT: Topic<Measurement> = Topic::new("sensor/measurement");
-/// Controller → plant, supervisor: the voltage command.
-pub const COMMAND: Topic<Command> = Topic::new("control/command");
-/// The bearing's three streams (four gaps, four voltages).
-pub const BEARING_STATE: Topic<BearingState> = Topic::new("bearing/state");
-pub const BEARING_MEASUREMENT: Topic<BearingMeasurement> = Topic::new("bearing/measurement");
-pub const BEARING_COMMAND: Topic<BearingCommand> = Topic::new("bearing/command");
-/// Supervisor → controller on the push-pull rig: the law to run next.
-pub const LAW: Topic<TuneLaw> = Topic::new("control/law");
+/// The suspension's measurement and command topics: the rigs' own topics
+/// are theirs (`maglev::rigs::Rig::TOPICS`, made by `maglev-runtime`);
+/// these two serve the bus's own tests and tools.
+pub const MEASUREMENT: Topic<Measurement> =
+    Topic::new(<maglev::rig::RigFile as maglev::rigs::Rig>::TOPICS.measurement);
+pub const COMMAND: Topic<Command> =
+    Topic::new(<maglev::rig::RigFile as maglev::rigs::Rig>::TOPICS.command);
 /// Each child → supervisor: its loop statistics, a few times a second.
 /// One topic per process, because a topic admits two publishers.
 /// Their samples are 80 kB: a buffer of 4 keeps each publisher's shared
@@ -116,21 +108,6 @@ pub const CONTROL_STATS: Topic<LoopStats> = Topic::with_max_buffer("stats/contro
 /// and overflows safely: a slow or stopped monitor loses samples, the
 /// supervisor never waits for it.
 pub const TELEMETRY: Topic<Telemetry> = Topic::with_max_buffer("telemetry", 64);
-/// The names of the topics of a stack, for tools that list them.
-pub const TOPIC_NAMES: [&str; 12] = [
-    TELEMETRY.name(),
-    LAW.name(),
-    BEARING_STATE.name(),
-    BEARING_MEASUREMENT.name(),
-    BEARING_COMMAND.name(),
-    DRIVE.name(),
-    PLANT_STATE.name(),
-    MEASUREMENT.name(),
-    COMMAND.name(),
-    PLANT_STATS.name(),
-    SENSOR_STATS.name(),
-    CONTROL_STATS.name(),
-];
 
 /// Why [`Rx::wait`] returned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -22,8 +22,6 @@ pub use bus::{BusNode, Rx, Topic, Tx, Wake};
 pub use clock::{monotonic_ns, sleep_until_ns, FixedRate, Slept, Tick};
 pub use error::BusError;
 pub use rt::{apply_rt, RtMode};
-pub use samples::{
-    AppliedCommand, Command, Drive, LoopStats, Measurement, PlantState, Trigger, TuneLaw,
-};
+pub use samples::{AppliedCommand, Command, Drive, LoopStats, Measurement, PlantState, Trigger};
 pub use signals::{install_shutdown_handler, shutdown_requested};
 pub use stack::{clean, leftovers, reclaim, CleanOnDrop, Reclaimed, StackName, StackNameError};

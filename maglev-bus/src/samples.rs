@@ -8,8 +8,6 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-pub use maglev::rigs::bearing::{BearingCommand, BearingMeasurement, BearingState};
-pub use maglev::rigs::pushpull::{law_kind, TuneLaw};
 pub use maglev::rigs::suspension::{AppliedCommand, Command, Measurement, PlantState};
 pub use maglev::rigs::Drive;
 

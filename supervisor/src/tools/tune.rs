@@ -6,10 +6,11 @@ use crate::launch::{check_binaries, ChildConfig, Children};
 use crate::plot::{line_panel, Line, Panel, COLOURS};
 use anyhow::Context;
 use maglev::pushpull::{Params, PushPullRig};
+use maglev::rigs::pushpull::{PushPullState, TuneLaw};
 use maglev::tune::Tuner;
 use maglev::tune::{run_lockstep_reporting, Report, Stage, StageOutcome, Targets, TraceRow};
-use maglev_bus::bus::{DRIVE, LAW, MEASUREMENT, PLANT_STATE};
-use maglev_bus::{monotonic_ns, BusNode, Drive, PlantState, StackName, Trigger, TuneLaw};
+use maglev_bus::bus::DRIVE;
+use maglev_bus::{monotonic_ns, BusNode, Drive, StackName, Trigger};
 use maglev_runtime::child::ClockMode;
 use plotters::prelude::*;
 use serde_json::json;
@@ -165,10 +166,14 @@ fn realtime_inner(
 ) -> anyhow::Result<(Report, Vec<TraceRow>)> {
     let node = BusNode::new(stack, "supervisor")?;
     let drives = node.publisher(DRIVE)?;
-    let laws = node.publisher(LAW)?;
+    let Some(law_topic) = maglev_runtime::param_topic::<PushPullRig>() else {
+        anyhow::bail!("the push-pull rig has no law topic");
+    };
+    let laws = node.publisher(law_topic)?;
     let buffer = maglev_bus::bus::SUBSCRIBER_MAX_BUFFER;
-    let measurements = node.subscriber(MEASUREMENT, buffer)?;
-    let states = node.subscriber(PLANT_STATE, buffer)?;
+    let measurements =
+        node.subscriber(maglev_runtime::measurement_topic::<PushPullRig>(), buffer)?;
+    let states = node.subscriber(maglev_runtime::state_topic::<PushPullRig>(), buffer)?;
     drives.send(&Drive::default())?;
     let cores = crate::placement::allowed_cpus();
     let cfg = ChildConfig {
@@ -199,7 +204,7 @@ fn realtime_inner(
     let mut next_seq = 0u64;
     let mut law_seq = 0u64;
     let mut lost = 0u64;
-    let mut last_state = PlantState::default();
+    let mut last_state = PushPullState::default();
     let mut hold_until: Option<u64> = None;
     let mut problem: Option<String> = None;
     loop {
@@ -240,7 +245,7 @@ fn realtime_inner(
             }
             next_seq = m.seq - base + 1;
             let ended = tuner.report.stages.len();
-            let step = tuner.step(m.gap_m);
+            let step = tuner.step(m.x_m);
             for o in &tuner.report.stages[ended..] {
                 on_stage(o);
             }
@@ -253,16 +258,16 @@ fn realtime_inner(
                 law_seq += 1;
                 laws.send(&TuneLaw::new(law_seq, from_seq, &ch.law, &ch.calibration))?;
             }
-            let (ip, in_) = (last_state.current_a, last_state.current_n_a);
+            let (ip, in_) = (last_state.current_p_a, last_state.current_n_a);
             rows.push(TraceRow {
                 t_s: (m.seq - base) as f64 * dt,
                 stage: step.stage,
-                x_m: last_state.gap_m,
+                x_m: last_state.x_m,
                 x_meas_m: step.x,
                 reference_m: step.reference,
                 ip_a: ip,
                 in_a: in_,
-                in_contact: last_state.gap_m.abs() >= rig.rotor.touchdown_m,
+                in_contact: last_state.x_m.abs() >= rig.rotor.touchdown_m,
             });
             if tuner.finished() && hold_until.is_none() {
                 hold_until = Some(m.seq + (0.2 / dt) as u64);

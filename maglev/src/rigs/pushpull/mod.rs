@@ -7,9 +7,8 @@ mod gains;
 mod samples;
 
 pub use gains::{Gains, GainsError};
-pub use samples::{law_kind, TuneLaw};
+pub use samples::{law_kind, PushPullCommand, PushPullMeasurement, PushPullState, TuneLaw};
 
-use super::suspension::{AppliedCommand, Command, Measurement, PlantState};
 use super::{
     Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick, Rig,
     SensorClock, StateNumbering, Topics,
@@ -31,10 +30,10 @@ pub const SENSOR_PHASE_NS: u64 = 50_000;
 impl Rig for PushPullRig {
     const KIND: RigKind = RigKind::PushPull;
     const TOPICS: Topics = Topics {
-        state: "plant/state",
-        measurement: "sensor/measurement",
-        command: "control/command",
-        param: Some("control/law"),
+        state: "pushpull/state",
+        measurement: "pushpull/measurement",
+        command: "pushpull/command",
+        param: Some("pushpull/law"),
     };
     const SENSOR_CLOCK: SensorClock = SensorClock::Timer {
         phase_ns: SENSOR_PHASE_NS,
@@ -76,9 +75,9 @@ impl Rig for PushPullRig {
             decimals: 3,
         },
     ];
-    type State = PlantState;
-    type Measurement = Measurement;
-    type Command = Command;
+    type State = PushPullState;
+    type Measurement = PushPullMeasurement;
+    type Command = PushPullCommand;
     type Param = TuneLaw;
     type Plant = PushPullPlant;
     type Sensors = PushPullSensor;
@@ -115,42 +114,52 @@ impl Rig for PushPullRig {
     fn row(
         &self,
         t_s: f64,
-        s: &PlantState,
-        m: Option<&Measurement>,
-        c: Option<&Command>,
+        s: &PushPullState,
+        m: Option<&PushPullMeasurement>,
+        c: Option<&PushPullCommand>,
         out: &mut [f64],
     ) {
         let nan = f64::NAN;
         let values = [
             t_s,
-            s.gap_m,
+            s.x_m,
             s.velocity_m_s,
-            s.current_a,
+            s.current_p_a,
             s.current_n_a,
             s.force_n,
-            m.map_or(nan, |m| m.gap_m),
+            m.map_or(nan, |m| m.x_m),
             c.map_or(nan, |c| c.current_p_a),
             c.map_or(nan, |c| c.current_n_a),
             c.map_or(nan, |c| c.bias_p_a),
             c.map_or(nan, |c| c.reference_m),
-            f64::from(s.applied.safe),
+            f64::from(s.safe),
         ];
         out[..values.len()].copy_from_slice(&values);
     }
 
-    fn applied(s: &PlantState) -> Applied {
-        super::suspension::applied_stamps(&s.applied)
+    fn applied(s: &PushPullState) -> Applied {
+        Applied {
+            seq: (s.safe == 0 && s.applied_seq != u64::MAX).then_some(s.applied_seq),
+            t_sensor_sample_ns: s.applied_sensor_sample_ns,
+            t_ctrl_publish_ns: s.applied_ctrl_publish_ns,
+            t_plant_receive_ns: s.applied_receive_ns,
+            t_apply_ns: s.t_publish_ns,
+        }
     }
 
-    fn measurement_stamps(m: &Measurement) -> MeasurementStamps {
+    fn measurement_stamps(m: &PushPullMeasurement) -> MeasurementStamps {
         MeasurementStamps {
             t_state_publish_ns: m.t_plant_publish_ns,
             t_sample_ns: m.t_sensor_sample_ns,
         }
     }
 
-    fn command_stamps(c: &Command) -> CommandStamps {
-        super::suspension::command_stamps(c)
+    fn command_stamps(c: &PushPullCommand) -> CommandStamps {
+        CommandStamps {
+            t_sample_ns: c.t_sensor_sample_ns,
+            t_receive_ns: c.t_ctrl_receive_ns,
+            t_publish_ns: c.t_ctrl_publish_ns,
+        }
     }
 
     /// The PD law of the rig file's `[controller]` gains around the
@@ -177,11 +186,7 @@ impl Rig for PushPullRig {
         PushPullPlant {
             sim: PushPullSim::new(self),
             newest: None,
-            applied: AppliedCommand {
-                seq: u64::MAX,
-                safe: 1,
-                ..AppliedCommand::default()
-            },
+            received_ns: 0,
             period_ns: self.period_ns(),
         }
     }
@@ -221,52 +226,45 @@ impl Rig for PushPullRig {
 #[derive(Debug, Clone)]
 pub struct PushPullPlant {
     pub sim: PushPullSim,
-    newest: Option<Command>,
-    applied: AppliedCommand,
+    /// The command the amplifiers follow, and when it arrived.
+    newest: Option<PushPullCommand>,
+    received_ns: u64,
     period_ns: u64,
 }
 
 impl super::Plant<PushPullRig> for PushPullPlant {
-    fn receive(&mut self, c: &Command, now_ns: u64) {
+    fn receive(&mut self, c: &PushPullCommand, now_ns: u64) {
         self.newest = Some(*c);
-        self.applied = AppliedCommand {
-            seq: c.seq,
-            t_sensor_sample_ns: c.t_sensor_sample_ns,
-            t_ctrl_receive_ns: c.t_ctrl_receive_ns,
-            t_ctrl_publish_ns: c.t_ctrl_publish_ns,
-            t_plant_receive_ns: now_ns,
-            t_apply_ns: now_ns,
-            mean_voltage_v: 0.0,
-            safe: c.safe,
-            _pad: 0,
-        };
+        self.received_ns = now_ns;
     }
 
     fn expire(&mut self) {
         self.newest = None;
     }
 
-    fn state(&mut self, seq: u64, _t: &PlantTick, drive: &Drive, now_ns: u64) -> PlantState {
-        match self.newest {
-            Some(c) if c.safe == 0 => self.sim.command(c.current_p_a, c.current_n_a),
-            _ => {
-                self.sim.command(0.0, 0.0);
-                self.applied.safe = 1;
-            }
+    fn state(&mut self, seq: u64, _t: &PlantTick, drive: &Drive, now_ns: u64) -> PushPullState {
+        let acting = self.newest.filter(|c| c.safe == 0);
+        match acting {
+            Some(c) => self.sim.command(c.current_p_a, c.current_n_a),
+            None => self.sim.command(0.0, 0.0),
         }
         self.sim.external_force = drive.force_n;
         let s = self.sim.state;
-        PlantState {
+        PushPullState {
             seq,
             t_sim_ns: seq * self.period_ns,
             t_publish_ns: now_ns,
-            gap_m: s[0],
+            x_m: s[0],
             velocity_m_s: s[1],
-            current_a: s[2],
-            voltage_v: 0.0,
-            force_n: drive.force_n,
-            applied: self.applied,
+            current_p_a: s[2],
             current_n_a: s[3],
+            force_n: drive.force_n,
+            applied_seq: acting.map_or(u64::MAX, |c| c.seq),
+            applied_sensor_sample_ns: acting.map_or(0, |c| c.t_sensor_sample_ns),
+            applied_ctrl_publish_ns: acting.map_or(0, |c| c.t_ctrl_publish_ns),
+            applied_receive_ns: acting.map_or(0, |_| self.received_ns),
+            safe: u32::from(acting.is_none()),
+            _pad: 0,
         }
     }
 
@@ -283,16 +281,13 @@ pub struct PushPullSensor {
 }
 
 impl super::Sensors<PushPullRig> for PushPullSensor {
-    fn measure(&mut self, seq: u64, s: &PlantState, now_ns: u64) -> Measurement {
-        Measurement {
+    fn measure(&mut self, seq: u64, s: &PushPullState, now_ns: u64) -> PushPullMeasurement {
+        PushPullMeasurement {
             seq,
             t_sim_ns: seq * self.period_ns,
-            state_seq: s.seq,
             t_plant_publish_ns: s.t_publish_ns,
             t_sensor_sample_ns: now_ns,
-            gap_m: self.sensor.read(s.gap_m),
-            velocity_m_s: 0.0,
-            current_a: s.current_a,
+            x_m: self.sensor.read(s.x_m),
         }
     }
 }
@@ -320,7 +315,7 @@ impl super::Controller<PushPullRig> for PushPullControl {
     /// A pending law takes over at the measurement it names; every
     /// measurement is stepped, so the rate estimate and the relay see each
     /// sample once, as the tuner's copy of the law does.
-    fn step(&mut self, m: &Measurement, _drive: &Drive) {
+    fn step(&mut self, m: &PushPullMeasurement, _drive: &Drive) {
         if let Some(l) = self.pending.filter(|l| l.from_seq <= m.seq) {
             self.pending = None;
             match l.law(self.max_current_a) {
@@ -333,16 +328,16 @@ impl super::Controller<PushPullRig> for PushPullControl {
                 }
             }
         }
-        self.out = Some(self.runner.step(m.gap_m));
+        self.out = Some(self.runner.step(m.x_m));
     }
 
     fn command(
         &self,
-        m: &Measurement,
+        m: &PushPullMeasurement,
         _drive: &Drive,
         t_receive_ns: u64,
         t_publish_ns: u64,
-    ) -> Command {
+    ) -> PushPullCommand {
         let out = self.out.unwrap_or(LawOutput {
             x: f64::NAN,
             ip: 0.0,
@@ -350,35 +345,34 @@ impl super::Controller<PushPullRig> for PushPullControl {
             bias_p: 0.0,
             safe: true,
         });
-        Command {
+        PushPullCommand {
             seq: m.seq,
             t_sim_ns: m.t_sim_ns,
             t_sensor_sample_ns: m.t_sensor_sample_ns,
             t_ctrl_receive_ns: t_receive_ns,
             t_ctrl_publish_ns: t_publish_ns,
-            voltage_v: 0.0,
+            current_p_a: out.ip,
+            current_n_a: out.in_,
+            bias_p_a: out.bias_p,
             reference_m: match self.runner.law {
                 Law::Pd { reference_m, .. } => reference_m,
                 _ => f64::NAN,
             },
             safe: u32::from(out.safe),
             _pad: 0,
-            current_p_a: out.ip,
-            current_n_a: out.in_,
-            bias_p_a: out.bias_p,
         }
     }
 
     /// The coils off while no measurement comes; the law resumes with
     /// the next one (the tuner, or a plain run, need not send it again).
-    fn stale(&mut self, seq: u64, now_ns: u64) -> Command {
-        Command {
+    fn stale(&mut self, seq: u64, now_ns: u64) -> PushPullCommand {
+        PushPullCommand {
             seq,
             t_ctrl_receive_ns: now_ns,
             t_ctrl_publish_ns: now_ns,
             reference_m: f64::NAN,
             safe: 1,
-            ..Command::default()
+            ..PushPullCommand::default()
         }
     }
 

@@ -1,5 +1,5 @@
-//! The push-pull axis's run-time parameter: the law the supervisor's tuner
-//! sends to control-proc.
+//! The push-pull axis's samples, and its run-time parameter: the law the
+//! supervisor (its tuner, or a plain run) sends to control-proc.
 
 use crate::rigs::{Sample, ZeroCopySend};
 
@@ -143,6 +143,97 @@ impl TuneLaw {
 }
 
 impl Sample for TuneLaw {
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+}
+
+/// Push-pull plant → sensor, supervisor: the rotor and both coils at `seq`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::PushPullState")]
+#[repr(C)]
+pub struct PushPullState {
+    pub seq: u64,
+    pub t_sim_ns: u64,
+    pub t_publish_ns: u64,
+    /// Displacement from the centre, m (towards magnet p is negative).
+    pub x_m: f64,
+    pub velocity_m_s: f64,
+    /// Coil currents of magnets p and n, A.
+    pub current_p_a: f64,
+    pub current_n_a: f64,
+    /// External force along the axis, N.
+    pub force_n: f64,
+    /// The command the amplifiers follow from this tick on (`seq`
+    /// `u64::MAX`: none), with the timestamps of its path.
+    pub applied_seq: u64,
+    pub applied_sensor_sample_ns: u64,
+    pub applied_ctrl_publish_ns: u64,
+    pub applied_receive_ns: u64,
+    /// Non-zero: both coils off (no command, or the watchdog).
+    pub safe: u32,
+    pub _pad: u32,
+}
+
+/// Push-pull sensor → controller, supervisor: the displacement as read.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::PushPullMeasurement")]
+#[repr(C)]
+pub struct PushPullMeasurement {
+    pub seq: u64,
+    pub t_sim_ns: u64,
+    pub t_plant_publish_ns: u64,
+    pub t_sensor_sample_ns: u64,
+    pub x_m: f64,
+}
+
+/// Push-pull controller → plant, supervisor: the coil current commands
+/// answering measurement `seq`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("maglev::PushPullCommand")]
+#[repr(C)]
+pub struct PushPullCommand {
+    pub seq: u64,
+    pub t_sim_ns: u64,
+    pub t_sensor_sample_ns: u64,
+    pub t_ctrl_receive_ns: u64,
+    pub t_ctrl_publish_ns: u64,
+    pub current_p_a: f64,
+    pub current_n_a: f64,
+    /// The bias of magnet p the law holds now, A.
+    pub bias_p_a: f64,
+    /// The reference the law used, m (NaN: none).
+    pub reference_m: f64,
+    /// Non-zero: the controller asks for both coils off.
+    pub safe: u32,
+    pub _pad: u32,
+}
+
+impl Sample for PushPullState {
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+}
+
+impl crate::rigs::StateSample for PushPullState {
+    fn t_publish_ns(&self) -> u64 {
+        self.t_publish_ns
+    }
+}
+
+impl Sample for PushPullMeasurement {
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+}
+
+impl crate::rigs::MeasurementSample for PushPullMeasurement {
+    fn t_sample_ns(&self) -> u64 {
+        self.t_sensor_sample_ns
+    }
+}
+
+impl Sample for PushPullCommand {
     fn seq(&self) -> u64 {
         self.seq
     }

@@ -244,7 +244,6 @@ impl super::Plant<RigFile> for SuspensionPlant {
             voltage_v: self.sim.voltage_now(),
             force_n: drive.force_n,
             applied: self.applied,
-            current_n_a: 0.0,
         }
     }
 
@@ -316,7 +315,6 @@ impl super::Controller<RigFile> for SuspensionControl {
             reference_m: drive.reference_m,
             safe: u32::from(self.out.safe),
             _pad: 0,
-            ..Command::default()
         }
     }
 
@@ -333,9 +331,8 @@ impl super::Controller<RigFile> for SuspensionControl {
     }
 }
 
-/// The stamps of a chopper period's command (shared with the push-pull
-/// axis, whose state carries the same record).
-pub(crate) fn applied_stamps(a: &AppliedCommand) -> Applied {
+/// The stamps of a chopper period's command.
+fn applied_stamps(a: &AppliedCommand) -> Applied {
     Applied {
         seq: (a.safe == 0 && a.seq != u64::MAX).then_some(a.seq),
         t_sensor_sample_ns: a.t_sensor_sample_ns,
@@ -345,7 +342,7 @@ pub(crate) fn applied_stamps(a: &AppliedCommand) -> Applied {
     }
 }
 
-pub(crate) fn command_stamps(c: &Command) -> CommandStamps {
+fn command_stamps(c: &Command) -> CommandStamps {
     CommandStamps {
         t_sample_ns: c.t_sensor_sample_ns,
         t_receive_ns: c.t_ctrl_receive_ns,

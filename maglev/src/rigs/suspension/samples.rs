@@ -1,6 +1,4 @@
-//! The suspension's samples. The push-pull axis shares them for now
-//! (`PlantState::current_n_a`, `Command::current_p_a`, `current_n_a`,
-//! `bias_p_a`).
+//! The suspension's samples: the mass, its coil and the chopper.
 
 use crate::rigs::{MeasurementSample, Sample, StateSample, ZeroCopySend};
 
@@ -41,8 +39,6 @@ pub struct PlantState {
     /// External force acting now, N.
     pub force_n: f64,
     pub applied: AppliedCommand,
-    /// Push-pull rig: coil current of magnet n, A (`current_a` is magnet p's).
-    pub current_n_a: f64,
 }
 
 /// Sensor → controller and supervisor: what the sensors read.
@@ -79,11 +75,6 @@ pub struct Command {
     /// Non-zero: the controller asks for the safe state (stale input).
     pub safe: u32,
     pub _pad: u32,
-    /// Push-pull rig: coil current commands of magnets p and n, A.
-    pub current_p_a: f64,
-    pub current_n_a: f64,
-    /// Push-pull rig: the bias of magnet p the law holds now, A.
-    pub bias_p_a: f64,
 }
 
 impl Sample for PlantState {
