@@ -84,6 +84,19 @@ pub fn column<'a>(rec: &'a Recording, name: &str) -> &'a [f64] {
         .unwrap_or_else(|| panic!("recording has no column {name}"))
 }
 
+/// The values of `name` over the rows whose `t_s` lies in [a, b);
+/// panics when there are none.
+pub fn window(rec: &Recording, name: &str, a: f64, b: f64) -> Vec<f64> {
+    let w: Vec<f64> = column(rec, "t_s")
+        .iter()
+        .zip(column(rec, name))
+        .filter(|(t, _)| **t >= a && **t < b)
+        .map(|(_, v)| *v)
+        .collect();
+    assert!(!w.is_empty(), "no rows of {name} in [{a}, {b})");
+    w
+}
+
 /// Pids of the children running for stack `name` (by their command line).
 pub fn children_of(name: &str) -> Vec<u32> {
     let mut pids = vec![];

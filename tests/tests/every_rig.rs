@@ -5,7 +5,7 @@
 
 use maglev_tests::{
     assert_nothing_left, bin_dir, children_of, pid_of, read_recording, run_ok, scratch, supervisor,
-    unique_name, wait_exit, wait_for,
+    unique_name, wait_exit, wait_for, window,
 };
 use serde_json::Value;
 use std::process::{Child, Command, Stdio};
@@ -257,29 +257,14 @@ fn exit_and_recovery(events: &[(f64, String, String)], victim: &str) -> f64 {
 
 /// Largest |value| of `column` over rows with t in [a, b).
 fn peak(rec: &maglev::record::Recording, column: &str, a: f64, b: f64) -> f64 {
-    let t = maglev_tests::column(rec, "t_s");
-    let v = maglev_tests::column(rec, column);
-    let w: Vec<f64> = t
-        .iter()
-        .zip(v)
-        .filter(|(t, _)| **t >= a && **t < b)
-        .map(|(_, v)| v.abs())
-        .collect();
-    assert!(!w.is_empty(), "no rows of {column} in [{a}, {b})");
-    w.into_iter().fold(0.0, f64::max)
+    window(rec, column, a, b)
+        .into_iter()
+        .fold(0.0, |m, v| m.max(v.abs()))
 }
 
 /// Mean of `column` over rows with t in [a, b).
 fn mean(rec: &maglev::record::Recording, column: &str, a: f64, b: f64) -> f64 {
-    let t = maglev_tests::column(rec, "t_s");
-    let v = maglev_tests::column(rec, column);
-    let w: Vec<f64> = t
-        .iter()
-        .zip(v)
-        .filter(|(t, _)| **t >= a && **t < b)
-        .map(|(_, v)| *v)
-        .collect();
-    assert!(!w.is_empty(), "no rows of {column} in [{a}, {b})");
+    let w = window(rec, column, a, b);
     w.iter().sum::<f64>() / w.len() as f64
 }
 

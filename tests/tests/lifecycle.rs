@@ -180,15 +180,7 @@ fn signal(name: &str, process: &str, sig: libc::c_int) {
 
 /// Mean gap over recording rows with t in [a, b).
 fn mean_gap(rec: &maglev::record::Recording, a: f64, b: f64) -> f64 {
-    let t = maglev_tests::column(rec, "t_s");
-    let g = maglev_tests::column(rec, "gap_m");
-    let v: Vec<f64> = t
-        .iter()
-        .zip(g)
-        .filter(|(t, _)| **t >= a && **t < b)
-        .map(|(_, g)| *g)
-        .collect();
-    assert!(!v.is_empty(), "no rows in [{a}, {b})");
+    let v = maglev_tests::window(rec, "gap_m", a, b);
     v.iter().sum::<f64>() / v.len() as f64
 }
 
