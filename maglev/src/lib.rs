@@ -1,18 +1,19 @@
 //! Models, controllers and design of the maglev stack: no IPC, no OS calls,
 //! so that every piece is testable on its own and in lock-step.
+//!
+//! Each rig is one folder under `rigs/`; the names below the rigs' are
+//! their modules, re-exported here by the names the rest of the workspace
+//! uses.
 
-pub mod amplifier;
 pub mod analysis;
-pub mod bearing;
-pub mod control;
-pub mod lockstep;
 pub mod lti;
-pub mod pushpull;
 pub mod record;
 pub mod rig;
 pub mod rigs;
-pub mod sensors;
-pub mod sim;
 pub mod spec;
-pub mod suspension;
-pub mod tune;
+
+pub use rigs::bearing;
+pub use rigs::pushpull;
+pub use rigs::pushpull::tune;
+pub use rigs::suspension::model as suspension;
+pub use rigs::suspension::{amplifier, control, lockstep, sensors, sim};

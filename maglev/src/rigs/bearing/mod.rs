@@ -1,310 +1,559 @@
-//! Rig 3, the horizontal-shaft magnetic bearing, as the runtime runs it:
-//! the rotor with its eight coils, gap sensors without dynamics of their
-//! own (as the thesis models them), and a discrete MIMO controller from a
-//! controller file, `u = K y`.
+//! Rig 3: the horizontal-shaft magnetic bearing (seed 002), its linear
+//! 12-state model as a function of spin and its nonlinear simulation.
+//!
+//! Conventions, shared by the linear model, the simulation and the
+//! controllers (the thesis's, chapter 3 and appendix A):
+//!
+//! - Four control axes, in this order: left vertical (magnet l1 above, l2
+//!   below), right vertical (r1/r2), left horizontal (l3 on the +Y side,
+//!   l4 opposite), right horizontal (r3/r4). Magnets 1 and 3 are the
+//!   axis's *primary* magnets.
+//! - The output of axis `a` is `g'_a`, the deviation of its primary
+//!   magnet's gap from the steady gap W, in metres: a positive vertical
+//!   deviation means the rotor has moved down, a positive horizontal one
+//!   that it has moved away from magnet 3.
+//! - The input of axis `a` is `e'_a`, volts added to the primary coil's
+//!   steady voltage and taken from the opposite coil's (eq. A.17).
+//! - Controllers close the loop with positive feedback, `u = K y`.
+//!
+//! `lm = 0` and the motor's unbalanced pull `α = 0`, as Table 3.2 implies;
+//! small tilt angles (within the retainer bearings' play the rotor tilts by
+//! at most 2 clearance / (ll + lr) ≈ 2 mrad).
 
+pub mod closed_loop;
+pub mod controller_file;
+pub mod design;
+pub mod hadamard;
+pub mod linear;
+pub mod runtime;
 mod samples;
+pub mod sim;
 
-pub use samples::{BearingCommand, BearingMeasurement, BearingState};
-
-use super::{
-    Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick, Rig,
-    SensorClock, StateNumbering, Topics,
+pub use closed_loop::{
+    run_closed_loop, ClosedLoopTrace, ControllerError, ControllerRunner, DiscreteController, Timing,
 };
-use crate::bearing::{controller_file, BearingRig, BearingSim, ControllerRunner};
-use crate::rig::RealtimeSection;
-use crate::rig::RigKind;
+pub use controller_file::{ControllerFile, ControllerFileError, LoadedController};
+pub use design::{k_lsdp, sampled_closed_loop, SampledLoop};
+pub use hadamard::{
+    bearing_hadamard_weight, disturbance_peaks, disturbance_response, hadamard_design,
+    hadamard_design_on, hadamard_design_with, DisturbancePeaks, DisturbanceResponse,
+    HadamardDesign, HadamardOptions, DISTURBANCE_DURATION_S, DISTURBANCE_STEP_S,
+};
+pub use linear::{
+    gyroscopic_block, horizontal_block, linear_model, vertical_block, LinearModel, INPUT_NAMES,
+    OUTPUT_NAMES, STATE_NAMES,
+};
+pub use samples::{BearingCommand, BearingMeasurement, BearingState};
+pub use sim::{BearingSim, EndForces};
 
-/// A command answering a state more than this many control periods old
-/// (2 ms at 5 kHz) is dropped and the amplifiers fall back to the steady
-/// voltages (zero deviation): longer than the loops' usual jitter, short
-/// against the rotor's unstable time constant (about 10 ms).
-pub const WATCHDOG_TICKS: u64 = 10;
+use crate::rig::RigError;
+use serde::Deserialize;
 
-impl Rig for BearingRig {
-    const KIND: RigKind = RigKind::Bearing;
-    const TOPICS: Topics = Topics {
-        state: "bearing/state",
-        measurement: "bearing/measurement",
-        command: "bearing/command",
-        param: None,
-    };
-    const SENSOR_CLOCK: SensorClock = SensorClock::Event;
-    const STATE_NUMBERING: StateNumbering = StateNumbering::RigTicks;
-    /// The state sampled at t, the current deviations, the voltages
-    /// applied from t on (the answer to the previous tick), touch-downs so far.
-    const COLUMNS: &'static [&'static str] = &[
-        "t_s",
-        "g_l1_m",
-        "g_r1_m",
-        "g_l3_m",
-        "g_r3_m",
-        "i_l1_a",
-        "i_r1_a",
-        "i_l3_a",
-        "i_r3_a",
-        "e_l1_v",
-        "e_r1_v",
-        "e_l3_v",
-        "e_r3_v",
-        "touchdowns",
-    ];
-    const FLAGS: &'static [&'static str] = &[];
-    const SAFE_FLAG: Option<&'static str> = None;
-    const CHARTS: &'static [Chart] = &[
-        Chart {
-            traces: &[
-                ("g_l1_m", "gap l1"),
-                ("g_r1_m", "r1"),
-                ("g_l3_m", "l3"),
-                ("g_r3_m", "r3"),
-            ],
-            scale: 1e6,
-            unit: "µm",
-            decimals: 1,
-        },
-        Chart {
-            traces: &[
-                ("i_l1_a", "current l1"),
-                ("i_r1_a", "r1"),
-                ("i_l3_a", "l3"),
-                ("i_r3_a", "r3"),
-            ],
-            scale: 1.0,
-            unit: "A",
-            decimals: 3,
-        },
-        Chart {
-            traces: &[
-                ("e_l1_v", "voltage l1"),
-                ("e_r1_v", "r1"),
-                ("e_l3_v", "l3"),
-                ("e_r3_v", "r3"),
-            ],
-            scale: 1.0,
-            unit: "V",
-            decimals: 2,
-        },
-    ];
-    type State = BearingState;
-    type Measurement = BearingMeasurement;
-    type Command = BearingCommand;
-    type Param = super::NoParam;
-    type Plant = BearingPlant;
-    type Sensors = BearingSensors;
-    type Controller = BearingControl;
+/// The built-in rig's name, for `--rig bearing`.
+pub const BUILT_IN_NAME: &str = "bearing";
 
-    fn period_ns(&self) -> u64 {
-        (self.control_period_s() * 1e9).round() as u64
+/// The built-in rig file (Table 3.1 with `Jy` corrected).
+pub const BUILT_IN_TEXT: &str = include_str!("../../../../rigs/bearing.toml");
+
+/// The eight coils, in the order of every `[f64; 8]` of this module: the
+/// primary magnet of each axis, then the opposite magnet of each axis.
+pub const COIL_NAMES: [&str; 8] = ["l1", "r1", "l3", "r3", "l2", "r2", "l4", "r4"];
+
+/// rev/min to rad/s.
+pub fn rpm_to_rad_s(rpm: f64) -> f64 {
+    rpm * std::f64::consts::PI / 30.0
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BearingRig {
+    pub rig: RigHeader,
+    pub rotor: RotorSection,
+    pub magnets: MagnetsSection,
+    pub amplifier: AmplifierSection,
+    pub touchdown: TouchdownSection,
+    pub spin: SpinSection,
+    pub simulation: SimulationSection,
+    /// Optional: step forces at the bearing ends.
+    #[serde(default)]
+    pub disturbance: Vec<DisturbanceStep>,
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RigHeader {
+    pub name: String,
+    pub kind: BearingKind,
+}
+
+/// Only one kind: the field is there so that a rig file says what it is.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum BearingKind {
+    Bearing,
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RotorSection {
+    pub mass_kg: f64,
+    /// Jx, about the spin axis.
+    pub polar_inertia_kg_m2: f64,
+    /// Jy (= Jz), about a transverse axis through the centre of mass.
+    pub transverse_inertia_kg_m2: f64,
+    /// ll: centre of mass to the left magnets' plane.
+    pub left_distance_m: f64,
+    /// lr: centre of mass to the right magnets' plane.
+    pub right_distance_m: f64,
+    pub gravity_m_s2: f64,
+}
+
+/// Steady forces and currents are `[left, right]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MagnetsSection {
+    pub nominal_gap_m: f64,
+    pub resistance_ohm: f64,
+    pub inductance_h: f64,
+    pub upper_force_n: [f64; 2],
+    pub upper_current_a: [f64; 2],
+    pub lower_force_n: [f64; 2],
+    pub lower_current_a: [f64; 2],
+    /// Both magnets of a horizontal pair: equal, since nothing loads them.
+    pub side_force_n: [f64; 2],
+    pub side_current_a: [f64; 2],
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AmplifierSection {
+    /// Each coil's terminal voltage is limited to ±supply_v.
+    pub supply_v: f64,
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TouchdownSection {
+    /// Largest gap deviation of any axis, either way.
+    pub clearance_m: f64,
+}
+
+/// Exactly one of `rpm` and `profile`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SpinSection {
+    #[serde(default)]
+    pub rpm: Option<f64>,
+    /// `(time s, rpm)` points, times increasing; linear in between, held
+    /// before the first and after the last.
+    #[serde(default)]
+    pub profile: Option<Vec<[f64; 2]>>,
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSection {
+    pub control_rate_hz: f64,
+    pub internal_step_s: f64,
+    /// Optional, default `nonlinear`.
+    #[serde(default)]
+    pub magnets: MagnetModel,
+}
+
+/// The force law the simulation uses.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum MagnetModel {
+    /// `f = k (i/g)²`: the physics.
+    #[default]
+    Nonlinear,
+    /// `f = F (1 + 2 i'/I − 2 g'/W)` per magnet (eq. A.23), and coil
+    /// currents free to reverse: the thesis's own (linear) simulations.
+    /// With it the simulation reproduces the linear model exactly while
+    /// the voltages stay within the supply and the rotor off the stops.
+    Linearised,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum End {
+    Left,
+    Right,
+}
+
+/// A step of force at one bearing end, active from `at_s` until `until_s`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DisturbanceStep {
+    pub end: End,
+    /// Downward, N.
+    pub down_n: f64,
+    /// Towards magnet 3 (+Y), N.
+    pub lateral_n: f64,
+    pub at_s: f64,
+    #[serde(default)]
+    pub until_s: Option<f64>,
+}
+
+impl DisturbanceStep {
+    /// The force this step applies at time `t`: `(end, down, lateral)`.
+    pub fn at(&self, t: f64) -> (End, f64, f64) {
+        let active = t >= self.at_s && self.until_s.is_none_or(|u| t < u);
+        if active {
+            (self.end, self.down_n, self.lateral_n)
+        } else {
+            (self.end, 0.0, 0.0)
+        }
+    }
+}
+
+/// Physical values of the rotor and magnets, SI, in the module's coil
+/// order ([`COIL_NAMES`]): what the linear model and the simulation use.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BearingParams {
+    pub mass: f64,
+    pub jx: f64,
+    pub jy: f64,
+    pub ll: f64,
+    pub lr: f64,
+    pub gravity: f64,
+    /// Steady gap W.
+    pub gap: f64,
+    pub resistance: f64,
+    pub inductance: f64,
+    /// Steady force of each coil's magnet, N.
+    pub force: [f64; 8],
+    /// Steady current of each coil, A.
+    pub current: [f64; 8],
+}
+
+impl BearingParams {
+    pub fn from_rig(rig: &BearingRig) -> BearingParams {
+        let r = &rig.rotor;
+        let m = &rig.magnets;
+        let (u, lo, s) = (m.upper_force_n, m.lower_force_n, m.side_force_n);
+        let (iu, il, is) = (m.upper_current_a, m.lower_current_a, m.side_current_a);
+        BearingParams {
+            mass: r.mass_kg,
+            jx: r.polar_inertia_kg_m2,
+            jy: r.transverse_inertia_kg_m2,
+            ll: r.left_distance_m,
+            lr: r.right_distance_m,
+            gravity: r.gravity_m_s2,
+            gap: m.nominal_gap_m,
+            resistance: m.resistance_ohm,
+            inductance: m.inductance_h,
+            force: [u[0], u[1], s[0], s[1], lo[0], lo[1], s[0], s[1]],
+            current: [iu[0], iu[1], is[0], is[1], il[0], il[1], is[0], is[1]],
+        }
     }
 
-    fn watchdog_ticks(&self) -> Option<u64> {
-        Some(WATCHDOG_TICKS)
+    /// Negative stiffness of axis `a`, 2 (F_p + F_o) / W, N/m (eq. A.24's C2).
+    pub fn position_stiffness(&self, a: usize) -> f64 {
+        2.0 * (self.force[a] + self.force[a + 4]) / self.gap
     }
 
-    fn period_s(&self) -> f64 {
-        self.control_period_s()
+    /// Force per ampere of axis `a`, 2 (F_p/I_p + F_o/I_o), N/A (C3).
+    pub fn current_gain(&self, a: usize) -> f64 {
+        2.0 * (self.force[a] / self.current[a] + self.force[a + 4] / self.current[a + 4])
     }
 
-    fn name(&self) -> &str {
-        &self.rig.name
+    /// The rigid rotor's compliance in gap coordinates, the same for both
+    /// planes: gap accelerations per force at the two ends' magnet planes,
+    /// `[[1/m + ll²/Jy, 1/m − ll lr/Jy], [1/m − ll lr/Jy, 1/m + lr²/Jy]]`
+    /// (−A2 of eq. 3.1). Zero off-diagonal when `Jy = m ll lr`.
+    pub fn compliance(&self) -> [[f64; 2]; 2] {
+        let (m, jy, ll, lr) = (self.mass, self.jy, self.ll, self.lr);
+        let off = 1.0 / m - ll * lr / jy;
+        [[1.0 / m + ll * ll / jy, off], [off, 1.0 / m + lr * lr / jy]]
     }
 
-    /// SCHED_FIFO 80 on the first two cores: the rotor's unstable time
-    /// constant (about 10 ms) leaves no room for an unprioritised loop.
-    fn realtime(&self) -> Option<RealtimeSection> {
-        Some(RealtimeSection {
-            priority: 80,
-            cores: vec![0, 1],
-        })
+    /// Jx / (Jy (ll + lr)): the gyroscopic coupling per rad/s of spin (eq. 3.1's A3).
+    pub fn gyro_coefficient(&self) -> f64 {
+        self.jx / (self.jy * (self.ll + self.lr))
     }
 
-    fn row(
-        &self,
-        t_s: f64,
-        s: &BearingState,
-        _m: Option<&BearingMeasurement>,
-        _c: Option<&BearingCommand>,
-        out: &mut [f64],
-    ) {
-        let (g, i, e) = (s.gaps_m, s.current_deviations_a, s.applied_v);
-        let values = [
-            t_s,
-            g[0],
-            g[1],
-            g[2],
-            g[3],
-            i[0],
-            i[1],
-            i[2],
-            i[3],
-            e[0],
-            e[1],
-            e[2],
-            e[3],
-            s.touchdowns as f64,
+    /// The weight's share at each end, `[left, right]`, N.
+    pub fn weight_share(&self) -> [f64; 2] {
+        let w = self.mass * self.gravity;
+        let s = self.ll + self.lr;
+        [w * self.lr / s, w * self.ll / s]
+    }
+}
+
+impl BearingRig {
+    /// Parses and checks rig-file text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<BearingRig, RigError> {
+        let rig: BearingRig = toml::from_str(text).map_err(|e| RigError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        })?;
+        rig.validate(origin)?;
+        Ok(rig)
+    }
+
+    /// The built-in rig.
+    pub fn built_in() -> Result<BearingRig, RigError> {
+        BearingRig::parse(BUILT_IN_TEXT, &format!("built-in '{BUILT_IN_NAME}'"))
+    }
+
+    pub fn params(&self) -> BearingParams {
+        BearingParams::from_rig(self)
+    }
+
+    pub fn control_period_s(&self) -> f64 {
+        1.0 / self.simulation.control_rate_hz
+    }
+
+    /// RK4 steps per control period.
+    pub fn steps_per_period(&self) -> u64 {
+        (self.control_period_s() / self.simulation.internal_step_s).round() as u64
+    }
+
+    /// Spin at time `t`, rad/s.
+    pub fn spin_rad_s_at(&self, t: f64) -> f64 {
+        rpm_to_rad_s(spin_rpm_at(&self.spin, t))
+    }
+
+    /// Refuses non-physical values, naming the field and the reason.
+    pub fn validate(&self, origin: &str) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
+        let r = &self.rotor;
+        let m = &self.magnets;
+        let positive: [(&'static str, f64); 12] = [
+            ("rotor.mass_kg", r.mass_kg),
+            ("rotor.polar_inertia_kg_m2", r.polar_inertia_kg_m2),
+            ("rotor.transverse_inertia_kg_m2", r.transverse_inertia_kg_m2),
+            ("rotor.left_distance_m", r.left_distance_m),
+            ("rotor.right_distance_m", r.right_distance_m),
+            ("magnets.nominal_gap_m", m.nominal_gap_m),
+            ("magnets.resistance_ohm", m.resistance_ohm),
+            ("magnets.inductance_h", m.inductance_h),
+            ("amplifier.supply_v", self.amplifier.supply_v),
+            ("touchdown.clearance_m", self.touchdown.clearance_m),
+            (
+                "simulation.control_rate_hz",
+                self.simulation.control_rate_hz,
+            ),
+            (
+                "simulation.internal_step_s",
+                self.simulation.internal_step_s,
+            ),
         ];
-        out[..values.len()].copy_from_slice(&values);
-    }
-
-    fn applied(s: &BearingState) -> Applied {
-        Applied {
-            seq: (s.applied_seq != u64::MAX).then_some(s.applied_seq),
-            t_sensor_sample_ns: s.applied_sensor_sample_ns,
-            t_ctrl_publish_ns: s.applied_ctrl_publish_ns,
-            t_plant_receive_ns: 0,
-            t_apply_ns: s.t_publish_ns,
-        }
-    }
-
-    fn measurement_stamps(m: &BearingMeasurement) -> MeasurementStamps {
-        MeasurementStamps {
-            t_state_publish_ns: m.t_plant_publish_ns,
-            t_sample_ns: m.t_sensor_sample_ns,
-        }
-    }
-
-    fn command_stamps(c: &BearingCommand) -> CommandStamps {
-        CommandStamps {
-            t_sample_ns: c.t_sensor_sample_ns,
-            t_receive_ns: c.t_ctrl_receive_ns,
-            t_publish_ns: c.t_ctrl_publish_ns,
-        }
-    }
-
-    fn plant(&self) -> BearingPlant {
-        let sim = BearingSim::new(self);
-        BearingPlant {
-            dt: sim.control_period_s(),
-            sim,
-            newest: None,
-            period_ns: self.period_ns(),
-        }
-    }
-
-    fn sensors(&self, _seed: Option<u64>) -> BearingSensors {
-        BearingSensors
-    }
-
-    /// A controller file, or the thesis's `K_LSDP` designed for this rig
-    /// when none is given. Refuses wrong dimensions, non-finite entries and
-    /// a loop this rig's plant makes unstable, before the stack starts.
-    fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<BearingControl> {
-        let loaded = match choice.file.as_deref() {
-            Some(path) => controller_file::load_for_rig(path, self)?,
-            None => {
-                let design = crate::bearing::k_lsdp(self)?;
-                let file = controller_file::ControllerFile::from_lsdp(
-                    &design,
-                    self,
-                    "built-in K_LSDP",
-                    None,
-                )?;
-                controller_file::load_for_rig(&file.to_toml(), self)?
+        for (field, v) in positive {
+            if !v.is_finite() || v <= 0.0 {
+                return Err(invalid(field, v, "must be a positive, finite number"));
             }
-        };
-        Ok(BearingControl {
-            runner: loaded.runner(),
-            u: [0.0; 4],
-        })
+        }
+        if !r.gravity_m_s2.is_finite() || r.gravity_m_s2 < 0.0 {
+            return Err(invalid(
+                "rotor.gravity_m_s2",
+                r.gravity_m_s2,
+                "must be a finite number, zero or more",
+            ));
+        }
+        let pairs: [(&'static str, [f64; 2]); 6] = [
+            ("magnets.upper_force_n", m.upper_force_n),
+            ("magnets.upper_current_a", m.upper_current_a),
+            ("magnets.lower_force_n", m.lower_force_n),
+            ("magnets.lower_current_a", m.lower_current_a),
+            ("magnets.side_force_n", m.side_force_n),
+            ("magnets.side_current_a", m.side_current_a),
+        ];
+        for (field, v) in pairs {
+            for x in v {
+                if !x.is_finite() || x <= 0.0 {
+                    return Err(invalid(
+                        field,
+                        x,
+                        "must be positive and finite ([left, right]): every magnet carries a bias",
+                    ));
+                }
+            }
+        }
+        // Perpendicular-axis bound, true of every rigid body: Jx ≤ Jy + Jz = 2 Jy.
+        if r.polar_inertia_kg_m2 > 2.0 * r.transverse_inertia_kg_m2 {
+            return Err(invalid(
+                "rotor.polar_inertia_kg_m2",
+                r.polar_inertia_kg_m2,
+                "must not exceed twice rotor.transverse_inertia_kg_m2 (no rigid body has Jx > 2 Jy)",
+            ));
+        }
+        if self.touchdown.clearance_m >= m.nominal_gap_m {
+            return Err(invalid(
+                "touchdown.clearance_m",
+                self.touchdown.clearance_m,
+                &format!(
+                    "must be below magnets.nominal_gap_m = {} m, so that the rotor never reaches a pole face",
+                    m.nominal_gap_m
+                ),
+            ));
+        }
+        // The operating point must be an equilibrium of the weight; the
+        // trim force that makes it exact is kept small.
+        let p = self.params();
+        let share = p.weight_share();
+        for (end, &share_end) in share.iter().enumerate() {
+            let carried = p.force[end] - p.force[end + 4];
+            let miss = carried - share_end;
+            if miss.abs() > 0.02 * share_end.max(1.0) {
+                return Err(invalid(
+                    "magnets.upper_force_n",
+                    p.force[end],
+                    &format!(
+                        "leaves {:.2} N unbalanced at the {} end: upper − lower steady force \
+                         ({carried:.2} N) must carry the weight's share there \
+                         ({:.2} N = m g lr/(ll + lr) or m g ll/(ll + lr)) within 2 %",
+                        miss,
+                        if end == 0 { "left" } else { "right" },
+                        share_end
+                    ),
+                ));
+            }
+        }
+        if self.amplifier.supply_v <= p.resistance * p.current.iter().fold(0.0f64, |a, &b| a.max(b))
+        {
+            return Err(invalid(
+                "amplifier.supply_v",
+                self.amplifier.supply_v,
+                "must exceed the largest steady coil voltage R I, or the bias cannot be held",
+            ));
+        }
+        let sim = &self.simulation;
+        let period = 1.0 / sim.control_rate_hz;
+        if sim.internal_step_s > period / 2.0 {
+            return Err(invalid(
+                "simulation.internal_step_s",
+                sim.internal_step_s,
+                "must be at most half a control period (1 / simulation.control_rate_hz)",
+            ));
+        }
+        let steps = period / sim.internal_step_s;
+        if (steps - steps.round()).abs() > 1e-6 * steps {
+            return Err(invalid(
+                "simulation.internal_step_s",
+                sim.internal_step_s,
+                "must divide the control period into a whole number of steps",
+            ));
+        }
+        // RK4 on the fastest open-loop pole (about 250 rad/s) and on the
+        // coils (R/L) stays accurate below a step of 0.1 / rate.
+        let fastest = (p.position_stiffness(0).max(p.position_stiffness(2))
+            * (p.compliance()[0][0].max(p.compliance()[1][1])))
+        .sqrt()
+        .max(p.resistance / p.inductance);
+        if sim.internal_step_s * fastest > 0.1 {
+            return Err(invalid(
+                "simulation.internal_step_s",
+                sim.internal_step_s,
+                &format!(
+                    "is too coarse for this rig: keep it below {:.3e} s (0.1 / its fastest rate {fastest:.1} 1/s)",
+                    0.1 / fastest
+                ),
+            ));
+        }
+        match (&self.spin.rpm, &self.spin.profile) {
+            (Some(_), Some(_)) | (None, None) => {
+                return Err(RigError::Invalid {
+                    origin: origin.to_string(),
+                    field: "spin",
+                    value: if self.spin.rpm.is_some() {
+                        "both rpm and profile".to_string()
+                    } else {
+                        "neither rpm nor profile".to_string()
+                    },
+                    why: "must give exactly one of spin.rpm (constant) and spin.profile \
+                          ([[t_s, rpm], ...])"
+                        .to_string(),
+                })
+            }
+            (Some(rpm), None) => {
+                if !rpm.is_finite() {
+                    return Err(invalid("spin.rpm", *rpm, "must be finite"));
+                }
+            }
+            (None, Some(profile)) => {
+                if profile.is_empty() {
+                    return Err(invalid(
+                        "spin.profile",
+                        0.0,
+                        "must have at least one [t_s, rpm] point",
+                    ));
+                }
+                let mut last_t = f64::NEG_INFINITY;
+                for &[t, rpm] in profile {
+                    if !t.is_finite() || t < 0.0 || t <= last_t {
+                        return Err(invalid(
+                            "spin.profile",
+                            t,
+                            "times must be finite, zero or more and strictly increasing",
+                        ));
+                    }
+                    if !rpm.is_finite() {
+                        return Err(invalid("spin.profile", rpm, "rpm values must be finite"));
+                    }
+                    last_t = t;
+                }
+            }
+        }
+        for d in &self.disturbance {
+            for (field, v) in [
+                ("disturbance.down_n", d.down_n),
+                ("disturbance.lateral_n", d.lateral_n),
+            ] {
+                if !v.is_finite() {
+                    return Err(invalid(field, v, "must be finite"));
+                }
+            }
+            if !d.at_s.is_finite() || d.at_s < 0.0 {
+                return Err(invalid(
+                    "disturbance.at_s",
+                    d.at_s,
+                    "must be a finite time, zero or more",
+                ));
+            }
+            if let Some(u) = d.until_s {
+                if !u.is_finite() || u <= d.at_s {
+                    return Err(invalid(
+                        "disturbance.until_s",
+                        u,
+                        "must be finite and after disturbance.at_s",
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 }
 
-/// The rigid rotor, eight coils, the retainer bearings. Tick k publishes
-/// the state sampled at k and then integrates one control period with the
-/// newest command (in lock-step the answer to k - 1, zero before).
-#[derive(Debug, Clone)]
-pub struct BearingPlant {
-    pub sim: BearingSim,
-    newest: Option<BearingCommand>,
-    dt: f64,
-    period_ns: u64,
+/// The spin at time `t`, rpm: constant, or the profile interpolated.
+pub fn spin_rpm_at(spin: &SpinSection, t: f64) -> f64 {
+    if let Some(rpm) = spin.rpm {
+        return rpm;
+    }
+    let Some(profile) = spin.profile.as_deref() else {
+        return 0.0;
+    };
+    profile_at(profile, t)
 }
 
-impl super::Plant<BearingRig> for BearingPlant {
-    fn receive(&mut self, c: &BearingCommand, _now_ns: u64) {
-        self.newest = Some(*c);
+/// Piecewise-linear interpolation of `[t, value]` points, held outside.
+/// Allocation-free: it runs in every RK4 stage.
+pub(crate) fn profile_at(profile: &[[f64; 2]], t: f64) -> f64 {
+    let (Some(first), Some(last)) = (profile.first(), profile.last()) else {
+        return 0.0;
+    };
+    if t <= first[0] {
+        return first[1];
     }
-
-    fn expire(&mut self) {
-        self.newest = None;
+    if t >= last[0] {
+        return last[1];
     }
-
-    fn state(&mut self, seq: u64, t: &PlantTick, _drive: &Drive, now_ns: u64) -> BearingState {
-        let applied = self.newest.as_ref();
-        BearingState {
-            seq,
-            t_sim_ns: seq * self.period_ns,
-            t_publish_ns: now_ns,
-            gaps_m: self.sim.gaps(),
-            current_deviations_a: self.sim.current_deviations(),
-            applied_v: applied.map_or([0.0; 4], |c| c.voltages_v),
-            touchdowns: self.sim.touchdowns(),
-            applied_seq: applied.map_or(u64::MAX, |c| c.seq),
-            applied_sensor_sample_ns: applied.map_or(0, |c| c.t_sensor_sample_ns),
-            applied_ctrl_publish_ns: applied.map_or(0, |c| c.t_ctrl_publish_ns),
-            frozen_ticks: t.frozen,
+    for w in profile.windows(2) {
+        let ([t0, v0], [t1, v1]) = (w[0], w[1]);
+        if t < t1 {
+            return v0 + (v1 - v0) * (t - t0) / (t1 - t0);
         }
     }
-
-    fn advance(&mut self, _drive: &Drive) {
-        let v = self.newest.map_or([0.0; 4], |c| c.voltages_v);
-        self.sim.advance(v, self.dt);
-    }
-}
-
-/// The four gap deviations as the plant publishes them.
-#[derive(Debug, Clone, Copy)]
-pub struct BearingSensors;
-
-impl super::Sensors<BearingRig> for BearingSensors {
-    fn measure(&mut self, seq: u64, s: &BearingState, now_ns: u64) -> BearingMeasurement {
-        BearingMeasurement {
-            seq,
-            t_sim_ns: s.t_sim_ns,
-            t_plant_publish_ns: s.t_publish_ns,
-            t_sensor_sample_ns: now_ns,
-            gaps_m: s.gaps_m,
-        }
-    }
-}
-
-/// A discrete state-space controller, stepped once per measurement.
-#[derive(Debug, Clone)]
-pub struct BearingControl {
-    pub runner: ControllerRunner,
-    u: [f64; 4],
-}
-
-impl super::Controller<BearingRig> for BearingControl {
-    fn step(&mut self, m: &BearingMeasurement, _drive: &Drive) {
-        self.u = self.runner.step(m.gaps_m);
-    }
-
-    fn command(
-        &self,
-        m: &BearingMeasurement,
-        _drive: &Drive,
-        t_receive_ns: u64,
-        t_publish_ns: u64,
-    ) -> BearingCommand {
-        BearingCommand {
-            seq: m.seq,
-            t_sensor_sample_ns: m.t_sensor_sample_ns,
-            t_ctrl_receive_ns: t_receive_ns,
-            t_ctrl_publish_ns: t_publish_ns,
-            voltages_v: self.u,
-        }
-    }
-
-    /// Zero deviation: the steady voltages, as the plant's watchdog.
-    fn stale(&mut self, seq: u64, now_ns: u64) -> BearingCommand {
-        BearingCommand {
-            seq,
-            t_sensor_sample_ns: 0,
-            t_ctrl_receive_ns: now_ns,
-            t_ctrl_publish_ns: now_ns,
-            voltages_v: [0.0; 4],
-        }
-    }
+    last[1]
 }

@@ -156,7 +156,7 @@ pub struct PushPullState {
     pub seq: u64,
     pub t_sim_ns: u64,
     pub t_publish_ns: u64,
-    /// Displacement from the centre, m (towards magnet p is negative).
+    /// Displacement from the centre, m (towards magnet p positive).
     pub x_m: f64,
     pub velocity_m_s: f64,
     /// Coil currents of magnets p and n, A.

@@ -1,0 +1,307 @@
+//! Rig 3, the horizontal-shaft magnetic bearing, as the runtime runs it:
+//! the rotor with its eight coils, gap sensors without dynamics of their
+//! own (as the thesis models them), and a discrete MIMO controller from a
+//! controller file, `u = K y`.
+
+use super::{BearingCommand, BearingMeasurement, BearingState};
+use crate::bearing::{controller_file, BearingRig, BearingSim, ControllerRunner};
+use crate::rig::RealtimeSection;
+use crate::rig::RigKind;
+use crate::rigs::{
+    Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick, Rig,
+    SensorClock, StateNumbering, Topics,
+};
+
+/// A command answering a state more than this many control periods old
+/// (2 ms at 5 kHz) is dropped and the amplifiers fall back to the steady
+/// voltages (zero deviation): longer than the loops' usual jitter, short
+/// against the rotor's unstable time constant (about 10 ms).
+pub const WATCHDOG_TICKS: u64 = 10;
+
+impl Rig for BearingRig {
+    const KIND: RigKind = RigKind::Bearing;
+    const TOPICS: Topics = Topics {
+        state: "bearing/state",
+        measurement: "bearing/measurement",
+        command: "bearing/command",
+        param: None,
+    };
+    const SENSOR_CLOCK: SensorClock = SensorClock::Event;
+    const STATE_NUMBERING: StateNumbering = StateNumbering::RigTicks;
+    /// The state sampled at t, the current deviations, the voltages
+    /// applied from t on (the answer to the previous tick), touch-downs so far.
+    const COLUMNS: &'static [&'static str] = &[
+        "t_s",
+        "g_l1_m",
+        "g_r1_m",
+        "g_l3_m",
+        "g_r3_m",
+        "i_l1_a",
+        "i_r1_a",
+        "i_l3_a",
+        "i_r3_a",
+        "e_l1_v",
+        "e_r1_v",
+        "e_l3_v",
+        "e_r3_v",
+        "touchdowns",
+    ];
+    const FLAGS: &'static [&'static str] = &[];
+    const SAFE_FLAG: Option<&'static str> = None;
+    const CHARTS: &'static [Chart] = &[
+        Chart {
+            traces: &[
+                ("g_l1_m", "gap l1"),
+                ("g_r1_m", "r1"),
+                ("g_l3_m", "l3"),
+                ("g_r3_m", "r3"),
+            ],
+            scale: 1e6,
+            unit: "µm",
+            decimals: 1,
+        },
+        Chart {
+            traces: &[
+                ("i_l1_a", "current l1"),
+                ("i_r1_a", "r1"),
+                ("i_l3_a", "l3"),
+                ("i_r3_a", "r3"),
+            ],
+            scale: 1.0,
+            unit: "A",
+            decimals: 3,
+        },
+        Chart {
+            traces: &[
+                ("e_l1_v", "voltage l1"),
+                ("e_r1_v", "r1"),
+                ("e_l3_v", "l3"),
+                ("e_r3_v", "r3"),
+            ],
+            scale: 1.0,
+            unit: "V",
+            decimals: 2,
+        },
+    ];
+    type State = BearingState;
+    type Measurement = BearingMeasurement;
+    type Command = BearingCommand;
+    type Param = crate::rigs::NoParam;
+    type Plant = BearingPlant;
+    type Sensors = BearingSensors;
+    type Controller = BearingControl;
+
+    fn period_ns(&self) -> u64 {
+        (self.control_period_s() * 1e9).round() as u64
+    }
+
+    fn watchdog_ticks(&self) -> Option<u64> {
+        Some(WATCHDOG_TICKS)
+    }
+
+    fn period_s(&self) -> f64 {
+        self.control_period_s()
+    }
+
+    fn name(&self) -> &str {
+        &self.rig.name
+    }
+
+    /// SCHED_FIFO 80 on the first two cores: the rotor's unstable time
+    /// constant (about 10 ms) leaves no room for an unprioritised loop.
+    fn realtime(&self) -> Option<RealtimeSection> {
+        Some(RealtimeSection {
+            priority: 80,
+            cores: vec![0, 1],
+        })
+    }
+
+    fn row(
+        &self,
+        t_s: f64,
+        s: &BearingState,
+        _m: Option<&BearingMeasurement>,
+        _c: Option<&BearingCommand>,
+        out: &mut [f64],
+    ) {
+        let (g, i, e) = (s.gaps_m, s.current_deviations_a, s.applied_v);
+        let values = [
+            t_s,
+            g[0],
+            g[1],
+            g[2],
+            g[3],
+            i[0],
+            i[1],
+            i[2],
+            i[3],
+            e[0],
+            e[1],
+            e[2],
+            e[3],
+            s.touchdowns as f64,
+        ];
+        out[..values.len()].copy_from_slice(&values);
+    }
+
+    fn applied(s: &BearingState) -> Applied {
+        Applied {
+            seq: (s.applied_seq != u64::MAX).then_some(s.applied_seq),
+            t_sensor_sample_ns: s.applied_sensor_sample_ns,
+            t_ctrl_publish_ns: s.applied_ctrl_publish_ns,
+            t_plant_receive_ns: 0,
+            t_apply_ns: s.t_publish_ns,
+        }
+    }
+
+    fn measurement_stamps(m: &BearingMeasurement) -> MeasurementStamps {
+        MeasurementStamps {
+            t_state_publish_ns: m.t_plant_publish_ns,
+            t_sample_ns: m.t_sensor_sample_ns,
+        }
+    }
+
+    fn command_stamps(c: &BearingCommand) -> CommandStamps {
+        CommandStamps {
+            t_sample_ns: c.t_sensor_sample_ns,
+            t_receive_ns: c.t_ctrl_receive_ns,
+            t_publish_ns: c.t_ctrl_publish_ns,
+        }
+    }
+
+    fn plant(&self) -> BearingPlant {
+        let sim = BearingSim::new(self);
+        BearingPlant {
+            dt: sim.control_period_s(),
+            sim,
+            newest: None,
+            period_ns: self.period_ns(),
+        }
+    }
+
+    fn sensors(&self, _seed: Option<u64>) -> BearingSensors {
+        BearingSensors
+    }
+
+    /// A controller file, or the thesis's `K_LSDP` designed for this rig
+    /// when none is given. Refuses wrong dimensions, non-finite entries and
+    /// a loop this rig's plant makes unstable, before the stack starts.
+    fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<BearingControl> {
+        let loaded = match choice.file.as_deref() {
+            Some(path) => controller_file::load_for_rig(path, self)?,
+            None => {
+                let design = crate::bearing::k_lsdp(self)?;
+                let file = controller_file::ControllerFile::from_lsdp(
+                    &design,
+                    self,
+                    "built-in K_LSDP",
+                    None,
+                )?;
+                controller_file::load_for_rig(&file.to_toml(), self)?
+            }
+        };
+        Ok(BearingControl {
+            runner: loaded.runner(),
+            u: [0.0; 4],
+        })
+    }
+}
+
+/// The rigid rotor, eight coils, the retainer bearings. Tick k publishes
+/// the state sampled at k and then integrates one control period with the
+/// newest command (in lock-step the answer to k - 1, zero before).
+#[derive(Debug, Clone)]
+pub struct BearingPlant {
+    pub sim: BearingSim,
+    newest: Option<BearingCommand>,
+    dt: f64,
+    period_ns: u64,
+}
+
+impl crate::rigs::Plant<BearingRig> for BearingPlant {
+    fn receive(&mut self, c: &BearingCommand, _now_ns: u64) {
+        self.newest = Some(*c);
+    }
+
+    fn expire(&mut self) {
+        self.newest = None;
+    }
+
+    fn state(&mut self, seq: u64, t: &PlantTick, _drive: &Drive, now_ns: u64) -> BearingState {
+        let applied = self.newest.as_ref();
+        BearingState {
+            seq,
+            t_sim_ns: seq * self.period_ns,
+            t_publish_ns: now_ns,
+            gaps_m: self.sim.gaps(),
+            current_deviations_a: self.sim.current_deviations(),
+            applied_v: applied.map_or([0.0; 4], |c| c.voltages_v),
+            touchdowns: self.sim.touchdowns(),
+            applied_seq: applied.map_or(u64::MAX, |c| c.seq),
+            applied_sensor_sample_ns: applied.map_or(0, |c| c.t_sensor_sample_ns),
+            applied_ctrl_publish_ns: applied.map_or(0, |c| c.t_ctrl_publish_ns),
+            frozen_ticks: t.frozen,
+        }
+    }
+
+    fn advance(&mut self, _drive: &Drive) {
+        let v = self.newest.map_or([0.0; 4], |c| c.voltages_v);
+        self.sim.advance(v, self.dt);
+    }
+}
+
+/// The four gap deviations as the plant publishes them.
+#[derive(Debug, Clone, Copy)]
+pub struct BearingSensors;
+
+impl crate::rigs::Sensors<BearingRig> for BearingSensors {
+    fn measure(&mut self, seq: u64, s: &BearingState, now_ns: u64) -> BearingMeasurement {
+        BearingMeasurement {
+            seq,
+            t_sim_ns: s.t_sim_ns,
+            t_plant_publish_ns: s.t_publish_ns,
+            t_sensor_sample_ns: now_ns,
+            gaps_m: s.gaps_m,
+        }
+    }
+}
+
+/// A discrete state-space controller, stepped once per measurement.
+#[derive(Debug, Clone)]
+pub struct BearingControl {
+    pub runner: ControllerRunner,
+    u: [f64; 4],
+}
+
+impl crate::rigs::Controller<BearingRig> for BearingControl {
+    fn step(&mut self, m: &BearingMeasurement, _drive: &Drive) {
+        self.u = self.runner.step(m.gaps_m);
+    }
+
+    fn command(
+        &self,
+        m: &BearingMeasurement,
+        _drive: &Drive,
+        t_receive_ns: u64,
+        t_publish_ns: u64,
+    ) -> BearingCommand {
+        BearingCommand {
+            seq: m.seq,
+            t_sensor_sample_ns: m.t_sensor_sample_ns,
+            t_ctrl_receive_ns: t_receive_ns,
+            t_ctrl_publish_ns: t_publish_ns,
+            voltages_v: self.u,
+        }
+    }
+
+    /// Zero deviation: the steady voltages, as the plant's watchdog.
+    fn stale(&mut self, seq: u64, now_ns: u64) -> BearingCommand {
+        BearingCommand {
+            seq,
+            t_sensor_sample_ns: 0,
+            t_ctrl_receive_ns: now_ns,
+            t_ctrl_publish_ns: now_ns,
+            voltages_v: [0.0; 4],
+        }
+    }
+}

@@ -1,0 +1,348 @@
+//! Rig 1, the DC electromagnet suspension, as the runtime runs it: its
+//! samples and the plant, sensor and controller steps of one tick.
+
+use super::{AppliedCommand, Command, Measurement, PlantState};
+use crate::control::ControlOutput;
+use crate::control::SuspensionController;
+use crate::rig::{RealtimeSection, SupervisionSection};
+use crate::rig::{RigFile, RigKind};
+use crate::rigs::{
+    Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick, Rig,
+    SensorClock, StateNumbering, Topics,
+};
+use crate::sensors::{SensorSuite, Truth};
+use crate::sim::SuspensionSim;
+
+/// Phase of the sensors' deadlines after the plant's, so that they read
+/// the state the plant published at the same tick.
+pub const SENSOR_PHASE_NS: u64 = 50_000;
+
+impl Rig for RigFile {
+    const KIND: RigKind = RigKind::Suspension;
+    const TOPICS: Topics = Topics {
+        state: "plant/state",
+        measurement: "sensor/measurement",
+        command: "control/command",
+        param: None,
+    };
+    const SENSOR_CLOCK: SensorClock = SensorClock::Timer {
+        phase_ns: SENSOR_PHASE_NS,
+    };
+    const STATE_NUMBERING: StateNumbering = StateNumbering::WallClock;
+    const COLUMNS: &'static [&'static str] = crate::record::COLUMNS;
+    const FLAGS: &'static [&'static str] = &["amp_safe"];
+    const SAFE_FLAG: Option<&'static str> = Some("amp_safe");
+    const CHARTS: &'static [Chart] = &[
+        Chart {
+            traces: &[("gap_m", "gap"), ("reference_m", "reference")],
+            scale: 1e3,
+            unit: "mm",
+            decimals: 3,
+        },
+        Chart {
+            traces: &[("current_a", "current")],
+            scale: 1.0,
+            unit: "A",
+            decimals: 3,
+        },
+        Chart {
+            traces: &[("amp_mean_v", "coil (mean)"), ("command_v", "command")],
+            scale: 1.0,
+            unit: "V",
+            decimals: 2,
+        },
+    ];
+    type State = PlantState;
+    type Measurement = Measurement;
+    type Command = Command;
+    type Param = crate::rigs::NoParam;
+    type Plant = SuspensionPlant;
+    type Sensors = SuspensionSensors;
+    type Controller = SuspensionControl;
+
+    fn period_ns(&self) -> u64 {
+        self.sensor_period_ns()
+    }
+
+    fn period_s(&self) -> f64 {
+        self.sensor_period_s()
+    }
+
+    fn amplifier_period_s(&self) -> Option<f64> {
+        Some(self.amplifier.period_s)
+    }
+
+    fn name(&self) -> &str {
+        &self.rig.name
+    }
+
+    fn supervision(&self) -> SupervisionSection {
+        self.supervision.clone()
+    }
+
+    fn realtime(&self) -> Option<RealtimeSection> {
+        self.realtime.clone()
+    }
+
+    /// Between the magnet face and the support.
+    fn reference_range(&self) -> Option<(f64, f64)> {
+        Some((self.mechanics.min_gap_m, self.mechanics.rest_gap_m))
+    }
+
+    /// Ten times the weight is far beyond anything the magnet holds.
+    fn force_limit(&self) -> Option<f64> {
+        Some(10.0 * self.magnet.mass_kg * self.magnet.gravity_m_s2)
+    }
+
+    fn row(
+        &self,
+        t_s: f64,
+        s: &PlantState,
+        m: Option<&Measurement>,
+        c: Option<&Command>,
+        out: &mut [f64],
+    ) {
+        let nan = f64::NAN;
+        let row = crate::record::Row {
+            t_s,
+            gap_m: s.gap_m,
+            velocity_m_s: s.velocity_m_s,
+            current_a: s.current_a,
+            voltage_v: s.voltage_v,
+            reference_m: c.map_or(nan, |c| c.reference_m),
+            force_n: s.force_n,
+            gap_meas_m: m.map_or(nan, |m| m.gap_m),
+            velocity_meas_m_s: m.map_or(nan, |m| m.velocity_m_s),
+            current_meas_a: m.map_or(nan, |m| m.current_a),
+            command_v: c.map_or(nan, |c| c.voltage_v),
+            amp_mean_v: s.applied.mean_voltage_v,
+            amp_safe: f64::from(s.applied.safe),
+        };
+        out[..Self::COLUMNS.len()].copy_from_slice(&row.values());
+    }
+
+    fn applied(s: &PlantState) -> Applied {
+        applied_stamps(&s.applied)
+    }
+
+    fn measurement_stamps(m: &Measurement) -> MeasurementStamps {
+        MeasurementStamps {
+            t_state_publish_ns: m.t_plant_publish_ns,
+            t_sample_ns: m.t_sensor_sample_ns,
+        }
+    }
+
+    fn command_stamps(c: &Command) -> CommandStamps {
+        command_stamps(c)
+    }
+
+    /// The chopper's own watchdog (`amplifier.watchdog_periods`) is part of
+    /// the physics.
+    fn watchdog_ticks(&self) -> Option<u64> {
+        None
+    }
+
+    /// Hold the rig's nominal gap, never 0 m.
+    fn initial_drive(&self) -> Drive {
+        Drive {
+            reference_m: self.magnet.nominal_gap_m,
+            ..Drive::default()
+        }
+    }
+
+    fn plant(&self) -> SuspensionPlant {
+        SuspensionPlant {
+            sim: SuspensionSim::new(self),
+            newest: None,
+            newest_received_ns: 0,
+            applied: AppliedCommand {
+                seq: u64::MAX,
+                safe: 1,
+                ..AppliedCommand::default()
+            },
+            period_ns: self.sensor_period_ns(),
+        }
+    }
+
+    fn sensors(&self, seed: Option<u64>) -> SuspensionSensors {
+        SuspensionSensors {
+            suite: SensorSuite::new(self, seed.unwrap_or(self.sensors.seed)),
+            rig: self.clone(),
+        }
+    }
+
+    fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<SuspensionControl> {
+        if let Some(f) = &choice.file {
+            anyhow::bail!(
+                "the suspension rig designs its own state feedback (Table 2): it takes no controller file ({f})"
+            );
+        }
+        Ok(SuspensionControl {
+            ctrl: SuspensionController::from_rig(self),
+            out: ControlOutput {
+                voltage: 0.0,
+                safe: true,
+                computed: false,
+            },
+        })
+    }
+}
+
+/// The magnet, the mass and the chopper.
+#[derive(Debug, Clone)]
+pub struct SuspensionPlant {
+    pub sim: SuspensionSim,
+    newest: Option<Command>,
+    newest_received_ns: u64,
+    applied: AppliedCommand,
+    period_ns: u64,
+}
+
+impl crate::rigs::Plant<RigFile> for SuspensionPlant {
+    fn receive(&mut self, c: &Command, now_ns: u64) {
+        self.newest = Some(*c);
+        self.newest_received_ns = now_ns;
+        self.sim.receive(c.voltage_v, c.safe != 0);
+    }
+
+    fn expire(&mut self) {}
+
+    /// Latches at a chopper boundary and publishes the state.
+    fn state(&mut self, seq: u64, _t: &PlantTick, drive: &Drive, now_ns: u64) -> PlantState {
+        if let Some(period) = self.sim.latch() {
+            self.applied = match (period.safe, self.newest) {
+                (false, Some(c)) => AppliedCommand {
+                    seq: c.seq,
+                    t_sensor_sample_ns: c.t_sensor_sample_ns,
+                    t_ctrl_receive_ns: c.t_ctrl_receive_ns,
+                    t_ctrl_publish_ns: c.t_ctrl_publish_ns,
+                    t_plant_receive_ns: self.newest_received_ns,
+                    t_apply_ns: now_ns,
+                    mean_voltage_v: period.mean,
+                    safe: 0,
+                    _pad: 0,
+                },
+                _ => AppliedCommand {
+                    seq: u64::MAX,
+                    t_apply_ns: now_ns,
+                    safe: 1,
+                    ..AppliedCommand::default()
+                },
+            };
+        }
+        let s = self.sim.state();
+        PlantState {
+            seq,
+            t_sim_ns: seq * self.period_ns,
+            t_publish_ns: now_ns,
+            gap_m: s.x,
+            velocity_m_s: s.v,
+            current_a: s.i,
+            voltage_v: self.sim.voltage_now(),
+            force_n: drive.force_n,
+            applied: self.applied,
+        }
+    }
+
+    fn advance(&mut self, drive: &Drive) {
+        self.sim.advance(drive.force_n);
+    }
+}
+
+/// Differential transformer, velocity coil, current shunt.
+#[derive(Debug, Clone)]
+pub struct SuspensionSensors {
+    pub suite: SensorSuite,
+    rig: RigFile,
+}
+
+impl crate::rigs::Sensors<RigFile> for SuspensionSensors {
+    fn measure(&mut self, seq: u64, s: &PlantState, now_ns: u64) -> Measurement {
+        let truth = Truth {
+            gap: s.gap_m,
+            velocity: s.velocity_m_s,
+            current: s.current_a,
+        };
+        let r = self.suite.sample(&truth, self.rig.tick_time(seq));
+        Measurement {
+            seq,
+            t_sim_ns: seq * self.rig.sensor_period_ns(),
+            state_seq: s.seq,
+            t_plant_publish_ns: s.t_publish_ns,
+            t_sensor_sample_ns: now_ns,
+            gap_m: r.gap,
+            velocity_m_s: r.velocity,
+            current_a: r.current,
+        }
+    }
+}
+
+/// The state feedback of eq. (10) on every n-th measurement.
+#[derive(Debug, Clone)]
+pub struct SuspensionControl {
+    pub ctrl: SuspensionController,
+    out: ControlOutput,
+}
+
+impl crate::rigs::Controller<RigFile> for SuspensionControl {
+    fn step(&mut self, m: &Measurement, drive: &Drive) {
+        self.out = self.ctrl.on_measurement(
+            m.seq,
+            m.gap_m,
+            m.velocity_m_s,
+            m.current_a,
+            drive.reference_m,
+        );
+    }
+
+    fn command(
+        &self,
+        m: &Measurement,
+        drive: &Drive,
+        t_receive_ns: u64,
+        t_publish_ns: u64,
+    ) -> Command {
+        Command {
+            seq: m.seq,
+            t_sim_ns: m.t_sim_ns,
+            t_sensor_sample_ns: m.t_sensor_sample_ns,
+            t_ctrl_receive_ns: t_receive_ns,
+            t_ctrl_publish_ns: t_publish_ns,
+            voltage_v: self.out.voltage,
+            reference_m: drive.reference_m,
+            safe: u32::from(self.out.safe),
+            _pad: 0,
+        }
+    }
+
+    fn stale(&mut self, seq: u64, now_ns: u64) -> Command {
+        Command {
+            seq,
+            t_ctrl_receive_ns: now_ns,
+            t_ctrl_publish_ns: now_ns,
+            voltage_v: 0.0,
+            reference_m: f64::NAN,
+            safe: 1,
+            ..Command::default()
+        }
+    }
+}
+
+/// The stamps of a chopper period's command.
+fn applied_stamps(a: &AppliedCommand) -> Applied {
+    Applied {
+        seq: (a.safe == 0 && a.seq != u64::MAX).then_some(a.seq),
+        t_sensor_sample_ns: a.t_sensor_sample_ns,
+        t_ctrl_publish_ns: a.t_ctrl_publish_ns,
+        t_plant_receive_ns: a.t_plant_receive_ns,
+        t_apply_ns: a.t_apply_ns,
+    }
+}
+
+fn command_stamps(c: &Command) -> CommandStamps {
+    CommandStamps {
+        t_sample_ns: c.t_sensor_sample_ns,
+        t_receive_ns: c.t_ctrl_receive_ns,
+        t_publish_ns: c.t_ctrl_publish_ns,
+    }
+}
