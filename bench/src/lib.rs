@@ -211,7 +211,7 @@ pub struct TickRecord {
 }
 
 /// A closed-loop run of the rig (plant, sensors, controller in the order of
-/// `maglev::lockstep::run`, reference at the nominal gap, no force), with
+/// `maglev::rigs::reference::run`, reference at the nominal gap, no force), with
 /// the plant and the sensors as they were at the first recorded tick, so a
 /// replay of the recorded commands retraces the recorded states.
 #[derive(Debug, Clone)]

@@ -16,4 +16,4 @@ pub use rigs::bearing;
 pub use rigs::pushpull;
 pub use rigs::pushpull::tune;
 pub use rigs::suspension::model as suspension;
-pub use rigs::suspension::{amplifier, control, lockstep, sensors, sim};
+pub use rigs::suspension::{amplifier, control, sensors, sim};

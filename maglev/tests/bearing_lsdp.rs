@@ -1,7 +1,7 @@
 //! `K_LSDP` on the bearing in lock-step, as the processes would run it: the
 //! controller loaded from its file (Tustin at 5 kHz), one control period of
 //! delay between a sample and the voltage it produces
-//! ([`Timing::OneStepDelay`], as `maglev::lockstep` and the stack), and the
+//! ([`Timing::OneStepDelay`], as `maglev::rigs::reference` and the stack), and the
 //! thesis's test, a 100 N downward step at the left end, at 10000 and
 //! 20000 rpm.
 //!

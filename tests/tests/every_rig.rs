@@ -36,6 +36,94 @@ fn ctl(name: &str, words: &[&str]) -> std::process::Output {
     supervisor(&args)
 }
 
+/// The bytes of rig `R`'s recording of `rows`, as `supervisor run
+/// --record` writes it.
+fn csv_of<R: maglev::rigs::Rig>(rows: &[Vec<f64>]) -> Vec<u8> {
+    let mut text = R::COLUMNS.join(",");
+    text.push('\n');
+    for r in rows {
+        maglev::record::write_csv(r, &mut text);
+    }
+    text.into_bytes()
+}
+
+/// The four processes in lock-step reproduce the one-process reference
+/// loop (`maglev::rigs::reference`) bit for bit, for every rig: the loops
+/// exist once, and so does their order.
+#[test]
+fn every_rig_in_lockstep_equals_the_in_process_reference() {
+    use maglev::rigs::{reference, ControllerChoice, Drive, Rig};
+    use maglev::spec::{Dimension, Profile};
+    let dir = scratch("reference");
+    let recorded = |rig: &str, seconds: &str, extra: &[&str]| -> Vec<u8> {
+        let csv = dir.join(format!("{rig}.csv"));
+        let mut args = vec![
+            "--rig",
+            rig,
+            "--clock",
+            "lockstep",
+            "--duration",
+            seconds,
+            "--seed",
+            "5",
+            "--record",
+            csv.to_str().expect("utf-8"),
+        ];
+        args.extend_from_slice(extra);
+        run_ok(&unique_name(&format!("ref{}", &rig[..3])), &args);
+        std::fs::read(&csv).expect("recording")
+    };
+    let none = ControllerChoice::default();
+    // The suspension, with a reference step and a force.
+    let rig = maglev::rig::RigFile::load("suspension").expect("rig");
+    let xr = Profile::parse("step:6mm:5.5mm@0.3s", Dimension::Length).expect("spec");
+    let f = Profile::parse("sine:0N:1N:3Hz", Dimension::Force).expect("spec");
+    let drive = |k: u64| {
+        let t = k as f64 * rig.period_s();
+        Drive {
+            tick: k,
+            reference_m: xr.at(t),
+            force_n: f.at(t),
+            ..Drive::default()
+        }
+    };
+    let rows = reference::run(&rig, &none, Some(5), drive, 3000).expect("reference");
+    let procs = recorded(
+        "suspension",
+        "0.6",
+        &[
+            "--reference",
+            "step:6mm:5.5mm@0.3s",
+            "--force",
+            "sine:0N:1N:3Hz",
+        ],
+    );
+    assert!(procs == csv_of::<maglev::rig::RigFile>(&rows), "suspension");
+    // The push-pull axis with its rig file's PD gains.
+    let rig = maglev::pushpull::PushPullRig::built_in().expect("rig");
+    let drive = |k: u64| Drive {
+        tick: k,
+        ..rig.initial_drive()
+    };
+    let rows = reference::run(&rig, &none, Some(5), drive, 2500).expect("reference");
+    assert!(
+        recorded("pushpull", "0.5", &[]) == csv_of::<maglev::pushpull::PushPullRig>(&rows),
+        "pushpull"
+    );
+    // The bearing with K_LSDP, through the 100 N step at 0.5 s.
+    let rig = maglev::bearing::BearingRig::built_in().expect("rig");
+    let drive = |k: u64| Drive {
+        tick: k,
+        ..rig.initial_drive()
+    };
+    let rows = reference::run(&rig, &none, None, drive, 3500).expect("reference");
+    assert!(
+        recorded("bearing", "0.7", &[]) == csv_of::<maglev::bearing::BearingRig>(&rows),
+        "bearing"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The push-pull axis as four processes in lock-step, with the PD gains
 /// of its rig file: two runs give the same bytes, the rotor lifts off its
 /// touch-down bearing and settles clear of both.

@@ -239,16 +239,21 @@ fn lockstep_runs_are_reproducible_and_equal_the_in_process_loop() {
     // The four processes reproduce the single-process loop bit for bit.
     use maglev::spec::{Dimension, Profile};
     let rig = RigFile::load("suspension").unwrap();
-    let rows = maglev::lockstep::run(
-        &rig,
-        7,
-        &Profile::parse("step:6mm:5.5mm@0.4s", Dimension::Length).unwrap(),
-        &Profile::parse("sine:0N:1N:3Hz", Dimension::Force).unwrap(),
-        3000,
+    let (xr, f) = (
+        Profile::parse("step:6mm:5.5mm@0.4s", Dimension::Length).unwrap(),
+        Profile::parse("sine:0N:1N:3Hz", Dimension::Force).unwrap(),
     );
+    let drive = |k: u64| maglev::rigs::Drive {
+        tick: k,
+        reference_m: xr.at(rig.tick_time(k)),
+        force_n: f.at(rig.tick_time(k)),
+        ..Default::default()
+    };
+    let rows = maglev::rigs::reference::run(&rig, &Default::default(), Some(7), drive, 3000)
+        .expect("the reference loop");
     let mut text = maglev::record::header();
     for r in &rows {
-        r.write_csv(&mut text);
+        maglev::record::write_csv(r, &mut text);
     }
     assert!(
         text.as_bytes() == files[0].as_slice(),

@@ -10,6 +10,7 @@
 
 pub mod bearing;
 pub mod pushpull;
+pub mod reference;
 pub mod registry;
 pub mod suspension;
 

@@ -138,7 +138,7 @@ pub enum Timing {
     /// computing time).
     Immediate,
     /// Over `[t_k+1, t_k+2)`, zero before: as the multi-process stack runs
-    /// it (`maglev::lockstep`: the command of tick k reaches the plant at
+    /// it (`maglev::rigs::reference`: the command of tick k reaches the plant at
     /// tick k + 1).
     OneStepDelay,
 }

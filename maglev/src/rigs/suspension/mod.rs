@@ -1,13 +1,12 @@
 //! Rig 1, the DC electromagnet suspension of seed 000: its physics and
 //! Table 2 design (`model`), the thyristor chopper (`amplifier`), the
 //! plant of one tick (`sim`), the sensors (`sensors`), the controller
-//! (`control`), the in-process reference loop (`lockstep`), its samples,
-//! and what the runtime steps (`runtime`). Its file schema is
+//! (`control`), its samples, and what the runtime steps (`runtime`; the
+//! in-process reference loop is every rig's, `crate::rigs::reference`). Its file schema is
 //! `crate::rig::RigFile`.
 
 pub mod amplifier;
 pub mod control;
-pub mod lockstep;
 pub mod model;
 pub mod runtime;
 mod samples;
