@@ -20,7 +20,8 @@ pub struct Hops {
     /// period after the sample.
     pub controller_compute: LatencyHistogram,
     /// Sensor sample → controller publish: the controller's wake-up and
-    /// work. Misses: more than one period.
+    /// work (an answer later than one period is `controller_compute`'s
+    /// miss, counted once).
     pub measurement_to_command: LatencyHistogram,
     /// Controller publish → plant receive.
     pub controller_to_plant: LatencyHistogram,
@@ -92,7 +93,6 @@ impl Hops {
             self.measurement_to_command.record(total);
             if total > self.period_ns {
                 self.controller_compute.record_miss();
-                self.measurement_to_command.record_miss();
             }
         }
         // Answers to a stale input carry no sample time: no round trip.

@@ -69,7 +69,9 @@ pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<
             }
         }
         (ClockMode::Realtime, SensorClock::Event) => {
-            let mut next = 0u64;
+            // The state it expects next; `None` until the first: a sensor
+            // that joins a running stack (a restart) has missed nothing.
+            let mut next: Option<u64> = None;
             loop {
                 match states.wait(Duration::from_millis(50))? {
                     Wake::Interrupted => break,
@@ -84,22 +86,20 @@ pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<
                 if maglev_bus::shutdown_requested() {
                     break;
                 }
-                let Some(s) = states.latest()?.filter(|s| s.seq() >= next) else {
+                let Some(s) = states
+                    .latest()?
+                    .filter(|s| next.is_none_or(|n| s.seq() >= n))
+                else {
                     continue;
                 };
-                // A sensor that joins a running stack (a restart) starts at
-                // the state it finds, having missed nothing of its own.
-                if stats.stats.wakeup.count == 0 {
-                    next = s.seq();
-                }
                 let t_sample = monotonic_ns();
                 tx.send(&sensors.measure(s.seq(), &s, t_sample))?;
                 let st = &mut stats.stats;
                 st.wakeup.record(t_sample.saturating_sub(s.t_publish_ns()));
                 // States it never read (it woke too late for them).
-                st.wakeup.misses += s.seq() - next;
+                st.wakeup.misses += s.seq() - next.unwrap_or(s.seq());
                 st.compute.record(monotonic_ns().saturating_sub(t_sample));
-                next = s.seq() + 1;
+                next = Some(s.seq() + 1);
                 stats.tick()?;
             }
         }

@@ -58,6 +58,16 @@ pub fn supervisor_ok(args: &[&str]) -> Output {
     out
 }
 
+/// Runs the supervisor with `args` and asserts it failed, saying `says`.
+pub fn assert_refused(args: &[&str], says: &str) {
+    let out = supervisor(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains(says),
+        "{args:?}: {err}"
+    );
+}
+
 /// Runs `supervisor run --name NAME ARGS…` and asserts it succeeded and left nothing.
 pub fn run_ok(name: &str, args: &[&str]) -> Output {
     let mut all = vec!["run", "--name", name, "--rt", "off"];

@@ -428,9 +428,10 @@ fn the_bearing_runs_k_lsdp_by_default_and_refuses_what_it_cannot_take() {
         ("--reference", "const:0.1mm", "takes no reference"),
         ("--force", "const:1N", "takes no external force"),
     ] {
-        let out = supervisor(&["run", "--rig", "bearing", "--duration", "0.1", flag, value]);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success() && err.contains(says), "{flag}: {err}");
+        maglev_tests::assert_refused(
+            &["run", "--rig", "bearing", "--duration", "0.1", flag, value],
+            says,
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

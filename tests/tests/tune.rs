@@ -150,12 +150,7 @@ fn bad_rig_files_and_targets_are_refused_before_anything_runs() {
             "takes no reference",
         ),
     ] {
-        let out = supervisor(&args);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            !out.status.success() && err.contains(says),
-            "{args:?}: {err}"
-        );
+        maglev_tests::assert_refused(&args, says);
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -302,12 +297,7 @@ fn tuned_gains_run_as_processes_and_centre_the_rotor() {
             "/nonexistent/g.toml",
         ),
     ] {
-        let out = supervisor(&args);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            !out.status.success() && err.contains(says),
-            "{args:?}: {err}"
-        );
+        maglev_tests::assert_refused(&args, says);
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -520,6 +520,32 @@ fn status_text<R: Rig>(
     t
 }
 
+/// A number as JSON; `null` when it is not finite (a value that never
+/// arrived).
+pub fn json_number(v: f64) -> serde_json::Value {
+    serde_json::Number::from_f64(v).map_or(serde_json::Value::Null, Into::into)
+}
+
+/// A row's values by column name, the flags as booleans.
+pub fn values_json(
+    columns: &[&str],
+    flags: &[&str],
+    values: &[f64],
+) -> serde_json::Map<String, serde_json::Value> {
+    columns
+        .iter()
+        .zip(values)
+        .map(|(name, v)| {
+            let value = if flags.contains(name) {
+                serde_json::Value::Bool(*v != 0.0)
+            } else {
+                json_number(*v)
+            };
+            ((*name).to_string(), value)
+        })
+        .collect()
+}
+
 /// `supervisor ctl status --json`: the same as one JSON object.
 fn status_json<R: Rig>(
     plan: &RunPlan<R>,
@@ -528,20 +554,7 @@ fn status_json<R: Rig>(
     last: &Row,
     run_s: f64,
 ) -> String {
-    let number =
-        |v: f64| serde_json::Number::from_f64(v).map_or(serde_json::Value::Null, Into::into);
-    let values: serde_json::Map<String, serde_json::Value> = R::COLUMNS
-        .iter()
-        .zip(last.values())
-        .map(|(name, v)| {
-            let value = if R::FLAGS.contains(name) {
-                serde_json::Value::Bool(*v != 0.0)
-            } else {
-                number(*v)
-            };
-            ((*name).to_string(), value)
-        })
-        .collect();
+    let values = values_json(R::COLUMNS, R::FLAGS, last.values());
     let procs: Vec<serde_json::Value> = children
         .procs
         .iter()
@@ -559,7 +572,7 @@ fn status_json<R: Rig>(
         "rig": plan.rig.name(),
         "kind": R::KIND.as_str(),
         "clock": plan.args.clock.as_str(),
-        "run_s": number(run_s),
+        "run_s": json_number(run_s),
         "values": values,
         "set_by_ctl": { "reference_m": ov.reference, "force_n": ov.force },
         "procs": procs,
@@ -701,6 +714,8 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
     let outcome: anyhow::Result<()> = (|| {
         match plan.args.clock {
             ClockMode::Lockstep => {
+                // 100 Hz of simulated time for monitors and ctl.
+                let telemetry_every = ((0.01 / plan.rig.period_s()).round() as u64).max(1);
                 children.start_run(0)?;
                 let mut k = 0u64;
                 while plan.ticks.is_none_or(|n| k < n) {
@@ -738,9 +753,7 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
                         console.last = r;
                         recorder.row(&r)
                     });
-                    // 100 Hz of simulated time for monitors and ctl.
-                    let every = ((0.01 / plan.rig.period_s()).round() as u64).max(1);
-                    if k.is_multiple_of(every) {
+                    if k.is_multiple_of(telemetry_every) {
                         console.publish::<R>(&mut children, [false; 3], &summary)?;
                         let run_s = k as f64 * plan.rig.period_s();
                         if console.serve(plan, &children, run_s)? == Asked::Stop {

@@ -143,14 +143,7 @@ pub fn json_line(t: &Telemetry) -> String {
     v.insert("seq".into(), json!(t.seq));
     if let Some(p) = presentation(t) {
         v.insert("rig".into(), json!(p.kind.as_str()));
-        for (name, x) in p.columns.iter().zip(t.values()) {
-            let value = if p.flags.contains(name) {
-                json!(*x != 0.0)
-            } else {
-                f64_value(*x)
-            };
-            v.insert((*name).to_string(), value);
-        }
+        v.extend(crate::run::values_json(p.columns, p.flags, t.values()));
     }
     v.insert("run_state".into(), json!(state_name(t.run_state)));
     v.insert("procs".into(), Value::Array(procs));
@@ -162,11 +155,6 @@ pub fn json_line(t: &Telemetry) -> String {
 /// monitor does not know).
 pub fn presentation(t: &Telemetry) -> Option<Presentation> {
     RigKind::from_code(t.kind).map(Presentation::for_kind)
-}
-
-/// An `f64` as JSON; `null` when not finite.
-fn f64_value(x: f64) -> Value {
-    serde_json::Number::from_f64(x).map_or(Value::Null, Value::Number)
 }
 
 fn no_telemetry(name: &str) -> anyhow::Error {
@@ -619,14 +607,17 @@ impl App {
 
         let [second, third] =
             Layout::horizontal([Constraint::Fill(1), Constraint::Fill(1)]).areas(row2);
-        let charts = latest.and_then(presentation).map_or(&[][..], |p| p.charts);
+        // The history holds one run (it starts over when time goes back),
+        // so the newest sample's rig names the columns of all of them.
+        let shown = latest.and_then(presentation);
+        let charts = shown.map_or(&[][..], |p| p.charts);
         for (area, chart_spec) in [gap, second, third].into_iter().zip(charts) {
             let traces: Vec<Trace> = chart_spec
                 .traces
                 .iter()
                 .zip(TRACE_COLORS.iter().cycle())
                 .map(|((column, label), color)| {
-                    let scale = chart_spec.scale;
+                    let (scale, i) = (chart_spec.scale, shown.and_then(|p| p.column(column)));
                     Trace::new(
                         &self.history,
                         label,
@@ -634,7 +625,8 @@ impl App {
                         chart_spec.decimals,
                         *color,
                         move |t| {
-                            presentation(t).map_or(f64::NAN, |p| p.value(t.values(), column))
+                            i.and_then(|i| t.values().get(i).copied())
+                                .unwrap_or(f64::NAN)
                                 * scale
                         },
                     )
