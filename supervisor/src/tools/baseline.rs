@@ -15,7 +15,7 @@ use crossbeam::channel::{self, RecvTimeoutError};
 use iceoryx2::prelude::ZeroCopySend;
 use maglev_bus::bus::Topic;
 use maglev_bus::rt::{pin_to_cpu, set_fifo_priority, set_timer_slack_ns};
-use maglev_bus::stats::{LatencyHistogram, HIST_BUCKETS};
+use maglev_bus::stats::{LatencyHistogram, HIST_BUCKETS, TAIL_BUCKETS};
 use maglev_bus::{monotonic_ns, BusNode, FixedRate, RtMode, StackName, Wake};
 use maglev_runtime::child::{die_with_parent, ready_and_wait_for_start, START_WORD};
 use serde::{Deserialize, Serialize};
@@ -375,6 +375,9 @@ pub struct HistogramJson {
     pub overflows: u64,
     pub misses: u64,
     pub buckets: Vec<(u32, u32)>,
+    /// The non-zero tail buckets past 10 ms, as (index, count).
+    #[serde(default)]
+    pub tail: Vec<(u32, u32)>,
 }
 
 impl From<&LatencyHistogram> for HistogramJson {
@@ -393,6 +396,13 @@ impl From<&LatencyHistogram> for HistogramJson {
                 .filter(|(_, c)| **c > 0)
                 .map(|(us, c)| (us as u32, *c))
                 .collect(),
+            tail: h
+                .tail
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| **c > 0)
+                .map(|(i, c)| (i as u32, *c))
+                .collect(),
         }
     }
 }
@@ -410,6 +420,12 @@ impl TryFrom<&HistogramJson> for LatencyHistogram {
         for &(us, c) in &j.buckets {
             let b = h.buckets.get_mut(us as usize).ok_or_else(|| {
                 anyhow!("histogram bucket {us} µs is beyond the {HIST_BUCKETS} buckets")
+            })?;
+            *b = c;
+        }
+        for &(i, c) in &j.tail {
+            let b = h.tail.get_mut(i as usize).ok_or_else(|| {
+                anyhow!("tail bucket {i} is beyond the {TAIL_BUCKETS} tail buckets")
             })?;
             *b = c;
         }
@@ -940,6 +956,8 @@ mod tests {
                 .unwrap();
         assert_eq!(HistogramJson::from(&back), j);
         assert_eq!(back.buckets, h.buckets);
+        assert_eq!(back.tail, h.tail);
+        assert_eq!(j.tail.len(), 1);
         let bad = HistogramJson {
             buckets: vec![(HIST_BUCKETS as u32, 1)],
             ..j
