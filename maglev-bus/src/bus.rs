@@ -177,6 +177,7 @@ impl BusNode {
         Ok(Tx {
             publisher,
             notifier,
+            wakes_listeners: true,
             topic: topic.name,
         })
     }
@@ -289,12 +290,25 @@ fn port_error(topic: &'static str, port: &'static str, max: usize, e: impl Debug
 pub struct Tx<T: BusPayload> {
     publisher: Publisher<ipc::Service, T, ()>,
     notifier: Notifier<ipc::Service>,
+    /// Whether a send notifies the topic's event: off for receivers that
+    /// poll ([`Rx::poll`]), which saves the notify's system call.
+    wakes_listeners: bool,
     topic: &'static str,
 }
 
 impl<T: BusPayload> Tx<T> {
-    /// Copies `value` into shared memory, delivers it, then wakes listeners.
-    /// Returns how many subscribers it reached. Does not allocate.
+    /// A sender that does not wake sleeping receivers: for topics whose
+    /// receivers all [`Rx::poll`] (lock-step, where exactly one process
+    /// works at a time and a wake-up through the kernel would cost more
+    /// than the work of a tick).
+    pub fn without_wakeups(mut self) -> Self {
+        self.wakes_listeners = false;
+        self
+    }
+
+    /// Copies `value` into shared memory, delivers it, then wakes listeners
+    /// (unless made [`Tx::without_wakeups`]). Returns how many subscribers
+    /// it reached. Does not allocate.
     pub fn send(&self, value: &T) -> Result<usize, BusError> {
         let topic = self.topic;
         let sample = self
@@ -305,9 +319,11 @@ impl<T: BusPayload> Tx<T> {
             .write_payload(*value)
             .send()
             .map_err(|source| BusError::Send { topic, source })?;
-        self.notifier
-            .notify()
-            .map_err(|source| BusError::Notify { topic, source })?;
+        if self.wakes_listeners {
+            self.notifier
+                .notify()
+                .map_err(|source| BusError::Notify { topic, source })?;
+        }
         Ok(reached)
     }
 
@@ -323,6 +339,55 @@ pub struct Rx<T: BusPayload> {
     listener: Listener<ipc::Service>,
     topic: &'static str,
 }
+
+/// Polls `ready` until it says true ([`Wake::Notified`]), `timeout`
+/// passes or shutdown is requested, without sleeping in the kernel at
+/// first: it yields the core between polls for [`POLL_YIELDING`], then
+/// naps between them. For lock-step, where exactly one process works at a
+/// time and what it waits for comes within microseconds: a yield lets the
+/// process that makes it have the core, where a wake-up through the
+/// kernel would cost more than the tick's work.
+pub fn poll_until<E>(
+    timeout: Duration,
+    mut ready: impl FnMut() -> Result<bool, E>,
+) -> Result<Wake, E> {
+    let start = std::time::Instant::now();
+    let mut polls = 0u32;
+    loop {
+        if crate::signals::shutdown_requested() {
+            return Ok(Wake::Interrupted);
+        }
+        if ready()? {
+            return Ok(Wake::Notified);
+        }
+        // The clock is read every few polls: a yield is shorter.
+        polls = polls.wrapping_add(1);
+        if polls % 8 != 1 {
+            std::thread::yield_now();
+            continue;
+        }
+        let waited = start.elapsed();
+        if waited >= timeout {
+            return Ok(if crate::signals::poll_shutdown() {
+                Wake::Interrupted
+            } else {
+                Wake::TimedOut
+            });
+        }
+        if waited < POLL_YIELDING {
+            std::thread::yield_now();
+        } else {
+            std::thread::sleep(POLL_NAP);
+        }
+    }
+}
+
+/// How long [`poll_until`] yields between polls before it naps: longer than
+/// any lock-step tick's work, so that naps only happen while a process is
+/// stopped or the host stalls.
+pub const POLL_YIELDING: Duration = Duration::from_millis(2);
+/// [`poll_until`]'s nap between polls after [`POLL_YIELDING`].
+const POLL_NAP: Duration = Duration::from_micros(200);
 
 /// Upper bound on event-drain rounds, so a publisher notifying faster than we
 /// drain cannot keep `wait` busy.
@@ -404,6 +469,19 @@ impl<T: BusPayload> Rx<T> {
                 source,
             }),
         }
+    }
+
+    /// Waits for a sample by polling ([`poll_until`]), for senders made
+    /// [`Tx::without_wakeups`]. Returns as [`Rx::wait`] does.
+    pub fn poll(&self, timeout: Duration) -> Result<Wake, BusError> {
+        poll_until(timeout, || {
+            Ok::<_, BusError>(self.subscriber.has_samples().unwrap_or(false))
+        })
+    }
+
+    /// Whether a sample is pending.
+    pub fn has_samples(&self) -> bool {
+        self.subscriber.has_samples().unwrap_or(false)
     }
 
     fn drain_events(&self) -> Result<(), BusError> {

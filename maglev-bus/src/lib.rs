@@ -18,7 +18,7 @@ pub mod signals;
 pub mod stack;
 pub mod stats;
 
-pub use bus::{BusNode, Rx, Topic, Tx, Wake};
+pub use bus::{poll_until, BusNode, Rx, Topic, Tx, Wake};
 pub use clock::{monotonic_ns, sleep_until_ns, FixedRate, Slept, Tick};
 pub use error::BusError;
 pub use rt::{apply_rt, RtMode};

@@ -25,6 +25,9 @@ struct ControlLoop<R: Rig> {
     drives: Rx<Drive>,
     params: Option<Rx<R::Param>>,
     drive: Drive,
+    /// Whether `drive` came from the supervisor (else it is the rig's
+    /// initial one).
+    drive_received: bool,
     stats: StatsPublisher,
     period_ns: u64,
     last_seq: Option<u64>,
@@ -35,12 +38,30 @@ impl<R: Rig> ControlLoop<R> {
     fn update(&mut self) -> anyhow::Result<()> {
         if let Some(d) = self.drives.latest()? {
             self.drive = d;
+            self.drive_received = true;
         }
         if let Some(rx) = &self.params {
             let ctrl = &mut self.ctrl;
             rx.drain(|p| ctrl.param(p))?;
         }
         Ok(())
+    }
+
+    /// Lock-step: waits until the drive of tick `k` is here; false if the
+    /// run stops first.
+    fn await_drive(&mut self, k: u64) -> anyhow::Result<bool> {
+        loop {
+            self.update()?;
+            if self.stopping() {
+                return Ok(false);
+            }
+            if self.drive_received && self.drive.tick >= k {
+                return Ok(true);
+            }
+            if self.drives.poll(Duration::from_millis(50))? == Wake::Interrupted {
+                return Ok(false);
+            }
+        }
     }
 
     fn stopping(&self) -> bool {
@@ -120,13 +141,14 @@ pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<
     };
     let mut lp = ControlLoop::<R> {
         ctrl,
-        tx: node.publisher(crate::command_topic::<R>())?,
+        tx: crate::chain_publisher(node, crate::command_topic::<R>(), args.clock)?,
         drives: node.subscriber(DRIVE, 16)?,
         params: match crate::param_topic::<R>() {
             Some(t) => Some(node.subscriber(t, 16)?),
             None => None,
         },
         drive: rig.initial_drive(),
+        drive_received: false,
         // Five statistics per second at 5 kHz.
         stats: StatsPublisher::new(node, CONTROL_STATS, trigger, 1000)?,
         period_ns: rig.period_ns(),
@@ -146,18 +168,20 @@ pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<
     match (args.clock, trigger) {
         // Every measurement in order: the run must be reproducible.
         (ClockMode::Lockstep, _) => loop {
-            let woke = measurements.wait(Duration::from_millis(50))?;
+            let woke = measurements.poll(Duration::from_millis(50))?;
             lp.update()?;
             if lp.stopping() || woke == Wake::Interrupted {
                 break;
             }
             while let Some(m) = measurements.try_recv()? {
                 if m.seq() == lp.last_seq.map_or(0, |s| s + 1) {
-                    // The drive of this tick went out before its state, so
-                    // it is here now, and the next cannot be: read it after
-                    // the measurement, not before (a wake-up that timed out
-                    // would answer with the previous tick's reference).
-                    lp.update()?;
+                    // The drive of this tick went out before its state,
+                    // and the next cannot go before this answer: wait for
+                    // it (a publisher delivers to one subscriber after the
+                    // other, so it may still be on its way here).
+                    if !lp.await_drive(m.seq())? {
+                        break;
+                    }
                     let t_receive = monotonic_ns();
                     lp.ctrl.step(&m, &lp.drive);
                     lp.answer(&m, t_receive, None)?;

@@ -19,8 +19,25 @@ pub mod plant;
 pub mod role;
 pub mod sensor;
 
+use child::ClockMode;
 use maglev::rigs::Rig;
-use maglev_bus::Topic;
+use maglev_bus::bus::BusPayload;
+use maglev_bus::{BusError, BusNode, Topic, Tx};
+
+/// A publisher on one of the lock-step chain's topics (drive, state,
+/// measurement, command) for `clock`: in lock-step their receivers
+/// [`maglev_bus::Rx::poll`], so a send wakes nobody.
+pub fn chain_publisher<T: BusPayload>(
+    node: &BusNode,
+    topic: Topic<T>,
+    clock: ClockMode,
+) -> Result<Tx<T>, BusError> {
+    let tx = node.publisher(topic)?;
+    Ok(match clock {
+        ClockMode::Lockstep => tx.without_wakeups(),
+        ClockMode::Realtime => tx,
+    })
+}
 
 /// The rig's state topic.
 pub fn state_topic<R: Rig>() -> Topic<R::State> {

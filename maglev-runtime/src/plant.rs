@@ -29,8 +29,8 @@ struct PlantLoop<R: Rig> {
 }
 
 impl<R: Rig> PlantLoop<R> {
-    /// Serves the deadline `wall` with the inputs of `drive`.
-    fn tick(&mut self, wall: u64, drive: &Drive) -> anyhow::Result<()> {
+    /// Applies every command newer than the newest applied.
+    fn take_commands(&mut self) -> anyhow::Result<()> {
         let (plant, newest, live) = (&mut self.plant, &mut self.newest_seq, &mut self.live);
         self.commands.drain(|c| {
             if newest.is_none_or(|n| c.seq() > n) {
@@ -39,6 +39,39 @@ impl<R: Rig> PlantLoop<R> {
                 plant.receive(c, monotonic_ns());
             }
         })?;
+        Ok(())
+    }
+
+    /// Lock-step: waits until the command answering tick `k - 1` has been
+    /// applied. The supervisor sends drive k once it has that command,
+    /// but a publisher delivers to its subscribers one after the other:
+    /// the plant's copy may still be on its way. False if the run was
+    /// stopped meanwhile.
+    fn await_answer(&mut self, k: u64, drives: &Rx<Drive>) -> anyhow::Result<bool> {
+        let Some(previous) = k.checked_sub(1) else {
+            return Ok(true);
+        };
+        loop {
+            self.take_commands()?;
+            if self.newest_seq.is_some_and(|n| n >= previous) {
+                return Ok(true);
+            }
+            match self.commands.poll(Duration::from_millis(50))? {
+                Wake::Interrupted => return Ok(false),
+                // No drive but a stop can come while a tick is open.
+                Wake::TimedOut if drives.latest()?.is_some_and(|d| d.stop != 0) => {
+                    return Ok(false)
+                }
+                _ => {}
+            }
+        }
+    }
+
+    /// Serves the deadline `wall` with the inputs of `drive`.
+    fn tick(&mut self, wall: u64, drive: &Drive) -> anyhow::Result<()> {
+        self.take_commands()?;
+        let plant = &mut self.plant;
+        let (newest, live) = (&mut self.newest_seq, &mut self.live);
         let t = PlantTick {
             wall,
             run: self.run,
@@ -66,7 +99,7 @@ pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<
     let mut lp = PlantLoop::<R> {
         plant: rig.plant(),
         commands: node.subscriber(crate::command_topic::<R>(), 16)?,
-        states: node.publisher(crate::state_topic::<R>())?,
+        states: crate::chain_publisher(node, crate::state_topic::<R>(), args.clock)?,
         newest_seq: None,
         live: false,
         watchdog: rig.watchdog_ticks(),
@@ -80,7 +113,7 @@ pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<
     stats.stats.rt = started.rt;
     match args.clock {
         ClockMode::Lockstep => loop {
-            match drives.wait(Duration::from_millis(50))? {
+            match drives.poll(Duration::from_millis(50))? {
                 Wake::Interrupted => return Ok(()),
                 Wake::TimedOut => continue,
                 Wake::Notified => {}
@@ -90,6 +123,9 @@ pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<
                     return Ok(());
                 }
                 if d.tick == lp.run {
+                    if !lp.await_answer(d.tick, &drives)? {
+                        return Ok(());
+                    }
                     lp.tick(d.tick, &d)?;
                 }
             }

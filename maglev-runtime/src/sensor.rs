@@ -13,7 +13,7 @@ use std::time::Duration;
 pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<()> {
     let states = node.subscriber(crate::state_topic::<R>(), 16)?;
     let drives = node.subscriber(DRIVE, 16)?;
-    let tx = node.publisher(crate::measurement_topic::<R>())?;
+    let tx = crate::chain_publisher(node, crate::measurement_topic::<R>(), args.clock)?;
     let mut sensors = rig.sensors(args.seed);
     let period_ns = rig.period_ns();
     let trigger = match (args.clock, R::SENSOR_CLOCK) {
@@ -29,7 +29,7 @@ pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<
         (ClockMode::Lockstep, _) => {
             let mut next = 0u64;
             loop {
-                match states.wait(Duration::from_millis(50))? {
+                match states.poll(Duration::from_millis(50))? {
                     Wake::Interrupted => return Ok(()),
                     Wake::TimedOut => {
                         if stop_requested()? || maglev_bus::shutdown_requested() {

@@ -7,7 +7,6 @@ use maglev::rigs::registry::AnyRig;
 use maglev::rigs::registry::RigVisitor;
 use maglev::rigs::Rig;
 use maglev_bus::{RtMode, StackName, Trigger};
-use maglev_runtime::child::ClockMode;
 use std::path::PathBuf;
 use supervisor::{design, latency, launch, run};
 
@@ -31,8 +30,11 @@ enum Cmd {
         /// Stack name: its shared-memory files never meet another stack's.
         #[arg(long, default_value = "maglev")]
         name: String,
-        #[arg(long, value_enum, default_value_t = ClockMode::Realtime)]
-        clock: ClockMode,
+        /// realtime: four processes on deadlines; lockstep: four processes,
+        /// one tick at a time; sim: one process, the same recording as
+        /// lockstep, no monitor or ctl.
+        #[arg(long, value_enum, default_value_t = run::RunClock::Realtime)]
+        clock: run::RunClock,
         /// Seconds of simulated time; default: until Ctrl-C or SIGTERM.
         #[arg(long)]
         duration: Option<f64>,
@@ -219,18 +221,29 @@ impl RigVisitor for RunCommand {
     fn visit<R: Rig>(self, rig: R) -> anyhow::Result<()> {
         let clock = self.args.clock;
         let plan = run::plan(rig, self.args)?;
-        eprintln!(
-            "supervisor: stack '{}', rig '{}' ({}), {} clock, {}; watch it with `supervisor monitor --name {}`",
-            plan.stack,
-            plan.rig.name(),
-            R::KIND.as_str(),
-            clock.as_str(),
-            match plan.ticks {
-                Some(n) => format!("{:.3} s", n as f64 * plan.rig.period_s()),
-                None => "until stopped (Ctrl-C)".to_string(),
-            },
-            plan.stack
-        );
+        let span = match plan.ticks {
+            Some(n) => format!("{:.3} s", n as f64 * plan.rig.period_s()),
+            None => "until stopped (Ctrl-C)".to_string(),
+        };
+        if clock == run::RunClock::Sim {
+            if self.daemon {
+                anyhow::bail!("--daemon: a --clock sim run has no stack to watch or steer; run it in the foreground");
+            }
+            eprintln!(
+                "supervisor: rig '{}' ({}), sim clock (one process), {span}",
+                plan.rig.name(),
+                R::KIND.as_str(),
+            );
+        } else {
+            eprintln!(
+                "supervisor: stack '{}', rig '{}' ({}), {} clock, {span}; watch it with `supervisor monitor --name {}`",
+                plan.stack,
+                plan.rig.name(),
+                R::KIND.as_str(),
+                clock.as_str(),
+                plan.stack
+            );
+        }
         if self.daemon {
             return supervisor::daemon::detach(&plan.stack, self.pid_file);
         }
@@ -259,7 +272,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
     let cmd = cli.command.unwrap_or(Cmd::Run {
         rig: "suspension".into(),
         name: "maglev".into(),
-        clock: ClockMode::Realtime,
+        clock: run::RunClock::Realtime,
         duration: None,
         reference: None,
         force: None,

@@ -3,10 +3,94 @@
 //! command answering k - 1 arrives, the state of k is published, the
 //! physics advances) → sensors → controller (steps measurement k with
 //! drive k and answers it). It is the reference the process run must
-//! reproduce bit for bit, for every rig, and the fastest way to study a
-//! controller. Timestamps are not taken (they are not in a recording).
+//! reproduce bit for bit, for every rig, the supervisor's one-process
+//! clock (`--clock sim`) and the sweep's engine. Timestamps are not taken
+//! (they are not in a recording).
 
 use super::{Controller, ControllerChoice, Drive, Plant, PlantTick, Rig, Sensors};
+
+/// One rig's plant, sensors and controller, stepped in one process.
+pub struct InProcess<'r, R: Rig> {
+    rig: &'r R,
+    plant: R::Plant,
+    sensors: R::Sensors,
+    controller: R::Controller,
+    /// The command answering the previous tick, on its way to the plant.
+    in_flight: Option<R::Command>,
+    k: u64,
+}
+
+/// What one tick produced.
+pub struct TickSamples<R: Rig> {
+    pub state: R::State,
+    pub measurement: R::Measurement,
+    pub command: R::Command,
+}
+
+impl<'r, R: Rig> InProcess<'r, R> {
+    /// `rig` with `choice`'s controller (and its first parameters) and
+    /// sensor noise `seed` (`None`: the rig file's).
+    pub fn new(rig: &'r R, choice: &ControllerChoice, seed: Option<u64>) -> anyhow::Result<Self> {
+        let mut controller = rig.controller(choice)?;
+        if let Some(p) = rig.initial_param(choice) {
+            controller.param(&p);
+        }
+        Ok(Self {
+            rig,
+            plant: rig.plant(),
+            sensors: rig.sensors(seed),
+            controller,
+            in_flight: None,
+            k: 0,
+        })
+    }
+
+    /// The next tick's number.
+    pub fn tick_number(&self) -> u64 {
+        self.k
+    }
+
+    /// Runs the next tick with inputs `d`.
+    pub fn tick(&mut self, d: &Drive) -> TickSamples<R> {
+        let k = self.k;
+        if let Some(c) = self.in_flight.take() {
+            self.plant.receive(&c, 0);
+        }
+        let t = PlantTick {
+            wall: k,
+            run: k,
+            frozen: 0,
+        };
+        let state = self.plant.state(k, &t, d, 0);
+        self.plant.advance(d);
+        let measurement = self.sensors.measure(k, &state, 0);
+        self.controller.step(&measurement, d);
+        let command = self.controller.command(&measurement, d, 0, 0);
+        self.in_flight = Some(command);
+        self.k += 1;
+        TickSamples {
+            state,
+            measurement,
+            command,
+        }
+    }
+
+    /// A tick's row of `R::COLUMNS`, as the recorder joins it.
+    pub fn row(&self, k: u64, t: &TickSamples<R>, out: &mut [f64]) {
+        self.rig.row(
+            k as f64 * self.rig.period_s(),
+            &t.state,
+            Some(&t.measurement),
+            Some(&t.command),
+            out,
+        );
+    }
+
+    /// What the controller has to say at the end (as control-proc prints).
+    pub fn report(&self) -> Option<String> {
+        self.controller.report()
+    }
+}
 
 /// Runs `ticks` ticks of `rig` with `choice`'s controller and sensor noise
 /// `seed` (`None`: the rig file's), `drive(k)` giving tick k's inputs, and
@@ -18,32 +102,12 @@ pub fn run<R: Rig>(
     drive: impl Fn(u64) -> Drive,
     ticks: u64,
 ) -> anyhow::Result<Vec<Vec<f64>>> {
-    let mut plant = rig.plant();
-    let mut sensors = rig.sensors(seed);
-    let mut controller = rig.controller(choice)?;
-    if let Some(p) = rig.initial_param(choice) {
-        controller.param(&p);
-    }
-    let mut in_flight: Option<R::Command> = None;
+    let mut lp = InProcess::new(rig, choice, seed)?;
     let mut rows = Vec::with_capacity(ticks as usize);
     let mut row = vec![f64::NAN; R::COLUMNS.len()];
     for k in 0..ticks {
-        let d = drive(k);
-        if let Some(c) = in_flight.take() {
-            plant.receive(&c, 0);
-        }
-        let t = PlantTick {
-            wall: k,
-            run: k,
-            frozen: 0,
-        };
-        let s = plant.state(k, &t, &d, 0);
-        plant.advance(&d);
-        let m = sensors.measure(k, &s, 0);
-        controller.step(&m, &d);
-        let c = controller.command(&m, &d, 0, 0);
-        in_flight = Some(c);
-        rig.row(k as f64 * rig.period_s(), &s, Some(&m), Some(&c), &mut row);
+        let t = lp.tick(&drive(k));
+        lp.row(k, &t, &mut row);
         rows.push(row.clone());
     }
     Ok(rows)

@@ -24,6 +24,56 @@ pub fn placement(cores: &[usize], priority: Option<i32>) -> Placement {
     }
 }
 
+/// Where a lock-step run's processes go on the `allowed` cores: the three
+/// children together on the first, where each tick passes from one to the
+/// next by a yield on the same core, and the supervisor (the recorder,
+/// the heaviest of the four) alone on the second, where its polling
+/// takes nothing from them. No priorities: lock-step has no deadlines.
+/// On one core, nothing is placed. The measurement behind it is in
+/// docs/timing.md.
+pub fn lockstep_placement(allowed: &[usize]) -> (Placement, Option<usize>) {
+    match allowed {
+        [children, supervisor, ..] => (
+            Placement {
+                priority: None,
+                cpus: [Some(*children); 3],
+            },
+            Some(*supervisor),
+        ),
+        _ => (Placement::default(), None),
+    }
+}
+
+/// The calling thread pinned to one CPU; its former CPU mask comes back
+/// when this is dropped.
+pub struct PinnedThread {
+    saved: libc::cpu_set_t,
+}
+
+impl PinnedThread {
+    /// Pins the calling thread to `cpu`; `None` if the system refuses
+    /// (the run is then only slower).
+    pub fn pin(cpu: usize) -> Option<Self> {
+        // SAFETY: a zeroed cpu_set_t is valid; sched_getaffinity fills it.
+        let mut saved: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+        let size = std::mem::size_of::<libc::cpu_set_t>();
+        if unsafe { libc::sched_getaffinity(0, size, &mut saved) } != 0 {
+            return None;
+        }
+        maglev_bus::rt::pin_to_cpu(cpu).ok()?;
+        Some(Self { saved })
+    }
+}
+
+impl Drop for PinnedThread {
+    fn drop(&mut self) {
+        // SAFETY: restores a mask sched_getaffinity returned.
+        unsafe {
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &self.saved);
+        }
+    }
+}
+
 /// Parses `0,1` into core indices and checks them against this machine.
 pub fn parse_cores(text: &str) -> anyhow::Result<Vec<usize>> {
     let mut cores = Vec::new();

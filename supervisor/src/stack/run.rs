@@ -5,7 +5,7 @@
 
 use crate::ctl::{decide, Change, Limits};
 use crate::launch::{check_binaries, ChildConfig, Children, CHILDREN};
-use crate::placement::{allowed_cpus, placement, Placement};
+use crate::placement::{allowed_cpus, lockstep_placement, placement, PinnedThread, Placement};
 use crate::watch::{Action, Event, Watch};
 use anyhow::{bail, Context};
 use maglev::rigs::{ControllerChoice, Rig, Sample};
@@ -26,12 +26,44 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+/// `supervisor run --clock`: what drives the rig's time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RunClock {
+    /// Four processes on absolute deadlines of the monotonic clock.
+    Realtime,
+    /// Four processes, one tick at a time, as fast as the machine allows.
+    Lockstep,
+    /// One process: the same rig code stepped in the supervisor, in the
+    /// lock-step order, with a recording byte-identical to `lockstep`'s.
+    /// No bus: no monitor, no ctl. The mode for sweeps.
+    Sim,
+}
+
+impl RunClock {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunClock::Realtime => "realtime",
+            RunClock::Lockstep => "lockstep",
+            RunClock::Sim => "sim",
+        }
+    }
+
+    /// The clock the child processes run in; `None`: there are none.
+    pub fn children(self) -> Option<ClockMode> {
+        match self {
+            RunClock::Realtime => Some(ClockMode::Realtime),
+            RunClock::Lockstep => Some(ClockMode::Lockstep),
+            RunClock::Sim => None,
+        }
+    }
+}
+
 /// The command line of `supervisor run`, before checking.
 #[derive(Debug, Clone)]
 pub struct RunArgs {
     pub rig: String,
     pub name: String,
-    pub clock: ClockMode,
+    pub clock: RunClock,
     pub duration: Option<f64>,
     pub reference: Option<String>,
     pub force: Option<String>,
@@ -130,7 +162,7 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
         Some(d) => bail!("--duration {d} must be a positive number of seconds"),
     };
     let from_rig = rig.realtime();
-    let realtime = args.clock == ClockMode::Realtime && args.rt != RtMode::Off;
+    let realtime = args.clock == RunClock::Realtime && args.rt != RtMode::Off;
     let cores = match (&args.cores, &from_rig) {
         (Some(c), _) => c.clone(),
         // The rig file's cores are a wish for a typical machine: on one
@@ -166,7 +198,9 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
     rig.controller(&ControllerChoice {
         file: args.controller.clone(),
     })?;
-    check_binaries(&args.bin_dir)?;
+    if args.clock != RunClock::Sim {
+        check_binaries(&args.bin_dir)?;
+    }
     Ok(RunPlan {
         args,
         rig,
@@ -184,7 +218,7 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
 pub struct RunSummary {
     /// The rig file's name.
     pub rig: String,
-    pub clock: Option<ClockMode>,
+    pub clock: Option<RunClock>,
     /// Sample period, ns (the budget of an answer).
     pub period_ns: u64,
     pub rows: u64,
@@ -422,7 +456,7 @@ impl Console {
                 asked = Asked::Stop;
                 CtlResponse::new(true, "stopping")
             }
-            Ok(Change::Restart(_)) if plan.args.clock == ClockMode::Lockstep => {
+            Ok(Change::Restart(_)) if plan.args.clock == RunClock::Lockstep => {
                 CtlResponse::new(false, "refused: a lock-step run cannot restart a process (its ring would lose its place); nothing changed")
             }
             Ok(Change::Restart(i)) => {
@@ -582,10 +616,13 @@ fn status_json<R: Rig>(
 
 /// Runs the plan. The stack's files are removed at the end in every case.
 pub fn run<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
+    let Some(child_clock) = plan.args.clock.children() else {
+        return run_sim(plan);
+    };
     crate::launch::reclaim_reporting(&plan.stack)?;
     // Removes the stack's files also if run_inner panics.
     let _guard = maglev_bus::CleanOnDrop(&plan.stack);
-    let result = run_inner(plan);
+    let result = run_inner(plan, child_clock);
     let cleaned = maglev_bus::clean(&plan.stack);
     let mut summary = result?;
     if let Err(e) = cleaned {
@@ -596,10 +633,64 @@ pub fn run<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
     Ok(summary)
 }
 
-fn run_inner<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
+/// `--clock sim`: the rig stepped in this process by
+/// [`maglev::rigs::reference::InProcess`], each row recorded as lock-step
+/// records the joined samples, with the same drive.
+fn run_sim<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
+    let mut recorder = Recorder::create::<R>(plan.args.record.as_deref())?;
+    let choice = ControllerChoice {
+        file: plan.args.controller.clone(),
+    };
+    let mut lp = maglev::rigs::reference::InProcess::new(&plan.rig, &choice, plan.args.seed)?;
+    let started = Instant::now();
+    let overrides = Overrides::default();
+    let mut row = Row {
+        seq: 0,
+        values: [f64::NAN; MAX_COLUMNS],
+        len: R::COLUMNS.len(),
+    };
+    let mut k = 0u64;
+    while plan.ticks.is_none_or(|n| k < n) {
+        // Without a duration it runs until Ctrl-C, as the others do.
+        if k.is_multiple_of(4096) && maglev_bus::signals::poll_shutdown() {
+            break;
+        }
+        let samples = lp.tick(&drive(plan, k, false, &overrides));
+        row.seq = k;
+        lp.row(k, &samples, &mut row.values);
+        recorder.row(&row);
+        k += 1;
+    }
+    recorder.finish()?;
+    if let Some(path) = plan.args.record.as_deref() {
+        write_events(&events_path(path), &[])?;
+    }
+    if let Some(r) = lp.report() {
+        eprintln!("supervisor: controller: {r}");
+    }
+    let period_ns = plan.rig.period_ns();
+    Ok(RunSummary {
+        rig: plan.rig.name().to_string(),
+        clock: Some(RunClock::Sim),
+        period_ns,
+        rows: recorder.rows,
+        peaks: R::COLUMNS
+            .iter()
+            .copied()
+            .zip(recorder.peaks)
+            .skip(1)
+            .collect(),
+        sim_time_s: (k * period_ns) as f64 * 1e-9,
+        wall_time_s: started.elapsed().as_secs_f64(),
+        hops: Hops::new(period_ns),
+        ..RunSummary::default()
+    })
+}
+
+fn run_inner<R: Rig>(plan: &RunPlan<R>, child_clock: ClockMode) -> anyhow::Result<RunSummary> {
     let mut recorder = Recorder::create::<R>(plan.args.record.as_deref())?;
     let node = BusNode::new(&plan.stack, "supervisor")?;
-    let drives = node.publisher(DRIVE)?;
+    let drives = maglev_runtime::chain_publisher(&node, DRIVE, child_clock)?;
     let params = match maglev_runtime::param_topic::<R>() {
         Some(t) => Some(node.publisher(t)?),
         None => None,
@@ -608,16 +699,19 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
     let states = node.subscriber(maglev_runtime::state_topic::<R>(), buffer)?;
     let measurements = node.subscriber(maglev_runtime::measurement_topic::<R>(), buffer)?;
     let commands = node.subscriber(maglev_runtime::command_topic::<R>(), buffer)?;
+    let lockstep = match plan.args.rt {
+        RtMode::Off => (Placement::default(), None),
+        _ => lockstep_placement(&allowed_cpus()),
+    };
     let cfg = ChildConfig {
         rig: plan.args.rig.clone(),
         name: plan.stack.to_string(),
-        clock: plan.args.clock,
+        clock: child_clock,
         seed: plan.args.seed,
         rt: plan.args.rt.to_string(),
-        // Lock-step has no deadlines: no priorities, no pinning.
-        placement: match plan.args.clock {
+        placement: match child_clock {
             ClockMode::Realtime => plan.placement,
-            ClockMode::Lockstep => Placement::default(),
+            ClockMode::Lockstep => lockstep.0,
         },
         trigger: plan.args.trigger,
         controller: plan.args.controller.clone(),
@@ -635,6 +729,11 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
         seq: 0,
     };
     let mut children = Children::start(&plan.args.bin_dir, &cfg, Duration::from_secs(10))?;
+    // After the start, so that the children do not inherit the mask.
+    let _pinned = match (child_clock, lockstep.1) {
+        (ClockMode::Lockstep, Some(cpu)) => PinnedThread::pin(cpu),
+        _ => None,
+    };
     let stats_rx = [
         node.subscriber(PLANT_STATS, 4)?,
         node.subscriber(SENSOR_STATS, 4)?,
@@ -664,8 +763,11 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
     let end = plan.ticks.unwrap_or(u64::MAX);
     let (states, measurements, commands_rx, stats_rx) =
         (&states, &measurements, &commands, &stats_rx);
+    // `with_stats`: also the children's loop statistics, which change a
+    // few times a second (lock-step reads them with its telemetry).
     let mut collect = move |joiner: &mut Joiner<R>,
-                            summary: &mut RunSummary|
+                            summary: &mut RunSummary,
+                            with_stats: bool|
           -> anyhow::Result<[Option<u64>; 3]> {
         let hops = &mut summary.hops;
         let seen =
@@ -695,6 +797,9 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
             }
         })?;
         for (slot, rx) in summary.loops.iter_mut().zip(stats_rx.iter()) {
+            if !with_stats {
+                break;
+            }
             rx.drain(|s| match slot {
                 Some(b) => **b = *s,
                 None => *slot = Some(Box::new(*s)),
@@ -712,7 +817,7 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
         Ok(())
     };
     let outcome: anyhow::Result<()> = (|| {
-        match plan.args.clock {
+        match child_clock {
             ClockMode::Lockstep => {
                 // 100 Hz of simulated time for monitors and ctl.
                 let telemetry_every = ((0.01 / plan.rig.period_s()).round() as u64).max(1);
@@ -725,8 +830,17 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
                     let mut idle = Instant::now();
                     let sent = Instant::now();
                     loop {
-                        let woke = commands.wait(Duration::from_millis(50))?;
-                        collect(&mut joiner, &mut summary)?;
+                        // Any of the three: a publisher delivers to one
+                        // subscriber after another, so the command of tick
+                        // k may come before its state.
+                        let woke = maglev_bus::poll_until(Duration::from_millis(50), || {
+                            Ok::<_, anyhow::Error>(
+                                commands.has_samples()
+                                    || states.has_samples()
+                                    || measurements.has_samples(),
+                            )
+                        })?;
+                        collect(&mut joiner, &mut summary, k.is_multiple_of(telemetry_every))?;
                         if joiner.complete(k) {
                             break;
                         }
@@ -792,7 +906,7 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
                         summary.supervisor_wakeup.misses += t.missed;
                         let tick = t.woke_ns.saturating_sub(epoch) / period_ns;
                         drives.send(&drive(plan, tick, false, &console.overrides))?;
-                        let seen = collect(&mut joiner, &mut summary)?;
+                        let seen = collect(&mut joiner, &mut summary, true)?;
                         joiner.flush(500, |r| {
                             console.last = r;
                             recorder.row(&r)
@@ -878,8 +992,8 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
     // Stop: tell everyone, give them a moment, then make sure.
     let _ = drives.send(&drive(plan, u64::MAX, true, &console.overrides));
     summary.problems = children.stop(Duration::from_secs(2));
-    let _ = collect(&mut joiner, &mut summary);
-    if plan.args.clock == ClockMode::Realtime {
+    let _ = collect(&mut joiner, &mut summary, true);
+    if child_clock == ClockMode::Realtime {
         joiner.finish(|r| recorder.row(&r));
     }
     recorder.finish()?;
@@ -911,7 +1025,7 @@ pub fn summary_text(s: &RunSummary) -> String {
         .map(|(name, v)| format!("{name} {v:.4e}"))
         .collect();
     t += &format!("peak |value|: {}\n", peaks.join(", "));
-    if s.clock != Some(ClockMode::Realtime) {
+    if s.clock != Some(RunClock::Realtime) {
         return t;
     }
     let h = &s.hops;

@@ -374,7 +374,7 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
         RunArgs {
             rig: a.rig.clone(),
             name: a.name.clone(),
-            clock: maglev_runtime::child::ClockMode::Realtime,
+            clock: run::RunClock::Realtime,
             duration: Some(a.duration_s),
             reference: None,
             force: None,
