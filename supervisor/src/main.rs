@@ -183,6 +183,50 @@ enum Cmd {
         #[command(flatten)]
         args: supervisor::design_args::DesignArgs,
     },
+    /// Run a rig file over a grid or a seeded random set of values at any
+    /// of its TOML paths, each case with the sim clock, in parallel, and
+    /// write one summary row per case (overshoot, settling, peak error,
+    /// touch-downs, stable or not).
+    Sweep {
+        /// Built-in rig name or path to a rig file.
+        #[arg(long, default_value = "suspension")]
+        rig: String,
+        /// PATH=VALUES, repeatable: magnet.mass_kg=1.5,2,2.5 (a list), or
+        /// magnet.mass_kg=1.5..2.5x5 (5 points of a range; a range without
+        /// xN has 5 in a grid, and is drawn uniformly with --random).
+        #[arg(long = "set", required = true)]
+        set: Vec<String>,
+        /// Instead of the grid, this many cases drawn at random (--seed).
+        #[arg(long)]
+        random: Option<usize>,
+        /// Seed of --random's draws.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Seconds of simulated time per case.
+        #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
+        duration: f64,
+        /// Gap reference SPEC, as for `run`.
+        #[arg(long)]
+        reference: Option<String>,
+        /// Force SPEC, as for `run`.
+        #[arg(long)]
+        force: Option<String>,
+        /// Bearing rig: the controller file every case runs.
+        #[arg(long)]
+        controller: Option<String>,
+        /// Sensor noise seed of every case (default: the rig file's).
+        #[arg(long)]
+        noise_seed: Option<u64>,
+        /// Worker threads (default: every core this process may use).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Write the summary as CSV here (default: to stdout, unless --json).
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// Write the summary as JSON here (- for stdout).
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Remove what a stack left in /dev/shm and its root path.
     Clean {
         #[arg(long, default_value = "maglev")]
@@ -342,6 +386,67 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 daemon,
                 pid_file,
             })
+        }
+        Cmd::Sweep {
+            rig,
+            set,
+            random,
+            seed,
+            duration,
+            reference,
+            force,
+            controller,
+            noise_seed,
+            jobs,
+            csv,
+            json,
+        } => {
+            maglev_bus::install_shutdown_handler()?;
+            use supervisor::sweep;
+            let axes = set
+                .iter()
+                .map(|s| sweep::Axis::parse(s))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            if jobs == Some(0) {
+                anyhow::bail!("--jobs 0: give at least one worker thread");
+            }
+            let args = sweep::SweepArgs {
+                rig,
+                axes,
+                design: match random {
+                    Some(cases) => sweep::Design::Random { cases, seed },
+                    None => sweep::Design::Grid,
+                },
+                duration_s: duration,
+                reference,
+                force,
+                controller,
+                seed: noise_seed,
+                jobs,
+                progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            };
+            let summary = sweep::run(&args)?;
+            let write = |path: &PathBuf, text: String| -> anyhow::Result<()> {
+                if path.as_os_str() == "-" {
+                    supervisor::output::print(&text)
+                } else {
+                    std::fs::write(path, text)
+                        .with_context(|| format!("cannot write {}", path.display()))
+                }
+            };
+            match (&csv, &json) {
+                (None, None) => supervisor::output::print(&summary.csv())?,
+                _ => {
+                    if let Some(p) = &csv {
+                        write(p, summary.csv())?;
+                    }
+                    if let Some(p) = &json {
+                        write(p, format!("{:#}\n", summary.json()))?;
+                    }
+                }
+            }
+            eprintln!("supervisor: {}", summary.brief());
+            Ok(())
         }
         Cmd::Latency {
             rig,

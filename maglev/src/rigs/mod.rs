@@ -9,6 +9,7 @@
 //! as arguments, so every model is testable in one process.
 
 pub mod bearing;
+pub mod judge;
 pub mod pushpull;
 pub mod reference;
 pub mod registry;
@@ -174,6 +175,15 @@ pub struct Chart {
     pub decimals: usize,
 }
 
+/// What a sweep judges a run by, from one tick's samples: the controlled
+/// position and its reference (m), and whether the rig rests on a stop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tracking {
+    pub position_m: f64,
+    pub reference_m: f64,
+    pub contact: bool,
+}
+
 /// A rig kind: what the runtime needs to run it in processes, in either
 /// clock, and what the supervisor records, shows and accepts of it.
 pub trait Rig: Clone + Debug + Send + 'static {
@@ -260,6 +270,9 @@ pub trait Rig: Clone + Debug + Send + 'static {
     /// The controller, or why it cannot run on this rig (checked before
     /// the stack starts).
     fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<Self::Controller>;
+
+    /// The tick's [`Tracking`]: what [`judge`] scores.
+    fn tracking(&self, s: &Self::State, c: &Self::Command) -> Tracking;
 }
 
 /// The plant side of one tick: commands arrive, the state is published,

@@ -27,15 +27,41 @@ impl AnyRig {
     /// A built-in rig by name, or else a rig file at that path, of any kind.
     pub fn load(name_or_path: &str) -> Result<AnyRig, RigError> {
         let (text, origin) = rig_text(name_or_path)?;
-        match peek_kind(&text, &origin)? {
-            RigKind::Suspension => Ok(AnyRig::Suspension(Box::new(RigFile::parse(
-                &text, &origin,
-            )?))),
+        Self::parse(&text, &origin)
+    }
+
+    /// [`AnyRig::load`] with the numbers at `values`' dotted TOML paths
+    /// (`magnet.mass_kg`) set, then checked as any rig file is: a
+    /// misspelt field is refused as unknown, a table the file lacks is
+    /// named, so a sweep never varies nothing.
+    pub fn load_with(name_or_path: &str, values: &[(String, f64)]) -> Result<AnyRig, RigError> {
+        let (text, origin) = rig_text(name_or_path)?;
+        let mut table: toml::Table = toml::from_str(&text).map_err(|e| RigError::Parse {
+            origin: origin.clone(),
+            message: e.to_string(),
+        })?;
+        for (path, v) in values {
+            set_number(&mut table, path, *v).map_err(|message| RigError::Parse {
+                origin: origin.clone(),
+                message,
+            })?;
+        }
+        let text = toml::to_string(&table).map_err(|e| RigError::Parse {
+            origin: origin.clone(),
+            message: e.to_string(),
+        })?;
+        let origin = format!("{origin} with {}", describe_values(values));
+        Self::parse(&text, &origin)
+    }
+
+    fn parse(text: &str, origin: &str) -> Result<AnyRig, RigError> {
+        match peek_kind(text, origin)? {
+            RigKind::Suspension => Ok(AnyRig::Suspension(Box::new(RigFile::parse(text, origin)?))),
             RigKind::PushPull => Ok(AnyRig::PushPull(Box::new(
-                crate::pushpull::PushPullRig::parse(&text, &origin)?,
+                crate::pushpull::PushPullRig::parse(text, origin)?,
             ))),
             RigKind::Bearing => Ok(AnyRig::Bearing(Box::new(
-                crate::bearing::BearingRig::parse(&text, &origin)?,
+                crate::bearing::BearingRig::parse(text, origin)?,
             ))),
         }
     }
@@ -47,6 +73,56 @@ impl AnyRig {
             AnyRig::Bearing(_) => RigKind::Bearing,
         }
     }
+}
+
+/// `a.b = 1.5, c = 2`: how a set of values at TOML paths is named.
+pub fn describe_values(values: &[(String, f64)]) -> String {
+    let parts: Vec<String> = values.iter().map(|(p, v)| format!("{p} = {v}")).collect();
+    parts.join(", ")
+}
+
+/// Sets the number at dotted `path` of `table` to `v`; an integer field
+/// takes only a whole `v`.
+fn set_number(table: &mut toml::Table, path: &str, v: f64) -> Result<(), String> {
+    if !v.is_finite() {
+        return Err(format!("{path} = {v}: not a finite number"));
+    }
+    let mut parts = path.split('.');
+    let Some(mut key) = parts.next() else {
+        return Err("an empty TOML path".into());
+    };
+    let mut here = table;
+    for next in parts {
+        here = match here.get_mut(key) {
+            Some(toml::Value::Table(t)) => t,
+            Some(_) => return Err(format!("{path}: '{key}' is not a table")),
+            None => return Err(format!("{path}: there is no '{key}' in the rig file")),
+        };
+        key = next;
+    }
+    match here.get_mut(key) {
+        Some(slot @ toml::Value::Float(_)) => *slot = toml::Value::Float(v),
+        Some(slot @ toml::Value::Integer(_)) if v.fract() == 0.0 && v.abs() < 9.0e15 => {
+            *slot = toml::Value::Integer(v as i64)
+        }
+        Some(toml::Value::Integer(_)) => {
+            return Err(format!(
+                "{path} is a whole number in the rig file; {v} is not"
+            ))
+        }
+        Some(other) => {
+            return Err(format!(
+                "{path} is a {} in the rig file, not a number",
+                other.type_str()
+            ))
+        }
+        // An optional field the file leaves out: the rig's own parser
+        // refuses a name it does not know.
+        None => {
+            here.insert(key.to_string(), toml::Value::Float(v));
+        }
+    }
+    Ok(())
 }
 
 /// The text of a built-in rig or of a rig file, and how to name it.

@@ -8,6 +8,7 @@ use crate::launch::{check_binaries, ChildConfig, Children, CHILDREN};
 use crate::placement::{allowed_cpus, lockstep_placement, placement, PinnedThread, Placement};
 use crate::watch::{Action, Event, Watch};
 use anyhow::{bail, Context};
+use maglev::rigs::reference::{InProcess, TickSamples};
 use maglev::rigs::{ControllerChoice, Rig, Sample};
 use maglev::spec::{Dimension, Profile};
 use maglev_bus::bus::{CONTROL_STATS, DRIVE, PLANT_STATS, SENSOR_STATS, TELEMETRY};
@@ -633,22 +634,19 @@ pub fn run<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
     Ok(summary)
 }
 
-/// `--clock sim`: the rig stepped in this process by
-/// [`maglev::rigs::reference::InProcess`], each row recorded as lock-step
-/// records the joined samples, with the same drive.
-fn run_sim<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
-    let mut recorder = Recorder::create::<R>(plan.args.record.as_deref())?;
+/// Steps `plan`'s rig in this process ([`InProcess`], as `--clock sim`
+/// does) with the run's drive, handing each tick's number and samples to
+/// `each`; ends after the run's ticks or at Ctrl-C/SIGTERM. Returns the
+/// ticks run and what the controller had to say at the end.
+pub fn sim_loop<R: Rig>(
+    plan: &RunPlan<R>,
+    mut each: impl FnMut(u64, &TickSamples<R>, &InProcess<R>),
+) -> anyhow::Result<(u64, Option<String>)> {
     let choice = ControllerChoice {
         file: plan.args.controller.clone(),
     };
-    let mut lp = maglev::rigs::reference::InProcess::new(&plan.rig, &choice, plan.args.seed)?;
-    let started = Instant::now();
+    let mut lp = InProcess::new(&plan.rig, &choice, plan.args.seed)?;
     let overrides = Overrides::default();
-    let mut row = Row {
-        seq: 0,
-        values: [f64::NAN; MAX_COLUMNS],
-        len: R::COLUMNS.len(),
-    };
     let mut k = 0u64;
     while plan.ticks.is_none_or(|n| k < n) {
         // Without a duration it runs until Ctrl-C, as the others do.
@@ -656,16 +654,32 @@ fn run_sim<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
             break;
         }
         let samples = lp.tick(&drive(plan, k, false, &overrides));
-        row.seq = k;
-        lp.row(k, &samples, &mut row.values);
-        recorder.row(&row);
+        each(k, &samples, &lp);
         k += 1;
     }
+    Ok((k, lp.report()))
+}
+
+/// `--clock sim`: [`sim_loop`], each row recorded as lock-step records
+/// the joined samples.
+fn run_sim<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
+    let mut recorder = Recorder::create::<R>(plan.args.record.as_deref())?;
+    let started = Instant::now();
+    let mut row = Row {
+        seq: 0,
+        values: [f64::NAN; MAX_COLUMNS],
+        len: R::COLUMNS.len(),
+    };
+    let (ticks, report) = sim_loop(plan, |k, samples, lp| {
+        row.seq = k;
+        lp.row(k, samples, &mut row.values);
+        recorder.row(&row);
+    })?;
     recorder.finish()?;
     if let Some(path) = plan.args.record.as_deref() {
         write_events(&events_path(path), &[])?;
     }
-    if let Some(r) = lp.report() {
+    if let Some(r) = report {
         eprintln!("supervisor: controller: {r}");
     }
     let period_ns = plan.rig.period_ns();
@@ -680,7 +694,7 @@ fn run_sim<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
             .zip(recorder.peaks)
             .skip(1)
             .collect(),
-        sim_time_s: (k * period_ns) as f64 * 1e-9,
+        sim_time_s: (ticks * period_ns) as f64 * 1e-9,
         wall_time_s: started.elapsed().as_secs_f64(),
         hops: Hops::new(period_ns),
         ..RunSummary::default()

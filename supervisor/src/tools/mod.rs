@@ -2,7 +2,7 @@
 //! (`design`, `design_args`, `bearing_design`, `hadamard_design`,
 //! `bearing_compare`, `bearing_plot`, `plot`), the push-pull tuner
 //! (`tune`), the latency report and its baselines (`latency`, `baseline`),
-//! and the monitor (`monitor`).
+//! the monitor (`monitor`), and parameter sweeps (`sweep`).
 
 pub mod baseline;
 pub mod bearing_compare;
@@ -14,4 +14,5 @@ pub mod hadamard_design;
 pub mod latency;
 pub mod monitor;
 pub mod plot;
+pub mod sweep;
 pub mod tune;

@@ -9,7 +9,7 @@ use crate::rig::RealtimeSection;
 use crate::rig::RigKind;
 use crate::rigs::{
     Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick, Rig,
-    SensorClock, StateNumbering, Topics,
+    SensorClock, StateNumbering, Topics, Tracking,
 };
 
 /// A command answering a state more than this many control periods old
@@ -181,6 +181,22 @@ impl Rig for BearingRig {
 
     fn sensors(&self, _seed: Option<u64>) -> BearingSensors {
         BearingSensors
+    }
+
+    /// The largest of the four gap deviations (signed) against zero, the
+    /// bearing's own reference; a gap at the retainer bearing's clearance
+    /// is contact.
+    fn tracking(&self, s: &BearingState, _c: &BearingCommand) -> Tracking {
+        let worst = s
+            .gaps_m
+            .iter()
+            .copied()
+            .fold(0.0f64, |w, g| if g.abs() > w.abs() { g } else { w });
+        Tracking {
+            position_m: worst,
+            reference_m: 0.0,
+            contact: worst.abs() >= self.touchdown.clearance_m * (1.0 - 1e-9),
+        }
     }
 
     /// A controller file, or the thesis's `K_LSDP` designed for this rig

@@ -11,7 +11,7 @@ use crate::pushpull::{
 use crate::rig::RigKind;
 use crate::rigs::{
     Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick, Rig,
-    SensorClock, StateNumbering, Topics,
+    SensorClock, StateNumbering, Topics, Tracking,
 };
 
 /// No fresh command for this many sensor periods (2 ms) and both coils go
@@ -194,6 +194,16 @@ impl Rig for PushPullRig {
         PushPullSensor {
             sensor: DisplacementSensor::new(&rig),
             period_ns: self.period_ns(),
+        }
+    }
+
+    /// The rotor's displacement against its reference; at the touch-down
+    /// bearing's clearance is contact.
+    fn tracking(&self, s: &PushPullState, c: &PushPullCommand) -> Tracking {
+        Tracking {
+            position_m: s.x_m,
+            reference_m: c.reference_m,
+            contact: s.x_m.abs() >= self.rotor.touchdown_m,
         }
     }
 

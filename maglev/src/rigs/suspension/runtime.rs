@@ -8,7 +8,7 @@ use crate::rig::{RealtimeSection, SupervisionSection};
 use crate::rig::{RigFile, RigKind};
 use crate::rigs::{
     Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick, Rig,
-    SensorClock, StateNumbering, Topics,
+    SensorClock, StateNumbering, Topics, Tracking,
 };
 use crate::sensors::{SensorSuite, Truth};
 use crate::sim::SuspensionSim;
@@ -168,6 +168,16 @@ impl Rig for RigFile {
         SuspensionSensors {
             suite: SensorSuite::new(self, seed.unwrap_or(self.sensors.seed)),
             rig: self.clone(),
+        }
+    }
+
+    /// The gap against its reference; on the support or at the magnet
+    /// face (the plant stops the mass exactly there) is contact.
+    fn tracking(&self, s: &PlantState, c: &Command) -> Tracking {
+        Tracking {
+            position_m: s.gap_m,
+            reference_m: c.reference_m,
+            contact: s.gap_m >= self.mechanics.rest_gap_m || s.gap_m <= self.mechanics.min_gap_m,
         }
     }
 
