@@ -66,6 +66,7 @@ pub struct Summary {
     pub p50_us: f64,
     pub p99_us: f64,
     pub p999_us: f64,
+    pub p9999_us: f64,
     pub max_us: f64,
     pub misses: u64,
 }
@@ -172,6 +173,7 @@ impl LatencyHistogram {
             p50_us: self.quantile_us(0.5),
             p99_us: self.quantile_us(0.99),
             p999_us: self.quantile_us(0.999),
+            p9999_us: self.quantile_us(0.9999),
             max_us: if empty {
                 f64::NAN
             } else {
@@ -246,6 +248,8 @@ mod tests {
             "{s:?}"
         );
         assert!(s.p99_us < 10_000.0, "{s:?}");
+        // Rank 99 990: the 990th stalled sample, 118.9 ms.
+        assert!(s.p9999_us >= 118_900.0 && s.p9999_us <= s.max_us, "{s:?}");
         // The tail covers up to 10 s; past it, only the max is known.
         assert!((tail_edge_us(TAIL_BUCKETS - 1) - 10e6).abs() < 1.0);
         let mut long = LatencyHistogram::new();

@@ -116,6 +116,7 @@ fn stat_json(s: &Summary) -> Value {
         "p50_us": s.p50_us,
         "p99_us": s.p99_us,
         "p999_us": s.p999_us,
+        "p9999_us": s.p9999_us,
         "max_us": s.max_us,
         "misses": s.misses,
     })
@@ -131,7 +132,7 @@ impl Measured {
     }
 
     /// The JSON report: `loops`, `hops`, `baseline`, each statistic with
-    /// `count, min_us, p50_us, p99_us, p999_us, max_us, misses`; a row also
+    /// `count, min_us, p50_us, p99_us, p999_us, p9999_us, max_us, misses`; a row also
     /// names its baseline and its p50/p99 ratios to it.
     pub fn json(&self) -> Value {
         let mut loops = serde_json::Map::new();
@@ -183,13 +184,14 @@ impl Measured {
         let mut out = String::new();
         let _ = writeln!(
             out,
-            "{:<30} {:>8} {:>9} {:>9} {:>9} {:>9} {:>10} {:>7}  {:<26}",
+            "{:<30} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>7}  {:<26}",
             "loop / hop (µs)",
             "count",
             "min",
             "p50",
             "p99",
             "p99.9",
+            "p99.99",
             "max",
             "misses",
             "p50 / p99 ratio to"
@@ -197,8 +199,17 @@ impl Measured {
         let line = |out: &mut String, name: &str, s: &Summary, cmp: String| {
             let _ = writeln!(
                 out,
-                "{:<30} {:>8} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>7}  {}",
-                name, s.count, s.min_us, s.p50_us, s.p99_us, s.p999_us, s.max_us, s.misses, cmp
+                "{:<30} {:>8} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>7}  {}",
+                name,
+                s.count,
+                s.min_us,
+                s.p50_us,
+                s.p99_us,
+                s.p999_us,
+                s.p9999_us,
+                s.max_us,
+                s.misses,
+                cmp
             );
         };
         for r in &self.rows {
@@ -519,7 +530,7 @@ mod tests {
         let v = measured().json();
         let plant = &v["loops"]["plant"]["wakeup"];
         for key in [
-            "count", "min_us", "p50_us", "p99_us", "p999_us", "max_us", "misses",
+            "count", "min_us", "p50_us", "p99_us", "p999_us", "p9999_us", "max_us", "misses",
         ] {
             assert!(
                 plant.get(key).is_some(),
