@@ -10,8 +10,7 @@
 use super::{Controller, ControllerChoice, Drive, Plant, PlantTick, Rig, Sensors};
 
 /// One rig's plant, sensors and controller, stepped in one process.
-pub struct InProcess<'r, R: Rig> {
-    rig: &'r R,
+pub struct InProcess<R: Rig> {
     plant: R::Plant,
     sensors: R::Sensors,
     controller: R::Controller,
@@ -27,16 +26,15 @@ pub struct TickSamples<R: Rig> {
     pub command: R::Command,
 }
 
-impl<'r, R: Rig> InProcess<'r, R> {
+impl<R: Rig> InProcess<R> {
     /// `rig` with `choice`'s controller (and its first parameters) and
     /// sensor noise `seed` (`None`: the rig file's).
-    pub fn new(rig: &'r R, choice: &ControllerChoice, seed: Option<u64>) -> anyhow::Result<Self> {
+    pub fn new(rig: &R, choice: &ControllerChoice, seed: Option<u64>) -> anyhow::Result<Self> {
         let mut controller = rig.controller(choice)?;
         if let Some(p) = rig.initial_param(choice) {
             controller.param(&p);
         }
         Ok(Self {
-            rig,
             plant: rig.plant(),
             sensors: rig.sensors(seed),
             controller,
@@ -75,21 +73,21 @@ impl<'r, R: Rig> InProcess<'r, R> {
         }
     }
 
-    /// A tick's row of `R::COLUMNS`, as the recorder joins it.
-    pub fn row(&self, k: u64, t: &TickSamples<R>, out: &mut [f64]) {
-        self.rig.row(
-            k as f64 * self.rig.period_s(),
-            &t.state,
-            Some(&t.measurement),
-            Some(&t.command),
-            out,
-        );
-    }
-
     /// What the controller has to say at the end (as control-proc prints).
     pub fn report(&self) -> Option<String> {
         self.controller.report()
     }
+}
+
+/// Tick `k`'s row of `R::COLUMNS`, as the recorder joins it.
+pub fn row<R: Rig>(rig: &R, k: u64, t: &TickSamples<R>, out: &mut [f64]) {
+    rig.row(
+        k as f64 * rig.period_s(),
+        &t.state,
+        Some(&t.measurement),
+        Some(&t.command),
+        out,
+    );
 }
 
 /// Runs `ticks` ticks of `rig` with `choice`'s controller and sensor noise
@@ -107,7 +105,7 @@ pub fn run<R: Rig>(
     let mut row = vec![f64::NAN; R::COLUMNS.len()];
     for k in 0..ticks {
         let t = lp.tick(&drive(k));
-        lp.row(k, &t, &mut row);
+        self::row(rig, k, &t, &mut row);
         rows.push(row.clone());
     }
     Ok(rows)

@@ -634,13 +634,13 @@ pub fn run<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
     Ok(summary)
 }
 
-/// Steps `plan`'s rig in this process ([`InProcess`], as `--clock sim`
-/// does) with the run's drive, handing each tick's number and samples to
-/// `each`; ends after the run's ticks or at Ctrl-C/SIGTERM. Returns the
-/// ticks run and what the controller had to say at the end.
+/// Steps `plan`'s rig in this process, as `--clock sim` does, with the
+/// run's drive, handing each tick's number and samples to `each`; ends
+/// after the run's ticks or at Ctrl-C/SIGTERM. Returns the ticks run and
+/// what the controller had to say at the end.
 pub fn sim_loop<R: Rig>(
     plan: &RunPlan<R>,
-    mut each: impl FnMut(u64, &TickSamples<R>, &InProcess<R>),
+    mut each: impl FnMut(u64, &TickSamples<R>),
 ) -> anyhow::Result<(u64, Option<String>)> {
     let choice = ControllerChoice {
         file: plan.args.controller.clone(),
@@ -654,7 +654,7 @@ pub fn sim_loop<R: Rig>(
             break;
         }
         let samples = lp.tick(&drive(plan, k, false, &overrides));
-        each(k, &samples, &lp);
+        each(k, &samples);
         k += 1;
     }
     Ok((k, lp.report()))
@@ -670,9 +670,9 @@ fn run_sim<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
         values: [f64::NAN; MAX_COLUMNS],
         len: R::COLUMNS.len(),
     };
-    let (ticks, report) = sim_loop(plan, |k, samples, lp| {
+    let (ticks, report) = sim_loop(plan, |k, samples| {
         row.seq = k;
-        lp.row(k, samples, &mut row.values);
+        maglev::rigs::reference::row(&plan.rig, k, samples, &mut row.values);
         recorder.row(&row);
     })?;
     recorder.finish()?;
