@@ -89,6 +89,38 @@ pub fn lyapunov(a: &DMatrix<f64>, q: &DMatrix<f64>) -> Result<DMatrix<f64>> {
     Ok(x)
 }
 
+/// [`lyapunov`] by the squared Smith iteration ([`super::doubling`]) on the
+/// balanced `A`: blocked products instead of a Schur form, for large stable
+/// `A`. Its accuracy is that of a sum of powers of the Cayley transform
+/// (worse than Bartels–Stewart for strongly non-normal `A`): the Riccati
+/// solver uses it for Newton corrections, whose residual it checks.
+pub fn lyapunov_doubling(a: &DMatrix<f64>, q: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    let n = a.nrows();
+    if a.ncols() != n || q.shape() != (n, n) {
+        return Err(dim_err(
+            "Lyapunov equation",
+            format!(
+                "A is {}x{}, Q is {}x{}",
+                a.nrows(),
+                a.ncols(),
+                q.nrows(),
+                q.ncols()
+            ),
+        ));
+    }
+    check_finite("A of the Lyapunov equation", a)?;
+    check_finite("Q of the Lyapunov equation", q)?;
+    if n == 0 {
+        return Ok(DMatrix::zeros(0, 0));
+    }
+    let (ab, dsc) = linalg::balance(a);
+    let qb = DMatrix::from_fn(n, n, |i, j| q[(i, j)] / (dsc[i] * dsc[j]));
+    let y = super::doubling::lyapunov_smith(&ab, &qb)?;
+    let mut x = DMatrix::from_fn(n, n, |i, j| y[(i, j)] * dsc[i] * dsc[j]);
+    linalg::symmetrize(&mut x);
+    Ok(x)
+}
+
 /// Solves `A X + X B = C` (real, any sizes that fit). Unique when `A` and
 /// `−B` share no eigenvalue.
 pub fn sylvester(a: &DMatrix<f64>, b: &DMatrix<f64>, c: &DMatrix<f64>) -> Result<DMatrix<f64>> {

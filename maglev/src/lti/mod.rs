@@ -13,6 +13,7 @@
 
 pub mod analysis;
 pub mod discretize;
+pub mod doubling;
 pub mod hadamard;
 pub mod hinf;
 pub mod linalg;
@@ -33,7 +34,7 @@ pub use loopshape::{
     lsdp_design_from_plant, lsdp_margin, ncf_margin, ncf_riccati, shape_plant, Gamma, LeadLagHz,
     LsdpChannel, LsdpChannelSpec, LsdpDesign, LsdpSpec, NcfRiccati,
 };
-pub use lyap::{lyapunov, sylvester};
+pub use lyap::{lyapunov, lyapunov_doubling, sylvester};
 pub use reduce::{balanced_truncation, gramians, hankel_singular_values, BalancedTruncation};
 pub use riccati::{care, care_general, CareSolution};
 pub use ss::{

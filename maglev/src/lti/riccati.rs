@@ -8,11 +8,20 @@
 //! the solution, and the relative residual is checked: the shaped bearing
 //! plants (gains of 1e4, poles from 0.06 to 8000 rad/s) make the raw Schur
 //! solution lose digits that one or two Newton steps recover.
+//!
+//! From [`SDA_MIN_ORDER`] states on (the Hadamard design's 288), the
+//! structure-preserving doubling algorithm ([`super::doubling`]: LU
+//! factorisations and products only, on the symplectically scaled
+//! Hamiltonian) gives the first solution instead, polished by the same
+//! Newton steps (their Lyapunov equations by the squared Smith iteration)
+//! and held to the same residual and closed-loop checks; should it fail
+//! them, the Schur method runs as for a small equation.
 
 use nalgebra::DMatrix;
 
+use super::doubling;
 use super::linalg::{self, ComplexSchur};
-use super::lyap::lyapunov;
+use super::lyap::{lyapunov, lyapunov_doubling};
 use super::{check_finite, dim_err, LtiError, Result};
 
 /// Residual above which a solution is refused (relative to the size of the
@@ -99,13 +108,26 @@ pub fn care_general(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> Res
     linalg::symmetrize(&mut g);
     linalg::symmetrize(&mut q);
 
+    // Large equations: doubling first (LU factorisations and products only);
+    // its refined solution is taken when it passes the checks below, else
+    // the Schur method decides.
+    let mut best: Option<CareSolution> = None;
+    let mut first_err: Option<LtiError> = None;
+    if n >= SDA_MIN_ORDER {
+        match sda_solution(a, &g, &q).and_then(|x0| refine(a, &g, &q, x0, SDA_TARGET)) {
+            Ok(sol) => {
+                if sol.residual <= CARE_TOLERANCE && sol.closed_loop_abscissa < 0.0 {
+                    return Ok(sol);
+                }
+            }
+            Err(e) => first_err = Some(e),
+        }
+    }
     // Balanced and unbalanced Hamiltonian each give a candidate; the one with
     // the smaller residual after refinement wins. Balancing nearly always
     // helps, but Parlett–Reinsch can hurt when small entries matter.
-    let mut best: Option<CareSolution> = None;
-    let mut first_err: Option<LtiError> = None;
     for balanced in [true, false] {
-        match schur_solution(a, &g, &q, balanced).and_then(|x0| refine(a, &g, &q, x0)) {
+        match schur_solution(a, &g, &q, balanced).and_then(|x0| refine(a, &g, &q, x0, 1e-14)) {
             Ok(sol) => {
                 let better = best.as_ref().is_none_or(|b| sol.residual < b.residual);
                 if better {
@@ -141,6 +163,41 @@ pub fn care_general(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> Res
     Ok(sol)
 }
 
+/// Order from which [`care_general`] tries the doubling algorithm before the
+/// Schur method: below it the 2n×2n Schur form costs less than a millisecond.
+pub const SDA_MIN_ORDER: usize = 64;
+
+/// The doubling algorithm ([`doubling::care_sda`]) on the Hamiltonian
+/// scaled by an exact symplectic diagonal similarity `diag(D⁻¹, D)`
+/// (powers of two, from Parlett–Reinsch balancing of the Hamiltonian):
+/// `A' = D⁻¹AD`, `G' = D⁻¹GD⁻¹`, `Q' = DQD`, `X = D⁻¹X'D⁻¹`.
+fn sda_solution(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    let n = a.nrows();
+    let h = hamiltonian(a, g, q);
+    let (_, dh) = linalg::balance(&h);
+    let d: Vec<f64> = (0..n)
+        .map(|i| (0.5 * (dh[i] / dh[n + i]).log2()).round().exp2())
+        .collect();
+    let as_ = DMatrix::from_fn(n, n, |i, j| a[(i, j)] * d[j] / d[i]);
+    let gs = DMatrix::from_fn(n, n, |i, j| g[(i, j)] / (d[i] * d[j]));
+    let qs = DMatrix::from_fn(n, n, |i, j| q[(i, j)] * d[i] * d[j]);
+    let xs = doubling::care_sda(&as_, &gs, &qs)?;
+    let mut x = DMatrix::from_fn(n, n, |i, j| xs[(i, j)] / (d[i] * d[j]));
+    linalg::symmetrize(&mut x);
+    Ok(x)
+}
+
+/// `[A −G; −Q −Aᵀ]`.
+fn hamiltonian(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = a.nrows();
+    let mut h = DMatrix::zeros(2 * n, 2 * n);
+    h.view_mut((0, 0), (n, n)).copy_from(a);
+    h.view_mut((0, n), (n, n)).copy_from(&(-g));
+    h.view_mut((n, 0), (n, n)).copy_from(&(-q));
+    h.view_mut((n, n), (n, n)).copy_from(&(-a.transpose()));
+    h
+}
+
 /// Laub's Schur method on the (optionally balanced) Hamiltonian.
 fn schur_solution(
     a: &DMatrix<f64>,
@@ -149,11 +206,7 @@ fn schur_solution(
     balanced: bool,
 ) -> Result<DMatrix<f64>> {
     let n = a.nrows();
-    let mut h = DMatrix::zeros(2 * n, 2 * n);
-    h.view_mut((0, 0), (n, n)).copy_from(a);
-    h.view_mut((0, n), (n, n)).copy_from(&(-g));
-    h.view_mut((n, 0), (n, n)).copy_from(&(-q));
-    h.view_mut((n, n), (n, n)).copy_from(&(-a.transpose()));
+    let h = hamiltonian(a, g, q);
     let (hb, d) = if balanced {
         linalg::balance(&h)
     } else {
@@ -228,12 +281,32 @@ pub(crate) fn residual_matrix(
     (r, rel)
 }
 
-/// Newton–Kleinman polishing; keeps the best iterate.
+/// The Newton correction `F Δ + Δ Fᵀ + R = 0`: by the squared Smith
+/// iteration on large equations (an inexact correction still contracts the
+/// residual, and each step is checked), else by Bartels–Stewart.
+fn newton_lyapunov(f: &DMatrix<f64>, r: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    if f.nrows() >= SDA_MIN_ORDER {
+        if let Ok(d) = lyapunov_doubling(f, r) {
+            return Ok(d);
+        }
+    }
+    lyapunov(f, r)
+}
+
+/// Relative residual below which a doubling solution is not polished: SDA
+/// lands at 3e-13…1e-12 on the bearing's equations (the Schur method at
+/// 1e-9 and worse, hence its Newton steps to 1e-14), and a Newton step costs
+/// half an SDA solve.
+const SDA_TARGET: f64 = 1e-11;
+
+/// Newton–Kleinman polishing until the relative residual is below `target`
+/// (or stops falling); keeps the best iterate.
 fn refine(
     a: &DMatrix<f64>,
     g: &DMatrix<f64>,
     q: &DMatrix<f64>,
     x0: DMatrix<f64>,
+    target: f64,
 ) -> Result<CareSolution> {
     let (mut r, mut rel) = residual_matrix(a, g, q, &x0);
     if !rel.is_finite() {
@@ -244,12 +317,12 @@ fn refine(
     let mut x = x0;
     let mut steps = 0;
     for _ in 0..6 {
-        if rel < 1e-14 {
+        if rel < target {
             break;
         }
         let ac = a - g * &x;
         // (A − G X)ᵀ Δ + Δ (A − G X) + R = 0.
-        let Ok(delta) = lyapunov(&ac.transpose(), &r) else {
+        let Ok(delta) = newton_lyapunov(&ac.transpose(), &r) else {
             break;
         };
         let mut xn = &x + delta;
