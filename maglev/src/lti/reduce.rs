@@ -4,7 +4,7 @@
 
 use nalgebra::DMatrix;
 
-use super::lyap::lyapunov;
+use super::lyap::{lyapunov, lyapunov_doubling};
 use super::ss::StateSpace;
 use super::{LtiError, Result};
 
@@ -22,9 +22,25 @@ pub fn gramians(sys: &StateSpace) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
             max_real: sys.stability_abscissa()?,
         });
     }
-    let p = lyapunov(sys.a(), &(sys.b() * sys.b().transpose()))?;
-    let q = lyapunov(&sys.a().transpose(), &(sys.c().transpose() * sys.c()))?;
+    let p = gramian(sys.a(), &(sys.b() * sys.b().transpose()))?;
+    let q = gramian(&sys.a().transpose(), &(sys.c().transpose() * sys.c()))?;
     Ok((p, q))
+}
+
+/// Order from which the gramians come from the squared Smith iteration
+/// (blocked products; a sum of positive semidefinite terms, so no
+/// cancellation) instead of Bartels–Stewart on a complex Schur form, which
+/// costs 20 times more at the Hadamard design's 160–290 states.
+pub const SMITH_GRAMIAN_MIN_ORDER: usize = 64;
+
+/// `A P + P Aᵀ + M = 0` for a stable `A` and `M ⪰ 0`.
+fn gramian(a: &DMatrix<f64>, m: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    if a.nrows() >= SMITH_GRAMIAN_MIN_ORDER {
+        if let Ok(p) = lyapunov_doubling(a, m) {
+            return Ok(p);
+        }
+    }
+    lyapunov(a, m)
 }
 
 /// `L` with `L Lᵀ = M` for a symmetric positive semidefinite `M` (from its
@@ -107,6 +123,41 @@ pub struct BalancedTruncation {
 /// method: no explicit balancing transformation of an ill-conditioned
 /// realisation is formed).
 pub fn balanced_truncation(sys: &StateSpace, order: usize) -> Result<BalancedTruncation> {
+    Balancer::new(sys)?.truncate(order)
+}
+
+/// The gramian factors of one stable system, computed once for its Hankel
+/// singular values and any number of truncations.
+pub struct Balancer {
+    sys: StateSpace,
+    sr: Option<SquareRoot>,
+}
+
+impl Balancer {
+    pub fn new(sys: &StateSpace) -> Result<Self> {
+        let sr = if sys.nstates() == 0 {
+            None
+        } else {
+            Some(square_root(sys)?)
+        };
+        Ok(Balancer {
+            sys: sys.clone(),
+            sr,
+        })
+    }
+
+    /// Hankel singular values, largest first.
+    pub fn hankel_singular_values(&self) -> Vec<f64> {
+        self.sr.as_ref().map(|s| s.hsv.clone()).unwrap_or_default()
+    }
+
+    /// [`balanced_truncation`] to `order` states.
+    pub fn truncate(&self, order: usize) -> Result<BalancedTruncation> {
+        truncate(&self.sys, self.sr.as_ref(), order)
+    }
+}
+
+fn truncate(sys: &StateSpace, sr: Option<&SquareRoot>, order: usize) -> Result<BalancedTruncation> {
     let n = sys.nstates();
     if order > n {
         return Err(LtiError::InvalidParameter(format!(
@@ -120,7 +171,11 @@ pub fn balanced_truncation(sys: &StateSpace, order: usize) -> Result<BalancedTru
             error_bound: 0.0,
         });
     }
-    let sr = square_root(sys)?;
+    let Some(sr) = sr else {
+        return Err(LtiError::InvalidParameter(
+            "balanced truncation without gramian factors".into(),
+        ));
+    };
     let hsv = sr.hsv.clone();
     let error_bound = 2.0 * hsv[order..].iter().sum::<f64>();
     if order == 0 {
