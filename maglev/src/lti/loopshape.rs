@@ -391,8 +391,10 @@ pub fn lsdp_design(
     let cpost = block_diag(&[&v.cpost, &h.cpost])?;
     let k_inf = block_diag(&[&v.k_inf, &h.k_inf])?;
     let controller = block_diag(&[&v.controller, &h.controller])?;
-    let shaped = block_diag(&[&v.shaped_plant, &h.shaped_plant])?;
-    let margin = ncf_margin(&shaped, &k_inf)?;
+    // The joined loop is block-diagonal (up to the order of its inputs and
+    // outputs), so its H∞ norm is the larger of the channels' and the
+    // margin (B.9) the smaller of theirs: no third, 48-state norm.
+    let margin = v.margin.min(h.margin);
     Ok(LsdpDesign {
         eps_max_v: v.ncf.eps_max,
         eps_max_h: h.ncf.eps_max,
