@@ -96,7 +96,7 @@ use nalgebra::{DMatrix, DVector};
 use super::hinf::golden_max_log;
 use super::linalg::{self, C64};
 use super::loopshape::{ncf_margin, shape_plant};
-use super::reduce::{balanced_truncation, hankel_singular_values};
+use super::reduce::{balanced_truncation, Balancer};
 use super::riccati::{care, care_general, CareSolution};
 use super::ss::{FreqEvaluator, StateSpace};
 use super::{analysis::rga_number, c2d_zoh, check_finite, dim_err, LtiError, Result};
@@ -1507,6 +1507,9 @@ pub struct HadamardSynthesis {
     pub gamma: f64,
     /// Riccati equations solved by the γ-iteration.
     pub gamma_evaluations: usize,
+    /// The `γ` of each of them, in the order solved (a benchmark replays
+    /// them in another solver).
+    pub gammas_solved: Vec<f64>,
     /// Achieved `sup_ω ‖W ∘ F_l(G, K_h)‖F` (≤ γ).
     pub weighted_norm: f64,
     /// States of `Ḡ` and of `q` (equal; 288 for the bearing).
@@ -1661,12 +1664,13 @@ pub fn hadamard_loop_shaping(
     // that `K_h`'s Hankel values from the 9th on move by 30 % with the cut
     // of `q` (0.27…1.04 for σ₉ at α = 0).
     let q = diagonally_scaled(&q)?;
-    let q_hsv = hankel_singular_values(&q)?;
+    let q_bal = Balancer::new(&q)?;
+    let q_hsv = q_bal.hankel_singular_values();
     let s1 = q_hsv.first().copied().unwrap_or(0.0);
     let mut q_tol = settings.q_hsv_tolerance;
     let (rq, qbt, kh_m) = loop {
         let rq = q_hsv.iter().filter(|s| **s > q_tol * s1).count().max(1);
-        let qbt = balanced_truncation(&q, rq)?;
+        let qbt = q_bal.truncate(rq)?;
         let kh_m = diagonally_scaled(&youla_controller(
             &gp,
             &par,
@@ -1711,6 +1715,7 @@ pub fn hadamard_loop_shaping(
         gamma_lower: search.gamma_infeasible,
         gamma,
         gamma_evaluations: search.steps.len(),
+        gammas_solved: search.steps.iter().map(|s| s.gamma).collect(),
         weighted_norm,
         kronecker_order: kp.nstates(),
         synthesis_order,
