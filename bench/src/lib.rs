@@ -22,6 +22,7 @@
 //! busy-polling; the baseline is the same ping-pong over a Unix datagram
 //! socket pair.
 
+pub mod design;
 pub mod synthesis;
 
 use std::hint::black_box;

@@ -31,12 +31,23 @@ struct Args {
     #[arg(long)]
     round_trips: Option<usize>,
     /// Only the Hadamard-weighted synthesis and reduction of the bearing,
-    /// for alpha 0, 10 and 100 (about 20 s each), against K_LSDP.
+    /// for alpha 0, 10 and 100, against K_LSDP and against SciPy's (run in
+    /// the same run when numpy, scipy and control import).
     #[arg(long)]
     synthesis: bool,
-    /// Repetitions per alpha with --synthesis.
+    /// Repetitions per alpha with --synthesis and --design.
     #[arg(long, default_value_t = 3)]
     repeats: usize,
+    /// Only the bearing's designs against SciPy's, measured in the same
+    /// run: K_LSDP, and one Hadamard-weighted design per --alpha.
+    #[arg(long)]
+    design: bool,
+    /// Alphas of the Hadamard designs with --design (default 100).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    alpha: Vec<f64>,
+    /// K_LSDP designs timed with --design.
+    #[arg(long, default_value_t = 31)]
+    lsdp_repeats: usize,
     /// The bench's own iceoryx2 stack (default bench-<pid>); reclaimed
     /// before and removed after the run.
     #[arg(long)]
@@ -55,6 +66,24 @@ fn main() -> ExitCode {
 
 fn real_main() -> Result<()> {
     let args = Args::parse();
+    if args.design {
+        let alphas = if args.alpha.is_empty() {
+            vec![100.0]
+        } else {
+            args.alpha.clone()
+        };
+        if let Some(a) = alphas.iter().find(|a| !(a.is_finite() && **a >= 0.0)) {
+            anyhow::bail!("--alpha {a}: the cross-coupling weight must be finite, 0 or more");
+        }
+        let (table, v) =
+            maglev_bench::design::run(&alphas, args.repeats.max(1), args.lsdp_repeats.max(1))?;
+        print!("{table}");
+        if let Some(path) = args.json {
+            std::fs::write(&path, serde_json::to_string_pretty(&v)? + "\n")
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+        return Ok(());
+    }
     if args.synthesis {
         let (table, v) = maglev_bench::synthesis::run(&[0.0, 10.0, 100.0], args.repeats.max(1))?;
         print!("{table}");

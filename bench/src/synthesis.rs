@@ -1,79 +1,46 @@
 //! `maglev-bench --synthesis`: the whole Hadamard-weighted synthesis and
-//! reduction of one bearing design (issue 7's 30 s budget), per alpha, as
-//! a median with its spread, and as a ratio to the K_LSDP design measured
-//! in the same run.
+//! reduction of one bearing design, per alpha, and `K_LSDP`, each as a
+//! median with its spread, with its SciPy counterpart measured in the same
+//! run and the ratio SciPy / Rust (see [`crate::design`]), and as a ratio to
+//! the Rust `K_LSDP` design of the same run.
 
 use anyhow::Result;
-use maglev::bearing::{hadamard_design, k_lsdp, BearingRig};
 use serde_json::{json, Value};
-use std::time::Instant;
 
-/// Seconds of each repetition, sorted.
-fn times(repeats: usize, mut f: impl FnMut() -> Result<()>) -> Result<Vec<f64>> {
-    let mut t = Vec::with_capacity(repeats);
-    for _ in 0..repeats {
-        let start = Instant::now();
-        f()?;
-        t.push(start.elapsed().as_secs_f64());
-    }
-    t.sort_by(f64::total_cmp);
-    Ok(t)
-}
+use crate::design::{hadamard_figure, lsdp_figures, oracle_available, table};
 
-fn median(t: &[f64]) -> f64 {
-    let n = t.len();
-    if n % 2 == 1 {
-        t[n / 2]
-    } else {
-        (t[n / 2 - 1] + t[n / 2]) / 2.0
-    }
-}
-
-/// Runs K_LSDP `31` times and each alpha `repeats` times; returns the
-/// table and the JSON.
+/// Runs K_LSDP `31` times and each alpha `repeats` times (SciPy likewise,
+/// when it imports); returns the table and the JSON.
 pub fn run(alphas: &[f64], repeats: usize) -> Result<(String, Value)> {
-    let rig = BearingRig::built_in()?;
-    let base = times(31, || Ok(k_lsdp(&rig).map(|_| ())?))?;
-    let base_med = median(&base);
-    let mut table = format!(
-        "{:<22} {:>10} {:>10} {:>10} {:>12}\n{:<22} {:>10.4} {:>10.4} {:>10.4} {:>12}\n",
-        "design (s)",
-        "median",
-        "min",
-        "max",
-        "ratio",
-        "lsdp_design (base)",
-        base_med,
-        base[0],
-        base[base.len() - 1],
-        "1"
-    );
-    let mut entries = vec![json!({
-        "name": "lsdp_design", "median_s": base_med, "min_s": base[0],
-        "max_s": base[base.len() - 1], "repeats": base.len(),
-    })];
+    let avail = oracle_available();
+    let oracle = avail.is_ok();
+    let mut figures = lsdp_figures(31, oracle)?;
+    let base = figures[0].rust.median_s;
+    let mut entries = Vec::new();
     for &alpha in alphas {
-        let mut margin = f64::NAN;
-        let t = times(repeats, || {
-            let d = hadamard_design(alpha, 24)?;
-            margin = d.margin_reduced;
-            Ok(())
-        })?;
-        let med = median(&t);
-        let name = format!("hadamard_alpha_{alpha}");
-        table += &format!(
-            "{:<22} {:>10.2} {:>10.2} {:>10.2} {:>12.0}\n",
-            name,
-            med,
-            t[0],
-            t[t.len() - 1],
-            med / base_med
-        );
-        entries.push(json!({
-            "name": name, "median_s": med, "min_s": t[0], "max_s": t[t.len() - 1],
-            "repeats": t.len(), "baseline": "lsdp_design", "ratio_to_baseline": med / base_med,
-            "margin_reduced": margin,
-        }));
+        let (f, d, _) = hadamard_figure(alpha, repeats, oracle)?;
+        let mut e = f.to_json();
+        e["ratio_to_lsdp_design"] = json!(f.rust.median_s / base);
+        e["margin_reduced"] = json!(d.margin_reduced);
+        entries.push(e);
+        figures.push(f);
     }
-    Ok((table, json!({ "synthesis": entries })))
+    let skipped = avail.err();
+    let mut text = table(
+        "Hadamard synthesis and reduction, Rust against SciPy (same run)",
+        &figures,
+        skipped.as_deref(),
+    );
+    for e in &entries {
+        text += &format!(
+            "  {}: {:.0} × the Rust K_LSDP design\n",
+            e["name"].as_str().unwrap_or("?"),
+            e["ratio_to_lsdp_design"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    let lsdp: Vec<Value> = figures[..2].iter().map(|f| f.to_json()).collect();
+    Ok((
+        text,
+        json!({ "lsdp_design": lsdp, "synthesis": entries, "scipy_skipped": skipped }),
+    ))
 }

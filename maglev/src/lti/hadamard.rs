@@ -75,7 +75,11 @@
 //! still have an unstable pole, moves up a decade at a time to at most
 //! [`Q_HSV_TOLERANCE_MAX`] = 1e-5 (reported as `q_hsv_cut`, with
 //! `q_truncation_bound` and `kh_realisation_error`; for α = 0, 10, 100 the
-//! cut stays at 1e-8: `q_m` of order 10, 34, 45, `K_h,m` of 64, 160, 204). The
+//! cut stays at 1e-8: `q_m` of order 10, 34, 45, `K_h,m` of 64, 160, 204
+//! with Bartels–Stewart gramians; the squared Smith gramians used from 64
+//! states on resolve the values near the cut differently, and α = 100 gives
+//! `K_h,m` of 188, the leading Hankel values and margins unchanged to the
+//! printed digits). The
 //! margin (2.28) of the full design never depends on the cut (it comes from
 //! the affine closed loop). `γ = 1.01 γopt` ([`DEFAULT_GAMMA_FACTOR`]) gives
 //! stable `K_h,m` for α = 0, 10, 100, and margins within 1 % of Table 4.2

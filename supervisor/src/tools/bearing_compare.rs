@@ -29,7 +29,9 @@ pub fn run(
     eprintln!("designing K_LSDP ...");
     let mut designs = vec![bearing_design::design(rig, rig_arg, spin)?];
     for alpha in ALPHAS {
-        eprintln!("designing the Hadamard-weighted controller, alpha = {alpha} (about 20 s) ...");
+        eprintln!(
+            "designing the Hadamard-weighted controller, alpha = {alpha} (a few seconds) ..."
+        );
         designs.push(hadamard_design::design(rig, rig_arg, alpha, order, spin)?);
     }
     let mut v = json!({

@@ -31,7 +31,7 @@ pub struct DesignArgs {
     #[arg(long, value_enum)]
     pub method: Option<Method>,
     /// Bearing only: K_LSDP and the Hadamard designs for alpha = 0, 10,
-    /// 100 side by side in one table, at 10000 rpm (about a minute).
+    /// 100 side by side in one table, at 10000 rpm (several seconds).
     #[arg(long)]
     pub compare: bool,
     /// Hadamard: the weight on the vertical-horizontal cross terms
