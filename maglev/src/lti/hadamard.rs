@@ -75,7 +75,11 @@
 //! still have an unstable pole, moves up a decade at a time to at most
 //! [`Q_HSV_TOLERANCE_MAX`] = 1e-5 (reported as `q_hsv_cut`, with
 //! `q_truncation_bound` and `kh_realisation_error`; for α = 0, 10, 100 the
-//! cut stays at 1e-8: `q_m` of order 10, 34, 45, `K_h,m` of 64, 160, 204). The
+//! cut stays at 1e-8: `q_m` of order 10, 34, 45, `K_h,m` of 64, 160, 204
+//! with Bartels–Stewart gramians; the squared Smith gramians used from 64
+//! states on resolve the values near the cut differently, and α = 100 gives
+//! `K_h,m` of 188, the leading Hankel values and margins unchanged to the
+//! printed digits). The
 //! margin (2.28) of the full design never depends on the cut (it comes from
 //! the affine closed loop). `γ = 1.01 γopt` ([`DEFAULT_GAMMA_FACTOR`]) gives
 //! stable `K_h,m` for α = 0, 10, 100, and margins within 1 % of Table 4.2
@@ -96,7 +100,7 @@ use nalgebra::{DMatrix, DVector};
 use super::hinf::golden_max_log;
 use super::linalg::{self, C64};
 use super::loopshape::{ncf_margin, shape_plant};
-use super::reduce::{balanced_truncation, hankel_singular_values};
+use super::reduce::{balanced_truncation, Balancer};
 use super::riccati::{care, care_general, CareSolution};
 use super::ss::{FreqEvaluator, StateSpace};
 use super::{analysis::rga_number, c2d_zoh, check_finite, dim_err, LtiError, Result};
@@ -1507,6 +1511,9 @@ pub struct HadamardSynthesis {
     pub gamma: f64,
     /// Riccati equations solved by the γ-iteration.
     pub gamma_evaluations: usize,
+    /// The `γ` of each of them, in the order solved (a benchmark replays
+    /// them in another solver).
+    pub gammas_solved: Vec<f64>,
     /// Achieved `sup_ω ‖W ∘ F_l(G, K_h)‖F` (≤ γ).
     pub weighted_norm: f64,
     /// States of `Ḡ` and of `q` (equal; 288 for the bearing).
@@ -1661,12 +1668,13 @@ pub fn hadamard_loop_shaping(
     // that `K_h`'s Hankel values from the 9th on move by 30 % with the cut
     // of `q` (0.27…1.04 for σ₉ at α = 0).
     let q = diagonally_scaled(&q)?;
-    let q_hsv = hankel_singular_values(&q)?;
+    let q_bal = Balancer::new(&q)?;
+    let q_hsv = q_bal.hankel_singular_values();
     let s1 = q_hsv.first().copied().unwrap_or(0.0);
     let mut q_tol = settings.q_hsv_tolerance;
     let (rq, qbt, kh_m) = loop {
         let rq = q_hsv.iter().filter(|s| **s > q_tol * s1).count().max(1);
-        let qbt = balanced_truncation(&q, rq)?;
+        let qbt = q_bal.truncate(rq)?;
         let kh_m = diagonally_scaled(&youla_controller(
             &gp,
             &par,
@@ -1711,6 +1719,7 @@ pub fn hadamard_loop_shaping(
         gamma_lower: search.gamma_infeasible,
         gamma,
         gamma_evaluations: search.steps.len(),
+        gammas_solved: search.steps.iter().map(|s| s.gamma).collect(),
         weighted_norm,
         kronecker_order: kp.nstates(),
         synthesis_order,
