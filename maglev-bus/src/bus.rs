@@ -342,17 +342,20 @@ pub struct Rx<T: BusPayload> {
 
 /// Polls `ready` until it says true ([`Wake::Notified`]), `timeout`
 /// passes or shutdown is requested, without sleeping in the kernel at
-/// first: it yields the core between polls for [`POLL_YIELDING`], then
-/// naps between them. For lock-step, where exactly one process works at a
+/// first: it spins for `spin` (a process alone on its core), then yields
+/// the core between polls until [`POLL_YIELDING`], then naps between
+/// them. For lock-step, where exactly one process works at a
 /// time and what it waits for comes within microseconds: a yield lets the
 /// process that makes it have the core, where a wake-up through the
 /// kernel would cost more than the tick's work.
 pub fn poll_until<E>(
     timeout: Duration,
+    spin: Duration,
     mut ready: impl FnMut() -> Result<bool, E>,
 ) -> Result<Wake, E> {
     let start = std::time::Instant::now();
     let mut polls = 0u32;
+    let mut spinning = !spin.is_zero();
     loop {
         if crate::signals::shutdown_requested() {
             return Ok(Wake::Interrupted);
@@ -363,10 +366,15 @@ pub fn poll_until<E>(
         // The clock is read every few polls: a yield is shorter.
         polls = polls.wrapping_add(1);
         if polls % 8 != 1 {
-            std::thread::yield_now();
+            if spinning {
+                std::hint::spin_loop();
+            } else {
+                std::thread::yield_now();
+            }
             continue;
         }
         let waited = start.elapsed();
+        spinning = spinning && waited < spin;
         if waited >= timeout {
             return Ok(if crate::signals::poll_shutdown() {
                 Wake::Interrupted
@@ -374,7 +382,9 @@ pub fn poll_until<E>(
                 Wake::TimedOut
             });
         }
-        if waited < POLL_YIELDING {
+        if spinning {
+            std::hint::spin_loop();
+        } else if waited < POLL_YIELDING {
             std::thread::yield_now();
         } else {
             std::thread::sleep(POLL_NAP);
@@ -474,7 +484,7 @@ impl<T: BusPayload> Rx<T> {
     /// Waits for a sample by polling ([`poll_until`]), for senders made
     /// [`Tx::without_wakeups`]. Returns as [`Rx::wait`] does.
     pub fn poll(&self, timeout: Duration) -> Result<Wake, BusError> {
-        poll_until(timeout, || {
+        poll_until(timeout, Duration::ZERO, || {
             Ok::<_, BusError>(self.subscriber.has_samples().unwrap_or(false))
         })
     }

@@ -109,6 +109,10 @@ fn log_events(events: &[Event], logged: &mut usize) {
     *logged = events.len();
 }
 
+/// How long the lock-step supervisor, alone on its core, polls without
+/// yielding: longer than the children's work of a tick.
+pub const LOCKSTEP_SPIN: Duration = Duration::from_micros(200);
+
 /// How long one lock-step tick may take before the run is declared stalled.
 pub const LOCKSTEP_STALL: Duration = Duration::from_secs(10);
 
@@ -195,11 +199,12 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
     }
     let placement = placement(&cores, priority);
     // A controller the rig refuses (a missing or bad file) is refused
-    // here, before any process starts.
-    rig.controller(&ControllerChoice {
-        file: args.controller.clone(),
-    })?;
+    // here, before any process starts; with the sim clock, by the loop's
+    // own making of it, before its first tick (a design is made once).
     if args.clock != RunClock::Sim {
+        rig.controller(&ControllerChoice {
+            file: args.controller.clone(),
+        })?;
         check_binaries(&args.bin_dir)?;
     }
     Ok(RunPlan {
@@ -744,7 +749,7 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>, child_clock: ClockMode) -> anyhow::Resul
     };
     let mut children = Children::start(&plan.args.bin_dir, &cfg, Duration::from_secs(10))?;
     // After the start, so that the children do not inherit the mask.
-    let _pinned = match (child_clock, lockstep.1) {
+    let pinned = match (child_clock, lockstep.1) {
         (ClockMode::Lockstep, Some(cpu)) => PinnedThread::pin(cpu),
         _ => None,
     };
@@ -836,6 +841,13 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>, child_clock: ClockMode) -> anyhow::Resul
                 // 100 Hz of simulated time for monitors and ctl.
                 let telemetry_every = ((0.01 / plan.rig.period_s()).round() as u64).max(1);
                 children.start_run(0)?;
+                // Alone on its core, the supervisor spins before it yields
+                // (10 s of the suspension: median 0.91 s against 1.10 s);
+                // placed nowhere, it shares a core and yields at once.
+                let spin = match pinned {
+                    Some(_) => LOCKSTEP_SPIN,
+                    None => Duration::ZERO,
+                };
                 let mut k = 0u64;
                 while plan.ticks.is_none_or(|n| k < n) {
                     if k > 0 {
@@ -847,7 +859,7 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>, child_clock: ClockMode) -> anyhow::Resul
                         // Any of the three: a publisher delivers to one
                         // subscriber after another, so the command of tick
                         // k may come before its state.
-                        let woke = maglev_bus::poll_until(Duration::from_millis(50), || {
+                        let woke = maglev_bus::poll_until(Duration::from_millis(50), spin, || {
                             Ok::<_, anyhow::Error>(
                                 commands.has_samples()
                                     || states.has_samples()
