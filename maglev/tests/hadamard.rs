@@ -359,7 +359,7 @@ fn design_alpha0_orders_margins_hankel_values_and_checks() {
     assert!(d.rga.at_10hz > 0.0 && d.rga.peak >= d.rga.at_10hz);
 }
 
-/// Three designs, 17–23 s each here (the whole test ~56 s alone).
+/// Three designs (the whole test about 15 s alone here).
 #[test]
 fn alpha_sweep_margins_rga_and_disturbance_against_k_lsdp() {
     let params = BearingRig::built_in().unwrap().params();
