@@ -325,8 +325,9 @@ pub fn run(alphas: &[f64], repeats: usize, lsdp_repeats: usize) -> Result<(Strin
             fmt_s(r["reduction"].as_f64().unwrap_or(f64::NAN)),
             fmt_s(r["margin_full"].as_f64().unwrap_or(f64::NAN)),
         );
-        if let Some(s) = d["scipy"].as_object() {
-            let m = |k: &str| s[k]["median_s"].as_f64().unwrap_or(f64::NAN);
+        // Indexing a Value, not a Map: a key the oracle left out is null.
+        if d["scipy"].is_object() {
+            let m = |k: &str| d["scipy"][k]["median_s"].as_f64().unwrap_or(f64::NAN);
             text += &format!(
                 "  {}: SciPy steps (median): γ-iteration {}, central {}, reduction {}, margin {}\n",
                 d["name"].as_str().unwrap_or("?"),

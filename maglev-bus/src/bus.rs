@@ -454,9 +454,7 @@ impl<T: BusPayload> Rx<T> {
         if crate::signals::shutdown_requested() {
             return Ok(Wake::Interrupted);
         }
-        // A connection failure here surfaces on the next receive; treat it as
-        // "nothing pending" and block.
-        if self.subscriber.has_samples().unwrap_or(false) {
+        if self.has_samples() {
             self.drain_events()?;
             return Ok(Wake::Notified);
         }
@@ -485,11 +483,12 @@ impl<T: BusPayload> Rx<T> {
     /// [`Tx::without_wakeups`]. Returns as [`Rx::wait`] does.
     pub fn poll(&self, timeout: Duration) -> Result<Wake, BusError> {
         poll_until(timeout, Duration::ZERO, || {
-            Ok::<_, BusError>(self.subscriber.has_samples().unwrap_or(false))
+            Ok::<_, BusError>(self.has_samples())
         })
     }
 
-    /// Whether a sample is pending.
+    /// Whether a sample is pending. A connection failure here surfaces on
+    /// the next receive: until then it counts as nothing pending.
     pub fn has_samples(&self) -> bool {
         self.subscriber.has_samples().unwrap_or(false)
     }

@@ -89,6 +89,22 @@ pub fn lyapunov(a: &DMatrix<f64>, q: &DMatrix<f64>) -> Result<DMatrix<f64>> {
     Ok(x)
 }
 
+/// [`lyapunov_doubling`] from `min_order` states (falling back to
+/// [`lyapunov`] when it fails), [`lyapunov`] below: the one size switch
+/// of the gramians and of the Riccati solver's Newton steps.
+pub(crate) fn lyapunov_doubling_from(
+    a: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    min_order: usize,
+) -> Result<DMatrix<f64>> {
+    if a.nrows() >= min_order {
+        if let Ok(x) = lyapunov_doubling(a, q) {
+            return Ok(x);
+        }
+    }
+    lyapunov(a, q)
+}
+
 /// [`lyapunov`] by the squared Smith iteration ([`super::doubling`]) on the
 /// balanced `A`: blocked products instead of a Schur form, for large stable
 /// `A`. Its accuracy is that of a sum of powers of the Cayley transform

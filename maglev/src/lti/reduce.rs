@@ -4,7 +4,7 @@
 
 use nalgebra::DMatrix;
 
-use super::lyap::{lyapunov, lyapunov_doubling};
+use super::lyap::lyapunov_doubling_from;
 use super::ss::StateSpace;
 use super::{LtiError, Result};
 
@@ -35,12 +35,7 @@ pub const SMITH_GRAMIAN_MIN_ORDER: usize = 64;
 
 /// `A P + P Aᵀ + M = 0` for a stable `A` and `M ⪰ 0`.
 fn gramian(a: &DMatrix<f64>, m: &DMatrix<f64>) -> Result<DMatrix<f64>> {
-    if a.nrows() >= SMITH_GRAMIAN_MIN_ORDER {
-        if let Ok(p) = lyapunov_doubling(a, m) {
-            return Ok(p);
-        }
-    }
-    lyapunov(a, m)
+    lyapunov_doubling_from(a, m, SMITH_GRAMIAN_MIN_ORDER)
 }
 
 /// `L` with `L Lᵀ = M` for a symmetric positive semidefinite `M` (from its

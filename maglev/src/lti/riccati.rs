@@ -21,7 +21,7 @@ use nalgebra::DMatrix;
 
 use super::doubling;
 use super::linalg::{self, ComplexSchur};
-use super::lyap::{lyapunov, lyapunov_doubling};
+use super::lyap::lyapunov_doubling_from;
 use super::{check_finite, dim_err, LtiError, Result};
 
 /// Residual above which a solution is refused (relative to the size of the
@@ -116,6 +116,7 @@ pub fn care_general(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> Res
     if n >= SDA_MIN_ORDER {
         match sda_solution(a, &g, &q).and_then(|x0| refine(a, &g, &q, x0, SDA_TARGET)) {
             Ok(sol) => {
+                // What the checks at the end accept.
                 if sol.residual <= CARE_TOLERANCE && sol.closed_loop_abscissa < 0.0 {
                     return Ok(sol);
                 }
@@ -127,7 +128,8 @@ pub fn care_general(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> Res
     // the smaller residual after refinement wins. Balancing nearly always
     // helps, but Parlett–Reinsch can hurt when small entries matter.
     for balanced in [true, false] {
-        match schur_solution(a, &g, &q, balanced).and_then(|x0| refine(a, &g, &q, x0, 1e-14)) {
+        match schur_solution(a, &g, &q, balanced).and_then(|x0| refine(a, &g, &q, x0, SCHUR_TARGET))
+        {
             Ok(sol) => {
                 let better = best.as_ref().is_none_or(|b| sol.residual < b.residual);
                 if better {
@@ -285,12 +287,7 @@ pub(crate) fn residual_matrix(
 /// iteration on large equations (an inexact correction still contracts the
 /// residual, and each step is checked), else by Bartels–Stewart.
 fn newton_lyapunov(f: &DMatrix<f64>, r: &DMatrix<f64>) -> Result<DMatrix<f64>> {
-    if f.nrows() >= SDA_MIN_ORDER {
-        if let Ok(d) = lyapunov_doubling(f, r) {
-            return Ok(d);
-        }
-    }
-    lyapunov(f, r)
+    lyapunov_doubling_from(f, r, SDA_MIN_ORDER)
 }
 
 /// Relative residual below which a doubling solution is not polished: SDA
@@ -298,6 +295,8 @@ fn newton_lyapunov(f: &DMatrix<f64>, r: &DMatrix<f64>) -> Result<DMatrix<f64>> {
 /// 1e-9 and worse, hence its Newton steps to 1e-14), and a Newton step costs
 /// half an SDA solve.
 const SDA_TARGET: f64 = 1e-11;
+/// Relative residual the Schur method's solutions are polished to.
+const SCHUR_TARGET: f64 = 1e-14;
 
 /// Newton–Kleinman polishing until the relative residual is below `target`
 /// (or stops falling); keeps the best iterate.
@@ -311,7 +310,7 @@ fn refine(
     let (mut r, mut rel) = residual_matrix(a, g, q, &x0);
     if !rel.is_finite() {
         return Err(LtiError::NoStabilizingSolution(
-            "the Schur solution overflowed".into(),
+            "the initial solution overflowed".into(),
         ));
     }
     let mut x = x0;

@@ -26,7 +26,8 @@ pub const FINAL_WINDOW: f64 = 0.1;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Score {
     /// How far the position went past the reference, in % of the move
-    /// (0: it never did; NaN: the move was within the band already).
+    /// (0: it never did; NaN: a move of 50 µm or less, whose 2 % band
+    /// would be narrower than the floor).
     pub overshoot_pct: f64,
     /// From the move until the position stays within the band, s; NaN:
     /// it never did.
@@ -51,7 +52,8 @@ pub struct Score {
 #[derive(Debug, Clone)]
 pub struct Judge {
     period_s: f64,
-    ticks: u64,
+    /// The first tick of the final window.
+    final_from: u64,
     k: u64,
     finite: bool,
     peak_position: f64,
@@ -80,7 +82,7 @@ impl Judge {
     pub fn new(period_s: f64, ticks: u64) -> Self {
         Judge {
             period_s,
-            ticks,
+            final_from: (ticks as f64 * (1.0 - FINAL_WINDOW)).floor() as u64,
             k: 0,
             finite: true,
             peak_position: 0.0,
@@ -139,8 +141,7 @@ impl Judge {
         if self.entered {
             self.peak_error = self.peak_error.max(error.abs());
         }
-        let final_from = (self.ticks as f64 * (1.0 - FINAL_WINDOW)).floor() as u64;
-        if k >= final_from {
+        if k >= self.final_from {
             self.final_sq += error * error;
             self.final_n += 1;
             self.final_contact |= t.contact;
@@ -162,11 +163,11 @@ impl Judge {
             (self.final_sq / self.final_n as f64).sqrt()
         };
         let settling_s = settled_at.map_or(nan, |k| (k - self.move_k) as f64 * self.period_s);
-        let settled_in_window = settled_at
-            .is_some_and(|k| k <= (self.ticks as f64 * (1.0 - FINAL_WINDOW)).floor() as u64);
-        let within_band = self.move_size * SETTLE_BAND > SETTLE_FLOOR_M;
+        let settled_in_window = settled_at.is_some_and(|k| k <= self.final_from);
+        // A move within the floor's band has no overshoot to speak of.
+        let moved_beyond_floor = self.move_size * SETTLE_BAND > SETTLE_FLOOR_M;
         Score {
-            overshoot_pct: if within_band {
+            overshoot_pct: if moved_beyond_floor {
                 100.0 * self.overshoot / self.move_size
             } else {
                 nan

@@ -43,11 +43,6 @@ impl<R: Rig> InProcess<R> {
         })
     }
 
-    /// The next tick's number.
-    pub fn tick_number(&self) -> u64 {
-        self.k
-    }
-
     /// Runs the next tick with inputs `d`.
     pub fn tick(&mut self, d: &Drive) -> TickSamples<R> {
         let k = self.k;

@@ -288,6 +288,11 @@ impl Recorder {
         }
     }
 
+    /// Each column's peak |value| with its name (`t_s` left out).
+    fn named_peaks<R: Rig>(&self) -> Vec<(&'static str, f64)> {
+        R::COLUMNS.iter().copied().zip(self.peaks).skip(1).collect()
+    }
+
     fn finish(&mut self) -> anyhow::Result<()> {
         if let Some(w) = &mut self.out {
             w.flush().context("cannot write the recording")?;
@@ -693,12 +698,7 @@ fn run_sim<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
         clock: Some(RunClock::Sim),
         period_ns,
         rows: recorder.rows,
-        peaks: R::COLUMNS
-            .iter()
-            .copied()
-            .zip(recorder.peaks)
-            .skip(1)
-            .collect(),
+        peaks: recorder.named_peaks::<R>(),
         sim_time_s: (ticks * period_ns) as f64 * 1e-9,
         wall_time_s: started.elapsed().as_secs_f64(),
         hops: Hops::new(period_ns),
@@ -815,14 +815,13 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>, child_clock: ClockMode) -> anyhow::Resul
                 joiner.command(c)
             }
         })?;
-        for (slot, rx) in summary.loops.iter_mut().zip(stats_rx.iter()) {
-            if !with_stats {
-                break;
+        if with_stats {
+            for (slot, rx) in summary.loops.iter_mut().zip(stats_rx.iter()) {
+                rx.drain(|s| match slot {
+                    Some(b) => **b = *s,
+                    None => *slot = Some(Box::new(*s)),
+                })?;
             }
-            rx.drain(|s| match slot {
-                Some(b) => **b = *s,
-                None => *slot = Some(Box::new(*s)),
-            })?;
         }
         Ok(newest)
     };
@@ -1029,12 +1028,7 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>, child_clock: ClockMode) -> anyhow::Resul
     outcome?;
     summary.rows = recorder.rows;
     summary.incomplete_rows = joiner.incomplete;
-    summary.peaks = R::COLUMNS
-        .iter()
-        .copied()
-        .zip(recorder.peaks)
-        .skip(1)
-        .collect();
+    summary.peaks = recorder.named_peaks::<R>();
     summary.wall_time_s = started.elapsed().as_secs_f64();
     Ok(summary)
 }

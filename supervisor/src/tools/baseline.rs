@@ -15,7 +15,7 @@ use crossbeam::channel::{self, RecvTimeoutError};
 use iceoryx2::prelude::ZeroCopySend;
 use maglev_bus::bus::Topic;
 use maglev_bus::rt::{pin_to_cpu, set_fifo_priority, set_timer_slack_ns};
-use maglev_bus::stats::{LatencyHistogram, HIST_BUCKETS, TAIL_BUCKETS};
+use maglev_bus::stats::{LatencyHistogram, HIST_BUCKETS};
 use maglev_bus::{monotonic_ns, BusNode, FixedRate, RtMode, StackName, Wake};
 use maglev_runtime::child::{die_with_parent, ready_and_wait_for_start, START_WORD};
 use serde::{Deserialize, Serialize};
@@ -389,22 +389,32 @@ impl From<&LatencyHistogram> for HistogramJson {
             sum_ns: h.sum_ns,
             overflows: h.overflows,
             misses: h.misses,
-            buckets: h
-                .buckets
-                .iter()
-                .enumerate()
-                .filter(|(_, c)| **c > 0)
-                .map(|(us, c)| (us as u32, *c))
-                .collect(),
-            tail: h
-                .tail
-                .iter()
-                .enumerate()
-                .filter(|(_, c)| **c > 0)
-                .map(|(i, c)| (i as u32, *c))
-                .collect(),
+            buckets: nonzero(&h.buckets),
+            tail: nonzero(&h.tail),
         }
     }
+}
+
+/// The non-zero counts of `buckets`, as (index, count).
+fn nonzero(buckets: &[u32]) -> Vec<(u32, u32)> {
+    buckets
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| **c > 0)
+        .map(|(i, c)| (i as u32, *c))
+        .collect()
+}
+
+/// Sets `buckets` from (index, count) pairs; `what` names them in the
+/// error for an index beyond them.
+fn fill(buckets: &mut [u32], pairs: &[(u32, u32)], what: &str) -> anyhow::Result<()> {
+    let n = buckets.len();
+    for &(i, c) in pairs {
+        *buckets
+            .get_mut(i as usize)
+            .ok_or_else(|| anyhow!("{what} {i} is beyond the {n} {what}s"))? = c;
+    }
+    Ok(())
 }
 
 impl TryFrom<&HistogramJson> for LatencyHistogram {
@@ -417,18 +427,8 @@ impl TryFrom<&HistogramJson> for LatencyHistogram {
         h.sum_ns = j.sum_ns;
         h.overflows = j.overflows;
         h.misses = j.misses;
-        for &(us, c) in &j.buckets {
-            let b = h.buckets.get_mut(us as usize).ok_or_else(|| {
-                anyhow!("histogram bucket {us} µs is beyond the {HIST_BUCKETS} buckets")
-            })?;
-            *b = c;
-        }
-        for &(i, c) in &j.tail {
-            let b = h.tail.get_mut(i as usize).ok_or_else(|| {
-                anyhow!("tail bucket {i} is beyond the {TAIL_BUCKETS} tail buckets")
-            })?;
-            *b = c;
-        }
+        fill(&mut h.buckets, &j.buckets, "1 µs histogram bucket")?;
+        fill(&mut h.tail, &j.tail, "tail bucket")?;
         Ok(h)
     }
 }

@@ -170,10 +170,8 @@ impl Rig for BearingRig {
     }
 
     fn plant(&self) -> BearingPlant {
-        let sim = BearingSim::new(self);
         BearingPlant {
-            dt: sim.control_period_s(),
-            sim,
+            sim: BearingSim::new(self),
             newest: None,
             period_ns: self.period_ns(),
         }
@@ -230,7 +228,6 @@ impl Rig for BearingRig {
 pub struct BearingPlant {
     pub sim: BearingSim,
     newest: Option<BearingCommand>,
-    dt: f64,
     period_ns: u64,
 }
 
@@ -262,7 +259,8 @@ impl crate::rigs::Plant<BearingRig> for BearingPlant {
 
     fn advance(&mut self, _drive: &Drive) {
         let v = self.newest.map_or([0.0; 4], |c| c.voltages_v);
-        self.sim.advance(v, self.dt);
+        let dt = self.sim.control_period_s();
+        self.sim.advance(v, dt);
     }
 }
 

@@ -222,7 +222,14 @@ impl Rig for PushPullRig {
             pending: None,
             last_law_seq: None,
             refused: None,
-            out: None,
+            // Safe until the first measurement is stepped.
+            out: LawOutput {
+                x: f64::NAN,
+                ip: 0.0,
+                in_: 0.0,
+                bias_p: 0.0,
+                safe: true,
+            },
         })
     }
 }
@@ -306,7 +313,8 @@ pub struct PushPullControl {
     last_law_seq: Option<u64>,
     /// The first law refused, said when the loop ends.
     refused: Option<(u64, LawError)>,
-    out: Option<LawOutput>,
+    /// The newest measurement's output, which `command` answers with.
+    out: LawOutput,
 }
 
 impl crate::rigs::Controller<PushPullRig> for PushPullControl {
@@ -333,7 +341,7 @@ impl crate::rigs::Controller<PushPullRig> for PushPullControl {
                 }
             }
         }
-        self.out = Some(self.runner.step(m.x_m));
+        self.out = self.runner.step(m.x_m);
     }
 
     fn command(
@@ -343,13 +351,7 @@ impl crate::rigs::Controller<PushPullRig> for PushPullControl {
         t_receive_ns: u64,
         t_publish_ns: u64,
     ) -> PushPullCommand {
-        let out = self.out.unwrap_or(LawOutput {
-            x: f64::NAN,
-            ip: 0.0,
-            in_: 0.0,
-            bias_p: 0.0,
-            safe: true,
-        });
+        let out = self.out;
         PushPullCommand {
             seq: m.seq,
             t_sim_ns: m.t_sim_ns,

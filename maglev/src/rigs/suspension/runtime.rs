@@ -122,7 +122,14 @@ impl Rig for RigFile {
     }
 
     fn applied(s: &PlantState) -> Applied {
-        applied_stamps(&s.applied)
+        let a = &s.applied;
+        Applied {
+            seq: (a.safe == 0 && a.seq != u64::MAX).then_some(a.seq),
+            t_sensor_sample_ns: a.t_sensor_sample_ns,
+            t_ctrl_publish_ns: a.t_ctrl_publish_ns,
+            t_plant_receive_ns: a.t_plant_receive_ns,
+            t_apply_ns: a.t_apply_ns,
+        }
     }
 
     fn measurement_stamps(m: &Measurement) -> MeasurementStamps {
@@ -133,7 +140,11 @@ impl Rig for RigFile {
     }
 
     fn command_stamps(c: &Command) -> CommandStamps {
-        command_stamps(c)
+        CommandStamps {
+            t_sample_ns: c.t_sensor_sample_ns,
+            t_receive_ns: c.t_ctrl_receive_ns,
+            t_publish_ns: c.t_ctrl_publish_ns,
+        }
     }
 
     /// The chopper's own watchdog (`amplifier.watchdog_periods`) is part of
@@ -167,7 +178,8 @@ impl Rig for RigFile {
     fn sensors(&self, seed: Option<u64>) -> SuspensionSensors {
         SuspensionSensors {
             suite: SensorSuite::new(self, seed.unwrap_or(self.sensors.seed)),
-            rig: self.clone(),
+            period_s: self.sensor_period_s(),
+            period_ns: self.sensor_period_ns(),
         }
     }
 
@@ -263,7 +275,8 @@ impl crate::rigs::Plant<RigFile> for SuspensionPlant {
 #[derive(Debug, Clone)]
 pub struct SuspensionSensors {
     pub suite: SensorSuite,
-    rig: RigFile,
+    period_s: f64,
+    period_ns: u64,
 }
 
 impl crate::rigs::Sensors<RigFile> for SuspensionSensors {
@@ -273,10 +286,10 @@ impl crate::rigs::Sensors<RigFile> for SuspensionSensors {
             velocity: s.velocity_m_s,
             current: s.current_a,
         };
-        let r = self.suite.sample(&truth, self.rig.tick_time(seq));
+        let r = self.suite.sample(&truth, seq as f64 * self.period_s);
         Measurement {
             seq,
-            t_sim_ns: seq * self.rig.sensor_period_ns(),
+            t_sim_ns: seq * self.period_ns,
             state_seq: s.seq,
             t_plant_publish_ns: s.t_publish_ns,
             t_sensor_sample_ns: now_ns,
@@ -335,24 +348,5 @@ impl crate::rigs::Controller<RigFile> for SuspensionControl {
             safe: 1,
             ..Command::default()
         }
-    }
-}
-
-/// The stamps of a chopper period's command.
-fn applied_stamps(a: &AppliedCommand) -> Applied {
-    Applied {
-        seq: (a.safe == 0 && a.seq != u64::MAX).then_some(a.seq),
-        t_sensor_sample_ns: a.t_sensor_sample_ns,
-        t_ctrl_publish_ns: a.t_ctrl_publish_ns,
-        t_plant_receive_ns: a.t_plant_receive_ns,
-        t_apply_ns: a.t_apply_ns,
-    }
-}
-
-fn command_stamps(c: &Command) -> CommandStamps {
-    CommandStamps {
-        t_sample_ns: c.t_sensor_sample_ns,
-        t_receive_ns: c.t_ctrl_receive_ns,
-        t_publish_ns: c.t_ctrl_publish_ns,
     }
 }
