@@ -97,10 +97,7 @@ fn square_root(sys: &StateSpace) -> Result<SquareRoot> {
 
 /// Hankel singular values, largest first.
 pub fn hankel_singular_values(sys: &StateSpace) -> Result<Vec<f64>> {
-    if sys.nstates() == 0 {
-        return Ok(vec![]);
-    }
-    Ok(square_root(sys)?.hsv)
+    Ok(Balancer::new(sys)?.hankel_singular_values())
 }
 
 /// A reduced model with what it cost.
@@ -123,22 +120,20 @@ pub fn balanced_truncation(sys: &StateSpace, order: usize) -> Result<BalancedTru
 
 /// The gramian factors of one stable system, computed once for its Hankel
 /// singular values and any number of truncations.
-pub struct Balancer {
-    sys: StateSpace,
+pub struct Balancer<'a> {
+    sys: &'a StateSpace,
+    /// `None` for a system without states.
     sr: Option<SquareRoot>,
 }
 
-impl Balancer {
-    pub fn new(sys: &StateSpace) -> Result<Self> {
+impl<'a> Balancer<'a> {
+    pub fn new(sys: &'a StateSpace) -> Result<Self> {
         let sr = if sys.nstates() == 0 {
             None
         } else {
             Some(square_root(sys)?)
         };
-        Ok(Balancer {
-            sys: sys.clone(),
-            sr,
-        })
+        Ok(Balancer { sys, sr })
     }
 
     /// Hankel singular values, largest first.
@@ -148,7 +143,7 @@ impl Balancer {
 
     /// [`balanced_truncation`] to `order` states.
     pub fn truncate(&self, order: usize) -> Result<BalancedTruncation> {
-        truncate(&self.sys, self.sr.as_ref(), order)
+        truncate(self.sys, self.sr.as_ref(), order)
     }
 }
 
