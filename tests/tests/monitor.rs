@@ -338,7 +338,10 @@ fn monitor_of_a_stack_that_is_not_running_fails_clearly_and_leaves_nothing() {
 
 /// Monitors must not change the run: a lock-step run with 50 monitors
 /// attaching and detaching, and one held stopped (SIGSTOP) for 5 s, records
-/// exactly what the same run records alone, and it still finishes.
+/// exactly what the same run records alone, and it still finishes. Both
+/// runs go on until `ctl stop` (lock-step is far faster than the churn's
+/// 5 s of wall time, and a monitor killed after its stack ended would
+/// leave its own files), so the recordings agree on the rows both have.
 #[test]
 fn monitors_coming_going_and_stopped_change_nothing() {
     let dir = maglev_tests::scratch("mon-churn");
@@ -347,17 +350,7 @@ fn monitors_coming_going_and_stopped_change_nothing() {
         let csv = dir.join(format!("{tag}.csv"));
         let mut sup = std::process::Command::new(maglev_tests::bin_dir().join("supervisor"))
             .args([
-                "run",
-                "--name",
-                &name,
-                "--clock",
-                "lockstep",
-                "--rt",
-                "off",
-                "--duration",
-                "8",
-                "--seed",
-                "3",
+                "run", "--name", &name, "--clock", "lockstep", "--rt", "off", "--seed", "3",
             ])
             .args([
                 "--reference",
@@ -395,7 +388,14 @@ fn monitors_coming_going_and_stopped_change_nothing() {
             unsafe { libc::kill(stopped.id() as libc::pid_t, libc::SIGCONT) };
             let _ = stopped.kill();
             let _ = stopped.wait();
+        } else {
+            std::thread::sleep(std::time::Duration::from_secs(2));
         }
+        assert!(
+            sup.try_wait().expect("try_wait").is_none(),
+            "{tag}: the run ended before it was stopped"
+        );
+        maglev_tests::supervisor_ok(&["ctl", "--name", &name, "stop"]);
         let status = sup.wait().expect("wait");
         assert!(status.success(), "{tag}: the run failed");
         maglev_tests::assert_nothing_left(&name);
@@ -403,6 +403,21 @@ fn monitors_coming_going_and_stopped_change_nothing() {
     };
     let alone = run("mon-alone", false);
     let watched = run("mon-watched", true);
-    assert!(alone.len() > 1_000_000);
-    assert!(alone == watched, "monitors changed the recording");
+    // The rows both runs recorded (each stops at a row boundary).
+    let rows = |b: &[u8]| b.iter().filter(|c| **c == b'\n').count();
+    let common = rows(&alone).min(rows(&watched));
+    let prefix = |b: &[u8]| -> Vec<u8> {
+        let end = b
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| **c == b'\n')
+            .nth(common - 1)
+            .map_or(0, |(i, _)| i + 1);
+        b[..end].to_vec()
+    };
+    assert!(common > 10_000, "only {common} rows in common");
+    assert!(
+        prefix(&alone) == prefix(&watched),
+        "monitors changed the recording"
+    );
 }
