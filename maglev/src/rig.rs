@@ -66,16 +66,22 @@ pub struct RigFile {
 }
 
 /// Restart policy: a child that exits, or whose samples stop advancing for
-/// `stall_ms`, is restarted after `backoff_ms` (doubling with each restart
-/// of that child), at most `max_restarts` times; then the run stops.
+/// `stall_ms` while its inputs arrive, is restarted after `backoff_ms`
+/// (doubling with each restart of that child, back to `backoff_ms` once
+/// it has run healthy for `healthy_s`); a child that fails more than
+/// `max_restarts` times within `restart_window_s` stops the run.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct SupervisionSection {
     /// Longer than the host's own stalls (up to about 130 ms on these VMs),
     /// which freeze every process alike.
     pub stall_ms: f64,
+    /// Restarts of one child allowed within `restart_window_s`.
     pub max_restarts: u32,
+    pub restart_window_s: f64,
     pub backoff_ms: f64,
+    /// Running this long without a fault resets a child's backoff.
+    pub healthy_s: f64,
 }
 
 impl Default for SupervisionSection {
@@ -83,7 +89,9 @@ impl Default for SupervisionSection {
         SupervisionSection {
             stall_ms: 500.0,
             max_restarts: 3,
+            restart_window_s: 60.0,
             backoff_ms: 100.0,
+            healthy_s: 10.0,
         }
     }
 }
@@ -485,15 +493,19 @@ impl RigFile {
             ));
         }
         let sv = &self.supervision;
-        for (field, v) in [
-            ("supervision.stall_ms", sv.stall_ms),
-            ("supervision.backoff_ms", sv.backoff_ms),
+        // (field, value, seconds per unit): at most a day, longer is a
+        // typo, and its nanoseconds must fit the clock.
+        for (field, v, unit_s) in [
+            ("supervision.stall_ms", sv.stall_ms, 1e-3),
+            ("supervision.backoff_ms", sv.backoff_ms, 1e-3),
+            ("supervision.restart_window_s", sv.restart_window_s, 1.0),
+            ("supervision.healthy_s", sv.healthy_s, 1.0),
         ] {
-            if !v.is_finite() || v <= 0.0 {
+            if !v.is_finite() || v <= 0.0 || v * unit_s > 86_400.0 {
                 return Err(invalid(
                     field,
                     v,
-                    "must be a positive number of milliseconds",
+                    "must be a positive duration of at most a day",
                 ));
             }
         }

@@ -289,6 +289,75 @@ fn sigstop_of_control_proc_is_detected_as_stalled() {
     );
 }
 
+/// Events of `process` whose text starts with `what`.
+fn count(events: &[(f64, String, String)], process: &str, what: &str) -> usize {
+    events
+        .iter()
+        .filter(|e| e.1 == process && e.2.starts_with(what))
+        .count()
+}
+
+#[test]
+fn a_slow_restart_blames_nobody_but_the_slow_child() {
+    let _alone = alone();
+    // The replacement controller is held stopped for 0.8 s right after
+    // it is spawned: the others go on and are watched through it.
+    let (_rec, events) = realtime_with_fault("slowctl", |name| {
+        let old = pid_of(name, "control-proc");
+        signal(name, "control-proc", libc::SIGKILL);
+        let mut new = None;
+        assert!(
+            wait_for(
+                || {
+                    new = children_of(name).into_iter().find(|p| {
+                        *p != old
+                            && std::fs::read(format!("/proc/{p}/cmdline"))
+                                .is_ok_and(|c| String::from_utf8_lossy(&c).contains("control-proc"))
+                    });
+                    new.is_some()
+                },
+                Duration::from_secs(5)
+            ),
+            "no new control-proc"
+        );
+        let pid = new.unwrap_or(0) as libc::pid_t;
+        // SAFETY: signals to a process of this test's stack.
+        unsafe { libc::kill(pid, libc::SIGSTOP) };
+        std::thread::sleep(Duration::from_millis(800));
+        unsafe { libc::kill(pid, libc::SIGCONT) };
+    });
+    for healthy in ["plant-proc", "sensor-proc"] {
+        assert_eq!(count(&events, healthy, "stalled"), 0, "{events:?}");
+        assert_eq!(count(&events, healthy, "exited"), 0, "{events:?}");
+    }
+    assert!(
+        count(&events, "control-proc", "recovered") >= 1,
+        "{events:?}"
+    );
+}
+
+#[test]
+fn a_stopped_sensor_is_blamed_and_the_controller_it_feeds_is_not() {
+    let _alone = alone();
+    let (_rec, events) = realtime_with_fault("stopsen", |name| {
+        let pid = pid_of(name, "sensor-proc") as libc::pid_t;
+        // SAFETY: signals to a process of this test's stack.
+        unsafe { libc::kill(pid, libc::SIGSTOP) };
+        std::thread::sleep(Duration::from_secs(2));
+        // Killed as stalled by now; a late SIGCONT to it changes nothing.
+        unsafe { libc::kill(pid, libc::SIGCONT) };
+    });
+    assert_eq!(count(&events, "sensor-proc", "stalled"), 1, "{events:?}");
+    assert!(
+        count(&events, "sensor-proc", "recovered") >= 1,
+        "{events:?}"
+    );
+    for healthy in ["plant-proc", "control-proc"] {
+        assert_eq!(count(&events, healthy, "stalled"), 0, "{events:?}");
+        assert_eq!(count(&events, healthy, "exited"), 0, "{events:?}");
+    }
+}
+
 #[test]
 fn what_a_killed_supervisor_leaves_is_cleaned_by_clean_or_the_next_start() {
     let _alone = alone();

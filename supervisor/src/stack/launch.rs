@@ -5,6 +5,7 @@ use anyhow::{anyhow, bail, Context};
 use crossbeam::channel::{self, Receiver, RecvTimeoutError, Sender};
 use maglev_runtime::child::{ClockMode, READY_LINE, START_WORD};
 use std::io::{BufRead, BufReader, Write};
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -12,11 +13,11 @@ use std::time::{Duration, Instant};
 pub const CHILDREN: [&str; 3] = ["plant-proc", "sensor-proc", "control-proc"];
 
 /// Lines from the children's stdout that may wait for the supervisor. A
-/// child prints only `READY` there, so 1024 is far more than a handshake
-/// ever queues; and since the supervisor reads only during a handshake,
-/// a reader never waits on a full channel but drops the line instead
-/// (nobody would read it), so it never stops draining the pipe and never
-/// blocks the child's writes, however much it prints.
+/// child prints only `READY` there, and the supervisor reads them every
+/// tick of its loop, so 1024 is far more than ever queues; a reader never
+/// waits on a full channel but drops the line instead, so it never stops
+/// draining the pipe and never blocks the child's writes, however much it
+/// prints.
 const LINES_BOUND: usize = 1024;
 
 /// Where the child binaries are: beside the supervisor's own executable.
@@ -118,11 +119,36 @@ pub struct ChildProc {
     pub name: &'static str,
     pub child: Child,
     stdin: Option<ChildStdin>,
+    /// Readable once the child has exited (None: the kernel has no
+    /// pidfd_open, and its exit is polled with waitpid).
+    pidfd: Option<OwnedFd>,
     pub status: Option<ExitStatus>,
     /// How often this child was started again after it died or stalled.
     pub restarts: u32,
-    /// Its exit was reported by [`Children::newly_exited`].
+    /// Spawned again and its `READY` not seen yet.
+    awaiting_ready: bool,
+    /// Its exit was reported by [`Children::next_exited`].
     reported: bool,
+}
+
+/// A descriptor of process `pid` that polls readable when it exits.
+fn pidfd_open(pid: u32) -> Option<OwnedFd> {
+    // SAFETY: pidfd_open takes a pid and flags and returns a new
+    // descriptor or -1; the descriptor is owned from here on.
+    let fd = unsafe { libc::syscall(libc::SYS_pidfd_open, pid as libc::pid_t, 0) };
+    (fd >= 0).then(|| unsafe { OwnedFd::from_raw_fd(fd as RawFd) })
+}
+
+/// Whether the process behind `fd` has exited, without waiting.
+fn pidfd_exited(fd: &OwnedFd) -> bool {
+    let mut p = libc::pollfd {
+        fd: fd.as_raw_fd(),
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    // SAFETY: one valid pollfd, no timeout.
+    let n = unsafe { libc::poll(&mut p, 1, 0) };
+    n > 0 && p.revents != 0
 }
 
 /// The running children; whatever is still alive when this is dropped is killed.
@@ -202,12 +228,15 @@ impl Children {
                 }
             });
         }
+        let pidfd = pidfd_open(child.id());
         Ok(ChildProc {
             name,
             child,
             stdin,
+            pidfd,
             status: None,
             restarts: 0,
+            awaiting_ready: false,
             reported: false,
         })
     }
@@ -223,11 +252,7 @@ impl Children {
             let left = deadline.saturating_duration_since(Instant::now());
             for i in idxs {
                 let p = &mut self.procs[*i];
-                if p.status.is_none() {
-                    if let Ok(Some(st)) = p.child.try_wait() {
-                        p.status = Some(st);
-                    }
-                }
+                Self::reap(p);
                 if let Some(st) = p.status {
                     bail!(
                         "{} exited while starting ({st}): see its message above",
@@ -254,8 +279,9 @@ impl Children {
     }
 
     /// Replaces child `idx` (dead, or killed here if it is not) with a new
-    /// one that joins the running stack at `epoch_ns`.
-    pub fn restart(&mut self, idx: usize, epoch_ns: u64, timeout: Duration) -> anyhow::Result<()> {
+    /// one, without waiting for it: [`Children::poll_started`] starts it
+    /// once it is ready, so that the caller goes on watching the others.
+    pub fn respawn(&mut self, idx: usize) -> anyhow::Result<()> {
         {
             let old = &mut self.procs[idx];
             if old.status.is_none() {
@@ -264,14 +290,26 @@ impl Children {
             }
         }
         let restarts = self.procs[idx].restarts + 1;
-        // Lines queued since the last handshake: nobody read them, and an
-        // empty channel leaves the new child's READY all the room.
-        while self.lines.try_recv().is_ok() {}
-        let fresh = self.spawn(idx)?;
+        let mut fresh = self.spawn(idx)?;
+        fresh.restarts = restarts;
+        fresh.awaiting_ready = true;
         self.procs[idx] = fresh;
-        self.procs[idx].restarts = restarts;
-        self.wait_ready(&[idx], timeout)?;
-        self.send_start(idx, epoch_ns)
+        Ok(())
+    }
+
+    /// Sends `START <epoch_ns>` to every respawned child that has printed
+    /// `READY` since; says which were started.
+    pub fn poll_started(&mut self, epoch_ns: u64) -> anyhow::Result<[bool; 3]> {
+        let mut started = [false; 3];
+        while let Ok((idx, line)) = self.lines.try_recv() {
+            let p = &mut self.procs[idx];
+            if p.awaiting_ready && p.status.is_none() && line.trim() == READY_LINE {
+                p.awaiting_ready = false;
+                self.send_start(idx, epoch_ns)?;
+                started[idx] = true;
+            }
+        }
+        Ok(started)
     }
 
     fn send_start(&mut self, idx: usize, epoch_ns: u64) -> anyhow::Result<()> {
@@ -294,25 +332,30 @@ impl Children {
         Ok(())
     }
 
-    /// Children that exited since the last call, with their status.
-    pub fn newly_exited(&mut self) -> Vec<(usize, String)> {
-        let mut out = Vec::new();
-        for (idx, p) in self.procs.iter_mut().enumerate() {
-            if p.status.is_none() {
-                if let Ok(Some(st)) = p.child.try_wait() {
-                    p.status = Some(st);
-                }
-            }
-            if let (Some(st), false) = (p.status, p.reported) {
-                p.reported = true;
-                out.push((idx, st.to_string()));
+    /// Reaps `p` if it has exited (its pidfd readable, or waitpid
+    /// without one).
+    fn reap(p: &mut ChildProc) {
+        if p.status.is_none() && p.pidfd.as_ref().is_none_or(pidfd_exited) {
+            if let Ok(Some(st)) = p.child.try_wait() {
+                p.status = Some(st);
             }
         }
-        out
+    }
+
+    /// A child that exited and was not reported yet, with its status.
+    pub fn next_exited(&mut self) -> Option<(usize, String)> {
+        for (idx, p) in self.procs.iter_mut().enumerate() {
+            Self::reap(p);
+            if let (Some(st), false) = (p.status, p.reported) {
+                p.reported = true;
+                return Some((idx, st.to_string()));
+            }
+        }
+        None
     }
 
     /// SIGKILL to child `idx` (a stalled one); its exit shows in
-    /// [`Children::newly_exited`].
+    /// [`Children::next_exited`].
     pub fn kill(&mut self, idx: usize) {
         let _ = self.procs[idx].child.kill();
     }
@@ -320,11 +363,7 @@ impl Children {
     /// The first child that has exited, with its status.
     pub fn first_exited(&mut self) -> Option<(&'static str, ExitStatus)> {
         for p in &mut self.procs {
-            if p.status.is_none() {
-                if let Ok(Some(st)) = p.child.try_wait() {
-                    p.status = Some(st);
-                }
-            }
+            Self::reap(p);
             if let Some(st) = p.status {
                 return Some((p.name, st));
             }
@@ -360,11 +399,7 @@ impl Children {
             };
             while Instant::now() < until && self.procs.iter().any(|p| p.status.is_none()) {
                 for p in &mut self.procs {
-                    if p.status.is_none() {
-                        if let Ok(Some(st)) = p.child.try_wait() {
-                            p.status = Some(st);
-                        }
-                    }
+                    Self::reap(p);
                 }
                 std::thread::sleep(Duration::from_millis(5));
             }

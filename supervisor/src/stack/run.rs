@@ -8,6 +8,7 @@ use crate::launch::{check_binaries, ChildConfig, Children, CHILDREN};
 use crate::placement::{allowed_cpus, lockstep_placement, placement, PinnedThread, Placement};
 use crate::watch::{Action, Event, Watch};
 use anyhow::{bail, Context};
+use maglev::rig::SupervisionSection;
 use maglev::rigs::reference::{InProcess, TickSamples};
 use maglev::rigs::{ControllerChoice, Rig, Sample};
 use maglev::spec::{Dimension, Profile};
@@ -130,6 +131,20 @@ pub struct RunPlan<R: Rig> {
     pub cores: Vec<usize>,
     /// Where the children run in real time (lock-step ignores it).
     pub placement: Placement,
+    /// How the children are watched and restarted in real time (the rig
+    /// file's).
+    pub supervision: SupervisionSection,
+    /// Children to kill during a real-time run, in the order of their
+    /// times (`supervisor soak`); none for a plain run.
+    pub faults: Vec<Fault>,
+}
+
+/// A `SIGKILL` of one child at a run time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fault {
+    pub at_s: f64,
+    /// Index into [`CHILDREN`].
+    pub child: usize,
 }
 
 /// Checks everything a user can get wrong, before anything starts.
@@ -207,6 +222,7 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
         })?;
         check_binaries(&args.bin_dir)?;
     }
+    let supervision = rig.supervision();
     Ok(RunPlan {
         args,
         rig,
@@ -216,6 +232,8 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
         ticks,
         cores,
         placement,
+        supervision,
+        faults: Vec::new(),
     })
 }
 
@@ -245,15 +263,20 @@ pub struct RunSummary {
     pub events: Vec<crate::watch::Event>,
 }
 
-struct Recorder {
+/// Something that sees every recorded row as it is recorded (outside the
+/// real-time loops, as the recorder is): `supervisor soak`'s judge.
+pub type RowObserver<'a> = &'a mut dyn FnMut(&Row);
+
+struct Recorder<'o> {
     out: Option<BufWriter<File>>,
     line: String,
     rows: u64,
     peaks: [f64; MAX_COLUMNS],
+    observe: Option<RowObserver<'o>>,
 }
 
-impl Recorder {
-    fn create<R: Rig>(path: Option<&Path>) -> anyhow::Result<Recorder> {
+impl<'o> Recorder<'o> {
+    fn create<R: Rig>(path: Option<&Path>) -> anyhow::Result<Recorder<'o>> {
         let out = match path {
             Some(p) => {
                 let mut w = BufWriter::new(
@@ -270,11 +293,15 @@ impl Recorder {
             line: String::new(),
             rows: 0,
             peaks: [0.0; MAX_COLUMNS],
+            observe: None,
         })
     }
 
     fn row(&mut self, r: &Row) {
         self.rows += 1;
+        if let Some(f) = &mut self.observe {
+            f(r);
+        }
         for (p, v) in self.peaks.iter_mut().zip(r.values()) {
             if v.is_finite() {
                 *p = p.max(v.abs());
@@ -627,13 +654,21 @@ fn status_json<R: Rig>(
 
 /// Runs the plan. The stack's files are removed at the end in every case.
 pub fn run<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
+    run_observed(plan, None)
+}
+
+/// [`run`], with every recorded row also handed to `observe`.
+pub fn run_observed<R: Rig>(
+    plan: &RunPlan<R>,
+    observe: Option<RowObserver<'_>>,
+) -> anyhow::Result<RunSummary> {
     let Some(child_clock) = plan.args.clock.children() else {
-        return run_sim(plan);
+        return run_sim(plan, observe);
     };
     crate::launch::reclaim_reporting(&plan.stack)?;
     // Removes the stack's files also if run_inner panics.
     let _guard = maglev_bus::CleanOnDrop(&plan.stack);
-    let result = run_inner(plan, child_clock);
+    let result = run_inner(plan, child_clock, observe);
     let cleaned = maglev_bus::clean(&plan.stack);
     let mut summary = result?;
     if let Err(e) = cleaned {
@@ -672,8 +707,12 @@ pub fn sim_loop<R: Rig>(
 
 /// `--clock sim`: [`sim_loop`], each row recorded as lock-step records
 /// the joined samples.
-fn run_sim<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
+fn run_sim<R: Rig>(
+    plan: &RunPlan<R>,
+    observe: Option<RowObserver<'_>>,
+) -> anyhow::Result<RunSummary> {
     let mut recorder = Recorder::create::<R>(plan.args.record.as_deref())?;
+    recorder.observe = observe;
     let started = Instant::now();
     let mut row = Row {
         seq: 0,
@@ -706,8 +745,13 @@ fn run_sim<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
     })
 }
 
-fn run_inner<R: Rig>(plan: &RunPlan<R>, child_clock: ClockMode) -> anyhow::Result<RunSummary> {
+fn run_inner<R: Rig>(
+    plan: &RunPlan<R>,
+    child_clock: ClockMode,
+    observe: Option<RowObserver<'_>>,
+) -> anyhow::Result<RunSummary> {
     let mut recorder = Recorder::create::<R>(plan.args.record.as_deref())?;
+    recorder.observe = observe;
     let node = BusNode::new(&plan.stack, "supervisor")?;
     let drives = maglev_runtime::chain_publisher(&node, DRIVE, child_clock)?;
     let params = match maglev_runtime::param_topic::<R>() {
@@ -825,15 +869,22 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>, child_clock: ClockMode) -> anyhow::Resul
         }
         Ok(newest)
     };
-    // A restarted controller starts from nothing: it is sent what the
-    // first one was.
-    let restart = |children: &mut Children, idx: usize, epoch: u64| -> anyhow::Result<()> {
-        children.restart(idx, epoch, Duration::from_secs(10))?;
-        if let (2, Some(tx), Some(p)) = (idx, &params, plan.rig.initial_param(&choice)) {
-            tx.send(&p)?;
-        }
-        Ok(())
-    };
+    // Respawned children get their start once they are ready, and a
+    // restarted controller, which starts from nothing, what the first one
+    // was sent.
+    let start_respawned =
+        |children: &mut Children, watch: &mut Watch, epoch: u64| -> anyhow::Result<()> {
+            for (idx, started) in children.poll_started(epoch)?.into_iter().enumerate() {
+                if !started {
+                    continue;
+                }
+                watch.started(idx);
+                if let (2, Some(tx), Some(p)) = (idx, &params, plan.rig.initial_param(&choice)) {
+                    tx.send(&p)?;
+                }
+            }
+            Ok(())
+        };
     let outcome: anyhow::Result<()> = (|| {
         match child_clock {
             ClockMode::Lockstep => {
@@ -910,10 +961,10 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>, child_clock: ClockMode) -> anyhow::Resul
                 children.start_run(epoch)?;
                 let mut rate = FixedRate::new(epoch, 1_000_000, 0)?;
                 let mut last_check = Instant::now();
-                let mut watch = Watch::new(plan.rig.supervision(), epoch, monotonic_ns());
-                let supervision = plan.rig.supervision();
+                let mut watch = Watch::new(plan.supervision.clone(), epoch, monotonic_ns());
+                let supervision = &plan.supervision;
                 let mut logged = 0usize;
-                let mut checks = 0u64;
+                let mut faults = plan.faults.iter().peekable();
                 // Wall-clock bound for a rig whose states count the ticks
                 // it ran: its time plus start-up and host stalls.
                 let give_up = plan.ticks.map(|n| {
@@ -971,36 +1022,46 @@ fn run_inner<R: Rig>(plan: &RunPlan<R>, child_clock: ClockMode) -> anyhow::Resul
                             Asked::Stop => break,
                             Asked::Restart(idx) => {
                                 watch.note(now, idx, "restarting on request (ctl)".into());
-                                restart(&mut children, idx, epoch)?;
+                                children.respawn(idx)?;
+                                watch.respawned(idx, now);
+                            }
+                        }
+                        while faults.peek().is_some_and(|f| run_s >= f.at_s) {
+                            if let Some(f) = faults.next() {
+                                watch.note(
+                                    now,
+                                    f.child,
+                                    "killed by fault injection (SIGKILL)".into(),
+                                );
+                                children.kill(f.child);
                             }
                         }
                         // 100 Hz for monitors.
                         if t.k.is_multiple_of(10) {
                             console.publish::<R>(&mut children, watch.restarting(), &summary)?;
                         }
-                        if last_check.elapsed() > Duration::from_millis(100) {
-                            for (idx, status) in children.newly_exited() {
-                                if let Some(Action::GiveUp(_, why)) =
-                                    watch.exited(idx, &status, now)
-                                {
-                                    log_events(&watch.events, &mut logged);
-                                    bail!("{why}");
-                                }
+                        // Every tick: an exit is seen within one (its
+                        // pidfd), and a restart never pauses the watch.
+                        while let Some((idx, status)) = children.next_exited() {
+                            if let Err(why) = watch.exited(idx, &status, monotonic_ns()) {
+                                log_events(&watch.events, &mut logged);
+                                bail!("{why}");
                             }
-                            while let Some(action) = watch.next(monotonic_ns()) {
-                                match action {
-                                    Action::Kill(idx) => children.kill(idx),
-                                    Action::Restart(idx) => restart(&mut children, idx, epoch)?,
-                                    Action::GiveUp(_, why) => bail!("{why}"),
-                                }
+                        }
+                        start_respawned(&mut children, &mut watch, epoch)?;
+                        while let Some(action) = watch.next(monotonic_ns()) {
+                            match action {
+                                Action::Kill(idx) => children.kill(idx),
+                                Action::Restart(idx) => children.respawn(idx)?,
                             }
+                        }
+                        if watch.events.len() > logged {
                             log_events(&watch.events, &mut logged);
-                            // Dead monitors (or killed children) must not
-                            // keep their port slots.
-                            checks += 1;
-                            if checks.is_multiple_of(10) {
-                                let _ = maglev_bus::stack::remove_dead_nodes(&plan.stack);
-                            }
+                        }
+                        // Dead monitors (or killed children) must not keep
+                        // their port slots.
+                        if last_check.elapsed() > Duration::from_secs(1) {
+                            let _ = maglev_bus::stack::remove_dead_nodes(&plan.stack);
                             last_check = Instant::now();
                         }
                         summary.sim_time_s = (tick * period_ns) as f64 * 1e-9;
