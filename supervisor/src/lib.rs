@@ -16,5 +16,5 @@ pub mod tools;
 pub use stack::{ctl, daemon, launch, placement, run, watch};
 pub use tools::{
     baseline, bearing_compare, bearing_design, bearing_plot, design, design_args, hadamard_design,
-    latency, monitor, plot, sweep, tune,
+    latency, monitor, plot, soak, sweep, tune,
 };

@@ -183,6 +183,40 @@ enum Cmd {
         #[command(flatten)]
         args: supervisor::design_args::DesignArgs,
     },
+    /// Run a stack in real time and SIGKILL a random child every few
+    /// seconds (seeded): report how long each recovery took, whether the
+    /// supervisor killed a healthy child, face hits and files left. Exits 1
+    /// unless every kill recovered, nobody was blamed wrongly, no face was
+    /// touched and nothing was left.
+    Soak {
+        /// Built-in rig name or path to a rig file.
+        #[arg(long, default_value = "suspension")]
+        rig: String,
+        /// Stack name.
+        #[arg(long, default_value = "soak")]
+        name: String,
+        /// How many kills.
+        #[arg(long, default_value_t = 100)]
+        kills: u32,
+        /// Seed of the kills' times and victims.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Seconds between kills, LO..HI (drawn uniformly).
+        #[arg(long, default_value = "4..6")]
+        interval: String,
+        /// Real-time setup of the children: off, warn or strict.
+        #[arg(long, default_value = "warn")]
+        rt: RtMode,
+        /// Also write the run's recording (CSV, with its events file).
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Write the report as JSON to FILE, or to stdout with `-`.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Bearing rig: the controller file; push-pull: the gains file.
+        #[arg(long)]
+        controller: Option<String>,
+    },
     /// Run a rig file over a grid or a seeded random set of values at any
     /// of its TOML paths, each case with the sim clock, in parallel, and
     /// write one summary row per case (overshoot, settling, peak error,
@@ -253,6 +287,16 @@ enum Cmd {
 }
 
 /// `supervisor run` on whichever rig the rig file describes.
+struct SoakCommand(supervisor::soak::SoakArgs);
+
+impl RigVisitor for SoakCommand {
+    type Output = anyhow::Result<supervisor::soak::SoakReport>;
+
+    fn visit<R: Rig>(self, rig: R) -> Self::Output {
+        supervisor::soak::soak(rig, &self.0)
+    }
+}
+
 struct RunCommand {
     args: run::RunArgs,
     daemon: bool,
@@ -386,6 +430,46 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 daemon,
                 pid_file,
             })
+        }
+        Cmd::Soak {
+            rig,
+            name,
+            kills,
+            seed,
+            interval,
+            rt,
+            record,
+            json,
+            controller,
+        } => {
+            maglev_bus::install_shutdown_handler()?;
+            let args = supervisor::soak::SoakArgs {
+                rig: rig.clone(),
+                name,
+                kills,
+                seed,
+                interval_s: supervisor::soak::parse_interval(&interval)?,
+                rt,
+                bin_dir: launch::default_bin_dir()?,
+                record,
+                controller,
+            };
+            let report = AnyRig::load(&rig)?.visit(SoakCommand(args))?;
+            match json.as_deref() {
+                Some(p) if p.as_os_str() == "-" => {
+                    supervisor::output::println(&report.json().to_string())?
+                }
+                Some(p) => std::fs::write(p, report.json().to_string())
+                    .with_context(|| format!("cannot write {}", p.display()))?,
+                None => {}
+            }
+            if json.as_deref().is_none_or(|p| p.as_os_str() != "-") {
+                supervisor::output::print(&report.text())?;
+            }
+            if !report.passed() {
+                anyhow::bail!("the soak failed: see the report above");
+            }
+            Ok(())
         }
         Cmd::Sweep {
             rig,

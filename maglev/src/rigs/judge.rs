@@ -195,6 +195,7 @@ mod tests {
             position_m,
             reference_m,
             contact,
+            face: false,
         }
     }
 

@@ -175,13 +175,28 @@ pub struct Chart {
     pub decimals: usize,
 }
 
-/// What a sweep judges a run by, from one tick's samples: the controlled
-/// position and its reference (m), and whether the rig rests on a stop.
+/// The value of column `name` of a row of `R::COLUMNS`; NaN if the rig
+/// has no such column or the row is short.
+pub fn value<R: Rig>(row: &[f64], name: &str) -> f64 {
+    R::COLUMNS
+        .iter()
+        .position(|c| *c == name)
+        .and_then(|i| row.get(i).copied())
+        .unwrap_or(f64::NAN)
+}
+
+/// What a sweep and a soak judge a run by, from one tick's samples: the
+/// controlled position and its reference (m; NaN when the tick has no
+/// command), and whether the rig rests on a stop.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tracking {
     pub position_m: f64,
     pub reference_m: f64,
     pub contact: bool,
+    /// On a stop the rig must never reach: the suspension's magnet face,
+    /// where the mass would stick. Landing on its support, or on a
+    /// retainer bearing, is what a rig does without control.
+    pub face: bool,
 }
 
 /// A rig kind: what the runtime needs to run it in processes, in either
@@ -273,6 +288,10 @@ pub trait Rig: Clone + Debug + Send + 'static {
 
     /// The tick's [`Tracking`]: what [`judge`] scores.
     fn tracking(&self, s: &Self::State, c: &Self::Command) -> Tracking;
+
+    /// The same from a recorded row of [`Rig::COLUMNS`] (a recording's
+    /// row, whose command may be missing).
+    fn row_tracking(&self, row: &[f64]) -> Tracking;
 }
 
 /// The plant side of one tick: commands arrive, the state is published,

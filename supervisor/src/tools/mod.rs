@@ -14,5 +14,6 @@ pub mod hadamard_design;
 pub mod latency;
 pub mod monitor;
 pub mod plot;
+pub mod soak;
 pub mod sweep;
 pub mod tune;

@@ -8,8 +8,8 @@ use crate::bearing::{controller_file, BearingRig, BearingSim, ControllerRunner};
 use crate::rig::RealtimeSection;
 use crate::rig::RigKind;
 use crate::rigs::{
-    Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick, Rig,
-    SensorClock, StateNumbering, Topics, Tracking,
+    value, Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick,
+    Rig, SensorClock, StateNumbering, Topics, Tracking,
 };
 
 /// A command answering a state more than this many control periods old
@@ -185,16 +185,11 @@ impl Rig for BearingRig {
     /// bearing's own reference; a gap at the retainer bearing's clearance
     /// is contact.
     fn tracking(&self, s: &BearingState, _c: &BearingCommand) -> Tracking {
-        let worst = s
-            .gaps_m
-            .iter()
-            .copied()
-            .fold(0.0f64, |w, g| if g.abs() > w.abs() { g } else { w });
-        Tracking {
-            position_m: worst,
-            reference_m: 0.0,
-            contact: worst.abs() >= self.touchdown.clearance_m * (1.0 - 1e-9),
-        }
+        self.track(&s.gaps_m)
+    }
+
+    fn row_tracking(&self, row: &[f64]) -> Tracking {
+        self.track(&["g_l1_m", "g_r1_m", "g_l3_m", "g_r3_m"].map(|c| value::<Self>(row, c)))
     }
 
     /// A controller file, or the thesis's `K_LSDP` designed for this rig
@@ -229,6 +224,23 @@ pub struct BearingPlant {
     pub sim: BearingSim,
     newest: Option<BearingCommand>,
     period_ns: u64,
+}
+
+impl BearingRig {
+    /// By the gap furthest from centre; the retainer bearings at the
+    /// clearance are where the rotor lands.
+    fn track(&self, gaps_m: &[f64; 4]) -> Tracking {
+        let worst = gaps_m
+            .iter()
+            .copied()
+            .fold(0.0f64, |w, g| if g.abs() > w.abs() { g } else { w });
+        Tracking {
+            position_m: worst,
+            reference_m: 0.0,
+            contact: worst.abs() >= self.touchdown.clearance_m * (1.0 - 1e-9),
+            face: false,
+        }
+    }
 }
 
 impl crate::rigs::Plant<BearingRig> for BearingPlant {

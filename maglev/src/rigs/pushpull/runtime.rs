@@ -10,8 +10,8 @@ use crate::pushpull::{
 };
 use crate::rig::RigKind;
 use crate::rigs::{
-    Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick, Rig,
-    SensorClock, StateNumbering, Topics, Tracking,
+    value, Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick,
+    Rig, SensorClock, StateNumbering, Topics, Tracking,
 };
 
 /// No fresh command for this many sensor periods (2 ms) and both coils go
@@ -200,11 +200,11 @@ impl Rig for PushPullRig {
     /// The rotor's displacement against its reference; at the touch-down
     /// bearing's clearance is contact.
     fn tracking(&self, s: &PushPullState, c: &PushPullCommand) -> Tracking {
-        Tracking {
-            position_m: s.x_m,
-            reference_m: c.reference_m,
-            contact: s.x_m.abs() >= self.rotor.touchdown_m,
-        }
+        self.track(s.x_m, c.reference_m)
+    }
+
+    fn row_tracking(&self, row: &[f64]) -> Tracking {
+        self.track(value::<Self>(row, "x_m"), value::<Self>(row, "reference_m"))
     }
 
     /// The laws the supervisor sends (the tuner's, or the design's PD law
@@ -242,6 +242,18 @@ pub struct PushPullPlant {
     newest: Option<PushPullCommand>,
     received_ns: u64,
     period_ns: u64,
+}
+
+impl PushPullRig {
+    /// The retainer bearings at ±touchdown_m are where the rotor lands.
+    fn track(&self, x_m: f64, reference_m: f64) -> Tracking {
+        Tracking {
+            position_m: x_m,
+            reference_m,
+            contact: x_m.abs() >= self.rotor.touchdown_m,
+            face: false,
+        }
+    }
 }
 
 impl crate::rigs::Plant<PushPullRig> for PushPullPlant {

@@ -7,8 +7,8 @@ use crate::control::SuspensionController;
 use crate::rig::{RealtimeSection, SupervisionSection};
 use crate::rig::{RigFile, RigKind};
 use crate::rigs::{
-    Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick, Rig,
-    SensorClock, StateNumbering, Topics, Tracking,
+    value, Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick,
+    Rig, SensorClock, StateNumbering, Topics, Tracking,
 };
 use crate::sensors::{SensorSuite, Truth};
 use crate::sim::SuspensionSim;
@@ -186,11 +186,14 @@ impl Rig for RigFile {
     /// The gap against its reference; on the support or at the magnet
     /// face (the plant stops the mass exactly there) is contact.
     fn tracking(&self, s: &PlantState, c: &Command) -> Tracking {
-        Tracking {
-            position_m: s.gap_m,
-            reference_m: c.reference_m,
-            contact: s.gap_m >= self.mechanics.rest_gap_m || s.gap_m <= self.mechanics.min_gap_m,
-        }
+        self.track(s.gap_m, c.reference_m)
+    }
+
+    fn row_tracking(&self, row: &[f64]) -> Tracking {
+        self.track(
+            value::<Self>(row, "gap_m"),
+            value::<Self>(row, "reference_m"),
+        )
     }
 
     fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<SuspensionControl> {
@@ -218,6 +221,18 @@ pub struct SuspensionPlant {
     newest_received_ns: u64,
     applied: AppliedCommand,
     period_ns: u64,
+}
+
+impl RigFile {
+    fn track(&self, gap_m: f64, reference_m: f64) -> Tracking {
+        let m = &self.mechanics;
+        Tracking {
+            position_m: gap_m,
+            reference_m,
+            contact: gap_m >= m.rest_gap_m || gap_m <= m.min_gap_m,
+            face: gap_m <= m.min_gap_m,
+        }
+    }
 }
 
 impl crate::rigs::Plant<RigFile> for SuspensionPlant {
