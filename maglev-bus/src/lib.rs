@@ -24,4 +24,7 @@ pub use error::BusError;
 pub use rt::{apply_rt, RtMode};
 pub use samples::{AppliedCommand, Command, Drive, LoopStats, Measurement, PlantState, Trigger};
 pub use signals::{install_shutdown_handler, shutdown_requested};
-pub use stack::{clean, leftovers, reclaim, CleanOnDrop, Reclaimed, StackName, StackNameError};
+pub use stack::{
+    clean, footprint, leftovers, reclaim, CleanOnDrop, Footprint, Reclaimed, StackName,
+    StackNameError,
+};

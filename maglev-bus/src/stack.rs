@@ -101,16 +101,7 @@ impl std::str::FromStr for StackName {
 /// What of `stack` exists on disk: files in `/dev/shm` with its prefix, and
 /// its root directory. Empty when the stack left nothing behind.
 pub fn leftovers(stack: &StackName) -> Vec<PathBuf> {
-    let prefix = stack.prefix();
-    let mut found: Vec<PathBuf> = match std::fs::read_dir(SHM_DIR) {
-        Ok(rd) => rd
-            .filter_map(Result::ok)
-            .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
-            .map(|e| e.path())
-            .collect(),
-        Err(_) => Vec::new(),
-    };
-    found.sort();
+    let mut found = shm_files(stack);
     let root = stack.root_path();
     if root.symlink_metadata().is_ok() {
         found.push(root);
@@ -150,6 +141,95 @@ pub fn clean(stack: &StackName) -> std::io::Result<usize> {
     Ok(removed)
 }
 
+/// How much of a stack is on disk: regular files, sockets and the like
+/// (everything but directories) in `/dev/shm` and under its root, and the
+/// directories of its root (the root itself included).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Footprint {
+    /// Files in `/dev/shm` with the stack's prefix.
+    pub shm_files: usize,
+    /// Files under the stack's root, at any depth.
+    pub root_files: usize,
+    /// Directories under the stack's root, the root itself included.
+    pub root_dirs: usize,
+}
+
+impl Footprint {
+    /// Every file, in `/dev/shm` and under the root (directories aside).
+    pub fn files(&self) -> usize {
+        self.shm_files + self.root_files
+    }
+
+    pub fn is_empty(&self) -> bool {
+        *self == Footprint::default()
+    }
+
+    /// What is in `self` and no longer in `after`.
+    pub fn minus(&self, after: &Footprint) -> Footprint {
+        Footprint {
+            shm_files: self.shm_files.saturating_sub(after.shm_files),
+            root_files: self.root_files.saturating_sub(after.root_files),
+            root_dirs: self.root_dirs.saturating_sub(after.root_dirs),
+        }
+    }
+}
+
+impl fmt::Display for Footprint {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} files ({} in {SHM_DIR}, {} under the root) and {} directories",
+            self.files(),
+            self.shm_files,
+            self.root_files,
+            self.root_dirs
+        )
+    }
+}
+
+/// Counts what of `stack` is on disk (see [`Footprint`]). What cannot be
+/// read is not counted; symbolic links are counted, never followed.
+pub fn footprint(stack: &StackName) -> Footprint {
+    let mut fp = Footprint {
+        shm_files: shm_files(stack).len(),
+        ..Footprint::default()
+    };
+    let mut dirs = vec![stack.root_path()];
+    let is_dir = |p: &Path| p.symlink_metadata().is_ok_and(|m| m.is_dir());
+    if !is_dir(&dirs[0]) {
+        fp.root_files = usize::from(dirs[0].symlink_metadata().is_ok());
+        return fp;
+    }
+    while let Some(dir) = dirs.pop() {
+        fp.root_dirs += 1;
+        let Ok(rd) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for entry in rd.filter_map(Result::ok) {
+            match entry.file_type() {
+                Ok(t) if t.is_dir() => dirs.push(entry.path()),
+                _ => fp.root_files += 1,
+            }
+        }
+    }
+    fp
+}
+
+/// The files in `/dev/shm` with `stack`'s prefix, sorted.
+fn shm_files(stack: &StackName) -> Vec<PathBuf> {
+    let prefix = stack.prefix();
+    let mut found: Vec<PathBuf> = match std::fs::read_dir(SHM_DIR) {
+        Ok(rd) => rd
+            .filter_map(Result::ok)
+            .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+            .map(|e| e.path())
+            .collect(),
+        Err(_) => Vec::new(),
+    };
+    found.sort();
+    found
+}
+
 /// What [`reclaim`] did.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Reclaimed {
@@ -157,8 +237,9 @@ pub struct Reclaimed {
     pub dead_nodes: usize,
     /// Dead nodes iceoryx2 could not clean (their files went with `clean`).
     pub dead_failed: usize,
-    /// Entries `clean` removed after the iceoryx2 cleanup.
-    pub files: usize,
+    /// What was removed, by iceoryx2's dead-node clean-up and by `clean`
+    /// together: what was on disk before less what is left.
+    pub removed: Footprint,
 }
 
 /// Removes what dead nodes of a *running* stack hold (a monitor or a child
@@ -199,6 +280,7 @@ pub fn remove_dead_nodes(stack: &StackName) -> Result<usize, BusError> {
 /// process that starts a stack (the supervisor), before creating any node.
 pub fn reclaim(stack: &StackName) -> Result<Reclaimed, BusError> {
     let mut out = Reclaimed::default();
+    let before = footprint(stack);
     let root_exists = stack.root_path().exists();
     if root_exists {
         let cfg = stack.iceoryx2_config()?;
@@ -233,10 +315,11 @@ pub fn reclaim(stack: &StackName) -> Result<Reclaimed, BusError> {
             }
         }
     }
-    out.files = clean(stack).map_err(|source| BusError::Cleanup {
+    clean(stack).map_err(|source| BusError::Cleanup {
         stack: stack.to_string(),
         source,
     })?;
+    out.removed = before.minus(&footprint(stack));
     Ok(out)
 }
 
@@ -297,6 +380,36 @@ mod tests {
         let cfg = s.iceoryx2_config().unwrap();
         assert_eq!(cfg.global.prefix.as_str(), "mlv_cfg-test.");
         assert_eq!(cfg.global.root_path().to_string(), "/tmp/maglev/cfg-test/");
+    }
+
+    #[test]
+    fn footprint_counts_every_file_and_directory_and_reclaim_reports_them() {
+        let s = StackName::new(&format!("fp{}", std::process::id())).unwrap();
+        let root = s.root_path();
+        std::fs::create_dir_all(root.join("nodes/1")).unwrap();
+        std::fs::create_dir_all(root.join("services")).unwrap();
+        for f in [
+            "a.event",
+            "nodes/x.node_monitor",
+            "nodes/1/t.port_tag",
+            "nodes/1/u",
+        ] {
+            std::fs::write(root.join(f), b"").unwrap();
+        }
+        for f in ["x.data", "y.global_mgmt"] {
+            std::fs::write(format!("{SHM_DIR}/{}{f}", s.prefix()), b"").unwrap();
+        }
+        let want = Footprint {
+            shm_files: 2,
+            root_files: 4,
+            root_dirs: 4,
+        };
+        assert_eq!(footprint(&s), want);
+        assert_eq!(want.files(), 6);
+        let r = reclaim(&s).unwrap();
+        assert_eq!(r.removed, want, "{r:?}");
+        assert!(footprint(&s).is_empty());
+        assert_eq!(reclaim(&s).unwrap().removed, Footprint::default());
     }
 
     #[test]

@@ -634,8 +634,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             let stack = StackName::new(&name)?;
             let r = maglev_bus::reclaim(&stack).context("cleaning")?;
             supervisor::output::println(&format!(
-                "removed {} file(s) and {} dead node(s) of stack '{}'",
-                r.files, r.dead_nodes, stack
+                "removed {} and {} dead node(s) of stack '{}'",
+                r.removed, r.dead_nodes, stack
             ))
         }
         Cmd::HopProbe {

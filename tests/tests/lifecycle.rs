@@ -289,25 +289,45 @@ fn sigstop_of_control_proc_is_detected_as_stalled() {
     );
 }
 
+/// Starts a lock-step stack `name`, then SIGKILLs its supervisor (and, with
+/// `with_children`, its children first: their nodes are then dead ones,
+/// for iceoryx2's clean-up); returns once no child of it is left.
+fn kill_9_running_stack(name: &str, with_children: bool) {
+    let mut sup = start(name, "lockstep");
+    assert!(
+        wait_for(|| children_of(name).len() == 3, Duration::from_secs(10)),
+        "children did not start"
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    if with_children {
+        for pid in children_of(name) {
+            // SAFETY: SIGKILL to a process of this test's stack.
+            unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+        }
+    }
+    // SAFETY: SIGKILL to the supervisor this test started.
+    unsafe { libc::kill(sup.id() as libc::pid_t, libc::SIGKILL) };
+    let _ = sup.wait();
+    // Its children follow it (parent-death signal).
+    assert!(
+        wait_for(|| children_of(name).is_empty(), Duration::from_secs(5)),
+        "children outlived a killed supervisor"
+    );
+}
+
+/// A short lock-step run of stack `name`, which must succeed and leave
+/// nothing; its stderr.
+fn next_start(name: &str) -> String {
+    let out = maglev_tests::run_ok(name, &["--clock", "lockstep", "--duration", "0.2"]);
+    String::from_utf8_lossy(&out.stderr).to_string()
+}
+
 #[test]
 fn what_a_killed_supervisor_leaves_is_cleaned_by_clean_or_the_next_start() {
     let _alone = alone();
     for how in ["clean", "next start"] {
         let name = unique_name(&format!("left-{}", &how[..4]));
-        let mut sup = start(&name, "lockstep");
-        assert!(
-            wait_for(|| children_of(&name).len() == 3, Duration::from_secs(10)),
-            "children did not start"
-        );
-        std::thread::sleep(Duration::from_millis(300));
-        // SAFETY: SIGKILL to the supervisor this test started.
-        unsafe { libc::kill(sup.id() as libc::pid_t, libc::SIGKILL) };
-        let _ = sup.wait();
-        // Its children follow it (parent-death signal).
-        assert!(
-            wait_for(|| children_of(&name).is_empty(), Duration::from_secs(5)),
-            "children outlived a killed supervisor"
-        );
+        kill_9_running_stack(&name, false);
         let stack = maglev_bus::StackName::new(&name).unwrap();
         assert!(
             !maglev_bus::leftovers(&stack).is_empty(),
@@ -321,22 +341,77 @@ fn what_a_killed_supervisor_leaves_is_cleaned_by_clean_or_the_next_start() {
                 String::from_utf8_lossy(&out.stderr)
             );
         } else {
-            let out = maglev_tests::supervisor(&[
-                "run",
-                "--name",
-                &name,
-                "--clock",
-                "lockstep",
-                "--duration",
-                "0.2",
-                "--rt",
-                "off",
-            ]);
-            assert!(
-                out.status.success(),
-                "{}",
-                String::from_utf8_lossy(&out.stderr)
-            );
+            next_start(&name);
+        }
+        assert_nothing_left(&name);
+    }
+}
+
+/// What of stack `name` is on disk, counted here rather than by the code
+/// under test: files in /dev/shm with its prefix, files under its root at
+/// any depth, and the root's directories (the root included).
+fn on_disk(name: &str) -> (usize, usize, usize) {
+    let stack = maglev_bus::StackName::new(name).expect("valid stack name");
+    let prefix = stack.prefix();
+    let shm = std::fs::read_dir(maglev_bus::stack::SHM_DIR)
+        .expect("read /dev/shm")
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .count();
+    let (mut files, mut dirs) = (0, 0);
+    let mut todo = vec![stack.root_path()];
+    while let Some(dir) = todo.pop() {
+        let Ok(rd) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        dirs += 1;
+        for e in rd.flatten() {
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                todo.push(e.path());
+            } else {
+                files += 1;
+            }
+        }
+    }
+    (shm, files, dirs)
+}
+
+/// The numbers of the supervisor's "removed what an earlier stack … left
+/// behind (D dead nodes, F files (S in /dev/shm, R under the root) and N
+/// directories)" line: (D, F, S, R, N).
+fn reclaim_report(stderr: &str) -> Option<[usize; 5]> {
+    let line = stderr.lines().find(|l| l.contains("left behind"))?;
+    let numbers: Vec<usize> = line
+        .split(|c: char| !c.is_ascii_digit())
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    // The stack's name carries the test's pid: the last five are the counts.
+    numbers
+        .get(numbers.len().checked_sub(5)?..)?
+        .try_into()
+        .ok()
+}
+
+#[test]
+fn the_next_start_reports_exactly_what_a_killed_supervisor_left() {
+    let _alone = alone();
+    // The supervisor alone (its children then stop by themselves), and the
+    // supervisor with its children.
+    for with_children in [false, true] {
+        let name = unique_name(if with_children { "k9all" } else { "k9sup" });
+        kill_9_running_stack(&name, with_children);
+        let (shm, files, dirs) = on_disk(&name);
+        assert!(shm + files > 0, "a SIGKILLed supervisor left nothing?");
+        let err = next_start(&name);
+        let [dead, f, s, r, d] =
+            reclaim_report(&err).unwrap_or_else(|| panic!("no reclaim report: {err}"));
+        assert_eq!(
+            (f, s, r, d),
+            (shm + files, shm, files, dirs),
+            "with_children {with_children}: {err}"
+        );
+        if with_children {
+            assert!(dead >= 1, "no dead node reported: {err}");
         }
         assert_nothing_left(&name);
     }

@@ -396,13 +396,14 @@ impl Drop for Children {
 
 /// Removes what an earlier run of `stack` left behind (dead nodes, files of
 /// a crashed supervisor) before a new one starts, and says so if there was
-/// anything.
+/// anything: the dead nodes, and every file and directory that was on disk
+/// before and is gone now, whoever of iceoryx2 and `clean` removed it.
 pub fn reclaim_reporting(stack: &maglev_bus::StackName) -> anyhow::Result<()> {
     let reclaimed = maglev_bus::reclaim(stack)?;
-    if reclaimed.files > 0 || reclaimed.dead_nodes > 0 {
+    if !reclaimed.removed.is_empty() || reclaimed.dead_nodes > 0 {
         eprintln!(
-            "supervisor: removed what an earlier stack '{stack}' left behind ({} dead nodes, {} files)",
-            reclaimed.dead_nodes, reclaimed.files
+            "supervisor: removed what an earlier stack '{stack}' left behind ({} dead nodes, {})",
+            reclaimed.dead_nodes, reclaimed.removed
         );
     }
     Ok(())
