@@ -130,13 +130,19 @@ impl BusNode {
     /// Creates the node `name` (e.g. "plant-proc") in `stack`.
     ///
     /// iceoryx2's own signal handling is disabled: [`crate::signals`] owns
-    /// SIGTERM/SIGINT.
+    /// SIGTERM/SIGINT. The stack's files stay this user's alone (see
+    /// [`crate::stack::prepare_root`] and [`crate::stack::make_private`]).
     pub fn new(stack: &StackName, name: &str) -> Result<Self, BusError> {
         let cfg = stack.iceoryx2_config()?;
         let node_name = NodeName::new(name).map_err(|e| BusError::NodeName {
             name: name.to_string(),
             detail: format!("{e:?}"),
         })?;
+        let private = |source| BusError::Private {
+            stack: stack.to_string(),
+            source,
+        };
+        crate::stack::prepare_root(stack).map_err(private)?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&cfg)
@@ -147,6 +153,7 @@ impl BusNode {
                 node: name.to_string(),
                 detail: format!("{e:?}"),
             })?;
+        crate::stack::make_private(stack).map_err(private)?;
         Ok(Self {
             node,
             stack: stack.clone(),

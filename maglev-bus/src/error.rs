@@ -28,6 +28,21 @@ pub enum BusError {
         detail: String,
     },
 
+    #[error("cannot keep the files of stack {stack:?} to this user (mode 0600/0700): {source}; check who owns /tmp/maglev/{stack}/ and /dev/shm/mlv_{stack}.*")]
+    Private {
+        stack: String,
+        #[source]
+        source: std::io::Error,
+    },
+
+    #[error("permission denied: {} ({}); only the user who started stack {stack:?} may attach to it, run or clean it", path.display(), match owner { Some(o) => format!("owned by {o}"), None => "not this user's".to_string() })]
+    AccessDenied {
+        stack: String,
+        path: std::path::PathBuf,
+        /// Who owns what refused, when that is known.
+        owner: Option<String>,
+    },
+
     #[error("invalid service name {name:?}: {detail}; topic names are ASCII paths such as \"plant/state\"")]
     ServiceName { name: String, detail: String },
 

@@ -109,6 +109,153 @@ pub fn leftovers(stack: &StackName) -> Vec<PathBuf> {
     found
 }
 
+/// Mode of [`ROOT_BASE`] when this creates it: every user may look up the
+/// stacks in it (and get "permission denied" for another user's), only its
+/// owner may add one.
+const BASE_MODE: u32 = 0o755;
+/// Mode of a stack's root and of its directories: the owner's only.
+const DIR_MODE: u32 = 0o700;
+/// The directories iceoryx2 would create group-readable (0750, 0755) under
+/// the root; made here first, owner-only, so they never are.
+const SUBDIRS: [&str; 2] = ["nodes", "services"];
+
+/// Creates `stack`'s root and the directories iceoryx2 puts in it, mode
+/// 0700, before its first node: iceoryx2 0.10 creates them 0750 and 0755
+/// (by `chmod` after `mkdir`, so the umask does not help), and keeps
+/// existing ones as they are. [`ROOT_BASE`] is made 0755 if missing.
+pub fn prepare_root(stack: &StackName) -> std::io::Result<()> {
+    use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
+    let make = |path: &Path, mode: u32| -> std::io::Result<()> {
+        match std::fs::DirBuilder::new().mode(mode).create(path) {
+            // The umask may have taken bits off: set them as meant.
+            Ok(()) => std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(()),
+            Err(e) => Err(e),
+        }
+    };
+    make(Path::new(ROOT_BASE), BASE_MODE)?;
+    let root = stack.root_path();
+    make(&root, DIR_MODE)?;
+    for sub in SUBDIRS {
+        make(&root.join(sub), DIR_MODE)?;
+    }
+    Ok(())
+}
+
+/// Takes the group and other bits off every file and directory of `stack`
+/// that this process owns: in `/dev/shm`, iceoryx2 0.10 makes its global
+/// management segment `*.global_mgmt` 0666 (hard-coded "global access",
+/// applied by `fchmod`, which no umask or config setting changes), and
+/// under the root each node's directory 0750. Every process calls it once
+/// its node exists ([`crate::BusNode::new`]), which covers what that node
+/// created. Returns how many entries it changed. Symbolic links are left
+/// alone; entries that vanish meanwhile are skipped.
+pub fn make_private(stack: &StackName) -> std::io::Result<usize> {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let me = unsafe { libc::geteuid() };
+    let mut changed = 0;
+    let mut fix = |path: &Path, meta: &std::fs::Metadata| -> std::io::Result<()> {
+        let mode = meta.mode() & 0o7777;
+        if meta.uid() != me || meta.file_type().is_symlink() || mode & 0o077 == 0 {
+            return Ok(());
+        }
+        match std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode & !0o077)) {
+            Ok(()) => {
+                changed += 1;
+                Ok(())
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+            Err(e) => Err(e),
+        }
+    };
+    for path in shm_files(stack) {
+        if let Ok(meta) = path.symlink_metadata() {
+            fix(&path, &meta)?;
+        }
+    }
+    let mut dirs = vec![stack.root_path()];
+    while let Some(dir) = dirs.pop() {
+        let Ok(meta) = dir.symlink_metadata() else {
+            continue;
+        };
+        fix(&dir, &meta)?;
+        if !meta.is_dir() {
+            continue;
+        }
+        let Ok(rd) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for entry in rd.filter_map(Result::ok) {
+            match entry.metadata() {
+                Ok(m) if m.is_dir() => dirs.push(entry.path()),
+                Ok(m) => fix(&entry.path(), &m)?,
+                Err(_) => {}
+            }
+        }
+    }
+    Ok(changed)
+}
+
+/// Whether `stack` has files here that this process may open: `Ok(false)`
+/// when there are none (no such stack), [`BusError::AccessDenied`] naming
+/// the first path refused (another user's stack). Only reads: it creates
+/// nothing.
+pub fn accessible(stack: &StackName) -> Result<bool, BusError> {
+    use std::io::ErrorKind;
+    use std::os::unix::fs::MetadataExt;
+    let denied = |path: PathBuf, owner: Option<u32>| BusError::AccessDenied {
+        stack: stack.to_string(),
+        path,
+        owner: owner.map(user_name),
+    };
+    let owner_of = |p: &Path| p.symlink_metadata().ok().map(|m| m.uid());
+    let root = stack.root_path();
+    let meta = match root.symlink_metadata() {
+        Ok(m) => m,
+        Err(e) if e.kind() == ErrorKind::PermissionDenied => {
+            // The lookup in ROOT_BASE was refused: the stack's owner is
+            // unknown, the base's is what refuses.
+            return Err(denied(root, owner_of(Path::new(ROOT_BASE))));
+        }
+        Err(_) => return Ok(false),
+    };
+    let owner = Some(meta.uid());
+    let mut dirs = vec![root.clone()];
+    dirs.extend(SUBDIRS.iter().map(|d| root.join(d)));
+    for dir in dirs.iter().filter(|d| d.is_dir()) {
+        if let Err(e) = std::fs::read_dir(dir) {
+            if e.kind() == ErrorKind::PermissionDenied {
+                return Err(denied(dir.clone(), owner));
+            }
+        }
+    }
+    for file in shm_files(stack) {
+        let opened = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&file);
+        if let Err(e) = opened {
+            if e.kind() == ErrorKind::PermissionDenied {
+                let owner = owner_of(&file);
+                return Err(denied(file, owner));
+            }
+        }
+    }
+    Ok(true)
+}
+
+/// The name of user `uid` from /etc/passwd, else `uid N`.
+fn user_name(uid: u32) -> String {
+    let passwd = std::fs::read_to_string("/etc/passwd").unwrap_or_default();
+    passwd
+        .lines()
+        .map(|l| l.split(':').collect::<Vec<_>>())
+        .find(|f| f.get(2).and_then(|u| u.parse::<u32>().ok()) == Some(uid))
+        .and_then(|f| f.first().map(|n| format!("{n} (uid {uid})")))
+        .unwrap_or_else(|| format!("uid {uid}"))
+}
+
 /// Removes the stack's files when dropped: after a normal end, an error
 /// or a panic of whoever holds it (declare it after the stack's processes
 /// and nodes, so that it drops after them).
@@ -280,6 +427,7 @@ pub fn remove_dead_nodes(stack: &StackName) -> Result<usize, BusError> {
 /// process that starts a stack (the supervisor), before creating any node.
 pub fn reclaim(stack: &StackName) -> Result<Reclaimed, BusError> {
     let mut out = Reclaimed::default();
+    accessible(stack)?;
     let before = footprint(stack);
     let root_exists = stack.root_path().exists();
     if root_exists {
@@ -410,6 +558,34 @@ mod tests {
         assert_eq!(r.removed, want, "{r:?}");
         assert!(footprint(&s).is_empty());
         assert_eq!(reclaim(&s).unwrap().removed, Footprint::default());
+    }
+
+    #[test]
+    fn prepare_root_and_make_private_leave_no_group_or_other_bits() {
+        use std::os::unix::fs::{MetadataExt, PermissionsExt};
+        let s = StackName::new(&format!("pv{}", std::process::id())).unwrap();
+        prepare_root(&s).unwrap();
+        let mode = |p: &Path| p.symlink_metadata().unwrap().mode() & 0o7777;
+        let root = s.root_path();
+        for d in [root.clone(), root.join("nodes"), root.join("services")] {
+            assert_eq!(mode(&d), 0o700, "{}", d.display());
+        }
+        // What iceoryx2 makes: a 0666 segment, a 0750 node directory.
+        let shm = PathBuf::from(format!("{SHM_DIR}/{}g.global_mgmt", s.prefix()));
+        std::fs::write(&shm, b"").unwrap();
+        std::fs::set_permissions(&shm, std::fs::Permissions::from_mode(0o666)).unwrap();
+        let node = root.join("nodes/7");
+        std::fs::create_dir(&node).unwrap();
+        std::fs::set_permissions(&node, std::fs::Permissions::from_mode(0o750)).unwrap();
+        let tag = node.join("t.port_tag");
+        std::fs::write(&tag, b"").unwrap();
+        std::fs::set_permissions(&tag, std::fs::Permissions::from_mode(0o440)).unwrap();
+        assert_eq!(make_private(&s).unwrap(), 3);
+        assert_eq!((mode(&shm), mode(&node), mode(&tag)), (0o600, 0o700, 0o400));
+        assert_eq!(make_private(&s).unwrap(), 0);
+        assert!(accessible(&s).unwrap());
+        clean(&s).unwrap();
+        assert!(!accessible(&s).unwrap());
     }
 
     #[test]

@@ -46,6 +46,23 @@ pub fn supervisor(args: &[&str]) -> Output {
         .expect("start supervisor")
 }
 
+/// Starts `supervisor run --name NAME --rt off ARGS…` in the background
+/// (stdout discarded, stderr piped) and waits until its three children run.
+pub fn spawn_run(name: &str, args: &[&str]) -> std::process::Child {
+    let child = Command::new(bin_dir().join("supervisor"))
+        .args(["run", "--name", name, "--rt", "off"])
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start supervisor");
+    assert!(
+        wait_for(|| children_of(name).len() == 3, Duration::from_secs(10)),
+        "the children of stack {name} did not start"
+    );
+    child
+}
+
 /// Runs the supervisor with `args` and asserts it succeeded, showing its
 /// stderr if not.
 pub fn supervisor_ok(args: &[&str]) -> Output {

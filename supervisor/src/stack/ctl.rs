@@ -108,8 +108,9 @@ pub fn decide(req: &CtlRequest, limits: &Limits) -> Result<Change, String> {
 pub fn send(name: &str, words: &[String]) -> anyhow::Result<(bool, String)> {
     let req = parse(words)?;
     let stack = maglev_bus::StackName::new(name)?;
-    // Attaching to a stack that does not run would create its files.
-    if !stack.root_path().exists() {
+    // Attaching to a stack that does not run would create its files;
+    // another user's is refused with the path that refused.
+    if !maglev_bus::stack::accessible(&stack)? {
         bail!("no stack named '{name}' is running here: start one with `supervisor run --name {name}`");
     }
     let node = maglev_bus::BusNode::new(&stack, &format!("ctl-{}", std::process::id()))?;

@@ -206,7 +206,8 @@ struct Attached {
 /// attaches. `None`: shutdown was requested while waiting.
 fn attach(name: &str, deadline: Instant) -> anyhow::Result<Option<Attached>> {
     let stack = StackName::new(name)?;
-    while !stack_alive(&stack) {
+    // Another user's stack: refused at once, with the path that refused.
+    while !(maglev_bus::stack::accessible(&stack)? && stack_alive(&stack)) {
         if maglev_bus::signals::poll_shutdown() {
             return Ok(None);
         }
