@@ -633,7 +633,11 @@ pub fn run<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
     crate::launch::reclaim_reporting(&plan.stack)?;
     // Removes the stack's files also if run_inner panics.
     let _guard = maglev_bus::CleanOnDrop(&plan.stack);
-    let result = run_inner(plan, child_clock);
+    let beside = match child_clock {
+        ClockMode::Realtime => Some(crate::placement::beside_others(plan)?),
+        ClockMode::Lockstep => None,
+    };
+    let result = run_inner(beside.as_ref().unwrap_or(plan), child_clock);
     let cleaned = maglev_bus::clean(&plan.stack);
     let mut summary = result?;
     if let Err(e) = cleaned {
