@@ -668,7 +668,11 @@ pub fn run_observed<R: Rig>(
     crate::launch::reclaim_reporting(&plan.stack)?;
     // Removes the stack's files also if run_inner panics.
     let _guard = maglev_bus::CleanOnDrop(&plan.stack);
-    let result = run_inner(plan, child_clock, observe);
+    let beside = match child_clock {
+        ClockMode::Realtime => Some(crate::placement::beside_others(plan)?),
+        ClockMode::Lockstep => None,
+    };
+    let result = run_inner(beside.as_ref().unwrap_or(plan), child_clock, observe);
     let cleaned = maglev_bus::clean(&plan.stack);
     let mut summary = result?;
     if let Err(e) = cleaned {
