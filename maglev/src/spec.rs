@@ -31,6 +31,17 @@ impl Dimension {
         }
     }
 
+    /// The SI unit, whose scale is 1: a value written in it reads back
+    /// bit for bit.
+    pub fn si_unit(self) -> &'static str {
+        match self {
+            Dimension::Length => "m",
+            Dimension::Force => "N",
+            Dimension::Time => "s",
+            Dimension::Frequency => "Hz",
+        }
+    }
+
     fn name(self) -> &'static str {
         match self {
             Dimension::Length => "a length (um, mm, cm, m)",
@@ -62,6 +73,30 @@ pub enum SpecError {
         lo_desc: String,
         hi_desc: String,
     },
+    #[error("{what}: {freq} Hz is not below {nyquist} Hz, the Nyquist limit of the {rate} Hz sample rate (half of it); a faster profile cannot be sampled")]
+    AboveNyquist {
+        what: String,
+        freq: String,
+        nyquist: String,
+        rate: String,
+    },
+    #[error("{what} {seconds} {why}")]
+    BadDuration {
+        what: String,
+        seconds: String,
+        why: String,
+    },
+}
+
+/// A number as messages and SPECs write it: plain for everyday
+/// magnitudes, with an exponent for huge or tiny ones; either form parses
+/// back to the same `f64`.
+pub fn show(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
 }
 
 fn example(dim: Dimension) -> &'static str {
@@ -86,14 +121,78 @@ pub fn parse_quantity(text: &str, dim: Dimension) -> Result<f64, SpecError> {
             let num = num.trim();
             // "mm" also ends in "m": only accept if what is left is a number.
             if let Ok(v) = num.parse::<f64>() {
-                if !v.is_finite() {
+                // Scaled, as a huge value in kN can overflow.
+                let si = v * scale;
+                if !si.is_finite() {
                     return Err(SpecError::NotFinite(text.to_string()));
                 }
-                return Ok(v * scale);
+                return Ok(si);
             }
         }
     }
     Err(bad())
+}
+
+/// `v` written in `dim`'s SI unit, as [`parse_quantity`] reads it back.
+pub fn format_quantity(v: f64, dim: Dimension) -> String {
+    format!("{}{}", show(v), dim.si_unit())
+}
+
+/// The longest span the clocks count: 2^64 ns (about 584 years), as
+/// every tick's time is a u64 of nanoseconds.
+pub const MAX_SECONDS: f64 = u64::MAX as f64 * 1e-9;
+
+/// Checks a span of `seconds` given as `what` (`--duration`): positive,
+/// finite, and within what the clock counts.
+pub fn check_seconds(what: &str, seconds: f64) -> Result<std::time::Duration, SpecError> {
+    let refuse = |why: String| SpecError::BadDuration {
+        what: what.to_string(),
+        seconds: show(seconds),
+        why,
+    };
+    if !seconds.is_finite() || seconds <= 0.0 {
+        return Err(refuse(
+            "must be a positive, finite number of seconds".into(),
+        ));
+    }
+    if seconds >= MAX_SECONDS {
+        return Err(refuse(format!(
+            "is beyond what the clock counts: below {} s (2^64 ns, about 584 years)",
+            MAX_SECONDS.floor()
+        )));
+    }
+    Ok(std::time::Duration::from_nanos((seconds * 1e9) as u64))
+}
+
+/// The whole ticks of `period_s` (`period_ns` in nanoseconds) in a span of
+/// `seconds` given as `what`: at least one, and the last tick's time in
+/// nanoseconds within a u64.
+pub fn duration_ticks(
+    what: &str,
+    seconds: f64,
+    period_s: f64,
+    period_ns: u64,
+) -> Result<u64, SpecError> {
+    check_seconds(what, seconds)?;
+    let refuse = |why: String| SpecError::BadDuration {
+        what: what.to_string(),
+        seconds: show(seconds),
+        why,
+    };
+    let ticks = (seconds / period_s).round();
+    if ticks < 1.0 {
+        return Err(refuse(format!(
+            "is shorter than one tick ({} s)",
+            show(period_s)
+        )));
+    }
+    let n = ticks as u64;
+    if n.checked_mul(period_ns).is_none() {
+        return Err(refuse(format!(
+            "is beyond what the clock counts: {n} ticks of {period_ns} ns overflow 2^64 ns"
+        )));
+    }
+    Ok(n)
 }
 
 /// A time profile of one quantity, in SI units.
@@ -176,6 +275,51 @@ impl Profile {
                 })
             }
             _ => Err(SpecError::UnknownProfile(text.to_string())),
+        }
+    }
+
+    /// The SPEC of this profile with values of dimension `dim`, in SI
+    /// units: [`Profile::parse`] reads it back to the same values.
+    pub fn spec(&self, dim: Dimension) -> String {
+        let q = |v| format_quantity(v, dim);
+        let hz = |v| format_quantity(v, Dimension::Frequency);
+        match *self {
+            Profile::Const(v) => format!("const:{}", q(v)),
+            Profile::Step { from, to, at } => format!(
+                "step:{}:{}@{}",
+                q(from),
+                q(to),
+                format_quantity(at, Dimension::Time)
+            ),
+            Profile::Square { mean, amp, freq } => {
+                format!("square:{}:{}:{}", q(mean), q(amp), hz(freq))
+            }
+            Profile::Sine { mean, amp, freq } => {
+                format!("sine:{}:{}:{}", q(mean), q(amp), hz(freq))
+            }
+        }
+    }
+
+    /// The profile's frequency, Hz; `None`: it has none.
+    pub fn frequency(&self) -> Option<f64> {
+        match *self {
+            Profile::Square { freq, .. } | Profile::Sine { freq, .. } => Some(freq),
+            Profile::Const(_) | Profile::Step { .. } => None,
+        }
+    }
+
+    /// Refuses a profile (given as `what`) whose frequency is not below the
+    /// Nyquist limit of a signal sampled at `rate_hz`.
+    pub fn check_sampled(&self, what: &str, rate_hz: f64) -> Result<(), SpecError> {
+        let nyquist = rate_hz / 2.0;
+        match self.frequency() {
+            Some(f) if f >= nyquist => Err(SpecError::AboveNyquist {
+                what: what.to_string(),
+                freq: show(f),
+                nyquist: show(nyquist),
+                rate: show(rate_hz),
+            }),
+            _ => Ok(()),
         }
     }
 
@@ -292,6 +436,59 @@ mod tests {
                 "{bad} accepted"
             );
         }
+    }
+
+    #[test]
+    fn huge_scaled_values_are_not_finite() {
+        assert!(matches!(
+            parse_quantity("1e308kN", Dimension::Force),
+            Err(SpecError::NotFinite(_))
+        ));
+    }
+
+    #[test]
+    fn specs_write_back_what_they_read() {
+        for (text, dim) in [
+            ("const:6mm", Dimension::Length),
+            ("step:0N:2.5kN@2ms", Dimension::Force),
+            ("square:6mm:0.75mm:1Hz", Dimension::Length),
+            ("sine:6mm:1e-300mm:2kHz", Dimension::Length),
+        ] {
+            let p = Profile::parse(text, dim).unwrap();
+            assert_eq!(Profile::parse(&p.spec(dim), dim), Ok(p), "{text}");
+        }
+        assert_eq!(
+            Profile::parse("sine:6mm:0.1mm:2Hz", Dimension::Length)
+                .unwrap()
+                .spec(Dimension::Length),
+            "sine:0.006m:0.0001m:2Hz"
+        );
+    }
+
+    #[test]
+    fn profiles_above_nyquist_are_refused() {
+        let p = Profile::parse("sine:6mm:0.1mm:1e300Hz", Dimension::Length).unwrap();
+        let e = p
+            .check_sampled("--reference", 5000.0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("1e300 Hz") && e.contains("2500 Hz"), "{e}");
+        let p = Profile::parse("square:6mm:0.1mm:2499Hz", Dimension::Length).unwrap();
+        assert!(p.check_sampled("--reference", 5000.0).is_ok());
+        assert!(Profile::Const(1.0).check_sampled("x", 1.0).is_ok());
+    }
+
+    #[test]
+    fn durations_fit_the_clock() {
+        assert_eq!(duration_ticks("--duration", 2.0, 2e-4, 200_000), Ok(10_000));
+        for bad in [-1.0, 0.0, f64::NAN, f64::INFINITY, 1e30, 1e-9, MAX_SECONDS] {
+            let e = duration_ticks("--duration", bad, 2e-4, 200_000).unwrap_err();
+            assert!(e.to_string().starts_with("--duration "), "{e}");
+        }
+        assert!(check_seconds("--duration", 1e30)
+            .unwrap_err()
+            .to_string()
+            .contains("1e30 is beyond what the clock counts"));
     }
 
     #[test]
