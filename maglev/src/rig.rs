@@ -257,6 +257,7 @@ impl RigFile {
             message: e.to_string(),
         })?;
         rig.validate(origin)?;
+        crate::suspension::Design::check(&rig, origin)?;
         Ok(rig)
     }
 

@@ -9,6 +9,7 @@
 //! as arguments, so every model is testable in one process.
 
 pub mod bearing;
+pub mod design_check;
 pub mod judge;
 pub mod pushpull;
 pub mod reference;

@@ -77,7 +77,10 @@ impl AnyRig {
 
 /// `a.b = 1.5, c = 2`: how a set of values at TOML paths is named.
 pub fn describe_values(values: &[(String, f64)]) -> String {
-    let parts: Vec<String> = values.iter().map(|(p, v)| format!("{p} = {v}")).collect();
+    let parts: Vec<String> = values
+        .iter()
+        .map(|(p, v)| format!("{p} = {}", crate::spec::show(*v)))
+        .collect();
     parts.join(", ")
 }
 

@@ -47,6 +47,7 @@ pub use samples::{BearingCommand, BearingMeasurement, BearingState};
 pub use sim::{BearingSim, EndForces};
 
 use crate::rig::RigError;
+use crate::rigs::design_check::{check_finite, Figure};
 use serde::Deserialize;
 
 /// The built-in rig's name, for `--rig bearing`.
@@ -273,6 +274,11 @@ impl BearingParams {
         self.jx / (self.jy * (self.ll + self.lr))
     }
 
+    /// The largest steady coil voltage R I, V: what the supply must exceed.
+    pub fn largest_steady_voltage(&self) -> f64 {
+        self.resistance * self.current.iter().fold(0.0f64, |a, &b| a.max(b))
+    }
+
     /// The weight's share at each end, `[left, right]`, N.
     pub fn weight_share(&self) -> [f64; 2] {
         let w = self.mass * self.gravity;
@@ -389,9 +395,10 @@ impl BearingRig {
                 ),
             ));
         }
+        let p = self.params();
+        self.check_figures(origin, &p)?;
         // The operating point must be an equilibrium of the weight; the
         // trim force that makes it exact is kept small.
-        let p = self.params();
         let share = p.weight_share();
         for (end, &share_end) in share.iter().enumerate() {
             let carried = p.force[end] - p.force[end + 4];
@@ -411,8 +418,7 @@ impl BearingRig {
                 ));
             }
         }
-        if self.amplifier.supply_v <= p.resistance * p.current.iter().fold(0.0f64, |a, &b| a.max(b))
-        {
+        if self.amplifier.supply_v <= p.largest_steady_voltage() {
             return Err(invalid(
                 "amplifier.supply_v",
                 self.amplifier.supply_v,
@@ -523,6 +529,46 @@ impl BearingRig {
             }
         }
         Ok(())
+    }
+}
+
+impl BearingRig {
+    /// Refuses a rig whose derived figures are not finite: the weight's
+    /// shares, the coils' steady voltages, each axis's linearised
+    /// stiffness and current gain, the rotor's compliance and gyroscopic
+    /// coupling (the linear model's entries, so its poles).
+    fn check_figures(&self, origin: &str, p: &BearingParams) -> Result<(), RigError> {
+        let [share_l, share_r] = p.weight_share();
+        let [[g11, g12], [_, g22]] = p.compliance();
+        let figure = |name, value| Figure { name, value };
+        let largest = |f: &dyn Fn(usize) -> f64| (0..4).map(f).fold(0.0f64, |a, b| a.max(b.abs()));
+        check_finite(
+            origin,
+            &[
+                figure("the weight's share at the left end (N)", share_l),
+                figure("the weight's share at the right end (N)", share_r),
+                figure(
+                    "the largest steady coil voltage R I (V)",
+                    p.largest_steady_voltage(),
+                ),
+                figure(
+                    "the largest position stiffness 2 (F_p + F_o) / W (N/m)",
+                    largest(&|a| p.position_stiffness(a)),
+                ),
+                figure(
+                    "the largest current gain 2 (F_p/I_p + F_o/I_o) (N/A)",
+                    largest(&|a| p.current_gain(a)),
+                ),
+                figure("the compliance 1/m + ll^2/Jy (1/kg)", g11),
+                figure("the compliance 1/m - ll lr/Jy (1/kg)", g12),
+                figure("the compliance 1/m + lr^2/Jy (1/kg)", g22),
+                figure(
+                    "the gyroscopic coupling Jx / (Jy (ll + lr)) (1/m)",
+                    p.gyro_coefficient(),
+                ),
+                figure("R/L (the coils' pole, 1/s)", p.resistance / p.inductance),
+            ],
+        )
     }
 }
 

@@ -17,6 +17,7 @@ pub use gains::{Gains, GainsError};
 pub use samples::{law_kind, PushPullCommand, PushPullMeasurement, PushPullState, TuneLaw};
 
 use crate::rig::{RigError, RigSection};
+use crate::rigs::design_check::{check_finite, check_reachable, Figure, Limit};
 use crate::sensors::Adc;
 use rand::Rng;
 use rand::SeedableRng;
@@ -270,7 +271,62 @@ impl PushPullRig {
                 "must be below half of rotor.touchdown_m",
             ));
         }
-        Ok(())
+        self.check_design(origin)
+    }
+
+    /// Refuses an axis the amplifiers cannot hold at the centre (the
+    /// static force beyond what the push-pull currents within
+    /// `amplifier.max_current_a` pull), or whose derived figures (the
+    /// linearised stiffness and gain, wn0, which scales the closed-loop
+    /// poles, and the PD gains in SI) are not finite.
+    fn check_design(&self, origin: &str) -> Result<(), RigError> {
+        let p = self.params();
+        // Control current i moves magnet p to Ib + i and magnet n to
+        // Ib - i; both must stay within 0 .. max. The net pull at the
+        // centre grows with i, so its extremes bound what can be held.
+        let reach = p.bias.min(self.amplifier.max_current_a - p.bias);
+        let pull = |i: f64| p.force(0.0, p.bias + i, p.bias - i) - p.static_force;
+        check_reachable(
+            origin,
+            Figure {
+                name: "the magnets' pull that holds rotor.static_force_n at the centre",
+                value: -p.static_force,
+            },
+            "N",
+            Limit {
+                field: "the most they pull towards magnet n within amplifier.max_current_a",
+                value: pull(-reach),
+            },
+            Limit {
+                field: "the most they pull towards magnet p within amplifier.max_current_a",
+                value: pull(reach),
+            },
+            "so the rotor rests on a touch-down bearing",
+        )?;
+        let wn0 = p.wn0();
+        let figure = |name, value| Figure { name, value };
+        check_finite(
+            origin,
+            &[
+                figure("ks (the negative stiffness 4 k Ib^2 / Xg^3, N/m)", p.ks()),
+                figure("ki (the current gain 4 k Ib / Xg^2, N/A)", p.ki()),
+                figure("wn0 (the open-loop natural frequency, rad/s)", wn0),
+                figure("t0 = 1/wn0 (s)", 1.0 / wn0),
+                figure("Kp0 = Ib/Xg (A/m)", p.kp0()),
+                figure(
+                    "the PD's proportional gain Kp* Kp0 (A/m)",
+                    self.controller.kp_star * p.kp0(),
+                ),
+                figure(
+                    "the PD's derivative gain Kd* Kp0 t0 (A s/m)",
+                    self.controller.kd_star * p.kp0() / wn0,
+                ),
+                figure(
+                    "the force limit (N)",
+                    crate::rigs::Rig::force_limit(self).unwrap_or(0.0),
+                ),
+            ],
+        )
     }
 
     pub fn params(&self) -> Params {

@@ -2,7 +2,8 @@
 //! physics (eq. 3), normalisation (eq. 4–5) and the design procedure of
 //! Table 2 (Table 1, eq. 18, eq. 11').
 
-use crate::rig::{AmplifierPolarity, RigFile};
+use crate::rig::{AmplifierPolarity, RigError, RigFile};
+use crate::rigs::design_check::{check_finite, check_reachable, Figure, Limit};
 
 /// Physical values of the magnet and mass, SI.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -276,6 +277,62 @@ impl Design {
         )
     }
 
+    /// The design of rig file `origin`, or why it cannot hold the mass:
+    /// the equilibrium voltage E0 must lie within the chopper's mean
+    /// output when on (below it the mass is pulled onto the magnet face,
+    /// above it never held), and every figure of the design, its gains
+    /// and closed-loop poles among them, must be finite.
+    pub fn check(rig: &RigFile, origin: &str) -> Result<Design, RigError> {
+        let d = Design::from_rig(rig);
+        let a = &rig.amplifier;
+        check_reachable(
+            origin,
+            Figure {
+                name: "E0 (the equilibrium voltage R I0 at magnet.nominal_gap_m)",
+                value: d.base.e0,
+            },
+            "V",
+            Limit {
+                field: "amplifier.min_output_v",
+                value: a.min_output_v,
+            },
+            Limit {
+                field: "amplifier.max_output_v",
+                value: a.max_output_v,
+            },
+            "so the mass is never held at the design gap",
+        )?;
+        let b = &d.base;
+        let figure = |name, value| Figure { name, value };
+        check_finite(
+            origin,
+            &[
+                figure("T0 (the time base L0/R, s)", b.t0),
+                figure("V0 (the velocity base, m/s)", b.v0),
+                figure("I0 (the equilibrium current, A)", b.i0),
+                figure("F0 (the weight M g, N)", b.f0),
+                figure("H (the similarity parameter g T0^2 / 2 X0)", b.h),
+                figure("a (the similarity parameter L00/L0 + 1)", b.a),
+                figure("wn (the normalised natural frequency)", d.wn),
+                figure("K0 (the normalised position gain)", d.k0),
+                figure("Kv0 (the normalised velocity gain)", d.kv0),
+                figure("Ki0 (the normalised current gain)", d.ki0),
+                figure("K (the position gain, V/m)", d.k),
+                figure("Kv (the velocity gain, V/(m/s))", d.kv),
+                figure("Ki (the current gain, V/A)", d.ki),
+                figure(
+                    "wn/T0 (the closed-loop poles' magnitude, rad/s)",
+                    d.natural_frequency_rad_s(),
+                ),
+                figure(
+                    "the force limit (N)",
+                    crate::rigs::Rig::force_limit(rig).unwrap_or(0.0),
+                ),
+            ],
+        )?;
+        Ok(d)
+    }
+
     /// The closed loop's natural angular frequency in real time, rad/s.
     pub fn natural_frequency_rad_s(&self) -> f64 {
         self.wn / self.base.t0
@@ -376,6 +433,26 @@ mod tests {
         ] {
             assert!(close(got, want, 0.01), "{name}: {got} vs {want}");
         }
+    }
+
+    #[test]
+    fn a_design_the_amplifier_cannot_hold_is_refused() {
+        let mut r = rig();
+        assert!(Design::check(&r, "t").is_ok());
+        for (mass, says) in [
+            (1e308, "beyond amplifier.max_output_v"),
+            (5e-300, "below amplifier.min_output_v"),
+            (1.0, "below amplifier.min_output_v"),
+        ] {
+            r.magnet.mass_kg = mass;
+            let e = Design::check(&r, "t").unwrap_err().to_string();
+            assert!(e.contains("E0") && e.contains(says), "{mass}: {e}");
+        }
+        // E0 within reach, a gain not finite.
+        r = rig();
+        r.controller.wn = Some(1e300);
+        let e = Design::check(&r, "t").unwrap_err().to_string();
+        assert!(e.contains("K0") && e.contains("not finite"), "{e}");
     }
 
     #[test]
