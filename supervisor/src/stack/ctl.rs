@@ -68,6 +68,21 @@ impl Limits {
             force: rig.force_limit(),
         }
     }
+
+    /// The one check of an external force, N, for `ctl force` and for
+    /// every value of `run --force`: a number, on a rig that takes one,
+    /// within the rig's limit.
+    pub fn check_force(&self, force_n: f64) -> Result<f64, String> {
+        match self.force {
+            _ if !force_n.is_finite() => Err("the force is not a number".into()),
+            None => Err(format!("the {} rig takes no external force", self.rig)),
+            Some(limit) if force_n.abs() > limit => Err(format!(
+                "force {force_n:.1} N exceeds ±{limit:.0} N, the {} rig's limit",
+                self.rig
+            )),
+            Some(_) => Ok(force_n),
+        }
+    }
 }
 
 /// Checks a request against the rig, as the supervisor receives it (a
@@ -88,15 +103,10 @@ pub fn decide(req: &CtlRequest, limits: &Limits) -> Result<Change, String> {
             )),
             Some(_) => Ok(Change::Setpoint(req.value)),
         },
-        kind::FORCE if !req.value.is_finite() => Err("refused: the force is not a number".into()),
-        kind::FORCE => match limits.force {
-            None => Err(format!("refused: the {rig} rig takes no external force; nothing changed")),
-            Some(limit) if req.value.abs() > limit => Err(format!(
-                "refused: force {:.1} N exceeds ±{limit:.0} N; nothing changed",
-                req.value
-            )),
-            Some(_) => Ok(Change::Force(req.value)),
-        },
+        kind::FORCE => limits
+            .check_force(req.value)
+            .map(Change::Force)
+            .map_err(|e| format!("refused: {e}; nothing changed")),
         kind::RESTART if (req.target as usize) < CHILDREN.len() => Ok(Change::Restart(req.target as usize)),
         kind::RESTART => Err(format!("refused: no process number {}", req.target)),
         other => Err(format!("refused: unknown request kind {other}; this supervisor knows: {USAGE}")),

@@ -106,7 +106,9 @@ pub fn allowed_cpus() -> Vec<usize> {
         .collect()
 }
 
-fn check_cores(what: &str, cores: &[usize]) -> anyhow::Result<()> {
+/// Refuses `cores` (given as `what`) that this process may not run on:
+/// `--cores` always, the rig file's `realtime.cores` under `--rt strict`.
+pub fn check_cores(what: &str, cores: &[usize]) -> anyhow::Result<()> {
     let allowed = allowed_cpus();
     if let Some(c) = cores.iter().find(|c| !allowed.contains(c)) {
         bail!("{what}: this process may not run on core {c}; it may use {allowed:?}");

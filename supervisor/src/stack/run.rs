@@ -5,12 +5,14 @@
 
 use crate::ctl::{decide, Change, Limits};
 use crate::launch::{check_binaries, ChildConfig, Children, CHILDREN};
-use crate::placement::{allowed_cpus, lockstep_placement, placement, PinnedThread, Placement};
+use crate::placement::{
+    allowed_cpus, check_cores, lockstep_placement, placement, PinnedThread, Placement,
+};
 use crate::watch::{Action, Event, Watch};
 use anyhow::{bail, Context};
 use maglev::rigs::reference::{InProcess, TickSamples};
 use maglev::rigs::{ControllerChoice, Rig, Sample};
-use maglev::spec::{Dimension, Profile};
+use maglev::spec::{duration_ticks, Dimension, Profile};
 use maglev_bus::bus::{CONTROL_STATS, DRIVE, PLANT_STATS, SENSOR_STATS, TELEMETRY};
 use maglev_bus::ctl::{CtlResponse, CtlServer};
 use maglev_bus::hops::Hops;
@@ -136,6 +138,8 @@ pub struct RunPlan<R: Rig> {
 pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
     let stack = StackName::new(&args.name)?;
     let kind = R::KIND.as_str();
+    // A profile faster than half the sample rate would be seen as another.
+    let rate_hz = 1.0 / rig.period_s();
     let reference = match (&args.reference, rig.reference_range()) {
         (Some(_), None) => bail!(
             "--reference: the {kind} rig takes no reference (its controller's reference is its own)"
@@ -145,6 +149,7 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
             p.check_within("--reference", lo, hi, "mm", 1e-3).context(
                 "the reference must lie inside the gap, between the magnet face and the support",
             )?;
+            p.check_sampled(&format!("--reference {s}"), rate_hz)?;
             p
         }
         (None, _) => Profile::Const(rig.initial_drive().reference_m),
@@ -153,23 +158,33 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
         (Some(_), None) => {
             bail!("--force: the {kind} rig takes no external force (its disturbances are in its rig file)")
         }
-        (Some(s), Some(limit)) => {
+        (Some(s), Some(_)) => {
             let p = Profile::parse(s, Dimension::Force).context("--force")?;
-            p.check_within("--force", -limit, limit, "N", 1.0)
-                .with_context(|| format!("the force must stay within ±{limit:.0} N"))?;
+            let limits = Limits::of(&rig);
+            let (min, max) = p.range();
+            for v in [min, max] {
+                limits
+                    .check_force(v)
+                    .map_err(|e| anyhow::anyhow!("--force {s}: {e}"))?;
+            }
+            p.check_sampled(&format!("--force {s}"), rate_hz)?;
             p
         }
         (None, _) => Profile::Const(0.0),
     };
-    let ticks = match args.duration {
-        None => None,
-        Some(d) if d.is_finite() && d > 0.0 => Some((d / rig.period_s()).round() as u64),
-        Some(d) => bail!("--duration {d} must be a positive number of seconds"),
-    };
+    let ticks = args
+        .duration
+        .map(|d| duration_ticks("--duration", d, rig.period_s(), rig.period_ns()))
+        .transpose()?;
     let from_rig = rig.realtime();
     let realtime = args.clock == RunClock::Realtime && args.rt != RtMode::Off;
     let cores = match (&args.cores, &from_rig) {
         (Some(c), _) => c.clone(),
+        // Strict: the rig file's cores are held to what --cores is.
+        (None, Some(r)) if realtime && args.rt == RtMode::Strict => {
+            check_cores("the rig file's realtime.cores (--rt strict)", &r.cores)?;
+            r.cores.clone()
+        }
         // The rig file's cores are a wish for a typical machine: on one
         // without them, run on what there is and say so.
         (None, Some(r)) if realtime => {

@@ -9,6 +9,7 @@ use anyhow::{bail, Context};
 use maglev::rigs::judge::{Judge, Score};
 use maglev::rigs::registry::{describe_values, AnyRig, RigVisitor};
 use maglev::rigs::Rig;
+use maglev::spec::show;
 use maglev_bus::{RtMode, Trigger};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -233,7 +234,7 @@ impl SweepSummary {
         for c in &self.cases {
             out.push_str(&c.case.to_string());
             for (_, v) in &c.values {
-                out.push_str(&format!(",{v}"));
+                out.push_str(&format!(",{}", show(*v)));
             }
             match &c.score {
                 Some(s) => out.push_str(&format!(
@@ -349,12 +350,7 @@ impl RigVisitor for Case<'_> {
 /// order, and returns them in case order. Each case's refusal is its row's
 /// error and the sweep goes on; if every case is refused, the sweep is.
 pub fn run(args: &SweepArgs) -> anyhow::Result<SweepSummary> {
-    if !(args.duration_s.is_finite() && args.duration_s > 0.0) {
-        bail!(
-            "--duration {} must be a positive number of seconds",
-            args.duration_s
-        );
-    }
+    maglev::spec::check_seconds("--duration", args.duration_s)?;
     let all = cases(&args.axes, args.design)?;
     let rig_name = AnyRig::load(&args.rig)?.visit(RigName)?;
     let threads = args
