@@ -140,4 +140,6 @@ pub enum StackNameError {
     TooLong { name: String, len: usize },
     #[error("stack name {name:?} contains {bad:?}; only [A-Za-z0-9_-] are allowed")]
     InvalidChar { name: String, bad: char },
+    #[error("stack name {0:?} starts with '-', which reads as a flag; start it with a letter, digit or '_'")]
+    LeadingDash(String),
 }

@@ -19,7 +19,8 @@ pub const SHM_DIR: &str = "/dev/shm";
 /// Parent of every stack's iceoryx2 root directory.
 pub const ROOT_BASE: &str = "/tmp/maglev";
 
-/// A validated stack name (1..=24 characters of `[A-Za-z0-9_-]`).
+/// A validated stack name (1..=24 characters of `[A-Za-z0-9_-]`, not
+/// starting with `-`).
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct StackName(String);
 
@@ -27,6 +28,10 @@ impl StackName {
     pub fn new(name: &str) -> Result<Self, StackNameError> {
         if name.is_empty() {
             return Err(StackNameError::Empty);
+        }
+        // A name such as `-x` reads as a flag on every command line.
+        if name.starts_with('-') {
+            return Err(StackNameError::LeadingDash(name.to_string()));
         }
         if let Some(bad) = name
             .chars()

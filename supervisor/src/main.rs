@@ -28,7 +28,7 @@ enum Cmd {
         #[arg(long, default_value = "suspension")]
         rig: String,
         /// Stack name: its shared-memory files never meet another stack's.
-        #[arg(long, default_value = "maglev")]
+        #[arg(long, default_value = "maglev", allow_hyphen_values = true)]
         name: String,
         /// realtime: four processes on deadlines; lockstep: four processes,
         /// one tick at a time; sim: one process, the same recording as
@@ -36,7 +36,7 @@ enum Cmd {
         #[arg(long, value_enum, default_value_t = run::RunClock::Realtime)]
         clock: run::RunClock,
         /// Seconds of simulated time; default: until Ctrl-C or SIGTERM.
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         duration: Option<f64>,
         /// Gap reference SPEC: const:6mm, step:6mm:5.5mm@2s,
         /// square:6mm:0.75mm:1Hz, sine:6mm:0.1mm:2Hz. Default: the rig's
@@ -67,11 +67,11 @@ enum Cmd {
         pid_file: Option<PathBuf>,
         /// Cores for the children in real time: the plant on the first,
         /// sensor and controller on the second (default: the rig file's).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         cores: Option<String>,
         /// SCHED_FIFO priority of the children in real time (default: the
         /// rig file's; none with --rt off).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         priority: Option<i32>,
         /// Bearing rig: the controller file control-proc runs
         /// (`supervisor design --rig bearing --out FILE`; default K_LSDP).
@@ -87,17 +87,17 @@ enum Cmd {
     Latency {
         #[arg(long, default_value = "suspension")]
         rig: String,
-        #[arg(long, default_value = "latency")]
+        #[arg(long, default_value = "latency", allow_hyphen_values = true)]
         name: String,
         /// Seconds for the stack, and again for each baseline.
-        #[arg(long, default_value_t = 10.0)]
+        #[arg(long, default_value_t = 10.0, allow_hyphen_values = true)]
         duration: f64,
         /// Load the measured cores with stress-ng while measuring.
         #[arg(long, value_enum, default_value_t = latency::Load::None)]
         load: latency::Load,
         /// The cores to run on: the plant on the first, sensor and controller
         /// on the second (default: the rig file's, else all).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         cores: Option<String>,
         /// How control-proc is woken.
         #[arg(long, value_enum, default_value_t = Trigger::Event)]
@@ -107,7 +107,7 @@ enum Cmd {
         rt: RtMode,
         /// SCHED_FIFO priority of the loops and of the baselines (default:
         /// the rig file's, else 80).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         priority: Option<i32>,
         /// Write the report as one JSON object.
         #[arg(long)]
@@ -126,20 +126,20 @@ enum Cmd {
     /// Send a command to a running stack: status | setpoint 5.5mm | force 2N |
     /// stop | restart control-proc.
     Ctl {
-        #[arg(long, default_value = "maglev")]
+        #[arg(long, default_value = "maglev", allow_hyphen_values = true)]
         name: String,
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         words: Vec<String>,
     },
     /// Attach to a running stack: a terminal UI, or JSON lines with --json.
     Monitor {
-        #[arg(long, default_value = "maglev")]
+        #[arg(long, default_value = "maglev", allow_hyphen_values = true)]
         name: String,
         /// One JSON object per telemetry sample on stdout, for scripts.
         #[arg(long)]
         json: bool,
         /// Stop after this many seconds (--json).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         duration: Option<f64>,
         /// Keys change the setpoint (up/down) and the force (left/right, 0).
         #[arg(long)]
@@ -151,15 +151,15 @@ enum Cmd {
         #[arg(long, default_value = "pushpull")]
         rig: String,
         /// Stack name (for --clock realtime).
-        #[arg(long, default_value = "tune")]
+        #[arg(long, default_value = "tune", allow_hyphen_values = true)]
         name: String,
         #[arg(long, value_enum, default_value = "lockstep")]
         clock: supervisor::tune::Clock,
         /// Damping ratio of the reference model.
-        #[arg(long, default_value_t = 0.5)]
+        #[arg(long, default_value_t = 0.5, allow_hyphen_values = true)]
         zeta: f64,
         /// Natural frequency of the reference model, in units of the identified wn0.
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
         wn_star: f64,
         /// Write the summary, every stage's outcome and the iterations as JSON.
         #[arg(long)]
@@ -203,7 +203,7 @@ enum Cmd {
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Seconds of simulated time per case.
-        #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
+        #[arg(long, default_value_t = 2.0, allow_hyphen_values = true)]
         duration: f64,
         /// Gap reference SPEC, as for `run`.
         #[arg(long)]
@@ -229,7 +229,7 @@ enum Cmd {
     },
     /// Remove what a stack left in /dev/shm and its root path.
     Clean {
-        #[arg(long, default_value = "maglev")]
+        #[arg(long, default_value = "maglev", allow_hyphen_values = true)]
         name: String,
     },
     /// One end of the raw iceoryx2 hop baseline (started by the supervisor).
@@ -237,17 +237,17 @@ enum Cmd {
     HopProbe {
         #[arg(long, value_enum)]
         role: supervisor::baseline::HopRole,
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         name: String,
         /// Seconds from the start epoch.
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         duration: f64,
         /// Samples per second.
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         rate: f64,
         #[arg(long)]
         cpu: Option<usize>,
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         priority: Option<i32>,
     },
 }
@@ -521,7 +521,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             control,
         } => {
             if json {
-                let d = duration.map(std::time::Duration::from_secs_f64);
+                let d = duration
+                    .map(|d| maglev::spec::check_seconds("--duration", d))
+                    .transpose()?;
                 return supervisor::monitor::run_json(&name, d);
             }
             if !control {
