@@ -2,7 +2,7 @@
 //! runs. Unknown fields and non-physical values are refused with the field's
 //! name, so that a typo never runs a rig with a default in its place.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize, Serializer};
 use thiserror::Error;
 
 /// The suspension rig file that ships with the project (built-in
@@ -48,7 +48,7 @@ impl RigError {
     }
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RigFile {
     pub rig: RigSection,
@@ -61,8 +61,20 @@ pub struct RigFile {
     #[serde(default)]
     pub realtime: Option<RealtimeSection>,
     /// Optional: how the supervisor watches and restarts the children.
-    #[serde(default)]
+    #[serde(default, serialize_with = "supervision_toml")]
     pub supervision: SupervisionSection,
+}
+
+/// `[supervision]` as TOML, field by field: the section's own type is
+/// read-only, and the rig-file round-trip test fails if a field is
+/// missing here.
+fn supervision_toml<S: Serializer>(v: &SupervisionSection, s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeStruct;
+    let mut t = s.serialize_struct("SupervisionSection", 3)?;
+    t.serialize_field("stall_ms", &v.stall_ms)?;
+    t.serialize_field("max_restarts", &v.max_restarts)?;
+    t.serialize_field("backoff_ms", &v.backoff_ms)?;
+    t.end()
 }
 
 /// Restart policy: a child that exits, or whose samples stop advancing for
@@ -90,21 +102,21 @@ impl Default for SupervisionSection {
 
 /// SCHED_FIFO priority of the children's loops and the cores they use:
 /// the plant on the first, sensor and controller on the second.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RealtimeSection {
     pub priority: i32,
     pub cores: Vec<usize>,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RigSection {
     pub name: String,
     pub kind: RigKind,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum RigKind {
     /// Rig 1: DC electromagnet suspension (seed 000).
@@ -137,7 +149,7 @@ impl RigKind {
     }
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct MagnetSection {
     pub mass_kg: f64,
@@ -148,7 +160,7 @@ pub struct MagnetSection {
     pub gravity_m_s2: f64,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct MechanicsSection {
     pub rest_gap_m: f64,
@@ -156,7 +168,7 @@ pub struct MechanicsSection {
     pub internal_step_s: f64,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum AmplifierKind {
     /// Switches the supply on for the duty cycle, freewheels for the rest.
@@ -165,7 +177,7 @@ pub enum AmplifierKind {
     Averaged,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct AmplifierSection {
     pub kind: AmplifierKind,
@@ -176,7 +188,7 @@ pub struct AmplifierSection {
     pub watchdog_periods: u32,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SensorsSection {
     pub rate_hz: f64,
@@ -186,7 +198,7 @@ pub struct SensorsSection {
     pub current: CurrentSection,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct DisplacementSection {
     pub carrier_hz: f64,
@@ -198,7 +210,7 @@ pub struct DisplacementSection {
     pub range_m: f64,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum VelocityKind {
     /// Moving coil in a field gradient: direct, but picks up vibration.
@@ -207,7 +219,7 @@ pub enum VelocityKind {
     Differentiated,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct VelocitySection {
     pub kind: VelocityKind,
@@ -220,7 +232,7 @@ pub struct VelocitySection {
     pub range_m_s: f64,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct CurrentSection {
     pub gain: f64,
@@ -233,14 +245,14 @@ pub struct CurrentSection {
 }
 
 /// Which column of Table 1 the design uses.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum AmplifierPolarity {
     Positive,
     Bipolar,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSection {
     pub rate_hz: f64,

@@ -5,7 +5,7 @@
 use crate::launch::CHILDREN;
 use anyhow::bail;
 use maglev::rigs::Rig;
-use maglev::spec::{parse_quantity, Dimension};
+use maglev::spec::{format_quantity, parse_quantity, Dimension};
 use maglev_bus::ctl::{kind, CtlRequest};
 
 /// The usage line, for errors.
@@ -36,6 +36,30 @@ pub fn parse(words: &[String]) -> anyhow::Result<CtlRequest> {
         [] => bail!("no command given; usage: {USAGE}"),
         _ => bail!("unknown command '{}'; usage: {USAGE}", w.join(" ")),
     })
+}
+
+/// The words [`parse`] reads as `req`, for a request it makes; `None`
+/// for one it cannot (an unknown kind or process number).
+pub fn words(req: &CtlRequest) -> Option<Vec<String>> {
+    let w = match req.kind {
+        kind::STATUS if req.target == 1 => vec!["status".to_string(), "--json".to_string()],
+        kind::STATUS => vec!["status".to_string()],
+        kind::STOP => vec!["stop".to_string()],
+        kind::SETPOINT => vec![
+            "setpoint".to_string(),
+            format_quantity(req.value, Dimension::Length),
+        ],
+        kind::FORCE => vec![
+            "force".to_string(),
+            format_quantity(req.value, Dimension::Force),
+        ],
+        kind::RESTART => vec![
+            "restart".to_string(),
+            CHILDREN.get(req.target as usize)?.to_string(),
+        ],
+        _ => return None,
+    };
+    Some(w)
 }
 
 /// What an accepted request changes.

@@ -88,6 +88,16 @@ impl Axis {
         })
     }
 
+    /// The `--set` text of this axis: [`Axis::parse`] reads it back to
+    /// the same values.
+    pub fn spec(&self) -> String {
+        let values = match &self.values {
+            Values::List(v) => v.iter().map(|x| show(*x)).collect::<Vec<_>>().join(","),
+            Values::Range { lo, hi, points } => format!("{}..{}x{points}", show(*lo), show(*hi)),
+        };
+        format!("{}={values}", self.path)
+    }
+
     /// The grid's values of this path.
     fn grid(&self) -> Vec<f64> {
         match &self.values {

@@ -48,7 +48,7 @@ pub use sim::{BearingSim, EndForces};
 
 use crate::rig::RigError;
 use crate::rigs::design_check::{check_finite, Figure};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// The built-in rig's name, for `--rig bearing`.
 pub const BUILT_IN_NAME: &str = "bearing";
@@ -65,7 +65,7 @@ pub fn rpm_to_rad_s(rpm: f64) -> f64 {
     rpm * std::f64::consts::PI / 30.0
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct BearingRig {
     pub rig: RigHeader,
@@ -80,7 +80,7 @@ pub struct BearingRig {
     pub disturbance: Vec<DisturbanceStep>,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RigHeader {
     pub name: String,
@@ -88,13 +88,13 @@ pub struct RigHeader {
 }
 
 /// Only one kind: the field is there so that a rig file says what it is.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum BearingKind {
     Bearing,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RotorSection {
     pub mass_kg: f64,
@@ -110,7 +110,7 @@ pub struct RotorSection {
 }
 
 /// Steady forces and currents are `[left, right]`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct MagnetsSection {
     pub nominal_gap_m: f64,
@@ -125,14 +125,14 @@ pub struct MagnetsSection {
     pub side_current_a: [f64; 2],
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct AmplifierSection {
     /// Each coil's terminal voltage is limited to ±supply_v.
     pub supply_v: f64,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TouchdownSection {
     /// Largest gap deviation of any axis, either way.
@@ -140,7 +140,7 @@ pub struct TouchdownSection {
 }
 
 /// Exactly one of `rpm` and `profile`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SpinSection {
     #[serde(default)]
@@ -151,7 +151,7 @@ pub struct SpinSection {
     pub profile: Option<Vec<[f64; 2]>>,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SimulationSection {
     pub control_rate_hz: f64,
@@ -162,7 +162,7 @@ pub struct SimulationSection {
 }
 
 /// The force law the simulation uses.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum MagnetModel {
     /// `f = k (i/g)²`: the physics.
@@ -175,7 +175,7 @@ pub enum MagnetModel {
     Linearised,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum End {
     Left,
@@ -183,7 +183,7 @@ pub enum End {
 }
 
 /// A step of force at one bearing end, active from `at_s` until `until_s`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct DisturbanceStep {
     pub end: End,

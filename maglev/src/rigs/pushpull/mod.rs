@@ -23,12 +23,12 @@ use rand::Rng;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 pub const BUILT_IN_TEXT: &str = include_str!("../../../../rigs/pushpull.toml");
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PushPullRig {
     pub rig: RigSection,
@@ -39,7 +39,7 @@ pub struct PushPullRig {
     pub tuning: TuningSection,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RotorSection {
     pub mass_kg: f64,
@@ -52,14 +52,14 @@ pub struct RotorSection {
     pub internal_step_s: f64,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct CurrentAmplifierSection {
     pub bandwidth_hz: f64,
     pub max_current_a: f64,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct DisplacementSensorSection {
     pub rate_hz: f64,
@@ -72,7 +72,7 @@ pub struct DisplacementSensorSection {
     pub range_m: f64,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PdSection {
     pub rate_hz: f64,
@@ -81,7 +81,7 @@ pub struct PdSection {
     pub derivative_filter_hz: f64,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TuningSection {
     pub calibration_s: f64,
