@@ -65,9 +65,9 @@ pub struct RigFile {
     pub supervision: SupervisionSection,
 }
 
-/// `[supervision]` as TOML, field by field: the section's own type is
-/// read-only, and the rig-file round-trip test fails if a field is
-/// missing here.
+/// `[supervision]` as TOML, field by field, so that the section's type
+/// needs no Serialize of its own; the rig-file round-trip property test
+/// (maglev/tests/parsers.rs) fails if a field is missing here.
 fn supervision_toml<S: Serializer>(v: &SupervisionSection, s: S) -> Result<S::Ok, S::Error> {
     use serde::ser::SerializeStruct;
     let mut t = s.serialize_struct("SupervisionSection", 3)?;

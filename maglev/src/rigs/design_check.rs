@@ -29,7 +29,8 @@ pub fn check_finite(origin: &str, figures: &[Figure]) -> Result<(), RigError> {
     }
 }
 
-/// A limit of what the amplifier can produce, as its rig file names it.
+/// A limit of what the amplifier can produce, and how a message names it
+/// (the rig-file field it is, or what it is made of).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limit {
     pub field: &'static str,
