@@ -2,7 +2,7 @@
 //! runs. Unknown fields and non-physical values are refused with the field's
 //! name, so that a typo never runs a rig with a default in its place.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// The suspension rig file that ships with the project (built-in
@@ -48,7 +48,7 @@ impl RigError {
     }
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RigFile {
     pub rig: RigSection,
@@ -66,11 +66,11 @@ pub struct RigFile {
 }
 
 /// Restart policy: a child that exits, or whose samples stop advancing for
-/// `stall_ms` while its inputs arrive, is restarted after `backoff_ms`
-/// (doubling with each restart of that child, back to `backoff_ms` once
-/// it has run healthy for `healthy_s`); a child that fails more than
-/// `max_restarts` times within `restart_window_s` stops the run.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+/// `stall_ms` while its inputs arrive, is restarted at once if it had run
+/// healthy for `healthy_s`, else after `backoff_ms` doubling with each
+/// failure since; a child that fails more than `max_restarts` times
+/// within `restart_window_s` stops the run.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct SupervisionSection {
     /// Longer than the host's own stalls (up to about 130 ms on these VMs),
@@ -98,21 +98,21 @@ impl Default for SupervisionSection {
 
 /// SCHED_FIFO priority of the children's loops and the cores they use:
 /// the plant on the first, sensor and controller on the second.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RealtimeSection {
     pub priority: i32,
     pub cores: Vec<usize>,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RigSection {
     pub name: String,
     pub kind: RigKind,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum RigKind {
     /// Rig 1: DC electromagnet suspension (seed 000).
@@ -145,7 +145,7 @@ impl RigKind {
     }
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct MagnetSection {
     pub mass_kg: f64,
@@ -156,7 +156,7 @@ pub struct MagnetSection {
     pub gravity_m_s2: f64,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct MechanicsSection {
     pub rest_gap_m: f64,
@@ -164,7 +164,7 @@ pub struct MechanicsSection {
     pub internal_step_s: f64,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum AmplifierKind {
     /// Switches the supply on for the duty cycle, freewheels for the rest.
@@ -173,7 +173,7 @@ pub enum AmplifierKind {
     Averaged,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct AmplifierSection {
     pub kind: AmplifierKind,
@@ -184,7 +184,7 @@ pub struct AmplifierSection {
     pub watchdog_periods: u32,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SensorsSection {
     pub rate_hz: f64,
@@ -194,7 +194,7 @@ pub struct SensorsSection {
     pub current: CurrentSection,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct DisplacementSection {
     pub carrier_hz: f64,
@@ -206,7 +206,7 @@ pub struct DisplacementSection {
     pub range_m: f64,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum VelocityKind {
     /// Moving coil in a field gradient: direct, but picks up vibration.
@@ -215,7 +215,7 @@ pub enum VelocityKind {
     Differentiated,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct VelocitySection {
     pub kind: VelocityKind,
@@ -228,7 +228,7 @@ pub struct VelocitySection {
     pub range_m_s: f64,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct CurrentSection {
     pub gain: f64,
@@ -241,14 +241,14 @@ pub struct CurrentSection {
 }
 
 /// Which column of Table 1 the design uses.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum AmplifierPolarity {
     Positive,
     Bipolar,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSection {
     pub rate_hz: f64,
@@ -265,6 +265,7 @@ impl RigFile {
             message: e.to_string(),
         })?;
         rig.validate(origin)?;
+        crate::suspension::Design::check(&rig, origin)?;
         Ok(rig)
     }
 

@@ -47,7 +47,8 @@ pub use samples::{BearingCommand, BearingMeasurement, BearingState};
 pub use sim::{BearingSim, EndForces};
 
 use crate::rig::RigError;
-use serde::Deserialize;
+use crate::rigs::design_check::{check_finite, Figure};
+use serde::{Deserialize, Serialize};
 
 /// The built-in rig's name, for `--rig bearing`.
 pub const BUILT_IN_NAME: &str = "bearing";
@@ -64,7 +65,7 @@ pub fn rpm_to_rad_s(rpm: f64) -> f64 {
     rpm * std::f64::consts::PI / 30.0
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct BearingRig {
     pub rig: RigHeader,
@@ -79,7 +80,7 @@ pub struct BearingRig {
     pub disturbance: Vec<DisturbanceStep>,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RigHeader {
     pub name: String,
@@ -87,13 +88,13 @@ pub struct RigHeader {
 }
 
 /// Only one kind: the field is there so that a rig file says what it is.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum BearingKind {
     Bearing,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RotorSection {
     pub mass_kg: f64,
@@ -109,7 +110,7 @@ pub struct RotorSection {
 }
 
 /// Steady forces and currents are `[left, right]`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct MagnetsSection {
     pub nominal_gap_m: f64,
@@ -124,14 +125,14 @@ pub struct MagnetsSection {
     pub side_current_a: [f64; 2],
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct AmplifierSection {
     /// Each coil's terminal voltage is limited to ±supply_v.
     pub supply_v: f64,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TouchdownSection {
     /// Largest gap deviation of any axis, either way.
@@ -139,7 +140,7 @@ pub struct TouchdownSection {
 }
 
 /// Exactly one of `rpm` and `profile`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SpinSection {
     #[serde(default)]
@@ -150,7 +151,7 @@ pub struct SpinSection {
     pub profile: Option<Vec<[f64; 2]>>,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SimulationSection {
     pub control_rate_hz: f64,
@@ -161,7 +162,7 @@ pub struct SimulationSection {
 }
 
 /// The force law the simulation uses.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum MagnetModel {
     /// `f = k (i/g)²`: the physics.
@@ -174,7 +175,7 @@ pub enum MagnetModel {
     Linearised,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum End {
     Left,
@@ -182,7 +183,7 @@ pub enum End {
 }
 
 /// A step of force at one bearing end, active from `at_s` until `until_s`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct DisturbanceStep {
     pub end: End,
@@ -271,6 +272,11 @@ impl BearingParams {
     /// Jx / (Jy (ll + lr)): the gyroscopic coupling per rad/s of spin (eq. 3.1's A3).
     pub fn gyro_coefficient(&self) -> f64 {
         self.jx / (self.jy * (self.ll + self.lr))
+    }
+
+    /// The largest steady coil voltage R I, V: what the supply must exceed.
+    pub fn largest_steady_voltage(&self) -> f64 {
+        self.resistance * self.current.iter().fold(0.0f64, |a, &b| a.max(b))
     }
 
     /// The weight's share at each end, `[left, right]`, N.
@@ -389,9 +395,10 @@ impl BearingRig {
                 ),
             ));
         }
+        let p = self.params();
+        self.check_figures(origin, &p)?;
         // The operating point must be an equilibrium of the weight; the
         // trim force that makes it exact is kept small.
-        let p = self.params();
         let share = p.weight_share();
         for (end, &share_end) in share.iter().enumerate() {
             let carried = p.force[end] - p.force[end + 4];
@@ -411,8 +418,7 @@ impl BearingRig {
                 ));
             }
         }
-        if self.amplifier.supply_v <= p.resistance * p.current.iter().fold(0.0f64, |a, &b| a.max(b))
-        {
+        if self.amplifier.supply_v <= p.largest_steady_voltage() {
             return Err(invalid(
                 "amplifier.supply_v",
                 self.amplifier.supply_v,
@@ -523,6 +529,46 @@ impl BearingRig {
             }
         }
         Ok(())
+    }
+}
+
+impl BearingRig {
+    /// Refuses a rig whose derived figures are not finite: the weight's
+    /// shares, the coils' steady voltages, each axis's linearised
+    /// stiffness and current gain, the rotor's compliance and gyroscopic
+    /// coupling (the linear model's entries, so its poles).
+    fn check_figures(&self, origin: &str, p: &BearingParams) -> Result<(), RigError> {
+        let [share_l, share_r] = p.weight_share();
+        let [[g11, g12], [_, g22]] = p.compliance();
+        let figure = |name, value| Figure { name, value };
+        let largest = |f: &dyn Fn(usize) -> f64| (0..4).map(f).fold(0.0f64, |a, b| a.max(b.abs()));
+        check_finite(
+            origin,
+            &[
+                figure("the weight's share at the left end (N)", share_l),
+                figure("the weight's share at the right end (N)", share_r),
+                figure(
+                    "the largest steady coil voltage R I (V)",
+                    p.largest_steady_voltage(),
+                ),
+                figure(
+                    "the largest position stiffness 2 (F_p + F_o) / W (N/m)",
+                    largest(&|a| p.position_stiffness(a)),
+                ),
+                figure(
+                    "the largest current gain 2 (F_p/I_p + F_o/I_o) (N/A)",
+                    largest(&|a| p.current_gain(a)),
+                ),
+                figure("the compliance 1/m + ll^2/Jy (1/kg)", g11),
+                figure("the compliance 1/m - ll lr/Jy (1/kg)", g12),
+                figure("the compliance 1/m + lr^2/Jy (1/kg)", g22),
+                figure(
+                    "the gyroscopic coupling Jx / (Jy (ll + lr)) (1/m)",
+                    p.gyro_coefficient(),
+                ),
+                figure("R/L (the coils' pole, 1/s)", p.resistance / p.inductance),
+            ],
+        )
     }
 }
 
