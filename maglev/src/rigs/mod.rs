@@ -293,6 +293,9 @@ pub trait Rig: Clone + Debug + Send + 'static {
     /// The same from a recorded row of [`Rig::COLUMNS`] (a recording's
     /// row, whose command may be missing).
     fn row_tracking(&self, row: &[f64]) -> Tracking;
+
+    /// Back after a fault: the position within this of its reference (m).
+    fn recovery_band_m(&self) -> f64;
 }
 
 /// The plant side of one tick: commands arrive, the state is published,

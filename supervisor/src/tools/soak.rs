@@ -1,7 +1,8 @@
 //! `supervisor soak`: a real-time run in which a random child is killed
 //! (SIGKILL) at seeded random times, and what it takes the stack to come
-//! back. Per kill: the time until the position is back within
-//! [`BAND_M`] of its reference and stays there for [`HOLD_S`]; over the
+//! back. Per kill: the time until the position is back within the rig's
+//! recovery band of its reference (the suspension: 0.3 mm) and stays there
+//! for [`HOLD_S`]; over the
 //! run: the children the supervisor killed itself (healthy ones it
 //! blamed; there must be none), the touches of a stop the rig must never
 //! reach (the suspension's magnet face), and the files the stack left.
@@ -16,10 +17,11 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use std::path::PathBuf;
 
-/// Back: within this of the reference (m)...
-pub const BAND_M: f64 = 0.3e-3;
-/// ... for this long without a break (s).
+/// Back: within the rig's band of the reference for this long without a
+/// break (s).
 pub const HOLD_S: f64 = 0.25;
+/// The error a rig held before a kill is its mean over this long (s).
+pub const BEFORE_S: f64 = 0.2;
 /// Rows further apart than this are a break (the plant was down).
 const ROW_GAP_S: f64 = 0.05;
 /// The goal for the recovery time's p99 (s).
@@ -93,13 +95,21 @@ pub fn schedule(kills: u32, seed: u64, interval_s: (f64, f64)) -> Vec<Fault> {
 }
 
 /// Judges recoveries row by row: each kill is recovered at the first row
-/// (at or after it, before the next kill) from which the position stays
-/// within [`BAND_M`] for [`HOLD_S`]; also counts the landings on the face.
+/// (at or after it, before the next kill) from which the position's error
+/// stays within `band_m` of the error it held before the kill (its mean
+/// over [`BEFORE_S`]: none for a rig that holds its reference, the offset
+/// of a law without integral action) for [`HOLD_S`]; also counts the
+/// landings on the face.
 #[derive(Debug, Clone)]
 pub struct Recoveries {
+    band_m: f64,
     kills_s: Vec<f64>,
     /// The next kill not reached yet.
     next: usize,
+    /// The errors of the last [`BEFORE_S`], and what was held before the
+    /// kill being recovered from.
+    recent: std::collections::VecDeque<(f64, f64)>,
+    held_m: f64,
     /// The kill being recovered from, and since when the position has
     /// been within the band.
     open: Option<usize>,
@@ -114,11 +124,14 @@ pub struct Recoveries {
 }
 
 impl Recoveries {
-    pub fn new(kills_s: Vec<f64>) -> Recoveries {
+    pub fn new(band_m: f64, kills_s: Vec<f64>) -> Recoveries {
         let n = kills_s.len();
         Recoveries {
+            band_m,
             kills_s,
             next: 0,
+            recent: std::collections::VecDeque::new(),
+            held_m: 0.0,
             open: None,
             since_s: None,
             last_s: None,
@@ -135,26 +148,38 @@ impl Recoveries {
             self.face_hits += 1;
         }
         self.on_face = tr.face;
-        // A kill not recovered from before the next one stays unrecovered.
-        while self.kills_s.get(self.next).is_some_and(|k| t_s >= *k) {
-            self.open = Some(self.next);
-            self.since_s = None;
-            self.next += 1;
-        }
         let unbroken = self.last_s.is_some_and(|l| t_s - l <= ROW_GAP_S);
         self.last_s = Some(t_s);
         if tr.reference_m.is_finite() {
             self.reference = Some((t_s, tr.reference_m));
         }
-        let reference = match self.reference {
-            Some((at, r)) if t_s - at <= ROW_GAP_S => r,
+        // A row whose command came late is judged by the reference before
+        // it; NaN (no command for a while) is outside.
+        let error = match self.reference {
+            Some((at, r)) if t_s - at <= ROW_GAP_S => tr.position_m - r,
             _ => f64::NAN,
         };
+        // A kill not recovered from before the next one stays unrecovered.
+        while self.kills_s.get(self.next).is_some_and(|k| t_s >= *k) {
+            // After an unrecovered kill, what was held before that one.
+            if self.open.is_none() && !self.recent.is_empty() {
+                let sum: f64 = self.recent.iter().map(|(_, e)| e).sum();
+                self.held_m = sum / self.recent.len() as f64;
+            }
+            self.open = Some(self.next);
+            self.since_s = None;
+            self.next += 1;
+        }
+        if error.is_finite() {
+            self.recent.push_back((t_s, error));
+        }
+        while self.recent.front().is_some_and(|(t, _)| t_s - t > BEFORE_S) {
+            self.recent.pop_front();
+        }
         let Some(i) = self.open else {
             return;
         };
-        // NaN (no command for a while) is outside.
-        if (tr.position_m - reference).abs() <= BAND_M {
+        if (error - self.held_m).abs() <= self.band_m {
             let since = match self.since_s {
                 Some(s) if unbroken => s,
                 _ => t_s,
@@ -185,6 +210,8 @@ pub struct SoakReport {
     pub rig: String,
     pub seed: u64,
     pub duration_s: f64,
+    /// Back: within this of the reference (m).
+    pub band_m: f64,
     pub kills: Vec<Kill>,
     /// Children the supervisor killed itself, as stalled: a soak kills
     /// only with SIGKILL, so each of these was blamed wrongly.
@@ -239,7 +266,7 @@ impl SoakReport {
         let mut out = format!(
             "soak: {n} kills of the {} rig over {:.1} s (seed {})\n\
              recovered                {r} of {n} ({:.1} %)\n\
-             recovery (back within {:.1} mm for {:.2} s)  p50 {:.3} s, p99 {:.3} s, max {:.3} s; goal p99 <= {RECOVERY_GOAL_S:.1} s: {}\n\
+             recovery (back within {:.3} mm for {:.2} s)  p50 {:.3} s, p99 {:.3} s, max {:.3} s; goal p99 <= {RECOVERY_GOAL_S:.1} s: {}\n\
              healthy children killed  {}\n\
              face hits                {}\n\
              files left               {}\n\
@@ -248,7 +275,7 @@ impl SoakReport {
             self.duration_s,
             self.seed,
             100.0 * r as f64 / n.max(1) as f64,
-            BAND_M * 1e3,
+            self.band_m * 1e3,
             HOLD_S,
             self.recovery_quantile(0.5),
             p99,
@@ -270,6 +297,7 @@ impl SoakReport {
             "rig": self.rig,
             "seed": self.seed,
             "duration_s": self.duration_s,
+            "band_m": self.band_m,
             "kills": self.kills.len(),
             "recovered": self.recovered(),
             "recovery_p50_s": run::json_number(self.recovery_quantile(0.5)),
@@ -335,7 +363,8 @@ pub fn soak<R: Rig>(rig: R, args: &SoakArgs) -> anyhow::Result<SoakReport> {
         plan.supervision.max_restarts = budget;
     }
     plan.faults = faults.clone();
-    let mut judge = Recoveries::new(faults.iter().map(|f| f.at_s).collect());
+    let band_m = plan.rig.recovery_band_m();
+    let mut judge = Recoveries::new(band_m, faults.iter().map(|f| f.at_s).collect());
     let rig = plan.rig.clone();
     let mut observe = |r: &Row| {
         let values = &r.values[..r.len];
@@ -377,6 +406,7 @@ pub fn soak<R: Rig>(rig: R, args: &SoakArgs) -> anyhow::Result<SoakReport> {
         rig: plan.rig.name().to_string(),
         seed: args.seed,
         duration_s,
+        band_m,
         kills,
         supervisor_kills: supervisor_kills(&summary.events),
         face_hits: judge.face_hits,
@@ -430,7 +460,7 @@ mod tests {
                 *t += 0.001;
             }
         }
-        let mut r = Recoveries::new(vec![1.0, 3.0, 5.0]);
+        let mut r = Recoveries::new(0.3e-3, vec![1.0, 3.0, 5.0]);
         let mut t = 0.0;
         // Settled before the first kill, then it falls; back at 1.4 s,
         // 0.5 mm off from 1.5 s to 1.6 s, back for good at 1.6 s.
@@ -468,6 +498,26 @@ mod tests {
     }
 
     #[test]
+    fn a_rig_with_an_offset_is_back_when_it_holds_that_offset_again() {
+        // A law without integral action holds 27 µm off its reference.
+        let mut r = Recoveries::new(12e-6, vec![1.0]);
+        for k in 0..3000 {
+            let t = k as f64 * 1e-3;
+            let x = match t {
+                t if t < 1.0 => -27e-6,
+                t if t < 1.3 => -120e-6,
+                _ => -30e-6,
+            };
+            r.row(t, &at(x, 0.0));
+        }
+        assert!(
+            (r.recovery_s[0].unwrap() - 0.3).abs() < 2e-3,
+            "{:?}",
+            r.recovery_s
+        );
+    }
+
+    #[test]
     fn the_report_counts_unrecovered_kills_as_infinitely_long() {
         let kill = |recovery_s| Kill {
             at_s: 0.0,
@@ -478,6 +528,7 @@ mod tests {
             rig: "x".into(),
             seed: 1,
             duration_s: 1.0,
+            band_m: 0.3e-3,
             kills: (1..=99).map(|i| kill(Some(i as f64 * 0.01))).collect(),
             supervisor_kills: vec![],
             face_hits: 0,

@@ -188,6 +188,11 @@ impl Rig for BearingRig {
         self.track(&s.gaps_m)
     }
 
+    /// A tenth of the retainer bearings' clearance (25 µm).
+    fn recovery_band_m(&self) -> f64 {
+        0.1 * self.touchdown.clearance_m
+    }
+
     fn row_tracking(&self, row: &[f64]) -> Tracking {
         self.track(&["g_l1_m", "g_r1_m", "g_l3_m", "g_r3_m"].map(|c| value::<Self>(row, c)))
     }

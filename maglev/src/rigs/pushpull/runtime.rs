@@ -203,6 +203,11 @@ impl Rig for PushPullRig {
         self.track(s.x_m, c.reference_m)
     }
 
+    /// A tenth of the way to the touch-down bearings (12 µm).
+    fn recovery_band_m(&self) -> f64 {
+        0.1 * self.rotor.touchdown_m
+    }
+
     fn row_tracking(&self, row: &[f64]) -> Tracking {
         self.track(value::<Self>(row, "x_m"), value::<Self>(row, "reference_m"))
     }

@@ -189,6 +189,11 @@ impl Rig for RigFile {
         self.track(s.gap_m, c.reference_m)
     }
 
+    /// 5 % of the nominal gap: 0.3 mm of 6 mm.
+    fn recovery_band_m(&self) -> f64 {
+        0.05 * self.magnet.nominal_gap_m
+    }
+
     fn row_tracking(&self, row: &[f64]) -> Tracking {
         self.track(
             value::<Self>(row, "gap_m"),
