@@ -114,10 +114,9 @@ pub fn leftovers(stack: &StackName) -> Vec<PathBuf> {
     found
 }
 
-/// Mode of [`ROOT_BASE`] when this creates it: every user may look up the
-/// stacks in it (and get "permission denied" for another user's), only its
-/// owner may add one.
-const BASE_MODE: u32 = 0o755;
+/// Mode of [`ROOT_BASE`] when this creates it, as `/tmp`'s: every user
+/// may add a stack to it, and only a stack's owner may remove or rename it.
+const BASE_MODE: u32 = 0o1777;
 /// Mode of a stack's root and of its directories: the owner's only.
 const DIR_MODE: u32 = 0o700;
 /// The directories iceoryx2 would create group-readable (0750, 0755) under
@@ -127,7 +126,10 @@ const SUBDIRS: [&str; 2] = ["nodes", "services"];
 /// Creates `stack`'s root and the directories iceoryx2 puts in it, mode
 /// 0700, before its first node: iceoryx2 0.10 creates them 0750 and 0755
 /// (by `chmod` after `mkdir`, so the umask does not help), and keeps
-/// existing ones as they are. [`ROOT_BASE`] is made 0755 if missing.
+/// existing ones as they are. [`ROOT_BASE`] is made 1777 if missing. A
+/// root that is not a directory of this user's (a link, or another
+/// user's) is refused: the stack's files would sit where another user
+/// could reach them.
 pub fn prepare_root(stack: &StackName) -> std::io::Result<()> {
     use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
     let make = |path: &Path, mode: u32| -> std::io::Result<()> {
@@ -141,6 +143,27 @@ pub fn prepare_root(stack: &StackName) -> std::io::Result<()> {
     make(Path::new(ROOT_BASE), BASE_MODE)?;
     let root = stack.root_path();
     make(&root, DIR_MODE)?;
+    {
+        use std::os::unix::fs::MetadataExt;
+        let meta = root.symlink_metadata()?;
+        // SAFETY: geteuid has no preconditions and cannot fail.
+        let me = unsafe { libc::geteuid() };
+        if !meta.is_dir() || meta.uid() != me {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::PermissionDenied,
+                format!(
+                    "{} is not a directory of this user's (uid {me}; it is {} of uid {})",
+                    root.display(),
+                    if meta.is_dir() {
+                        "a directory"
+                    } else {
+                        "no directory"
+                    },
+                    meta.uid()
+                ),
+            ));
+        }
+    }
     for sub in SUBDIRS {
         make(&root.join(sub), DIR_MODE)?;
     }

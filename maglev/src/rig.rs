@@ -80,7 +80,10 @@ pub struct SupervisionSection {
     pub max_restarts: u32,
     pub restart_window_s: f64,
     pub backoff_ms: f64,
-    /// Running this long without a fault resets a child's backoff.
+    /// Running this long without a fault resets a child's backoff: a
+    /// child that fails later than this is no crash loop, and a longer
+    /// time doubles the backoff of a child killed twice by chance (a soak
+    /// with 10 s: recovery p99 3.5 s, docs/timing.md).
     pub healthy_s: f64,
 }
 
@@ -91,7 +94,7 @@ impl Default for SupervisionSection {
             max_restarts: 3,
             restart_window_s: 60.0,
             backoff_ms: 100.0,
-            healthy_s: 10.0,
+            healthy_s: 2.0,
         }
     }
 }

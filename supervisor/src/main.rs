@@ -193,16 +193,16 @@ enum Cmd {
         #[arg(long, default_value = "suspension")]
         rig: String,
         /// Stack name.
-        #[arg(long, default_value = "soak")]
+        #[arg(long, default_value = "soak", allow_hyphen_values = true)]
         name: String,
         /// How many kills.
-        #[arg(long, default_value_t = 100)]
+        #[arg(long, default_value_t = 100, allow_hyphen_values = true)]
         kills: u32,
         /// Seed of the kills' times and victims.
-        #[arg(long, default_value_t = 1)]
+        #[arg(long, default_value_t = 1, allow_hyphen_values = true)]
         seed: u64,
         /// Seconds between kills, LO..HI (drawn uniformly).
-        #[arg(long, default_value = "4..6")]
+        #[arg(long, default_value = "4..6", allow_hyphen_values = true)]
         interval: String,
         /// Real-time setup of the children: off, warn or strict.
         #[arg(long, default_value = "warn")]
@@ -286,7 +286,7 @@ enum Cmd {
     },
 }
 
-/// `supervisor run` on whichever rig the rig file describes.
+/// `supervisor soak` on whichever rig the rig file describes.
 struct SoakCommand(supervisor::soak::SoakArgs);
 
 impl RigVisitor for SoakCommand {
@@ -297,6 +297,7 @@ impl RigVisitor for SoakCommand {
     }
 }
 
+/// `supervisor run` on whichever rig the rig file describes.
 struct RunCommand {
     args: run::RunArgs,
     daemon: bool,

@@ -127,6 +127,9 @@ pub struct ChildProc {
     pub restarts: u32,
     /// Spawned again and its `READY` not seen yet.
     awaiting_ready: bool,
+    /// Which process of its slot this is: its stdout lines carry it, so
+    /// that a predecessor's late line is not taken for its own.
+    generation: u64,
     /// Its exit was reported by [`Children::next_exited`].
     reported: bool,
 }
@@ -156,20 +159,28 @@ pub struct Children {
     pub procs: Vec<ChildProc>,
     dir: PathBuf,
     cfg: ChildConfig,
-    lines_tx: Sender<(usize, String)>,
-    lines: Receiver<(usize, String)>,
+    lines_tx: Sender<Line>,
+    lines: Receiver<Line>,
+    /// Processes killed when they were replaced, reaped later.
+    dying: Vec<Child>,
+    spawned: u64,
 }
+
+/// A line of a child's stdout: its slot, its generation, the line.
+type Line = (usize, u64, String);
 
 impl Children {
     /// Starts all three and waits until each has printed READY.
     pub fn start(dir: &Path, cfg: &ChildConfig, timeout: Duration) -> anyhow::Result<Children> {
-        let (lines_tx, lines) = channel::bounded::<(usize, String)>(LINES_BOUND);
+        let (lines_tx, lines) = channel::bounded::<Line>(LINES_BOUND);
         let mut children = Children {
             procs: Vec::new(),
             dir: dir.to_path_buf(),
             cfg: cfg.clone(),
             lines_tx,
             lines,
+            dying: Vec::new(),
+            spawned: 0,
         };
         for idx in 0..CHILDREN.len() {
             let p = children.spawn(idx)?;
@@ -180,7 +191,9 @@ impl Children {
     }
 
     /// Starts child `idx` (its command line from the config).
-    fn spawn(&self, idx: usize) -> anyhow::Result<ChildProc> {
+    fn spawn(&mut self, idx: usize) -> anyhow::Result<ChildProc> {
+        self.spawned += 1;
+        let generation = self.spawned;
         let name = CHILDREN[idx];
         let cfg = &self.cfg;
         let mut cmd = Command::new(self.dir.join(name));
@@ -224,7 +237,7 @@ impl Children {
                 // child never writes into a closed pipe; never wait on a
                 // full channel (see LINES_BOUND), so it never blocks either.
                 for line in BufReader::new(out).lines().map_while(Result::ok) {
-                    let _ = tx.try_send((idx, line));
+                    let _ = tx.try_send((idx, generation, line));
                 }
             });
         }
@@ -237,6 +250,7 @@ impl Children {
             status: None,
             restarts: 0,
             awaiting_ready: false,
+            generation,
             reported: false,
         })
     }
@@ -261,7 +275,7 @@ impl Children {
                 }
             }
             match self.lines.recv_timeout(left.min(Duration::from_millis(50))) {
-                Ok((idx, line)) if line.trim() == READY_LINE => ready[idx] = true,
+                Ok((idx, _, line)) if line.trim() == READY_LINE => ready[idx] = true,
                 Ok(_) => {}
                 Err(RecvTimeoutError::Timeout) if left.is_zero() => {
                     let late: Vec<&str> = CHILDREN
@@ -281,35 +295,43 @@ impl Children {
     /// Replaces child `idx` (dead, or killed here if it is not) with a new
     /// one, without waiting for it: [`Children::poll_started`] starts it
     /// once it is ready, so that the caller goes on watching the others.
+    /// A live predecessor is killed and reaped later, without waiting for
+    /// its teardown.
     pub fn respawn(&mut self, idx: usize) -> anyhow::Result<()> {
-        {
-            let old = &mut self.procs[idx];
-            if old.status.is_none() {
-                let _ = old.child.kill();
-                old.status = old.child.wait().ok();
-            }
-        }
         let restarts = self.procs[idx].restarts + 1;
         let mut fresh = self.spawn(idx)?;
         fresh.restarts = restarts;
         fresh.awaiting_ready = true;
-        self.procs[idx] = fresh;
+        let mut old = std::mem::replace(&mut self.procs[idx], fresh);
+        if old.status.is_none() {
+            let _ = old.child.kill();
+            self.dying.push(old.child);
+        }
         Ok(())
     }
 
     /// Sends `START <epoch_ns>` to every respawned child that has printed
     /// `READY` since; says which were started.
-    pub fn poll_started(&mut self, epoch_ns: u64) -> anyhow::Result<[bool; 3]> {
+    /// One that cannot be sent its start (it died meanwhile) is killed:
+    /// its exit is then reported as that child's fault.
+    pub fn poll_started(&mut self, epoch_ns: u64) -> [bool; 3] {
         let mut started = [false; 3];
-        while let Ok((idx, line)) = self.lines.try_recv() {
+        while let Ok((idx, generation, line)) = self.lines.try_recv() {
             let p = &mut self.procs[idx];
-            if p.awaiting_ready && p.status.is_none() && line.trim() == READY_LINE {
+            if p.awaiting_ready
+                && p.generation == generation
+                && p.status.is_none()
+                && line.trim() == READY_LINE
+            {
                 p.awaiting_ready = false;
-                self.send_start(idx, epoch_ns)?;
-                started[idx] = true;
+                if self.send_start(idx, epoch_ns).is_ok() {
+                    started[idx] = true;
+                } else {
+                    self.kill(idx);
+                }
             }
         }
-        Ok(started)
+        started
     }
 
     fn send_start(&mut self, idx: usize, epoch_ns: u64) -> anyhow::Result<()> {
@@ -344,6 +366,8 @@ impl Children {
 
     /// A child that exited and was not reported yet, with its status.
     pub fn next_exited(&mut self) -> Option<(usize, String)> {
+        self.dying
+            .retain_mut(|c| !matches!(c.try_wait(), Ok(Some(_)) | Err(_)));
         for (idx, p) in self.procs.iter_mut().enumerate() {
             Self::reap(p);
             if let (Some(st), false) = (p.status, p.reported) {
@@ -372,8 +396,10 @@ impl Children {
     }
 
     /// Waits up to `grace` for all to exit by themselves, then SIGTERM,
-    /// then SIGKILL. Returns the children that did not exit cleanly.
-    pub fn stop(&mut self, grace: Duration) -> Vec<String> {
+    /// then SIGKILL. Returns the children that did not exit cleanly, but
+    /// for those `restarting` at the end (dead, or not started yet: how
+    /// they end is no fault).
+    pub fn stop(&mut self, grace: Duration, restarting: [bool; 3]) -> Vec<String> {
         let mut problems = Vec::new();
         let deadline = Instant::now() + grace;
         for p in &mut self.procs {
@@ -407,7 +433,7 @@ impl Children {
                 break;
             }
         }
-        for p in &mut self.procs {
+        for (p, _) in self.procs.iter().zip(restarting).filter(|(_, r)| !r) {
             match p.status {
                 Some(st) if st.success() => {}
                 Some(st) => problems.push(format!("{} ended with {st}", p.name)),
@@ -420,6 +446,9 @@ impl Children {
 
 impl Drop for Children {
     fn drop(&mut self) {
+        for c in &mut self.dying {
+            let _ = c.wait();
+        }
         for p in &mut self.procs {
             if p.status.is_none() {
                 let _ = p.child.kill();

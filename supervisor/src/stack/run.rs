@@ -116,6 +116,9 @@ fn log_events(events: &[Event], logged: &mut usize) {
 /// yielding: longer than the children's work of a tick.
 pub const LOCKSTEP_SPIN: Duration = Duration::from_micros(200);
 
+/// The supervisor's loop in real time, which sends the drive: 1 kHz.
+pub const REALTIME_DRIVE_PERIOD_NS: u64 = 1_000_000;
+
 /// How long one lock-step tick may take before the run is declared stalled.
 pub const LOCKSTEP_STALL: Duration = Duration::from_secs(10);
 
@@ -153,8 +156,14 @@ pub struct Fault {
 pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
     let stack = StackName::new(&args.name)?;
     let kind = R::KIND.as_str();
-    // A profile faster than half the sample rate would be seen as another.
-    let rate_hz = 1.0 / rig.period_s();
+    // A profile faster than half the rate it is sampled at would be seen
+    // as another: the rig's rate in lock-step and sim, the drive's 1 kHz
+    // (the supervisor's loop) in real time.
+    let rig_rate_hz = 1.0 / rig.period_s();
+    let rate_hz = match args.clock {
+        RunClock::Realtime => rig_rate_hz.min(1e9 / REALTIME_DRIVE_PERIOD_NS as f64),
+        RunClock::Lockstep | RunClock::Sim => rig_rate_hz,
+    };
     let reference = match (&args.reference, rig.reference_range()) {
         (Some(_), None) => bail!(
             "--reference: the {kind} rig takes no reference (its controller's reference is its own)"
@@ -893,7 +902,7 @@ fn run_inner<R: Rig>(
     // was sent.
     let start_respawned =
         |children: &mut Children, watch: &mut Watch, epoch: u64| -> anyhow::Result<()> {
-            for (idx, started) in children.poll_started(epoch)?.into_iter().enumerate() {
+            for (idx, started) in children.poll_started(epoch).into_iter().enumerate() {
                 if !started {
                     continue;
                 }
@@ -904,6 +913,7 @@ fn run_inner<R: Rig>(
             }
             Ok(())
         };
+    let mut down_at_end = [false; 3];
     let outcome: anyhow::Result<()> = (|| {
         match child_clock {
             ClockMode::Lockstep => {
@@ -978,7 +988,7 @@ fn run_inner<R: Rig>(
                 // Leave the children time to enter their loops before tick 0.
                 let epoch = monotonic_ns() + 100_000_000;
                 children.start_run(epoch)?;
-                let mut rate = FixedRate::new(epoch, 1_000_000, 0)?;
+                let mut rate = FixedRate::new(epoch, REALTIME_DRIVE_PERIOD_NS, 0)?;
                 let mut last_check = Instant::now();
                 let mut watch = Watch::new(plan.supervision.clone(), epoch, monotonic_ns());
                 let supervision = &plan.supervision;
@@ -1088,6 +1098,7 @@ fn run_inner<R: Rig>(
                     Ok(())
                 })();
                 summary.overruns = rate.overruns();
+                down_at_end = watch.restarting();
                 summary.events = std::mem::take(&mut watch.events);
                 result?;
             }
@@ -1096,7 +1107,7 @@ fn run_inner<R: Rig>(
     })();
     // Stop: tell everyone, give them a moment, then make sure.
     let _ = drives.send(&drive(plan, u64::MAX, true, &console.overrides));
-    summary.problems = children.stop(Duration::from_secs(2));
+    summary.problems = children.stop(Duration::from_secs(2), down_at_end);
     let _ = collect(&mut joiner, &mut summary, true);
     if child_clock == ClockMode::Realtime {
         joiner.finish(|r| recorder.row(&r));

@@ -11,9 +11,9 @@ use crate::launch::CHILDREN;
 use maglev::rig::SupervisionSection;
 use std::collections::VecDeque;
 
-/// An input whose newest sample is older than this has stopped: the
-/// child it feeds is not blamed for its own silence meanwhile. Every
-/// input arrives at 500 Hz or faster.
+/// An input whose newest sample is older than this (or than a quarter of
+/// `stall_ms`, if less) has stopped: the child it feeds is not blamed for
+/// its own silence meanwhile. Every input arrives at 500 Hz or faster.
 const INPUT_GAP_NS: u64 = 50_000_000;
 
 /// A restarted child has this long (at least; `stall_ms` if longer) from
@@ -168,11 +168,11 @@ impl Watch {
 
     /// Child `idx`, spawned after [`Action::Restart`] or
     /// [`Watch::respawned`], is ready and has been sent its start: its next
-    /// sample is its own. A new process numbers its samples afresh.
+    /// new sample is its own. A new process numbers its samples on from
+    /// the current tick, past its predecessor's last.
     pub fn started(&mut self, idx: usize) {
         if self.state[idx] == State::Spawned {
             self.state[idx] = State::Started;
-            self.last_seq[idx] = None;
         }
     }
 
@@ -184,9 +184,10 @@ impl Watch {
     /// Whether child `idx`'s input arrives: its upstream runs and its
     /// newest sample is recent.
     fn fed(&self, idx: usize, now_ns: u64) -> bool {
+        let gap_ns = INPUT_GAP_NS.min((self.policy.stall_ms * 1e6 / 4.0) as u64);
         Self::input_of(idx).is_none_or(|u| {
             matches!(self.state[u], State::Running { .. })
-                && self.last_sample_ns[u].is_some_and(|t| now_ns.saturating_sub(t) <= INPUT_GAP_NS)
+                && self.last_sample_ns[u].is_some_and(|t| now_ns.saturating_sub(t) <= gap_ns)
         })
     }
 
@@ -303,9 +304,12 @@ mod tests {
             "the first at once"
         );
         assert_eq!(w.restarting(), [false, false, true]);
-        // Queued before the new one started: its predecessor's.
-        w.saw(2, 900, 125 * MS);
+        // Queued before the new one started: its predecessor's; and once
+        // started, the predecessor's newest again is nothing new.
+        w.saw(2, 9, 25 * MS);
         w.started(2);
+        w.saw(2, 10, 30 * MS);
+        assert_eq!(w.restarting(), [false, false, true]);
         w.saw(2, 700, 200 * MS);
         let whats: Vec<&str> = w.events.iter().map(|e| e.what.as_str()).collect();
         assert_eq!(
@@ -367,7 +371,7 @@ mod tests {
         let mut w = Watch::new(three, 0, 0);
         for t in [0, 300] {
             w.exited(1, "x", t * MS).unwrap();
-            while w.next((t + 250) * MS).is_none() {}
+            assert_eq!(w.next((t + 250) * MS), Some(Action::Restart(1)));
             w.started(1);
         }
         assert!(flow(&mut w, &[0, 1, 2], 600, 11_000).is_empty());

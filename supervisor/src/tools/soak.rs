@@ -388,7 +388,7 @@ pub fn soak<R: Rig>(rig: R, args: &SoakArgs) -> anyhow::Result<SoakReport> {
             let n = summary
                 .events
                 .iter()
-                .filter(|e| e.process == *c && e.what.starts_with("restarting"))
+                .filter(|e| e.process == *c && e.what.starts_with("restarting ("))
                 .count() as u32;
             (*c, n)
         })

@@ -281,7 +281,7 @@ fn realtime_inner(
         stop: 1,
         ..Drive::default()
     })?;
-    let problems = children.stop(Duration::from_secs(2));
+    let problems = children.stop(Duration::from_secs(2), [false; 3]);
     let mut report = tuner.report;
     if lost > 0 {
         eprintln!(
