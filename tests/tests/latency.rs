@@ -20,11 +20,17 @@ fn latency(name: &str, extra: &[&str], env: &[(&str, &str)]) -> std::process::Ou
     cmd.output().expect("start supervisor")
 }
 
-fn stress_ng_running() -> bool {
+/// The pids of every stress-ng process on the machine (another load may
+/// run beside the suite: only the report's own must be gone after it).
+fn stress_ng_pids() -> Vec<String> {
     std::fs::read_dir("/proc")
         .expect("/proc")
         .flatten()
-        .any(|e| std::fs::read(e.path().join("cmdline")).is_ok_and(|c| c.starts_with(b"stress-ng")))
+        .filter(|e| {
+            std::fs::read(e.path().join("cmdline")).is_ok_and(|c| c.starts_with(b"stress-ng"))
+        })
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .collect()
 }
 
 #[test]
@@ -123,6 +129,7 @@ fn a_cpu_load_is_started_and_stopped() {
         panic!("stress-ng is not installed: .ci/run installs it (apt-get install stress-ng)");
     }
     let name = unique_name("lat-load");
+    let before = stress_ng_pids();
     let out = latency(&name, &["--load", "cpu"], &[]);
     assert!(
         out.status.success(),
@@ -130,9 +137,13 @@ fn a_cpu_load_is_started_and_stopped() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(String::from_utf8_lossy(&out.stdout).contains("baseline.cyclictest"));
+    let left: Vec<String> = stress_ng_pids()
+        .into_iter()
+        .filter(|p| !before.contains(p))
+        .collect();
     assert!(
-        !stress_ng_running(),
-        "stress-ng still runs after the report"
+        left.is_empty(),
+        "stress-ng still runs after the report: {left:?}"
     );
     assert_nothing_left(&name);
 }

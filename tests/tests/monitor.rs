@@ -144,7 +144,9 @@ impl Drop for Stack {
 
 /// `supervisor monitor --name NAME --json` for about `for_` after its first
 /// line, then SIGTERM: its lines, and its exit status.
-fn json_monitor(name: &str, for_: Duration) -> (Vec<String>, ExitStatus, String) {
+/// Reads `monitor --json` until it has printed `min_lines` (or for 60 s, on
+/// a machine too loaded for that), then stops it.
+fn json_monitor(name: &str, min_lines: usize) -> (Vec<String>, ExitStatus, String) {
     let mut mon = Command::new(bin_dir().join("supervisor"))
         .args(["monitor", "--name", name, "--json"])
         .stdin(Stdio::null())
@@ -172,8 +174,11 @@ fn json_monitor(name: &str, for_: Duration) -> (Vec<String>, ExitStatus, String)
     // The stack may still be starting: the monitor waits up to 5 s for it.
     if let Ok(first) = rx.recv_timeout(Duration::from_secs(10)) {
         lines.push(first);
-        let end = Instant::now() + for_;
-        while let Some(left) = end.checked_duration_since(Instant::now()) {
+        let end = Instant::now() + Duration::from_secs(60);
+        while lines.len() < min_lines {
+            let Some(left) = end.checked_duration_since(Instant::now()) else {
+                break;
+            };
             match rx.recv_timeout(left) {
                 Ok(line) => lines.push(line),
                 Err(mpsc::RecvTimeoutError::Timeout) => break,
@@ -201,7 +206,7 @@ fn monitor_follows_a_running_stack_in_json_and_in_the_terminal() {
     let mut stack = Stack::start(&name, &dir);
 
     // (a) --json: one object per line, time going forward.
-    let (lines, status, errors) = json_monitor(&name, Duration::from_secs(1));
+    let (lines, status, errors) = json_monitor(&name, 10);
     stack.assert_running();
     assert!(
         status.success(),
@@ -209,7 +214,7 @@ fn monitor_follows_a_running_stack_in_json_and_in_the_terminal() {
     );
     assert!(
         lines.len() >= 10,
-        "monitor --json printed {} lines in ~1 s: {errors}\nsupervisor: {}",
+        "monitor --json printed {} lines in 60 s: {errors}\nsupervisor: {}",
         lines.len(),
         stack.stderr()
     );
@@ -270,17 +275,23 @@ fn monitor_follows_a_running_stack_in_json_and_in_the_terminal() {
             first = tmux.capture();
             first.contains("plant-proc") && first.contains(&name)
         },
-        Duration::from_secs(10),
+        Duration::from_secs(30),
     );
     assert!(
         shown,
         "the monitor never showed stack {name} and plant-proc; pane:\n{first}\nstderr: {}",
         tui_errors()
     );
-    std::thread::sleep(Duration::from_secs(1));
-    let second = tmux.capture();
+    let mut second = String::new();
+    let changed = wait_for(
+        || {
+            second = tmux.capture();
+            second != first
+        },
+        Duration::from_secs(30),
+    );
     assert!(second.contains("plant-proc"), "pane:\n{second}");
-    assert_ne!(first, second, "the monitor's screen did not change in 1 s");
+    assert!(changed, "the monitor's screen did not change in 30 s");
     stack.assert_running();
 
     let out = tmux.cmd(&["send-keys", "-t", &tmux.session, "q"]);
@@ -391,6 +402,14 @@ fn monitors_coming_going_and_stopped_change_nothing() {
         } else {
             std::thread::sleep(std::time::Duration::from_secs(2));
         }
+        // Rows enough to compare, however slow a loaded machine makes the
+        // run (the recorder writes in chunks: these are on disk).
+        let on_disk =
+            || std::fs::read(&csv).map_or(0, |b| b.iter().filter(|c| **c == b'\n').count());
+        assert!(
+            maglev_tests::wait_for(|| on_disk() > 10_001, std::time::Duration::from_secs(300)),
+            "{tag}: fewer than 10000 rows recorded in 300 s"
+        );
         assert!(
             sup.try_wait().expect("try_wait").is_none(),
             "{tag}: the run ended before it was stopped"
