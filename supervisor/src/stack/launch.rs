@@ -134,6 +134,18 @@ pub struct ChildProc {
     reported: bool,
 }
 
+impl ChildProc {
+    /// Reaps it if it has exited (its pidfd readable, or waitpid without
+    /// one): its status is then in [`ChildProc::status`].
+    pub fn reap(&mut self) {
+        if self.status.is_none() && self.pidfd.as_ref().is_none_or(pidfd_exited) {
+            if let Ok(Some(st)) = self.child.try_wait() {
+                self.status = Some(st);
+            }
+        }
+    }
+}
+
 /// A descriptor of process `pid` that polls readable when it exits.
 fn pidfd_open(pid: u32) -> Option<OwnedFd> {
     // SAFETY: pidfd_open takes a pid and flags and returns a new
@@ -266,7 +278,7 @@ impl Children {
             let left = deadline.saturating_duration_since(Instant::now());
             for i in idxs {
                 let p = &mut self.procs[*i];
-                Self::reap(p);
+                p.reap();
                 if let Some(st) = p.status {
                     bail!(
                         "{} exited while starting ({st}): see its message above",
@@ -354,22 +366,12 @@ impl Children {
         Ok(())
     }
 
-    /// Reaps `p` if it has exited (its pidfd readable, or waitpid
-    /// without one).
-    fn reap(p: &mut ChildProc) {
-        if p.status.is_none() && p.pidfd.as_ref().is_none_or(pidfd_exited) {
-            if let Ok(Some(st)) = p.child.try_wait() {
-                p.status = Some(st);
-            }
-        }
-    }
-
     /// A child that exited and was not reported yet, with its status.
     pub fn next_exited(&mut self) -> Option<(usize, String)> {
         self.dying
             .retain_mut(|c| !matches!(c.try_wait(), Ok(Some(_)) | Err(_)));
         for (idx, p) in self.procs.iter_mut().enumerate() {
-            Self::reap(p);
+            p.reap();
             if let (Some(st), false) = (p.status, p.reported) {
                 p.reported = true;
                 return Some((idx, st.to_string()));
@@ -387,7 +389,7 @@ impl Children {
     /// The first child that has exited, with its status.
     pub fn first_exited(&mut self) -> Option<(&'static str, ExitStatus)> {
         for p in &mut self.procs {
-            Self::reap(p);
+            p.reap();
             if let Some(st) = p.status {
                 return Some((p.name, st));
             }
@@ -425,7 +427,7 @@ impl Children {
             };
             while Instant::now() < until && self.procs.iter().any(|p| p.status.is_none()) {
                 for p in &mut self.procs {
-                    Self::reap(p);
+                    p.reap();
                 }
                 std::thread::sleep(Duration::from_millis(5));
             }

@@ -435,7 +435,8 @@ fn telemetry<R: Rig>(
     let mut procs = [ProcInfo::default(); 3];
     for (idx, p) in children.procs.iter_mut().enumerate() {
         let pid = p.child.id();
-        let exited = p.status.is_some() || matches!(p.child.try_wait(), Ok(Some(_)));
+        p.reap();
+        let exited = p.status.is_some();
         procs[idx] = ProcInfo {
             pid,
             state: if restarting[idx] {
@@ -1084,9 +1085,7 @@ fn run_inner<R: Rig>(
                                 Action::Restart(idx) => children.respawn(idx)?,
                             }
                         }
-                        if watch.events.len() > logged {
-                            log_events(&watch.events, &mut logged);
-                        }
+                        log_events(&watch.events, &mut logged);
                         // Dead monitors (or killed children) must not keep
                         // their port slots.
                         if last_check.elapsed() > Duration::from_secs(1) {

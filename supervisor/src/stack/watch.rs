@@ -31,7 +31,22 @@ pub struct Event {
     /// Run time, s (wall clock since the run's epoch).
     pub t_s: f64,
     pub process: &'static str,
+    pub kind: EventKind,
     pub what: String,
+}
+
+/// What kind of thing an [`Event`] is, for whoever counts them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EventKind {
+    Exited,
+    /// Restarted by the policy, after a fault.
+    Restarting,
+    Recovered,
+    /// Killed by the watch: no new sample while its input arrived.
+    Stalled,
+    /// Done from outside the watch (a restart on request, an injected
+    /// fault).
+    Outside,
 }
 
 /// What the caller must do now.
@@ -92,13 +107,18 @@ impl Watch {
         }
     }
 
-    /// Records something that happened to child `idx` (also from outside,
-    /// e.g. a restart on request).
+    /// Records something done to child `idx` from outside the watch (a
+    /// restart on request, an injected fault).
     pub fn note(&mut self, now_ns: u64, idx: usize, what: String) {
+        self.event(now_ns, idx, EventKind::Outside, what);
+    }
+
+    fn event(&mut self, now_ns: u64, idx: usize, kind: EventKind, what: String) {
         let t_s = now_ns.saturating_sub(self.epoch_ns) as f64 * 1e-9;
         self.events.push(Event {
             t_s,
             process: CHILDREN[idx],
+            kind,
             what,
         });
     }
@@ -115,7 +135,12 @@ impl Watch {
         self.last_advance_ns[idx] = now_ns;
         if self.state[idx] == State::Started {
             self.state[idx] = State::Running { since_ns: now_ns };
-            self.note(now_ns, idx, format!("recovered: sample {seq}"));
+            self.event(
+                now_ns,
+                idx,
+                EventKind::Recovered,
+                format!("recovered: sample {seq}"),
+            );
         }
     }
 
@@ -128,7 +153,7 @@ impl Watch {
     /// Child `idx` exited with `status`: a fault, and a restart scheduled
     /// if the policy allows one; otherwise why the run must stop.
     pub fn exited(&mut self, idx: usize, status: &str, now_ns: u64) -> Result<(), String> {
-        self.note(now_ns, idx, format!("exited ({status})"));
+        self.event(now_ns, idx, EventKind::Exited, format!("exited ({status})"));
         let window_ns = (self.policy.restart_window_s * 1e9) as u64;
         let recent = &mut self.recent[idx];
         while recent
@@ -202,9 +227,10 @@ impl Watch {
                     self.state[idx] = State::Spawned;
                     self.last_advance_ns[idx] = now_ns;
                     let n = self.recent[idx].len();
-                    self.note(
+                    self.event(
                         now_ns,
                         idx,
+                        EventKind::Restarting,
                         format!(
                             "restarting (restart {n} of {} within {} s)",
                             self.policy.max_restarts, self.policy.restart_window_s
@@ -238,9 +264,10 @@ impl Watch {
                     State::Running { .. } => "stalled: no new sample",
                     _ => "stalled while starting: no first sample",
                 };
-                self.note(
+                self.event(
                     now_ns,
                     idx,
+                    EventKind::Stalled,
                     format!("{what} for {:.0} ms", silent as f64 * 1e-6),
                 );
                 self.last_advance_ns[idx] = now_ns;

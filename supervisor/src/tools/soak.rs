@@ -8,7 +8,7 @@
 //! reach (the suspension's magnet face), and the files the stack left.
 
 use crate::run::{self, Fault, RunArgs, RunClock, RunPlan};
-use crate::watch::Event;
+use crate::watch::{Event, EventKind};
 use anyhow::{bail, Context};
 use maglev::rigs::{Rig, Tracking};
 use maglev_bus::join::Row;
@@ -320,7 +320,7 @@ impl SoakReport {
 fn supervisor_kills(events: &[Event]) -> Vec<String> {
     events
         .iter()
-        .filter(|e| e.what.starts_with("stalled"))
+        .filter(|e| e.kind == EventKind::Stalled)
         .map(|e| format!("{:.3} s {}: {}", e.t_s, e.process, e.what))
         .collect()
 }
@@ -388,7 +388,7 @@ pub fn soak<R: Rig>(rig: R, args: &SoakArgs) -> anyhow::Result<SoakReport> {
             let n = summary
                 .events
                 .iter()
-                .filter(|e| e.process == *c && e.what.starts_with("restarting ("))
+                .filter(|e| e.process == *c && e.kind == EventKind::Restarting)
                 .count() as u32;
             (*c, n)
         })
