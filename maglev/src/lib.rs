@@ -6,6 +6,7 @@
 //! uses.
 
 pub mod analysis;
+pub mod channels;
 pub mod lti;
 pub mod record;
 pub mod rig;

@@ -19,6 +19,7 @@ pub mod suspension;
 pub use iceoryx2_bb_derive_macros::ZeroCopySend;
 pub use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
+pub use crate::channels::Channel;
 use crate::rig::{RealtimeSection, RigKind, SupervisionSection};
 use std::fmt::Debug;
 
@@ -216,6 +217,9 @@ pub trait Rig: Clone + Debug + Send + 'static {
     const SAFE_FLAG: Option<&'static str>;
     /// What a monitor draws.
     const CHARTS: &'static [Chart];
+    /// [`COLUMNS`](Rig::COLUMNS) by topic, for MCAP and live views: each
+    /// column but `t_s` in exactly one.
+    const CHANNELS: &'static [Channel];
     type State: StateSample;
     type Measurement: MeasurementSample;
     type Command: Sample;

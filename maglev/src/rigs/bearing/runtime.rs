@@ -8,8 +8,8 @@ use crate::bearing::{controller_file, BearingRig, BearingSim, ControllerRunner};
 use crate::rig::RealtimeSection;
 use crate::rig::RigKind;
 use crate::rigs::{
-    value, Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick,
-    Rig, SensorClock, StateNumbering, Topics, Tracking,
+    value, Applied, Channel, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps,
+    PlantTick, Rig, SensorClock, StateNumbering, Topics, Tracking,
 };
 
 /// A command answering a state more than this many control periods old
@@ -81,6 +81,28 @@ impl Rig for BearingRig {
             scale: 1.0,
             unit: "V",
             decimals: 2,
+        },
+    ];
+    /// The rig records no measurement of its own: its sensors read the
+    /// gaps without noise.
+    const CHANNELS: &'static [Channel] = &[
+        Channel {
+            topic: "state",
+            columns: &[
+                "g_l1_m",
+                "g_r1_m",
+                "g_l3_m",
+                "g_r3_m",
+                "i_l1_a",
+                "i_r1_a",
+                "i_l3_a",
+                "i_r3_a",
+                "touchdowns",
+            ],
+        },
+        Channel {
+            topic: "command",
+            columns: &["e_l1_v", "e_r1_v", "e_l3_v", "e_r3_v"],
         },
     ];
     type State = BearingState;

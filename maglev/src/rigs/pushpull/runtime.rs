@@ -10,8 +10,8 @@ use crate::pushpull::{
 };
 use crate::rig::RigKind;
 use crate::rigs::{
-    value, Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick,
-    Rig, SensorClock, StateNumbering, Topics, Tracking,
+    value, Applied, Channel, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps,
+    PlantTick, Rig, SensorClock, StateNumbering, Topics, Tracking,
 };
 
 /// No fresh command for this many sensor periods (2 ms) and both coils go
@@ -68,6 +68,30 @@ impl Rig for PushPullRig {
             scale: 1.0,
             unit: "A",
             decimals: 3,
+        },
+    ];
+    const CHANNELS: &'static [Channel] = &[
+        Channel {
+            topic: "state",
+            columns: &[
+                "x_m",
+                "velocity_m_s",
+                "current_p_a",
+                "current_n_a",
+                "amp_safe",
+            ],
+        },
+        Channel {
+            topic: "measurement",
+            columns: &["x_meas_m"],
+        },
+        Channel {
+            topic: "command",
+            columns: &["command_p_a", "command_n_a", "bias_p_a"],
+        },
+        Channel {
+            topic: "drive",
+            columns: &["reference_m", "force_n"],
         },
     ];
     type State = PushPullState;

@@ -7,8 +7,8 @@ use crate::control::SuspensionController;
 use crate::rig::{RealtimeSection, SupervisionSection};
 use crate::rig::{RigFile, RigKind};
 use crate::rigs::{
-    value, Applied, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps, PlantTick,
-    Rig, SensorClock, StateNumbering, Topics, Tracking,
+    value, Applied, Channel, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps,
+    PlantTick, Rig, SensorClock, StateNumbering, Topics, Tracking,
 };
 use crate::sensors::{SensorSuite, Truth};
 use crate::sim::SuspensionSim;
@@ -50,6 +50,31 @@ impl Rig for RigFile {
             scale: 1.0,
             unit: "V",
             decimals: 2,
+        },
+    ];
+    const CHANNELS: &'static [Channel] = &[
+        Channel {
+            topic: "state",
+            columns: &[
+                "gap_m",
+                "velocity_m_s",
+                "current_a",
+                "voltage_v",
+                "amp_mean_v",
+                "amp_safe",
+            ],
+        },
+        Channel {
+            topic: "measurement",
+            columns: &["gap_meas_m", "velocity_meas_m_s", "current_meas_a"],
+        },
+        Channel {
+            topic: "command",
+            columns: &["command_v"],
+        },
+        Channel {
+            topic: "drive",
+            columns: &["reference_m", "force_n"],
         },
     ];
     type State = PlantState;
