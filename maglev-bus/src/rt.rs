@@ -291,6 +291,39 @@ pub fn apply_rt_outcome(
     Ok(out)
 }
 
+/// The calling thread's scheduling policy and priority when saved, put
+/// back when dropped: for a thread that is real-time only for a while
+/// (the supervisor through a run, then its baselines and reports).
+pub struct SchedRestore {
+    policy: libc::c_int,
+    param: libc::sched_param,
+}
+
+impl SchedRestore {
+    pub fn save() -> SchedRestore {
+        let mut param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: pid 0 is the calling thread; `param` is a valid out
+        // pointer. On failure the defaults (SCHED_OTHER, 0) are restored.
+        let policy = unsafe {
+            let p = libc::sched_getscheduler(0);
+            if p < 0 || libc::sched_getparam(0, &mut param) != 0 {
+                param.sched_priority = 0;
+                libc::SCHED_OTHER
+            } else {
+                p
+            }
+        };
+        SchedRestore { policy, param }
+    }
+}
+
+impl Drop for SchedRestore {
+    fn drop(&mut self) {
+        // SAFETY: as in `save`; a refusal leaves the thread as it is.
+        unsafe { libc::sched_setscheduler(0, self.policy, &self.param) };
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -17,3 +17,22 @@ fn warn_collects_and_strict_fails() {
     let msg = err.to_string();
     assert!(msg.starts_with("cannot "), "{msg}");
 }
+
+/// A thread made real-time for a while gets its ordinary policy back.
+#[test]
+fn sched_restore_puts_the_policy_back() {
+    std::thread::spawn(|| {
+        let before = unsafe { libc::sched_getscheduler(0) };
+        {
+            let _restore = maglev_bus::rt::SchedRestore::save();
+            if maglev_bus::rt::set_fifo_priority(5).is_err() {
+                eprintln!("skipped: SCHED_FIFO is not permitted here");
+                return;
+            }
+            assert_eq!(unsafe { libc::sched_getscheduler(0) }, libc::SCHED_FIFO);
+        }
+        assert_eq!(unsafe { libc::sched_getscheduler(0) }, before);
+    })
+    .join()
+    .unwrap();
+}

@@ -70,7 +70,7 @@ enum Cmd {
         #[arg(long, allow_hyphen_values = true)]
         cores: Option<String>,
         /// SCHED_FIFO priority of the children in real time (default: the
-        /// rig file's; none with --rt off).
+        /// rig file's, else 80; none with --rt off).
         #[arg(long, allow_hyphen_values = true)]
         priority: Option<i32>,
         /// Bearing rig: the controller file control-proc runs

@@ -11,6 +11,18 @@ pub struct Placement {
     pub cpus: [Option<usize>; 3],
 }
 
+/// The children's SCHED_FIFO priority in real time when neither
+/// `--priority` nor the rig file's `realtime.priority` gives one:
+/// cyclictest's customary 80, so that the baselines compare like with like.
+pub const DEFAULT_PRIORITY: i32 = 80;
+
+/// The supervisor's SCHED_FIFO priority in real time, below its
+/// children's `children`: ahead of ordinary load, so that it sees a death
+/// and restarts at once on a busy host, never ahead of a loop.
+pub fn supervisor_priority(children: i32) -> i32 {
+    (children - 10).max(1)
+}
+
 /// Where the children run on `cores`: the plant alone on the first, sensor
 /// and controller together on the second (the controller then wakes on the
 /// core that just published its measurement, without a cross-core

@@ -231,7 +231,11 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
     };
     let priority = match args.rt {
         RtMode::Off => None,
-        _ => args.priority.or(from_rig.map(|r| r.priority)),
+        _ => Some(
+            args.priority
+                .or(from_rig.map(|r| r.priority))
+                .unwrap_or(crate::placement::DEFAULT_PRIORITY),
+        ),
     };
     if let Some(p) = priority.filter(|p| !(1..=99).contains(p)) {
         bail!("--priority {p} is not a SCHED_FIFO priority: use 1 to 99");
@@ -820,6 +824,19 @@ fn run_inner<R: Rig>(
         },
         seq: 0,
     };
+    let _sched = maglev_bus::rt::SchedRestore::save();
+    if child_clock == ClockMode::Realtime {
+        // Before the children start: they inherit the policy, so a
+        // restarted child gets through its start ahead of ordinary load
+        // on a busy host, then takes its loop's own priority.
+        if let Some(p) = plan.placement.priority {
+            let prio = crate::placement::supervisor_priority(p);
+            let outcome = maglev_bus::rt::apply_rt_outcome(plan.args.rt, Some(prio), None)?;
+            for w in &outcome.warnings {
+                eprintln!("supervisor: {w}");
+            }
+        }
+    }
     let mut children = Children::start(&plan.args.bin_dir, &cfg, Duration::from_secs(10))?;
     // After the start, so that the children do not inherit the mask.
     let pinned = match (child_clock, lockstep.1) {

@@ -343,16 +343,12 @@ pub struct LatencyArgs {
     pub cores: Option<Vec<usize>>,
     pub trigger: Trigger,
     pub rt: RtMode,
-    /// `--priority`; default the rig file's, else [`DEFAULT_PRIORITY`].
+    /// `--priority`; default the rig file's, else [`crate::placement::DEFAULT_PRIORITY`].
     pub priority: Option<i32>,
     pub bin_dir: PathBuf,
     /// The bearing rig: the controller file control-proc runs.
     pub controller: Option<String>,
 }
-
-/// SCHED_FIFO priority of loops and baselines when neither flag nor rig
-/// file gives one: cyclictest's customary 80.
-pub const DEFAULT_PRIORITY: i32 = 80;
 
 /// Runs the stack, then the baselines, under the same load, cores and priority.
 pub fn measure(a: &LatencyArgs) -> anyhow::Result<Measured> {
@@ -415,7 +411,7 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
     let priority = plan
         .placement
         .priority
-        .or((a.rt != RtMode::Off).then_some(DEFAULT_PRIORITY));
+        .or((a.rt != RtMode::Off).then_some(crate::placement::DEFAULT_PRIORITY));
     let plan = run::RunPlan {
         placement: crate::placement::placement(&cores, priority),
         ..plan
