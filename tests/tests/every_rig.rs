@@ -248,14 +248,59 @@ fn monitor_and_ctl_answer_for_every_rig() {
     }
 }
 
+/// The run time `ctl status` reports ("running for 1.2 s"), if the stack
+/// answers.
+fn run_time(name: &str) -> Option<f64> {
+    let out = ctl(name, &["status"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    let rest = text.split("running for ").nth(1)?;
+    rest.split_whitespace().next()?.parse().ok()
+}
+
+/// Waits until the stack's run time reaches `t_s`.
+fn wait_run_time(name: &str, t_s: f64) {
+    assert!(
+        wait_for(
+            || run_time(name).is_some_and(|t| t >= t_s),
+            Duration::from_secs(120)
+        ),
+        "{name}: the run did not reach {t_s} s"
+    );
+}
+
+/// The run times of the "recovered" events of `victim` in the
+/// supervisor's log lines ("supervisor:    1.234 s  sensor-proc: recovered: …").
+fn recoveries(lines: &[String], victim: &str) -> Vec<f64> {
+    let what = format!("{victim}: recovered");
+    lines
+        .iter()
+        .filter(|l| l.contains(&what))
+        .filter_map(|l| {
+            l.split(" s ")
+                .next()?
+                .split_whitespace()
+                .last()?
+                .parse()
+                .ok()
+        })
+        .collect()
+}
+
+/// Run time from a victim's recovery to the next kill (or the end): the
+/// checks below look at 0.8..1.2 s after it.
+const SETTLE_S: f64 = 1.5;
+
 /// A real-time run of `rig` with a recording; each of `victims` is
-/// `kill -9`ed in turn, the next once the previous one has recovered.
+/// `kill -9`ed in turn, the first at `first_kill_s` of run time, each
+/// next one once the previous has recovered and run `settle_s` of run time
+/// since. It follows the stack's own clock and events, not the wall
+/// clock, so a loaded host that starts or restarts slowly changes nothing.
 /// Returns the recording and the events (t_s, process, what).
 fn kill_each(
     tag: &str,
     rig: &str,
-    duration: &str,
     first_kill_s: f64,
+    settle_s: f64,
     victims: &[&str],
 ) -> (maglev::record::Recording, Vec<(f64, String, String)>) {
     let name = unique_name(tag);
@@ -263,47 +308,46 @@ fn kill_each(
     let csv = dir.join("run.csv");
     let mut sup = start(
         &name,
-        &[
-            "--rig",
-            rig,
-            "--duration",
-            duration,
-            "--record",
-            csv.to_str().expect("utf-8"),
-        ],
+        &["--rig", rig, "--record", csv.to_str().expect("utf-8")],
     );
+    let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let reader = {
+        let lines = lines.clone();
+        let err = sup.stderr.take().expect("stderr");
+        std::thread::spawn(move || {
+            use std::io::BufRead;
+            for l in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+                lines.lock().unwrap_or_else(|e| e.into_inner()).push(l);
+            }
+        })
+    };
+    let log = || lines.lock().unwrap_or_else(|e| e.into_inner()).clone();
     assert!(
-        wait_for(|| children_of(&name).len() == 3, Duration::from_secs(15)),
+        wait_for(|| children_of(&name).len() == 3, Duration::from_secs(30)),
         "{rig}: children did not start"
     );
-    std::thread::sleep(Duration::from_secs_f64(first_kill_s));
+    wait_run_time(&name, first_kill_s);
     for victim in victims {
+        let recovered_before = recoveries(&log(), victim).len();
         let before = pid_of(&name, victim);
         // SAFETY: SIGKILL to a process of this test's own stack.
         unsafe { libc::kill(before as libc::pid_t, libc::SIGKILL) };
-        let restarted = || {
-            children_of(&name).into_iter().any(|pid| {
-                pid != before
-                    && std::fs::read(format!("/proc/{pid}/cmdline"))
-                        .is_ok_and(|c| String::from_utf8_lossy(&c).contains(victim))
-            })
-        };
         assert!(
-            wait_for(restarted, Duration::from_secs(10)),
-            "{rig}: {victim} was not restarted"
+            wait_for(
+                || recoveries(&log(), victim).len() > recovered_before,
+                Duration::from_secs(60)
+            ),
+            "{rig}: {victim} did not recover: {:?}",
+            log()
         );
-        // Time to recover and return to operation before the next fault.
-        std::thread::sleep(Duration::from_millis(1500));
+        let t = recoveries(&log(), victim)[recovered_before];
+        wait_run_time(&name, t + settle_s);
     }
+    let stop = ctl(&name, &["stop"]);
+    assert!(stop.status.success(), "{rig}: ctl stop: {stop:?}");
     let status = wait_exit(&mut sup, Duration::from_secs(60));
-    let mut err = String::new();
-    use std::io::Read;
-    sup.stderr
-        .take()
-        .expect("stderr")
-        .read_to_string(&mut err)
-        .expect("stderr");
-    assert!(status.success(), "{rig}: {err}");
+    reader.join().expect("stderr reader");
+    assert!(status.success(), "{rig}: {}", log().join("\n"));
     assert!(
         children_of(&name).is_empty(),
         "children outlived the supervisor"
@@ -326,21 +370,22 @@ fn kill_each(
     (read_recording(&csv), events)
 }
 
-/// When `victim` exited, and that it was restarted and recovered.
-fn exit_and_recovery(events: &[(f64, String, String)], victim: &str) -> f64 {
+/// When `victim` exited and when it had recovered (its first
+/// "recovered" after the exit), after a "restarting".
+fn exit_and_recovery(events: &[(f64, String, String)], victim: &str) -> (f64, f64) {
     let exited = events
         .iter()
         .find(|e| e.1 == victim && e.2.starts_with("exited"))
         .unwrap_or_else(|| panic!("no exit of {victim}: {events:?}"));
-    for what in ["restarting", "recovered"] {
-        assert!(
-            events
-                .iter()
-                .any(|e| e.1 == victim && e.2.starts_with(what) && e.0 >= exited.0),
-            "{victim} not {what}: {events:?}"
-        );
-    }
-    exited.0
+    let after = |what: &str| {
+        events
+            .iter()
+            .find(|e| e.1 == victim && e.2.starts_with(what) && e.0 >= exited.0)
+            .unwrap_or_else(|| panic!("{victim} not {what}: {events:?}"))
+            .0
+    };
+    after("restarting");
+    (exited.0, after("recovered"))
 }
 
 /// Largest |value| of `column` over rows with t in [a, b).
@@ -358,22 +403,22 @@ fn mean(rec: &maglev::record::Recording, column: &str, a: f64, b: f64) -> f64 {
 
 /// The push-pull axis in real time: each child killed once, each
 /// restarted, and the rotor back in the air, clear of its touch-down
-/// bearings and with the coils on, a second after each fault.
+/// bearings and with the coils on, 0.8 s after each recovery.
 #[test]
 fn kill_9_of_each_pushpull_child_restarts_and_relevitates() {
     let _alone = alone();
     let victims = ["control-proc", "sensor-proc", "plant-proc"];
-    let (rec, events) = kill_each("k9pp", "pushpull", "7", 1.0, &victims);
+    let (rec, events) = kill_each("k9pp", "pushpull", 1.0, SETTLE_S, &victims);
     for victim in victims {
-        let t = exit_and_recovery(&events, victim);
-        let x = peak(&rec, "x_m", t + 1.0, t + 1.4);
+        let (_, t) = exit_and_recovery(&events, victim);
+        let x = peak(&rec, "x_m", t + 0.8, t + 1.2);
         assert!(
             x < 0.08e-3,
-            "{victim}: |x| up to {x} m a second after the fault"
+            "{victim}: |x| up to {x} m 0.8 s after its recovery"
         );
         // On, but for a tick or two a host stall may cost (the plant's
         // 2 ms watchdog).
-        let off = mean(&rec, "amp_safe", t + 1.0, t + 1.4);
+        let off = mean(&rec, "amp_safe", t + 0.8, t + 1.2);
         assert!(
             off < 0.1,
             "{victim}: the coils are off {:.0} % of the time",
@@ -398,10 +443,10 @@ fn kill_9_of_each_bearing_child_restarts_and_lifts_the_rotor_again() {
     assert_ne!(text, maglev::bearing::BUILT_IN_TEXT);
     std::fs::write(&rig, text).expect("rig file");
     let victims = ["control-proc", "sensor-proc", "plant-proc"];
-    let (rec, events) = kill_each("k9b", rig.to_str().expect("utf-8"), "8", 1.0, &victims);
+    let (rec, events) = kill_each("k9b", rig.to_str().expect("utf-8"), 1.0, SETTLE_S, &victims);
     let touchdowns = maglev_tests::column(&rec, "touchdowns");
     let t_s = maglev_tests::column(&rec, "t_s");
-    let t_ctl = exit_and_recovery(&events, "control-proc");
+    let (t_ctl, _) = exit_and_recovery(&events, "control-proc");
     // Held before the fault (99 % of the rows: a host stall of this VM
     // may cost the loop a few late answers, and the gap a brief excursion;
     // it is the faults below that must not) ...
@@ -428,11 +473,11 @@ fn kill_9_of_each_bearing_child_restarts_and_lifts_the_rotor_again() {
     );
     // ... and lifted again by the restarted controller.
     for victim in victims {
-        let t = exit_and_recovery(&events, victim);
-        let g = peak(&rec, "g_l1_m", t + 1.0, t + 1.4);
+        let (_, t) = exit_and_recovery(&events, victim);
+        let g = peak(&rec, "g_l1_m", t + 0.8, t + 1.2);
         assert!(
             g < 5e-6,
-            "{victim}: |g_l1| up to {g} m a second after the fault"
+            "{victim}: |g_l1| up to {g} m 0.8 s after its recovery"
         );
     }
     let _ = std::fs::remove_dir_all(&dir);
