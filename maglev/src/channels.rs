@@ -8,6 +8,7 @@
 //! infinity: NaN (a value the tick lacks) is `null`, ±∞ the strings
 //! `"inf"` and `"-inf"`.
 
+use crate::rig::RigKind;
 use crate::rigs::Rig;
 use std::fmt::Write as _;
 
@@ -22,7 +23,13 @@ pub struct Channel {
 
 /// The name of a channel's schema: `maglev.<rig kind>.<topic>`.
 pub fn schema_name<R: Rig>(channel: &Channel) -> String {
-    format!("maglev.{}.{}", R::KIND.as_str(), channel.topic)
+    schema_name_of(R::KIND, channel.topic)
+}
+
+/// [`schema_name`] of a topic of a rig known by its kind (telemetry), also
+/// for topics that are no rig's columns (`processes`, `latency`).
+pub fn schema_name_of(kind: RigKind, topic: &str) -> String {
+    format!("maglev.{}.{topic}", kind.as_str())
 }
 
 /// The JSON schema of a channel's messages.

@@ -5,7 +5,8 @@
 //!   restart them, drive the run in either clock, record it, serve `ctl`
 //!   and the telemetry, detach as a daemon.
 //! - [`tools`]: what is built on top: designs and their reports and plots,
-//!   the push-pull tuner, the latency report and its baselines, the monitor.
+//!   the push-pull tuner, the latency report and its baselines, the monitor
+//!   and the bridge.
 //!
 //! Both are re-exported here by module name (`supervisor::run`, …).
 
@@ -15,6 +16,6 @@ pub mod tools;
 
 pub use stack::{ctl, daemon, launch, placement, run, watch};
 pub use tools::{
-    baseline, bearing_compare, bearing_design, bearing_plot, design, design_args, hadamard_design,
-    latency, monitor, plot, soak, sweep, tune,
+    baseline, bearing_compare, bearing_design, bearing_plot, bridge, design, design_args,
+    hadamard_design, latency, monitor, plot, soak, sweep, tune,
 };

@@ -81,6 +81,20 @@ enum Cmd {
         /// (default: the rig file's PD gains, uncalibrated).
         #[arg(long)]
         gains: Option<String>,
+        /// Serve the telemetry to Foxglove at HOST:PORT (default
+        /// 127.0.0.1:8765, loopback only): a `supervisor bridge` beside the stack.
+        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = supervisor::bridge::DEFAULT_FOXGLOVE)]
+        foxglove: Option<String>,
+    },
+    /// Serve a running stack's telemetry over the Foxglove WebSocket
+    /// protocol, read-only, until the stack ends.
+    Bridge {
+        #[arg(long, default_value = "maglev", allow_hyphen_values = true)]
+        name: String,
+        /// Where to listen, HOST:PORT (0.0.0.0:8765: every interface; port
+        /// 0: a free one, printed).
+        #[arg(long, value_name = "ADDR", default_value = supervisor::bridge::DEFAULT_FOXGLOVE)]
+        foxglove: String,
     },
     /// Measure every loop and hop in real time against the 5 kHz and 500 Hz
     /// budgets, then cyclictest and a raw iceoryx2 hop on the same cores.
@@ -375,6 +389,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         priority: None,
         controller: None,
         gains: None,
+        foxglove: None,
     });
     match cmd {
         Cmd::Run {
@@ -394,6 +409,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             rt,
             controller,
             gains,
+            foxglove,
         } => {
             maglev_bus::install_shutdown_handler()?;
             let loaded = AnyRig::load(&rig)?;
@@ -425,6 +441,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                     .transpose()?,
                 priority,
                 controller,
+                foxglove: foxglove
+                    .as_deref()
+                    .map(supervisor::bridge::parse_addr)
+                    .transpose()?,
             };
             loaded.visit(RunCommand {
                 args,
@@ -598,6 +618,12 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             } else {
                 anyhow::bail!("{text}")
             }
+        }
+        Cmd::Bridge { name, foxglove } => {
+            supervisor::bridge::run(&supervisor::bridge::BridgeArgs {
+                name,
+                foxglove: supervisor::bridge::parse_addr(&foxglove)?,
+            })
         }
         Cmd::Monitor {
             name,

@@ -124,8 +124,8 @@ pub fn window(rec: &Recording, name: &str, a: f64, b: f64) -> Vec<f64> {
     w
 }
 
-/// Pids of the children running for stack `name` (by their command line).
-pub fn children_of(name: &str) -> Vec<u32> {
+/// Pids of the processes whose command line (its words) `pick` takes.
+pub fn pids_where(pick: impl Fn(&[String]) -> bool) -> Vec<u32> {
     let mut pids = vec![];
     for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
         let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
@@ -138,13 +138,36 @@ pub fn children_of(name: &str) -> Vec<u32> {
             .split(|b| *b == 0)
             .map(|a| String::from_utf8_lossy(a).to_string())
             .collect();
-        let is_child = args.first().is_some_and(|a| a.ends_with("-proc"));
-        let same_stack = args.windows(2).any(|w| w[0] == "--name" && w[1] == name);
-        if is_child && same_stack {
+        if pick(&args) {
             pids.push(pid);
         }
     }
     pids
+}
+
+/// Whether a command line has `--name NAME`.
+pub fn names_stack(args: &[String], name: &str) -> bool {
+    args.windows(2).any(|w| w[0] == "--name" && w[1] == name)
+}
+
+/// Pids of the children running for stack `name` (by their command line).
+pub fn children_of(name: &str) -> Vec<u32> {
+    pids_where(|args| args.first().is_some_and(|a| a.ends_with("-proc")) && names_stack(args, name))
+}
+
+/// Two recordings of runs stopped at different times agree on the rows
+/// both have: how many those are, and whether they are byte-identical.
+pub fn common_rows(a: &[u8], b: &[u8]) -> (usize, bool) {
+    let rows = |x: &[u8]| x.iter().filter(|c| **c == b'\n').count();
+    let common = rows(a).min(rows(b));
+    let prefix = |x: &'_ [u8]| -> usize {
+        x.iter()
+            .enumerate()
+            .filter(|(_, c)| **c == b'\n')
+            .nth(common.saturating_sub(1))
+            .map_or(0, |(i, _)| i + 1)
+    };
+    (common, a[..prefix(a)] == b[..prefix(b)])
 }
 
 /// Polls `cond` every 20 ms until it holds or `timeout` passes.

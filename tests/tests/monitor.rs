@@ -423,20 +423,7 @@ fn monitors_coming_going_and_stopped_change_nothing() {
     let alone = run("mon-alone", false);
     let watched = run("mon-watched", true);
     // The rows both runs recorded (each stops at a row boundary).
-    let rows = |b: &[u8]| b.iter().filter(|c| **c == b'\n').count();
-    let common = rows(&alone).min(rows(&watched));
-    let prefix = |b: &[u8]| -> Vec<u8> {
-        let end = b
-            .iter()
-            .enumerate()
-            .filter(|(_, c)| **c == b'\n')
-            .nth(common - 1)
-            .map_or(0, |(i, _)| i + 1);
-        b[..end].to_vec()
-    };
+    let (common, same) = maglev_tests::common_rows(&alone, &watched);
     assert!(common > 10_000, "only {common} rows in common");
-    assert!(
-        prefix(&alone) == prefix(&watched),
-        "monitors changed the recording"
-    );
+    assert!(same, "monitors changed the recording");
 }

@@ -5,6 +5,7 @@
 
 use super::{Chart, Rig};
 use crate::bearing::controller_file::{self, ControllerFileError, LoadedController};
+use crate::channels::Channel;
 use crate::rig::{RigError, RigFile, RigKind};
 use serde::Deserialize;
 
@@ -235,8 +236,8 @@ impl AnyRig {
     }
 }
 
-/// How a rig's values are named and drawn, for tools that know only its
-/// kind (a monitor reading telemetry).
+/// How a rig's values are named, drawn and grouped into channels, for
+/// tools that know only its kind (a monitor or a bridge reading telemetry).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Presentation {
     pub kind: RigKind,
@@ -244,6 +245,7 @@ pub struct Presentation {
     pub flags: &'static [&'static str],
     pub safe_flag: Option<&'static str>,
     pub charts: &'static [Chart],
+    pub channels: &'static [Channel],
 }
 
 impl Presentation {
@@ -254,6 +256,7 @@ impl Presentation {
             flags: R::FLAGS,
             safe_flag: R::SAFE_FLAG,
             charts: R::CHARTS,
+            channels: R::CHANNELS,
         }
     }
 

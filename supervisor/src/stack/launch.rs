@@ -6,6 +6,7 @@ use crossbeam::channel::{self, Receiver, RecvTimeoutError, Sender};
 use maglev_runtime::child::{ClockMode, READY_LINE, START_WORD};
 use std::io::{BufRead, BufReader, Write};
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
+use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -135,6 +136,27 @@ pub struct ChildProc {
 }
 
 impl ChildProc {
+    /// A child just spawned, to be watched and reaped as one.
+    fn adopt(
+        name: &'static str,
+        child: Child,
+        stdin: Option<ChildStdin>,
+        generation: u64,
+    ) -> ChildProc {
+        let pidfd = pidfd_open(child.id());
+        ChildProc {
+            name,
+            child,
+            stdin,
+            pidfd,
+            status: None,
+            restarts: 0,
+            awaiting_ready: false,
+            generation,
+            reported: false,
+        }
+    }
+
     /// Reaps it if it has exited (its pidfd readable, or waitpid without
     /// one): its status is then in [`ChildProc::status`].
     pub fn reap(&mut self) {
@@ -253,18 +275,7 @@ impl Children {
                 }
             });
         }
-        let pidfd = pidfd_open(child.id());
-        Ok(ChildProc {
-            name,
-            child,
-            stdin,
-            pidfd,
-            status: None,
-            restarts: 0,
-            awaiting_ready: false,
-            generation,
-            reported: false,
-        })
+        Ok(ChildProc::adopt(name, child, stdin, generation))
     }
 
     /// Waits until the children `idxs` have printed READY.
@@ -456,6 +467,113 @@ impl Drop for Children {
                 let _ = p.child.kill();
                 let _ = p.child.wait();
             }
+        }
+    }
+}
+
+/// `supervisor bridge` beside a run (`run --foxglove`): a process of its
+/// own, at a lower CPU priority (nice 10), so that serving clients never
+/// takes time from the supervisor's loop; it reads the stack's telemetry
+/// as any monitor does. It ends when it is dropped (SIGTERM, then SIGKILL),
+/// and with the supervisor (PR_SET_PDEATHSIG) if that dies first.
+pub struct BridgeChild {
+    proc: ChildProc,
+    last_check: Instant,
+}
+
+/// How long a bridge has to end after SIGTERM before it is killed.
+const BRIDGE_GRACE: Duration = Duration::from_secs(3);
+
+impl BridgeChild {
+    /// Starts `supervisor bridge --name STACK --foxglove ADDR` (this very
+    /// executable); its output goes where the supervisor's goes.
+    pub fn spawn(
+        stack: &maglev_bus::StackName,
+        addr: std::net::SocketAddr,
+    ) -> anyhow::Result<BridgeChild> {
+        let exe = std::env::current_exe().context("cannot find the supervisor's own executable")?;
+        let mut cmd = Command::new(exe);
+        cmd.args([
+            "bridge",
+            "--name",
+            &stack.to_string(),
+            "--foxglove",
+            &addr.to_string(),
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::inherit())
+        .stderr(Stdio::inherit());
+        // SAFETY: prctl and setpriority are async-signal-safe and change
+        // only the new process.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                libc::setpriority(libc::PRIO_PROCESS as _, 0, 10);
+                Ok(())
+            });
+        }
+        let child = cmd
+            .spawn()
+            .context("cannot start the Foxglove bridge (supervisor bridge)")?;
+        Ok(BridgeChild {
+            proc: ChildProc::adopt("bridge", child, None, 0),
+            last_check: Instant::now(),
+        })
+    }
+
+    /// At most once a second: whether the bridge has ended since; the line
+    /// that says so, once.
+    pub fn check(&mut self) -> Option<String> {
+        if self.proc.reported || self.last_check.elapsed() < Duration::from_secs(1) {
+            return None;
+        }
+        self.last_check = Instant::now();
+        self.proc.reap();
+        let st = self.proc.status?;
+        self.proc.reported = true;
+        Some(format!(
+            "the Foxglove bridge ended ({st}): see its message above; the run goes on without it"
+        ))
+    }
+
+    /// Ends the bridge (SIGTERM, then SIGKILL after [`BRIDGE_GRACE`]) and
+    /// reaps it; says what went wrong, if anything did.
+    pub fn stop(&mut self) -> Option<String> {
+        let p = &mut self.proc;
+        p.reap();
+        if p.status.is_none() {
+            // SAFETY: kill with the pid of our own unreaped child.
+            unsafe { libc::kill(p.child.id() as libc::pid_t, libc::SIGTERM) };
+            let end = Instant::now() + BRIDGE_GRACE;
+            while p.status.is_none() && Instant::now() < end {
+                std::thread::sleep(Duration::from_millis(10));
+                p.reap();
+            }
+        }
+        if p.status.is_none() {
+            let _ = p.child.kill();
+            p.status = p.child.wait().ok();
+            return Some(format!(
+                "the Foxglove bridge did not end within {BRIDGE_GRACE:?} of SIGTERM and was killed"
+            ));
+        }
+        match (p.status, p.reported) {
+            // SIGTERM before its handler was in place: ended as asked.
+            (Some(st), false) if !st.success() && st.signal() != Some(libc::SIGTERM) => {
+                p.reported = true;
+                Some(format!(
+                    "the Foxglove bridge ended ({st}): see its message above"
+                ))
+            }
+            _ => None,
+        }
+    }
+}
+
+impl Drop for BridgeChild {
+    fn drop(&mut self) {
+        if let Some(why) = self.stop() {
+            eprintln!("supervisor: {why}");
         }
     }
 }

@@ -83,6 +83,8 @@ pub struct RunArgs {
     pub priority: Option<i32>,
     /// `--controller`: the controller file control-proc runs (the bearing).
     pub controller: Option<String>,
+    /// `--foxglove`: a `supervisor bridge` serves the telemetry here.
+    pub foxglove: Option<std::net::SocketAddr>,
 }
 
 /// Where the faults and recoveries of a recording go: `run.csv` →
@@ -200,6 +202,9 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
         .duration
         .map(|d| duration_ticks("--duration", d, rig.period_s(), rig.period_ns()))
         .transpose()?;
+    if args.foxglove.is_some() && args.clock == RunClock::Sim {
+        bail!("--foxglove: a --clock sim run has no telemetry to serve (one process, no bus); --clock lockstep records the same and serves it");
+    }
     let from_rig = rig.realtime();
     let realtime = args.clock == RunClock::Realtime && args.rt != RtMode::Off;
     let cores = match (&args.cores, &from_rig) {
@@ -481,6 +486,8 @@ struct Console {
     cpu: CpuMeter,
     last: Row,
     seq: u64,
+    /// `--foxglove`: the bridge process beside the stack.
+    bridge: Option<crate::launch::BridgeChild>,
 }
 
 /// What a served request asks of the run loop.
@@ -539,6 +546,9 @@ impl Console {
         self.seq += 1;
         let t = telemetry::<R>(self.seq, &self.last, children, restarting, &mut self.cpu, s);
         self.telemetry.send(&t)?;
+        if let Some(why) = self.bridge.as_mut().and_then(|b| b.check()) {
+            eprintln!("supervisor: {why}");
+        }
         Ok(())
     }
 }
@@ -819,7 +829,16 @@ fn run_inner<R: Rig>(
             len: R::COLUMNS.len(),
         },
         seq: 0,
+        bridge: None,
     };
+    // Before the children, so that it attaches while they start, and
+    // before the supervisor pins itself, so that it does not inherit that.
+    if let Some(addr) = plan.args.foxglove {
+        match crate::launch::BridgeChild::spawn(&plan.stack, addr) {
+            Ok(b) => console.bridge = Some(b),
+            Err(e) => eprintln!("supervisor: {e:#}; the run goes on without a Foxglove view"),
+        }
+    }
     let mut children = Children::start(&plan.args.bin_dir, &cfg, Duration::from_secs(10))?;
     // After the start, so that the children do not inherit the mask.
     let pinned = match (child_clock, lockstep.1) {

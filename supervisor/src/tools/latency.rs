@@ -397,6 +397,7 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
             cores: a.cores.clone(),
             priority: a.priority,
             controller: a.controller.clone(),
+            foxglove: None,
         },
     )?;
     // Measure on the cores the stack used; a rig without any runs on all.

@@ -2,12 +2,14 @@
 //! (`design`, `design_args`, `bearing_design`, `hadamard_design`,
 //! `bearing_compare`, `bearing_plot`, `plot`), the push-pull tuner
 //! (`tune`), the latency report and its baselines (`latency`, `baseline`),
-//! the monitor (`monitor`), and parameter sweeps (`sweep`).
+//! the monitor (`monitor`), the bridge that serves the telemetry to
+//! Foxglove (`bridge`), and parameter sweeps (`sweep`).
 
 pub mod baseline;
 pub mod bearing_compare;
 pub mod bearing_design;
 pub mod bearing_plot;
+pub mod bridge;
 pub mod design;
 pub mod design_args;
 pub mod hadamard_design;

@@ -59,7 +59,8 @@ pub const FORCE_STEP_N: f64 = 0.5;
 /// Unread samples the monitor's subscriber keeps (of the topic's 64).
 const SUBSCRIBER_BUFFER: usize = 16;
 
-/// Node names of monitors start with this; a stack of monitors only is no stack.
+/// Node names of read-only clients (monitors, bridges) start with this; a
+/// stack of such nodes only is no stack.
 const NODE_PREFIX: &str = "monitor-";
 
 /// A command key of `supervisor monitor --control`, handed to the caller's
@@ -98,7 +99,7 @@ pub fn state_name(state: u32) -> &'static str {
 
 /// An `f32` as the JSON number it prints as (12.3, not 12.300000190734863);
 /// `null` when not finite.
-fn f32_value(x: f32) -> Value {
+pub fn f32_value(x: f32) -> Value {
     if !x.is_finite() {
         return Value::Null;
     }
@@ -157,13 +158,13 @@ pub fn presentation(t: &Telemetry) -> Option<Presentation> {
     RigKind::from_code(t.kind).map(Presentation::for_kind)
 }
 
-fn no_telemetry(name: &str) -> anyhow::Error {
+pub(crate) fn no_telemetry(name: &str) -> anyhow::Error {
     anyhow::anyhow!("no telemetry from stack {name}: is `supervisor run --name {name}` running?")
 }
 
 /// True when a node of `stack` other than a monitor is alive. Only reads:
 /// it creates nothing when the stack does not exist.
-fn stack_alive(stack: &StackName) -> bool {
+pub(crate) fn stack_alive(stack: &StackName) -> bool {
     if !stack.root_path().is_dir() {
         return false;
     }
@@ -191,20 +192,31 @@ fn stack_alive(stack: &StackName) -> bool {
 /// what happens to a monitor when its stack stops (the supervisor removes
 /// every file of the stack): expected here, and it would garble the UI.
 /// `IOX2_LOG_LEVEL` still overrides.
-fn quiet_iceoryx2() {
+pub(crate) fn quiet_iceoryx2() {
     set_log_level_from_env_or(LogLevel::Error);
 }
 
 /// A monitor's attachment to a stack.
-struct Attached {
-    rx: Rx<Telemetry>,
+pub(crate) struct Attached {
+    pub(crate) rx: Rx<Telemetry>,
+    pub(crate) stack: StackName,
     _node: BusNode,
 }
 
 /// Waits until `name` runs (so that a monitor never creates a stack's
 /// files for a stack that is not there, nor blocks its start), then
-/// attaches. `None`: shutdown was requested while waiting.
+/// attaches as node `monitor-<pid>`. `None`: shutdown was requested while
+/// waiting.
 fn attach(name: &str, deadline: Instant) -> anyhow::Result<Option<Attached>> {
+    attach_as(name, &std::process::id().to_string(), deadline)
+}
+
+/// [`attach`] as node `monitor-<role>`: another read-only client.
+pub(crate) fn attach_as(
+    name: &str,
+    role: &str,
+    deadline: Instant,
+) -> anyhow::Result<Option<Attached>> {
     let stack = StackName::new(name)?;
     // Another user's stack: refused at once, with the path that refused.
     while !(maglev_bus::stack::accessible(&stack)? && stack_alive(&stack)) {
@@ -216,12 +228,16 @@ fn attach(name: &str, deadline: Instant) -> anyhow::Result<Option<Attached>> {
         }
         std::thread::sleep(Duration::from_millis(100));
     }
-    let node = BusNode::new(&stack, &format!("{NODE_PREFIX}{}", std::process::id()))
+    let node = BusNode::new(&stack, &format!("{NODE_PREFIX}{role}"))
         .with_context(|| format!("attaching to stack {name}"))?;
     let rx = node
         .subscriber(TELEMETRY, SUBSCRIBER_BUFFER)
         .with_context(|| format!("subscribing to the telemetry of stack {name}"))?;
-    Ok(Some(Attached { rx, _node: node }))
+    Ok(Some(Attached {
+        rx,
+        stack,
+        _node: node,
+    }))
 }
 
 /// `supervisor monitor --json`: prints one [`json_line`] per sample to

@@ -350,6 +350,7 @@ pub fn soak<R: Rig>(rig: R, args: &SoakArgs) -> anyhow::Result<SoakReport> {
             cores: None,
             priority: None,
             controller: args.controller.clone(),
+            foxglove: None,
         },
     )?;
     // The soak judges recovery, not the restart budget: every kill may

@@ -344,6 +344,7 @@ impl RigVisitor for Case<'_> {
                 cores: None,
                 priority: None,
                 controller: a.controller.clone(),
+                foxglove: None,
             },
         )
         .with_context(|| describe_values(self.values))?;

@@ -1,0 +1,194 @@
+//! `supervisor bridge`: a read-only client of a running stack, as
+//! `supervisor monitor` is, that serves its telemetry to other programs.
+//!
+//! Two parts: the telemetry reader ([`run`]) attaches to the stack as one
+//! more node (`monitor-bridge-<pid>`), subscribes to its telemetry (which
+//! overflows safely: the stack never waits for it), learns the rig's
+//! channels ([`topics::Topics`]) from the first sample and hands every
+//! sample to each [`Transport`], which must never block it. The
+//! transports serve those channels: today the Foxglove WebSocket protocol
+//! ([`server::FoxgloveServer`], [`foxglove`]); another goes beside it.
+//!
+//! The bridge ends when the stack does (its nodes are gone), at SIGTERM
+//! or SIGINT; `supervisor run --foxglove` starts one beside its stack.
+
+pub mod foxglove;
+pub mod server;
+pub mod topics;
+
+use crate::monitor::{attach_as, no_telemetry, quiet_iceoryx2, stack_alive, NO_TELEMETRY_TIMEOUT};
+use anyhow::Context;
+use maglev_bus::samples::Telemetry;
+use maglev_bus::Wake;
+use std::io::Write;
+use std::net::{SocketAddr, ToSocketAddrs};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Where `--foxglove` listens when no address is given: loopback only.
+pub const DEFAULT_FOXGLOVE: &str = "127.0.0.1:8765";
+
+/// Without telemetry this long, the bridge checks whether the stack still runs.
+const STACK_CHECK: Duration = Duration::from_secs(1);
+
+/// One way of serving the telemetry.
+pub trait Transport {
+    /// Starts serving `topics` of stack `stack` (known from the first
+    /// sample, before any [`Transport::publish`]); returns a line that
+    /// tells the user where.
+    fn start(&mut self, stack: &str, topics: Arc<Topics>) -> anyhow::Result<String>;
+    /// Hands on one sample. Must not block: the bridge reads the stack's
+    /// telemetry at its own pace whatever the clients do.
+    fn publish(&mut self, t: &Telemetry);
+    /// Stops serving: the stack ended or the bridge was told to stop.
+    fn stop(&mut self);
+}
+
+pub use topics::Topics;
+
+/// A line on stderr, prefixed; a closed stderr is no reason to stop.
+pub(crate) fn note(text: &str) {
+    let _ = writeln!(std::io::stderr(), "supervisor bridge: {text}");
+}
+
+/// `--foxglove ADDR`: `HOST:PORT` (a name or an IP address; port 0 picks a
+/// free port) or `PORT` alone, on loopback.
+pub fn parse_addr(text: &str) -> anyhow::Result<SocketAddr> {
+    let bad = || {
+        anyhow::anyhow!(
+            "--foxglove '{text}': not an address to listen on; give HOST:PORT (e.g. {DEFAULT_FOXGLOVE}, or 0.0.0.0:8765 for every interface) or a port"
+        )
+    };
+    if let Ok(port) = text.parse::<u16>() {
+        return Ok(SocketAddr::from(([127, 0, 0, 1], port)));
+    }
+    text.to_socket_addrs()
+        .map_err(|_| bad())?
+        .next()
+        .ok_or_else(bad)
+}
+
+/// What `supervisor bridge` serves.
+#[derive(Debug, Clone)]
+pub struct BridgeArgs {
+    pub name: String,
+    pub foxglove: SocketAddr,
+}
+
+/// `supervisor bridge`: binds every transport (so that a taken port fails
+/// at once), waits for the stack, then serves its telemetry until the
+/// stack ends (exit 0), SIGTERM/SIGINT (exit 0), or no telemetry came
+/// within [`NO_TELEMETRY_TIMEOUT`] of the start (an error).
+pub fn run(args: &BridgeArgs) -> anyhow::Result<()> {
+    maglev_bus::install_shutdown_handler()?;
+    quiet_iceoryx2();
+    let mut transports: Vec<Box<dyn Transport>> =
+        vec![Box::new(server::FoxgloveServer::bind(args.foxglove)?)];
+    let name = args.name.as_str();
+    let start = Instant::now();
+    let role = format!("bridge-{}", std::process::id());
+    let Some(att) = attach_as(name, &role, start + NO_TELEMETRY_TIMEOUT)? else {
+        return Ok(());
+    };
+    let mut started = false;
+    let mut last_sample = Instant::now();
+    let mut last_check = Instant::now();
+    let why = loop {
+        if maglev_bus::shutdown_requested() {
+            break "stopped";
+        }
+        match att.rx.wait(Duration::from_millis(100))? {
+            Wake::Interrupted => break "stopped",
+            Wake::TimedOut if maglev_bus::signals::poll_shutdown() => break "stopped",
+            Wake::TimedOut | Wake::Notified => {}
+        }
+        let mut failed: Option<anyhow::Error> = None;
+        let n = att.rx.drain(|t| {
+            if failed.is_some() {
+                return;
+            }
+            if !started {
+                match start_all(name, t, &mut transports) {
+                    Ok(()) => started = true,
+                    Err(e) => {
+                        failed = Some(e);
+                        return;
+                    }
+                }
+            }
+            for tr in transports.iter_mut() {
+                tr.publish(t);
+            }
+        })?;
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        let now = Instant::now();
+        if n > 0 {
+            last_sample = now;
+            continue;
+        }
+        if !started && now.duration_since(start) >= NO_TELEMETRY_TIMEOUT {
+            return Err(no_telemetry(name));
+        }
+        if now.duration_since(last_sample) >= STACK_CHECK
+            && now.duration_since(last_check) >= STACK_CHECK
+        {
+            last_check = now;
+            if !stack_alive(&att.stack) {
+                break "the stack ended";
+            }
+        }
+    };
+    for tr in transports.iter_mut() {
+        tr.stop();
+    }
+    note(&format!("stack {name}: {why}; the bridge ends"));
+    Ok(())
+}
+
+/// Starts every transport on the channels of the rig that `first` names.
+fn start_all(
+    name: &str,
+    first: &Telemetry,
+    transports: &mut [Box<dyn Transport>],
+) -> anyhow::Result<()> {
+    let topics = Arc::new(Topics::for_telemetry(first)?);
+    for tr in transports.iter_mut() {
+        let where_ = tr
+            .start(name, topics.clone())
+            .with_context(|| format!("serving stack {name}"))?;
+        note(&format!(
+            "stack {name} ({}): {where_}",
+            topics.kind.as_str()
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn addresses_parse_and_a_bare_port_is_loopback() {
+        assert_eq!(
+            parse_addr("127.0.0.1:8765").unwrap(),
+            "127.0.0.1:8765".parse::<SocketAddr>().unwrap()
+        );
+        assert_eq!(
+            parse_addr("9000").unwrap(),
+            "127.0.0.1:9000".parse::<SocketAddr>().unwrap()
+        );
+        assert_eq!(
+            parse_addr("0.0.0.0:1").unwrap(),
+            "0.0.0.0:1".parse::<SocketAddr>().unwrap()
+        );
+        assert_eq!(parse_addr("[::1]:5").unwrap().port(), 5);
+        assert!(parse_addr(DEFAULT_FOXGLOVE).unwrap().ip().is_loopback());
+        for bad in ["", "nonsense", "1.2.3.4", "1.2.3.4:99999", "70000"] {
+            let e = parse_addr(bad).unwrap_err().to_string();
+            assert!(e.contains("HOST:PORT"), "{bad}: {e}");
+        }
+    }
+}
