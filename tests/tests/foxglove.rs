@@ -397,7 +397,28 @@ fn a_bridge_attaches_to_a_running_stack_and_ends_with_it() {
     assert_eq!(v["plant_proc"]["state"], "running", "{v}");
     supervisor_ok(&["ctl", "--name", &name, "stop"]);
     assert!(run.wait(PATIENCE).success(), "{}", run.stderr());
-    // The stack is gone: the bridge says so and ends by itself.
+    // The stack is gone: the bridge says so, to its client too, and ends
+    // by itself.
+    let bye = loop {
+        match ws.read() {
+            Ok(Message::Text(t)) => {
+                let v: Value = serde_json::from_str(t.as_str()).expect("JSON");
+                if v["op"] == "status" {
+                    break v;
+                }
+            }
+            Ok(Message::Close(_)) | Err(_) => panic!("closed without a goodbye"),
+            Ok(_) => {}
+        }
+    };
+    assert_eq!(bye["level"], 0, "{bye}");
+    assert!(
+        bye["message"]
+            .as_str()
+            .unwrap_or("")
+            .contains("the stack ended"),
+        "{bye}"
+    );
     let st = bridge.wait(PATIENCE);
     assert!(st.success(), "the bridge failed: {}", bridge.stderr());
     assert!(

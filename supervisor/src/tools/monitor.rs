@@ -158,7 +158,7 @@ pub fn presentation(t: &Telemetry) -> Option<Presentation> {
     RigKind::from_code(t.kind).map(Presentation::for_kind)
 }
 
-pub(crate) fn no_telemetry(name: &str) -> anyhow::Error {
+fn no_telemetry(name: &str) -> anyhow::Error {
     anyhow::anyhow!("no telemetry from stack {name}: is `supervisor run --name {name}` running?")
 }
 

@@ -16,7 +16,7 @@ pub mod foxglove;
 pub mod server;
 pub mod topics;
 
-use crate::monitor::{attach_as, no_telemetry, quiet_iceoryx2, stack_alive, NO_TELEMETRY_TIMEOUT};
+use crate::monitor::{attach_as, quiet_iceoryx2, stack_alive, NO_TELEMETRY_TIMEOUT};
 use anyhow::Context;
 use maglev_bus::samples::Telemetry;
 use maglev_bus::Wake;
@@ -76,9 +76,10 @@ pub struct BridgeArgs {
 }
 
 /// `supervisor bridge`: binds every transport (so that a taken port fails
-/// at once), waits for the stack, then serves its telemetry until the
-/// stack ends (exit 0), SIGTERM/SIGINT (exit 0), or no telemetry came
-/// within [`NO_TELEMETRY_TIMEOUT`] of the start (an error).
+/// at once), waits up to [`NO_TELEMETRY_TIMEOUT`] for the stack (an error
+/// if it does not appear), then serves its telemetry, from its first
+/// sample (however long its children take to start) until the stack ends
+/// or SIGTERM/SIGINT (both exit 0).
 pub fn run(args: &BridgeArgs) -> anyhow::Result<()> {
     maglev_bus::install_shutdown_handler()?;
     quiet_iceoryx2();
@@ -127,9 +128,6 @@ pub fn run(args: &BridgeArgs) -> anyhow::Result<()> {
         if n > 0 {
             last_sample = now;
             continue;
-        }
-        if !started && now.duration_since(start) >= NO_TELEMETRY_TIMEOUT {
-            return Err(no_telemetry(name));
         }
         if now.duration_since(last_sample) >= STACK_CHECK
             && now.duration_since(last_check) >= STACK_CHECK

@@ -342,12 +342,21 @@ fn serve_client(
     // From here on nothing waits on the socket: the thread waits on its
     // queue, and reads and writes what the socket has room for.
     ws.get_mut().set_nonblocking(true).map_err(setup)?;
+    converse(&mut ws, &rx, shared, served).or_else(ended)
+}
+
+/// The protocol with one connected client; `Ok`: the bridge stops.
+fn converse(
+    ws: &mut WebSocket<TcpStream>,
+    rx: &Receiver<Arc<Telemetry>>,
+    shared: &Shared,
+    served: &Served,
+) -> Result<(), tungstenite::Error> {
     let mut session = Session::new(served.topics.len());
-    let ended_with = |e| ended(e);
     for hello in [&served.server_info, &served.advertise] {
-        put(&mut ws, Message::text(hello.as_str()), shared).or_else(ended_with)?;
+        put(ws, Message::text(hello.as_str()), shared)?;
     }
-    flush(&mut ws).or_else(ended_with)?;
+    flush(ws)?;
     let (mut reported, mut last_report) = (0u64, Instant::now());
     loop {
         let first = match rx.recv_timeout(POLL) {
@@ -355,18 +364,17 @@ fn serve_client(
             Err(RecvTimeoutError::Timeout) => None,
             Err(RecvTimeoutError::Disconnected) => {
                 let bye = foxglove::status(Level::Info, "the stack ended: the bridge stops", None);
-                let _ = put(&mut ws, Message::text(bye), shared);
+                // A goodbye, as far as the socket takes it now.
+                let _ = put(ws, Message::text(bye), shared);
                 let _ = ws.close(None);
-                let _ = flush(&mut ws);
+                let _ = flush(ws);
                 return Ok(());
             }
         };
         for t in first.into_iter().chain(rx.try_iter()) {
-            session
-                .frames(&served.topics, &t, |f| {
-                    put(&mut ws, Message::binary(f.to_vec()), shared)
-                })
-                .or_else(ended_with)?;
+            session.frames(&served.topics, &t, |f| {
+                put(ws, Message::binary(f.to_vec()), shared)
+            })?;
         }
         loop {
             let replies = match ws.read() {
@@ -376,10 +384,10 @@ fn serve_client(
                 // the next read, which then ends the connection.
                 Ok(_) => continue,
                 Err(tungstenite::Error::Io(e)) if e.kind() == io::ErrorKind::WouldBlock => break,
-                Err(e) => return ended(e),
+                Err(e) => return Err(e),
             };
             for r in replies {
-                put(&mut ws, Message::text(r), shared).or_else(ended_with)?;
+                put(ws, Message::text(r), shared)?;
             }
         }
         let lost = shared.lost.load(Ordering::Relaxed);
@@ -388,10 +396,10 @@ fn serve_client(
                 "{lost} messages not sent: this client reads slower than the stack's telemetry arrives (the newest are kept)"
             );
             let status = foxglove::status(Level::Warning, &text, Some("maglev.lost"));
-            put(&mut ws, Message::text(status), shared).or_else(ended_with)?;
+            put(ws, Message::text(status), shared)?;
             (reported, last_report) = (lost, Instant::now());
         }
-        flush(&mut ws).or_else(ended_with)?;
+        flush(ws)?;
     }
 }
 
