@@ -13,7 +13,7 @@ pub mod output;
 pub mod stack;
 pub mod tools;
 
-pub use stack::{ctl, daemon, launch, placement, run, watch};
+pub use stack::{ctl, daemon, export, launch, placement, record, run, watch};
 pub use tools::{
     baseline, bearing_compare, bearing_design, bearing_plot, design, design_args, hadamard_design,
     latency, monitor, plot, soak, sweep, tune,

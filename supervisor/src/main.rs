@@ -46,7 +46,8 @@ enum Cmd {
         /// Downward force SPEC, in newtons: const:2N, step:0N:2.5N@2s, ...
         #[arg(long)]
         force: Option<String>,
-        /// Write one CSV row per sensor sample.
+        /// Record the run: FILE.csv (one row per sensor sample, events
+        /// beside) or FILE.mcap (a channel per topic, for Foxglove).
         #[arg(long)]
         record: Option<PathBuf>,
         /// Sensor noise seed (default: the rig file's).
@@ -122,6 +123,9 @@ enum Cmd {
         /// (`supervisor design --rig bearing --out FILE`).
         #[arg(long)]
         controller: Option<String>,
+        /// Record the stack's run: FILE.csv or FILE.mcap (with /latency).
+        #[arg(long)]
+        record: Option<PathBuf>,
     },
     /// Send a command to a running stack: status | setpoint 5.5mm | force 2N |
     /// stop | restart control-proc.
@@ -170,6 +174,22 @@ enum Cmd {
         /// Write the tuned gains for `supervisor run --rig pushpull --gains FILE`.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Record every stage in one file: FILE.csv or FILE.mcap.
+        #[arg(long)]
+        record: Option<PathBuf>,
+    },
+    /// Convert an MCAP recording back to the CSV and events file that
+    /// `--record FILE.csv` writes for the same run.
+    Export {
+        /// The recording (`--record FILE.mcap`).
+        mcap: PathBuf,
+        /// The CSV to write.
+        #[arg(long)]
+        csv: PathBuf,
+        /// The events file to write (default: beside the CSV, as
+        /// `--record` puts it: OUT.events.csv).
+        #[arg(long)]
+        events: Option<PathBuf>,
     },
     /// Print the design of a rig: Table 2 (seed 000) for the suspension,
     /// the model's wn0 for the push-pull axis, K_LSDP (appendix B of seed
@@ -207,7 +227,7 @@ enum Cmd {
         /// Real-time setup of the children: off, warn or strict.
         #[arg(long, default_value = "warn")]
         rt: RtMode,
-        /// Also write the run's recording (CSV, with its events file).
+        /// Also write the run's recording: FILE.csv (events beside) or FILE.mcap.
         #[arg(long)]
         record: Option<PathBuf>,
         /// Write the report as JSON to FILE, or to stdout with `-`.
@@ -546,6 +566,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             histogram,
             plot,
             controller,
+            record,
         } => {
             maglev_bus::install_shutdown_handler()?;
             let args = latency::LatencyArgs {
@@ -562,6 +583,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 priority,
                 bin_dir: launch::default_bin_dir()?,
                 controller,
+                record,
             };
             let m = latency::measure(&args)?;
             supervisor::output::print(&m.table())?;
@@ -682,6 +704,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             json,
             plot,
             out,
+            record,
         } => {
             StackName::new(&name)?;
             let rig_arg = rig.clone();
@@ -700,6 +723,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 json,
                 plot,
                 bin_dir: launch::default_bin_dir()?,
+                record,
             };
             let report = supervisor::tune::run(&rig, &opts)?;
             if let Some(path) = out {
@@ -715,6 +739,19 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             if !report.succeeded {
                 std::process::exit(1);
             }
+            Ok(())
+        }
+        Cmd::Export { mcap, csv, events } => {
+            let events = events.unwrap_or_else(|| supervisor::record::events_path(&csv));
+            let done = supervisor::export::export(&mcap, &csv, &events)?;
+            eprintln!(
+                "supervisor: {} rows of a {} recording to {}, {} events to {}",
+                done.rows,
+                done.kind.as_str(),
+                csv.display(),
+                done.events,
+                events.display()
+            );
             Ok(())
         }
         Cmd::Clean { name } => {

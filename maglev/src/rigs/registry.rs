@@ -244,6 +244,8 @@ pub struct Presentation {
     pub flags: &'static [&'static str],
     pub safe_flag: Option<&'static str>,
     pub charts: &'static [Chart],
+    /// The columns by topic, as recordings and live views carry them.
+    pub channels: &'static [crate::channels::Channel],
 }
 
 impl Presentation {
@@ -254,6 +256,7 @@ impl Presentation {
             flags: R::FLAGS,
             safe_flag: R::SAFE_FLAG,
             charts: R::CHARTS,
+            channels: R::CHANNELS,
         }
     }
 

@@ -1,12 +1,15 @@
 //! Control of a running stack: the children's placement and start-up
 //! (`placement`, `launch`), the one driver of a run for every rig (`run`),
 //! fault detection and the restart policy (`watch`), the command channel
-//! (`ctl`) and the detached daemon (`daemon`). Nothing here imports
+//! (`ctl`), the detached daemon (`daemon`) the recording, CSV or MCAP
+//! (`record`), and its conversion back (`export`). Nothing here imports
 //! [`crate::tools`].
 
 pub mod ctl;
 pub mod daemon;
+pub mod export;
 pub mod launch;
 pub mod placement;
+pub mod record;
 pub mod run;
 pub mod watch;

@@ -8,6 +8,8 @@ use crate::launch::{check_binaries, ChildConfig, Children, CHILDREN};
 use crate::placement::{
     allowed_cpus, check_cores, lockstep_placement, placement, PinnedThread, Placement,
 };
+pub use crate::record::{events_path, RowObserver};
+use crate::record::{Recorder, RunInfo};
 use crate::watch::{Action, Event, Watch};
 use anyhow::{bail, Context};
 use maglev::rig::SupervisionSection;
@@ -17,7 +19,7 @@ use maglev::spec::{duration_ticks, Dimension, Profile};
 use maglev_bus::bus::{CONTROL_STATS, DRIVE, PLANT_STATS, SENSOR_STATS, TELEMETRY};
 use maglev_bus::ctl::{CtlResponse, CtlServer};
 use maglev_bus::hops::Hops;
-use maglev_bus::join::{header, Joiner, Row, MAX_COLUMNS};
+use maglev_bus::join::{Joiner, Row, MAX_COLUMNS};
 use maglev_bus::samples::{proc_state, LatencyBrief, ProcInfo, Telemetry};
 use maglev_bus::stats::LatencyHistogram;
 use maglev_bus::Tx;
@@ -25,9 +27,7 @@ use maglev_bus::{
     monotonic_ns, BusNode, Drive, FixedRate, LoopStats, RtMode, StackName, Trigger, Wake,
 };
 use maglev_runtime::child::ClockMode;
-use std::fs::File;
-use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 /// `supervisor run --clock`: what drives the rig's time.
@@ -83,25 +83,6 @@ pub struct RunArgs {
     pub priority: Option<i32>,
     /// `--controller`: the controller file control-proc runs (the bearing).
     pub controller: Option<String>,
-}
-
-/// Where the faults and recoveries of a recording go: `run.csv` →
-/// `run.events.csv`.
-pub fn events_path(record: &Path) -> PathBuf {
-    record.with_extension("events.csv")
-}
-
-fn write_events(path: &Path, events: &[Event]) -> anyhow::Result<()> {
-    let mut text = String::from("t_s,process,event\n");
-    for e in events {
-        text.push_str(&format!(
-            "{},{},\"{}\"\n",
-            e.t_s,
-            e.process,
-            e.what.replace('"', "'")
-        ));
-    }
-    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Prints the events not printed yet.
@@ -196,6 +177,9 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
         }
         (None, _) => Profile::Const(0.0),
     };
+    if let Some(p) = &args.record {
+        crate::record::Format::of(p)?;
+    }
     let ticks = args
         .duration
         .map(|d| duration_ticks("--duration", d, rig.period_s(), rig.period_ns()))
@@ -285,71 +269,6 @@ pub struct RunSummary {
     pub supervisor_wakeup: Box<LatencyHistogram>,
     /// Faults and recoveries of the children (real time).
     pub events: Vec<crate::watch::Event>,
-}
-
-/// Something that sees every recorded row as it is recorded (outside the
-/// real-time loops, as the recorder is): `supervisor soak`'s judge.
-pub type RowObserver<'a> = &'a mut dyn FnMut(&Row);
-
-struct Recorder<'o> {
-    out: Option<BufWriter<File>>,
-    line: String,
-    rows: u64,
-    peaks: [f64; MAX_COLUMNS],
-    observe: Option<RowObserver<'o>>,
-}
-
-impl<'o> Recorder<'o> {
-    fn create<R: Rig>(path: Option<&Path>) -> anyhow::Result<Recorder<'o>> {
-        let out = match path {
-            Some(p) => {
-                let mut w = BufWriter::new(
-                    File::create(p)
-                        .with_context(|| format!("cannot create the recording {}", p.display()))?,
-                );
-                w.write_all(header::<R>().as_bytes())?;
-                Some(w)
-            }
-            None => None,
-        };
-        Ok(Recorder {
-            out,
-            line: String::new(),
-            rows: 0,
-            peaks: [0.0; MAX_COLUMNS],
-            observe: None,
-        })
-    }
-
-    fn row(&mut self, r: &Row) {
-        self.rows += 1;
-        if let Some(f) = &mut self.observe {
-            f(r);
-        }
-        for (p, v) in self.peaks.iter_mut().zip(r.values()) {
-            if v.is_finite() {
-                *p = p.max(v.abs());
-            }
-        }
-        if let Some(w) = &mut self.out {
-            self.line.clear();
-            r.write_csv(&mut self.line);
-            // A full disk is reported at the end, by flush.
-            let _ = w.write_all(self.line.as_bytes());
-        }
-    }
-
-    /// Each column's peak |value| with its name (`t_s` left out).
-    fn named_peaks<R: Rig>(&self) -> Vec<(&'static str, f64)> {
-        R::COLUMNS.iter().copied().zip(self.peaks).skip(1).collect()
-    }
-
-    fn finish(&mut self) -> anyhow::Result<()> {
-        if let Some(w) = &mut self.out {
-            w.flush().context("cannot write the recording")?;
-        }
-        Ok(())
-    }
 }
 
 /// What `supervisor ctl` set, in place of the profiles.
@@ -535,11 +454,11 @@ impl Console {
         children: &mut Children,
         restarting: [bool; 3],
         s: &RunSummary,
-    ) -> anyhow::Result<()> {
+    ) -> anyhow::Result<Telemetry> {
         self.seq += 1;
         let t = telemetry::<R>(self.seq, &self.last, children, restarting, &mut self.cpu, s);
         self.telemetry.send(&t)?;
-        Ok(())
+        Ok(t)
     }
 }
 
@@ -677,6 +596,31 @@ fn status_json<R: Rig>(
     .to_string()
 }
 
+/// What an MCAP recording of `plan` says of its run: lock-step and sim
+/// say the same (their samples are the same), the stack only in real time.
+pub fn run_info<R: Rig>(plan: &RunPlan<R>) -> RunInfo {
+    let a = &plan.args;
+    let clock = match a.clock {
+        RunClock::Realtime => "realtime",
+        RunClock::Lockstep | RunClock::Sim => "lockstep",
+    };
+    let mut info = RunInfo::new(&plan.rig, "supervisor run", clock);
+    info.set(
+        "seed",
+        a.seed.map_or("the rig file's".into(), |s| s.to_string()),
+    )
+    .set("reference", a.reference.as_deref().unwrap_or("the rig's"))
+    .set("force", a.force.as_deref().unwrap_or("none"))
+    .set("controller", a.controller.as_deref().unwrap_or("the rig's"));
+    if let Some(d) = a.duration {
+        info.set("duration_s", d);
+    }
+    if a.clock == RunClock::Realtime {
+        info.set("stack", &plan.stack);
+    }
+    info
+}
+
 /// Runs the plan. The stack's files are removed at the end in every case.
 pub fn run<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
     run_observed(plan, None)
@@ -740,7 +684,7 @@ fn run_sim<R: Rig>(
     plan: &RunPlan<R>,
     observe: Option<RowObserver<'_>>,
 ) -> anyhow::Result<RunSummary> {
-    let mut recorder = Recorder::create::<R>(plan.args.record.as_deref())?;
+    let mut recorder = Recorder::create::<R>(plan.args.record.as_deref(), &run_info(plan))?;
     recorder.observe = observe;
     let started = Instant::now();
     let mut row = Row {
@@ -754,9 +698,6 @@ fn run_sim<R: Rig>(
         recorder.row(&row);
     })?;
     recorder.finish()?;
-    if let Some(path) = plan.args.record.as_deref() {
-        write_events(&events_path(path), &[])?;
-    }
     if let Some(r) = report {
         eprintln!("supervisor: controller: {r}");
     }
@@ -779,7 +720,7 @@ fn run_inner<R: Rig>(
     child_clock: ClockMode,
     observe: Option<RowObserver<'_>>,
 ) -> anyhow::Result<RunSummary> {
-    let mut recorder = Recorder::create::<R>(plan.args.record.as_deref())?;
+    let mut recorder = Recorder::create::<R>(plan.args.record.as_deref(), &run_info(plan))?;
     recorder.observe = observe;
     let node = BusNode::new(&plan.stack, "supervisor")?;
     let drives = maglev_runtime::chain_publisher(&node, DRIVE, child_clock)?;
@@ -1068,7 +1009,12 @@ fn run_inner<R: Rig>(
                         }
                         // 100 Hz for monitors.
                         if t.k.is_multiple_of(10) {
-                            console.publish::<R>(&mut children, watch.restarting(), &summary)?;
+                            let sent = console.publish::<R>(
+                                &mut children,
+                                watch.restarting(),
+                                &summary,
+                            )?;
+                            recorder.latency(run_s, &sent.latency, sent.seq);
                         }
                         // Every tick: an exit is seen within one (its
                         // pidfd), and a restart never pauses the watch.
@@ -1086,6 +1032,7 @@ fn run_inner<R: Rig>(
                             }
                         }
                         log_events(&watch.events, &mut logged);
+                        recorder.events(&watch.events);
                         // Dead monitors (or killed children) must not keep
                         // their port slots.
                         if last_check.elapsed() > Duration::from_secs(1) {
@@ -1111,10 +1058,8 @@ fn run_inner<R: Rig>(
     if child_clock == ClockMode::Realtime {
         joiner.finish(|r| recorder.row(&r));
     }
+    recorder.events(&summary.events);
     recorder.finish()?;
-    if let Some(path) = plan.args.record.as_deref() {
-        write_events(&events_path(path), &summary.events)?;
-    }
     outcome?;
     summary.rows = recorder.rows;
     summary.incomplete_rows = joiner.incomplete;

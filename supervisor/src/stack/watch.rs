@@ -49,6 +49,19 @@ pub enum EventKind {
     Outside,
 }
 
+impl EventKind {
+    /// Its name in a recording's `/events` channel.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            EventKind::Exited => "exited",
+            EventKind::Restarting => "restarting",
+            EventKind::Recovered => "recovered",
+            EventKind::Stalled => "stalled",
+            EventKind::Outside => "outside",
+        }
+    }
+}
+
 /// What the caller must do now.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Action {

@@ -348,6 +348,8 @@ pub struct LatencyArgs {
     pub bin_dir: PathBuf,
     /// The bearing rig: the controller file control-proc runs.
     pub controller: Option<String>,
+    /// `--record`: the stack's run, CSV or MCAP.
+    pub record: Option<PathBuf>,
 }
 
 /// SCHED_FIFO priority of loops and baselines when neither flag nor rig
@@ -389,7 +391,7 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
             duration: Some(a.duration_s),
             reference: None,
             force: None,
-            record: None,
+            record: a.record.clone(),
             seed: None,
             rt: a.rt,
             bin_dir: a.bin_dir.clone(),

@@ -111,12 +111,17 @@ pub struct TuneOptions {
     pub json: Option<PathBuf>,
     pub plot: Option<PathBuf>,
     pub bin_dir: PathBuf,
+    /// `--record`: every stage's ticks in one file, CSV or MCAP.
+    pub record: Option<PathBuf>,
 }
 
 /// Runs the sequence; prints one line per stage and a summary. Returns
 /// the report (a failed stage is a report with `succeeded == false`).
 pub fn run(rig: &PushPullRig, opts: &TuneOptions) -> anyhow::Result<Report> {
     opts.targets.validate().map_err(anyhow::Error::msg)?;
+    if let Some(p) = &opts.record {
+        crate::record::Format::of(p)?;
+    }
     // Progress to a closed stdout is dropped; the run goes on.
     let mut print = |o: &StageOutcome| {
         let _ = crate::output::println(&progress_line(o));
@@ -136,8 +141,92 @@ pub fn run(rig: &PushPullRig, opts: &TuneOptions) -> anyhow::Result<Report> {
     if let Some(path) = &opts.plot {
         plot(path, &rows, &report).with_context(|| format!("drawing {}", path.display()))?;
     }
+    if let Some(path) = &opts.record {
+        record(path, rig, opts, &rows, &report)?;
+    }
     crate::output::print(&summary(rig, &report))?;
     Ok(report)
+}
+
+/// Writes the sequence's ticks as the push-pull rig's recording, every
+/// stage in one file: the tuner's trace fills `x_m`, `x_meas_m` (its
+/// calibrated reading), `reference_m`, `current_p_a` and `current_n_a`;
+/// the columns it does not trace are NaN (null in MCAP). Each stage's end
+/// is an event (kind `stage`, child `tuner`) at its last tick.
+pub fn record(
+    path: &Path,
+    rig: &PushPullRig,
+    opts: &TuneOptions,
+    rows: &[TraceRow],
+    report: &Report,
+) -> anyhow::Result<()> {
+    use crate::record::{EventRecord, Recorder, RunInfo};
+    use maglev::rigs::Rig;
+    use maglev_bus::join::{Row, MAX_COLUMNS};
+    let clock = match opts.clock {
+        Clock::Lockstep => "lockstep",
+        Clock::Realtime => "realtime",
+    };
+    let mut info = RunInfo::new(rig, "supervisor tune", clock);
+    info.set("zeta", opts.targets.zeta)
+        .set("wn_star", opts.targets.wn_star);
+    if opts.clock == Clock::Realtime {
+        info.set("stack", &opts.name);
+    }
+    let mut recorder = Recorder::create::<PushPullRig>(Some(path), &info)?;
+    let col = |name: &str| PushPullRig::COLUMNS.iter().position(|c| *c == name);
+    let cols = [
+        col("t_s"),
+        col("x_m"),
+        col("x_meas_m"),
+        col("reference_m"),
+        col("current_p_a"),
+        col("current_n_a"),
+    ];
+    // The row at which each stage ended: its last tick.
+    let ends: Vec<Option<usize>> = report
+        .stages
+        .iter()
+        .map(|o| rows.iter().rposition(|r| r.stage == o.stage))
+        .collect();
+    let mut row = Row {
+        seq: 0,
+        values: [f64::NAN; MAX_COLUMNS],
+        len: PushPullRig::COLUMNS.len(),
+    };
+    let stage_event = |o: &StageOutcome, t_s: f64| EventRecord {
+        t_s,
+        kind: "stage".into(),
+        child: "tuner".into(),
+        text: progress_line(o)
+            .split_whitespace()
+            .collect::<Vec<_>>()
+            .join(" "),
+    };
+    for (k, r) in rows.iter().enumerate() {
+        row.seq = k as u64;
+        let v = [r.t_s, r.x_m, r.x_meas_m, r.reference_m, r.ip_a, r.in_a];
+        for (c, x) in cols.iter().zip(v) {
+            if let Some(i) = c {
+                row.values[*i] = x;
+            }
+        }
+        recorder.row(&row);
+        for (o, _) in report
+            .stages
+            .iter()
+            .zip(&ends)
+            .filter(|(_, e)| **e == Some(k))
+        {
+            recorder.event(stage_event(o, r.t_s));
+        }
+    }
+    // A stage with no tick of its own (none so far) is still told.
+    let last_t = rows.last().map_or(0.0, |r| r.t_s);
+    for (o, _) in report.stages.iter().zip(&ends).filter(|(_, e)| e.is_none()) {
+        recorder.event(stage_event(o, last_t));
+    }
+    recorder.finish()
 }
 
 /// The sequence against the rig's three processes in real time: the

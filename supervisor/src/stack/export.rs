@@ -1,0 +1,261 @@
+//! `supervisor export`: an MCAP recording back to the CSV (and events
+//! file) that `--record FILE.csv` writes for the same run, byte for byte.
+//! The file is read as a stream, record by record, so its size does not
+//! matter; what it lacks or holds wrongly is refused by name.
+
+use crate::record::{events_csv, topic, EventRecord, EVENTS};
+use anyhow::{bail, Context};
+use maglev::channels::read_message;
+use maglev::rig::RigKind;
+use maglev::rigs::registry::Presentation;
+use mcap::records::Record;
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
+use std::collections::HashMap;
+use std::io::{BufWriter, Read, Write};
+use std::path::Path;
+
+/// What an export wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Exported {
+    pub kind: RigKind,
+    pub rows: u64,
+    pub events: usize,
+}
+
+/// The rig a channel's schema names: `maglev.<kind>.<topic>`.
+fn kind_of(schema_name: &str) -> Option<RigKind> {
+    let mut parts = schema_name.split('.');
+    match (parts.next(), parts.next()) {
+        (Some("maglev"), Some(k)) => RigKind::ALL.into_iter().find(|x| x.as_str() == k),
+        _ => None,
+    }
+}
+
+/// The row being put together from its channels' messages.
+struct Rows<W: Write> {
+    out: W,
+    p: Presentation,
+    /// Index into `p.channels` of each of the file's rig channel ids.
+    sequence: Option<u32>,
+    seen: Vec<bool>,
+    values: Vec<f64>,
+    line: String,
+    rows: u64,
+}
+
+impl<W: Write> Rows<W> {
+    fn new(mut out: W, p: Presentation) -> std::io::Result<Rows<W>> {
+        out.write_all(p.columns.join(",").as_bytes())?;
+        out.write_all(b"\n")?;
+        Ok(Rows {
+            out,
+            seen: vec![false; p.channels.len()],
+            values: vec![f64::NAN; p.columns.len()],
+            p,
+            sequence: None,
+            line: String::new(),
+            rows: 0,
+        })
+    }
+
+    /// Writes the row in hand, which must have all its channels.
+    fn flush(&mut self) -> anyhow::Result<()> {
+        if self.sequence.is_none() {
+            return Ok(());
+        }
+        if let Some(i) = self.seen.iter().position(|s| !s) {
+            bail!(
+                "row {} has no message on {}: the recording is incomplete",
+                self.rows + 1,
+                topic(self.p.channels[i].topic)
+            );
+        }
+        self.line.clear();
+        maglev::record::write_csv(&self.values, &mut self.line);
+        self.out.write_all(self.line.as_bytes())?;
+        self.rows += 1;
+        self.seen.iter_mut().for_each(|s| *s = false);
+        self.values.iter_mut().for_each(|v| *v = f64::NAN);
+        self.sequence = None;
+        Ok(())
+    }
+
+    /// One message of channel `i` (of the rig's channels).
+    fn message(&mut self, i: usize, sequence: u32, data: &[u8]) -> anyhow::Result<()> {
+        if self.sequence != Some(sequence) {
+            self.flush()?;
+            self.sequence = Some(sequence);
+        }
+        let ch = &self.p.channels[i];
+        if std::mem::replace(&mut self.seen[i], true) {
+            bail!(
+                "row {} has two messages on {}",
+                self.rows + 1,
+                topic(ch.topic)
+            );
+        }
+        read_message(self.p.columns, ch, data, &mut self.values)
+            .map_err(|e| anyhow::anyhow!("row {} on {}: {e}", self.rows + 1, topic(ch.topic)))
+    }
+}
+
+/// Every record of an MCAP stream, in file order (chunks opened).
+fn each_record(
+    mut input: impl Read,
+    mut f: impl FnMut(Record<'_>) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let mut reader = LinearReader::new();
+    while let Some(event) = reader.next_event() {
+        match event.map_err(describe)? {
+            LinearReadEvent::ReadRequest(need) => {
+                let n = input.read(reader.insert(need))?;
+                reader.notify_read(n);
+            }
+            LinearReadEvent::Record { opcode, data } => {
+                f(mcap::parse_record(opcode, data).map_err(describe)?)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// An MCAP reader's error as a user reads it.
+fn describe(e: mcap::McapError) -> anyhow::Error {
+    match e {
+        mcap::McapError::BadMagic => anyhow::anyhow!("it is not an MCAP file (no MCAP magic)"),
+        mcap::McapError::UnexpectedEof | mcap::McapError::UnexpectedEoc => {
+            anyhow::anyhow!("it ends in the middle of a record: the file is truncated")
+        }
+        e => anyhow::anyhow!("it is not a readable MCAP file: {e}"),
+    }
+}
+
+/// Converts the MCAP recording at `input` into the CSV `csv` and the
+/// events file `events` (`--record`'s pair). On failure neither is left.
+pub fn export(input: &Path, csv: &Path, events: &Path) -> anyhow::Result<Exported> {
+    if input == csv || input == events {
+        bail!(
+            "the output would overwrite the recording {}",
+            input.display()
+        );
+    }
+    let result = export_to(input, csv, events);
+    if result.is_err() {
+        let _ = std::fs::remove_file(csv);
+    }
+    result
+}
+
+fn export_to(input: &Path, csv: &Path, events: &Path) -> anyhow::Result<Exported> {
+    let file = std::fs::File::open(input)
+        .with_context(|| format!("cannot open the recording {}", input.display()))?;
+    let out =
+        std::fs::File::create(csv).with_context(|| format!("cannot create {}", csv.display()))?;
+    let mut schemas: HashMap<u16, String> = HashMap::new();
+    // Channel id → index into the rig's channels, or None: `/events`.
+    let mut channels: HashMap<u16, Option<usize>> = HashMap::new();
+    let mut rows: Option<Rows<BufWriter<std::fs::File>>> = None;
+    let mut found: Vec<String> = Vec::new();
+    let mut event_list: Vec<EventRecord> = Vec::new();
+    let mut out = Some(BufWriter::new(out));
+    let read = each_record(std::io::BufReader::new(file), |record| {
+        match record {
+            Record::Schema { header, .. } => {
+                schemas.insert(header.id, header.name);
+            }
+            Record::Channel(c) => {
+                found.push(c.topic.clone());
+                if c.topic == topic(EVENTS) {
+                    channels.insert(c.id, None);
+                    return Ok(());
+                }
+                let Some(kind) = schemas.get(&c.schema_id).and_then(|s| kind_of(s)) else {
+                    return Ok(());
+                };
+                let p = Presentation::for_kind(kind);
+                if let Some(r) = &rows {
+                    if r.p.kind != kind {
+                        bail!(
+                            "channel {} is of the {} rig, the others of the {} rig",
+                            c.topic,
+                            kind.as_str(),
+                            r.p.kind.as_str()
+                        );
+                    }
+                }
+                let Some(i) = p.channels.iter().position(|ch| topic(ch.topic) == c.topic) else {
+                    return Ok(());
+                };
+                channels.insert(c.id, Some(i));
+                if rows.is_none() {
+                    if let Some(w) = out.take() {
+                        rows = Some(Rows::new(w, p)?);
+                    }
+                }
+            }
+            Record::Message { header, data } => match (channels.get(&header.channel_id), &mut rows)
+            {
+                (Some(Some(i)), Some(r)) => r.message(*i, header.sequence, &data)?,
+                (Some(None), _) => {
+                    event_list.push(EventRecord::parse(&data).map_err(anyhow::Error::msg)?)
+                }
+                _ => {}
+            },
+            _ => {}
+        }
+        Ok(())
+    });
+    read.with_context(|| format!("cannot export {}", input.display()))?;
+    let Some(mut rows) = rows else {
+        bail!(
+            "{} has no maglev rig channels (/state, /measurement, ... with schemas maglev.<rig>.<topic>); its channels: {}",
+            input.display(),
+            if found.is_empty() { "none".to_string() } else { found.join(", ") }
+        );
+    };
+    let missing: Vec<String> = rows
+        .p
+        .channels
+        .iter()
+        .map(|ch| topic(ch.topic))
+        .filter(|t| !found.contains(t))
+        .collect();
+    if !missing.is_empty() {
+        bail!(
+            "{} has no channel {}: a {} recording has {}",
+            input.display(),
+            missing.join(", "),
+            rows.p.kind.as_str(),
+            rows.p
+                .channels
+                .iter()
+                .map(|ch| topic(ch.topic))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    rows.flush()
+        .with_context(|| format!("cannot export {}", input.display()))?;
+    rows.out
+        .flush()
+        .with_context(|| format!("cannot write {}", csv.display()))?;
+    std::fs::write(events, events_csv(&event_list))
+        .with_context(|| format!("cannot write {}", events.display()))?;
+    Ok(Exported {
+        kind: rows.p.kind,
+        rows: rows.rows,
+        events: event_list.len(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_schema_name_gives_its_rig() {
+        assert_eq!(kind_of("maglev.bearing.state"), Some(RigKind::Bearing));
+        assert_eq!(kind_of("maglev.event"), None);
+        assert_eq!(kind_of("foo.suspension.state"), None);
+    }
+}
