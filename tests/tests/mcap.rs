@@ -1,0 +1,407 @@
+//! MCAP recordings as a user makes and reads them: `run --record r.mcap`
+//! in lock-step for every rig, read with the `mcap` crate and with the
+//! Python `mcap` reader; `export` back to the very bytes of `--record
+//! r.csv`; `--clock sim` giving lock-step's bytes; a real-time run with
+//! its latency and a tuning run with its stages; bad files refused.
+
+use maglev::rig::RigKind;
+use maglev::rigs::registry::Presentation;
+use maglev_tests::{run_ok, scratch, supervisor, supervisor_ok, unique_name};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The topics of a recording of `kind`: its rig's channels, then
+/// `/events` and `/latency`.
+fn topics(kind: &str) -> Vec<String> {
+    let kind = RigKind::ALL
+        .into_iter()
+        .find(|k| k.as_str() == kind)
+        .expect("a rig kind");
+    let mut t: Vec<String> = Presentation::for_kind(kind)
+        .channels
+        .iter()
+        .map(|c| format!("/{}", c.topic))
+        .collect();
+    t.extend(["/events".to_string(), "/latency".to_string()]);
+    t
+}
+
+/// The rig's own topics (`/events` and `/latency` left out).
+fn rig_topics(kind: &str) -> Vec<String> {
+    let mut t = topics(kind);
+    t.truncate(t.len() - 2);
+    t
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+/// The arguments of a short run of `rig`.
+fn rig_args(rig: &str) -> Vec<String> {
+    let k = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/k_lsdp.toml");
+    let v: Vec<&str> = match rig {
+        "bearing" => vec!["--rig", "bearing", "--controller", k, "--duration", "0.1"],
+        "pushpull" => vec!["--rig", "pushpull", "--duration", "0.3"],
+        _ => vec!["--duration", "0.4", "--reference", "square:6mm:0.5mm:5Hz"],
+    };
+    v.into_iter().map(String::from).collect()
+}
+
+/// Records `rig` with `clock` to `path`.
+fn record(tag: &str, rig: &str, clock: &str, path: &Path) {
+    let mut args = vec!["--clock", clock, "--record", s(path)];
+    let extra = rig_args(rig);
+    args.extend(extra.iter().map(String::as_str));
+    run_ok(&unique_name(tag), &args);
+}
+
+/// One channel of a recording as the `mcap` crate reads it.
+#[derive(Debug, Default)]
+struct Read {
+    schema: String,
+    schema_encoding: String,
+    message_encoding: String,
+    log_times: Vec<u64>,
+    first: Option<serde_json::Value>,
+}
+
+fn read(path: &Path) -> (BTreeMap<String, Read>, BTreeMap<String, String>) {
+    let buf = std::fs::read(path).expect("recording");
+    let mut channels: BTreeMap<String, Read> = BTreeMap::new();
+    let summary = mcap::Summary::read(&buf)
+        .expect("summary reads")
+        .expect("a summary");
+    for ch in summary.channels.values() {
+        let schema = ch.schema.as_ref().expect("every channel has a schema");
+        channels.insert(
+            ch.topic.clone(),
+            Read {
+                schema: schema.name.clone(),
+                schema_encoding: schema.encoding.clone(),
+                message_encoding: ch.message_encoding.clone(),
+                ..Read::default()
+            },
+        );
+    }
+    for m in mcap::MessageStream::new(&buf).expect("messages read") {
+        let m = m.expect("a message");
+        let c = channels.get_mut(&m.channel.topic).expect("a known channel");
+        assert_eq!(m.log_time, m.publish_time);
+        let v: serde_json::Value = serde_json::from_slice(&m.data).expect("a JSON message");
+        let t = v["t_s"].as_f64().expect("t_s");
+        assert_eq!(
+            m.log_time,
+            (t * 1e9).round() as u64,
+            "{}: {v}",
+            m.channel.topic
+        );
+        c.log_times.push(m.log_time);
+        c.first.get_or_insert(v);
+    }
+    let meta = summary
+        .metadata_indexes
+        .iter()
+        .map(|i| mcap::read::metadata(&buf, i).expect("metadata"))
+        .find(|m| m.name == "maglev")
+        .expect("a maglev metadata record")
+        .metadata;
+    (channels, meta)
+}
+
+fn rows_of(csv: &Path) -> usize {
+    std::fs::read_to_string(csv).expect("csv").lines().count() - 1
+}
+
+fn export(mcap: &Path, csv: &Path) -> std::process::Output {
+    supervisor(&["export", s(mcap), "--csv", s(csv)])
+}
+
+/// A lock-step `run --record r.mcap` of `rig`: every channel with its JSON
+/// schema, one message per tick on each rig channel at strictly rising
+/// log times equal to the rows' own times; `export` gives the bytes of
+/// `--record r.csv`; `--clock sim` the bytes of lock-step.
+fn check_rig(tag: &str, rig: &str, kind: &str) {
+    let dir = scratch(tag);
+    let (mcap, csv, sim) = (dir.join("r.mcap"), dir.join("r.csv"), dir.join("s.mcap"));
+    record(&format!("{tag}-m"), rig, "lockstep", &mcap);
+    record(&format!("{tag}-c"), rig, "lockstep", &csv);
+    record(&format!("{tag}-s"), rig, "sim", &sim);
+    let ticks = rows_of(&csv);
+    assert!(ticks > 100, "{ticks} ticks");
+
+    let (channels, meta) = read(&mcap);
+    let found: Vec<&String> = channels.keys().collect();
+    let mut want = topics(kind);
+    want.sort();
+    assert_eq!(found, want.iter().collect::<Vec<_>>());
+    for (topic, c) in &channels {
+        assert_eq!(c.schema_encoding, "jsonschema", "{topic}");
+        assert_eq!(c.message_encoding, "json", "{topic}");
+        if ["/events", "/latency"].contains(&topic.as_str()) {
+            // Lock-step has no faults, and no latency worth recording.
+            assert!(c.log_times.is_empty(), "{topic}");
+            continue;
+        }
+        assert_eq!(c.schema, format!("maglev.{kind}.{}", &topic[1..]));
+        assert_eq!(c.log_times.len(), ticks, "{topic}: one message per tick");
+        assert!(
+            c.log_times.windows(2).all(|w| w[0] < w[1]),
+            "{topic}: log times rise"
+        );
+    }
+    let first = channels["/state"].first.as_ref().expect("a state message");
+    assert_eq!(first["t_s"], 0.0);
+    assert_eq!(meta["kind"], kind);
+    assert_eq!(meta["clock"], "lockstep");
+    assert!(!meta.contains_key("stack"), "{meta:?}");
+
+    let (out_csv, out_events) = (dir.join("x.csv"), dir.join("x.events.csv"));
+    let out = export(&mcap, &out_csv);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        std::fs::read(&out_csv).expect("exported") == std::fs::read(&csv).expect("recorded"),
+        "{rig}: the exported CSV differs from --record's"
+    );
+    assert_eq!(
+        std::fs::read(&out_events).expect("exported events"),
+        std::fs::read(dir.join("r.events.csv")).expect("recorded events")
+    );
+    assert!(
+        std::fs::read(&sim).expect("sim") == std::fs::read(&mcap).expect("lockstep"),
+        "{rig}: --clock sim's MCAP differs from --clock lockstep's"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn suspension_mcap_has_every_channel_and_exports_to_its_csv() {
+    check_rig("mcap-s", "suspension", "suspension");
+}
+
+#[test]
+fn pushpull_mcap_has_every_channel_and_exports_to_its_csv() {
+    check_rig("mcap-p", "pushpull", "pushpull");
+}
+
+#[test]
+fn bearing_mcap_has_every_channel_and_exports_to_its_csv() {
+    check_rig("mcap-b", "bearing", "bearing");
+}
+
+/// The Python `mcap` reader (what the issue's "done when" names) opens
+/// every rig's lock-step recording: every channel with its schema, one
+/// message per tick on `/state`, log times rising and equal to `t_s`.
+/// Without `python3` or its `mcap` module (`pip install mcap`; `.ci/run`
+/// installs it) the test says so and passes.
+#[test]
+fn the_python_mcap_reader_opens_every_rig_s_recording() {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/read_mcap.py");
+    let usable = std::process::Command::new("python3")
+        .args(["-c", "import mcap.reader"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !usable {
+        eprintln!("SKIPPED: python3 with the `mcap` module is not installed (pip install mcap)");
+        return;
+    }
+    let dir = scratch("mcap-py");
+    for (rig, kind) in [
+        ("suspension", "suspension"),
+        ("pushpull", "pushpull"),
+        ("bearing", "bearing"),
+    ] {
+        let (mcap, csv): (PathBuf, PathBuf) = (dir.join("r.mcap"), dir.join("r.csv"));
+        record(&format!("mcap-py-{kind}"), rig, "sim", &mcap);
+        record(&format!("mcap-py-{kind}c"), rig, "sim", &csv);
+        let ticks = rows_of(&csv) as u64;
+        let out = std::process::Command::new("python3")
+            .args([script, s(&mcap)])
+            .output()
+            .expect("python3 runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("a JSON summary");
+        for topic in topics(kind) {
+            let c = &v["channels"][&topic];
+            assert_eq!(c["schema_encoding"], "jsonschema", "{kind} {topic}: {v}");
+            assert_eq!(c["message_encoding"], "json", "{kind} {topic}");
+            assert_eq!(c["schema_ok"], true, "{kind} {topic}");
+            assert_eq!(c["increasing"], true, "{kind} {topic}");
+            assert_eq!(c["log_time_is_t_s"], true, "{kind} {topic}");
+        }
+        let rig_topics = rig_topics(kind);
+        for topic in &rig_topics {
+            assert_eq!(
+                v["channels"][topic]["messages"].as_u64(),
+                Some(ticks),
+                "{kind} {topic}"
+            );
+        }
+        let fields = v["channels"]["/state"]["fields"]
+            .as_array()
+            .expect("fields");
+        assert!(fields.len() > 2 && fields.contains(&"t_s".into()), "{v}");
+        assert_eq!(v["metadata"]["maglev"]["kind"], kind);
+        assert_eq!(
+            v["message_count"].as_u64(),
+            Some(rig_topics.len() as u64 * ticks)
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// In real time the recording has the run's latency at the telemetry rate
+/// and names the stack; its export is a CSV with a row per message.
+#[test]
+fn a_realtime_mcap_has_latency_and_exports() {
+    let dir = scratch("mcap-rt");
+    let (mcap, csv) = (dir.join("rt.mcap"), dir.join("rt.csv"));
+    let name = unique_name("mcap-rt");
+    run_ok(&name, &["--duration", "1", "--record", s(&mcap)]);
+    let (channels, meta) = read(&mcap);
+    assert_eq!(meta["clock"], "realtime");
+    assert_eq!(meta["stack"], name);
+    let latency = &channels["/latency"];
+    assert!(latency.log_times.len() > 10, "{}", latency.log_times.len());
+    let first = latency.first.as_ref().expect("a latency message");
+    assert!(
+        first["hops"]["sensor_to_actuator"]["count"].is_u64(),
+        "{first}"
+    );
+    let rows = channels["/state"].log_times.len();
+    assert!(rows > 1000, "{rows} rows");
+    let out = export(&mcap, &csv);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(rows_of(&csv), rows);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `tune --record` puts every stage in one file: the push-pull rig's
+/// channels, and one `stage` event per stage.
+#[test]
+fn a_tuning_run_records_its_stages_in_one_file() {
+    let dir = scratch("mcap-tune");
+    let (mcap, csv) = (dir.join("t.mcap"), dir.join("t.csv"));
+    supervisor_ok(&["tune", "--record", s(&mcap)]);
+    let (channels, meta) = read(&mcap);
+    assert_eq!(meta["recorded_by"], "supervisor tune");
+    assert_eq!(channels["/state"].schema, "maglev.pushpull.state");
+    assert_eq!(channels["/events"].log_times.len(), 5);
+    assert!(
+        channels["/events"]
+            .log_times
+            .windows(2)
+            .all(|w| w[0] <= w[1]),
+        "stages in order"
+    );
+    let out = export(&mcap, &csv);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let events = std::fs::read_to_string(dir.join("t.events.csv")).expect("events");
+    assert_eq!(events.lines().count(), 6, "{events}");
+    assert!(events.contains(",tuner,\"(e) PD tuning"), "{events}");
+    assert_eq!(rows_of(&csv), channels["/state"].log_times.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn assert_export_refused(mcap: &Path, csv: &Path, says: &str) {
+    let out = export(mcap, csv);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains(says), "wanted '{says}' in: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!csv.exists(), "a refused export leaves no CSV");
+}
+
+/// What is not a whole maglev MCAP recording is refused by name, and no
+/// CSV is left; a recording format the extension does not name is refused
+/// before the run.
+#[test]
+fn bad_recordings_are_refused_by_name() {
+    let dir = scratch("mcap-bad");
+    let (mcap, csv) = (dir.join("r.mcap"), dir.join("x.csv"));
+    record("mcap-bad", "suspension", "sim", &mcap);
+    let bytes = std::fs::read(&mcap).expect("recording");
+
+    let not_mcap = dir.join("text.mcap");
+    std::fs::write(&not_mcap, "t_s,gap_m\n0,0.006\n").expect("write");
+    assert_export_refused(&not_mcap, &csv, "not an MCAP file");
+
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).expect("write");
+    assert_export_refused(&cut, &csv, "truncated");
+
+    // Valid MCAP files: of someone else's channels, and of the state
+    // channel alone.
+    let one_channel = |path: &Path, schema: &str, topic: &str, message: &[u8]| {
+        let file = std::fs::File::create(path).expect("create");
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).expect("writer");
+        let sid = w.add_schema(schema, "jsonschema", b"{}").expect("schema");
+        let cid = w
+            .add_channel(sid, topic, "json", &BTreeMap::new())
+            .expect("channel");
+        let header = mcap::records::MessageHeader {
+            channel_id: cid,
+            sequence: 0,
+            log_time: 1,
+            publish_time: 1,
+        };
+        w.write_to_known_channel(&header, message).expect("message");
+        w.finish().expect("finish");
+    };
+    let other = dir.join("other.mcap");
+    one_channel(&other, "pose", "/pose", b"{}");
+    assert_export_refused(&other, &csv, "no maglev rig channels");
+    assert_export_refused(&other, &csv, "/pose");
+    let state_only = dir.join("state.mcap");
+    let state = b"{\"t_s\":0,\"gap_m\":0.006,\"velocity_m_s\":0,\"current_a\":1,\"voltage_v\":0,\"amp_mean_v\":0,\"amp_safe\":0}";
+    one_channel(&state_only, "maglev.suspension.state", "/state", state);
+    assert_export_refused(
+        &state_only,
+        &csv,
+        "no channel /measurement, /command, /drive",
+    );
+    let bad_message = dir.join("bad.mcap");
+    one_channel(
+        &bad_message,
+        "maglev.suspension.state",
+        "/state",
+        b"{\"t_s\":0}",
+    );
+    assert_export_refused(&bad_message, &csv, "no field 'gap_m'");
+
+    let missing = dir.join("nowhere.mcap");
+    assert_export_refused(&missing, &csv, "cannot open the recording");
+
+    let out = supervisor(&[
+        "run",
+        "--clock",
+        "sim",
+        "--duration",
+        "0.01",
+        "--record",
+        s(&dir.join("r.bag")),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("FILE.csv or FILE.mcap"),
+        "{err}"
+    );
+    assert!(!dir.join("r.bag").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
