@@ -35,8 +35,9 @@ fn kind_of(schema_name: &str) -> Option<RigKind> {
 struct Rows<W: Write> {
     out: W,
     p: Presentation,
-    /// Index into `p.channels` of each of the file's rig channel ids.
+    /// The sequence number of the row in hand (`None`: no row yet).
     sequence: Option<u32>,
+    /// Which of `p.channels` the row in hand has had a message of.
     seen: Vec<bool>,
     values: Vec<f64>,
     line: String,
