@@ -245,6 +245,7 @@ pub struct Presentation {
     pub flags: &'static [&'static str],
     pub safe_flag: Option<&'static str>,
     pub charts: &'static [Chart],
+    /// The columns by topic, as recordings and live views carry them.
     pub channels: &'static [Channel],
 }
 

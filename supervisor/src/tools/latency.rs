@@ -348,6 +348,8 @@ pub struct LatencyArgs {
     pub bin_dir: PathBuf,
     /// The bearing rig: the controller file control-proc runs.
     pub controller: Option<String>,
+    /// `--record`: the stack's run, CSV or MCAP.
+    pub record: Option<PathBuf>,
 }
 
 /// Runs the stack, then the baselines, under the same load, cores and priority.
@@ -385,7 +387,7 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
             duration: Some(a.duration_s),
             reference: None,
             force: None,
-            record: None,
+            record: a.record.clone(),
             seed: None,
             rt: a.rt,
             bin_dir: a.bin_dir.clone(),
