@@ -67,6 +67,8 @@ pub fn topic(name: &str) -> String {
 pub const EVENTS: &str = "events";
 /// The topic of the loop and hop statistics.
 pub const LATENCY: &str = "latency";
+/// The schema of [`LATENCY`], the same for every rig.
+pub const LATENCY_SCHEMA: &str = "maglev.latency";
 /// The name of the metadata record that names the run.
 pub const METADATA_NAME: &str = "maglev";
 
@@ -154,76 +156,68 @@ pub fn events_csv(events: &[EventRecord]) -> String {
     text
 }
 
-/// A telemetry latency figure (f32) as the JSON number it reads as.
-fn brief_number(v: f32) -> serde_json::Value {
-    // Through its own shortest decimal: 12.3, not 12.300000190734863.
-    v.to_string()
-        .parse::<f64>()
-        .ok()
-        .and_then(serde_json::Number::from_f64)
-        .map_or(serde_json::Value::Null, Into::into)
+/// A path-safe key for a dotted or dashed name (`loops.plant.wakeup` →
+/// `loops_plant_wakeup`), so that a viewer plots
+/// `/latency.loops_plant_wakeup.p99_us` without configuration.
+pub fn key(name: &str) -> String {
+    name.replace(['.', '-'], "_")
 }
 
-/// A `/latency` message: the telemetry's statistics ([`TELEMETRY_LATENCY`]
-/// names them) nested by their dotted names, `loops.plant.wakeup.p99_us`.
-pub fn latency_message(t_s: f64, briefs: &[LatencyBrief; 5]) -> String {
-    let mut root = serde_json::Map::new();
-    root.insert("t_s".into(), serde_json::json!(t_s));
-    for (name, b) in TELEMETRY_LATENCY.iter().zip(briefs) {
-        let leaf = serde_json::json!({
-            "count": b.count,
-            "misses": b.misses,
-            "p50_us": brief_number(b.p50_us),
-            "p99_us": brief_number(b.p99_us),
-            "max_us": brief_number(b.max_us),
-        });
-        let mut node = &mut root;
-        let parts: Vec<&str> = name.split('.').collect();
-        for (i, part) in parts.iter().enumerate() {
-            if i + 1 == parts.len() {
-                node.insert((*part).into(), leaf.clone());
+/// The `/latency` message, in recordings and live views alike: the
+/// telemetry's statistics ([`TELEMETRY_LATENCY`] names them) by
+/// [`key`]; a statistic without samples has no quantiles (`null`).
+pub fn latency_value(t_s: f64, briefs: &[LatencyBrief; 5]) -> serde_json::Value {
+    use crate::monitor::f32_value;
+    let mut v = serde_json::Map::new();
+    v.insert("t_s".into(), crate::run::json_number(t_s));
+    for (b, name) in briefs.iter().zip(TELEMETRY_LATENCY) {
+        let q = |x: f32| {
+            if b.count == 0 {
+                serde_json::Value::Null
             } else {
-                let next = node
-                    .entry(*part)
-                    .or_insert_with(|| serde_json::Value::Object(serde_json::Map::new()));
-                match next.as_object_mut() {
-                    Some(o) => node = o,
-                    None => break,
-                }
+                f32_value(x)
             }
-        }
+        };
+        v.insert(
+            key(name),
+            serde_json::json!({
+                "count": b.count,
+                "misses": b.misses,
+                "p50_us": q(b.p50_us),
+                "p99_us": q(b.p99_us),
+                "max_us": q(b.max_us),
+            }),
+        );
     }
-    serde_json::Value::Object(root).to_string()
+    serde_json::Value::Object(v)
+}
+
+/// [`latency_value`] as text.
+pub fn latency_message(t_s: f64, briefs: &[LatencyBrief; 5]) -> String {
+    latency_value(t_s, briefs).to_string()
 }
 
 /// The JSON schema of `/latency`.
 pub fn latency_schema() -> serde_json::Value {
-    let stat = serde_json::json!({
-        "type": "object",
-        "properties": {
-            "count": { "type": "integer" },
-            "misses": { "type": "integer" },
-            "p50_us": { "type": ["number", "null"] },
-            "p99_us": { "type": ["number", "null"] },
-            "max_us": { "type": ["number", "null"] },
-        },
-    });
-    let mut root = serde_json::json!({
-        "type": "object",
-        "properties": { "t_s": { "type": "number" } },
-        "required": ["t_s"],
-    });
+    let number = serde_json::json!({ "type": ["number", "null"] });
+    let mut props = serde_json::Map::new();
+    props.insert("t_s".into(), serde_json::json!({ "type": "number" }));
     for name in TELEMETRY_LATENCY {
-        let mut node = &mut root;
-        for part in name.split('.') {
-            node = &mut node["properties"][part];
-            if node.is_null() {
-                *node = serde_json::json!({ "type": "object", "properties": {} });
-            }
-        }
-        *node = stat.clone();
+        props.insert(
+            key(name),
+            serde_json::json!({
+                "type": "object",
+                "properties": {
+                    "count": { "type": "integer" },
+                    "misses": { "type": "integer" },
+                    "p50_us": number,
+                    "p99_us": number,
+                    "max_us": number,
+                },
+            }),
+        );
     }
-    root
+    serde_json::json!({ "type": "object", "properties": props, "required": ["t_s"] })
 }
 
 /// What a recording says of its run (the MCAP metadata record
@@ -299,7 +293,7 @@ impl Mcap {
         }
         let events_id = json_channel("maglev.event", EVENTS, events_schema()).with_context(ctx)?;
         let latency_id =
-            json_channel("maglev.latency", LATENCY, latency_schema()).with_context(ctx)?;
+            json_channel(LATENCY_SCHEMA, LATENCY, latency_schema()).with_context(ctx)?;
         writer
             .write_metadata(&mcap::records::Metadata {
                 name: METADATA_NAME.into(),
@@ -537,11 +531,14 @@ mod tests {
         };
         let m: serde_json::Value = serde_json::from_str(&latency_message(0.5, &[b; 5])).unwrap();
         assert_eq!(m["t_s"], 0.5);
-        assert_eq!(m["loops"]["plant"]["wakeup"]["p50_us"], 12.3);
-        assert!(m["hops"]["sensor_to_actuator"]["p99_us"].is_null());
-        assert_eq!(m["hops"]["sensor_to_controller"]["count"], 7);
+        assert_eq!(m["loops_plant_wakeup"]["p50_us"], 12.3);
+        assert!(m["hops_sensor_to_actuator"]["p99_us"].is_null());
+        assert_eq!(m["hops_sensor_to_controller"]["count"], 7);
+        let none = LatencyBrief { count: 0, ..b };
+        let m: serde_json::Value = serde_json::from_str(&latency_message(0.5, &[none; 5])).unwrap();
+        assert!(m["loops_plant_wakeup"]["p50_us"].is_null());
         let s = latency_schema();
-        let leaf = &s["properties"]["loops"]["properties"]["control"]["properties"]["wakeup"];
+        let leaf = &s["properties"]["loops_control_wakeup"];
         assert_eq!(leaf["properties"]["max_us"]["type"][0], "number");
     }
 }

@@ -15,7 +15,7 @@ use crate::monitor::{f32_value, state_name, PROC_NAMES};
 use maglev::channels::{self, Channel};
 use maglev::rig::RigKind;
 use maglev::rigs::registry::Presentation;
-use maglev_bus::samples::{Telemetry, TELEMETRY_LATENCY};
+use maglev_bus::samples::Telemetry;
 use serde_json::{json, Map, Value};
 
 /// What a topic's messages carry.
@@ -49,11 +49,7 @@ pub struct Topics {
     topics: Vec<Topic>,
 }
 
-/// A path-safe key for a name with dots or dashes (`loops.plant.wakeup` →
-/// `loops_plant_wakeup`).
-pub fn key(name: &str) -> String {
-    name.replace(['.', '-'], "_")
-}
+pub use crate::record::key;
 
 /// A row's time as a message timestamp, ns (0 for a time that is not a
 /// finite non-negative number).
@@ -90,23 +86,6 @@ fn processes_schema() -> Value {
     s
 }
 
-fn latency_schema() -> Value {
-    let mut props = Map::new();
-    props.insert("t_s".into(), json!({ "type": "number" }));
-    for name in TELEMETRY_LATENCY {
-        let mut p = Map::new();
-        p.insert("count".into(), json!({ "type": "integer" }));
-        p.insert("misses".into(), json!({ "type": "integer" }));
-        for q in ["p50_us", "p99_us", "max_us"] {
-            p.insert(q.into(), number());
-        }
-        props.insert(key(name), object(p));
-    }
-    let mut s = object(props);
-    s["required"] = json!(["t_s"]);
-    s
-}
-
 fn t_s_value(t: &Telemetry) -> Value {
     crate::run::json_number(t.t_s())
 }
@@ -129,32 +108,6 @@ fn processes_message(t: &Telemetry) -> Value {
     Value::Object(v)
 }
 
-fn latency_message(t: &Telemetry) -> Value {
-    let mut v = Map::new();
-    v.insert("t_s".into(), t_s_value(t));
-    for (b, name) in t.latency.iter().zip(TELEMETRY_LATENCY) {
-        // A statistic without samples has no quantiles.
-        let q = |x: f32| {
-            if b.count == 0 {
-                Value::Null
-            } else {
-                f32_value(x)
-            }
-        };
-        v.insert(
-            key(name),
-            json!({
-                "count": b.count,
-                "misses": b.misses,
-                "p50_us": q(b.p50_us),
-                "p99_us": q(b.p99_us),
-                "max_us": q(b.max_us),
-            }),
-        );
-    }
-    Value::Object(v)
-}
-
 impl Topics {
     /// The topics of a rig as its presentation describes it.
     pub fn of(p: Presentation) -> Topics {
@@ -168,13 +121,23 @@ impl Topics {
                 content: Content::Rig(*ch),
             })
             .collect();
-        for (topic, schema, content) in [
-            ("processes", processes_schema(), Content::Processes),
-            ("latency", latency_schema(), Content::Latency),
+        for (topic, schema_name, schema, content) in [
+            (
+                "processes",
+                channels::schema_name_of(p.kind, "processes"),
+                processes_schema(),
+                Content::Processes,
+            ),
+            (
+                crate::record::LATENCY,
+                crate::record::LATENCY_SCHEMA.to_string(),
+                crate::record::latency_schema(),
+                Content::Latency,
+            ),
         ] {
             topics.push(Topic {
-                name: format!("/{topic}"),
-                schema_name: channels::schema_name_of(p.kind, topic),
+                name: crate::record::topic(topic),
+                schema_name,
                 schema,
                 content,
             });
@@ -223,7 +186,7 @@ impl Topics {
         match &topic.content {
             Content::Rig(ch) => channels::write_message(self.columns, ch, t.values(), out),
             Content::Processes => out.push_str(&processes_message(t).to_string()),
-            Content::Latency => out.push_str(&latency_message(t).to_string()),
+            Content::Latency => out.push_str(&crate::record::latency_message(t.t_s(), &t.latency)),
         }
     }
 }
