@@ -216,8 +216,8 @@ fn the_python_mcap_reader_opens_every_rig_s_recording() {
         ("bearing", "bearing"),
     ] {
         let (mcap, csv): (PathBuf, PathBuf) = (dir.join("r.mcap"), dir.join("r.csv"));
-        record(&format!("mcap-py-{kind}"), rig, "sim", &mcap);
-        record(&format!("mcap-py-{kind}c"), rig, "sim", &csv);
+        record(&format!("mpy-{kind}"), rig, "sim", &mcap);
+        record(&format!("mpy-{kind}c"), rig, "sim", &csv);
         let ticks = rows_of(&csv) as u64;
         let out = std::process::Command::new("python3")
             .args([script, s(&mcap)])
@@ -273,7 +273,7 @@ fn a_realtime_mcap_has_latency_and_exports() {
     assert!(latency.log_times.len() > 10, "{}", latency.log_times.len());
     let first = latency.first.as_ref().expect("a latency message");
     assert!(
-        first["hops"]["sensor_to_actuator"]["count"].is_u64(),
+        first["hops_sensor_to_actuator"]["count"].is_u64(),
         "{first}"
     );
     let rows = channels["/state"].log_times.len();

@@ -243,7 +243,8 @@ mod tests {
             for t in topics.iter() {
                 assert!(
                     t.schema_name
-                        .starts_with(&format!("maglev.{}.", kind.as_str())),
+                        .starts_with(&format!("maglev.{}.", kind.as_str()))
+                        || t.schema_name == crate::record::LATENCY_SCHEMA,
                     "{}",
                     t.schema_name
                 );
