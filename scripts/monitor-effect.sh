@@ -40,7 +40,7 @@ for r in $(seq "$rounds"); do
   for mode in alone monitored; do
     name="monfx-$mode-$$"
     if [ "$mode" = monitored ]; then churn "$name" & fi
-    "$bin" latency --name "$name" --duration "$secs" --json "$out/$mode$r.json" >/dev/null
+    "$bin" latency --name "$name" --duration "$secs" --json-out "$out/$mode$r.json" >/dev/null
     wait
     echo "round $r $mode: $(summary "$out/$mode$r.json")"
   done

@@ -7,13 +7,24 @@
 //! - [`tools`]: what is built on top: designs and their reports and plots,
 //!   the push-pull tuner, the latency report and its baselines, the monitor.
 //!
+//! - [`exit`]: the exit codes, and the typed error that carries one.
+//!
 //! Both are re-exported here by module name (`supervisor::run`, …).
 
+pub mod exit;
 pub mod output;
 pub mod stack;
 pub mod tools;
 
-pub use stack::{ctl, daemon, launch, placement, run, watch};
+pub use exit::Exit;
+pub use stack::{ctl, daemon, info, launch, logs, placement, run, watch};
+
+/// The stack name every subcommand uses without `--name`.
+pub const DEFAULT_STACK: &str = "maglev";
+
+/// `supervisor --version`: the workspace's version, and the git commit it
+/// was built from when the build could tell (`build.rs`).
+pub const VERSION: &str = env!("SUPERVISOR_VERSION");
 pub use tools::{
     baseline, bearing_compare, bearing_design, bearing_plot, design, design_args, hadamard_design,
     latency, monitor, plot, soak, sweep, tune,

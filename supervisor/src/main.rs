@@ -1,19 +1,22 @@
 //! supervisor: starts, drives and records a stack; reports its design.
 
 use anyhow::Context;
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use maglev::rig::RigFile;
 use maglev::rigs::registry::AnyRig;
 use maglev::rigs::registry::RigVisitor;
 use maglev::rigs::Rig;
 use maglev_bus::{RtMode, StackName, Trigger};
 use std::path::PathBuf;
-use supervisor::{design, latency, launch, run};
+use supervisor::exit::Exit;
+use supervisor::{design, latency, launch, run, DEFAULT_STACK};
 
 #[derive(Debug, Parser)]
 #[command(
     name = "supervisor",
-    about = "Runs, designs and cleans up maglev rig stacks"
+    version = supervisor::VERSION,
+    about = "Runs, designs and cleans up maglev rig stacks",
+    after_help = supervisor::exit::help_text()
 )]
 struct Cli {
     #[command(subcommand)]
@@ -28,7 +31,7 @@ enum Cmd {
         #[arg(long, default_value = "suspension")]
         rig: String,
         /// Stack name: its shared-memory files never meet another stack's.
-        #[arg(long, default_value = "maglev", allow_hyphen_values = true)]
+        #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
         name: String,
         /// realtime: four processes on deadlines; lockstep: four processes,
         /// one tick at a time; sim: one process, the same recording as
@@ -81,13 +84,17 @@ enum Cmd {
         /// (default: the rig file's PD gains, uncalibrated).
         #[arg(long)]
         gains: Option<String>,
+        /// Print the final summary as one JSON object (with --daemon: the
+        /// detached supervisor's pid and files).
+        #[arg(long)]
+        json: bool,
     },
     /// Measure every loop and hop in real time against the 5 kHz and 500 Hz
     /// budgets, then cyclictest and a raw iceoryx2 hop on the same cores.
     Latency {
         #[arg(long, default_value = "suspension")]
         rig: String,
-        #[arg(long, default_value = "latency", allow_hyphen_values = true)]
+        #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
         name: String,
         /// Seconds for the stack, and again for each baseline.
         #[arg(long, default_value_t = 10.0, allow_hyphen_values = true)]
@@ -109,9 +116,12 @@ enum Cmd {
         /// the rig file's, else 80).
         #[arg(long, allow_hyphen_values = true)]
         priority: Option<i32>,
-        /// Write the report as one JSON object.
+        /// Print the report as one JSON object instead of the table.
         #[arg(long)]
-        json: Option<PathBuf>,
+        json: bool,
+        /// Write the report as one JSON object to FILE.
+        #[arg(long, value_name = "FILE")]
+        json_out: Option<PathBuf>,
         /// Write the distributions in cyclictest's histogram format.
         #[arg(long)]
         histogram: Option<PathBuf>,
@@ -126,14 +136,42 @@ enum Cmd {
     /// Send a command to a running stack: status | setpoint 5.5mm | force 2N |
     /// stop | restart control-proc.
     Ctl {
-        #[arg(long, default_value = "maglev", allow_hyphen_values = true)]
+        #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
         name: String,
+        /// The answer as one JSON object (`status --json` is the same).
+        #[arg(long)]
+        json: bool,
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         words: Vec<String>,
     },
+    /// The stacks running here: name, rig, clock, command, supervisor
+    /// pid and uptime.
+    List {
+        /// One JSON object: `stacks`, and `stale` info files left by a
+        /// supervisor that no longer runs.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the log of a stack started with `run --daemon`
+    /// (/tmp/maglev-STACK.log).
+    Logs {
+        #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
+        name: String,
+        /// Keep printing what it adds until the stack ends (or Ctrl-C).
+        #[arg(long, short = 'f')]
+        follow: bool,
+    },
+    /// Stop a running stack (`ctl stop`) and wait until its supervisor is gone.
+    Stop {
+        #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
+        name: String,
+        /// Seconds to wait for it to end.
+        #[arg(long, default_value_t = 10.0, allow_hyphen_values = true)]
+        timeout: f64,
+    },
     /// Attach to a running stack: a terminal UI, or JSON lines with --json.
     Monitor {
-        #[arg(long, default_value = "maglev", allow_hyphen_values = true)]
+        #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
         name: String,
         /// One JSON object per telemetry sample on stdout, for scripts.
         #[arg(long)]
@@ -151,7 +189,7 @@ enum Cmd {
         #[arg(long, default_value = "pushpull")]
         rig: String,
         /// Stack name (for --clock realtime).
-        #[arg(long, default_value = "tune", allow_hyphen_values = true)]
+        #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
         name: String,
         #[arg(long, value_enum, default_value = "lockstep")]
         clock: supervisor::tune::Clock,
@@ -161,9 +199,14 @@ enum Cmd {
         /// Natural frequency of the reference model, in units of the identified wn0.
         #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
         wn_star: f64,
-        /// Write the summary, every stage's outcome and the iterations as JSON.
+        /// Print the summary, every stage's outcome and the iterations as
+        /// one JSON object instead of the summary (the stages' lines go to
+        /// stderr).
         #[arg(long)]
-        json: Option<PathBuf>,
+        json: bool,
+        /// Write that JSON to FILE.
+        #[arg(long, value_name = "FILE")]
+        json_out: Option<PathBuf>,
         /// Draw the relay oscillation, the bias adjustment and the responses before and after tuning.
         #[arg(long)]
         plot: Option<PathBuf>,
@@ -185,15 +228,15 @@ enum Cmd {
     },
     /// Run a stack in real time and SIGKILL a random child every few
     /// seconds (seeded): report how long each recovery took, whether the
-    /// supervisor killed a healthy child, face hits and files left. Exits 1
+    /// supervisor killed a healthy child, face hits and files left. Fails
     /// unless every kill recovered, nobody was blamed wrongly, no face was
-    /// touched and nothing was left.
+    /// touched and nothing was left (exit 3).
     Soak {
         /// Built-in rig name or path to a rig file.
         #[arg(long, default_value = "suspension")]
         rig: String,
         /// Stack name.
-        #[arg(long, default_value = "soak", allow_hyphen_values = true)]
+        #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
         name: String,
         /// How many kills.
         #[arg(long, default_value_t = 100, allow_hyphen_values = true)]
@@ -210,9 +253,12 @@ enum Cmd {
         /// Also write the run's recording (CSV, with its events file).
         #[arg(long)]
         record: Option<PathBuf>,
-        /// Write the report as JSON to FILE, or to stdout with `-`.
+        /// Print the report as one JSON object instead of the text.
         #[arg(long)]
-        json: Option<PathBuf>,
+        json: bool,
+        /// Write the report as JSON to FILE.
+        #[arg(long, value_name = "FILE")]
+        json_out: Option<PathBuf>,
         /// Bearing rig: the controller file; push-pull: the gains file.
         #[arg(long)]
         controller: Option<String>,
@@ -254,17 +300,33 @@ enum Cmd {
         /// Worker threads (default: every core this process may use).
         #[arg(long)]
         jobs: Option<usize>,
-        /// Write the summary as CSV here (default: to stdout, unless --json).
+        /// Write the summary as CSV here, or to stdout with `-` (default:
+        /// to stdout, unless --json).
         #[arg(long)]
         csv: Option<PathBuf>,
-        /// Write the summary as JSON here (- for stdout).
+        /// Print the summary as one JSON object instead of the CSV.
         #[arg(long)]
-        json: Option<PathBuf>,
+        json: bool,
+        /// Write the summary as JSON to FILE.
+        #[arg(long, value_name = "FILE")]
+        json_out: Option<PathBuf>,
     },
     /// Remove what a stack left in /dev/shm and its root path.
     Clean {
-        #[arg(long, default_value = "maglev", allow_hyphen_values = true)]
+        #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
         name: String,
+    },
+    /// Print a shell completion script: `supervisor completions bash >
+    /// ~/.local/share/bash-completion/completions/supervisor`.
+    Completions {
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+    /// Write the man pages (roff): supervisor.1 and supervisor-COMMAND.1
+    /// for each subcommand into DIR; without --out, supervisor.1 to stdout.
+    Man {
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
     },
     /// One end of the raw iceoryx2 hop baseline (started by the supervisor).
     #[command(hide = true)]
@@ -302,6 +364,7 @@ struct RunCommand {
     args: run::RunArgs,
     daemon: bool,
     pid_file: Option<PathBuf>,
+    json: bool,
 }
 
 impl RigVisitor for RunCommand {
@@ -334,16 +397,30 @@ impl RigVisitor for RunCommand {
             );
         }
         if self.daemon {
-            return supervisor::daemon::detach(&plan.stack, self.pid_file);
+            let d = supervisor::daemon::detach(&plan.stack, self.pid_file)?;
+            return match self.json {
+                true => supervisor::output::json(&d.json()),
+                false => supervisor::output::println(&d.text()),
+            };
         }
         let _pid = self
             .pid_file
             .map(supervisor::daemon::PidFile::create)
             .transpose()?;
         let s = run::run(&plan)?;
-        supervisor::output::print(&run::summary_text(&s))?;
+        if self.json {
+            let mut v = run::summary_json(&s);
+            v["stack"] = match clock {
+                run::RunClock::Sim => serde_json::Value::Null,
+                _ => plan.stack.to_string().into(),
+            };
+            v["kind"] = R::KIND.as_str().into();
+            supervisor::output::json(&v)?;
+        } else {
+            supervisor::output::print(&run::summary_text(&s))?;
+        }
         if !s.problems.is_empty() {
-            anyhow::bail!("{}", s.problems.join("; "));
+            return Err(Exit::Failed.error(s.problems.join("; ")));
         }
         Ok(())
     }
@@ -353,29 +430,68 @@ fn main() {
     let cli = Cli::parse();
     if let Err(e) = dispatch(cli) {
         eprintln!("supervisor: error: {e:#}");
-        std::process::exit(1);
+        std::process::exit(supervisor::exit::code_of(&e));
     }
 }
 
+/// Writes `text` to `path`, or to stdout for `-`.
+fn write_out(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
+    if path.as_os_str() == "-" {
+        supervisor::output::print(text)
+    } else {
+        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+    }
+}
+
+/// Writes `v` as pretty JSON to `path` (`--json-out`).
+fn write_json(path: &std::path::Path, v: &serde_json::Value) -> anyhow::Result<()> {
+    std::fs::write(path, serde_json::to_string_pretty(v)? + "\n")
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// `supervisor man`: the page of `cmd`, and with `dir` one per visible
+/// subcommand (`supervisor-run.1`, ...), written there.
+fn man_pages(dir: Option<&std::path::Path>) -> anyhow::Result<()> {
+    let mut cmd = Cli::command();
+    cmd.build();
+    let render = |c: clap::Command| -> anyhow::Result<Vec<u8>> {
+        let mut buf = Vec::new();
+        clap_mangen::Man::new(c).render(&mut buf)?;
+        Ok(buf)
+    };
+    let Some(dir) = dir else {
+        supervisor::output::write(&render(cmd)?)?;
+        return Ok(());
+    };
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let mut written = Vec::new();
+    let mut write = |name: String, page: Vec<u8>| -> anyhow::Result<()> {
+        let path = dir.join(format!("{name}.1"));
+        std::fs::write(&path, page).with_context(|| format!("cannot write {}", path.display()))?;
+        written.push(path.display().to_string());
+        Ok(())
+    };
+    for sub in cmd
+        .get_subcommands()
+        .filter(|c| !c.is_hide_set() && c.get_name() != "help")
+    {
+        // A command's name is a &'static str here: a few bytes, once.
+        let name: &'static str = Box::leak(format!("supervisor-{}", sub.get_name()).into_boxed_str());
+        let page = sub.clone().name(name).version(supervisor::VERSION);
+        write(name.to_string(), render(page)?)?;
+    }
+    write("supervisor".to_string(), render(cmd)?)?;
+    supervisor::output::println(&format!("wrote {}", written.join(", ")))
+}
+
 fn dispatch(cli: Cli) -> anyhow::Result<()> {
-    let cmd = cli.command.unwrap_or(Cmd::Run {
-        rig: "suspension".into(),
-        name: "maglev".into(),
-        clock: run::RunClock::Realtime,
-        duration: None,
-        reference: None,
-        force: None,
-        record: None,
-        seed: None,
-        rt: RtMode::Warn,
-        trigger: Trigger::Event,
-        daemon: false,
-        pid_file: None,
-        cores: None,
-        priority: None,
-        controller: None,
-        gains: None,
-    });
+    // No subcommand: `supervisor run` with every default.
+    let cmd = match cli.command {
+        Some(c) => c,
+        None => Cli::parse_from(["supervisor", "run"])
+            .command
+            .context("the default command")?,
+    };
     match cmd {
         Cmd::Run {
             trigger,
@@ -394,6 +510,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             rt,
             controller,
             gains,
+            json,
         } => {
             maglev_bus::install_shutdown_handler()?;
             let loaded = AnyRig::load(&rig)?;
@@ -430,6 +547,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 args,
                 daemon,
                 pid_file,
+                json,
             })
         }
         Cmd::Soak {
@@ -441,6 +559,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             rt,
             record,
             json,
+            json_out,
             controller,
         } => {
             maglev_bus::install_shutdown_handler()?;
@@ -456,19 +575,19 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 controller,
             };
             let report = AnyRig::load(&rig)?.visit(SoakCommand(args))?;
-            match json.as_deref() {
-                Some(p) if p.as_os_str() == "-" => {
-                    supervisor::output::println(&report.json().to_string())?
-                }
-                Some(p) => std::fs::write(p, report.json().to_string())
-                    .with_context(|| format!("cannot write {}", p.display()))?,
-                None => {}
+            if let Some(p) = &json_out {
+                write_json(p, &report.json())?;
             }
-            if json.as_deref().is_none_or(|p| p.as_os_str() != "-") {
+            if json {
+                supervisor::output::json(&report.json())?;
+            } else {
                 supervisor::output::print(&report.text())?;
             }
             if !report.passed() {
-                anyhow::bail!("the soak failed: see the report above");
+                return Err(Exit::Failed.error(format!(
+                    "the soak failed: see the report {}",
+                    if json { "(\"passed\": false)" } else { "above" }
+                )));
             }
             Ok(())
         }
@@ -485,6 +604,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             jobs,
             csv,
             json,
+            json_out,
         } => {
             maglev_bus::install_shutdown_handler()?;
             use supervisor::sweep;
@@ -494,6 +614,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 .collect::<anyhow::Result<Vec<_>>>()?;
             if jobs == Some(0) {
                 anyhow::bail!("--jobs 0: give at least one worker thread");
+            }
+            if json && csv.as_deref().is_some_and(|p| p.as_os_str() == "-") {
+                anyhow::bail!("--csv - and --json would both print to stdout: give --csv a FILE, or --json-out FILE");
             }
             let args = sweep::SweepArgs {
                 rig,
@@ -511,24 +634,16 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
             };
             let summary = sweep::run(&args)?;
-            let write = |path: &PathBuf, text: String| -> anyhow::Result<()> {
-                if path.as_os_str() == "-" {
-                    supervisor::output::print(&text)
-                } else {
-                    std::fs::write(path, text)
-                        .with_context(|| format!("cannot write {}", path.display()))
-                }
-            };
-            match (&csv, &json) {
-                (None, None) => supervisor::output::print(&summary.csv())?,
-                _ => {
-                    if let Some(p) = &csv {
-                        write(p, summary.csv())?;
-                    }
-                    if let Some(p) = &json {
-                        write(p, format!("{:#}\n", summary.json()))?;
-                    }
-                }
+            match &csv {
+                Some(p) => write_out(p, &summary.csv())?,
+                None if !json => supervisor::output::print(&summary.csv())?,
+                None => {}
+            }
+            if let Some(p) = &json_out {
+                write_json(p, &summary.json())?;
+            }
+            if json {
+                supervisor::output::json(&summary.json())?;
             }
             eprintln!("supervisor: {}", summary.brief());
             Ok(())
@@ -543,6 +658,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             rt,
             priority,
             json,
+            json_out,
             histogram,
             plot,
             controller,
@@ -564,10 +680,13 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 controller,
             };
             let m = latency::measure(&args)?;
-            supervisor::output::print(&m.table())?;
-            if let Some(p) = json {
-                std::fs::write(&p, serde_json::to_string_pretty(&m.json())?)
-                    .with_context(|| format!("cannot write {}", p.display()))?;
+            if json {
+                supervisor::output::json(&m.json())?;
+            } else {
+                supervisor::output::print(&m.table())?;
+            }
+            if let Some(p) = json_out {
+                write_json(&p, &m.json())?;
             }
             if let Some(p) = histogram {
                 std::fs::write(&p, latency::histogram_text(&m.series()))
@@ -590,15 +709,63 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Cmd::Ctl { name, words } => {
+        Cmd::Ctl { name, json, words } => {
+            let status = matches!(words.as_slice(), [w] if w == "status");
+            let mut words = words;
+            if json && status {
+                words.push("--json".into());
+            }
             let (ok, text) = supervisor::ctl::send(&name, &words)?;
+            let status_json = words.first().is_some_and(|w| w == "status")
+                && words.iter().any(|w| w == "--json");
+            match (ok, json, status_json) {
+                // The supervisor's own object, pretty.
+                (true, _, true) => match serde_json::from_str::<serde_json::Value>(&text) {
+                    Ok(v) => supervisor::output::json(&v)?,
+                    Err(_) => supervisor::output::println(&text)?,
+                },
+                (_, true, _) => supervisor::output::json(&serde_json::json!({
+                    "stack": name,
+                    "request": words.join(" "),
+                    "ok": ok,
+                    "answer": text,
+                }))?,
+                (true, false, _) => supervisor::output::println(&text)?,
+                (false, false, _) => {}
+            }
             if ok {
-                supervisor::output::println(&text)?;
                 Ok(())
             } else {
                 anyhow::bail!("{text}")
             }
         }
+        Cmd::List { json } => {
+            let l = supervisor::info::scan();
+            let now = supervisor::info::unix_now_s();
+            if json {
+                supervisor::output::json(&supervisor::info::list_json(&l, now))
+            } else {
+                supervisor::output::print(&supervisor::info::list_text(&l, now))
+            }
+        }
+        Cmd::Logs { name, follow } => supervisor::logs::print(&name, follow),
+        Cmd::Stop { name, timeout } => {
+            let t = maglev::spec::check_seconds("--timeout", timeout)?;
+            let s = supervisor::ctl::stop(&name, t)?;
+            supervisor::output::println(&format!(
+                "stopped stack '{name}'{} in {:.1} s",
+                s.pid
+                    .map(|p| format!(" (supervisor pid {p})"))
+                    .unwrap_or_default(),
+                s.waited.as_secs_f64()
+            ))
+        }
+        Cmd::Completions { shell } => {
+            let mut buf = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "supervisor", &mut buf);
+            supervisor::output::write(&buf).map(drop)
+        }
+        Cmd::Man { out } => man_pages(out.as_deref()),
         Cmd::Monitor {
             name,
             json,
@@ -680,6 +847,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             zeta,
             wn_star,
             json,
+            json_out,
             plot,
             out,
         } => {
@@ -697,7 +865,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 name,
                 clock,
                 targets: maglev::tune::Targets { zeta, wn_star },
-                json,
+                json_out,
+                json_stdout: json,
                 plot,
                 bin_dir: launch::default_bin_dir()?,
             };
@@ -713,7 +882,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 }
             }
             if !report.succeeded {
-                std::process::exit(1);
+                return Err(Exit::Failed.error(
+                    "the tuning did not succeed: a stage failed (see its line); both coils are off",
+                ));
             }
             Ok(())
         }

@@ -5,16 +5,30 @@
 use anyhow::Context;
 use std::io::Write;
 
+/// Writes `bytes` to stdout and flushes: `Ok(false)` when the reader has
+/// gone (a closed pipe), which is not an error; a command that would go
+/// on writing (`logs --follow`) stops there.
+pub fn write(bytes: &[u8]) -> anyhow::Result<bool> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(bytes).and_then(|()| out.flush()) {
+        Ok(()) => Ok(true),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(false),
+        Err(e) => Err(e).context("writing to stdout"),
+    }
+}
+
 /// Writes `text` to stdout and flushes; a closed stdout is not an error.
 pub fn print(text: &str) -> anyhow::Result<()> {
-    let mut out = std::io::stdout().lock();
-    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        r => r.context("writing to stdout"),
-    }
+    write(text.as_bytes()).map(drop)
 }
 
 /// [`print`] with a newline.
 pub fn println(text: &str) -> anyhow::Result<()> {
     print(&format!("{text}\n"))
+}
+
+/// `v` as one JSON document on stdout (pretty, with a final newline): what
+/// every `--json` of a report prints.
+pub fn json(v: &serde_json::Value) -> anyhow::Result<()> {
+    print(&(serde_json::to_string_pretty(v)? + "\n"))
 }

@@ -63,6 +63,31 @@ pub fn spawn_run(name: &str, args: &[&str]) -> std::process::Child {
     child
 }
 
+/// `supervisor ARGS` with its stdout a pipe whose reading end is closed at
+/// once, as `supervisor ctl status | head -1` leaves it.
+pub fn into_closed_pipe(args: &[&str]) -> Output {
+    let mut child = Command::new(bin_dir().join("supervisor"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start supervisor");
+    drop(child.stdout.take());
+    child.wait_with_output().expect("supervisor exits")
+}
+
+/// Asserts that `supervisor ARGS` into a closed pipe exits 0 without a
+/// panic.
+pub fn assert_closed_pipe_is_no_error(args: &[&str]) {
+    let out = into_closed_pipe(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success() && !err.contains("panicked"),
+        "{args:?} into a closed pipe: {:?} {err}",
+        out.status
+    );
+}
+
 /// Runs the supervisor with `args` and asserts it succeeded, showing its
 /// stderr if not.
 pub fn supervisor_ok(args: &[&str]) -> Output {

@@ -1,7 +1,7 @@
 //! `supervisor ctl` against a running stack: every command, every refusal,
 //! and that a refusal changes nothing.
 
-use maglev_tests::{assert_nothing_left, bin_dir, supervisor, unique_name};
+use maglev_tests::{assert_nothing_left, bin_dir, into_closed_pipe, supervisor, unique_name};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -14,19 +14,6 @@ fn ctl(name: &str, words: &[&str]) -> (bool, String, String) {
         String::from_utf8_lossy(&out.stdout).to_string(),
         String::from_utf8_lossy(&out.stderr).to_string(),
     )
-}
-
-/// `supervisor ARGS` with its stdout a pipe whose reading end is closed at
-/// once, as `supervisor ctl status | head -1` leaves it.
-fn into_closed_pipe(args: &[&str]) -> std::process::Output {
-    let mut child = Command::new(bin_dir().join("supervisor"))
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start supervisor");
-    drop(child.stdout.take());
-    child.wait_with_output().expect("supervisor exits")
 }
 
 fn wait_until(mut f: impl FnMut() -> bool) -> bool {

@@ -41,7 +41,7 @@ fn report_json_histogram_and_plot() {
     let out = latency(
         &name,
         &[
-            "--json",
+            "--json-out",
             json.to_str().unwrap(),
             "--histogram",
             hist.to_str().unwrap(),
@@ -107,7 +107,7 @@ fn the_trigger_that_ran_is_reported() {
         let json = dir.join("r.json");
         let out = latency(
             &name,
-            &["--trigger", trigger, "--json", json.to_str().unwrap()],
+            &["--trigger", trigger, "--json-out", json.to_str().unwrap()],
             &[],
         );
         assert!(
@@ -192,7 +192,7 @@ fn the_bearing_is_measured_against_the_same_baselines() {
             "bearing",
             "--controller",
             k.to_str().unwrap(),
-            "--json",
+            "--json-out",
             json.to_str().unwrap(),
         ],
         &[],

@@ -70,7 +70,8 @@ fn a_killed_child_ends_the_run_with_its_name_and_leaves_nothing() {
             .expect("stderr")
             .read_to_string(&mut err)
             .expect("read stderr");
-        assert_eq!(status.code(), Some(1), "{victim}: {err}");
+        // The stack failed at run time: exit 3.
+        assert_eq!(status.code(), Some(3), "{victim}: {err}");
         assert!(err.contains(victim), "{victim} not named: {err}");
         assert!(
             children_of(&name).is_empty(),
@@ -101,7 +102,7 @@ fn a_stopped_child_stalls_lockstep_with_a_message_naming_what_is_missing() {
         .expect("stderr")
         .read_to_string(&mut err)
         .expect("read stderr");
-    assert_eq!(status.code(), Some(1), "{err}");
+    assert_eq!(status.code(), Some(3), "{err}");
     assert!(
         err.contains("stalled") && err.contains("measurement"),
         "{err}"

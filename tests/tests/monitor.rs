@@ -332,7 +332,8 @@ fn monitor_of_a_stack_that_is_not_running_fails_clearly_and_leaves_nothing() {
         .output()
         .expect("start supervisor monitor");
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
+    // No such stack: exit 4.
+    assert_eq!(out.status.code(), Some(4), "stderr: {stderr}");
     assert!(out.stdout.is_empty());
     assert!(
         stderr.contains(&format!("no telemetry from stack {name}"))

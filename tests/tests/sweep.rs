@@ -20,7 +20,7 @@ fn a_grid_of_64_suspension_cases_marks_the_unstable_ones() {
         "2",
         "--csv",
         csv.to_str().expect("utf-8"),
-        "--json",
+        "--json-out",
         json.to_str().expect("utf-8"),
     ]);
     let brief = String::from_utf8_lossy(&out.stderr);

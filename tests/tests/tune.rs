@@ -20,7 +20,7 @@ fn tune_writes_the_promised_json_and_a_plot() {
         "0.7",
         "--wn-star",
         "1.5",
-        "--json",
+        "--json-out",
         json.to_str().expect("utf-8"),
         "--plot",
         png.to_str().expect("utf-8"),
@@ -103,7 +103,8 @@ fn a_relay_reaching_the_bearings_fails_stage_b_and_says_so() {
     std::fs::write(&rig, text).expect("rig written");
     let json = dir.join("fail.json");
     let out = tune_rig_file(&rig, &json);
-    assert_eq!(out.status.code(), Some(1));
+    // A tune that did not succeed: the stack's failure, exit 3.
+    assert_eq!(out.status.code(), Some(3));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         stdout.contains("(b) relay") && stdout.contains("touch-down"),
@@ -173,7 +174,7 @@ fn tune_runs_in_real_time_over_the_bus() {
         "realtime",
         "--name",
         &name,
-        "--json",
+        "--json-out",
         json.to_str().expect("utf-8"),
     ]);
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -207,7 +208,7 @@ fn tune_runs_in_real_time_over_the_bus() {
             "{zeta} {wn}"
         );
     } else {
-        assert_eq!(out.status.code(), Some(1), "{stderr}");
+        assert_eq!(out.status.code(), Some(3), "{stderr}");
         assert_eq!(v["succeeded"], false);
         let failed = stages
             .iter()
@@ -223,13 +224,13 @@ fn tune_runs_in_real_time_over_the_bus() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// `supervisor tune --rig RIG --json JSON` in lock-step.
+/// `supervisor tune --rig RIG --json-out JSON` in lock-step.
 fn tune_rig_file(rig: &std::path::Path, json: &std::path::Path) -> std::process::Output {
     supervisor(&[
         "tune",
         "--rig",
         rig.to_str().expect("utf-8"),
-        "--json",
+        "--json-out",
         json.to_str().expect("utf-8"),
     ])
 }

@@ -2,6 +2,7 @@
 //! what the running supervisor does with it. A request that is malformed,
 //! unknown or outside the rig's limits is refused and changes nothing.
 
+use crate::exit::Exit;
 use crate::launch::CHILDREN;
 use anyhow::bail;
 use maglev::rigs::Rig;
@@ -145,14 +146,68 @@ pub fn send(name: &str, words: &[String]) -> anyhow::Result<(bool, String)> {
     // Attaching to a stack that does not run would create its files;
     // another user's is refused with the path that refused.
     if !maglev_bus::stack::accessible(&stack)? {
-        bail!("no stack named '{name}' is running here: start one with `supervisor run --name {name}`");
+        return Err(not_running(name));
     }
+    // A stack still starting answers once its children run.
+    crate::info::wait_running(&stack, std::time::Duration::from_secs(15));
     let node = maglev_bus::BusNode::new(&stack, &format!("ctl-{}", std::process::id()))?;
     let client = maglev_bus::ctl::CtlClient::new(&node)?;
     match client.call(req, std::time::Duration::from_secs(3))? {
         Some(r) => Ok((r.ok != 0, r.text().to_string())),
-        None => bail!("no answer from stack '{name}' within 3 s: is its supervisor running (and not stopped)?"),
+        None => Err(Exit::NoStack.error(format!(
+            "no answer from stack '{name}' within 3 s: is its supervisor running (and not stopped)?"
+        ))),
     }
+}
+
+/// "No stack named NAME is running": [`Exit::NoStack`].
+pub fn not_running(name: &str) -> anyhow::Error {
+    Exit::NoStack.error(format!(
+        "no stack named '{name}' is running here: start one with `supervisor run --name {name}`"
+    ))
+}
+
+/// What [`stop`] stopped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stopped {
+    /// The supervisor's pid, when its info file named it.
+    pub pid: Option<u32>,
+    /// How long it took to be gone.
+    pub waited: std::time::Duration,
+}
+
+/// `supervisor stop --name NAME`: `ctl stop`, then waits until the stack's
+/// supervisor is gone (its process, else the stack's files), at most
+/// `timeout`. No such stack: [`Exit::NoStack`]; one still there after
+/// `timeout`: [`Exit::Failed`].
+pub fn stop(name: &str, timeout: std::time::Duration) -> anyhow::Result<Stopped> {
+    use std::time::{Duration, Instant};
+    let stack = maglev_bus::StackName::new(name)?;
+    let info = crate::info::running(&stack);
+    let started = Instant::now();
+    let (ok, text) = send(name, &["stop".to_string()])?;
+    if !ok {
+        return Err(Exit::Failed.error(format!("stack '{name}' refused to stop: {text}")));
+    }
+    let pid = info.as_ref().map(|i| i.pid);
+    let gone = || match &info {
+        Some(i) => crate::info::check_alive(i).is_err(),
+        None => !maglev_bus::stack::accessible(&stack).unwrap_or(false),
+    };
+    while !gone() {
+        if started.elapsed() > timeout {
+            return Err(Exit::Failed.error(format!(
+                "stack '{name}'{} did not end within {:.0} s of `ctl stop`",
+                pid.map(|p| format!(" (supervisor pid {p})")).unwrap_or_default(),
+                timeout.as_secs_f64()
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(Stopped {
+        pid,
+        waited: started.elapsed(),
+    })
 }
 
 #[cfg(test)]

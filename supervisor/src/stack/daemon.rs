@@ -16,9 +16,41 @@ pub fn log_file(stack: &StackName) -> PathBuf {
     PathBuf::from(format!("/tmp/maglev-{stack}.log"))
 }
 
+/// A supervisor [`detach`] started.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Detached {
+    pub stack: String,
+    pub pid: u32,
+    pub log: PathBuf,
+    pub pid_file: PathBuf,
+}
+
+impl Detached {
+    /// What `run --daemon` prints.
+    pub fn text(&self) -> String {
+        format!(
+            "supervisor: stack '{stack}' runs detached as pid {}; log {}; pid file {}; stop it with `supervisor stop --name {stack}`",
+            self.pid,
+            self.log.display(),
+            self.pid_file.display(),
+            stack = self.stack,
+        )
+    }
+
+    /// What `run --daemon --json` prints.
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "stack": self.stack,
+            "pid": self.pid,
+            "log": self.log.display().to_string(),
+            "pid_file": self.pid_file.display().to_string(),
+        })
+    }
+}
+
 /// Starts this command line again without `--daemon`, in its own session,
 /// with its output in the log, and returns once it runs.
-pub fn detach(stack: &StackName, pid_file: Option<PathBuf>) -> anyhow::Result<()> {
+pub fn detach(stack: &StackName, pid_file: Option<PathBuf>) -> anyhow::Result<Detached> {
     let exe = std::env::current_exe().context("cannot find the supervisor's own executable")?;
     let pid_file = pid_file.unwrap_or_else(|| default_pid_file(stack));
     let mut args: Vec<String> = std::env::args()
@@ -50,12 +82,12 @@ pub fn detach(stack: &StackName, pid_file: Option<PathBuf>) -> anyhow::Result<()
     let child = cmd
         .spawn()
         .context("cannot start the detached supervisor")?;
-    crate::output::println(&format!(
-        "supervisor: stack '{stack}' runs detached as pid {}; log {}; pid file {}; stop it with `supervisor ctl --name {stack} stop`",
-        child.id(),
-        log_path.display(),
-        pid_file.display()
-    ))
+    Ok(Detached {
+        stack: stack.to_string(),
+        pid: child.id(),
+        log: log_path,
+        pid_file,
+    })
 }
 
 /// The pid file of a running supervisor; removed when dropped.

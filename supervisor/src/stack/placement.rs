@@ -297,7 +297,7 @@ pub fn cores_of_others(me: &maglev_bus::StackName) -> Vec<InUse> {
         .filter_map(|e| {
             let text = std::fs::read_to_string(e.path().join(CORES_FILE)).ok()?;
             let (pid, cpus) = parse_cores_text(&text)?;
-            supervisor_runs(pid).then(|| InUse {
+            crate::info::supervisor_runs(pid).then(|| InUse {
                 stack: e.file_name().to_string_lossy().into_owned(),
                 pid,
                 cpus,
@@ -306,13 +306,6 @@ pub fn cores_of_others(me: &maglev_bus::StackName) -> Vec<InUse> {
         .collect();
     found.sort_by(|a, b| a.stack.cmp(&b.stack));
     found
-}
-
-/// Whether process `pid` exists and is a supervisor (not a process that
-/// took the pid of one that died).
-fn supervisor_runs(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/comm"))
-        .is_ok_and(|comm| comm.trim_end() == "supervisor")
 }
 
 /// Writes `stack`'s [`CORES_FILE`] (mode 0600, replaced whole), naming this

@@ -4,6 +4,7 @@
 //! it ends, however it ends. One driver for every rig.
 
 use crate::ctl::{decide, Change, Limits};
+use crate::exit::{Exit, WithExit};
 use crate::launch::{check_binaries, ChildConfig, Children, CHILDREN};
 use crate::placement::{
     allowed_cpus, check_cores, lockstep_placement, placement, PinnedThread, Placement,
@@ -142,6 +143,9 @@ pub struct RunPlan<R: Rig> {
     /// Children to kill during a real-time run, in the order of their
     /// times (`supervisor soak`); none for a plain run.
     pub faults: Vec<Fault>,
+    /// The subcommand running it, for the stack's info file (`run`,
+    /// `latency`, `soak`).
+    pub command: &'static str,
 }
 
 /// A `SIGKILL` of one child at a run time.
@@ -258,6 +262,7 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
         placement,
         supervision,
         faults: Vec::new(),
+        command: "run",
     })
 }
 
@@ -693,6 +698,14 @@ pub fn run_observed<R: Rig>(
     crate::launch::reclaim_reporting(&plan.stack)?;
     // Removes the stack's files also if run_inner panics.
     let _guard = maglev_bus::CleanOnDrop(&plan.stack);
+    // For `supervisor list`, from now until the end.
+    let _info = crate::info::publish(&crate::info::StackInfo::here(
+        &plan.stack,
+        plan.rig.name(),
+        R::KIND.as_str(),
+        plan.args.clock.as_str(),
+        plan.command,
+    ))?;
     let beside = match child_clock {
         ClockMode::Realtime => Some(crate::placement::beside_others(plan)?),
         ClockMode::Lockstep => None,
@@ -921,6 +934,7 @@ fn run_inner<R: Rig>(
                 // 100 Hz of simulated time for monitors and ctl.
                 let telemetry_every = ((0.01 / plan.rig.period_s()).round() as u64).max(1);
                 children.start_run(0)?;
+                crate::info::mark_running(&plan.stack);
                 // Alone on its core, the supervisor spins before it yields
                 // (10 s of the suspension: median 0.91 s against 1.10 s);
                 // placed nowhere, it shares a core and yields at once.
@@ -989,6 +1003,7 @@ fn run_inner<R: Rig>(
                 // Leave the children time to enter their loops before tick 0.
                 let epoch = monotonic_ns() + 100_000_000;
                 children.start_run(epoch)?;
+                crate::info::mark_running(&plan.stack);
                 let mut rate = FixedRate::new(epoch, REALTIME_DRIVE_PERIOD_NS, 0)?;
                 let mut last_check = Instant::now();
                 let mut watch = Watch::new(plan.supervision.clone(), epoch, monotonic_ns());
@@ -1115,12 +1130,82 @@ fn run_inner<R: Rig>(
     if let Some(path) = plan.args.record.as_deref() {
         write_events(&events_path(path), &summary.events)?;
     }
-    outcome?;
+    // A failure once the run is under way is the stack's (exit 3);
+    // one before (a child that would not start) is the input's.
+    outcome.exit(Exit::Failed)?;
     summary.rows = recorder.rows;
     summary.incomplete_rows = joiner.incomplete;
     summary.peaks = recorder.named_peaks::<R>();
     summary.wall_time_s = started.elapsed().as_secs_f64();
     Ok(summary)
+}
+
+/// `supervisor run --json`: the summary as one object: `rig, clock,
+/// period_ns, rows, incomplete_rows, sim_time_s, wall_time_s, overruns,
+/// peaks` (by column), `problems`, and in real time `hops` (each with
+/// `count, min_us, p50_us, p99_us, p999_us, p9999_us, max_us, misses`),
+/// `late_applications, uncommanded_applications`, `loops` (`plant`,
+/// `sensor`, `control`, `supervisor`: `wakeup` and `compute`) and `events`
+/// (`t_s, process, kind, what`).
+pub fn summary_json(s: &RunSummary) -> serde_json::Value {
+    use serde_json::{json, Map, Value};
+    let stat = |h: &LatencyHistogram| serde_json::to_value(h.summary()).unwrap_or(Value::Null);
+    let peaks: Map<String, Value> = s
+        .peaks
+        .iter()
+        .map(|(name, v)| ((*name).to_string(), json_number(*v)))
+        .collect();
+    let mut v = json!({
+        "rig": s.rig,
+        "clock": s.clock.map(RunClock::as_str),
+        "period_ns": s.period_ns,
+        "rows": s.rows,
+        "incomplete_rows": s.incomplete_rows,
+        "sim_time_s": json_number(s.sim_time_s),
+        "wall_time_s": json_number(s.wall_time_s),
+        "overruns": s.overruns,
+        "peaks": peaks,
+        "problems": s.problems,
+    });
+    if s.clock == Some(RunClock::Realtime) {
+        let hops: Map<String, Value> = s
+            .hops
+            .named()
+            .iter()
+            .map(|(name, h)| ((*name).to_string(), stat(h)))
+            .collect();
+        let mut loops = Map::new();
+        for (name, lp) in ["plant", "sensor", "control"].iter().zip(&s.loops) {
+            if let Some(st) = lp {
+                loops.insert(
+                    (*name).to_string(),
+                    json!({ "wakeup": stat(&st.wakeup), "compute": stat(&st.compute) }),
+                );
+            }
+        }
+        loops.insert(
+            "supervisor".into(),
+            json!({ "wakeup": stat(&s.supervisor_wakeup) }),
+        );
+        let events: Vec<Value> = s
+            .events
+            .iter()
+            .map(|e| {
+                json!({
+                    "t_s": json_number(e.t_s),
+                    "process": e.process,
+                    "kind": format!("{:?}", e.kind).to_lowercase(),
+                    "what": e.what,
+                })
+            })
+            .collect();
+        v["hops"] = Value::Object(hops);
+        v["late_applications"] = json!(s.hops.late_applications);
+        v["uncommanded_applications"] = json!(s.hops.uncommanded_applications);
+        v["loops"] = Value::Object(loops);
+        v["events"] = Value::Array(events);
+    }
+    v
 }
 
 /// What `supervisor run` prints when the run has ended.
@@ -1184,5 +1269,37 @@ mod tests {
         assert_eq!(show("current_a", 0.7, false), "current 0.700 A");
         assert_eq!(show("amp_safe", 1.0, true), "amp safe yes");
         assert_eq!(show("touchdowns", 2.0, false), "touchdowns 2");
+    }
+
+    #[test]
+    fn the_json_summary_has_what_the_text_has() {
+        let mut s = RunSummary {
+            rig: "r".into(),
+            clock: Some(RunClock::Lockstep),
+            period_ns: 200_000,
+            rows: 10,
+            peaks: vec![("gap_m", 0.006), ("current_a", f64::NAN)],
+            problems: vec!["plant-proc ended with exit status: 1".into()],
+            ..RunSummary::default()
+        };
+        let v = summary_json(&s);
+        assert_eq!(v["clock"], "lockstep");
+        assert_eq!(v["rows"], 10);
+        assert_eq!(v["peaks"]["gap_m"], 0.006);
+        assert!(v["peaks"]["current_a"].is_null());
+        assert_eq!(v["problems"][0], "plant-proc ended with exit status: 1");
+        assert!(v.get("hops").is_none(), "{v}");
+        s.clock = Some(RunClock::Realtime);
+        s.events.push(crate::watch::Event {
+            t_s: 1.5,
+            process: "control-proc",
+            kind: crate::watch::EventKind::Restarting,
+            what: "restarting".into(),
+        });
+        let v = summary_json(&s);
+        assert!(v["hops"]["state_to_command"]["count"].is_number(), "{v}");
+        assert!(v["loops"]["supervisor"]["wakeup"].is_object(), "{v}");
+        assert_eq!(v["events"][0]["kind"], "restarting");
+        assert_eq!(v["events"][0]["process"], "control-proc");
     }
 }

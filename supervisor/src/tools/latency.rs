@@ -418,6 +418,7 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
         .or((a.rt != RtMode::Off).then_some(DEFAULT_PRIORITY));
     let plan = run::RunPlan {
         placement: crate::placement::placement(&cores, priority),
+        command: "latency",
         ..plan
     };
     let load = match a.load {

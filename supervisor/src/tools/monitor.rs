@@ -157,8 +157,11 @@ pub fn presentation(t: &Telemetry) -> Option<Presentation> {
     RigKind::from_code(t.kind).map(Presentation::for_kind)
 }
 
+/// The stack is not there, or went silent: [`crate::Exit::NoStack`].
 fn no_telemetry(name: &str) -> anyhow::Error {
-    anyhow::anyhow!("no telemetry from stack {name}: is `supervisor run --name {name}` running?")
+    crate::Exit::NoStack.error(format!(
+        "no telemetry from stack {name}: is `supervisor run --name {name}` running?"
+    ))
 }
 
 /// True when a node of `stack` other than a monitor is alive. Only reads:

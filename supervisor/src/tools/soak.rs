@@ -363,6 +363,7 @@ pub fn soak<R: Rig>(rig: R, args: &SoakArgs) -> anyhow::Result<SoakReport> {
         plan.supervision.max_restarts = budget;
     }
     plan.faults = faults.clone();
+    plan.command = "soak";
     let band_m = plan.rig.recovery_band_m();
     let mut judge = Recoveries::new(band_m, faults.iter().map(|f| f.at_s).collect());
     let rig = plan.rig.clone();

@@ -108,18 +108,28 @@ pub struct TuneOptions {
     pub name: String,
     pub clock: Clock,
     pub targets: Targets,
-    pub json: Option<PathBuf>,
+    /// `--json-out FILE`: the report's JSON written there.
+    pub json_out: Option<PathBuf>,
+    /// `--json`: the report's JSON on stdout, in place of the summary;
+    /// the progress lines go to stderr.
+    pub json_stdout: bool,
     pub plot: Option<PathBuf>,
     pub bin_dir: PathBuf,
 }
 
-/// Runs the sequence; prints one line per stage and a summary. Returns
-/// the report (a failed stage is a report with `succeeded == false`).
+/// Runs the sequence; prints one line per stage and a summary (with
+/// `json_stdout`: the lines on stderr, the JSON in place of the summary).
+/// Returns the report (a failed stage is a report with `succeeded ==
+/// false`).
 pub fn run(rig: &PushPullRig, opts: &TuneOptions) -> anyhow::Result<Report> {
     opts.targets.validate().map_err(anyhow::Error::msg)?;
     // Progress to a closed stdout is dropped; the run goes on.
     let mut print = |o: &StageOutcome| {
-        let _ = crate::output::println(&progress_line(o));
+        if opts.json_stdout {
+            eprintln!("{}", progress_line(o));
+        } else {
+            let _ = crate::output::println(&progress_line(o));
+        }
     };
     let (report, rows) = match opts.clock {
         Clock::Lockstep => run_lockstep_reporting(rig, opts.targets, 0.2, &mut print),
@@ -128,15 +138,19 @@ pub fn run(rig: &PushPullRig, opts: &TuneOptions) -> anyhow::Result<Report> {
             run_realtime(rig, opts, &stack, &mut print)?
         }
     };
-    if let Some(path) = &opts.json {
-        let v = report_json(rig, &report, opts.clock);
+    let v = report_json(rig, &report, opts.clock);
+    if let Some(path) = &opts.json_out {
         std::fs::write(path, serde_json::to_string_pretty(&v)? + "\n")
             .with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &opts.plot {
         plot(path, &rows, &report).with_context(|| format!("drawing {}", path.display()))?;
     }
-    crate::output::print(&summary(rig, &report))?;
+    if opts.json_stdout {
+        crate::output::json(&v)?;
+    } else {
+        crate::output::print(&summary(rig, &report))?;
+    }
     Ok(report)
 }
 
@@ -153,6 +167,13 @@ fn run_realtime(
     check_binaries(&opts.bin_dir)?;
     crate::launch::reclaim_reporting(stack)?;
     let _guard = maglev_bus::CleanOnDrop(stack);
+    let _info = crate::info::publish(&crate::info::StackInfo::here(
+        stack,
+        &rig.rig.name,
+        "pushpull",
+        "realtime",
+        "tune",
+    ))?;
     let result = realtime_inner(rig, opts, stack, on_stage);
     maglev_bus::clean(stack).context("removing the stack's files")?;
     result
@@ -194,6 +215,7 @@ fn realtime_inner(
         Err(e) => eprintln!("supervisor: real-time setup of the tuner: {e}"),
     }
     children.start_run(monotonic_ns() + 20_000_000)?;
+    crate::info::mark_running(stack);
     let mut tuner = Tuner::new(rig, opts.targets);
     let dt = rig.sensor_period_s();
     // Wall-clock bound on the sequence, as in lock-step plus start-up.
