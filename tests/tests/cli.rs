@@ -34,6 +34,16 @@ fn listed(name: &str) -> Option<Value> {
         .cloned()
 }
 
+/// Stops stack `name` when dropped, so that a failed test leaves no
+/// lock-step stack spinning for ever (a no-op once the stack has ended).
+struct StopOnDrop(String);
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        let _ = supervisor(&["stop", "--name", &self.0]);
+    }
+}
+
 fn code(args: &[&str]) -> (Option<i32>, String) {
     let out = supervisor(args);
     (
@@ -46,6 +56,7 @@ fn code(args: &[&str]) -> (Option<i32>, String) {
 fn list_shows_two_stacks_and_stop_ends_one_only() {
     let (a, b) = (unique_name("list-a"), unique_name("list-b"));
     let lockstep = ["--clock", "lockstep"];
+    let _stop = (StopOnDrop(a.clone()), StopOnDrop(b.clone()));
     let mut sup_a = spawn_run(&a, &lockstep);
     let mut sup_b = spawn_run(&b, &lockstep);
     for (name, sup) in [(&a, &sup_a), (&b, &sup_b)] {
@@ -236,6 +247,7 @@ fn logs_prints_and_follows_a_daemon_until_it_ends() {
     let name = unique_name("cli-logs");
     let pid_file = std::env::temp_dir().join(format!("maglev-test-{name}.pid"));
     let log = std::path::PathBuf::from(format!("/tmp/maglev-{name}.log"));
+    let _stop = StopOnDrop(name.clone());
     supervisor_ok(&[
         "run",
         "--daemon",

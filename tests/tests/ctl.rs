@@ -171,4 +171,6 @@ fn a_daemon_detaches_writes_its_pid_file_and_stops_on_request() {
         "the daemon did not exit"
     );
     assert_nothing_left(&name);
+    // The log stays for `supervisor logs`; the test's own goes.
+    let _ = std::fs::remove_file(format!("/tmp/maglev-{name}.log"));
 }

@@ -433,7 +433,10 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
     );
     let summary = run::run(&plan)?;
     if !summary.problems.is_empty() {
-        bail!("the stack's run failed: {}", summary.problems.join("; "));
+        return Err(crate::Exit::Failed.error(format!(
+            "the stack's run failed: {}",
+            summary.problems.join("; ")
+        )));
     }
     eprintln!("latency: the timer baseline, {:.0} s ...", a.duration_s);
     let period_ns = plan.rig.period_ns();
