@@ -59,7 +59,10 @@ impl Exit {
 
     /// `e` with this code (its message and causes unchanged).
     pub fn mark(self, e: anyhow::Error) -> anyhow::Error {
-        anyhow::Error::new(Coded { exit: self, inner: e })
+        anyhow::Error::new(Coded {
+            exit: self,
+            inner: e,
+        })
     }
 }
 
@@ -140,7 +143,10 @@ mod tests {
         assert_eq!(e.to_string(), "no stack named 'x' is running");
         let e = Err::<(), _>(e).context("stopping 'x'").unwrap_err();
         assert_eq!(code_of(&e), 4);
-        assert_eq!(format!("{e:#}"), "stopping 'x': no stack named 'x' is running");
+        assert_eq!(
+            format!("{e:#}"),
+            "stopping 'x': no stack named 'x' is running"
+        );
     }
 
     #[test]

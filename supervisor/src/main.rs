@@ -476,7 +476,8 @@ fn man_pages(dir: Option<&std::path::Path>) -> anyhow::Result<()> {
         .filter(|c| !c.is_hide_set() && c.get_name() != "help")
     {
         // A command's name is a &'static str here: a few bytes, once.
-        let name: &'static str = Box::leak(format!("supervisor-{}", sub.get_name()).into_boxed_str());
+        let name: &'static str =
+            Box::leak(format!("supervisor-{}", sub.get_name()).into_boxed_str());
         let page = sub.clone().name(name).version(supervisor::VERSION);
         write(name.to_string(), render(page)?)?;
     }
@@ -716,8 +717,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 words.push("--json".into());
             }
             let (ok, text) = supervisor::ctl::send(&name, &words)?;
-            let status_json = words.first().is_some_and(|w| w == "status")
-                && words.iter().any(|w| w == "--json");
+            let status_json =
+                words.first().is_some_and(|w| w == "status") && words.iter().any(|w| w == "--json");
             match (ok, json, status_json) {
                 // The supervisor's own object, pretty.
                 (true, _, true) => match serde_json::from_str::<serde_json::Value>(&text) {

@@ -99,7 +99,14 @@ fn list_shows_two_stacks_and_stop_ends_one_only() {
     ] {
         let v = json_of(&args);
         assert_eq!(v["stack"], a.as_str(), "{v}");
-        assert_eq!((&v["rig"], &v["kind"], &v["clock"]), (&"suspension".into(), &"suspension".into(), &"lockstep".into()));
+        assert_eq!(
+            (&v["rig"], &v["kind"], &v["clock"]),
+            (
+                &"suspension".into(),
+                &"suspension".into(),
+                &"lockstep".into()
+            )
+        );
         assert!(v["run_s"].is_number(), "{v}");
         assert!(v["values"]["gap_m"].is_number(), "{v}");
         assert!(v["set_by_ctl"].is_object(), "{v}");
@@ -112,12 +119,24 @@ fn list_shows_two_stacks_and_stop_ends_one_only() {
         }
     }
     let v = json_of(&["ctl", "--name", &a, "--json", "setpoint", "5.5mm"]);
-    assert_eq!((&v["ok"], &v["stack"]), (&Value::Bool(true), &a.as_str().into()), "{v}");
-    assert!(v["answer"].as_str().is_some_and(|t| t.contains("5.500 mm")), "{v}");
+    assert_eq!(
+        (&v["ok"], &v["stack"]),
+        (&Value::Bool(true), &a.as_str().into()),
+        "{v}"
+    );
+    assert!(
+        v["answer"].as_str().is_some_and(|t| t.contains("5.500 mm")),
+        "{v}"
+    );
 
     // `| head -1`, and a pipe closed before anything was written.
     let head = Command::new("bash")
-        .args(["-o", "pipefail", "-c", "\"$0\" ctl --name \"$1\" status | head -1"])
+        .args([
+            "-o",
+            "pipefail",
+            "-c",
+            "\"$0\" ctl --name \"$1\" status | head -1",
+        ])
         .arg(maglev_tests::bin_dir().join("supervisor"))
         .arg(&a)
         .output()
@@ -138,7 +157,10 @@ fn list_shows_two_stacks_and_stop_ends_one_only() {
     let out = supervisor_ok(&["stop", "--name", &a]);
     let said = String::from_utf8_lossy(&out.stdout);
     assert!(
-        said.contains(&format!("stopped stack '{a}' (supervisor pid {})", sup_a.id())),
+        said.contains(&format!(
+            "stopped stack '{a}' (supervisor pid {})",
+            sup_a.id()
+        )),
         "{said}"
     );
     // `stop` returned once A's supervisor was gone: it has exited.
@@ -148,7 +170,11 @@ fn list_shows_two_stacks_and_stop_ends_one_only() {
     assert!(listed(&a).is_none(), "A is still listed");
     assert!(listed(&b).is_some(), "B is no longer listed");
     let st = supervisor(&["ctl", "--name", &b, "status"]);
-    assert!(st.status.success(), "B: {}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "B: {}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     // A again: no such stack.
     let (c, err) = code(&["stop", "--name", &a]);
     assert_eq!(c, Some(4), "{err}");
@@ -163,7 +189,10 @@ fn a_stack_that_is_not_running_is_exit_4() {
     let name = unique_name("cli-none");
     for (args, says) in [
         (vec!["ctl", "--name", &name, "status"], "no stack named"),
-        (vec!["ctl", "--name", &name, "--json", "stop"], "no stack named"),
+        (
+            vec!["ctl", "--name", &name, "--json", "stop"],
+            "no stack named",
+        ),
         (vec!["stop", "--name", &name], "no stack named"),
         (vec!["logs", "--name", &name], "no log of stack"),
         (vec!["logs", "--name", &name, "--follow"], "no log of stack"),
@@ -180,7 +209,18 @@ fn refusals_are_1_and_usage_errors_2() {
     let name = unique_name("cli-codes");
     for (args, want) in [
         (vec!["run", "--name", &name, "--duration", "-1"], 1),
-        (vec!["run", "--name", &name, "--clock", "sim", "--duration", "NaN"], 1),
+        (
+            vec![
+                "run",
+                "--name",
+                &name,
+                "--clock",
+                "sim",
+                "--duration",
+                "NaN",
+            ],
+            1,
+        ),
         (vec!["run", "--name", "-x", "--duration", "1"], 1),
         (vec!["ctl", "--name", &name, "jump"], 1),
         (vec!["stop", "--name", &name, "--timeout", "-1"], 1),
@@ -204,10 +244,22 @@ fn refusals_are_1_and_usage_errors_2() {
 fn reports_print_one_json_document() {
     let name = unique_name("cli-json");
     let v = json_of(&[
-        "run", "--name", &name, "--clock", "lockstep", "--rt", "off", "--duration", "0.2", "--json",
+        "run",
+        "--name",
+        &name,
+        "--clock",
+        "lockstep",
+        "--rt",
+        "off",
+        "--duration",
+        "0.2",
+        "--json",
     ]);
     assert_eq!(v["stack"], name.as_str(), "{v}");
-    assert_eq!((&v["kind"], &v["clock"]), (&"suspension".into(), &"lockstep".into()));
+    assert_eq!(
+        (&v["kind"], &v["clock"]),
+        (&"suspension".into(), &"lockstep".into())
+    );
     assert_eq!(v["rows"], 1000, "{v}");
     assert_eq!(v["incomplete_rows"], 0, "{v}");
     assert!(v["peaks"]["gap_m"].is_number(), "{v}");
@@ -270,7 +322,8 @@ fn logs_prints_and_follows_a_daemon_until_it_ends() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("logs --follow");
-    let first = String::from_utf8_lossy(&supervisor_ok(&["logs", "--name", &name]).stdout).to_string();
+    let first =
+        String::from_utf8_lossy(&supervisor_ok(&["logs", "--name", &name]).stdout).to_string();
     assert!(first.contains(&format!("stack '{name}'")), "{first}");
     assert_closed_pipe_is_no_error(&["logs", "--name", &name]);
     supervisor_ok(&["stop", "--name", &name]);
@@ -295,7 +348,15 @@ fn version_completions_and_man_pages() {
     for shell in ["bash", "zsh", "fish"] {
         let out = supervisor_ok(&["completions", shell]);
         let script = String::from_utf8_lossy(&out.stdout);
-        for sub in ["run", "list", "stop", "logs", "ctl", "monitor", "completions"] {
+        for sub in [
+            "run",
+            "list",
+            "stop",
+            "logs",
+            "ctl",
+            "monitor",
+            "completions",
+        ] {
             assert!(script.contains(sub), "{shell}: no {sub}");
         }
         assert!(script.contains("json-out"), "{shell}: no --json-out");
@@ -305,7 +366,13 @@ fn version_completions_and_man_pages() {
     assert!(page.contains(".TH supervisor 1"), "{page}");
     let dir = scratch("cli-man");
     supervisor_ok(&["man", "--out", dir.to_str().expect("utf-8")]);
-    for name in ["supervisor", "supervisor-run", "supervisor-list", "supervisor-stop", "supervisor-logs"] {
+    for name in [
+        "supervisor",
+        "supervisor-run",
+        "supervisor-list",
+        "supervisor-stop",
+        "supervisor-logs",
+    ] {
         let p = dir.join(format!("{name}.1"));
         let roff = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
         assert!(roff.contains(&format!(".TH {name} 1")), "{name}: {roff}");

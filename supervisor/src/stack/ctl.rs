@@ -198,7 +198,8 @@ pub fn stop(name: &str, timeout: std::time::Duration) -> anyhow::Result<Stopped>
         if started.elapsed() > timeout {
             return Err(Exit::Failed.error(format!(
                 "stack '{name}'{} did not end within {:.0} s of `ctl stop`",
-                pid.map(|p| format!(" (supervisor pid {p})")).unwrap_or_default(),
+                pid.map(|p| format!(" (supervisor pid {p})"))
+                    .unwrap_or_default(),
                 timeout.as_secs_f64()
             )));
         }

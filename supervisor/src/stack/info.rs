@@ -173,7 +173,9 @@ pub fn mark_running(stack: &StackName) {
         if info.pid == std::process::id() {
             info.state = RUNNING.to_string();
             if let Err(e) = write_to(&path, &info) {
-                eprintln!("supervisor: warning: {e:#}; `supervisor list` shows the stack as starting");
+                eprintln!(
+                    "supervisor: warning: {e:#}; `supervisor list` shows the stack as starting"
+                );
             }
         }
     }
@@ -405,7 +407,10 @@ mod tests {
         assert_eq!(read_from(&p), Ok(i.clone()));
         assert_eq!(std::fs::metadata(&p).unwrap().mode() & 0o777, 0o600);
         // No temporary file is left beside it.
-        let names: Vec<_> = std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name()).collect();
+        let names: Vec<_> = std::fs::read_dir(&d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
         assert_eq!(names, [INFO_FILE]);
         // Replaced whole.
         let j = StackInfo { pid: 43, ..i };
@@ -448,7 +453,11 @@ mod tests {
         let l = scan_with(&d, &alive);
         let names: Vec<&str> = l.running.iter().map(|i| i.stack.as_str()).collect();
         assert_eq!(names, ["a", "b"]);
-        let stale: Vec<(&str, &str)> = l.stale.iter().map(|s| (s.stack.as_str(), s.why.as_str())).collect();
+        let stale: Vec<(&str, &str)> = l
+            .stale
+            .iter()
+            .map(|s| (s.stack.as_str(), s.why.as_str()))
+            .collect();
         assert_eq!(stale.len(), 3, "{stale:?}");
         assert_eq!(stale[0].0, "broken");
         assert!(stale[0].1.contains("not an info file"));
@@ -479,14 +488,30 @@ mod tests {
         let t = list_text(&l, 1062.5);
         let lines: Vec<&str> = t.lines().collect();
         assert_eq!(lines.len(), 3, "{t}");
-        assert!(lines[0].starts_with("STACK") && lines[0].ends_with("UPTIME"), "{t}");
-        assert!(lines[1].starts_with("a ") && lines[1].contains("maglev-suspension (suspension)"), "{t}");
-        assert!(lines[1].contains("lockstep") && lines[1].ends_with("1 min 02 s"), "{t}");
-        assert!(lines[2].contains("realtime") && lines[2].contains(" 22 "), "{t}");
+        assert!(
+            lines[0].starts_with("STACK") && lines[0].ends_with("UPTIME"),
+            "{t}"
+        );
+        assert!(
+            lines[1].starts_with("a ") && lines[1].contains("maglev-suspension (suspension)"),
+            "{t}"
+        );
+        assert!(
+            lines[1].contains("lockstep") && lines[1].ends_with("1 min 02 s"),
+            "{t}"
+        );
+        assert!(
+            lines[2].contains("realtime") && lines[2].contains(" 22 "),
+            "{t}"
+        );
         assert!(lines[2].ends_with("1 min 02 s (starting)"), "{t}");
         assert!(!t.contains("gone") && !t.contains(" c "), "{t}");
         // The columns line up.
-        let at = |l: &str| l.find("lockstep").or(l.find("realtime")).or(l.find("CLOCK"));
+        let at = |l: &str| {
+            l.find("lockstep")
+                .or(l.find("realtime"))
+                .or(l.find("CLOCK"))
+        };
         assert_eq!(at(lines[0]), at(lines[1]));
         assert_eq!(at(lines[1]), at(lines[2]));
         let v = list_json(&l, 1062.5);
@@ -530,7 +555,14 @@ mod tests {
     #[test]
     fn a_published_stack_starts_then_runs_and_its_guard_removes_it() {
         let stack = StackName::new(&format!("info{}", std::process::id())).unwrap();
-        let guard = publish(&StackInfo::here(&stack, "r", "suspension", "lockstep", "run")).unwrap();
+        let guard = publish(&StackInfo::here(
+            &stack,
+            "r",
+            "suspension",
+            "lockstep",
+            "run",
+        ))
+        .unwrap();
         assert_eq!(read_from(&path(&stack)).unwrap().state, STARTING);
         mark_running(&stack);
         let i = read_from(&path(&stack)).unwrap();
@@ -547,11 +579,17 @@ mod tests {
         let d = scratch("guard");
         let p = d.join(INFO_FILE);
         write_to(&p, &info("a", 1)).unwrap();
-        drop(InfoGuard { path: p.clone(), pid: 1 });
+        drop(InfoGuard {
+            path: p.clone(),
+            pid: 1,
+        });
         assert!(!p.exists());
         // Another supervisor took the name since: its file stays.
         write_to(&p, &info("a", 2)).unwrap();
-        drop(InfoGuard { path: p.clone(), pid: 1 });
+        drop(InfoGuard {
+            path: p.clone(),
+            pid: 1,
+        });
         assert!(p.exists());
         std::fs::remove_dir_all(&d).unwrap();
     }

@@ -134,7 +134,12 @@ mod tests {
         assert_eq!((at, &got[..]), (4, &b"one\n"[..]));
         assert!(copy(&mut f, &mut at, &mut got));
         assert_eq!(got.len(), 4, "nothing new, nothing copied");
-        std::fs::OpenOptions::new().append(true).open(&p).unwrap().write_all(b"two\n").unwrap();
+        std::fs::OpenOptions::new()
+            .append(true)
+            .open(&p)
+            .unwrap()
+            .write_all(b"two\n")
+            .unwrap();
         assert!(copy(&mut f, &mut at, &mut got));
         assert_eq!((at, &got[..]), (8, &b"one\ntwo\n"[..]));
         std::fs::write(&p, b"x\n").unwrap();
@@ -157,6 +162,9 @@ mod tests {
         let name = format!("nolog{}", std::process::id());
         let e = print(&name, false).unwrap_err();
         assert_eq!(crate::exit::code_of(&e), 4);
-        assert!(e.to_string().contains(&format!("/tmp/maglev-{name}.log")), "{e}");
+        assert!(
+            e.to_string().contains(&format!("/tmp/maglev-{name}.log")),
+            "{e}"
+        );
     }
 }
