@@ -294,6 +294,48 @@ fn reports_print_one_json_document() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// One kill in real time: the report is one JSON document, and its
+/// verdict is the exit code (0 passed, 3 failed: a timing on a shared
+/// host, so either may happen; they must agree).
+#[test]
+fn a_soak_reports_one_json_document_and_its_verdict_is_the_exit_code() {
+    let name = unique_name("cli-soak");
+    let _stop = StopOnDrop(name.clone());
+    let out = supervisor(&[
+        "soak",
+        "--name",
+        &name,
+        "--kills",
+        "1",
+        "--interval",
+        "1.5",
+        "--rt",
+        "off",
+        "--json",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    let v: Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("no single JSON document ({e}): {err}"));
+    assert_eq!(v["kills"], 1, "{v}");
+    for key in [
+        "recovered",
+        "recovery_p99_s",
+        "healthy_children_killed",
+        "face_hits",
+        "files_left",
+        "each",
+    ] {
+        assert!(v.get(key).is_some(), "no {key}: {v}");
+    }
+    let want = if v["passed"] == true {
+        Some(0)
+    } else {
+        Some(3)
+    };
+    assert_eq!(out.status.code(), want, "{v}\n{err}");
+    assert_nothing_left(&name);
+}
+
 #[test]
 fn logs_prints_and_follows_a_daemon_until_it_ends() {
     let name = unique_name("cli-logs");
