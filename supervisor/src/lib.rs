@@ -8,13 +8,24 @@
 //!   the push-pull tuner, the latency report and its baselines, the monitor
 //!   and the bridge.
 //!
+//! - [`exit`]: the exit codes, and the typed error that carries one.
+//!
 //! Both are re-exported here by module name (`supervisor::run`, …).
 
+pub mod exit;
 pub mod output;
 pub mod stack;
 pub mod tools;
 
-pub use stack::{ctl, daemon, export, launch, placement, record, run, watch};
+pub use exit::Exit;
+pub use stack::{ctl, daemon, export, info, launch, logs, placement, record, run, watch};
+
+/// The stack name every subcommand uses without `--name`.
+pub const DEFAULT_STACK: &str = "maglev";
+
+/// `supervisor --version`: the workspace's version, and the git commit it
+/// was built from when the build could tell (`build.rs`).
+pub const VERSION: &str = env!("SUPERVISOR_VERSION");
 pub use tools::{
     baseline, bearing_compare, bearing_design, bearing_plot, bridge, design, design_args,
     hadamard_design, latency, monitor, plot, soak, sweep, tune,

@@ -417,6 +417,7 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
         .or((a.rt != RtMode::Off).then_some(crate::placement::DEFAULT_PRIORITY));
     let plan = run::RunPlan {
         placement: crate::placement::placement(&cores, priority),
+        command: "latency",
         ..plan
     };
     let load = match a.load {
@@ -431,7 +432,10 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
     );
     let summary = run::run(&plan)?;
     if !summary.problems.is_empty() {
-        bail!("the stack's run failed: {}", summary.problems.join("; "));
+        return Err(crate::Exit::Failed.error(format!(
+            "the stack's run failed: {}",
+            summary.problems.join("; ")
+        )));
     }
     eprintln!("latency: the timer baseline, {:.0} s ...", a.duration_s);
     let period_ns = plan.rig.period_ns();
