@@ -18,6 +18,13 @@ pub enum BusError {
     #[error("cannot build the iceoryx2 configuration ({what}): {detail}; this is a bug in maglev-bus, please report it")]
     Config { what: &'static str, detail: String },
 
+    #[error("cannot write the stack's iceoryx2 config file {}: {source}; check that /tmp/maglev and the stack's root are writable by this user", path.display())]
+    ConfigFile {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
     #[error("invalid node name {name:?}: {detail}; use a short ASCII name such as \"plant-proc\"")]
     NodeName { name: String, detail: String },
 

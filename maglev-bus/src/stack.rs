@@ -19,6 +19,12 @@ pub const SHM_DIR: &str = "/dev/shm";
 /// Parent of every stack's iceoryx2 root directory.
 pub const ROOT_BASE: &str = "/tmp/maglev";
 
+/// Where, under a stack's root, its iceoryx2 config file is: iceoryx2
+/// 0.10 (and its `iox2` command line) reads `config/iceoryx2.toml` of the
+/// working directory before the user's and the system's config, so `iox2`
+/// run in the root sees the stack ([`StackName::iceoryx2_config_path`]).
+pub const IOX2_CONFIG_FILE: &str = "config/iceoryx2.toml";
+
 /// A validated stack name (1..=24 characters of `[A-Za-z0-9_-]`, not
 /// starting with `-`).
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -70,6 +76,12 @@ impl StackName {
     /// The iceoryx2 root directory `/tmp/maglev/<name>/`.
     pub fn root_path(&self) -> PathBuf {
         Path::new(ROOT_BASE).join(&self.0)
+    }
+
+    /// The stack's iceoryx2 config as a file, `<root>/config/iceoryx2.toml`
+    /// (see [`IOX2_CONFIG_FILE`] and [`write_iceoryx2_config`]).
+    pub fn iceoryx2_config_path(&self) -> PathBuf {
+        self.root_path().join(IOX2_CONFIG_FILE)
     }
 
     /// An iceoryx2 config that confines every resource to this stack.
@@ -168,6 +180,61 @@ pub fn prepare_root(stack: &StackName) -> std::io::Result<()> {
         make(&root.join(sub), DIR_MODE)?;
     }
     Ok(())
+}
+
+/// The TOML text of `cfg` in the format iceoryx2 0.10 reads
+/// (`Config::from_file`): the whole config serialized, as `iox2 config
+/// generate` writes its default one, so the file cannot differ from what
+/// the stack's processes are given in code.
+pub fn iceoryx2_config_text(cfg: &Config) -> Result<String, BusError> {
+    toml::to_string_pretty(cfg).map_err(|e| BusError::Config {
+        what: "TOML text",
+        detail: e.to_string(),
+    })
+}
+
+/// Writes `stack`'s iceoryx2 config ([`StackName::iceoryx2_config`]) to
+/// [`StackName::iceoryx2_config_path`] (mode 0600, in a directory of mode
+/// 0700, replaced whole), so that iceoryx2's own tools find the stack:
+/// `cd /tmp/maglev/<name> && iox2 node list`. It goes with the root when
+/// the stack is cleaned. Returns the path.
+pub fn write_iceoryx2_config(stack: &StackName) -> Result<PathBuf, BusError> {
+    use std::os::unix::fs::DirBuilderExt;
+    let text = iceoryx2_config_text(&stack.iceoryx2_config()?)?;
+    let path = stack.iceoryx2_config_path();
+    let failed = |source| BusError::ConfigFile {
+        path: path.clone(),
+        source,
+    };
+    prepare_root(stack).map_err(failed)?;
+    if let Some(dir) = path.parent() {
+        match std::fs::DirBuilder::new().mode(DIR_MODE).create(dir) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+            Err(e) => return Err(failed(e)),
+        }
+    }
+    write_private(&path, text.as_bytes()).map_err(failed)?;
+    Ok(path.clone())
+}
+
+/// Writes `bytes` to `path` whole, mode 0600: into `path` with `.tmp`
+/// added, then renamed over it, so a reader sees the old file or the new
+/// one, never a part.
+pub fn write_private(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    use std::os::unix::fs::OpenOptionsExt;
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .open(&tmp)?;
+    f.write_all(bytes)?;
+    std::fs::rename(&tmp, path)
 }
 
 /// Takes the group and other bits off every file and directory of `stack`
@@ -556,6 +623,35 @@ mod tests {
         let cfg = s.iceoryx2_config().unwrap();
         assert_eq!(cfg.global.prefix.as_str(), "mlv_cfg-test.");
         assert_eq!(cfg.global.root_path().to_string(), "/tmp/maglev/cfg-test/");
+    }
+
+    #[test]
+    fn the_config_file_reads_back_as_the_stacks_config() {
+        use iceoryx2::prelude::FilePath;
+        let s = StackName::new(&format!("cf{}", std::process::id())).unwrap();
+        let path = write_iceoryx2_config(&s).unwrap();
+        assert_eq!(
+            path,
+            PathBuf::from(format!("/tmp/maglev/{s}/config/iceoryx2.toml"))
+        );
+        let file = FilePath::new(path.to_str().unwrap().as_bytes()).unwrap();
+        let read = Config::from_file(&file).unwrap();
+        let want = s.iceoryx2_config().unwrap();
+        assert_eq!(
+            read.global.prefix.as_str(),
+            "mlv_cf".to_string() + &std::process::id().to_string() + "."
+        );
+        assert_eq!(read, want);
+        // Not the default config: what makes a differing file fail above.
+        assert_ne!(read, Config::default());
+        use std::os::unix::fs::MetadataExt;
+        let mode = |p: &Path| p.symlink_metadata().unwrap().mode() & 0o7777;
+        assert_eq!((mode(&path), mode(path.parent().unwrap())), (0o600, 0o700));
+        // Written again over itself (a restarted supervisor): the same.
+        write_iceoryx2_config(&s).unwrap();
+        assert_eq!(Config::from_file(&file).unwrap(), want);
+        clean(&s).unwrap();
+        assert!(leftovers(&s).is_empty());
     }
 
     #[test]

@@ -464,6 +464,8 @@ impl Drop for Children {
 /// a crashed supervisor) before a new one starts, and says so if there was
 /// anything: the dead nodes, and every file and directory that was on disk
 /// before and is gone now, whoever of iceoryx2 and `clean` removed it.
+/// Then writes the stack's iceoryx2 config file, for `iox2` (see
+/// [`maglev_bus::stack::write_iceoryx2_config`]).
 pub fn reclaim_reporting(stack: &maglev_bus::StackName) -> anyhow::Result<()> {
     let reclaimed = maglev_bus::reclaim(stack)?;
     if !reclaimed.removed.is_empty() || reclaimed.dead_nodes > 0 {
@@ -472,6 +474,7 @@ pub fn reclaim_reporting(stack: &maglev_bus::StackName) -> anyhow::Result<()> {
             reclaimed.dead_nodes, reclaimed.removed
         );
     }
+    maglev_bus::stack::write_iceoryx2_config(stack)?;
     Ok(())
 }
 

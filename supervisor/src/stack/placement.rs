@@ -318,26 +318,15 @@ fn supervisor_runs(pid: u32) -> bool {
 /// Writes `stack`'s [`CORES_FILE`] (mode 0600, replaced whole), naming this
 /// process and `placement`'s cores; nothing when no child is pinned.
 pub fn publish(stack: &maglev_bus::StackName, placement: &Placement) -> anyhow::Result<()> {
-    use std::io::Write;
-    use std::os::unix::fs::OpenOptionsExt;
     if placement.cpus.iter().all(Option::is_none) {
         return Ok(());
     }
     maglev_bus::stack::prepare_root(stack)
         .with_context(|| format!("cannot create {}", stack.root_path().display()))?;
     let path = stack.root_path().join(CORES_FILE);
-    let tmp = path.with_extension("tmp");
-    let write = || -> std::io::Result<()> {
-        let mut f = std::fs::OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(true)
-            .mode(0o600)
-            .open(&tmp)?;
-        f.write_all(cores_text(std::process::id(), &placement.cpus).as_bytes())?;
-        std::fs::rename(&tmp, &path)
-    };
-    write().with_context(|| format!("cannot write {}", path.display()))
+    let text = cores_text(std::process::id(), &placement.cpus);
+    maglev_bus::stack::write_private(&path, text.as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// `plan` with its real-time cores chosen beside the other stacks that
