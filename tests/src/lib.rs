@@ -186,3 +186,85 @@ pub fn wait_exit(child: &mut std::process::Child, timeout: Duration) -> std::pro
     );
     status.expect("exit status")
 }
+
+/// Fails (never skips) when tmux is missing: CI installs it.
+pub fn require_tmux() {
+    let ok = Command::new("tmux")
+        .arg("-V")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    assert!(ok, "install tmux (apt-get install tmux)");
+}
+
+/// A private tmux server (its own socket) holding one session; killed on drop.
+pub struct Tmux {
+    socket: String,
+    pub session: String,
+}
+
+impl Tmux {
+    pub fn new(tag: &str) -> Tmux {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.subsec_nanos())
+            .unwrap_or(0);
+        let id = format!("mlv-{tag}-{}-{nanos}", std::process::id());
+        Tmux {
+            socket: id.clone(),
+            session: id,
+        }
+    }
+
+    pub fn cmd(&self, args: &[&str]) -> std::process::Output {
+        Command::new("tmux")
+            .arg("-L")
+            .arg(&self.socket)
+            .args(args)
+            .output()
+            .expect("run tmux")
+    }
+
+    /// Starts the session, 120 × 40, running `shell` (`sh -c`).
+    pub fn start(&self, shell: &str) {
+        let out = self.cmd(&[
+            "new-session",
+            "-d",
+            "-x",
+            "120",
+            "-y",
+            "40",
+            "-s",
+            &self.session,
+            shell,
+        ]);
+        assert!(
+            out.status.success(),
+            "tmux new-session: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+
+    pub fn capture(&self) -> String {
+        let out = self.cmd(&["capture-pane", "-p", "-t", &self.session]);
+        String::from_utf8_lossy(&out.stdout).to_string()
+    }
+
+    /// [`Tmux::capture`] with the lines the pane's width wrapped joined.
+    pub fn capture_joined(&self) -> String {
+        let out = self.cmd(&["capture-pane", "-p", "-J", "-t", &self.session]);
+        String::from_utf8_lossy(&out.stdout).to_string()
+    }
+
+    pub fn alive(&self) -> bool {
+        self.cmd(&["has-session", "-t", &self.session])
+            .status
+            .success()
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = self.cmd(&["kill-server"]);
+    }
+}

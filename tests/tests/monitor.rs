@@ -3,7 +3,9 @@
 //! tmux) shows the stack and its processes and keeps changing, q quits it,
 //! and the stack still stops cleanly afterwards with nothing left behind.
 
-use maglev_tests::{assert_nothing_left, bin_dir, scratch, unique_name, wait_for};
+use maglev_tests::{
+    assert_nothing_left, bin_dir, require_tmux, scratch, unique_name, wait_for, Tmux,
+};
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -26,62 +28,6 @@ fn wait_exit(child: &mut Child, timeout: Duration, what: &str) -> ExitStatus {
 fn sigterm(child: &Child) {
     // SAFETY: signalling a child process we started.
     unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
-}
-
-/// Fails (never skips) when tmux is missing: CI installs it.
-fn require_tmux() {
-    let ok = Command::new("tmux")
-        .arg("-V")
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    assert!(ok, "install tmux (apt-get install tmux)");
-}
-
-/// A private tmux server (its own socket) holding one session; killed on drop.
-struct Tmux {
-    socket: String,
-    session: String,
-}
-
-impl Tmux {
-    fn new(tag: &str) -> Tmux {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.subsec_nanos())
-            .unwrap_or(0);
-        let id = format!("mlv-{tag}-{}-{nanos}", std::process::id());
-        Tmux {
-            socket: id.clone(),
-            session: id,
-        }
-    }
-
-    fn cmd(&self, args: &[&str]) -> std::process::Output {
-        Command::new("tmux")
-            .arg("-L")
-            .arg(&self.socket)
-            .args(args)
-            .output()
-            .expect("run tmux")
-    }
-
-    fn capture(&self) -> String {
-        let out = self.cmd(&["capture-pane", "-p", "-t", &self.session]);
-        String::from_utf8_lossy(&out.stdout).to_string()
-    }
-
-    fn alive(&self) -> bool {
-        self.cmd(&["has-session", "-t", &self.session])
-            .status
-            .success()
-    }
-}
-
-impl Drop for Tmux {
-    fn drop(&mut self) {
-        let _ = self.cmd(&["kill-server"]);
-    }
 }
 
 /// The supervisor of the test's stack; SIGTERMed and reaped on drop, so a
@@ -252,22 +198,7 @@ fn monitor_follows_a_running_stack_in_json_and_in_the_terminal() {
         err_file.display(),
         rc_file.display()
     );
-    let out = tmux.cmd(&[
-        "new-session",
-        "-d",
-        "-x",
-        "120",
-        "-y",
-        "40",
-        "-s",
-        &tmux.session,
-        &shell,
-    ]);
-    assert!(
-        out.status.success(),
-        "tmux new-session: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    tmux.start(&shell);
     let tui_errors = || std::fs::read_to_string(&err_file).unwrap_or_default();
     let mut first = String::new();
     let shown = wait_for(
