@@ -9,11 +9,13 @@
 //!
 //! Both are re-exported here by module name (`supervisor::run`, …).
 
+pub mod log;
 pub mod output;
+pub mod progress;
 pub mod stack;
 pub mod tools;
 
-pub use stack::{ctl, daemon, launch, placement, run, watch};
+pub use stack::{ctl, daemon, launch, placement, run, status, watch};
 pub use tools::{
     baseline, bearing_compare, bearing_design, bearing_plot, design, design_args, hadamard_design,
     latency, monitor, plot, soak, sweep, tune,

@@ -18,6 +18,13 @@ use supervisor::{design, latency, launch, run};
 struct Cli {
     #[command(subcommand)]
     command: Option<Cmd>,
+    /// More diagnostics on stderr: -v debug, -vv trace (default: info, or
+    /// RUST_LOG when set).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    /// Warnings and errors only on stderr: no progress, no status line.
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
+    quiet: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -318,14 +325,14 @@ impl RigVisitor for RunCommand {
             if self.daemon {
                 anyhow::bail!("--daemon: a --clock sim run has no stack to watch or steer; run it in the foreground");
             }
-            eprintln!(
-                "supervisor: rig '{}' ({}), sim clock (one process), {span}",
+            tracing::info!(
+                "rig '{}' ({}), sim clock (one process), {span}",
                 plan.rig.name(),
                 R::KIND.as_str(),
             );
         } else {
-            eprintln!(
-                "supervisor: stack '{}', rig '{}' ({}), {} clock, {span}; watch it with `supervisor monitor --name {}`",
+            tracing::info!(
+                "stack '{}', rig '{}' ({}), {} clock, {span}; watch it with `supervisor monitor --name {}`",
                 plan.stack,
                 plan.rig.name(),
                 R::KIND.as_str(),
@@ -335,6 +342,9 @@ impl RigVisitor for RunCommand {
         }
         if self.daemon {
             return supervisor::daemon::detach(&plan.stack, self.pid_file);
+        }
+        if clock != run::RunClock::Sim && supervisor::progress::visible() {
+            tracing::info!("{}", supervisor::status::hint(&plan));
         }
         let _pid = self
             .pid_file
@@ -351,8 +361,9 @@ impl RigVisitor for RunCommand {
 
 fn main() {
     let cli = Cli::parse();
+    supervisor::log::init(cli.verbose, cli.quiet);
     if let Err(e) = dispatch(cli) {
-        eprintln!("supervisor: error: {e:#}");
+        tracing::error!("{e:#}");
         std::process::exit(1);
     }
 }
@@ -530,7 +541,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                     }
                 }
             }
-            eprintln!("supervisor: {}", summary.brief());
+            tracing::info!("{}", summary.brief());
             Ok(())
         }
         Cmd::Latency {
@@ -706,8 +717,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 match maglev::rigs::pushpull::Gains::from_report(&rig, &report) {
                     Some(g) => std::fs::write(&path, g.to_toml())
                         .with_context(|| format!("cannot write {}", path.display()))?,
-                    None => eprintln!(
-                        "supervisor: the tuning did not succeed: no gains written to {}",
+                    None => tracing::warn!(
+                        "the tuning did not succeed: no gains written to {}",
                         path.display()
                     ),
                 }

@@ -90,7 +90,10 @@ fn build_children(cargo: &Path, manifest_dir: &Path, bin_dir: &Path) -> anyhow::
     for name in CHILDREN {
         cmd.args(["-p", name]);
     }
-    eprintln!("supervisor: building the child binaries ({} build -p plant-proc -p sensor-proc -p control-proc)", cargo.display());
+    tracing::info!(
+        "building the child binaries ({} build -p plant-proc -p sensor-proc -p control-proc)",
+        cargo.display()
+    );
     let status = cmd
         .stdin(Stdio::null())
         .status()
@@ -182,8 +185,14 @@ pub struct Children {
 type Line = (usize, u64, String);
 
 impl Children {
-    /// Starts all three and waits until each has printed READY.
+    /// Starts all three and waits until each has printed READY. What
+    /// they write to the stderr they share with the supervisor meanwhile
+    /// (real-time setup warnings) is written around a progress bar.
     pub fn start(dir: &Path, cfg: &ChildConfig, timeout: Duration) -> anyhow::Result<Children> {
+        crate::progress::suspend(|| Self::start_all(dir, cfg, timeout))
+    }
+
+    fn start_all(dir: &Path, cfg: &ChildConfig, timeout: Duration) -> anyhow::Result<Children> {
         let (lines_tx, lines) = channel::bounded::<Line>(LINES_BOUND);
         let mut children = Children {
             procs: Vec::new(),
@@ -400,8 +409,13 @@ impl Children {
     /// Waits up to `grace` for all to exit by themselves, then SIGTERM,
     /// then SIGKILL. Returns the children that did not exit cleanly, but
     /// for those `restarting` at the end (dead, or not started yet: how
-    /// they end is no fault).
+    /// they end is no fault). Their last words on stderr are written
+    /// around a progress bar.
     pub fn stop(&mut self, grace: Duration, restarting: [bool; 3]) -> Vec<String> {
+        crate::progress::suspend(|| self.stop_all(grace, restarting))
+    }
+
+    fn stop_all(&mut self, grace: Duration, restarting: [bool; 3]) -> Vec<String> {
         let mut problems = Vec::new();
         let deadline = Instant::now() + grace;
         for p in &mut self.procs {
@@ -469,12 +483,18 @@ impl Drop for Children {
 pub fn reclaim_reporting(stack: &maglev_bus::StackName) -> anyhow::Result<()> {
     let reclaimed = maglev_bus::reclaim(stack)?;
     if !reclaimed.removed.is_empty() || reclaimed.dead_nodes > 0 {
-        eprintln!(
-            "supervisor: removed what an earlier stack '{stack}' left behind ({} dead nodes, {})",
-            reclaimed.dead_nodes, reclaimed.removed
+        tracing::info!(
+            "removed what an earlier stack '{stack}' left behind ({} dead nodes, {})",
+            reclaimed.dead_nodes,
+            reclaimed.removed
         );
     }
-    maglev_bus::stack::write_iceoryx2_config(stack)?;
+    let config = maglev_bus::stack::write_iceoryx2_config(stack)?;
+    tracing::debug!(
+        "wrote the stack's iceoryx2 config {} (`cd {} && iox2 node list`)",
+        config.display(),
+        stack.root_path().display()
+    );
     Ok(())
 }
 

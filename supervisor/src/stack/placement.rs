@@ -343,10 +343,10 @@ pub fn beside_others<R: maglev::rigs::Rig>(
         &others,
     );
     if let Some(m) = &choice.moved {
-        eprintln!("supervisor: {m}");
+        tracing::info!("{m}");
     }
     if let Some(w) = &choice.shared {
-        eprintln!("supervisor: warning: {w}");
+        tracing::warn!("{w}");
     }
     publish(&plan.stack, &choice.placement)?;
     let mut beside = plan.clone();

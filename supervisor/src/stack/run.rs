@@ -104,14 +104,6 @@ fn write_events(path: &Path, events: &[Event]) -> anyhow::Result<()> {
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Prints the events not printed yet.
-fn log_events(events: &[Event], logged: &mut usize) {
-    for e in &events[(*logged).min(events.len())..] {
-        eprintln!("supervisor: {:8.3} s  {}: {}", e.t_s, e.process, e.what);
-    }
-    *logged = events.len();
-}
-
 /// How long the lock-step supervisor, alone on its core, polls without
 /// yielding: longer than the children's work of a tick.
 pub const LOCKSTEP_SPIN: Duration = Duration::from_micros(200);
@@ -220,8 +212,8 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
                 .filter(|c| allowed.contains(c))
                 .collect();
             if usable.len() < r.cores.len() {
-                eprintln!(
-                    "supervisor: the rig's realtime.cores {:?} are not all usable here (allowed: {allowed:?}); using {usable:?}",
+                tracing::warn!(
+                    "the rig's realtime.cores {:?} are not all usable here (allowed: {allowed:?}); using {usable:?}",
                     r.cores
                 );
             }
@@ -473,10 +465,12 @@ fn telemetry<R: Rig>(
     }
 }
 
-/// The supervisor's side of `ctl` and of the monitors.
+/// The supervisor's side of `ctl`, of the monitors and of its terminal.
 struct Console {
     server: CtlServer,
     telemetry: Tx<Telemetry>,
+    /// Events and status to the terminal, off the loop.
+    reporter: crate::status::Reporter,
     overrides: Overrides,
     cpu: CpuMeter,
     last: Row,
@@ -539,6 +533,7 @@ impl Console {
         self.seq += 1;
         let t = telemetry::<R>(self.seq, &self.last, children, restarting, &mut self.cpu, s);
         self.telemetry.send(&t)?;
+        self.reporter.offer(&t);
         Ok(())
     }
 }
@@ -758,7 +753,7 @@ fn run_sim<R: Rig>(
         write_events(&events_path(path), &[])?;
     }
     if let Some(r) = report {
-        eprintln!("supervisor: controller: {r}");
+        tracing::info!("controller: {r}");
     }
     let period_ns = plan.rig.period_ns();
     Ok(RunSummary {
@@ -811,6 +806,7 @@ fn run_inner<R: Rig>(
     let mut console = Console {
         server: CtlServer::new(&node)?,
         telemetry: node.publisher(TELEMETRY)?,
+        reporter: crate::status::Reporter::start::<R>(plan.args.clock),
         overrides: Overrides::default(),
         cpu: CpuMeter::default(),
         last: Row {
@@ -1074,7 +1070,7 @@ fn run_inner<R: Rig>(
                         // pidfd), and a restart never pauses the watch.
                         while let Some((idx, status)) = children.next_exited() {
                             if let Err(why) = watch.exited(idx, &status, monotonic_ns()) {
-                                log_events(&watch.events, &mut logged);
+                                console.reporter.events(&watch.events, &mut logged);
                                 bail!("{why}");
                             }
                         }
@@ -1085,7 +1081,7 @@ fn run_inner<R: Rig>(
                                 Action::Restart(idx) => children.respawn(idx)?,
                             }
                         }
-                        log_events(&watch.events, &mut logged);
+                        console.reporter.events(&watch.events, &mut logged);
                         // Dead monitors (or killed children) must not keep
                         // their port slots.
                         if last_check.elapsed() > Duration::from_secs(1) {
@@ -1104,6 +1100,7 @@ fn run_inner<R: Rig>(
         }
         Ok(())
     })();
+    console.reporter.finish();
     // Stop: tell everyone, give them a moment, then make sure.
     let _ = drives.send(&drive(plan, u64::MAX, true, &console.overrides));
     summary.problems = children.stop(Duration::from_secs(2), down_at_end);

@@ -319,7 +319,7 @@ fn timer_loop(
     );
     if !warnings.is_empty() {
         for w in &warnings {
-            eprintln!("supervisor: timer baseline: {w}");
+            tracing::warn!("timer baseline: {w}");
         }
         label.push_str(&format!(" (refused: {})", warnings.join("; ")));
     }
@@ -878,8 +878,8 @@ impl Drop for CpuLoad {
             let _ = self.child.kill();
             let _ = self.child.wait();
             if !gone(self, Duration::from_secs(1)) {
-                eprintln!(
-                    "supervisor: stress-ng workers of process group {} are still running: kill them with `kill -9 -{}`",
+                tracing::warn!(
+                    "stress-ng workers of process group {} are still running: kill them with `kill -9 -{}`",
                     self.pgid, self.pgid
                 );
             }

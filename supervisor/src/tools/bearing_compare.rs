@@ -26,20 +26,25 @@ pub fn run(
 ) -> Result<(Value, String)> {
     hadamard_design::check(0.0, order)?;
     let spin = DESIGN_SPIN_RPM;
-    eprintln!("designing K_LSDP ...");
+    let steps = ALPHAS.len() + 1 + usize::from(plot.is_some());
+    let progress = crate::progress::Progress::steps(steps as u64, "steps");
+    progress.step("designing K_LSDP ...");
     let mut designs = vec![bearing_design::design(rig, rig_arg, spin)?];
     for alpha in ALPHAS {
-        eprintln!(
+        progress.inc();
+        progress.step(&format!(
             "designing the Hadamard-weighted controller, alpha = {alpha} (a few seconds) ..."
-        );
+        ));
         designs.push(hadamard_design::design(rig, rig_arg, alpha, order, spin)?);
     }
+    progress.inc();
     let mut v = json!({
         "rig": rig.rig.name,
         "spin_rpm": spin,
         "designs": designs.iter().map(|d| d.json.clone()).collect::<Vec<_>>(),
     });
     if let Some(p) = plot {
+        progress.step(&format!("drawing {} ...", p.display()));
         let inputs: Vec<&PlotInputs> = designs.iter().map(|d| &d.plot).collect();
         let mut staged = Staged::default();
         let tmp = staged.add(p);

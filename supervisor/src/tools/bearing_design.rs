@@ -165,6 +165,8 @@ pub fn merge(v: &mut Value, extra: Value) {
 /// Designs `K_LSDP` for `rig` and evaluates it on the plant at `spin_rpm`.
 pub fn design(rig: &BearingRig, rig_arg: &str, spin_rpm: f64) -> Result<BearingDesign> {
     let spin_rpm = check_spin_rpm(spin_rpm)?;
+    let progress = crate::progress::Progress::spinner();
+    progress.message("K_LSDP: loop-shaping design (appendix B)");
     let t0 = Instant::now();
     let d = k_lsdp(rig).with_context(|| {
         format!(
@@ -204,6 +206,7 @@ pub fn design(rig: &BearingRig, rig_arg: &str, spin_rpm: f64) -> Result<BearingD
         controller: d.controller.clone(),
         responses: Vec::new(),
     };
+    progress.message("K_LSDP: evaluation: loops, sensitivities, step responses");
     BearingDesign::evaluated(rig, json, file, spin_rpm, plot)
 }
 

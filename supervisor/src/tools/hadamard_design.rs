@@ -48,6 +48,10 @@ pub fn design(
     check(alpha, order)?;
     let spin_rpm = check_spin_rpm(spin_rpm)?;
     let opts = HadamardOptions::thesis(alpha, order);
+    let progress = crate::progress::Progress::spinner();
+    progress.message(&format!(
+        "Hadamard-weighted synthesis, K_h reduced to {order} states"
+    ));
     let d = hadamard_design_on(&rig.params(), &opts).with_context(|| {
         format!(
             "the Hadamard-weighted design (alpha = {alpha}, K_h reduced to {order} states) for rig '{}'",
@@ -85,6 +89,7 @@ pub fn design(
         controller: d.controller.clone(),
         responses: Vec::new(),
     };
+    progress.message("evaluation: loops, sensitivities, step responses");
     BearingDesign::evaluated(rig, json, file, spin_rpm, plot)
 }
 

@@ -425,23 +425,29 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
         Load::Cpu => Some(CpuLoad::start(&cores)?),
     };
     let duration = Duration::from_secs_f64(a.duration_s);
-    eprintln!(
+    let progress = crate::progress::Progress::steps(3, "phases");
+    progress.step(&format!(
         "latency: the {} stack, {:.0} s in real time ...",
         R::KIND.as_str(),
         a.duration_s
-    );
+    ));
     let summary = run::run(&plan)?;
     if !summary.problems.is_empty() {
         bail!("the stack's run failed: {}", summary.problems.join("; "));
     }
-    eprintln!("latency: the timer baseline, {:.0} s ...", a.duration_s);
+    progress.inc();
+    progress.step(&format!(
+        "latency: the timer baseline, {:.0} s ...",
+        a.duration_s
+    ));
     let period_ns = plan.rig.period_ns();
     let cyclictest =
         baseline::cyclictest(duration, &cores, priority.unwrap_or(0), period_ns / 1000)?;
-    eprintln!(
+    progress.inc();
+    progress.step(&format!(
         "latency: the iceoryx2 hop baseline, {:.0} s ...",
         a.duration_s
-    );
+    ));
     let hop_name: String = a.name.chars().take(20).collect::<String>() + "-hop";
     // Both ends on the core where the stack's event hop (sensor →
     // controller) runs, so that the ratio compares like with like.

@@ -356,9 +356,10 @@ pub fn soak<R: Rig>(rig: R, args: &SoakArgs) -> anyhow::Result<SoakReport> {
     // fall on one child within one window.
     let budget = plan.supervision.max_restarts.max(args.kills);
     if budget > plan.supervision.max_restarts {
-        eprintln!(
+        tracing::info!(
             "soak: restart budget raised from {} to {budget} per child within {} s for the soak",
-            plan.supervision.max_restarts, plan.supervision.restart_window_s
+            plan.supervision.max_restarts,
+            plan.supervision.restart_window_s
         );
         plan.supervision.max_restarts = budget;
     }
@@ -370,7 +371,7 @@ pub fn soak<R: Rig>(rig: R, args: &SoakArgs) -> anyhow::Result<SoakReport> {
         let values = &r.values[..r.len];
         judge.row(values[0], &rig.row_tracking(values));
     };
-    eprintln!(
+    tracing::info!(
         "soak: {} kills of the {} rig over {duration_s:.1} s, stack '{}'",
         args.kills,
         R::KIND.as_str(),

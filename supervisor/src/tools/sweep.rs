@@ -368,16 +368,10 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<SweepSummary> {
         .unwrap_or_else(|| crate::placement::allowed_cpus().len())
         .clamp(1, all.len());
     let bar = if args.progress {
-        indicatif::ProgressBar::new(all.len() as u64)
+        crate::progress::Progress::bar(all.len() as u64, "cases")
     } else {
-        indicatif::ProgressBar::hidden()
+        crate::progress::Progress::hidden()
     };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} cases, {elapsed} elapsed, about {eta} to go",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
     let started = Instant::now();
     let next = AtomicUsize::new(0);
     let (tx, rx) = crossbeam::channel::unbounded::<CaseResult>();
@@ -408,12 +402,12 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<SweepSummary> {
         }
         drop(tx);
         for r in rx.iter() {
-            bar.inc(1);
+            bar.inc();
             let i = r.case;
             results[i] = Some(r);
         }
     });
-    bar.finish_and_clear();
+    drop(bar);
     let cases: Vec<CaseResult> = results.into_iter().flatten().collect();
     if cases.len() < all.len() {
         bail!("interrupted after {} of {} cases", cases.len(), all.len());

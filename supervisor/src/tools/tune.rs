@@ -117,9 +117,20 @@ pub struct TuneOptions {
 /// the report (a failed stage is a report with `succeeded == false`).
 pub fn run(rig: &PushPullRig, opts: &TuneOptions) -> anyhow::Result<Report> {
     opts.targets.validate().map_err(anyhow::Error::msg)?;
-    // Progress to a closed stdout is dropped; the run goes on.
+    // The stage under way on a terminal's stderr; each stage's line on
+    // stdout once it ended (to a closed stdout it is dropped, the run
+    // goes on).
+    let progress = crate::progress::Progress::steps(Stage::ALL.len() as u64, "stages");
+    progress.message(Stage::ALL[0].label());
     let mut print = |o: &StageOutcome| {
-        let _ = crate::output::println(&progress_line(o));
+        progress.suspend(|| {
+            let _ = crate::output::println(&progress_line(o));
+        });
+        progress.inc();
+        let next = Stage::ALL.iter().skip_while(|s| **s != o.stage).nth(1);
+        if let Some(next) = next {
+            progress.message(next.label());
+        }
     };
     let (report, rows) = match opts.clock {
         Clock::Lockstep => run_lockstep_reporting(rig, opts.targets, 0.2, &mut print),
@@ -128,6 +139,7 @@ pub fn run(rig: &PushPullRig, opts: &TuneOptions) -> anyhow::Result<Report> {
             run_realtime(rig, opts, &stack, &mut print)?
         }
     };
+    drop(progress);
     if let Some(path) = &opts.json {
         let v = report_json(rig, &report, opts.clock);
         std::fs::write(path, serde_json::to_string_pretty(&v)? + "\n")
@@ -190,8 +202,8 @@ fn realtime_inner(
     // The tuner reads every measurement: below the loops, above the rest
     // of the machine, so that a busy host does not overflow its buffer.
     match maglev_bus::rt::apply_rt_outcome(maglev_bus::RtMode::Warn, Some(TUNER_PRIORITY), None) {
-        Ok(o) => o.warnings.iter().for_each(|w| eprintln!("supervisor: {w}")),
-        Err(e) => eprintln!("supervisor: real-time setup of the tuner: {e}"),
+        Ok(o) => o.warnings.iter().for_each(|w| tracing::warn!("{w}")),
+        Err(e) => tracing::warn!("real-time setup of the tuner: {e}"),
     }
     children.start_run(monotonic_ns() + 20_000_000)?;
     let mut tuner = Tuner::new(rig, opts.targets);
@@ -284,8 +296,8 @@ fn realtime_inner(
     let problems = children.stop(Duration::from_secs(2), [false; 3]);
     let mut report = tuner.report;
     if lost > 0 {
-        eprintln!(
-            "supervisor: {lost} measurement number(s) never reached the tuner (deadlines the sensor skipped in host stalls, or its buffer overflowed)"
+        tracing::warn!(
+            "{lost} measurement number(s) never reached the tuner (deadlines the sensor skipped in host stalls, or its buffer overflowed)"
         );
     }
     if let Some(p) = problem {
@@ -293,7 +305,7 @@ fn realtime_inner(
         report.failure.get_or_insert(p);
     }
     for p in problems {
-        eprintln!("supervisor: {p}");
+        tracing::warn!("{p}");
     }
     Ok((report, rows))
 }
