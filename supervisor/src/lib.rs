@@ -13,12 +13,14 @@
 //! Both are re-exported here by module name (`supervisor::run`, …).
 
 pub mod exit;
+pub mod log;
 pub mod output;
+pub mod progress;
 pub mod stack;
 pub mod tools;
 
 pub use exit::Exit;
-pub use stack::{ctl, daemon, export, info, launch, logs, placement, record, run, watch};
+pub use stack::{ctl, daemon, export, info, launch, logs, placement, record, run, status, watch};
 
 /// The stack name every subcommand uses without `--name`.
 pub const DEFAULT_STACK: &str = "maglev";

@@ -173,9 +173,7 @@ pub fn mark_running(stack: &StackName) {
         if info.pid == std::process::id() {
             info.state = RUNNING.to_string();
             if let Err(e) = write_to(&path, &info) {
-                eprintln!(
-                    "supervisor: warning: {e:#}; `supervisor list` shows the stack as starting"
-                );
+                tracing::warn!("{e:#}; `supervisor list` shows the stack as starting");
             }
         }
     }

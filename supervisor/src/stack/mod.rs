@@ -1,10 +1,11 @@
 //! Control of a running stack: the children's placement and start-up
 //! (`placement`, `launch`), the one driver of a run for every rig (`run`),
 //! fault detection and the restart policy (`watch`), the command channel
-//! (`ctl`, and `stop` on top of it), the detached daemon and its log
-//! (`daemon`, `logs`), the info file by which `list` finds a running
-//! stack (`info`), the recording, CSV or MCAP (`record`), and its
-//! conversion back (`export`). Nothing here imports
+//! (`ctl`, and `stop` on top of it), what a run tells its terminal
+//! (`status`), the detached daemon and its log (`daemon`, `logs`), the
+//! info file by which `list` finds a running stack (`info`), the
+//! recording, CSV or MCAP (`record`), and its conversion back (`export`).
+//! Nothing here imports
 //! [`crate::tools`].
 
 pub mod ctl;
@@ -16,4 +17,5 @@ pub mod logs;
 pub mod placement;
 pub mod record;
 pub mod run;
+pub mod status;
 pub mod watch;

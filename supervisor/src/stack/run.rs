@@ -11,7 +11,7 @@ use crate::placement::{
 };
 pub use crate::record::{events_path, RowObserver};
 use crate::record::{Recorder, RunInfo};
-use crate::watch::{Action, Event, Watch};
+use crate::watch::{Action, Watch};
 use anyhow::{bail, Context};
 use maglev::rig::SupervisionSection;
 use maglev::rigs::reference::{InProcess, TickSamples};
@@ -86,14 +86,6 @@ pub struct RunArgs {
     pub controller: Option<String>,
     /// `--foxglove`: a `supervisor bridge` serves the telemetry here.
     pub foxglove: Option<std::net::SocketAddr>,
-}
-
-/// Prints the events not printed yet.
-fn log_events(events: &[Event], logged: &mut usize) {
-    for e in &events[(*logged).min(events.len())..] {
-        eprintln!("supervisor: {:8.3} s  {}: {}", e.t_s, e.process, e.what);
-    }
-    *logged = events.len();
 }
 
 /// How long the lock-step supervisor, alone on its core, polls without
@@ -213,8 +205,8 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
                 .filter(|c| allowed.contains(c))
                 .collect();
             if usable.len() < r.cores.len() {
-                eprintln!(
-                    "supervisor: the rig's realtime.cores {:?} are not all usable here (allowed: {allowed:?}); using {usable:?}",
+                tracing::warn!(
+                    "the rig's realtime.cores {:?} are not all usable here (allowed: {allowed:?}); using {usable:?}",
                     r.cores
                 );
             }
@@ -406,10 +398,12 @@ fn telemetry<R: Rig>(
     }
 }
 
-/// The supervisor's side of `ctl` and of the monitors.
+/// The supervisor's side of `ctl`, of the monitors and of its terminal.
 struct Console {
     server: CtlServer,
     telemetry: Tx<Telemetry>,
+    /// Events and status to the terminal, off the loop.
+    reporter: crate::status::Reporter,
     overrides: Overrides,
     cpu: CpuMeter,
     last: Row,
@@ -475,8 +469,9 @@ impl Console {
         let t = telemetry::<R>(self.seq, &self.last, children, restarting, &mut self.cpu, s);
         self.telemetry.send(&t)?;
         if let Some(why) = self.bridge.as_mut().and_then(|b| b.check()) {
-            eprintln!("supervisor: {why}");
+            tracing::warn!("{why}");
         }
+        self.reporter.offer(&t);
         Ok(t)
     }
 }
@@ -726,7 +721,7 @@ fn run_sim<R: Rig>(
     })?;
     recorder.finish()?;
     if let Some(r) = report {
-        eprintln!("supervisor: controller: {r}");
+        tracing::info!("controller: {r}");
     }
     let period_ns = plan.rig.period_ns();
     Ok(RunSummary {
@@ -779,6 +774,7 @@ fn run_inner<R: Rig>(
     let mut console = Console {
         server: CtlServer::new(&node)?,
         telemetry: node.publisher(TELEMETRY)?,
+        reporter: crate::status::Reporter::start::<R>(plan.args.clock),
         overrides: Overrides::default(),
         cpu: CpuMeter::default(),
         last: Row {
@@ -794,7 +790,7 @@ fn run_inner<R: Rig>(
     if let Some(addr) = plan.args.foxglove {
         match crate::launch::BridgeChild::spawn(&plan.stack, addr) {
             Ok(b) => console.bridge = Some(b),
-            Err(e) => eprintln!("supervisor: {e:#}; the run goes on without a Foxglove view"),
+            Err(e) => tracing::warn!("{e:#}; the run goes on without a Foxglove view"),
         }
     }
     // After the bridge, which must not inherit the real-time policy.
@@ -807,7 +803,7 @@ fn run_inner<R: Rig>(
             let prio = crate::placement::supervisor_priority(p);
             let outcome = maglev_bus::rt::apply_rt_outcome(plan.args.rt, Some(prio), None)?;
             for w in &outcome.warnings {
-                eprintln!("supervisor: {w}");
+                tracing::warn!("{w}");
             }
         }
     }
@@ -1072,7 +1068,7 @@ fn run_inner<R: Rig>(
                         // pidfd), and a restart never pauses the watch.
                         while let Some((idx, status)) = children.next_exited() {
                             if let Err(why) = watch.exited(idx, &status, monotonic_ns()) {
-                                log_events(&watch.events, &mut logged);
+                                console.reporter.events(&watch.events, &mut logged);
                                 bail!("{why}");
                             }
                         }
@@ -1083,8 +1079,8 @@ fn run_inner<R: Rig>(
                                 Action::Restart(idx) => children.respawn(idx)?,
                             }
                         }
-                        log_events(&watch.events, &mut logged);
                         recorder.events(&watch.events);
+                        console.reporter.events(&watch.events, &mut logged);
                         // Dead monitors (or killed children) must not keep
                         // their port slots.
                         if last_check.elapsed() > Duration::from_secs(1) {
@@ -1103,6 +1099,7 @@ fn run_inner<R: Rig>(
         }
         Ok(())
     })();
+    console.reporter.finish();
     // Stop: tell everyone, give them a moment, then make sure.
     let _ = drives.send(&drive(plan, u64::MAX, true, &console.overrides));
     summary.problems = children.stop(Duration::from_secs(2), down_at_end);
