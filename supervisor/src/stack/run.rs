@@ -801,7 +801,8 @@ fn run_inner<R: Rig>(
         // on a busy host, then takes its loop's own priority.
         if let Some(p) = plan.placement.priority {
             let prio = crate::placement::supervisor_priority(p);
-            let outcome = maglev_bus::rt::apply_rt_outcome(plan.args.rt, Some(prio), None)?;
+            let outcome = maglev_bus::rt::apply_rt_outcome(plan.args.rt, Some(prio), None)
+                .context("while starting the stack: the supervisor's own real-time setup")?;
             for w in &outcome.warnings {
                 tracing::warn!("{w}");
             }
