@@ -111,21 +111,9 @@ pub fn path(stack: &StackName) -> PathBuf {
 /// Writes `info` to `path` whole (a temporary file renamed into place,
 /// mode 0600): a reader sees the old file or the new, never half.
 pub fn write_to(path: &Path, info: &StackInfo) -> anyhow::Result<()> {
-    use std::io::Write;
-    use std::os::unix::fs::OpenOptionsExt;
-    let tmp = path.with_extension("json.tmp");
     let text = serde_json::to_string_pretty(info)? + "\n";
-    let write = || -> std::io::Result<()> {
-        let mut f = std::fs::OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(true)
-            .mode(0o600)
-            .open(&tmp)?;
-        f.write_all(text.as_bytes())?;
-        std::fs::rename(&tmp, path)
-    };
-    write().with_context(|| format!("cannot write {}", path.display()))
+    maglev_bus::stack::write_private(path, text.as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Reads an info file; the error says what is wrong with it.

@@ -305,14 +305,20 @@ fn realtime_inner(
         clock: ClockMode::Realtime,
         seed: None,
         rt: "warn".to_string(),
-        placement: crate::placement::placement(&cores, Some(80)),
+        placement: crate::placement::placement(&cores, Some(crate::placement::DEFAULT_PRIORITY)),
         trigger: Trigger::Event,
         controller: None,
     };
     let mut children = Children::start(&opts.bin_dir, &cfg, Duration::from_secs(10))?;
     // The tuner reads every measurement: below the loops, above the rest
     // of the machine, so that a busy host does not overflow its buffer.
-    match maglev_bus::rt::apply_rt_outcome(maglev_bus::RtMode::Warn, Some(TUNER_PRIORITY), None) {
+    match maglev_bus::rt::apply_rt_outcome(
+        maglev_bus::RtMode::Warn,
+        Some(crate::placement::supervisor_priority(
+            crate::placement::DEFAULT_PRIORITY,
+        )),
+        None,
+    ) {
         Ok(o) => o.warnings.iter().for_each(|w| tracing::warn!("{w}")),
         Err(e) => tracing::warn!("real-time setup of the tuner: {e}"),
     }
@@ -421,10 +427,6 @@ fn realtime_inner(
     }
     Ok((report, rows))
 }
-
-/// SCHED_FIFO priority of the supervisor's tuner in real time (the
-/// children run at 80).
-const TUNER_PRIORITY: i32 = 70;
 
 /// The sequence number of the newest measurement read.
 fn base_seq(seq0: Option<u64>, next: u64) -> u64 {
