@@ -622,19 +622,32 @@ mod tests {
 
     /// A stand-in for cargo that "builds" by creating the files in
     /// `--target-dir`/release and records its arguments.
+    ///
+    /// The script is written by a `sh` child, not by this process: a file
+    /// this process held open for writing would be inherited by whatever
+    /// another test thread forks meanwhile, and executing it would then
+    /// fail with ETXTBSY until that fork has exec'd.
     fn fake_cargo(dir: &Path, exit: i32) -> PathBuf {
-        use std::os::unix::fs::PermissionsExt;
+        use std::io::Write;
         let script = dir.join("cargo");
-        std::fs::write(
-            &script,
-            format!(
-                "#!/bin/sh\necho \"$@\" > {args}\nwhile [ $# -gt 0 ]; do [ \"$1\" = --target-dir ] && t=$2; shift; done\n\
-                 for n in plant-proc sensor-proc control-proc; do touch $t/release/$n; done\nexit {exit}\n",
-                args = dir.join("args").display()
-            ),
-        )
-        .unwrap();
-        std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let text = format!(
+            "#!/bin/sh\necho \"$@\" > {args}\nwhile [ $# -gt 0 ]; do [ \"$1\" = --target-dir ] && t=$2; shift; done\n\
+             for n in plant-proc sensor-proc control-proc; do touch $t/release/$n; done\nexit {exit}\n",
+            args = dir.join("args").display()
+        );
+        let mut writer = std::process::Command::new("sh")
+            .args(["-c", "cat > \"$1\" && chmod 755 \"$1\"", "sh"])
+            .arg(&script)
+            .stdin(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        writer
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(text.as_bytes())
+            .unwrap();
+        assert!(writer.wait().unwrap().success());
         script
     }
 
