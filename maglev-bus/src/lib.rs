@@ -17,6 +17,7 @@ pub mod samples;
 pub mod signals;
 pub mod stack;
 pub mod stats;
+pub mod wire;
 
 pub use bus::{poll_until, BusNode, Rx, Topic, Tx, Wake};
 pub use clock::{monotonic_ns, sleep_until_ns, FixedRate, Slept, Tick};
