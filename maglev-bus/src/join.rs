@@ -165,9 +165,10 @@ impl<R: Rig> Joiner<R> {
     }
 }
 
-/// The CSV header of rig `R`'s recording.
-pub fn header<R: Rig>() -> String {
-    let mut h = R::COLUMNS.join(",");
+/// The CSV header of a recording of these columns (a rig's
+/// [`Rig::COLUMNS`]).
+pub fn header(columns: &[&str]) -> String {
+    let mut h = columns.join(",");
     h.push('\n');
     h
 }

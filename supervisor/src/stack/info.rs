@@ -300,48 +300,55 @@ pub fn human_duration(s: f64) -> String {
 /// `supervisor list`: one line per running stack under a header, or a
 /// line saying there is none. Stale files are not mentioned.
 pub fn list_text(l: &Listing, now_unix_s: f64) -> String {
-    if l.running.is_empty() {
+    let stacks: Vec<(Option<&str>, &StackInfo)> = l.running.iter().map(|i| (None, i)).collect();
+    stacks_text(&stacks, now_unix_s)
+}
+
+/// The table of `list`, with a HOST column first when any stack has a
+/// host (`list --connect`: stacks on other machines).
+pub fn stacks_text(stacks: &[(Option<&str>, &StackInfo)], now_unix_s: f64) -> String {
+    if stacks.is_empty() {
         return "no stack is running\n".to_string();
     }
+    let hosts = stacks.iter().any(|(h, _)| h.is_some());
     let show_state = |i: &StackInfo, up: String| match i.is_running() {
         true => up,
         false => format!("{up} ({})", i.state),
     };
-    let rows: Vec<[String; 6]> = l
-        .running
-        .iter()
-        .map(|i| {
-            [
-                i.stack.clone(),
-                format!("{} ({})", i.rig, i.kind),
-                i.clock.clone(),
-                i.command.clone(),
-                i.pid.to_string(),
-                show_state(i, human_duration(i.uptime_s(now_unix_s))),
-            ]
-        })
-        .collect();
-    let header = ["STACK", "RIG", "CLOCK", "COMMAND", "PID", "UPTIME"];
-    let mut width = header.map(str::len);
+    let mut rows: Vec<Vec<String>> = Vec::with_capacity(stacks.len() + 1);
+    let header = ["HOST", "STACK", "RIG", "CLOCK", "COMMAND", "PID", "UPTIME"];
+    let skip = usize::from(!hosts);
+    rows.push(header[skip..].iter().map(|h| h.to_string()).collect());
+    for (host, i) in stacks {
+        let row = [
+            host.unwrap_or("").to_string(),
+            i.stack.clone(),
+            format!("{} ({})", i.rig, i.kind),
+            i.clock.clone(),
+            i.command.clone(),
+            i.pid.to_string(),
+            show_state(i, human_duration(i.uptime_s(now_unix_s))),
+        ];
+        rows.push(row[skip..].to_vec());
+    }
+    let mut width = vec![0; rows[0].len()];
     for r in &rows {
         for (w, c) in width.iter_mut().zip(r) {
             *w = (*w).max(c.chars().count());
         }
     }
-    let line = |cells: [&str; 6]| {
-        let mut t = String::new();
-        for (i, (c, w)) in cells.iter().zip(width).enumerate() {
-            if i + 1 == cells.len() {
-                t += c;
+    let mut t = String::new();
+    for r in &rows {
+        let mut line = String::new();
+        for (i, (c, w)) in r.iter().zip(&width).enumerate() {
+            if i + 1 == r.len() {
+                line += c;
             } else {
-                t += &format!("{c:<w$}  ");
+                line += &format!("{c:<w$}  ");
             }
         }
-        t.trim_end().to_string() + "\n"
-    };
-    let mut t = line(header);
-    for r in &rows {
-        t += &line([&r[0], &r[1], &r[2], &r[3], &r[4], &r[5]]);
+        t += line.trim_end();
+        t.push('\n');
     }
     t
 }

@@ -18,7 +18,8 @@
 
 use crate::watch::Event;
 use anyhow::{bail, Context};
-use maglev::channels::{schema, schema_name, write_message};
+use maglev::channels::{schema, schema_name_of, write_message};
+use maglev::rigs::registry::Presentation;
 use maglev::rigs::Rig;
 use maglev_bus::join::{header, Row, MAX_COLUMNS};
 use maglev_bus::samples::{LatencyBrief, TELEMETRY_LATENCY};
@@ -274,7 +275,7 @@ fn nanos(t_s: f64) -> u64 {
 }
 
 impl Mcap {
-    fn create<R: Rig>(path: &Path, info: &RunInfo) -> anyhow::Result<Mcap> {
+    fn create(path: &Path, rig: &Presentation, info: &RunInfo) -> anyhow::Result<Mcap> {
         let file = File::create(path)
             .with_context(|| format!("cannot create the recording {}", path.display()))?;
         let options = mcap::WriteOptions::new()
@@ -286,10 +287,12 @@ impl Mcap {
             let id = writer.add_schema(name, "jsonschema", schema.to_string().as_bytes())?;
             writer.add_channel(id, &topic(topic_name), "json", &BTreeMap::new())
         };
-        let mut rig_ids = Vec::with_capacity(R::CHANNELS.len());
-        for ch in R::CHANNELS {
-            rig_ids
-                .push(json_channel(&schema_name::<R>(ch), ch.topic, schema(ch)).with_context(ctx)?);
+        let mut rig_ids = Vec::with_capacity(rig.channels.len());
+        for ch in rig.channels {
+            rig_ids.push(
+                json_channel(&schema_name_of(rig.kind, ch.topic), ch.topic, schema(ch))
+                    .with_context(ctx)?,
+            );
         }
         let events_id = json_channel("maglev.event", EVENTS, events_schema()).with_context(ctx)?;
         let latency_id =
@@ -303,8 +306,8 @@ impl Mcap {
         Ok(Mcap {
             writer: Some(writer),
             path: path.to_path_buf(),
-            columns: R::COLUMNS,
-            channels: R::CHANNELS,
+            columns: rig.columns,
+            channels: rig.channels,
             rig_ids,
             events_id,
             latency_id,
@@ -381,11 +384,23 @@ pub struct Recorder<'o> {
     events: Vec<EventRecord>,
     /// How many of the watch's events have been taken.
     taken: usize,
+    /// How many `/latency` messages [`Recorder::latency_message`] wrote.
+    latency_seen: u64,
 }
 
 impl<'o> Recorder<'o> {
-    /// A recorder to `path` (by its extension), or to nowhere.
+    /// A recorder of rig `R` to `path` (by its extension), or to nowhere.
     pub fn create<R: Rig>(path: Option<&Path>, info: &RunInfo) -> anyhow::Result<Recorder<'o>> {
+        Recorder::create_for(path, &Presentation::of::<R>(), info)
+    }
+
+    /// [`Recorder::create`] for a rig known by its columns and channels
+    /// (a remote stack's telemetry names only its kind).
+    pub fn create_for(
+        path: Option<&Path>,
+        rig: &Presentation,
+        info: &RunInfo,
+    ) -> anyhow::Result<Recorder<'o>> {
         let sink = match path {
             None => Sink::None,
             Some(p) => match Format::of(p)? {
@@ -394,13 +409,13 @@ impl<'o> Recorder<'o> {
                         BufWriter::new(File::create(p).with_context(|| {
                             format!("cannot create the recording {}", p.display())
                         })?);
-                    out.write_all(header::<R>().as_bytes())?;
+                    out.write_all(header(rig.columns).as_bytes())?;
                     Sink::Csv {
                         out,
                         events: events_path(p),
                     }
                 }
-                Format::Mcap => Sink::Mcap(Box::new(Mcap::create::<R>(p, info)?)),
+                Format::Mcap => Sink::Mcap(Box::new(Mcap::create(p, rig, info)?)),
             },
         };
         Ok(Recorder {
@@ -411,6 +426,7 @@ impl<'o> Recorder<'o> {
             observe: None,
             events: Vec::new(),
             taken: 0,
+            latency_seen: 0,
         })
     }
 
@@ -464,6 +480,23 @@ impl<'o> Recorder<'o> {
                 t_s,
                 latency_message(t_s, briefs).as_bytes(),
             );
+        }
+    }
+
+    /// Records a `/latency` message as it came (MCAP only), at its own
+    /// `t_s`: a remote stack's, which `record --connect` receives encoded.
+    /// A message without a number `t_s` is left out.
+    pub fn latency_message(&mut self, message: &[u8]) {
+        let Sink::Mcap(m) = &mut self.sink else {
+            return;
+        };
+        let t_s = serde_json::from_slice::<serde_json::Value>(message)
+            .ok()
+            .and_then(|v| v["t_s"].as_f64());
+        if let Some(t_s) = t_s {
+            let sequence = self.latency_seen as u32;
+            self.latency_seen += 1;
+            m.write(m.latency_id, sequence, t_s, message);
         }
     }
 

@@ -206,6 +206,26 @@ pub(crate) struct Attached {
     _node: BusNode,
 }
 
+/// Where a monitor's samples come from: the stack's shared memory
+/// ([`Attached`]) or a bridge across the network
+/// ([`crate::remote::RemoteTelemetry`]).
+pub trait Source {
+    /// Waits up to `timeout` for a sample.
+    fn wait(&mut self, timeout: Duration) -> anyhow::Result<Wake>;
+    /// Hands every sample that has arrived to `f`, oldest first; returns
+    /// how many.
+    fn drain(&mut self, f: &mut dyn FnMut(&Telemetry)) -> anyhow::Result<usize>;
+}
+
+impl Source for Attached {
+    fn wait(&mut self, timeout: Duration) -> anyhow::Result<Wake> {
+        Ok(self.rx.wait(timeout)?)
+    }
+    fn drain(&mut self, f: &mut dyn FnMut(&Telemetry)) -> anyhow::Result<usize> {
+        Ok(self.rx.drain(f)?)
+    }
+}
+
 /// Waits until `name` runs (so that a monitor never creates a stack's
 /// files for a stack that is not there, nor blocks its start), then
 /// attaches as node `monitor-<pid>`. `None`: shutdown was requested while
@@ -250,10 +270,25 @@ pub fn run_json(name: &str, duration: Option<Duration>) -> anyhow::Result<()> {
     maglev_bus::install_shutdown_handler()?;
     quiet_iceoryx2();
     let start = Instant::now();
-    let end = duration.map(|d| start + d);
-    let Some(mon) = attach(name, start + NO_TELEMETRY_TIMEOUT)? else {
+    let Some(mut mon) = attach(name, start + NO_TELEMETRY_TIMEOUT)? else {
         return Ok(());
     };
+    json_lines(&mut mon, name, start, duration, &mut |t, out| {
+        writeln!(out, "{}", json_line(t))
+    })
+}
+
+/// Writes `line(sample)` to stdout for every sample of `source` until
+/// SIGTERM/SIGINT, `duration` after `start`, or stdout closes (all Ok);
+/// fails when no sample came for [`NO_TELEMETRY_TIMEOUT`].
+pub fn json_lines(
+    source: &mut dyn Source,
+    name: &str,
+    start: Instant,
+    duration: Option<Duration>,
+    line: &mut dyn FnMut(&Telemetry, &mut io::StdoutLock<'_>) -> io::Result<()>,
+) -> anyhow::Result<()> {
+    let end = duration.map(|d| start + d);
     let stdout = io::stdout();
     let mut out = stdout.lock();
     let mut last_sample = start;
@@ -272,15 +307,15 @@ pub fn run_json(name: &str, duration: Option<Duration>) -> anyhow::Result<()> {
         if now.duration_since(last_sample) >= NO_TELEMETRY_TIMEOUT {
             return Err(no_telemetry(name));
         }
-        match mon.rx.wait(timeout)? {
+        match source.wait(timeout)? {
             Wake::Interrupted => return Ok(()),
             Wake::TimedOut if maglev_bus::signals::poll_shutdown() => return Ok(()),
             Wake::TimedOut | Wake::Notified => {}
         }
         let mut failed: Option<io::Error> = None;
-        let n = mon.rx.drain(|t| {
+        let n = source.drain(&mut |t| {
             if failed.is_none() {
-                let written = writeln!(out, "{}", json_line(t)).and_then(|()| out.flush());
+                let written = line(t, &mut out).and_then(|()| out.flush());
                 failed = written.err();
             }
         })?;
@@ -822,15 +857,26 @@ impl Drop for TerminalGuard {
 /// attached, a silent stack is shown as such, not an error.
 pub fn run_tui(
     name: &str,
-    mut control: Option<&mut dyn FnMut(ControlKey) -> anyhow::Result<String>>,
+    control: Option<&mut dyn FnMut(ControlKey) -> anyhow::Result<String>>,
 ) -> anyhow::Result<()> {
     maglev_bus::install_shutdown_handler()?;
     quiet_iceoryx2();
     let start = Instant::now();
     // Attach before taking over the terminal, so that an error reads plainly.
-    let Some(mon) = attach(name, start + NO_TELEMETRY_TIMEOUT)? else {
+    let Some(mut mon) = attach(name, start + NO_TELEMETRY_TIMEOUT)? else {
         return Ok(());
     };
+    tui(&mut mon, name, start, control)
+}
+
+/// The terminal UI on the samples of `source` until `q`, Esc, Ctrl-C or
+/// SIGTERM.
+pub fn tui(
+    source: &mut dyn Source,
+    name: &str,
+    start: Instant,
+    mut control: Option<&mut dyn FnMut(ControlKey) -> anyhow::Result<String>>,
+) -> anyhow::Result<()> {
     let mut guard = TerminalGuard::new()?;
     let mut app = App::new(name, control.is_some(), start);
     loop {
@@ -839,7 +885,7 @@ pub fn run_tui(
             return Ok(());
         }
         let now = Instant::now();
-        mon.rx.drain(|t| app.push(*t, now))?;
+        source.drain(&mut |t| app.push(*t, now))?;
         guard
             .terminal
             .draw(|frame| app.render(frame, now))
