@@ -30,5 +30,5 @@ pub const DEFAULT_STACK: &str = "maglev";
 pub const VERSION: &str = env!("SUPERVISOR_VERSION");
 pub use tools::{
     baseline, bearing_compare, bearing_design, bearing_plot, bridge, design, design_args,
-    hadamard_design, latency, monitor, plot, soak, sweep, tune,
+    hadamard_design, latency, monitor, plot, remote, soak, sweep, tune,
 };

@@ -30,11 +30,17 @@ pub fn level(verbose: u8, quiet: bool) -> Option<&'static str> {
     }
 }
 
+/// Zenoh's own messages (sessions opened and closed, every link) are for
+/// whoever debugs Zenoh (its warnings too: "scouting delay elapsed" on
+/// every client): errors only, unless `RUST_LOG` asks for more.
+const ZENOH: &str = "zenoh=error";
+
 /// The filter in force: the flags', else a valid `RUST_LOG`, else `info`.
 fn filter(verbose: u8, quiet: bool) -> EnvFilter {
     match level(verbose, quiet) {
-        Some(l) => EnvFilter::new(l),
-        None => EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
+        Some(l) => EnvFilter::new(format!("{l},{ZENOH}")),
+        None => EnvFilter::try_from_default_env()
+            .unwrap_or_else(|_| EnvFilter::new(format!("info,{ZENOH}"))),
     }
 }
 

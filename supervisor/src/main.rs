@@ -30,6 +30,73 @@ struct Cli {
     quiet: bool,
 }
 
+/// Serving a stack over Zenoh (`run` and `bridge`).
+#[derive(Debug, Clone, clap::Args)]
+struct ZenohServe {
+    /// Serve the stack to remote clients over Zenoh, listening on
+    /// ENDPOINT (default tcp/127.0.0.1:7447, loopback only; tcp/0.0.0.0:7447:
+    /// every interface); repeatable.
+    #[arg(long, value_name = "ENDPOINT", num_args = 0..=1, default_missing_value = supervisor::remote::DEFAULT_LISTEN, action = clap::ArgAction::Append)]
+    zenoh_listen: Vec<String>,
+    /// Serve over Zenoh with this full Zenoh config (JSON5) instead.
+    #[arg(long, value_name = "CONFIG", conflicts_with = "zenoh_listen")]
+    zenoh: Option<PathBuf>,
+    /// Let remote clients send commands (setpoint, force, stop, restart);
+    /// without it only `status` is answered.
+    #[arg(long)]
+    allow_control: bool,
+    /// At most this many telemetry samples a second go out (newest win).
+    #[arg(long, value_name = "HZ", default_value_t = supervisor::bridge::zenoh::DEFAULT_RATE_HZ, allow_hyphen_values = true)]
+    zenoh_rate: f64,
+}
+
+impl ZenohServe {
+    /// The bridge's Zenoh transport, when one was asked for.
+    fn args(&self) -> anyhow::Result<Option<supervisor::bridge::ZenohArgs>> {
+        use supervisor::remote::{check_endpoint, SessionConfig};
+        let config = match (&self.zenoh, self.zenoh_listen.is_empty()) {
+            (Some(p), _) => SessionConfig::File(p.clone()),
+            (None, false) => SessionConfig::Listen(
+                self.zenoh_listen
+                    .iter()
+                    .map(|e| check_endpoint("--zenoh-listen", e))
+                    .collect::<anyhow::Result<_>>()?,
+            ),
+            (None, true) => {
+                if self.allow_control {
+                    anyhow::bail!("--allow-control: it is for commands over Zenoh; give --zenoh-listen [ENDPOINT] too");
+                }
+                return Ok(None);
+            }
+        };
+        // The same check the bridge makes, before a stack starts.
+        if !(self.zenoh_rate.is_finite() && self.zenoh_rate > 0.0) {
+            anyhow::bail!(
+                "--zenoh-rate {}: give a rate in Hz above 0",
+                self.zenoh_rate
+            );
+        }
+        if let SessionConfig::File(_) = &config {
+            config.build()?;
+        }
+        Ok(Some(supervisor::bridge::ZenohArgs {
+            config,
+            allow_control: self.allow_control,
+            rate_hz: self.zenoh_rate,
+        }))
+    }
+}
+
+/// A stack on another machine, through the bridge at these endpoints.
+#[derive(Debug, Clone, clap::Args)]
+struct Connect {
+    /// Reach the stack over Zenoh through the bridge at ENDPOINT
+    /// (tcp/HOST:PORT) instead of here; repeatable. --name may then be
+    /// HOST/STACK.
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<String>,
+}
+
 #[derive(Debug, Subcommand)]
 enum Cmd {
     /// Start the plant, sensor and controller processes and run the rig.
@@ -96,20 +163,42 @@ enum Cmd {
         /// 127.0.0.1:8765, loopback only): a `supervisor bridge` beside the stack.
         #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = supervisor::bridge::DEFAULT_FOXGLOVE)]
         foxglove: Option<String>,
+        #[command(flatten)]
+        zenoh: ZenohServe,
         /// Print the final summary as one JSON object (with --daemon: the
         /// detached supervisor's pid and files).
         #[arg(long)]
         json: bool,
     },
-    /// Serve a running stack's telemetry over the Foxglove WebSocket
-    /// protocol, read-only, until the stack ends.
+    /// Serve a running stack until it ends: its telemetry to Foxglove
+    /// (WebSocket, read-only), and to remote clients over Zenoh.
     Bridge {
         #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
         name: String,
-        /// Where to listen, HOST:PORT (0.0.0.0:8765: every interface; port
-        /// 0: a free one, printed).
-        #[arg(long, value_name = "ADDR", default_value = supervisor::bridge::DEFAULT_FOXGLOVE)]
-        foxglove: String,
+        /// Serve Foxglove at HOST:PORT (0.0.0.0:8765: every interface; port
+        /// 0: a free one, printed). The default without --zenoh-listen or
+        /// --zenoh: 127.0.0.1:8765.
+        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = supervisor::bridge::DEFAULT_FOXGLOVE)]
+        foxglove: Option<String>,
+        #[command(flatten)]
+        zenoh: ZenohServe,
+    },
+    /// Record a remote stack's telemetry (at its bridge's rate), events and
+    /// latency summaries, until --duration, Ctrl-C, or the stack ends.
+    Record {
+        #[command(flatten)]
+        connect: Connect,
+        #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
+        name: String,
+        /// FILE.csv or FILE.mcap.
+        #[arg(long)]
+        out: PathBuf,
+        /// Seconds to record (default: until Ctrl-C or the stack ends).
+        #[arg(long, allow_hyphen_values = true)]
+        duration: Option<f64>,
+        /// Print the summary as one JSON object.
+        #[arg(long)]
+        json: bool,
     },
     /// Measure every loop and hop in real time against the 5 kHz and 500 Hz
     /// budgets, then cyclictest and a raw iceoryx2 hop on the same cores.
@@ -163,6 +252,8 @@ enum Cmd {
     Ctl {
         #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
         name: String,
+        #[command(flatten)]
+        connect: Connect,
         /// The answer as one JSON object (`status --json` is the same).
         #[arg(long)]
         json: bool,
@@ -172,6 +263,8 @@ enum Cmd {
     /// The stacks running here: name, rig, clock, command, supervisor
     /// pid and uptime.
     List {
+        #[command(flatten)]
+        connect: Connect,
         /// One JSON object: `stacks`, and `stale` info files left by a
         /// supervisor that no longer runs.
         #[arg(long)]
@@ -198,6 +291,8 @@ enum Cmd {
     Monitor {
         #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
         name: String,
+        #[command(flatten)]
+        connect: Connect,
         /// One JSON object per telemetry sample on stdout, for scripts.
         #[arg(long)]
         json: bool,
@@ -557,6 +652,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             controller,
             gains,
             foxglove,
+            zenoh,
             json,
         } => {
             maglev_bus::install_shutdown_handler()?;
@@ -593,6 +689,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                     .as_deref()
                     .map(supervisor::bridge::parse_addr)
                     .transpose()?,
+                zenoh: zenoh.args()?,
             };
             loaded.visit(RunCommand {
                 args,
@@ -762,13 +859,23 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Cmd::Ctl { name, json, words } => {
+        Cmd::Ctl {
+            name,
+            connect,
+            json,
+            words,
+        } => {
             let status = matches!(words.as_slice(), [w] if w == "status");
             let mut words = words;
             if json && status {
                 words.push("--json".into());
             }
-            let (ok, text) = supervisor::ctl::send(&name, &words)?;
+            let (ok, text) = if connect.connect.is_empty() {
+                supervisor::ctl::send(&name, &words)?
+            } else {
+                let session = supervisor::remote::client::connect(&connect.connect)?;
+                supervisor::remote::client::ctl(&session, &connect.connect, &name, &words)?
+            };
             let status_json =
                 words.first().is_some_and(|w| w == "status") && words.iter().any(|w| w == "--json");
             match (ok, json, status_json) {
@@ -792,15 +899,76 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 anyhow::bail!("{text}")
             }
         }
-        Cmd::Bridge { name, foxglove } => {
+        Cmd::Bridge {
+            name,
+            foxglove,
+            zenoh,
+        } => {
+            let zenoh = zenoh.args()?;
+            // Foxglove on its default address unless only Zenoh was asked for.
+            let foxglove = match (foxglove, &zenoh) {
+                (Some(a), _) => Some(a),
+                (None, None) => Some(supervisor::bridge::DEFAULT_FOXGLOVE.to_string()),
+                (None, Some(_)) => None,
+            };
             supervisor::bridge::run(&supervisor::bridge::BridgeArgs {
                 name,
-                foxglove: supervisor::bridge::parse_addr(&foxglove)?,
+                foxglove: foxglove
+                    .as_deref()
+                    .map(supervisor::bridge::parse_addr)
+                    .transpose()?,
+                zenoh,
             })
         }
-        Cmd::List { json } => {
-            let l = supervisor::info::scan();
+        Cmd::Record {
+            connect,
+            name,
+            out,
+            duration,
+            json,
+        } => {
+            let d = duration
+                .map(|d| maglev::spec::check_seconds("--duration", d))
+                .transpose()?;
+            if connect.connect.is_empty() {
+                anyhow::bail!("supervisor record: give --connect tcp/HOST:PORT (a stack here records itself: `supervisor run --record FILE`)");
+            }
+            let session = supervisor::remote::client::connect(&connect.connect)?;
+            let r = supervisor::remote::client::record(&session, &name, &out, d)?;
+            let stack = r
+                .keys
+                .as_ref()
+                .map_or(name.clone(), |k| format!("{}/{}", k.host, k.stack));
+            if json {
+                supervisor::output::json(&serde_json::json!({
+                    "stack": stack,
+                    "out": out.display().to_string(),
+                    "rows": r.rows,
+                    "events": r.events,
+                    "ended": r.why,
+                }))
+            } else {
+                supervisor::output::println(&format!(
+                    "recorded {} rows and {} events of stack {stack} to {} ({})",
+                    r.rows,
+                    r.events,
+                    out.display(),
+                    r.why
+                ))
+            }
+        }
+        Cmd::List { connect, json } => {
             let now = supervisor::info::unix_now_s();
+            if !connect.connect.is_empty() {
+                let session = supervisor::remote::client::connect(&connect.connect)?;
+                let stacks = supervisor::remote::client::list(&session)?;
+                return if json {
+                    supervisor::output::json(&supervisor::remote::client::list_json(&stacks, now))
+                } else {
+                    supervisor::output::print(&supervisor::remote::client::list_text(&stacks, now))
+                };
+            }
+            let l = supervisor::info::scan();
             if json {
                 supervisor::output::json(&supervisor::info::list_json(&l, now))
             } else {
@@ -827,24 +995,38 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Cmd::Man { out } => man_pages(out.as_deref()),
         Cmd::Monitor {
             name,
+            connect,
             json,
             duration,
             control,
         } => {
+            let remote = if connect.connect.is_empty() {
+                None
+            } else {
+                Some(supervisor::remote::client::connect(&connect.connect)?)
+            };
             if json {
                 let d = duration
                     .map(|d| maglev::spec::check_seconds("--duration", d))
                     .transpose()?;
-                return supervisor::monitor::run_json(&name, d);
+                let Some(session) = &remote else {
+                    return supervisor::monitor::run_json(&name, d);
+                };
+                return supervisor::remote::client::monitor_json(session, &name, d);
             }
             if !control {
-                return supervisor::monitor::run_tui(&name, None);
+                return match &remote {
+                    None => supervisor::monitor::run_tui(&name, None),
+                    Some(session) => supervisor::remote::client::monitor_tui(session, &name, None),
+                };
             }
             // The keys send absolute values, starting from the rig's
             // nominal gap and no force.
             let rig = RigFile::load("suspension")?;
             let (mut reference, mut force) = (rig.magnet.nominal_gap_m, 0.0f64);
             let stack = name.clone();
+            let remote_tui = remote.clone();
+            let endpoints = connect.connect.clone();
             let mut send = move |key: supervisor::monitor::ControlKey| -> anyhow::Result<String> {
                 use supervisor::monitor::{ControlKey as K, FORCE_STEP_N, SETPOINT_STEP_M};
                 let words = match key {
@@ -860,7 +1042,12 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                     K::ForceDown => vec!["force".to_string(), format!("{}N", force - FORCE_STEP_N)],
                     K::ForceZero => vec!["force".to_string(), "0N".to_string()],
                 };
-                let (ok, text) = supervisor::ctl::send(&stack, &words)?;
+                let (ok, text) = match &remote {
+                    None => supervisor::ctl::send(&stack, &words)?,
+                    Some(session) => {
+                        supervisor::remote::client::ctl(session, &endpoints, &stack, &words)?
+                    }
+                };
                 if ok {
                     match key {
                         K::SetpointUp => reference += SETPOINT_STEP_M,
@@ -872,7 +1059,12 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 }
                 Ok(text)
             };
-            supervisor::monitor::run_tui(&name, Some(&mut send))
+            match &remote_tui {
+                None => supervisor::monitor::run_tui(&name, Some(&mut send)),
+                Some(session) => {
+                    supervisor::remote::client::monitor_tui(session, &name, Some(&mut send))
+                }
+            }
         }
         Cmd::Design { rig, json, args } => {
             let loaded = AnyRig::load(&rig)?;

@@ -4,8 +4,10 @@
 
 use maglev::record::Recording;
 use maglev_bus::StackName;
+use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 /// Directory holding the workspace's binaries (target/<profile>/).
@@ -315,4 +317,144 @@ impl Drop for Tmux {
     fn drop(&mut self) {
         let _ = self.cmd(&["kill-server"]);
     }
+}
+
+/// Generous: the machine may be loaded.
+pub const PATIENCE: Duration = Duration::from_secs(60);
+
+/// A process whose stderr lines are read as they come (and kept, for
+/// failure messages).
+pub struct Proc {
+    pub child: Child,
+    lines: mpsc::Receiver<String>,
+    seen: Vec<String>,
+    what: String,
+}
+
+impl Proc {
+    /// Starts `supervisor ARGS…` (stdout discarded), `what` naming it in failures.
+    pub fn start(args: &[&str], what: &str) -> Proc {
+        let child = Command::new(bin_dir().join("supervisor"))
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start supervisor");
+        Proc::adopt(child, what)
+    }
+
+    /// A child started elsewhere: its stderr lines are read if piped.
+    pub fn adopt(mut child: Child, what: &str) -> Proc {
+        let (tx, lines) = mpsc::channel();
+        if let Some(err) = child.stderr.take() {
+            std::thread::spawn(move || {
+                for line in BufReader::new(err).lines().map_while(Result::ok) {
+                    let _ = tx.send(line);
+                }
+            });
+        }
+        Proc {
+            child,
+            lines,
+            seen: vec![],
+            what: what.to_string(),
+        }
+    }
+
+    /// The first line containing `needle`.
+    pub fn line_with(&mut self, needle: &str) -> String {
+        let end = Instant::now() + PATIENCE;
+        while let Some(left) = end.checked_duration_since(Instant::now()) {
+            match self.lines.recv_timeout(left) {
+                Ok(line) => {
+                    self.seen.push(line.clone());
+                    if line.contains(needle) {
+                        return line;
+                    }
+                }
+                Err(_) => break,
+            }
+        }
+        panic!(
+            "{}: no line with {needle:?} in {PATIENCE:?}; stderr:\n{}",
+            self.what,
+            self.seen.join("\n")
+        );
+    }
+
+    pub fn wait(&mut self, timeout: Duration) -> ExitStatus {
+        let mut status = None;
+        let done = wait_for(
+            || {
+                status = self.child.try_wait().ok().flatten();
+                status.is_some()
+            },
+            timeout,
+        );
+        self.seen.extend(self.lines.try_iter());
+        assert!(
+            done,
+            "{} did not exit within {timeout:?}; stderr:\n{}",
+            self.what,
+            self.seen.join("\n")
+        );
+        status.expect("status")
+    }
+
+    pub fn stderr(&mut self) -> String {
+        self.seen.extend(self.lines.try_iter());
+        self.seen.join("\n")
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if self.child.try_wait().ok().flatten().is_none() {
+            // SAFETY: signalling a process this test started.
+            unsafe { libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM) };
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// Pids of `supervisor bridge --name NAME` processes.
+pub fn bridges_of(name: &str) -> Vec<u32> {
+    pids_where(|args| args.get(1).is_some_and(|a| a == "bridge") && names_stack(args, name))
+}
+
+/// A lock-step run of stack `name` that goes on until `ctl stop`.
+pub fn lockstep_run(name: &str, extra: &[&str]) -> Proc {
+    let mut args = vec![
+        "run", "--name", name, "--clock", "lockstep", "--rt", "off", "--seed", "3",
+    ];
+    args.extend_from_slice(extra);
+    Proc::start(&args, &format!("supervisor run --name {name}"))
+}
+
+/// Stops the run and checks that it ended well and left nothing, no bridge
+/// process either.
+pub fn stop_run(run: &mut Proc, name: &str) {
+    supervisor_ok(&["ctl", "--name", name, "stop"]);
+    let st = run.wait(PATIENCE);
+    assert!(st.success(), "the run failed: {}", run.stderr());
+    let said = run.stderr();
+    assert!(
+        !said.contains("the bridge ended (") && !said.contains("the bridge did not end"),
+        "the bridge failed: {said}"
+    );
+    assert_nothing_left(name);
+    assert!(
+        bridges_of(name).is_empty(),
+        "a bridge of {name} is still running"
+    );
+}
+
+/// The run time `ctl status` reports ("running for 1.2 s"), if the stack
+/// answers.
+pub fn run_time(name: &str) -> Option<f64> {
+    let out = supervisor(&["ctl", "--name", name, "status"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    let rest = text.split("running for ").nth(1)?;
+    rest.split_whitespace().next()?.parse().ok()
 }

@@ -4,8 +4,8 @@
 //! with a restart and the rig with a return to operation.
 
 use maglev_tests::{
-    assert_nothing_left, bin_dir, children_of, pid_of, read_recording, run_ok, scratch, supervisor,
-    unique_name, wait_exit, wait_for, window,
+    assert_nothing_left, bin_dir, children_of, pid_of, read_recording, run_ok, run_time, scratch,
+    supervisor, unique_name, wait_exit, wait_for, window,
 };
 use serde_json::Value;
 use std::process::{Child, Command, Stdio};
@@ -246,15 +246,6 @@ fn monitor_and_ctl_answer_for_every_rig() {
         assert!(children_of(&name).is_empty());
         assert_nothing_left(&name);
     }
-}
-
-/// The run time `ctl status` reports ("running for 1.2 s"), if the stack
-/// answers.
-fn run_time(name: &str) -> Option<f64> {
-    let out = ctl(name, &["status"]);
-    let text = String::from_utf8_lossy(&out.stdout);
-    let rest = text.split("running for ").nth(1)?;
-    rest.split_whitespace().next()?.parse().ok()
 }
 
 /// Waits until the stack's run time reaches `t_s`.

@@ -5,154 +5,30 @@
 //! byte-identical to the same run without a bridge.
 
 use maglev::rigs::Rig;
-use maglev_tests::{assert_nothing_left, bin_dir, scratch, supervisor_ok, unique_name, wait_for};
+use maglev_tests::{
+    assert_nothing_left, lockstep_run, scratch, stop_run, supervisor_ok, unique_name, wait_for,
+    Proc, PATIENCE,
+};
 use serde_json::Value;
-use std::io::{BufRead, BufReader, Write};
+use std::io::Write;
 use std::net::TcpStream;
-use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::mpsc;
-use std::time::{Duration, Instant};
+
+use std::time::Duration;
 use tungstenite::client::IntoClientRequest;
 use tungstenite::http::HeaderValue;
 use tungstenite::{Message, WebSocket};
 
 const SUBPROTOCOL: &str = "foxglove.websocket.v1";
 
-/// Generous: the machine may be loaded.
-const PATIENCE: Duration = Duration::from_secs(60);
-
-/// A process whose stderr lines are read as they come (and kept, for
-/// failure messages).
-struct Proc {
-    child: Child,
-    lines: mpsc::Receiver<String>,
-    seen: Vec<String>,
-    what: String,
-}
-
-impl Proc {
-    fn start(args: &[&str], what: &str) -> Proc {
-        let mut child = Command::new(bin_dir().join("supervisor"))
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start supervisor");
-        let err = child.stderr.take().expect("stderr");
-        let (tx, lines) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(err).lines().map_while(Result::ok) {
-                let _ = tx.send(line);
-            }
-        });
-        Proc {
-            child,
-            lines,
-            seen: vec![],
-            what: what.to_string(),
-        }
-    }
-
-    /// The first line containing `needle`.
-    fn line_with(&mut self, needle: &str) -> String {
-        let end = Instant::now() + PATIENCE;
-        while let Some(left) = end.checked_duration_since(Instant::now()) {
-            match self.lines.recv_timeout(left) {
-                Ok(line) => {
-                    self.seen.push(line.clone());
-                    if line.contains(needle) {
-                        return line;
-                    }
-                }
-                Err(_) => break,
-            }
-        }
-        panic!(
-            "{}: no line with {needle:?} in {PATIENCE:?}; stderr:\n{}",
-            self.what,
-            self.seen.join("\n")
-        );
-    }
-
-    /// The address the bridge printed: `ws://HOST:PORT`.
-    fn ws_addr(&mut self) -> String {
-        let line = self.line_with("ws://");
-        let at = line.find("ws://").expect("ws://");
-        line[at + 5..]
-            .split_whitespace()
-            .next()
-            .expect("address")
-            .to_string()
-    }
-
-    fn wait(&mut self, timeout: Duration) -> ExitStatus {
-        let mut status = None;
-        let done = wait_for(
-            || {
-                status = self.child.try_wait().ok().flatten();
-                status.is_some()
-            },
-            timeout,
-        );
-        self.seen.extend(self.lines.try_iter());
-        assert!(
-            done,
-            "{} did not exit within {timeout:?}; stderr:\n{}",
-            self.what,
-            self.seen.join("\n")
-        );
-        status.expect("status")
-    }
-
-    fn stderr(&mut self) -> String {
-        self.seen.extend(self.lines.try_iter());
-        self.seen.join("\n")
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if self.child.try_wait().ok().flatten().is_none() {
-            // SAFETY: signalling a process this test started.
-            unsafe { libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM) };
-            let _ = self.child.wait();
-        }
-    }
-}
-
-/// A lock-step run of stack `name` that goes on until `ctl stop`.
-fn lockstep(name: &str, extra: &[&str]) -> Proc {
-    let mut args = vec![
-        "run", "--name", name, "--clock", "lockstep", "--rt", "off", "--seed", "3",
-    ];
-    args.extend_from_slice(extra);
-    Proc::start(&args, &format!("supervisor run --name {name}"))
-}
-
-/// Stops the run and checks that it ended well and left nothing, no bridge
-/// process either.
-fn stop(run: &mut Proc, name: &str) {
-    supervisor_ok(&["ctl", "--name", name, "stop"]);
-    let st = run.wait(PATIENCE);
-    assert!(st.success(), "the run failed: {}", run.stderr());
-    let said = run.stderr();
-    assert!(
-        !said.contains("the Foxglove bridge"),
-        "the bridge failed: {said}"
-    );
-    assert_nothing_left(name);
-    assert!(
-        bridges_of(name).is_empty(),
-        "a bridge of {name} is still running"
-    );
-}
-
-/// Pids of `supervisor bridge --name NAME` processes.
-fn bridges_of(name: &str) -> Vec<u32> {
-    maglev_tests::pids_where(|args| {
-        args.get(1).is_some_and(|a| a == "bridge") && maglev_tests::names_stack(args, name)
-    })
+/// The address the bridge printed: `ws://HOST:PORT`.
+fn ws_addr(p: &mut Proc) -> String {
+    let line = p.line_with("ws://");
+    let at = line.find("ws://").expect("ws://");
+    line[at + 5..]
+        .split_whitespace()
+        .next()
+        .expect("address")
+        .to_string()
 }
 
 type Ws = WebSocket<TcpStream>;
@@ -286,8 +162,8 @@ fn state_frames(ws: &mut Ws, sub: u32, n: usize) -> Vec<f64> {
 #[test]
 fn a_client_subscribes_to_state_and_garbage_breaks_nothing() {
     let name = unique_name("fg-state");
-    let mut run = lockstep(&name, &["--foxglove", "127.0.0.1:0"]);
-    let addr = run.ws_addr();
+    let mut run = lockstep_run(&name, &["--foxglove", "127.0.0.1:0"]);
+    let addr = ws_addr(&mut run);
     let mut ws = connect(&addr);
     let channels = hello(&mut ws);
     let topics: Vec<&str> = channels.iter().map(|(t, _, _)| t.as_str()).collect();
@@ -365,13 +241,13 @@ fn a_client_subscribes_to_state_and_garbage_breaks_nothing() {
         "a panic: {}",
         run.stderr()
     );
-    stop(&mut run, &name);
+    stop_run(&mut run, &name);
 }
 
 #[test]
 fn a_bridge_attaches_to_a_running_stack_and_ends_with_it() {
     let name = unique_name("fg-attach");
-    let mut run = lockstep(&name, &[]);
+    let mut run = lockstep_run(&name, &[]);
     assert!(
         wait_for(|| maglev_tests::children_of(&name).len() == 3, PATIENCE),
         "the stack did not start: {}",
@@ -381,7 +257,7 @@ fn a_bridge_attaches_to_a_running_stack_and_ends_with_it() {
         &["bridge", "--name", &name, "--foxglove", "127.0.0.1:0"],
         "supervisor bridge",
     );
-    let addr = bridge.ws_addr();
+    let addr = ws_addr(&mut bridge);
     let mut ws = connect(&addr);
     let channels = hello(&mut ws);
     let (_, procs_id, _) = channels
@@ -489,10 +365,10 @@ fn a_churn_of_clients_changes_nothing_in_the_recording() {
         if bridge {
             extra.extend(["--foxglove", "127.0.0.1:0"]);
         }
-        let mut run = lockstep(&name, &extra);
+        let mut run = lockstep_run(&name, &extra);
         let mut stuck = None;
         if bridge {
-            let addr = run.ws_addr();
+            let addr = ws_addr(&mut run);
             let all: Vec<(u64, u64)> = (1..=6).map(|i| (i, i)).collect();
             for _ in 0..10 {
                 let mut ws = connect(&addr);
@@ -516,7 +392,7 @@ fn a_churn_of_clients_changes_nothing_in_the_recording() {
             wait_for(|| on_disk() > 10_001, Duration::from_secs(300)),
             "{tag}: fewer than 10000 rows recorded in 300 s"
         );
-        stop(&mut run, &name);
+        stop_run(&mut run, &name);
         drop(stuck);
         std::fs::read(&csv).expect("recording")
     };

@@ -485,7 +485,7 @@ impl Drop for Children {
     }
 }
 
-/// `supervisor bridge` beside a run (`run --foxglove`): a process of its
+/// `supervisor bridge` beside a run (`run --foxglove`, `--zenoh-listen`): a process of its
 /// own, at a lower CPU priority (nice 10), so that serving clients never
 /// takes time from the supervisor's loop; it reads the stack's telemetry
 /// as any monitor does. It ends when it is dropped (SIGTERM, then SIGKILL),
@@ -499,24 +499,19 @@ pub struct BridgeChild {
 const BRIDGE_GRACE: Duration = Duration::from_secs(3);
 
 impl BridgeChild {
-    /// Starts `supervisor bridge --name STACK --foxglove ADDR` (this very
-    /// executable); its output goes where the supervisor's goes.
+    /// Starts `supervisor bridge --name STACK` with the flags of `serve`
+    /// (this very executable); its output goes where the supervisor's goes.
     pub fn spawn(
         stack: &maglev_bus::StackName,
-        addr: std::net::SocketAddr,
+        serve: &crate::bridge::BridgeArgs,
     ) -> anyhow::Result<BridgeChild> {
         let exe = std::env::current_exe().context("cannot find the supervisor's own executable")?;
         let mut cmd = Command::new(exe);
-        cmd.args([
-            "bridge",
-            "--name",
-            &stack.to_string(),
-            "--foxglove",
-            &addr.to_string(),
-        ])
-        .stdin(Stdio::null())
-        .stdout(Stdio::inherit())
-        .stderr(Stdio::inherit());
+        cmd.args(["bridge", "--name", &stack.to_string()])
+            .args(serve.flags())
+            .stdin(Stdio::null())
+            .stdout(Stdio::inherit())
+            .stderr(Stdio::inherit());
         // SAFETY: prctl and setpriority are async-signal-safe and change
         // only the new process.
         unsafe {
@@ -528,7 +523,7 @@ impl BridgeChild {
         }
         let child = cmd
             .spawn()
-            .context("cannot start the Foxglove bridge (supervisor bridge)")?;
+            .context("cannot start the bridge (supervisor bridge)")?;
         Ok(BridgeChild {
             proc: ChildProc::adopt("bridge", child, None, 0),
             last_check: Instant::now(),
@@ -546,7 +541,7 @@ impl BridgeChild {
         let st = self.proc.status?;
         self.proc.reported = true;
         Some(format!(
-            "the Foxglove bridge ended ({st}): see its message above; the run goes on without it"
+            "the bridge ended ({st}): see its message above; the run goes on without it"
         ))
     }
 
@@ -568,16 +563,14 @@ impl BridgeChild {
             let _ = p.child.kill();
             p.status = p.child.wait().ok();
             return Some(format!(
-                "the Foxglove bridge did not end within {BRIDGE_GRACE:?} of SIGTERM and was killed"
+                "the bridge did not end within {BRIDGE_GRACE:?} of SIGTERM and was killed"
             ));
         }
         match (p.status, p.reported) {
             // SIGTERM before its handler was in place: ended as asked.
             (Some(st), false) if !st.success() && st.signal() != Some(libc::SIGTERM) => {
                 p.reported = true;
-                Some(format!(
-                    "the Foxglove bridge ended ({st}): see its message above"
-                ))
+                Some(format!("the bridge ended ({st}): see its message above"))
             }
             _ => None,
         }

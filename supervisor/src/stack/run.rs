@@ -86,6 +86,9 @@ pub struct RunArgs {
     pub controller: Option<String>,
     /// `--foxglove`: a `supervisor bridge` serves the telemetry here.
     pub foxglove: Option<std::net::SocketAddr>,
+    /// `--zenoh-listen`/`--zenoh`: a `supervisor bridge` serves the stack
+    /// to remote clients.
+    pub zenoh: Option<crate::bridge::ZenohArgs>,
 }
 
 /// How long the lock-step supervisor, alone on its core, polls without
@@ -182,8 +185,13 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
         .duration
         .map(|d| duration_ticks("--duration", d, rig.period_s(), rig.period_ns()))
         .transpose()?;
-    if args.foxglove.is_some() && args.clock == RunClock::Sim {
-        bail!("--foxglove: a --clock sim run has no telemetry to serve (one process, no bus); --clock lockstep records the same and serves it");
+    if (args.foxglove.is_some() || args.zenoh.is_some()) && args.clock == RunClock::Sim {
+        let flag = if args.foxglove.is_some() {
+            "--foxglove"
+        } else {
+            "--zenoh-listen"
+        };
+        bail!("{flag}: a --clock sim run has no telemetry to serve (one process, no bus); --clock lockstep records the same and serves it");
     }
     let from_rig = rig.realtime();
     let realtime = args.clock == RunClock::Realtime && args.rt != RtMode::Off;
@@ -787,10 +795,15 @@ fn run_inner<R: Rig>(
     };
     // Before the children, so that it attaches while they start, and
     // before the supervisor pins itself, so that it does not inherit that.
-    if let Some(addr) = plan.args.foxglove {
-        match crate::launch::BridgeChild::spawn(&plan.stack, addr) {
+    if plan.args.foxglove.is_some() || plan.args.zenoh.is_some() {
+        let serve = crate::bridge::BridgeArgs {
+            name: plan.stack.to_string(),
+            foxglove: plan.args.foxglove,
+            zenoh: plan.args.zenoh.clone(),
+        };
+        match crate::launch::BridgeChild::spawn(&plan.stack, &serve) {
             Ok(b) => console.bridge = Some(b),
-            Err(e) => tracing::warn!("{e:#}; the run goes on without a Foxglove view"),
+            Err(e) => tracing::warn!("{e:#}; the run goes on without its bridge"),
         }
     }
     // After the bridge, which must not inherit the real-time policy.

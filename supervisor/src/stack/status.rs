@@ -285,6 +285,7 @@ mod tests {
             priority: None,
             controller: None,
             foxglove: None,
+            zenoh: None,
         };
         // The sim clock checks no binaries; the hint reads only the clock.
         let rig = SuspensionRig::load("suspension").unwrap();

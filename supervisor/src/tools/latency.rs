@@ -396,6 +396,7 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
             priority: a.priority,
             controller: a.controller.clone(),
             foxglove: None,
+            zenoh: None,
         },
     )?;
     // Measure on the cores the stack used; a rig without any runs on all.

@@ -16,6 +16,7 @@ pub mod hadamard_design;
 pub mod latency;
 pub mod monitor;
 pub mod plot;
+pub mod remote;
 pub mod soak;
 pub mod sweep;
 pub mod tune;

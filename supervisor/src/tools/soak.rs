@@ -351,6 +351,7 @@ pub fn soak<R: Rig>(rig: R, args: &SoakArgs) -> anyhow::Result<SoakReport> {
             priority: None,
             controller: args.controller.clone(),
             foxglove: None,
+            zenoh: None,
         },
     )?;
     // The soak judges recovery, not the restart budget: every kill may

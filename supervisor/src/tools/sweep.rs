@@ -345,6 +345,7 @@ impl RigVisitor for Case<'_> {
                 priority: None,
                 controller: a.controller.clone(),
                 foxglove: None,
+                zenoh: None,
             },
         )
         .with_context(|| describe_values(self.values))?;

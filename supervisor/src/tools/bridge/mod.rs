@@ -6,15 +6,19 @@
 //! overflows safely: the stack never waits for it), learns the rig's
 //! channels ([`topics::Topics`]) from the first sample and hands every
 //! sample to each [`Transport`], which must never block it. The
-//! transports serve those channels: today the Foxglove WebSocket protocol
-//! ([`server::FoxgloveServer`], [`foxglove`]); another goes beside it.
+//! transports serve those channels: the Foxglove WebSocket protocol
+//! ([`server::FoxgloveServer`], [`foxglove`]) and Zenoh ([`zenoh`], for
+//! remote clients, which may also send `ctl` commands: the bridge hands
+//! them to the stack through its own `ctl` channel).
 //!
 //! The bridge ends when the stack does (its nodes are gone), at SIGTERM
-//! or SIGINT; `supervisor run --foxglove` starts one beside its stack.
+//! or SIGINT; `supervisor run --foxglove`/`--zenoh-listen` starts one
+//! beside its stack.
 
 pub mod foxglove;
 pub mod server;
 pub mod topics;
+pub mod zenoh;
 
 use crate::monitor::{attach_as, quiet_iceoryx2, stack_alive, NO_TELEMETRY_TIMEOUT};
 use anyhow::Context;
@@ -31,6 +35,9 @@ pub const DEFAULT_FOXGLOVE: &str = "127.0.0.1:8765";
 /// Without telemetry this long, the bridge checks whether the stack still runs.
 const STACK_CHECK: Duration = Duration::from_secs(1);
 
+/// Hands a `ctl` command (its words) to the stack: `(done, answer)`.
+pub type Ask<'a> = dyn FnMut(&[String]) -> anyhow::Result<(bool, String)> + 'a;
+
 /// One way of serving the telemetry.
 pub trait Transport {
     /// Starts serving `topics` of stack `stack` (known from the first
@@ -40,6 +47,9 @@ pub trait Transport {
     /// Hands on one sample. Must not block: the bridge reads the stack's
     /// telemetry at its own pace whatever the clients do.
     fn publish(&mut self, t: &Telemetry);
+    /// Answers whatever clients asked since the last call (`ask` hands a
+    /// `ctl` command to the stack). Must not block beyond `ask`.
+    fn serve(&mut self, _ask: &mut Ask) {}
     /// Stops serving: the stack ended or the bridge was told to stop.
     fn stop(&mut self);
 }
@@ -68,11 +78,62 @@ pub fn parse_addr(text: &str) -> anyhow::Result<SocketAddr> {
         .ok_or_else(bad)
 }
 
-/// What `supervisor bridge` serves.
+/// What `supervisor bridge` serves: Foxglove, Zenoh, or both.
 #[derive(Debug, Clone)]
 pub struct BridgeArgs {
     pub name: String,
-    pub foxglove: SocketAddr,
+    pub foxglove: Option<SocketAddr>,
+    pub zenoh: Option<ZenohArgs>,
+}
+
+/// `--zenoh-listen ENDPOINT…` or `--zenoh CONFIG.json5`, with
+/// `--allow-control` and `--zenoh-rate`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ZenohArgs {
+    pub config: crate::remote::SessionConfig,
+    pub allow_control: bool,
+    pub rate_hz: f64,
+}
+
+impl ZenohArgs {
+    /// The `supervisor bridge` flags that ask for these.
+    pub fn flags(&self) -> Vec<String> {
+        let mut f = Vec::new();
+        match &self.config {
+            crate::remote::SessionConfig::File(p) => {
+                f.push("--zenoh".to_string());
+                f.push(p.display().to_string());
+            }
+            crate::remote::SessionConfig::Listen(eps)
+            | crate::remote::SessionConfig::Connect(eps) => {
+                for e in eps {
+                    f.push("--zenoh-listen".to_string());
+                    f.push(e.clone());
+                }
+            }
+        }
+        if self.allow_control {
+            f.push("--allow-control".to_string());
+        }
+        f.push("--zenoh-rate".to_string());
+        f.push(self.rate_hz.to_string());
+        f
+    }
+}
+
+impl BridgeArgs {
+    /// The `supervisor bridge` flags for these transports.
+    pub fn flags(&self) -> Vec<String> {
+        let mut f = Vec::new();
+        if let Some(a) = self.foxglove {
+            f.push("--foxglove".to_string());
+            f.push(a.to_string());
+        }
+        if let Some(z) = &self.zenoh {
+            f.extend(z.flags());
+        }
+        f
+    }
 }
 
 /// `supervisor bridge`: binds every transport (so that a taken port fails
@@ -83,8 +144,20 @@ pub struct BridgeArgs {
 pub fn run(args: &BridgeArgs) -> anyhow::Result<()> {
     maglev_bus::install_shutdown_handler()?;
     quiet_iceoryx2();
-    let mut transports: Vec<Box<dyn Transport>> =
-        vec![Box::new(server::FoxgloveServer::bind(args.foxglove)?)];
+    let mut transports: Vec<Box<dyn Transport>> = Vec::new();
+    if let Some(addr) = args.foxglove {
+        transports.push(Box::new(server::FoxgloveServer::bind(addr)?));
+    }
+    if let Some(z) = &args.zenoh {
+        transports.push(Box::new(zenoh::ZenohTransport::open(
+            &z.config,
+            z.allow_control,
+            z.rate_hz,
+        )?));
+    }
+    if transports.is_empty() {
+        anyhow::bail!("supervisor bridge: give --foxglove ADDR, --zenoh-listen ENDPOINT or --zenoh CONFIG.json5 (what to serve the stack on)");
+    }
     let name = args.name.as_str();
     let start = Instant::now();
     let role = format!("bridge-{}", std::process::id());
@@ -123,6 +196,12 @@ pub fn run(args: &BridgeArgs) -> anyhow::Result<()> {
         })?;
         if let Some(e) = failed {
             return Err(e);
+        }
+        if started {
+            let mut ask = |words: &[String]| crate::ctl::send(name, words);
+            for tr in transports.iter_mut() {
+                tr.serve(&mut ask);
+            }
         }
         let now = Instant::now();
         if n > 0 {

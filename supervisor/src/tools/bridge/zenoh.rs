@@ -1,0 +1,410 @@
+//! The bridge's Zenoh transport (`--zenoh-listen`, `--zenoh`): publishes a
+//! stack's telemetry, events and latency summaries under
+//! `maglev/<host>/<stack>/`, holds its liveliness token and answers `info`
+//! and `ctl` queries ([`crate::remote`] has the keys and formats).
+//!
+//! Nothing waits on the network: telemetry and summaries are put with
+//! congestion control "drop" (a slow link loses samples; the newest
+//! arrive), and commands are answered from the bridge's loop, one at a
+//! time, through the stack's own `ctl` channel.
+
+use super::{Ask, Topics, Transport};
+use crate::record::{latency_message, EventRecord};
+use crate::remote::{unix_now_ns, StackKeys};
+use maglev::rigs::registry::Presentation;
+use maglev_bus::ctl::kind;
+use maglev_bus::samples::{proc_state, Telemetry};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::Publisher;
+use zenoh::qos::CongestionControl;
+use zenoh::query::{Query, Queryable};
+use zenoh::{Session, Wait};
+
+/// How often the latency summaries go out.
+const LATENCY_PERIOD: Duration = Duration::from_secs(1);
+
+/// The default `--zenoh-rate`: every sample of the stack's 100 Hz telemetry.
+pub const DEFAULT_RATE_HZ: f64 = 100.0;
+
+/// What the transport serves once it knows the stack.
+struct Serving {
+    keys: StackKeys,
+    telemetry: Publisher<'static>,
+    events: Publisher<'static>,
+    latency: Publisher<'static>,
+    info: Queryable<FifoChannelHandler<Query>>,
+    ctl: Queryable<FifoChannelHandler<Query>>,
+    _token: LivelinessToken,
+}
+
+/// `supervisor bridge --zenoh-listen`.
+pub struct ZenohTransport {
+    session: Session,
+    host: String,
+    allow_control: bool,
+    period: Duration,
+    serving: Option<Serving>,
+    changes: Changes,
+    last_put: Option<Instant>,
+    last_latency: Option<Instant>,
+    bytes: Vec<u8>,
+    /// Where it listens, for the start line.
+    listening: String,
+}
+
+impl ZenohTransport {
+    /// Opens the session now, so that a taken port or a bad config fails
+    /// before the bridge waits for its stack.
+    pub fn open(
+        config: &crate::remote::SessionConfig,
+        allow_control: bool,
+        rate_hz: f64,
+    ) -> anyhow::Result<ZenohTransport> {
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            anyhow::bail!(
+                "--zenoh-rate {rate_hz}: give a rate in Hz above 0 (the telemetry comes at 100 Hz)"
+            );
+        }
+        let session = config.open()?;
+        let listening = match config {
+            crate::remote::SessionConfig::Listen(eps) => eps.join(", "),
+            crate::remote::SessionConfig::File(p) => format!("the endpoints of {}", p.display()),
+            crate::remote::SessionConfig::Connect(eps) => eps.join(", "),
+        };
+        Ok(ZenohTransport {
+            session,
+            host: crate::remote::host_name(),
+            allow_control,
+            period: Duration::from_secs_f64(1.0 / rate_hz),
+            serving: None,
+            changes: Changes::default(),
+            last_put: None,
+            last_latency: None,
+            bytes: Vec::new(),
+            listening,
+        })
+    }
+
+    fn declare(&self, stack: &str) -> anyhow::Result<Serving> {
+        let keys = StackKeys::new(&self.host, stack);
+        let z = |what: &str, e: zenoh::Error| anyhow::anyhow!("Zenoh {what}: {e}");
+        let publisher = |what: &str, express: bool| {
+            self.session
+                .declare_publisher(keys.key(what))
+                .congestion_control(CongestionControl::Drop)
+                .express(express)
+                .wait()
+                .map_err(|e| z(&format!("publisher {}", keys.key(what)), e))
+        };
+        let queryable = |what: &str| {
+            self.session
+                .declare_queryable(keys.key(what))
+                .wait()
+                .map_err(|e| z(&format!("queryable {}", keys.key(what)), e))
+        };
+        Ok(Serving {
+            telemetry: publisher("telemetry", true)?,
+            events: publisher("events", false)?,
+            latency: publisher("latency", false)?,
+            info: queryable("info")?,
+            ctl: queryable("ctl")?,
+            _token: self
+                .session
+                .liveliness()
+                .declare_token(keys.token())
+                .wait()
+                .map_err(|e| z("liveliness token", e))?,
+            keys,
+        })
+    }
+}
+
+impl Transport for ZenohTransport {
+    fn start(&mut self, stack: &str, topics: Arc<Topics>) -> anyhow::Result<String> {
+        let serving = self.declare(stack)?;
+        let line = format!(
+            "Zenoh on {} as {} (commands {}; rate {:.0} Hz)",
+            self.listening,
+            serving.keys.token(),
+            if self.allow_control {
+                "allowed"
+            } else {
+                "refused: no --allow-control"
+            },
+            1.0 / self.period.as_secs_f64()
+        );
+        self.changes = Changes::new(Presentation::for_kind(topics.kind));
+        self.serving = Some(serving);
+        Ok(line)
+    }
+
+    fn publish(&mut self, t: &Telemetry) {
+        let Some(s) = &self.serving else { return };
+        for e in self.changes.seen(t) {
+            let _ = s.events.put(e.message()).wait();
+        }
+        let now = Instant::now();
+        if self
+            .last_put
+            .is_some_and(|l| now.duration_since(l) < self.period)
+        {
+            return;
+        }
+        self.last_put = Some(now);
+        self.bytes.clear();
+        maglev_bus::wire::encode(t, &mut self.bytes);
+        let _ = s
+            .telemetry
+            .put(self.bytes.clone())
+            .attachment(unix_now_ns().to_le_bytes().to_vec())
+            .wait();
+        if self
+            .last_latency
+            .is_none_or(|l| now.duration_since(l) >= LATENCY_PERIOD)
+        {
+            self.last_latency = Some(now);
+            let _ = s.latency.put(latency_message(t.t_s(), &t.latency)).wait();
+        }
+    }
+
+    fn serve(&mut self, ask: &mut Ask) {
+        let Some(s) = &self.serving else { return };
+        while let Ok(Some(q)) = s.info.try_recv() {
+            let stack = maglev_bus::StackName::new(&s.keys.stack).ok();
+            if let Some(info) = stack.and_then(|n| crate::info::running(&n)) {
+                if let Ok(text) = serde_json::to_string(&info) {
+                    let _ = q.reply(s.keys.key("info"), text).wait();
+                }
+            }
+        }
+        while let Ok(Some(q)) = s.ctl.try_recv() {
+            let words = q
+                .payload()
+                .map(|p| p.to_bytes().into_owned())
+                .unwrap_or_default();
+            let (ok, answer) = answer(&words, self.allow_control, ask);
+            let reply = serde_json::json!({ "ok": ok, "answer": answer }).to_string();
+            let _ = q.reply(s.keys.key("ctl"), reply).wait();
+        }
+    }
+
+    fn stop(&mut self) {
+        // Undeclares the token first: remote lists drop the stack at once.
+        self.serving = None;
+    }
+}
+
+/// The answer to a `ctl` query whose payload is `payload`: the words are
+/// parsed as the local `ctl` parses them, anything but `status` is refused
+/// without `--allow-control`, and the rest goes to the stack (`ask`).
+pub fn answer(payload: &[u8], allow_control: bool, ask: &mut Ask) -> (bool, String) {
+    let words: Vec<String> = match serde_json::from_slice(payload) {
+        Ok(w) => w,
+        Err(e) => {
+            return (
+                false,
+                format!("a ctl query carries its words as a JSON array of strings: {e}"),
+            )
+        }
+    };
+    let req = match crate::ctl::parse(&words) {
+        Ok(r) => r,
+        Err(e) => return (false, format!("{e:#}")),
+    };
+    if req.kind != kind::STATUS && !allow_control {
+        return (
+            false,
+            format!(
+                "'{}' refused: this bridge serves commands from the network only when started with --allow-control; nothing changed",
+                words.join(" ")
+            ),
+        );
+    }
+    match ask(&words) {
+        Ok(a) => a,
+        Err(e) => (false, format!("{e:#}")),
+    }
+}
+
+/// Events seen in successive telemetry samples: each child's state and
+/// restarts, the run's state, the rig's safe-state flag.
+#[derive(Debug, Default)]
+pub struct Changes {
+    rig: Option<Presentation>,
+    last: Option<Telemetry>,
+}
+
+impl Changes {
+    pub fn new(rig: Presentation) -> Changes {
+        Changes {
+            rig: Some(rig),
+            last: None,
+        }
+    }
+
+    fn safe(&self, t: &Telemetry) -> Option<bool> {
+        let rig = self.rig.as_ref()?;
+        let v = rig.value(t.values(), rig.safe_flag?);
+        v.is_finite().then_some(v != 0.0)
+    }
+
+    /// What changed since the sample before `t` (nothing for the first).
+    pub fn seen(&mut self, t: &Telemetry) -> Vec<EventRecord> {
+        let mut out = Vec::new();
+        let Some(last) = self.last.replace(*t) else {
+            return out;
+        };
+        let ev = |kind: &str, child: &str, text: String| EventRecord {
+            t_s: t.t_s(),
+            kind: kind.to_string(),
+            child: child.to_string(),
+            text,
+        };
+        for (i, name) in crate::monitor::PROC_NAMES.iter().enumerate() {
+            let (was, now) = (last.procs[i], t.procs[i]);
+            if now.restarts > was.restarts {
+                out.push(ev(
+                    "restarted",
+                    name,
+                    format!("restart {} (pid {})", now.restarts, now.pid),
+                ));
+            }
+            if now.state != was.state {
+                let kind = match (was.state, now.state) {
+                    (proc_state::RESTARTING, proc_state::RUNNING) => "recovered",
+                    (_, proc_state::RESTARTING) => "restarting",
+                    (_, proc_state::EXITED) => "exited",
+                    _ => "state",
+                };
+                out.push(ev(
+                    kind,
+                    name,
+                    format!(
+                        "{} -> {}",
+                        crate::monitor::state_name(was.state),
+                        crate::monitor::state_name(now.state)
+                    ),
+                ));
+            }
+        }
+        if t.run_state != last.run_state {
+            out.push(ev(
+                "run_state",
+                "supervisor",
+                format!(
+                    "{} -> {}",
+                    crate::monitor::state_name(last.run_state),
+                    crate::monitor::state_name(t.run_state)
+                ),
+            ));
+        }
+        match (self.safe(&last), self.safe(t)) {
+            (Some(false), Some(true)) => out.push(ev(
+                "safe_state",
+                "rig",
+                "the amplifiers went to their safe state".into(),
+            )),
+            (Some(true), Some(false)) => out.push(ev(
+                "safe_state_left",
+                "rig",
+                "the amplifiers left their safe state".into(),
+            )),
+            _ => {}
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use maglev::rig::RigKind;
+
+    fn sample(t_s: f64) -> Telemetry {
+        let rig = Presentation::for_kind(RigKind::Suspension);
+        let mut t = Telemetry {
+            kind: RigKind::Suspension.code(),
+            len: rig.columns.len() as u32,
+            ..Telemetry::default()
+        };
+        t.values[0] = t_s;
+        if let Some(f) = rig.safe_flag {
+            t.values[rig.column(f).unwrap()] = 0.0;
+        }
+        t
+    }
+
+    #[test]
+    fn changes_in_the_process_table_and_the_safe_flag_are_events() {
+        let rig = Presentation::for_kind(RigKind::Suspension);
+        let mut c = Changes::new(rig);
+        let a = sample(1.0);
+        assert!(c.seen(&a).is_empty(), "the first sample is the baseline");
+        assert!(c.seen(&sample(1.01)).is_empty(), "nothing changed");
+        let mut b = sample(1.02);
+        b.procs[2].state = proc_state::RESTARTING;
+        b.procs[2].restarts = 1;
+        let e = c.seen(&b);
+        let kinds: Vec<(&str, &str)> = e
+            .iter()
+            .map(|e| (e.kind.as_str(), e.child.as_str()))
+            .collect();
+        assert_eq!(
+            kinds,
+            [
+                ("restarted", "control-proc"),
+                ("restarting", "control-proc")
+            ]
+        );
+        assert!(e.iter().all(|e| e.t_s == 1.02));
+        let mut d = b;
+        d.values[0] = 1.03;
+        d.procs[2].state = proc_state::RUNNING;
+        if let Some(f) = rig.safe_flag {
+            d.values[rig.column(f).unwrap()] = 1.0;
+        }
+        let kinds: Vec<String> = c.seen(&d).into_iter().map(|e| e.kind).collect();
+        let mut want = vec!["recovered".to_string()];
+        if rig.safe_flag.is_some() {
+            want.push("safe_state".into());
+        }
+        assert_eq!(kinds, want);
+        let mut s = d;
+        s.run_state = proc_state::EXITED;
+        let e = c.seen(&s);
+        assert_eq!(e.len(), 1);
+        assert_eq!(e[0].kind, "run_state");
+    }
+
+    #[test]
+    fn commands_are_parsed_as_ctl_does_and_refused_without_allow_control() {
+        let mut asked = Vec::new();
+        let mut ask = |w: &[String]| {
+            asked.push(w.join(" "));
+            Ok((true, format!("done: {}", w.join(" "))))
+        };
+        assert_eq!(
+            answer(br#"["status"]"#, false, &mut ask),
+            (true, "done: status".to_string())
+        );
+        let (ok, text) = answer(br#"["setpoint", "5.5mm"]"#, false, &mut ask);
+        assert!(!ok && text.contains("--allow-control"), "{text}");
+        assert_eq!(
+            answer(br#"["setpoint", "5.5mm"]"#, true, &mut ask),
+            (true, "done: setpoint 5.5mm".to_string())
+        );
+        let (ok, text) = answer(br#"["jump"]"#, true, &mut ask);
+        assert!(!ok && !text.is_empty(), "{text}");
+        let (ok, text) = answer(b"setpoint 5mm", true, &mut ask);
+        assert!(!ok && text.contains("JSON array"), "{text}");
+        assert_eq!(asked, ["status", "setpoint 5.5mm"]);
+        let mut failing = |_: &[String]| Err(anyhow::anyhow!("no answer from stack"));
+        assert_eq!(
+            answer(br#"["status"]"#, true, &mut failing),
+            (false, "no answer from stack".to_string())
+        );
+    }
+}
