@@ -56,9 +56,12 @@ pub fn subscriber<W>(filter: EnvFilter, writer: W) -> impl Subscriber + Send + S
 where
     W: for<'a> MakeWriter<'a> + Send + Sync + 'static,
 {
+    // Plain text whatever features another crate turns on (zenoh's
+    // tracing-subscriber has `ansi`): the lines go to logs and pipes too.
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(writer)
+        .with_ansi(false)
         .event_format(Line)
         .finish()
 }
