@@ -45,10 +45,9 @@ pub struct ZenohTransport {
     session: Session,
     host: String,
     allow_control: bool,
-    period: Duration,
+    rate: RateLimit,
     serving: Option<Serving>,
     changes: Changes,
-    last_put: Option<Instant>,
     last_latency: Option<Instant>,
     bytes: Vec<u8>,
     /// Where it listens, for the start line.
@@ -78,10 +77,9 @@ impl ZenohTransport {
             session,
             host: crate::remote::host_name(),
             allow_control,
-            period: Duration::from_secs_f64(1.0 / rate_hz),
+            rate: RateLimit::new(rate_hz),
             serving: None,
             changes: Changes::default(),
-            last_put: None,
             last_latency: None,
             bytes: Vec::new(),
             listening,
@@ -134,7 +132,7 @@ impl Transport for ZenohTransport {
             } else {
                 "refused: no --allow-control"
             },
-            1.0 / self.period.as_secs_f64()
+            self.rate.rate_hz
         );
         self.changes = Changes::new(Presentation::for_kind(topics.kind));
         self.serving = Some(serving);
@@ -147,13 +145,9 @@ impl Transport for ZenohTransport {
             let _ = s.events.put(e.message()).wait();
         }
         let now = Instant::now();
-        if self
-            .last_put
-            .is_some_and(|l| now.duration_since(l) < self.period)
-        {
+        if !self.rate.admit(now) {
             return;
         }
-        self.last_put = Some(now);
         self.bytes.clear();
         maglev_bus::wire::encode(t, &mut self.bytes);
         let _ = s
@@ -194,6 +188,43 @@ impl Transport for ZenohTransport {
     fn stop(&mut self) {
         // Undeclares the token first: remote lists drop the stack at once.
         self.serving = None;
+    }
+}
+
+/// At most `rate_hz` samples a second on average, in bursts of at most a
+/// tenth of a second's worth (a token bucket): samples that come at the
+/// rate, with jitter, all pass; faster ones are thinned to it.
+#[derive(Debug, Clone)]
+pub struct RateLimit {
+    pub rate_hz: f64,
+    burst: f64,
+    tokens: f64,
+    refilled: Option<Instant>,
+}
+
+impl RateLimit {
+    pub fn new(rate_hz: f64) -> RateLimit {
+        let burst = (rate_hz * 0.1).max(1.0);
+        RateLimit {
+            rate_hz,
+            burst,
+            tokens: burst,
+            refilled: None,
+        }
+    }
+
+    /// Whether a sample arriving at `now` goes out.
+    pub fn admit(&mut self, now: Instant) -> bool {
+        if let Some(l) = self.refilled {
+            let earned = now.saturating_duration_since(l).as_secs_f64() * self.rate_hz;
+            self.tokens = (self.tokens + earned).min(self.burst);
+        }
+        self.refilled = Some(now);
+        if self.tokens < 1.0 {
+            return false;
+        }
+        self.tokens -= 1.0;
+        true
     }
 }
 
@@ -377,6 +408,33 @@ mod tests {
         let e = c.seen(&s);
         assert_eq!(e.len(), 1);
         assert_eq!(e[0].kind, "run_state");
+    }
+
+    /// How many of 10 s of samples at 100 Hz, each up to 3 ms late or
+    /// early, a limit of `rate_hz` lets through.
+    fn admitted(rate_hz: f64) -> usize {
+        let start = Instant::now();
+        let mut limit = RateLimit::new(rate_hz);
+        (0..1000u64)
+            .filter(|i| {
+                let jitter_us = (i * 7919 % 6001) as i64 - 3000;
+                let at = (i * 10_000) as i64 + 3000 + jitter_us;
+                limit.admit(start + Duration::from_micros(at as u64))
+            })
+            .count()
+    }
+
+    #[test]
+    fn the_rate_limit_passes_a_jittered_stream_at_its_rate_and_thins_a_faster_one() {
+        assert_eq!(
+            admitted(100.0),
+            1000,
+            "nothing lost at the stream's own rate"
+        );
+        let at_20 = admitted(20.0);
+        assert!((199..=203).contains(&at_20), "{at_20} of 1000 at 20 Hz");
+        let at_1 = admitted(1.0);
+        assert!((10..=11).contains(&at_1), "{at_1} of 1000 at 1 Hz");
     }
 
     #[test]
