@@ -23,18 +23,7 @@ churn() { # $1: stack name
   wait "$m" 2>/dev/null || true
 }
 
-summary() { # $1: json
-  python3 - "$1" <<'PY'
-import json, sys
-r = json.load(open(sys.argv[1]))
-loops = {f"{l}.{k}": v for l, d in r["loops"].items() for k, v in d.items()}
-stats = {**loops, **r["hops"]}
-miss = sum(v.get("misses", 0) for v in stats.values())
-w, s = loops["control.wakeup"], r["hops"]["sensor_to_controller"]
-print(f"misses={miss} control.wakeup p99={w['p99_us']:.0f}us max={w['max_us']:.0f}us "
-      f"sensor_to_controller p99={s['p99_us']:.0f}us max={s['max_us']:.0f}us")
-PY
-}
+summary() { python3 "$(dirname "$0")/latency-summary.py" "$1"; }
 
 for r in $(seq "$rounds"); do
   for mode in alone monitored; do
