@@ -3,9 +3,9 @@
 #  1. a real-time suspension run with `--zenoh-listen`: the bridge's CPU
 #     time (/proc/PID/stat, all its threads) for 5 s with no client, then
 #     for SECONDS with two remote monitors (`monitor --connect --json`);
-#     each monitor's sample rate and the bridge's added latency (the
-#     bridge's send stamp to the monitor's receipt: `bridge_delay_us`),
-#     p50 and p99;
+#     each monitor's sample rate and the added latency, p50, p99 and max:
+#     the supervisor's publication stamp to the monitor's receipt
+#     (`delay_us`) and the bridge's send stamp to it (`bridge_delay_us`);
 #  2. the stack's own loops, as scripts/monitor-effect.sh measures them:
 #     `supervisor latency` ROUNDS times alone and ROUNDS times with a
 #     bridge and two remote monitors attached, each run's misses and
@@ -58,10 +58,12 @@ print(f"bridge CPU: {100 * (c1 - c0) / 5:.1f} % of a core without a client, "
       f"{100 * (c3 - c2) / (t1 - t0):.1f} % with two remote monitors")
 for m in (1, 2):
     rows = [json.loads(l) for l in open(f"{out}/m{m}.jsonl")]
-    d = sorted(r["bridge_delay_us"] for r in rows if r.get("bridge_delay_us") is not None)
-    q = lambda p: d[min(len(d) - 1, int(p * len(d)))]
-    print(f"monitor {m}: {len(rows) / secs:.1f} samples/s, bridge_delay_us "
-          f"p50 {q(0.5):.0f} p99 {q(0.99):.0f} max {d[-1]:.0f} ({len(d)} samples)")
+    line = f"monitor {m}: {len(rows) / secs:.1f} samples/s"
+    for key in ("delay_us", "bridge_delay_us"):
+        d = sorted(r[key] for r in rows if r.get(key) is not None)
+        q = lambda p: d[min(len(d) - 1, int(p * len(d)))]
+        line += f", {key} p50 {q(0.5):.0f} p99 {q(0.99):.0f} max {d[-1]:.0f} ({len(d)})"
+    print(line)
 PY
 "$bin" ctl --name "$name" stop >/dev/null 2>&1 || true
 wait 2>/dev/null || true

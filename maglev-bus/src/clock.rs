@@ -18,6 +18,15 @@ pub fn monotonic_ns() -> u64 {
     (ts.tv_sec as u64) * NS_PER_S + ts.tv_nsec as u64
 }
 
+/// Nanoseconds since the Unix epoch on this host's wall clock
+/// (CLOCK_REALTIME): stamps another machine can compare with its own, as
+/// far as the two clocks agree. 0 before 1970.
+pub fn unix_now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
 /// How [`sleep_until_ns`] ended.
 #[must_use]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -145,6 +145,10 @@ pub struct Telemetry {
     /// [`proc_state`] of the run: 0 running, 2 stopping.
     pub run_state: u32,
     pub _pad: u32,
+    /// When the supervisor published it: [`crate::clock::unix_now_ns`] on
+    /// its host (0: not stamped). A remote client's receipt minus this is
+    /// the whole way from the stack to it.
+    pub published_unix_ns: u64,
     /// plant-proc, sensor-proc, control-proc.
     pub procs: [ProcInfo; 3],
     /// See [`TELEMETRY_LATENCY`].
@@ -160,6 +164,7 @@ impl Default for Telemetry {
             values: [f64::NAN; TELEMETRY_VALUES],
             run_state: 0,
             _pad: 0,
+            published_unix_ns: 0,
             procs: [ProcInfo::default(); 3],
             latency: [LatencyBrief::default(); 5],
         }

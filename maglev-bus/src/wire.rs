@@ -4,17 +4,17 @@
 //!
 //! Layout: the 4-byte [`MAGIC`] (its last byte is the format's version),
 //! `seq` u64, `kind` u32, `len` u32, `len` values f64, `run_state` u32,
-//! three processes (`pid`, `state`, `restarts` u32, `cpu_percent` f32) and
+//! `published_unix_ns` u64, three processes (`pid`, `state`, `restarts` u32, `cpu_percent` f32) and
 //! five latency briefs (`count`, `misses` u64, `p50_us`, `p99_us`,
 //! `max_us` f32). Values are bit-exact, NaN included.
 
 use crate::samples::{LatencyBrief, ProcInfo, Telemetry, TELEMETRY_VALUES};
 
-/// `mgT` and version 1.
-pub const MAGIC: [u8; 4] = *b"mgT\x01";
+/// `mgT` and version 2 (version 1 had no `published_unix_ns`).
+pub const MAGIC: [u8; 4] = *b"mgT\x02";
 
 const HEAD: usize = 4 + 8 + 4 + 4;
-const TAIL: usize = 4 + 3 * 16 + 5 * 28;
+const TAIL: usize = 4 + 8 + 3 * 16 + 5 * 28;
 
 /// The encoded size of a sample with `len` values.
 pub const fn encoded_len(len: usize) -> usize {
@@ -44,6 +44,7 @@ pub fn encode(t: &Telemetry, out: &mut Vec<u8>) {
         out.extend_from_slice(&v.to_bits().to_le_bytes());
     }
     out.extend_from_slice(&t.run_state.to_le_bytes());
+    out.extend_from_slice(&t.published_unix_ns.to_le_bytes());
     for p in &t.procs {
         out.extend_from_slice(&p.pid.to_le_bytes());
         out.extend_from_slice(&p.state.to_le_bytes());
@@ -127,6 +128,7 @@ pub fn decode(bytes: &[u8]) -> Result<Telemetry, WireError> {
         *v = f.f64();
     }
     t.run_state = f.u32();
+    t.published_unix_ns = f.u64();
     for p in &mut t.procs {
         *p = ProcInfo {
             pid: f.u32(),
@@ -167,6 +169,7 @@ mod tests {
             kind: next() as u32,
             len,
             run_state: next() as u32,
+            published_unix_ns: next(),
             ..Telemetry::default()
         };
         for v in &mut t.values[..len as usize] {
@@ -228,17 +231,28 @@ mod tests {
             seq: 0x0102_0304_0506_0708,
             kind: 2,
             len: 1,
+            published_unix_ns: 0x1112_1314_1516_1718,
             ..Telemetry::default()
         };
         t.values[0] = 1.5;
         let mut bytes = Vec::new();
         encode(&t, &mut bytes);
-        assert_eq!(&bytes[..4], b"mgT\x01");
+        assert_eq!(&bytes[..4], b"mgT\x02");
         assert_eq!(&bytes[4..12], &[8, 7, 6, 5, 4, 3, 2, 1]);
         assert_eq!(&bytes[12..16], &[2, 0, 0, 0]);
         assert_eq!(&bytes[16..20], &[1, 0, 0, 0]);
         assert_eq!(&bytes[20..28], &1.5f64.to_le_bytes());
-        assert_eq!(bytes.len(), 20 + 8 + 4 + 48 + 140);
+        assert_eq!(
+            &bytes[32..40],
+            &[0x18, 0x17, 0x16, 0x15, 0x14, 0x13, 0x12, 0x11]
+        );
+        assert_eq!(bytes.len(), 20 + 8 + 4 + 8 + 48 + 140);
+        let mut older = bytes.clone();
+        older[3] = 1;
+        assert!(
+            matches!(decode(&older), Err(WireError::Magic(_))),
+            "version 1 is another layout"
+        );
     }
 
     #[test]

@@ -112,13 +112,15 @@ fn remote_clients_without_shared_memory_watch_list_and_steer_only_where_allowed(
         &a,
         "--json",
         "--duration",
-        "3",
+        // 100 Hz of the stack's time: ample on a loaded machine, where the
+        // lock-step stack may run slower than the wall clock.
+        "10",
     ]);
     let samples: Vec<Value> = lines
         .lines()
         .map(|l| serde_json::from_str(l).expect("a JSON line"))
         .collect();
-    assert!(samples.len() >= 100, "{} samples in 3 s", samples.len());
+    assert!(samples.len() >= 100, "{} samples in 10 s", samples.len());
     let t: Vec<f64> = samples
         .iter()
         .map(|s| s["t_s"].as_f64().expect("t_s"))
@@ -128,6 +130,15 @@ fn remote_clients_without_shared_memory_watch_list_and_steer_only_where_allowed(
         .iter()
         .all(|s| s["rig"] == "suspension" && s["stack"] == a.as_str()));
     assert!(samples.iter().all(|s| s["gap_m"].as_f64().is_some()));
+    // One host, one clock: published, then sent by the bridge, then received.
+    assert!(
+        samples.iter().all(|s| {
+            let (whole, bridge) = (s["delay_us"].as_f64(), s["bridge_delay_us"].as_f64());
+            whole.zip(bridge).is_some_and(|(w, b)| w >= b && b >= 0.0)
+        }),
+        "every sample stamped, in order: {}",
+        samples[0]
+    );
 
     assert_eq!(listed(&[&ea, &eb]), {
         let mut both = vec![a.clone(), b.clone()];

@@ -56,9 +56,7 @@ fn running_state() -> String {
 
 /// Seconds since the Unix epoch, now.
 pub fn unix_now_s() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
+    maglev_bus::clock::unix_now_ns() as f64 / 1e9
 }
 
 impl StackInfo {

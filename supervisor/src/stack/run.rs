@@ -395,6 +395,7 @@ fn telemetry<R: Rig>(
         values: r.values,
         run_state: 0,
         _pad: 0,
+        published_unix_ns: 0,
         procs,
         latency: [
             wake(0),
@@ -474,7 +475,8 @@ impl Console {
         s: &RunSummary,
     ) -> anyhow::Result<Telemetry> {
         self.seq += 1;
-        let t = telemetry::<R>(self.seq, &self.last, children, restarting, &mut self.cpu, s);
+        let mut t = telemetry::<R>(self.seq, &self.last, children, restarting, &mut self.cpu, s);
+        t.published_unix_ns = maglev_bus::clock::unix_now_ns();
         self.telemetry.send(&t)?;
         if let Some(why) = self.bridge.as_mut().and_then(|b| b.check()) {
             tracing::warn!("{why}");

@@ -10,8 +10,9 @@
 
 use super::{Ask, Topics, Transport};
 use crate::record::{latency_message, EventRecord};
-use crate::remote::{unix_now_ns, StackKeys};
+use crate::remote::StackKeys;
 use maglev::rigs::registry::Presentation;
+use maglev_bus::clock::unix_now_ns;
 use maglev_bus::ctl::kind;
 use maglev_bus::samples::{proc_state, Telemetry};
 use std::sync::Arc;

@@ -200,9 +200,13 @@ pub struct RemoteTelemetry {
 pub struct SampleMeta {
     /// The stack it follows, from its first sample.
     pub keys: Option<StackKeys>,
-    /// Receive time minus the bridge's send time, µs (on one host; across
-    /// hosts it includes their clocks' offset). `None`: no stamp.
+    /// Receipt minus the supervisor's publication (the whole way from the
+    /// stack: iceoryx2 to the bridge, the bridge, Zenoh), µs. On one host
+    /// both read one clock; across hosts it includes their offset. `None`:
+    /// not stamped.
     pub delay_us: Option<f64>,
+    /// Receipt minus the bridge's send time (Zenoh's part), µs, likewise.
+    pub bridge_delay_us: Option<f64>,
 }
 
 impl RemoteTelemetry {
@@ -243,10 +247,12 @@ impl RemoteTelemetry {
                 return None;
             }
         };
-        meta.delay_us = s.attachment().and_then(|a| {
+        let now = maglev_bus::clock::unix_now_ns() as f64;
+        let since = |stamp: u64| (stamp != 0).then(|| (now - stamp as f64) / 1e3);
+        meta.delay_us = since(t.published_unix_ns);
+        meta.bridge_delay_us = s.attachment().and_then(|a| {
             let b: [u8; 8] = a.to_bytes().as_ref().try_into().ok()?;
-            let sent = u64::from_le_bytes(b);
-            Some((super::unix_now_ns() as f64 - sent as f64) / 1e3)
+            since(u64::from_le_bytes(b))
         });
         Some(t)
     }
@@ -289,21 +295,20 @@ impl Source for RemoteTelemetry {
 }
 
 /// `monitor --connect --json`: a local monitor's line with the sample's
-/// `host` and `bridge_delay_us` (receive minus the bridge's send time).
-pub fn json_line(t: &Telemetry, keys: Option<&StackKeys>, delay_us: Option<f64>) -> String {
+/// `host`, `stack`, `delay_us` and `bridge_delay_us` (see [`SampleMeta`]).
+pub fn json_line(t: &Telemetry, meta: &SampleMeta) -> String {
     let line = crate::monitor::json_line(t);
     let Ok(serde_json::Value::Object(mut v)) = serde_json::from_str::<serde_json::Value>(&line)
     else {
         return line;
     };
-    if let Some(k) = keys {
+    if let Some(k) = &meta.keys {
         v.insert("host".into(), serde_json::json!(k.host));
         v.insert("stack".into(), serde_json::json!(k.stack));
     }
-    v.insert(
-        "bridge_delay_us".into(),
-        delay_us.map_or(serde_json::Value::Null, crate::run::json_number),
-    );
+    let us = |d: Option<f64>| d.map_or(serde_json::Value::Null, crate::run::json_number);
+    v.insert("delay_us".into(), us(meta.delay_us));
+    v.insert("bridge_delay_us".into(), us(meta.bridge_delay_us));
     serde_json::Value::Object(v).to_string()
 }
 
@@ -327,8 +332,7 @@ pub fn monitor_json(
     // Set by `drain` just before it hands each sample on.
     let meta = source.meta.clone();
     let mut line = |t: &Telemetry, out: &mut std::io::StdoutLock<'_>| {
-        let m = meta.borrow();
-        writeln!(out, "{}", json_line(t, m.keys.as_ref(), m.delay_us))
+        writeln!(out, "{}", json_line(t, &meta.borrow()))
     };
     crate::monitor::json_lines(&mut source, name, start, duration, &mut line)
 }
@@ -534,8 +538,12 @@ mod tests {
         };
         t.values[0] = 1.25;
         let k = StackKeys::new("h", "s");
-        let v: serde_json::Value =
-            serde_json::from_str(&json_line(&t, Some(&k), Some(42.5))).unwrap();
+        let meta = SampleMeta {
+            keys: Some(k),
+            delay_us: Some(250.0),
+            bridge_delay_us: Some(42.5),
+        };
+        let v: serde_json::Value = serde_json::from_str(&json_line(&t, &meta)).unwrap();
         let local: serde_json::Value =
             serde_json::from_str(&crate::monitor::json_line(&t)).unwrap();
         for (key, value) in local.as_object().unwrap() {
@@ -543,6 +551,11 @@ mod tests {
         }
         assert_eq!(v["host"], "h");
         assert_eq!(v["stack"], "s");
+        assert_eq!(v["delay_us"], 250.0);
         assert_eq!(v["bridge_delay_us"], 42.5);
+        let unstamped = SampleMeta::default();
+        let v: serde_json::Value = serde_json::from_str(&json_line(&t, &unstamped)).unwrap();
+        assert!(v["delay_us"].is_null() && v["bridge_delay_us"].is_null());
+        assert!(v.get("host").is_none());
     }
 }

@@ -267,14 +267,6 @@ fn load_config(path: &Path) -> anyhow::Result<zenoh::Config> {
     })
 }
 
-/// The current wall time, ns since the Unix epoch (the attachment of a
-/// telemetry sample; on one host, sender and receiver read one clock).
-pub fn unix_now_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
