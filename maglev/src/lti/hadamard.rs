@@ -546,7 +546,7 @@ impl FullInformation {
         let g = self.d12.transpose() * &self.d12;
         let proj = &self.d12 * linalg::solve(&g, &self.d12.transpose(), "D12ᵀD12")?;
         let m = self.d11.transpose() * (DMatrix::identity(p, p) - proj) * &self.d11;
-        let ev = nalgebra::SymmetricEigen::new(m).eigenvalues;
+        let ev = linalg::symmetric_eigenvalues(&m)?;
         Ok(ev.iter().cloned().fold(0.0, f64::max).max(0.0).sqrt())
     }
 
@@ -583,7 +583,7 @@ impl FullInformation {
         let q = self.c1.transpose() * &self.c1 - &s * &ri * s.transpose();
         let sol = care_general(&ah, &g, &q)?;
         let f = -(&ri * (b.transpose() * &sol.x + s.transpose()));
-        let ev = nalgebra::SymmetricEigen::new(sol.x.clone()).eigenvalues;
+        let ev = linalg::symmetric_eigenvalues(&sol.x)?;
         let x_eig_min = ev.iter().cloned().fold(f64::INFINITY, f64::min);
         let x_eig_max = ev.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
         let big = if x_eig_max.abs() >= x_eig_min.abs() {
@@ -674,31 +674,26 @@ fn classify(
     gamma: f64,
     x_ref: Option<&DMatrix<f64>>,
 ) -> (GammaStep, Option<DMatrix<f64>>) {
-    match fi.riccati(gamma) {
-        Ok(r) => {
-            let feasible = r.x_eig_min >= -1e-9 * r.x_eig_max.abs().max(1.0);
-            let escape = match x_ref {
-                Some(xr) => {
-                    let ev = nalgebra::SymmetricEigen::new(&r.care.x - xr).eigenvalues;
-                    let big =
-                        ev.iter().cloned().fold(
-                            0.0f64,
-                            |a, v| {
-                                if v.abs() > a.abs() {
-                                    v
-                                } else {
-                                    a
-                                }
-                            },
-                        );
-                    if big == 0.0 {
-                        f64::INFINITY
-                    } else {
-                        1.0 / big
-                    }
+    let solved = fi.riccati(gamma).and_then(|r| {
+        let escape = match x_ref {
+            Some(xr) => {
+                let ev = linalg::symmetric_eigenvalues(&(&r.care.x - xr))?;
+                let big = ev
+                    .iter()
+                    .fold(0.0f64, |a, &v| if v.abs() > a.abs() { v } else { a });
+                if big == 0.0 {
+                    f64::INFINITY
+                } else {
+                    1.0 / big
                 }
-                None => f64::INFINITY,
-            };
+            }
+            None => f64::INFINITY,
+        };
+        Ok((r, escape))
+    });
+    match solved {
+        Ok((r, escape)) => {
+            let feasible = r.x_eig_min >= -1e-9 * r.x_eig_max.abs().max(1.0);
             (
                 GammaStep {
                     gamma,

@@ -43,15 +43,9 @@ fn gramian(a: &DMatrix<f64>, m: &DMatrix<f64>) -> Result<DMatrix<f64>> {
 /// non-minimal realisation — still has a factor where Cholesky would fail).
 fn psd_factor(m: &DMatrix<f64>) -> Result<DMatrix<f64>> {
     let n = m.nrows();
-    let eig = nalgebra::SymmetricEigen::try_new(m.clone(), f64::EPSILON, 10_000).ok_or(
-        LtiError::NoConvergence {
-            what: "symmetric eigendecomposition of a gramian".into(),
-            iterations: 10_000,
-        },
-    )?;
-    let mut l = eig.eigenvectors.clone();
-    for j in 0..n {
-        let s = eig.eigenvalues[j].max(0.0).sqrt();
+    let (values, mut l) = super::linalg::symmetric_eigen(m)?;
+    for (j, v) in values.iter().enumerate() {
+        let s = v.max(0.0).sqrt();
         for i in 0..n {
             l[(i, j)] *= s;
         }
