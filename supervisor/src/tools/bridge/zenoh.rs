@@ -50,7 +50,6 @@ pub struct ZenohTransport {
     serving: Option<Serving>,
     changes: Changes,
     last_latency: Option<Instant>,
-    bytes: Vec<u8>,
     /// Where it listens, for the start line.
     listening: String,
 }
@@ -70,9 +69,9 @@ impl ZenohTransport {
         }
         let session = config.open()?;
         let listening = match config {
-            crate::remote::SessionConfig::Listen(eps) => eps.join(", "),
+            crate::remote::SessionConfig::Listen(eps)
+            | crate::remote::SessionConfig::Connect(eps) => eps.join(", "),
             crate::remote::SessionConfig::File(p) => format!("the endpoints of {}", p.display()),
-            crate::remote::SessionConfig::Connect(eps) => eps.join(", "),
         };
         Ok(ZenohTransport {
             session,
@@ -82,7 +81,6 @@ impl ZenohTransport {
             serving: None,
             changes: Changes::default(),
             last_latency: None,
-            bytes: Vec::new(),
             listening,
         })
     }
@@ -149,11 +147,12 @@ impl Transport for ZenohTransport {
         if !self.rate.admit(now) {
             return;
         }
-        self.bytes.clear();
-        maglev_bus::wire::encode(t, &mut self.bytes);
+        // Zenoh takes the buffer: one per sample.
+        let mut bytes = Vec::new();
+        maglev_bus::wire::encode(t, &mut bytes);
         let _ = s
             .telemetry
-            .put(self.bytes.clone())
+            .put(bytes)
             .attachment(unix_now_ns().to_le_bytes().to_vec())
             .wait();
         if self

@@ -50,24 +50,35 @@ pub struct RemoteStack {
     pub info: StackInfo,
 }
 
-/// Every stack whose bridge is alive (its liveliness token) and answers
-/// `info`, sorted by host and name.
-pub fn list(session: &Session) -> anyhow::Result<Vec<RemoteStack>> {
-    let zerr = |what: &str, e: zenoh::Error| anyhow::anyhow!("Zenoh {what}: {e}");
-    let tokens = session
+/// The stacks whose bridges hold a liveliness token matching `tokens`
+/// (a [`super::token_selector`]), each once.
+fn alive(session: &Session, tokens: &str) -> anyhow::Result<Vec<StackKeys>> {
+    let replies = session
         .liveliness()
-        .get(format!("{}/*/*", super::ROOT))
+        .get(tokens)
         .timeout(QUERY_TIMEOUT)
         .wait()
-        .map_err(|e| zerr("liveliness query", e))?;
+        .map_err(|e| anyhow::anyhow!("Zenoh liveliness query {tokens}: {e}"))?;
     let mut alive = Vec::new();
-    while let Ok(reply) = tokens.recv() {
-        if let Ok(sample) = reply.result() {
-            if let Some(k) = StackKeys::parse(sample.key_expr().as_str()) {
+    while let Ok(reply) = replies.recv() {
+        if let Some(k) = reply
+            .result()
+            .ok()
+            .and_then(|s| StackKeys::parse(s.key_expr().as_str()))
+        {
+            if !alive.contains(&k) {
                 alive.push(k);
             }
         }
     }
+    Ok(alive)
+}
+
+/// Every stack whose bridge is alive (its liveliness token) and answers
+/// `info`, sorted by host and name.
+pub fn list(session: &Session) -> anyhow::Result<Vec<RemoteStack>> {
+    let zerr = |what: &str, e: zenoh::Error| anyhow::anyhow!("Zenoh {what}: {e}");
+    let alive = alive(session, &format!("{}/*/*", super::ROOT))?;
     let infos = session
         .get(format!("{}/*/*/info", super::ROOT))
         .timeout(QUERY_TIMEOUT)
@@ -125,52 +136,46 @@ pub fn ctl(
     // The same parser as the bridge's and the local ctl's: a typo is
     // refused here, before anything goes out.
     crate::ctl::parse(words)?;
-    let key = selector(name, "ctl")?;
+    // Resolved first, so that a name two hosts share is refused before
+    // any of them receives the command.
+    let no_stack = || {
+        Exit::NoStack.error(format!(
+            "no stack '{name}' answered over Zenoh at {} within {} s: is its bridge running (`supervisor list --connect {}`)?",
+            where_(endpoints),
+            QUERY_TIMEOUT.as_secs(),
+            endpoints.first().map_or("tcp/HOST:PORT", String::as_str)
+        ))
+    };
+    let target = match alive(session, &super::token_selector(name)?)?.as_slice() {
+        [] => return Err(no_stack()),
+        [one] => one.clone(),
+        many => {
+            let names: Vec<String> = many
+                .iter()
+                .map(|k| format!("{}/{}", k.host, k.stack))
+                .collect();
+            return Err(Exit::Refused.error(format!(
+                "--name {name}: {} stacks have that name ({}): give --name HOST/STACK; nothing was sent",
+                names.len(),
+                names.join(", ")
+            )));
+        }
+    };
+    let key = target.key("ctl");
     let replies = session
         .get(&key)
         .payload(serde_json::Value::from(words.to_vec()).to_string())
         .timeout(QUERY_TIMEOUT)
         .wait()
         .map_err(|e| anyhow::anyhow!("Zenoh query {key}: {e}"))?;
-    type Answer = Result<(bool, String), String>;
-    let mut answers: Vec<(StackKeys, Answer)> = Vec::new();
-    while let Ok(reply) = replies.recv() {
-        match reply.result() {
-            Ok(sample) => {
-                let Some(keys) = StackKeys::parse(sample.key_expr().as_str()) else {
-                    continue;
-                };
-                answers.push((keys, parse_answer(&sample.payload().to_bytes())));
-            }
-            Err(e) => {
-                let text = String::from_utf8_lossy(&e.payload().to_bytes()).into_owned();
-                answers.push((StackKeys::new("?", name), Err(text)));
-            }
-        }
-    }
-    match answers.len() {
-        0 => Err(Exit::NoStack.error(format!(
-            "no stack '{name}' answered over Zenoh at {} within {} s: is its bridge running (`supervisor list --connect {}`)?",
-            where_(endpoints),
-            QUERY_TIMEOUT.as_secs(),
-            endpoints.first().map_or("tcp/HOST:PORT", String::as_str)
-        ))),
-        1 => {
-            let (_, a) = answers.remove(0);
-            a.map_err(|e| anyhow::anyhow!("stack '{name}': {e}"))
-        }
-        _ => {
-            let names: Vec<String> = answers
-                .iter()
-                .map(|(k, _)| format!("{}/{}", k.host, k.stack))
-                .collect();
-            Err(Exit::Refused.error(format!(
-                "--name {name}: {} stacks answered ({}): give --name HOST/STACK; the command went to all of them",
-                names.len(),
-                names.join(", ")
-            )))
-        }
-    }
+    let Ok(reply) = replies.recv() else {
+        return Err(no_stack());
+    };
+    let answer = match reply.result() {
+        Ok(sample) => parse_answer(&sample.payload().to_bytes()),
+        Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
+    };
+    answer.map_err(|e| anyhow::anyhow!("stack '{name}': {e}"))
 }
 
 /// A `ctl` answer as the bridge sends it: `{"ok": bool, "answer": text}`.

@@ -80,8 +80,13 @@ impl StackKeys {
 }
 
 /// What `--name` selects of the stacks the network sees: `STACK` on any
-/// host, or `HOST/STACK`. The key expression that matches it.
+/// host, or `HOST/STACK`. The key expression that matches its `what`.
 pub fn selector(name: &str, what: &str) -> anyhow::Result<String> {
+    Ok(format!("{}/{what}", token_selector(name)?))
+}
+
+/// The key expression of the liveliness tokens `--name` selects.
+pub fn token_selector(name: &str) -> anyhow::Result<String> {
     let (host, stack) = match name.split_once('/') {
         Some((h, s)) => (h, s),
         None => ("*", name),
@@ -93,7 +98,7 @@ pub fn selector(name: &str, what: &str) -> anyhow::Result<String> {
             );
         }
     }
-    Ok(format!("{ROOT}/{host}/{stack}/{what}"))
+    Ok(format!("{ROOT}/{host}/{stack}"))
 }
 
 /// A name Zenoh takes as one chunk of a key and a user reads as it is.
