@@ -70,12 +70,7 @@ impl ZenohServe {
             }
         };
         // The same check the bridge makes, before a stack starts.
-        if !(self.zenoh_rate.is_finite() && self.zenoh_rate > 0.0) {
-            anyhow::bail!(
-                "--zenoh-rate {}: give a rate in Hz above 0",
-                self.zenoh_rate
-            );
-        }
+        supervisor::bridge::zenoh::check_rate(self.zenoh_rate)?;
         if let SessionConfig::File(_) = &config {
             config.build()?;
         }

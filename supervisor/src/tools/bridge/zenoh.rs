@@ -30,6 +30,16 @@ const LATENCY_PERIOD: Duration = Duration::from_secs(1);
 /// The default `--zenoh-rate`: every sample of the stack's 100 Hz telemetry.
 pub const DEFAULT_RATE_HZ: f64 = 100.0;
 
+/// A `--zenoh-rate` the limit can keep: finite and above 0.
+pub fn check_rate(rate_hz: f64) -> anyhow::Result<()> {
+    if !(rate_hz.is_finite() && rate_hz > 0.0) {
+        anyhow::bail!(
+            "--zenoh-rate {rate_hz}: give a rate in Hz above 0 (the telemetry comes at 100 Hz)"
+        );
+    }
+    Ok(())
+}
+
 /// What the transport serves once it knows the stack.
 struct Serving {
     keys: StackKeys,
@@ -62,11 +72,7 @@ impl ZenohTransport {
         allow_control: bool,
         rate_hz: f64,
     ) -> anyhow::Result<ZenohTransport> {
-        if !(rate_hz.is_finite() && rate_hz > 0.0) {
-            anyhow::bail!(
-                "--zenoh-rate {rate_hz}: give a rate in Hz above 0 (the telemetry comes at 100 Hz)"
-            );
-        }
+        check_rate(rate_hz)?;
         let session = config.open()?;
         let listening = match config {
             crate::remote::SessionConfig::Listen(eps)
