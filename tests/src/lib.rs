@@ -458,3 +458,15 @@ pub fn run_time(name: &str) -> Option<f64> {
     let rest = text.split("running for ").nth(1)?;
     rest.split_whitespace().next()?.parse().ok()
 }
+
+/// The stack's latest recorded value of `column` (`t_s`, `gap_m`, …) as
+/// `ctl status --json` reports it, if the stack answers and the value is a
+/// number.
+pub fn status_value(name: &str, column: &str) -> Option<f64> {
+    let out = supervisor(&["ctl", "--name", name, "status", "--json"]);
+    if !out.status.success() {
+        return None;
+    }
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).ok()?;
+    v.get("values")?.get(column)?.as_f64()
+}

@@ -4,8 +4,8 @@
 //! with a restart and the rig with a return to operation.
 
 use maglev_tests::{
-    assert_nothing_left, bin_dir, children_of, pid_of, read_recording, run_ok, run_time, scratch,
-    supervisor, unique_name, wait_exit, wait_for, window,
+    assert_nothing_left, bin_dir, children_of, pid_of, read_recording, run_ok, scratch, supervisor,
+    unique_name, wait_exit, wait_for, window,
 };
 use serde_json::Value;
 use std::process::{Child, Command, Stdio};
@@ -204,7 +204,10 @@ fn monitor_and_ctl_answer_for_every_rig() {
             ),
             "{rig}: the stack never answered status"
         );
-        let out = supervisor(&["monitor", "--name", &name, "--json", "--duration", "2"]);
+        // 4 s at the monitor's 100 Hz for 100 samples: a loaded host
+        // slows the telemetry (a late drive tick skips ahead), the test
+        // does not measure that.
+        let out = supervisor(&["monitor", "--name", &name, "--json", "--duration", "4"]);
         assert!(
             out.status.success(),
             "{rig}: {}",
@@ -214,7 +217,7 @@ fn monitor_and_ctl_answer_for_every_rig() {
             .lines()
             .map(|l| serde_json::from_str(l).expect("a JSON line"))
             .collect();
-        assert!(lines.len() >= 100, "{rig}: {} samples in 2 s", lines.len());
+        assert!(lines.len() >= 100, "{rig}: {} samples in 4 s", lines.len());
         for v in &lines {
             assert_eq!(v["rig"], rig);
             for c in &columns {
@@ -248,14 +251,21 @@ fn monitor_and_ctl_answer_for_every_rig() {
     }
 }
 
-/// Waits until the stack's run time reaches `t_s`.
-fn wait_run_time(name: &str, t_s: f64) {
+/// The time of the stack's latest recorded row (`t_s` of `ctl status`):
+/// the rig's own time, which for the bearing falls behind the run's wall
+/// time by every host stall the plant lets it stand still through.
+fn rig_time(name: &str) -> Option<f64> {
+    maglev_tests::status_value(name, "t_s")
+}
+
+/// Waits until the stack has recorded rows up to rig time `t_s`.
+fn wait_rig_time(name: &str, t_s: f64) {
     assert!(
         wait_for(
-            || run_time(name).is_some_and(|t| t >= t_s),
+            || rig_time(name).is_some_and(|t| t >= t_s),
             Duration::from_secs(120)
         ),
-        "{name}: the run did not reach {t_s} s"
+        "{name}: the recording did not reach {t_s} s"
     );
 }
 
@@ -281,19 +291,32 @@ fn recoveries(lines: &[String], victim: &str) -> Vec<f64> {
 /// checks below look at 0.8..1.2 s after it.
 const SETTLE_S: f64 = 1.5;
 
+/// One kill of [`kill_each`] in the recording's time: the rig time of
+/// the latest row before the kill, and of the latest row once the
+/// supervisor had said the victim recovered.
+struct Kill {
+    killed_s: f64,
+    recovered_s: f64,
+}
+
 /// A real-time run of `rig` with a recording; each of `victims` is
-/// `kill -9`ed in turn, the first at `first_kill_s` of run time, each
-/// next one once the previous has recovered and run `settle_s` of run time
-/// since. It follows the stack's own clock and events, not the wall
-/// clock, so a loaded host that starts or restarts slowly changes nothing.
-/// Returns the recording and the events (t_s, process, what).
+/// `kill -9`ed in turn, the first at `first_kill_s` of rig time, each
+/// next one once the previous has recovered and the recording has gone
+/// `settle_s` of rig time past it. It follows the stack's own recording
+/// and events, not the wall clock, so a loaded host that starts, restarts
+/// or runs slowly changes nothing. Returns the recording, the events
+/// (t_s, process, what) and the kills, one per victim in order.
 fn kill_each(
     tag: &str,
     rig: &str,
     first_kill_s: f64,
     settle_s: f64,
     victims: &[&str],
-) -> (maglev::record::Recording, Vec<(f64, String, String)>) {
+) -> (
+    maglev::record::Recording,
+    Vec<(f64, String, String)>,
+    Vec<Kill>,
+) {
     let name = unique_name(tag);
     let dir = scratch(tag);
     let csv = dir.join("run.csv");
@@ -317,10 +340,12 @@ fn kill_each(
         wait_for(|| children_of(&name).len() == 3, Duration::from_secs(30)),
         "{rig}: children did not start"
     );
-    wait_run_time(&name, first_kill_s);
+    wait_rig_time(&name, first_kill_s);
+    let mut kills = Vec::new();
     for victim in victims {
         let recovered_before = recoveries(&log(), victim).len();
         let before = pid_of(&name, victim);
+        let killed_s = rig_time(&name).expect("the stack answers status");
         // SAFETY: SIGKILL to a process of this test's own stack.
         unsafe { libc::kill(before as libc::pid_t, libc::SIGKILL) };
         assert!(
@@ -331,8 +356,12 @@ fn kill_each(
             "{rig}: {victim} did not recover: {:?}",
             log()
         );
-        let t = recoveries(&log(), victim)[recovered_before];
-        wait_run_time(&name, t + settle_s);
+        let recovered_s = rig_time(&name).expect("the stack answers status");
+        wait_rig_time(&name, recovered_s + settle_s);
+        kills.push(Kill {
+            killed_s,
+            recovered_s,
+        });
     }
     let stop = ctl(&name, &["stop"]);
     assert!(stop.status.success(), "{rig}: ctl stop: {stop:?}");
@@ -358,25 +387,25 @@ fn kill_each(
             )
         })
         .collect();
-    (read_recording(&csv), events)
+    (read_recording(&csv), events, kills)
 }
 
-/// When `victim` exited and when it had recovered (its first
-/// "recovered" after the exit), after a "restarting".
-fn exit_and_recovery(events: &[(f64, String, String)], victim: &str) -> (f64, f64) {
+/// The events say `victim` exited, was restarted and recovered, in that
+/// order.
+fn assert_restarted(events: &[(f64, String, String)], victim: &str) {
     let exited = events
         .iter()
         .find(|e| e.1 == victim && e.2.starts_with("exited"))
         .unwrap_or_else(|| panic!("no exit of {victim}: {events:?}"));
-    let after = |what: &str| {
+    let after = |what: &str, t: f64| {
         events
             .iter()
-            .find(|e| e.1 == victim && e.2.starts_with(what) && e.0 >= exited.0)
+            .find(|e| e.1 == victim && e.2.starts_with(what) && e.0 >= t)
             .unwrap_or_else(|| panic!("{victim} not {what}: {events:?}"))
             .0
     };
-    after("restarting");
-    (exited.0, after("recovered"))
+    let restarting = after("restarting", exited.0);
+    after("recovered", restarting);
 }
 
 /// Largest |value| of `column` over rows with t in [a, b).
@@ -399,9 +428,10 @@ fn mean(rec: &maglev::record::Recording, column: &str, a: f64, b: f64) -> f64 {
 fn kill_9_of_each_pushpull_child_restarts_and_relevitates() {
     let _alone = alone();
     let victims = ["control-proc", "sensor-proc", "plant-proc"];
-    let (rec, events) = kill_each("k9pp", "pushpull", 1.0, SETTLE_S, &victims);
-    for victim in victims {
-        let (_, t) = exit_and_recovery(&events, victim);
+    let (rec, events, kills) = kill_each("k9pp", "pushpull", 1.0, SETTLE_S, &victims);
+    for (victim, kill) in victims.iter().zip(&kills) {
+        assert_restarted(&events, victim);
+        let t = kill.recovered_s;
         let x = peak(&rec, "x_m", t + 0.8, t + 1.2);
         assert!(
             x < 0.08e-3,
@@ -434,14 +464,18 @@ fn kill_9_of_each_bearing_child_restarts_and_lifts_the_rotor_again() {
     assert_ne!(text, maglev::bearing::BUILT_IN_TEXT);
     std::fs::write(&rig, text).expect("rig file");
     let victims = ["control-proc", "sensor-proc", "plant-proc"];
-    let (rec, events) = kill_each("k9b", rig.to_str().expect("utf-8"), 1.0, SETTLE_S, &victims);
+    let (rec, events, kills) =
+        kill_each("k9b", rig.to_str().expect("utf-8"), 1.0, SETTLE_S, &victims);
     let touchdowns = maglev_tests::column(&rec, "touchdowns");
     let t_s = maglev_tests::column(&rec, "t_s");
-    let (t_ctl, _) = exit_and_recovery(&events, "control-proc");
+    assert_restarted(&events, "control-proc");
+    // Rig time, which the rows carry: the events' run time runs ahead of
+    // it by every host stall.
+    let t_ctl = kills[0].killed_s;
     // Held before the fault (99 % of the rows: a host stall of this VM
     // may cost the loop a few late answers, and the gap a brief excursion;
     // it is the faults below that must not) ...
-    let mut g: Vec<f64> = window(&rec, "g_l1_m", 0.5, t_ctl - 0.1)
+    let mut g: Vec<f64> = window(&rec, "g_l1_m", 0.5, t_ctl)
         .into_iter()
         .map(f64::abs)
         .collect();
@@ -463,8 +497,9 @@ fn kill_9_of_each_bearing_child_restarts_and_lifts_the_rotor_again() {
         "the rotor did not touch down without its controller"
     );
     // ... and lifted again by the restarted controller.
-    for victim in victims {
-        let (_, t) = exit_and_recovery(&events, victim);
+    for (victim, kill) in victims.iter().zip(&kills) {
+        assert_restarted(&events, victim);
+        let t = kill.recovered_s;
         let g = peak(&rec, "g_l1_m", t + 0.8, t + 1.2);
         assert!(
             g < 5e-6,

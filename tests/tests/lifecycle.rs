@@ -25,6 +25,25 @@ fn start(name: &str, clock: &str) -> Child {
         .expect("start supervisor")
 }
 
+/// Waits until stack `name` runs: its children are up and its
+/// supervisor answers `ctl status` with a recorded row. A fault injected
+/// earlier would hit a child still starting, which the run reports as a
+/// failed start (exit 1), not as the run-time fault under test.
+fn wait_running(name: &str) {
+    assert!(
+        wait_for(|| children_of(name).len() == 3, Duration::from_secs(30)),
+        "children did not start"
+    );
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    while maglev_tests::status_value(name, "t_s").is_none() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "{name} did not answer status within 30 s"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
 #[test]
 fn sigterm_stops_the_stack_cleanly() {
     let _alone = alone();
@@ -54,11 +73,7 @@ fn a_killed_child_ends_the_run_with_its_name_and_leaves_nothing() {
     for victim in ["plant-proc", "sensor-proc", "control-proc"] {
         let name = unique_name(&format!("kill-{}", &victim[..4]));
         let mut sup = start(&name, "lockstep");
-        assert!(
-            wait_for(|| children_of(&name).len() == 3, Duration::from_secs(10)),
-            "children did not start"
-        );
-        std::thread::sleep(Duration::from_millis(300));
+        wait_running(&name);
         let pid = pid_of(&name, victim);
         // SAFETY: SIGKILL to a process of this test's stack.
         unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
@@ -86,11 +101,7 @@ fn a_stopped_child_stalls_lockstep_with_a_message_naming_what_is_missing() {
     let _alone = alone();
     let name = unique_name("stall");
     let mut sup = start(&name, "lockstep");
-    assert!(
-        wait_for(|| children_of(&name).len() == 3, Duration::from_secs(10)),
-        "children did not start"
-    );
-    std::thread::sleep(Duration::from_millis(300));
+    wait_running(&name);
     let sensor = pid_of(&name, "sensor-proc");
     // SAFETY: SIGSTOP to a process of this test's stack.
     unsafe { libc::kill(sensor as libc::pid_t, libc::SIGSTOP) };
@@ -136,12 +147,29 @@ fn realtime_with_fault(
         .stderr(Stdio::piped())
         .spawn()
         .expect("start supervisor");
-    assert!(
-        wait_for(|| children_of(&name).len() == 3, Duration::from_secs(10)),
-        "children did not start"
-    );
-    // Lift-off takes 0.12 s and settling about 0.3 s more.
-    std::thread::sleep(Duration::from_millis(1200));
+    wait_running(&name);
+    // Lift-off takes 0.12 s and settling about 0.3 s more. The fault waits
+    // for 1.2 s of the recording and three polls in a row with the mass
+    // within 0.1 mm of its 6 mm setpoint, not for the wall: a cold start or
+    // a stalled host may delay the first tick by a large part of a second.
+    // Polled every 100 ms: each poll is a process of its own on the cores
+    // the loops run on.
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    let mut settled = 0;
+    while settled < 3 {
+        let t = maglev_tests::status_value(&name, "t_s").unwrap_or(0.0);
+        let gap = maglev_tests::status_value(&name, "gap_m").unwrap_or(f64::NAN);
+        settled = if t >= 1.2 && (gap - 0.006).abs() < 0.1e-3 {
+            settled + 1
+        } else {
+            0
+        };
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the stack did not levitate at 6 mm after 1.2 s of rig time, within 20 s"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
     fault(&name);
     let status = wait_exit(&mut sup, Duration::from_secs(30));
     let mut err = String::new();
@@ -364,11 +392,7 @@ fn a_stopped_sensor_is_blamed_and_the_controller_it_feeds_is_not() {
 /// for iceoryx2's clean-up); returns once no child of it is left.
 fn kill_9_running_stack(name: &str, with_children: bool) {
     let mut sup = start(name, "lockstep");
-    assert!(
-        wait_for(|| children_of(name).len() == 3, Duration::from_secs(10)),
-        "children did not start"
-    );
-    std::thread::sleep(Duration::from_millis(300));
+    wait_running(name);
     if with_children {
         for pid in children_of(name) {
             // SAFETY: SIGKILL to a process of this test's stack.

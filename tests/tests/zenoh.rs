@@ -173,7 +173,7 @@ fn remote_clients_without_shared_memory_watch_list_and_steer_only_where_allowed(
         "--out",
         &remote_s,
         "--duration",
-        "2",
+        "4",
         "--json",
     ]);
     assert!(rec.status.success(), "{rec:?}");
@@ -187,13 +187,19 @@ fn remote_clients_without_shared_memory_watch_list_and_steer_only_where_allowed(
         || run_time(&a).is_some_and(|t| t > t0 + 2.0),
         PATIENCE
     ));
+    // How long a `list` takes while nothing changes (the namespace, the
+    // process, the session, the queries), which the time to see b gone
+    // includes and the 2 s do not.
+    let asked = Instant::now();
+    assert_eq!(listed(&[&ea, &eb]).len(), 2);
+    let one_list = asked.elapsed();
     stop_run(&mut run_b, &b);
     let stopped = Instant::now();
     assert_eq!(listed(&[&ea, &eb]), std::slice::from_ref(&a));
     let gone_after = stopped.elapsed();
     assert!(
-        gone_after < Duration::from_secs(2),
-        "b left the list {gone_after:?} after it stopped"
+        gone_after < Duration::from_secs(2) + one_list,
+        "b left the list {gone_after:?} after it stopped (one list takes {one_list:?})"
     );
     stop_run(&mut run_a, &a);
 
