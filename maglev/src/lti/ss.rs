@@ -608,6 +608,10 @@ fn response_point(w: f64, ts: Option<f64>) -> Result<C64> {
 #[derive(Debug, Clone)]
 pub struct FreqEvaluator {
     h: DMatrix<f64>,
+    /// Largest |entry| of `H` off its diagonal: with the diagonal's
+    /// `|s − hᵢᵢ|` it is the largest |entry| of `sI − H`, the scale of the
+    /// singularity test, without n² moduli at every point.
+    off_diagonal_max: f64,
     qtb: DMatrix<f64>,
     cq: DMatrix<f64>,
     d: DMatrix<f64>,
@@ -620,6 +624,7 @@ impl FreqEvaluator {
         if n == 0 {
             return FreqEvaluator {
                 h: DMatrix::zeros(0, 0),
+                off_diagonal_max: 0.0,
                 qtb: sys.b.clone(),
                 cq: sys.c.clone(),
                 d: sys.d.clone(),
@@ -641,10 +646,19 @@ impl FreqEvaluator {
                 h[(i, j)] = 0.0;
             }
         }
+        let mut off_diagonal_max = 0.0_f64;
+        for j in 0..n {
+            for i in 0..n.min(j + 2) {
+                if i != j {
+                    off_diagonal_max = off_diagonal_max.max(h[(i, j)].abs());
+                }
+            }
+        }
         FreqEvaluator {
             qtb: q.transpose() * &b,
             cq: &c * &q,
             h,
+            off_diagonal_max,
             d: sys.d.clone(),
             ts: sys.ts,
         }
@@ -670,7 +684,9 @@ impl FreqEvaluator {
             mm[(i, i)] += s;
         }
         let mut r = linalg::to_complex(&self.qtb);
-        let scale = mm.iter().map(|v| v.norm()).fold(0.0, f64::max);
+        let scale = (0..n)
+            .map(|i| mm[(i, i)].norm())
+            .fold(self.off_diagonal_max, f64::max);
         for k in 0..n {
             if k + 1 < n && mm[(k + 1, k)].norm() > mm[(k, k)].norm() {
                 for j in k..n {
