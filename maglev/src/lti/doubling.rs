@@ -5,8 +5,9 @@
 //!
 //! Why: the Schur method reduces the 2n×2n Hamiltonian to ordered Schur
 //! form, and the Hadamard design solves a dozen Riccati equations of order
-//! 288 (Hamiltonians of 576); each doubling step here costs about 17 n³
-//! flops on n×n matrices, and 10–12 steps converge for the bearing. Both
+//! 288 (Hamiltonians of 576); each doubling step here costs about 16.7 n³
+//! flops on n×n matrices (five products, one LU, two solves with n
+//! columns), and 9 steps converge for the bearing. Both
 //! iterations converge quadratically once the Cayley-transformed spectrum
 //! is inside the unit disc; their answers are polished by Newton steps and
 //! checked by the caller ([`super::riccati`]), which keeps the residual and
@@ -115,8 +116,10 @@ pub(crate) fn care_sda(
         let lu = m.partial_piv_lu();
         let y1 = lu.solve(&e);
         let y2 = lu.solve(&gk);
-        let z = lu.solve_transpose(&hk * &e);
-        let mut hn = &hk + e.transpose() * &z;
+        // Eᵀ H (I + G H)⁻¹ E as Eᵀ (H Y₁): one product where a transposed
+        // solve and a product were (H (I + G H)⁻¹ = (I + H G)⁻¹ H, G and H
+        // symmetric).
+        let mut hn = &hk + e.transpose() * (&hk * &y1);
         let mut gn = &gk + &e * (&y2 * e.transpose());
         let en = &e * &y1;
         symmetrize(&mut hn);
