@@ -5,9 +5,10 @@
 //!
 //! Why: the Schur method reduces the 2n×2n Hamiltonian to ordered Schur
 //! form, and the Hadamard design solves a dozen Riccati equations of order
-//! 288 (Hamiltonians of 576); each doubling step here costs about 16.7 n³
-//! flops on n×n matrices (five products, one LU, two solves with n
-//! columns), and 9 steps converge for the bearing. Both
+//! 288 (Hamiltonians of 576); each doubling step here costs about 14.7 n³
+//! flops on n×n matrices (three products, two products with a symmetric
+//! result formed by halves, one LU, two solves with n columns), and 9
+//! steps converge for the bearing. Both
 //! iterations converge quadratically once the Cayley-transformed spectrum
 //! is inside the unit disc; their answers are polished by Newton steps and
 //! checked by the caller ([`super::riccati`]), which keeps the residual and
@@ -19,8 +20,9 @@
 //! `H ← H + Eᵀ H (I + G H)⁻¹ E`; `H → X` (stabilising solution of
 //! `AᵀX + XA − XGX + Q = 0`) and `E → 0`.
 
+use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::linalg::solvers::{DenseSolveCore, Solve};
-use faer::{Mat, Scale};
+use faer::{Accum, Mat, Par, Scale};
 use nalgebra::DMatrix;
 
 use super::linalg::{from_faer, to_faer};
@@ -36,6 +38,28 @@ fn symmetrize(m: &mut Mat<f64>) {
             let v = 0.5 * (m[(i, j)] + m[(j, i)]);
             m[(i, j)] = v;
             m[(j, i)] = v;
+        }
+    }
+}
+
+/// `dst ← dst + lhs · rhs` where the sum is known to be symmetric: the
+/// lower half is computed, the upper half copied from it.
+fn add_lower_product(dst: &mut Mat<f64>, lhs: faer::MatRef<'_, f64>, rhs: faer::MatRef<'_, f64>) {
+    triangular::matmul(
+        dst.as_mut(),
+        BlockStructure::TriangularLower,
+        Accum::Add,
+        lhs,
+        BlockStructure::Rectangular,
+        rhs,
+        BlockStructure::Rectangular,
+        1.0,
+        Par::Seq,
+    );
+    let n = dst.nrows();
+    for j in 0..n {
+        for i in j + 1..n {
+            dst[(j, i)] = dst[(i, j)];
         }
     }
 }
@@ -119,11 +143,13 @@ pub(crate) fn care_sda(
         // Eᵀ H (I + G H)⁻¹ E as Eᵀ (H Y₁): one product where a transposed
         // solve and a product were (H (I + G H)⁻¹ = (I + H G)⁻¹ H, G and H
         // symmetric).
-        let mut hn = &hk + e.transpose() * (&hk * &y1);
-        let mut gn = &gk + &e * (&y2 * e.transpose());
+        // Both updates are symmetric: only their lower halves are formed
+        // (half the flops of the outer products), then mirrored.
+        let mut hn = hk.clone();
+        add_lower_product(&mut hn, e.transpose(), (&hk * &y1).as_ref());
+        let mut gn = gk.clone();
+        add_lower_product(&mut gn, (&e * &y2).as_ref(), e.transpose());
         let en = &e * &y1;
-        symmetrize(&mut hn);
-        symmetrize(&mut gn);
         if !(finite(&hn) && finite(&gn) && finite(&en)) {
             return Err(not_converged(
                 "structure-preserving doubling (a step overflowed: I + G H singular)",
