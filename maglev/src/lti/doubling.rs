@@ -7,8 +7,8 @@
 //! form, and the Hadamard design solves a dozen Riccati equations of order
 //! 288 (Hamiltonians of 576); each doubling step here costs about 14.7 n³
 //! flops on n×n matrices (three products, two products with a symmetric
-//! result formed by halves, one LU, two solves with n columns), and 9
-//! steps converge for the bearing. Both
+//! result formed by halves, one LU, two solves with n columns), all but
+//! the LU split over two threads, and 9 steps converge for the bearing. Both
 //! iterations converge quadratically once the Cayley-transformed spectrum
 //! is inside the unit disc; their answers are polished by Newton steps and
 //! checked by the caller ([`super::riccati`]), which keeps the residual and
@@ -40,6 +40,39 @@ fn symmetrize(m: &mut Mat<f64>) {
             m[(j, i)] = v;
         }
     }
+}
+
+/// Runs `here` on this thread and `there` on a second one, when one can be
+/// started (else after `here`), and returns both results.
+fn both<A, B: Send>(here: impl FnOnce() -> A, there: impl FnOnce() -> B + Send) -> (A, B) {
+    let slot = std::sync::Mutex::new(Some(there));
+    let take = || {
+        slot.lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take()
+            .map(|f| f())
+    };
+    std::thread::scope(|s| {
+        let spawned = std::thread::Builder::new()
+            .name("sda".into())
+            .spawn_scoped(s, take);
+        let a = here();
+        let b = match spawned {
+            Ok(h) => h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)),
+            Err(_) => None,
+        };
+        // Not run on a thread of its own (none could be started): run here.
+        let b = b.or_else(take);
+        (
+            a,
+            b.unwrap_or_else(|| unreachable!("`there` runs exactly once")),
+        )
+    })
+}
+
+/// `dst ← dst + lhs · rhs`.
+fn add_product(dst: faer::MatMut<'_, f64>, lhs: faer::MatRef<'_, f64>, rhs: faer::MatRef<'_, f64>) {
+    faer::linalg::matmul::matmul(dst, Accum::Add, lhs, rhs, 1.0, Par::Seq);
 }
 
 /// `dst ← dst + lhs · rhs` where the sum is known to be symmetric: the
@@ -135,21 +168,47 @@ pub(crate) fn care_sda(
     let mut hk = Scale(2.0 * p) * (&wi * (&q * &api));
     symmetrize(&mut gk);
     symmetrize(&mut hk);
+    let half = n / 2;
     for step in 0..MAX_STEPS {
-        let m = &eye + &gk * &hk;
+        // Each step in three parts, each split over two threads (the design
+        // machines have two cores; the Riccati equation of order 288 costs
+        // ~14.7 n³ flops a step, which this halves but for the LU).
+        let mut m = eye.clone();
+        {
+            let (left, right) = m.as_mut().split_at_col_mut(half);
+            let (gr, hr) = (gk.as_ref(), hk.as_ref());
+            both(
+                || add_product(left, gr, hr.subcols(0, half)),
+                || add_product(right, gr, hr.subcols(half, n - half)),
+            );
+        }
         let lu = m.partial_piv_lu();
-        let y1 = lu.solve(&e);
-        let y2 = lu.solve(&gk);
-        // Eᵀ H (I + G H)⁻¹ E as Eᵀ (H Y₁): one product where a transposed
-        // solve and a product were (H (I + G H)⁻¹ = (I + H G)⁻¹ H, G and H
-        // symmetric).
-        // Both updates are symmetric: only their lower halves are formed
-        // (half the flops of the outer products), then mirrored.
-        let mut hn = hk.clone();
-        add_lower_product(&mut hn, e.transpose(), (&hk * &y1).as_ref());
-        let mut gn = gk.clone();
-        add_lower_product(&mut gn, (&e * &y2).as_ref(), e.transpose());
-        let en = &e * &y1;
+        // Eᵀ H (I + G H)⁻¹ E as Eᵀ (H Y₁) (H (I + G H)⁻¹ = (I + H G)⁻¹ H,
+        // G and H symmetric); both updates are symmetric, so only their
+        // lower halves are formed (half the flops), then mirrored.
+        let ((y1, hn), gn) = both(
+            || {
+                let y1 = lu.solve(&e);
+                let mut hn = hk.clone();
+                add_lower_product(&mut hn, e.transpose(), (&hk * &y1).as_ref());
+                (y1, hn)
+            },
+            || {
+                let y2 = lu.solve(&gk);
+                let mut gn = gk.clone();
+                add_lower_product(&mut gn, (&e * &y2).as_ref(), e.transpose());
+                gn
+            },
+        );
+        let mut en = Mat::<f64>::zeros(n, n);
+        {
+            let (left, right) = en.as_mut().split_at_col_mut(half);
+            let (er, yr) = (e.as_ref(), y1.as_ref());
+            both(
+                || add_product(left, er, yr.subcols(0, half)),
+                || add_product(right, er, yr.subcols(half, n - half)),
+            );
+        }
         if !(finite(&hn) && finite(&gn) && finite(&en)) {
             return Err(not_converged(
                 "structure-preserving doubling (a step overflowed: I + G H singular)",
