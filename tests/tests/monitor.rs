@@ -150,6 +150,16 @@ fn monitor_follows_a_running_stack_in_json_and_in_the_terminal() {
     let name = unique_name("mon");
     let dir = scratch("mon");
     let mut stack = Stack::start(&name, &dir);
+    // The monitor gives a stack 5 s to publish; a loaded host may take
+    // longer to start one, which is not what this test is about.
+    assert!(
+        maglev_tests::wait_for(
+            || maglev_tests::status_value(&name, "t_s").is_some(),
+            Duration::from_secs(60)
+        ),
+        "the stack did not answer status within 60 s: {}",
+        stack.stderr()
+    );
 
     // (a) --json: one object per line, time going forward.
     let (lines, status, errors) = json_monitor(&name, 10);
