@@ -198,16 +198,25 @@ pub fn common_rows(a: &[u8], b: &[u8]) -> (usize, bool) {
 }
 
 /// Polls `cond` every 20 ms until it holds or `timeout` passes.
-pub fn wait_for(mut cond: impl FnMut() -> bool, timeout: Duration) -> bool {
+pub fn wait_for(cond: impl FnMut() -> bool, timeout: Duration) -> bool {
+    poll_every(Duration::from_millis(20), cond, timeout)
+}
+
+/// Polls `cond` every `every` until it holds or `timeout` passes.
+pub fn poll_every(every: Duration, mut cond: impl FnMut() -> bool, timeout: Duration) -> bool {
     let end = Instant::now() + timeout;
     while Instant::now() < end {
         if cond() {
             return true;
         }
-        std::thread::sleep(Duration::from_millis(20));
+        std::thread::sleep(every);
     }
     false
 }
+
+/// How often the tests ask a running stack for its status: each question
+/// is a process of its own, on the cores a real-time stack's loops run on.
+pub const STATUS_POLL: Duration = Duration::from_millis(100);
 
 /// Pid of `process` (e.g. "control-proc") of stack `name`.
 pub fn pid_of(name: &str, process: &str) -> u32 {
@@ -463,10 +472,18 @@ pub fn run_time(name: &str) -> Option<f64> {
 /// `ctl status --json` reports it, if the stack answers and the value is a
 /// number.
 pub fn status_value(name: &str, column: &str) -> Option<f64> {
+    status_values(name, &[column]).map(|v| v[0])
+}
+
+/// [`status_value`] of several columns from one `ctl status`.
+pub fn status_values(name: &str, columns: &[&str]) -> Option<Vec<f64>> {
     let out = supervisor(&["ctl", "--name", name, "status", "--json"]);
     if !out.status.success() {
         return None;
     }
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).ok()?;
-    v.get("values")?.get(column)?.as_f64()
+    columns
+        .iter()
+        .map(|c| v.get("values")?.get(*c)?.as_f64())
+        .collect()
 }

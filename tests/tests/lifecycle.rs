@@ -3,7 +3,8 @@
 //! stack remains and no child outlives it.
 
 use maglev_tests::{
-    assert_nothing_left, bin_dir, children_of, pid_of, unique_name, wait_exit, wait_for,
+    assert_nothing_left, bin_dir, children_of, pid_of, poll_every, unique_name, wait_exit,
+    wait_for, STATUS_POLL,
 };
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
@@ -34,14 +35,14 @@ fn wait_running(name: &str) {
         wait_for(|| children_of(name).len() == 3, Duration::from_secs(30)),
         "children did not start"
     );
-    let deadline = std::time::Instant::now() + Duration::from_secs(30);
-    while maglev_tests::status_value(name, "t_s").is_none() {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "{name} did not answer status within 30 s"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    assert!(
+        poll_every(
+            STATUS_POLL,
+            || maglev_tests::status_value(name, "t_s").is_some(),
+            Duration::from_secs(30)
+        ),
+        "{name} did not answer status within 30 s"
+    );
 }
 
 #[test]
@@ -152,24 +153,20 @@ fn realtime_with_fault(
     // for 1.2 s of the recording and three polls in a row with the mass
     // within 0.1 mm of its 6 mm setpoint, not for the wall: a cold start or
     // a stalled host may delay the first tick by a large part of a second.
-    // Polled every 100 ms: each poll is a process of its own on the cores
-    // the loops run on.
-    let deadline = std::time::Instant::now() + Duration::from_secs(20);
     let mut settled = 0;
-    while settled < 3 {
-        let t = maglev_tests::status_value(&name, "t_s").unwrap_or(0.0);
-        let gap = maglev_tests::status_value(&name, "gap_m").unwrap_or(f64::NAN);
-        settled = if t >= 1.2 && (gap - 0.006).abs() < 0.1e-3 {
-            settled + 1
-        } else {
-            0
-        };
-        assert!(
-            std::time::Instant::now() < deadline,
-            "the stack did not levitate at 6 mm after 1.2 s of rig time, within 20 s"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    assert!(
+        poll_every(
+            STATUS_POLL,
+            || {
+                let up = maglev_tests::status_values(&name, &["t_s", "gap_m"])
+                    .is_some_and(|v| v[0] >= 1.2 && (v[1] - 0.006).abs() < 0.1e-3);
+                settled = if up { settled + 1 } else { 0 };
+                settled == 3
+            },
+            Duration::from_secs(20)
+        ),
+        "the stack did not levitate at 6 mm after 1.2 s of rig time, within 20 s"
+    );
     fault(&name);
     let status = wait_exit(&mut sup, Duration::from_secs(30));
     let mut err = String::new();

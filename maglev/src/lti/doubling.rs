@@ -170,9 +170,7 @@ pub(crate) fn care_sda(
     symmetrize(&mut hk);
     let half = n / 2;
     for step in 0..MAX_STEPS {
-        // Each step in three parts, each split over two threads (the design
-        // machines have two cores; the Riccati equation of order 288 costs
-        // ~14.7 n³ flops a step, which this halves but for the LU).
+        // I + G H, its columns in two halves on the two threads.
         let mut m = eye.clone();
         {
             let (left, right) = m.as_mut().split_at_col_mut(half);
