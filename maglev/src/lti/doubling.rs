@@ -42,9 +42,20 @@ fn symmetrize(m: &mut Mat<f64>) {
     }
 }
 
-/// Runs `here` on this thread and `there` on a second one, when one can be
-/// started (else after `here`), and returns both results.
-fn both<A, B: Send>(here: impl FnOnce() -> A, there: impl FnOnce() -> B + Send) -> (A, B) {
+/// Order from which a doubling step splits its work over two threads: below
+/// it, starting a thread costs more than the half step it would take.
+const PARALLEL_MIN_ORDER: usize = 64;
+
+/// Runs `here` on this thread and `there` on a second one, when `parallel`
+/// and one can be started (else after `here`), and returns both results.
+fn both<A, B: Send>(
+    parallel: bool,
+    here: impl FnOnce() -> A,
+    there: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    if !parallel {
+        return (here(), there());
+    }
     let slot = std::sync::Mutex::new(Some(there));
     let take = || {
         slot.lock()
@@ -169,6 +180,7 @@ pub(crate) fn care_sda(
     symmetrize(&mut gk);
     symmetrize(&mut hk);
     let half = n / 2;
+    let parallel = n >= PARALLEL_MIN_ORDER;
     for step in 0..MAX_STEPS {
         // I + G H, its columns in two halves on the two threads.
         let mut m = eye.clone();
@@ -176,6 +188,7 @@ pub(crate) fn care_sda(
             let (left, right) = m.as_mut().split_at_col_mut(half);
             let (gr, hr) = (gk.as_ref(), hk.as_ref());
             both(
+                parallel,
                 || add_product(left, gr, hr.subcols(0, half)),
                 || add_product(right, gr, hr.subcols(half, n - half)),
             );
@@ -185,6 +198,7 @@ pub(crate) fn care_sda(
         // G and H symmetric); both updates are symmetric, so only their
         // lower halves are formed (half the flops), then mirrored.
         let ((y1, hn), gn) = both(
+            parallel,
             || {
                 let y1 = lu.solve(&e);
                 let mut hn = hk.clone();
@@ -203,6 +217,7 @@ pub(crate) fn care_sda(
             let (left, right) = en.as_mut().split_at_col_mut(half);
             let (er, yr) = (e.as_ref(), y1.as_ref());
             both(
+                parallel,
                 || add_product(left, er, yr.subcols(0, half)),
                 || add_product(right, er, yr.subcols(half, n - half)),
             );

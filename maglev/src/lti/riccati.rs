@@ -9,13 +9,14 @@
 //! plants (gains of 1e4, poles from 0.06 to 8000 rad/s) make the raw Schur
 //! solution lose digits that one or two Newton steps recover.
 //!
-//! From [`SDA_MIN_ORDER`] states on (the Hadamard design's 288), the
-//! structure-preserving doubling algorithm ([`super::doubling`]: LU
-//! factorisations and products only, on the symplectically scaled
-//! Hamiltonian) gives the first solution instead, polished by the same
-//! Newton steps (their Lyapunov equations by the squared Smith iteration)
-//! and held to the same residual and closed-loop checks; should it fail
-//! them, the Schur method runs as for a small equation.
+//! From [`SDA_MIN_ORDER`] states on (the bearing's 12-state shaped plants,
+//! the Hadamard design's 288), the structure-preserving doubling algorithm
+//! ([`super::doubling`]: LU factorisations and products only, on the
+//! symplectically scaled Hamiltonian) gives the first solution instead,
+//! polished by the same Newton steps (their Lyapunov equations by the
+//! squared Smith iteration from [`LYAPUNOV_DOUBLING_MIN_ORDER`] states) and
+//! held to the same residual and closed-loop checks; should it fail them,
+//! the Schur method runs as for a small equation.
 
 use nalgebra::DMatrix;
 
@@ -114,10 +115,19 @@ pub fn care_general(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> Res
     let mut best: Option<CareSolution> = None;
     let mut first_err: Option<LtiError> = None;
     if n >= SDA_MIN_ORDER {
-        match sda_solution(a, &g, &q).and_then(|x0| refine(a, &g, &q, x0, SDA_TARGET)) {
+        // Below the doubling order of the Lyapunov steps, Newton steps are
+        // cheap and the Schur method affordable: the solution is polished
+        // to the residual the Schur method reaches at these orders (1e-14
+        // to 1e-13 on the bearing's shaped plants), and taken only if it
+        // gets near it.
+        let (target, accept) = if n >= LYAPUNOV_DOUBLING_MIN_ORDER {
+            (SDA_TARGET, CARE_TOLERANCE)
+        } else {
+            (SMALL_SDA_TARGET, SDA_TARGET)
+        };
+        match sda_solution(a, &g, &q).and_then(|x0| refine(a, &g, &q, x0, target)) {
             Ok(sol) => {
-                // What the checks at the end accept.
-                if sol.residual <= CARE_TOLERANCE && sol.closed_loop_abscissa < 0.0 {
+                if sol.residual <= accept && sol.closed_loop_abscissa < 0.0 {
                     return Ok(sol);
                 }
             }
@@ -166,8 +176,17 @@ pub fn care_general(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> Res
 }
 
 /// Order from which [`care_general`] tries the doubling algorithm before the
-/// Schur method: below it the 2n×2n Schur form costs less than a millisecond.
-pub const SDA_MIN_ORDER: usize = 64;
+/// Schur method. At 12 states (the bearing's shaped plants) doubling and its
+/// Newton steps take about 0.17 ms, the Schur method 0.4–1 ms (its ordered
+/// complex Schur form, Newton steps, and at times the unbalanced retry);
+/// below 8 both are cheap, and the small rigs' equations keep the Schur
+/// method.
+pub const SDA_MIN_ORDER: usize = 8;
+
+/// Order from which the Newton steps solve their Lyapunov equations by the
+/// squared Smith iteration instead of Bartels–Stewart: below it the n×n
+/// Schur form is cheaper than the squarings a stiff spectrum needs.
+pub const LYAPUNOV_DOUBLING_MIN_ORDER: usize = 64;
 
 /// The doubling algorithm ([`doubling::care_sda`]) on the Hamiltonian
 /// scaled by an exact symplectic diagonal similarity `diag(D⁻¹, D)`
@@ -287,7 +306,7 @@ pub(crate) fn residual_matrix(
 /// iteration on large equations (an inexact correction still contracts the
 /// residual, and each step is checked), else by Bartels–Stewart.
 fn newton_lyapunov(f: &DMatrix<f64>, r: &DMatrix<f64>) -> Result<DMatrix<f64>> {
-    lyapunov_doubling_from(f, r, SDA_MIN_ORDER)
+    lyapunov_doubling_from(f, r, LYAPUNOV_DOUBLING_MIN_ORDER)
 }
 
 /// Relative residual below which a doubling solution is not polished: SDA
@@ -297,6 +316,7 @@ fn newton_lyapunov(f: &DMatrix<f64>, r: &DMatrix<f64>) -> Result<DMatrix<f64>> {
 const SDA_TARGET: f64 = 1e-11;
 /// Relative residual the Schur method's solutions are polished to.
 const SCHUR_TARGET: f64 = 1e-14;
+const SMALL_SDA_TARGET: f64 = 1e-12;
 
 /// Newton–Kleinman polishing until the relative residual is below `target`
 /// (or stops falling); keeps the best iterate.
