@@ -1,7 +1,11 @@
 //! H∞ norm by the Bruinsma–Steinbuch iteration: imaginary-axis eigenvalues
 //! of the Hamiltonian `H(γ)` mark the frequencies where `σ_max(G(jω)) = γ`;
 //! the midpoints of those intervals raise the lower bound until `H(γ)` has
-//! none left. Quadratic convergence, and never a frequency grid.
+//! none left. Quadratic convergence; the norm is certified by a Hamiltonian
+//! with no axis eigenvalue, never by a frequency grid. A coarse grid and
+//! Brent's search only seed the bound: a Hamiltonian's eigenvalues cost as
+//! much as fifty evaluations of the response, and a bound already at the
+//! peak leaves one Hamiltonian to solve instead of three or four.
 
 use nalgebra::DMatrix;
 
@@ -70,8 +74,11 @@ fn sigma_at(ev: &FreqEvaluator, w: f64) -> Result<f64> {
 }
 
 fn hinf_continuous(sys: &StateSpace) -> Result<HinfNorm> {
-    // Internal stability of the model as given, before any pruning.
-    let abscissa = sys.stability_abscissa()?;
+    // Internal stability of the model as given, before any pruning. Its
+    // poles (those of the pruned model and of the pruned states) also give
+    // the first frequencies to try.
+    let poles = sys.poles()?;
+    let abscissa = poles.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
     if abscissa.is_nan() || abscissa >= 0.0 {
         return Err(LtiError::Unstable {
             what: "system given to hinf_norm (its H∞ norm is infinite)".into(),
@@ -92,15 +99,22 @@ fn hinf_continuous(sys: &StateSpace) -> Result<HinfNorm> {
             peak_frequency: f64::INFINITY,
         });
     }
-    let poles = sys.poles()?;
     let (a, b, c, d) = (sys.a(), sys.b(), sys.c(), sys.d());
     let (m, p) = (sys.ninputs(), sys.noutputs());
 
     let fe = FreqEvaluator::new(sys);
-    // Initial lower bound: ω = 0, ∞, and near the most lightly damped poles
-    // (Bruinsma–Steinbuch's choice, widened to a few poles).
-    let mut gamma_lb = d_norm;
-    let mut w_peak = f64::INFINITY;
+    // Initial lower bound: ω = ∞ (the feed-through), raised below.
+    let mut best = Peak {
+        gain: d_norm,
+        frequency: f64::INFINITY,
+    };
+    // Each Hamiltonian costs as much as fifty evaluations of the response:
+    // the bound is first raised as far as evaluations take it, so that the
+    // Hamiltonian at the bound usually has no axis eigenvalue left and one or
+    // two of them settle the norm. The points: ω = 0, the most lightly
+    // damped poles (Bruinsma–Steinbuch's choice, widened to a few poles),
+    // and a logarithmic grid a decade beyond the poles on either side; then
+    // the two highest local maxima among them are climbed to their peaks.
     let mut by_damping: Vec<&C64> = poles.iter().filter(|z| z.im > 0.0).collect();
     by_damping.sort_by(|x, y| {
         (-x.re / x.norm())
@@ -112,76 +126,226 @@ fn hinf_continuous(sys: &StateSpace) -> Result<HinfNorm> {
         cands.push(z.norm());
         cands.push(z.im);
     }
-    if let Some(z) = poles.iter().max_by(|x, y| {
-        x.norm()
-            .partial_cmp(&y.norm())
-            .unwrap_or(std::cmp::Ordering::Equal)
-    }) {
-        cands.push(z.norm());
-    }
-    for w in cands {
-        let s = sigma_at(&fe, w)?;
-        if s > gamma_lb {
-            gamma_lb = s;
-            w_peak = w;
+    let moduli = poles.iter().map(|z| z.norm()).filter(|r| *r > 0.0);
+    let (lo, hi) = moduli.fold((f64::INFINITY, 0.0_f64), |(lo, hi), r| {
+        (lo.min(r), hi.max(r))
+    });
+    if lo.is_finite() && hi.is_finite() {
+        cands.push(hi);
+        let (l0, l1) = ((0.1 * lo).log10(), (10.0 * hi).log10());
+        let points = ((l1 - l0) * GRID_PER_DECADE).ceil().clamp(1.0, 400.0) as usize;
+        for k in 0..=points {
+            cands.push(10f64.powf(l0 + (l1 - l0) * k as f64 / points as f64));
         }
     }
-    if gamma_lb == 0.0 {
+    cands.sort_by(|x, y| x.partial_cmp(y).unwrap_or(std::cmp::Ordering::Equal));
+    cands.dedup();
+    let mut gains = Vec::with_capacity(cands.len());
+    for &w in &cands {
+        let g = sigma_at(&fe, w)?;
+        best.raise(w, g);
+        gains.push(g);
+    }
+    if best.gain == 0.0 {
         return Ok(HinfNorm {
             norm: 0.0,
             peak_frequency: 0.0,
         });
     }
+    let mut maxima: Vec<usize> = (1..cands.len())
+        .filter(|&i| gains[i] >= gains[i - 1] && gains.get(i + 1).is_none_or(|g| gains[i] >= *g))
+        .collect();
+    maxima.sort_by(|&x, &y| {
+        gains[y]
+            .partial_cmp(&gains[x])
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    for &i in maxima.iter().take(2) {
+        let left = if cands[i - 1] > 0.0 {
+            cands[i - 1]
+        } else {
+            cands[i] / 1.02
+        };
+        let right = cands.get(i + 1).copied().unwrap_or(cands[i] * 1.02);
+        polish_peak(&fe, &mut best, left, right)?;
+    }
 
     for _iter in 0..60 {
-        let gamma = (1.0 + 2.0 * HINF_TOLERANCE) * gamma_lb;
+        let gamma = (1.0 + 2.0 * HINF_TOLERANCE) * best.gain;
         let ws = imaginary_frequencies(a, b, c, d, gamma, m, p)?;
         if ws.is_empty() {
             break;
         }
-        let mut probe: Vec<f64> = Vec::new();
+        // Midpoints of consecutive crossings (with the bracket each lies
+        // in), and for a lone crossing the crossing and half of it.
+        let mut probe: Vec<(f64, f64, f64)> = Vec::new();
         if ws.len() == 1 {
-            probe.push(ws[0]);
-            probe.push(0.5 * ws[0]);
+            probe.push((ws[0], ws[0] / 1.02, ws[0] * 1.02));
+            probe.push((0.5 * ws[0], 0.0, ws[0]));
         }
         for pair in ws.windows(2) {
-            probe.push(0.5 * (pair[0] + pair[1]));
+            probe.push((0.5 * (pair[0] + pair[1]), pair[0], pair[1]));
         }
-        let mut improved = false;
-        for w in probe {
-            let s = sigma_at(&fe, w)?;
-            if s > gamma_lb * (1.0 + 0.5 * HINF_TOLERANCE) {
-                improved = true;
+        let before = best.gain;
+        let mut bracket = None;
+        for (w, left, right) in probe {
+            let g = sigma_at(&fe, w)?;
+            if g > best.gain {
+                bracket = Some((left, right));
             }
-            if s > gamma_lb {
-                gamma_lb = s;
-                w_peak = w;
-            }
+            best.raise(w, g);
         }
-        if !improved {
+        if best.gain <= before * (1.0 + 0.5 * HINF_TOLERANCE) {
             // Only spurious axis eigenvalues left (rounding near the peak).
             break;
         }
-    }
-    if w_peak.is_finite() && w_peak > 0.0 {
-        let (w, g) = polish_peak(&fe, w_peak, gamma_lb)?;
-        if g > gamma_lb {
-            gamma_lb = g;
-            w_peak = w;
+        if let Some((left, right)) = bracket {
+            let left = if left > 0.0 {
+                left
+            } else {
+                best.frequency / 1.02
+            };
+            polish_peak(&fe, &mut best, left, right)?;
         }
     }
     Ok(HinfNorm {
-        norm: gamma_lb,
-        peak_frequency: w_peak,
+        norm: best.gain,
+        peak_frequency: best.frequency,
     })
 }
 
-/// Golden-section search of `σ_max(G(jω))` on `[w/1.02, 1.02 w]` (log
-/// scale): guards the last digits against an axis eigenvalue lost to
-/// rounding in the final iterations.
-fn polish_peak(fe: &FreqEvaluator, w: f64, g: f64) -> Result<(f64, f64)> {
-    let (t, best) = golden_max_log(w / 1.02, w * 1.02, 1e-12, &|w| sigma_at(fe, w))?;
-    Ok(if best > g { (t, best) } else { (w, g) })
+/// The largest gain found so far and where.
+#[derive(Debug, Clone, Copy)]
+struct Peak {
+    gain: f64,
+    frequency: f64,
+}
+
+impl Peak {
+    fn raise(&mut self, frequency: f64, gain: f64) {
+        if gain > self.gain {
+            *self = Peak { gain, frequency };
+        }
+    }
+}
+
+/// Bracket, in `ln ω`, to which [`polish_peak`] climbs: a peak of damping
+/// ζ has `σ(ω)/σ* ≈ 1 − (Δ ln ω)²/(2ζ²)`, so for ζ ≥ 0.01 the gain is
+/// then within 1e-10 of the local peak, inside the Hamiltonian test's
+/// tolerance.
+const POLISH_BRACKET: f64 = 1e-7;
+
+/// Relative change of the gain at which [`polish_peak`] stops early: a
+/// tenth of the Hamiltonian test's tolerance, reached in a few steps on the
+/// flat peaks of normalised-coprime loops.
+const POLISH_VALUE: f64 = 0.1 * HINF_TOLERANCE;
+
+/// Points a decade of the first frequency grid of [`hinf_norm`] has.
+const GRID_PER_DECADE: f64 = 8.0;
+
+/// Brent's search of `σ_max(G(jω))` on `[left, right]` (log scale),
+/// raising `best` to the peak found.
+fn polish_peak(fe: &FreqEvaluator, best: &mut Peak, left: f64, right: f64) -> Result<()> {
+    if !(left.is_finite() && left > 0.0 && right.is_finite() && right > left) {
+        return Ok(());
+    }
+    let (t, g) = brent_max_log(left, right, POLISH_BRACKET, POLISH_VALUE, &|w| {
+        sigma_at(fe, w)
+    })?;
+    best.raise(t, g);
+    Ok(())
+}
+
+/// The maximum of `f` on `[lo, hi]` by Brent's method in `ln ω`: parabolic
+/// steps through the three best points, golden-section steps where a
+/// parabola would leave the bracket or not shrink it, until the bracket is
+/// within `tol` (in `ln ω`) of the best point, or a parabolic step changes
+/// the value by at most `value_tol` relative (100 evaluations at most).
+/// Near a smooth peak it needs about a fifth of the golden search's
+/// evaluations. Returns `(ω, f(ω))` of the best point evaluated.
+pub(crate) fn brent_max_log(
+    lo: f64,
+    hi: f64,
+    tol: f64,
+    value_tol: f64,
+    f: &dyn Fn(f64) -> Result<f64>,
+) -> Result<(f64, f64)> {
+    const CGOLD: f64 = 0.381_966_011_250_105_1;
+    let g = |x: f64| f(x.exp()).map(|v| -v);
+    let (mut a, mut b) = (lo.ln(), hi.ln());
+    let mut x = a + CGOLD * (b - a);
+    let (mut w, mut v) = (x, x);
+    let mut fx = g(x)?;
+    let (mut fw, mut fv) = (fx, fx);
+    // `e`: the step before last; `d`: the last step.
+    let (mut d, mut e) = (0.0_f64, 0.0_f64);
+    for _ in 0..100 {
+        let xm = 0.5 * (a + b);
+        let tol2 = 2.0 * tol;
+        if (x - xm).abs() <= tol2 - 0.5 * (b - a) {
+            break;
+        }
+        let mut golden = true;
+        if e.abs() > tol {
+            let r = (x - w) * (fx - fv);
+            let mut q = (x - v) * (fx - fw);
+            let mut p = (x - v) * q - (x - w) * r;
+            q = 2.0 * (q - r);
+            if q > 0.0 {
+                p = -p;
+            }
+            q = q.abs();
+            let e_before = e;
+            e = d;
+            if p.abs() < (0.5 * q * e_before).abs() && p > q * (a - x) && p < q * (b - x) {
+                d = p / q;
+                let u = x + d;
+                if u - a < tol2 || b - u < tol2 {
+                    d = tol.copysign(xm - x);
+                }
+                golden = false;
+            }
+        }
+        if golden {
+            e = if x >= xm { a - x } else { b - x };
+            d = CGOLD * e;
+        }
+        let u = if d.abs() >= tol {
+            x + d
+        } else {
+            x + tol.copysign(d)
+        };
+        let fu = g(u)?;
+        // A parabolic step lands near the peak of a smooth bracket: when it
+        // moves the value by less than `value_tol`, so would the next ones.
+        let settled = !golden && (fu - fx).abs() <= value_tol * fx.abs();
+        if fu <= fx {
+            if u >= x {
+                a = x;
+            } else {
+                b = x;
+            }
+            (v, fv) = (w, fw);
+            (w, fw) = (x, fx);
+            (x, fx) = (u, fu);
+        } else {
+            if u < x {
+                a = u;
+            } else {
+                b = u;
+            }
+            if fu <= fw || w == x {
+                (v, fv) = (w, fw);
+                (w, fw) = (u, fu);
+            } else if fu <= fv || v == x || v == w {
+                (v, fv) = (u, fu);
+            }
+        }
+        if settled {
+            break;
+        }
+    }
+    Ok((x.exp(), -fx))
 }
 
 /// The maximum of a unimodal `f` on `[lo, hi]` by golden-section search in
@@ -263,4 +427,53 @@ fn imaginary_frequencies(
     ws.sort_by(|x, y| x.partial_cmp(y).unwrap_or(std::cmp::Ordering::Equal));
     ws.dedup_by(|x, y| (*x - *y).abs() <= 1e-12 * x.abs().max(y.abs()));
     Ok(ws)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::cell::Cell;
+
+    /// A smooth peak of `1/(1 + k (ln ω − ln ω*)²)` at ω* = 3.
+    fn peak(k: f64, calls: &Cell<usize>) -> impl Fn(f64) -> Result<f64> + '_ {
+        move |w: f64| {
+            calls.set(calls.get() + 1);
+            let x = w.ln() - 3f64.ln();
+            Ok(1.0 / (1.0 + k * x * x))
+        }
+    }
+
+    #[test]
+    fn brent_finds_a_smooth_peak_in_fewer_steps_than_golden_section() {
+        for k in [1.0, 1e4] {
+            let calls = Cell::new(0);
+            let f = peak(k, &calls);
+            let (w, v) = brent_max_log(2.0, 4.5, 1e-9, 0.0, &f).unwrap();
+            assert!((w / 3.0 - 1.0).abs() < 1e-7, "k {k}: peak at {w}");
+            assert!(1.0 - v < 1e-12, "k {k}: value {v}");
+            let brent = calls.get();
+            calls.set(0);
+            golden_max_log(2.0, 4.5, 1e-9, &f).unwrap();
+            assert!(
+                brent < calls.get(),
+                "k {k}: brent {brent}, golden {}",
+                calls.get()
+            );
+        }
+    }
+
+    #[test]
+    fn brent_stops_on_a_settled_value_and_keeps_to_the_bracket() {
+        let calls = Cell::new(0);
+        let (w, v) = brent_max_log(2.0, 4.5, 1e-9, 1e-11, &peak(1.0, &calls)).unwrap();
+        assert!(
+            1.0 - v < 1e-10 && calls.get() < 15,
+            "{v} after {}",
+            calls.get()
+        );
+        assert!((2.0..=4.5).contains(&w));
+        // A peak beyond the bracket: the best point is at its upper end.
+        let (w, _) = brent_max_log(1.0, 2.0, 1e-9, 0.0, &peak(1.0, &calls)).unwrap();
+        assert!((w / 2.0 - 1.0).abs() < 1e-6, "{w}");
+    }
 }

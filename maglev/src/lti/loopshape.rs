@@ -242,10 +242,12 @@ pub fn closed_loop_poles_positive(p: &StateSpace, k: &StateSpace) -> Result<Vec<
 /// internally stable (the usual definition).
 pub fn ncf_margin(p: &StateSpace, k: &StateSpace) -> Result<f64> {
     let cl = four_block_positive(p, k)?;
-    if !cl.is_stable()? {
-        return Ok(0.0);
+    // hinf_norm checks the loop's stability from the poles it needs anyway.
+    match hinf_norm(&cl) {
+        Ok(h) => Ok(1.0 / h.norm),
+        Err(LtiError::Unstable { .. }) => Ok(0.0),
+        Err(e) => Err(e),
     }
-    Ok(1.0 / hinf_norm(&cl)?.norm)
 }
 
 /// How `γ` is chosen for a channel.
