@@ -527,3 +527,14 @@ impl<T: BusPayload> Rx<T> {
         self.topic
     }
 }
+
+/// Lets iceoryx2 itself say only errors (`IOX2_LOG_LEVEL` still
+/// overrides). Its warnings are about what this stack does on purpose: a
+/// stack's files removed under a live node when the stack stops, and the
+/// clean-up of a dead node caught half created or half torn down (the
+/// nodes clean up after dead ones as they start and stop), for which it
+/// falls back to its default config and warns that no config file was
+/// loaded. Every process of the stack calls it first.
+pub fn quiet_iceoryx2() {
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+}

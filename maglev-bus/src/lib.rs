@@ -19,7 +19,7 @@ pub mod stack;
 pub mod stats;
 pub mod wire;
 
-pub use bus::{poll_until, BusNode, Rx, Topic, Tx, Wake};
+pub use bus::{poll_until, quiet_iceoryx2, BusNode, Rx, Topic, Tx, Wake};
 pub use clock::{monotonic_ns, sleep_until_ns, FixedRate, Slept, Tick};
 pub use error::BusError;
 pub use rt::{apply_rt, RtMode};

@@ -29,6 +29,7 @@ impl Role {
 /// A child's `main`: parses its command line, runs its role, and on error
 /// prints the whole cause chain and exits with 1.
 pub fn main(role: Role) -> ! {
+    maglev_bus::quiet_iceoryx2();
     let args = ChildArgs::parse();
     match run(role, &args) {
         Ok(()) => std::process::exit(0),

@@ -44,9 +44,11 @@ fn filter(verbose: u8, quiet: bool) -> EnvFilter {
     }
 }
 
-/// Sets the process's subscriber (once; a second call changes nothing)
-/// and, with `-q`, turns the progress bars and the status line off.
+/// Sets the process's subscriber (once; a second call changes nothing),
+/// quiets iceoryx2's own warnings ([`maglev_bus::quiet_iceoryx2`]) and,
+/// with `-q`, turns the progress bars and the status line off.
 pub fn init(verbose: u8, quiet: bool) {
+    maglev_bus::quiet_iceoryx2();
     crate::progress::set_quiet(quiet);
     let _ = tracing::subscriber::set_global_default(subscriber(filter(verbose, quiet), Stderr));
 }

@@ -191,14 +191,6 @@ pub(crate) fn stack_alive(stack: &StackName) -> bool {
     alive
 }
 
-/// iceoryx2 warns when a stack's files vanish under a live node, which is
-/// what happens to a monitor when its stack stops (the supervisor removes
-/// every file of the stack): expected here, and it would garble the UI.
-/// `IOX2_LOG_LEVEL` still overrides.
-pub(crate) fn quiet_iceoryx2() {
-    set_log_level_from_env_or(LogLevel::Error);
-}
-
 /// A monitor's attachment to a stack.
 pub(crate) struct Attached {
     pub(crate) rx: Rx<Telemetry>,
@@ -268,7 +260,7 @@ pub(crate) fn attach_as(
 /// Fails when no telemetry arrived for [`NO_TELEMETRY_TIMEOUT`].
 pub fn run_json(name: &str, duration: Option<Duration>) -> anyhow::Result<()> {
     maglev_bus::install_shutdown_handler()?;
-    quiet_iceoryx2();
+    maglev_bus::quiet_iceoryx2();
     let start = Instant::now();
     let Some(mut mon) = attach(name, start + NO_TELEMETRY_TIMEOUT)? else {
         return Ok(());
@@ -860,7 +852,7 @@ pub fn run_tui(
     control: Option<&mut dyn FnMut(ControlKey) -> anyhow::Result<String>>,
 ) -> anyhow::Result<()> {
     maglev_bus::install_shutdown_handler()?;
-    quiet_iceoryx2();
+    maglev_bus::quiet_iceoryx2();
     let start = Instant::now();
     // Attach before taking over the terminal, so that an error reads plainly.
     let Some(mut mon) = attach(name, start + NO_TELEMETRY_TIMEOUT)? else {

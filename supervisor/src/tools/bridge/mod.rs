@@ -20,7 +20,7 @@ pub mod server;
 pub mod topics;
 pub mod zenoh;
 
-use crate::monitor::{attach_as, quiet_iceoryx2, stack_alive, NO_TELEMETRY_TIMEOUT};
+use crate::monitor::{attach_as, stack_alive, NO_TELEMETRY_TIMEOUT};
 use anyhow::Context;
 use maglev_bus::samples::Telemetry;
 use maglev_bus::Wake;
@@ -143,7 +143,7 @@ impl BridgeArgs {
 /// or SIGTERM/SIGINT (both exit 0).
 pub fn run(args: &BridgeArgs) -> anyhow::Result<()> {
     maglev_bus::install_shutdown_handler()?;
-    quiet_iceoryx2();
+    maglev_bus::quiet_iceoryx2();
     let mut transports: Vec<Box<dyn Transport>> = Vec::new();
     if let Some(addr) = args.foxglove {
         transports.push(Box::new(server::FoxgloveServer::bind(addr)?));
