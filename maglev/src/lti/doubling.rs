@@ -86,6 +86,23 @@ fn add_product(dst: faer::MatMut<'_, f64>, lhs: faer::MatRef<'_, f64>, rhs: faer
     faer::linalg::matmul::matmul(dst, Accum::Add, lhs, rhs, 1.0, Par::Seq);
 }
 
+/// [`add_product`] by the two halves of `dst`'s columns, on two threads
+/// when `parallel`.
+fn add_product_by_halves(
+    dst: &mut Mat<f64>,
+    lhs: faer::MatRef<'_, f64>,
+    rhs: faer::MatRef<'_, f64>,
+    parallel: bool,
+) {
+    let (n, half) = (rhs.ncols(), rhs.ncols() / 2);
+    let (left, right) = dst.as_mut().split_at_col_mut(half);
+    both(
+        parallel,
+        || add_product(left, lhs, rhs.subcols(0, half)),
+        || add_product(right, lhs, rhs.subcols(half, n - half)),
+    );
+}
+
 /// `dst ← dst + lhs · rhs` where the sum is known to be symmetric: the
 /// lower half is computed, the upper half copied from it.
 fn add_lower_product(dst: &mut Mat<f64>, lhs: faer::MatRef<'_, f64>, rhs: faer::MatRef<'_, f64>) {
@@ -179,20 +196,11 @@ pub(crate) fn care_sda(
     let mut hk = Scale(2.0 * p) * (&wi * (&q * &api));
     symmetrize(&mut gk);
     symmetrize(&mut hk);
-    let half = n / 2;
     let parallel = n >= PARALLEL_MIN_ORDER;
     for step in 0..MAX_STEPS {
-        // I + G H, its columns in two halves on the two threads.
+        // I + G H.
         let mut m = eye.clone();
-        {
-            let (left, right) = m.as_mut().split_at_col_mut(half);
-            let (gr, hr) = (gk.as_ref(), hk.as_ref());
-            both(
-                parallel,
-                || add_product(left, gr, hr.subcols(0, half)),
-                || add_product(right, gr, hr.subcols(half, n - half)),
-            );
-        }
+        add_product_by_halves(&mut m, gk.as_ref(), hk.as_ref(), parallel);
         let lu = m.partial_piv_lu();
         // Eᵀ H (I + G H)⁻¹ E as Eᵀ (H Y₁) (H (I + G H)⁻¹ = (I + H G)⁻¹ H,
         // G and H symmetric); both updates are symmetric, so only their
@@ -213,15 +221,7 @@ pub(crate) fn care_sda(
             },
         );
         let mut en = Mat::<f64>::zeros(n, n);
-        {
-            let (left, right) = en.as_mut().split_at_col_mut(half);
-            let (er, yr) = (e.as_ref(), y1.as_ref());
-            both(
-                parallel,
-                || add_product(left, er, yr.subcols(0, half)),
-                || add_product(right, er, yr.subcols(half, n - half)),
-            );
-        }
+        add_product_by_halves(&mut en, e.as_ref(), y1.as_ref(), parallel);
         if !(finite(&hn) && finite(&gn) && finite(&en)) {
             return Err(not_converged(
                 "structure-preserving doubling (a step overflowed: I + G H singular)",

@@ -97,7 +97,7 @@ use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};
 
-use super::hinf::golden_max_log;
+use super::hinf::{golden_max_log, local_maxima_by_height};
 use super::linalg::{self, C64};
 use super::loopshape::{ncf_margin, shape_plant};
 use super::reduce::{balanced_truncation, Balancer};
@@ -1022,16 +1022,7 @@ fn grid_peak(
     let ws = log_grid(w_lo, w_hi, points);
     let points = ws.len();
     let vals: Vec<f64> = ws.iter().map(|w| value(*w)).collect::<Result<_>>()?;
-    let mut maxima: Vec<usize> = (0..points)
-        .filter(|&i| {
-            (i == 0 || vals[i] >= vals[i - 1]) && (i + 1 == points || vals[i] >= vals[i + 1])
-        })
-        .collect();
-    maxima.sort_by(|&a, &b| {
-        vals[b]
-            .partial_cmp(&vals[a])
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
+    let maxima = local_maxima_by_height(&vals);
     let mut best = (f64::NEG_INFINITY, 0.0);
     for &i in maxima.iter().take(3) {
         let lo = ws[i.saturating_sub(1)];

@@ -9,6 +9,7 @@
 
 use nalgebra::DMatrix;
 
+use super::hadamard::log_grid;
 use super::linalg::{self, C64};
 use super::ss::{FreqEvaluator, StateSpace};
 use super::{LtiError, Result};
@@ -132,11 +133,10 @@ fn hinf_continuous(sys: &StateSpace) -> Result<HinfNorm> {
     });
     if lo.is_finite() && hi.is_finite() {
         cands.push(hi);
-        let (l0, l1) = ((0.1 * lo).log10(), (10.0 * hi).log10());
-        let points = ((l1 - l0) * GRID_PER_DECADE).ceil().clamp(1.0, 400.0) as usize;
-        for k in 0..=points {
-            cands.push(10f64.powf(l0 + (l1 - l0) * k as f64 / points as f64));
-        }
+        let (w_lo, w_hi) = (0.1 * lo, 10.0 * hi);
+        let decades = (w_hi / w_lo).log10();
+        let points = (decades * GRID_PER_DECADE).ceil().clamp(1.0, 400.0) as usize + 1;
+        cands.extend(log_grid(w_lo, w_hi, points));
     }
     cands.sort_by(|x, y| x.partial_cmp(y).unwrap_or(std::cmp::Ordering::Equal));
     cands.dedup();
@@ -152,22 +152,11 @@ fn hinf_continuous(sys: &StateSpace) -> Result<HinfNorm> {
             peak_frequency: 0.0,
         });
     }
-    let mut maxima: Vec<usize> = (1..cands.len())
-        .filter(|&i| gains[i] >= gains[i - 1] && gains.get(i + 1).is_none_or(|g| gains[i] >= *g))
-        .collect();
-    maxima.sort_by(|&x, &y| {
-        gains[y]
-            .partial_cmp(&gains[x])
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
-    for &i in maxima.iter().take(2) {
-        let left = if cands[i - 1] > 0.0 {
-            cands[i - 1]
-        } else {
-            cands[i] / 1.02
-        };
+    // ω = 0 (the first point) cannot be climbed on a log scale.
+    let maxima = local_maxima_by_height(&gains);
+    for &i in maxima.iter().filter(|&&i| cands[i] > 0.0).take(2) {
         let right = cands.get(i + 1).copied().unwrap_or(cands[i] * 1.02);
-        polish_peak(&fe, &mut best, left, right)?;
+        polish_peak(&fe, &mut best, cands[i], cands[i - 1], right)?;
     }
 
     for _iter in 0..60 {
@@ -200,12 +189,8 @@ fn hinf_continuous(sys: &StateSpace) -> Result<HinfNorm> {
             break;
         }
         if let Some((left, right)) = bracket {
-            let left = if left > 0.0 {
-                left
-            } else {
-                best.frequency / 1.02
-            };
-            polish_peak(&fe, &mut best, left, right)?;
+            let centre = best.frequency;
+            polish_peak(&fe, &mut best, centre, left, right)?;
         }
     }
     Ok(HinfNorm {
@@ -244,8 +229,16 @@ const POLISH_VALUE: f64 = 0.1 * HINF_TOLERANCE;
 const GRID_PER_DECADE: f64 = 8.0;
 
 /// Brent's search of `σ_max(G(jω))` on `[left, right]` (log scale),
-/// raising `best` to the peak found.
-fn polish_peak(fe: &FreqEvaluator, best: &mut Peak, left: f64, right: f64) -> Result<()> {
+/// raising `best` to the peak found; a `left` of 0 stands for
+/// `centre / 1.02`.
+fn polish_peak(
+    fe: &FreqEvaluator,
+    best: &mut Peak,
+    centre: f64,
+    left: f64,
+    right: f64,
+) -> Result<()> {
+    let left = if left > 0.0 { left } else { centre / 1.02 };
     if !(left.is_finite() && left > 0.0 && right.is_finite() && right > left) {
         return Ok(());
     }
@@ -346,6 +339,21 @@ pub(crate) fn brent_max_log(
         }
     }
     Ok((x.exp(), -fx))
+}
+
+/// Indices of the local maxima of `vals` (sampled on a grid; an end counts
+/// when it is not below its one neighbour), highest first.
+pub(crate) fn local_maxima_by_height(vals: &[f64]) -> Vec<usize> {
+    let n = vals.len();
+    let mut maxima: Vec<usize> = (0..n)
+        .filter(|&i| (i == 0 || vals[i] >= vals[i - 1]) && (i + 1 == n || vals[i] >= vals[i + 1]))
+        .collect();
+    maxima.sort_by(|&a, &b| {
+        vals[b]
+            .partial_cmp(&vals[a])
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    maxima
 }
 
 /// The maximum of a unimodal `f` on `[lo, hi]` by golden-section search in

@@ -316,6 +316,8 @@ fn newton_lyapunov(f: &DMatrix<f64>, r: &DMatrix<f64>) -> Result<DMatrix<f64>> {
 const SDA_TARGET: f64 = 1e-11;
 /// Relative residual the Schur method's solutions are polished to.
 const SCHUR_TARGET: f64 = 1e-14;
+/// Relative residual a doubling solution below
+/// [`LYAPUNOV_DOUBLING_MIN_ORDER`] states is polished to.
 const SMALL_SDA_TARGET: f64 = 1e-12;
 
 /// Newton–Kleinman polishing until the relative residual is below `target`
