@@ -260,7 +260,6 @@ pub(crate) fn attach_as(
 /// Fails when no telemetry arrived for [`NO_TELEMETRY_TIMEOUT`].
 pub fn run_json(name: &str, duration: Option<Duration>) -> anyhow::Result<()> {
     maglev_bus::install_shutdown_handler()?;
-    maglev_bus::quiet_iceoryx2();
     let start = Instant::now();
     let Some(mut mon) = attach(name, start + NO_TELEMETRY_TIMEOUT)? else {
         return Ok(());
@@ -852,7 +851,6 @@ pub fn run_tui(
     control: Option<&mut dyn FnMut(ControlKey) -> anyhow::Result<String>>,
 ) -> anyhow::Result<()> {
     maglev_bus::install_shutdown_handler()?;
-    maglev_bus::quiet_iceoryx2();
     let start = Instant::now();
     // Attach before taking over the terminal, so that an error reads plainly.
     let Some(mut mon) = attach(name, start + NO_TELEMETRY_TIMEOUT)? else {

@@ -143,7 +143,6 @@ impl BridgeArgs {
 /// or SIGTERM/SIGINT (both exit 0).
 pub fn run(args: &BridgeArgs) -> anyhow::Result<()> {
     maglev_bus::install_shutdown_handler()?;
-    maglev_bus::quiet_iceoryx2();
     let mut transports: Vec<Box<dyn Transport>> = Vec::new();
     if let Some(addr) = args.foxglove {
         transports.push(Box::new(server::FoxgloveServer::bind(addr)?));
