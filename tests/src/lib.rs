@@ -475,6 +475,17 @@ pub fn status_value(name: &str, column: &str) -> Option<f64> {
     status_values(name, &[column]).map(|v| v[0])
 }
 
+/// Waits, asking every [`STATUS_POLL`], until the stack has recorded rows
+/// up to rig time `t_s` (`0.0`: until it answers `ctl status` at all);
+/// false after `timeout`.
+pub fn wait_rig_time(name: &str, t_s: f64, timeout: Duration) -> bool {
+    poll_every(
+        STATUS_POLL,
+        || status_value(name, "t_s").is_some_and(|t| t >= t_s),
+        timeout,
+    )
+}
+
 /// [`status_value`] of several columns from one `ctl status`.
 pub fn status_values(name: &str, columns: &[&str]) -> Option<Vec<f64>> {
     let out = supervisor(&["ctl", "--name", name, "status", "--json"]);

@@ -261,11 +261,7 @@ fn rig_time(name: &str) -> Option<f64> {
 /// Waits until the stack has recorded rows up to rig time `t_s`.
 fn wait_rig_time(name: &str, t_s: f64) {
     assert!(
-        maglev_tests::poll_every(
-            maglev_tests::STATUS_POLL,
-            || rig_time(name).is_some_and(|t| t >= t_s),
-            Duration::from_secs(120)
-        ),
+        maglev_tests::wait_rig_time(name, t_s, Duration::from_secs(120)),
         "{name}: the recording did not reach {t_s} s"
     );
 }

@@ -36,11 +36,7 @@ fn wait_running(name: &str) {
         "children did not start"
     );
     assert!(
-        poll_every(
-            STATUS_POLL,
-            || maglev_tests::status_value(name, "t_s").is_some(),
-            Duration::from_secs(30)
-        ),
+        maglev_tests::wait_rig_time(name, 0.0, Duration::from_secs(30)),
         "{name} did not answer status within 30 s"
     );
 }

@@ -153,10 +153,7 @@ fn monitor_follows_a_running_stack_in_json_and_in_the_terminal() {
     // The monitor gives a stack 5 s to publish; a loaded host may take
     // longer to start one, which is not what this test is about.
     assert!(
-        wait_for(
-            || maglev_tests::status_value(&name, "t_s").is_some(),
-            Duration::from_secs(60)
-        ),
+        maglev_tests::wait_rig_time(&name, 0.0, Duration::from_secs(60)),
         "the stack did not answer status within 60 s: {}",
         stack.stderr()
     );
