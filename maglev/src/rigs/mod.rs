@@ -45,7 +45,7 @@ pub struct Drive {
 
 /// What every sample that crosses a process boundary is: fixed size,
 /// `Copy`, `#[repr(C)]` and numbered.
-pub trait Sample: Debug + Copy + Default + ZeroCopySend + 'static {
+pub trait Sample: Debug + Copy + Default + Send + Sync + ZeroCopySend + 'static {
     /// Sequence number: the tick it belongs to (a command: the measurement
     /// it answers).
     fn seq(&self) -> u64;
@@ -203,7 +203,7 @@ pub struct Tracking {
 
 /// A rig kind: what the runtime needs to run it in processes, in either
 /// clock, and what the supervisor records, shows and accepts of it.
-pub trait Rig: Clone + Debug + Send + 'static {
+pub trait Rig: Clone + Debug + Send + Sync + 'static {
     const KIND: RigKind;
     const TOPICS: Topics;
     const SENSOR_CLOCK: SensorClock;
@@ -225,7 +225,7 @@ pub trait Rig: Clone + Debug + Send + 'static {
     type Command: Sample;
     /// Run-time parameters of the controller ([`NoParam`] if none).
     type Param: Sample;
-    type Plant: Plant<Self>;
+    type Plant: Plant<Self> + Send;
     type Sensors: Sensors<Self>;
     type Controller: Controller<Self>;
 
@@ -313,6 +313,14 @@ pub trait Plant<R: Rig> {
     fn state(&mut self, seq: u64, t: &PlantTick, drive: &Drive, now_ns: u64) -> R::State;
     /// Integrates to the next tick.
     fn advance(&mut self, drive: &Drive);
+    /// Whether a command received at the start of tick `k` can act before
+    /// tick `k + 1`. Between such ticks receiving only replaces the newest
+    /// command, so a loop may hand over just the newest one (the
+    /// suspension's chopper reads it only when it latches). Every tick
+    /// unless a plant says otherwise.
+    fn reads_command_at(&self, _k: u64) -> bool {
+        true
+    }
 }
 
 /// The sensors: one reading of a state.

@@ -684,12 +684,24 @@ pub fn run_observed<R: Rig>(
     Ok(summary)
 }
 
+/// How [`sim_loop`] runs the rig's parts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SimThreads {
+    /// All on the calling thread: for many runs side by side (a sweep).
+    One,
+    /// The plant on a second thread where that pays: where it reads few
+    /// of the commands (the suspension's chopper latches one in ten) and
+    /// the process has a second core.
+    PlantAhead,
+}
+
 /// Steps `plan`'s rig in this process, as `--clock sim` does, with the
 /// run's drive, handing each tick's number and samples to `each`; ends
 /// after the run's ticks or at Ctrl-C/SIGTERM. Returns the ticks run and
 /// what the controller had to say at the end.
 pub fn sim_loop<R: Rig>(
     plan: &RunPlan<R>,
+    threads: SimThreads,
     mut each: impl FnMut(u64, &TickSamples<R>),
 ) -> anyhow::Result<(u64, Option<String>)> {
     let choice = ControllerChoice {
@@ -697,17 +709,31 @@ pub fn sim_loop<R: Rig>(
     };
     let mut lp = InProcess::new(&plan.rig, &choice, plan.args.seed)?;
     let overrides = Overrides::default();
+    // Without a duration it runs until Ctrl-C, as the others do.
+    let go = |k: u64| !(k.is_multiple_of(4096) && maglev_bus::signals::poll_shutdown());
+    if threads == SimThreads::PlantAhead && plant_ahead_pays(&plan.rig) {
+        let drives = |k| drive(plan, k, false, &overrides);
+        return Ok(lp.run_split(plan.ticks, drives, go, each));
+    }
     let mut k = 0u64;
-    while plan.ticks.is_none_or(|n| k < n) {
-        // Without a duration it runs until Ctrl-C, as the others do.
-        if k.is_multiple_of(4096) && maglev_bus::signals::poll_shutdown() {
-            break;
-        }
+    while plan.ticks.is_none_or(|n| k < n) && go(k) {
         let samples = lp.tick(&drive(plan, k, false, &overrides));
         each(k, &samples);
         k += 1;
     }
     Ok((k, lp.report()))
+}
+
+/// Whether the plant's own thread speeds `rig` up here: its amplifier
+/// reads a command only every few ticks, so the plant runs ahead between
+/// them, and there is a core for each thread. Elsewhere the two threads
+/// would meet every tick, and a meeting across cores costs about what
+/// the tick's physics does.
+fn plant_ahead_pays<R: Rig>(rig: &R) -> bool {
+    let sparse = rig
+        .amplifier_period_s()
+        .is_some_and(|p| p >= 2.0 * rig.period_s());
+    sparse && super::placement::allowed_cpus().len() >= 2
 }
 
 /// `--clock sim`: [`sim_loop`], each row recorded as lock-step records
@@ -724,7 +750,7 @@ fn run_sim<R: Rig>(
         values: [f64::NAN; MAX_COLUMNS],
         len: R::COLUMNS.len(),
     };
-    let (ticks, report) = sim_loop(plan, |k, samples| {
+    let (ticks, report) = sim_loop(plan, SimThreads::PlantAhead, |k, samples| {
         row.seq = k;
         maglev::rigs::reference::row(&plan.rig, k, samples, &mut row.values);
         recorder.row(&row);

@@ -351,7 +351,8 @@ impl RigVisitor for Case<'_> {
         .with_context(|| describe_values(self.values))?;
         let ticks = plan.ticks.unwrap_or(0);
         let mut judge = Judge::new(plan.rig.period_s(), ticks);
-        run::sim_loop(&plan, |_, s| {
+        // The cases fill every core already.
+        run::sim_loop(&plan, run::SimThreads::One, |_, s| {
             judge.tick(&plan.rig.tracking(&s.state, &s.command))
         })?;
         Ok(judge.score())

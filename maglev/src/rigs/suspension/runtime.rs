@@ -314,6 +314,10 @@ impl crate::rigs::Plant<RigFile> for SuspensionPlant {
     fn advance(&mut self, drive: &Drive) {
         self.sim.advance(drive.force_n);
     }
+
+    fn reads_command_at(&self, k: u64) -> bool {
+        self.sim.latches_at(k)
+    }
 }
 
 /// Differential transformer, velocity coil, current shunt.

@@ -51,7 +51,13 @@ impl SuspensionSim {
 
     /// Whether the current tick starts a chopper period.
     pub fn at_period_boundary(&self) -> bool {
-        self.tick.is_multiple_of(self.ticks_per_period)
+        self.latches_at(self.tick)
+    }
+
+    /// Whether tick `k` starts a chopper period, where the newest command
+    /// is latched.
+    pub fn latches_at(&self, k: u64) -> bool {
+        k.is_multiple_of(self.ticks_per_period)
     }
 
     /// A command arrives now; it replaces any earlier one.
