@@ -275,7 +275,7 @@ impl Children {
         let stdin = child.stdin.take();
         if let Some(out) = stdout {
             let tx = self.lines_tx.clone();
-            std::thread::spawn(move || {
+            let reader = std::thread::Builder::new().spawn(move || {
                 // Drain to the end even when nobody listens any more, so a
                 // child never writes into a closed pipe; never wait on a
                 // full channel (see LINES_BOUND), so it never blocks either.
@@ -283,6 +283,14 @@ impl Children {
                     let _ = tx.try_send((idx, generation, line));
                 }
             });
+            if let Err(e) = reader {
+                // A child nobody reads is not left running.
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(anyhow::Error::new(e).context(format!(
+                    "cannot start the thread that reads {name}'s output"
+                )));
+            }
         }
         Ok(ChildProc::adopt(name, child, stdin, generation))
     }

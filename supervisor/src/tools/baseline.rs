@@ -535,13 +535,21 @@ pub fn iceoryx2_hop_with_exe(
             .with_context(|| format!("cannot start {} hop-probe", exe.display()))?;
         if let Some(out) = child.stdout.take() {
             let tx = tx.clone();
-            std::thread::spawn(move || {
+            let reader = std::thread::Builder::new().spawn(move || {
                 for line in BufReader::new(out).lines().map_while(Result::ok) {
                     if tx.send((idx, line)).is_err() {
                         break;
                     }
                 }
             });
+            if let Err(e) = reader {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(anyhow::Error::new(e).context(format!(
+                    "cannot start the thread that reads {}'s output",
+                    exe.display()
+                )));
+            }
         }
         let stdin = child.stdin.take();
         probes.push(Probe {

@@ -379,10 +379,12 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<SweepSummary> {
     let next = AtomicUsize::new(0);
     let (tx, rx) = crossbeam::channel::unbounded::<CaseResult>();
     let mut results: Vec<Option<CaseResult>> = vec![None; all.len()];
+    let mut started_threads = 0;
+    let mut refused: Option<std::io::Error> = None;
     std::thread::scope(|s| {
         for _ in 0..threads {
             let (tx, next, all) = (tx.clone(), &next, &all);
-            s.spawn(move || loop {
+            let spawned = std::thread::Builder::new().spawn_scoped(s, move || loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(values) = all.get(i) else { break };
                 if maglev_bus::shutdown_requested() {
@@ -402,6 +404,15 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<SweepSummary> {
                     break;
                 }
             });
+            // A --jobs beyond what the system lets this process start:
+            // the threads that did start do the work.
+            match spawned {
+                Ok(_) => started_threads += 1,
+                Err(e) => {
+                    refused = Some(e);
+                    break;
+                }
+            }
         }
         drop(tx);
         for r in rx.iter() {
@@ -411,6 +422,15 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<SweepSummary> {
         }
     });
     drop(bar);
+    if let Some(e) = refused {
+        if started_threads == 0 {
+            bail!("cannot start a thread for the sweep ({e}): the system lets this process start no more");
+        }
+        tracing::warn!(
+            "--jobs {threads}: only {started_threads} threads could be started ({e}); the sweep ran on those"
+        );
+    }
+    let threads = started_threads;
     let cases: Vec<CaseResult> = results.into_iter().flatten().collect();
     if cases.len() < all.len() {
         bail!("interrupted after {} of {} cases", cases.len(), all.len());
