@@ -103,17 +103,17 @@ impl<R: Rig> InProcess<R> {
             in_flight,
             k: first,
         } = self;
-        // The states, with room for a few chopper periods of the plant's
-        // lead: a single-producer ring, whose push is a plain store where
-        // a multi-producer queue's compare-and-swap would wait each tick
-        // for the cache line the other core keeps reading.
         // Only the newest command counts: a push replaces what is there.
         let commands = ArrayQueue::<(u64, R::Command)>::new(1);
         let mut k = first;
         std::thread::scope(|scope| {
-            // Made here, so that it goes when this closure ends, by return
-            // or by a panic in `each`, which tells the plant's thread that
-            // no tick is coming.
+            // The states, with room for a few chopper periods of the
+            // plant's lead: a single-producer ring, whose push is a plain
+            // store where a multi-producer queue's compare-and-swap would
+            // wait each tick for the cache line the other core keeps
+            // reading. Made here, so that it goes when this closure ends,
+            // by return or by a panic in `each`, which tells the plant's
+            // thread that no tick is coming.
             let (states_in, mut states) = rtrb::RingBuffer::<(Drive, R::State)>::new(64);
             let commands = &commands;
             // The plant moves to the thread's own stack: where it lies
