@@ -79,7 +79,7 @@ fn hinf_continuous(sys: &StateSpace) -> Result<HinfNorm> {
     // poles (those of the pruned model and of the pruned states) also give
     // the first frequencies to try.
     let poles = sys.poles()?;
-    let abscissa = poles.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
+    let abscissa = sys.abscissa_of(&poles);
     if abscissa.is_nan() || abscissa >= 0.0 {
         return Err(LtiError::Unstable {
             what: "system given to hinf_norm (its H∞ norm is infinite)".into(),

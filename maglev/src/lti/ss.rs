@@ -230,12 +230,17 @@ impl StateSpace {
     /// Largest real part (continuous) or modulus (discrete) of the poles,
     /// `-inf` / `0` for a static gain.
     pub fn stability_abscissa(&self) -> Result<f64> {
-        let p = self.poles()?;
-        Ok(if self.is_discrete() {
-            p.iter().map(|z| z.norm()).fold(0.0, f64::max)
+        Ok(self.abscissa_of(&self.poles()?))
+    }
+
+    /// [`stability_abscissa`](Self::stability_abscissa) from poles already
+    /// computed.
+    pub fn abscissa_of(&self, poles: &[C64]) -> f64 {
+        if self.is_discrete() {
+            poles.iter().map(|z| z.norm()).fold(0.0, f64::max)
         } else {
-            p.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max)
-        })
+            poles.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max)
+        }
     }
 
     /// Asymptotic stability: all poles strictly in the left half plane (or

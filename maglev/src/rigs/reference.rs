@@ -52,23 +52,12 @@ impl<R: Rig> InProcess<R> {
         if let Some(c) = self.in_flight.take() {
             self.plant.receive(&c, 0);
         }
-        let t = PlantTick {
-            wall: k,
-            run: k,
-            frozen: 0,
-        };
-        let state = self.plant.state(k, &t, d, 0);
+        let state = plant_state::<R>(&mut self.plant, k, d);
         self.plant.advance(d);
-        let measurement = self.sensors.measure(k, &state, 0);
-        self.controller.step(&measurement, d);
-        let command = self.controller.command(&measurement, d, 0, 0);
-        self.in_flight = Some(command);
+        let samples = sense_and_answer(&mut self.sensors, &mut self.controller, k, state, d);
+        self.in_flight = Some(samples.command);
         self.k += 1;
-        TickSamples {
-            state,
-            measurement,
-            command,
-        }
+        samples
     }
 
     /// What the controller has to say at the end (as control-proc prints).
@@ -134,22 +123,43 @@ impl<R: Rig> InProcess<R> {
                     }
                     backoff.snooze();
                 };
-                let measurement = sensors.measure(k, &state, 0);
-                controller.step(&measurement, &d);
-                let command = controller.command(&measurement, &d, 0, 0);
-                commands.force_push((k, command));
-                each(
-                    k,
-                    &TickSamples {
-                        state,
-                        measurement,
-                        command,
-                    },
-                );
+                let samples = sense_and_answer(&mut sensors, &mut controller, k, state, &d);
+                commands.force_push((k, samples.command));
+                each(k, &samples);
                 k += 1;
             }
         });
         (k, controller.report())
+    }
+}
+
+/// The state the plant publishes at tick `k` (a command received before
+/// it included), as the plant process does in lock-step.
+fn plant_state<R: Rig>(plant: &mut R::Plant, k: u64, d: &Drive) -> R::State {
+    let t = PlantTick {
+        wall: k,
+        run: k,
+        frozen: 0,
+    };
+    plant.state(k, &t, d, 0)
+}
+
+/// The sensors' reading of `state` at tick `k` and the controller's
+/// answer to it, with the tick's state.
+fn sense_and_answer<R: Rig>(
+    sensors: &mut R::Sensors,
+    controller: &mut R::Controller,
+    k: u64,
+    state: R::State,
+    d: &Drive,
+) -> TickSamples<R> {
+    let measurement = sensors.measure(k, &state, 0);
+    controller.step(&measurement, d);
+    let command = controller.command(&measurement, d, 0, 0);
+    TickSamples {
+        state,
+        measurement,
+        command,
     }
 }
 
@@ -220,12 +230,7 @@ fn run_plant_ahead<R: Rig>(
             }
         }
         let d = drive(k);
-        let t = PlantTick {
-            wall: k,
-            run: k,
-            frozen: 0,
-        };
-        let mut item = (d, plant.state(k, &t, &d, 0));
+        let mut item = (d, plant_state::<R>(&mut plant, k, &d));
         let backoff = Backoff::new();
         while let Err(rtrb::PushError::Full(back)) = states.push(item) {
             if states.is_abandoned() {
