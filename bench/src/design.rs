@@ -15,7 +15,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{anyhow, bail, Context, Result};
-use maglev::bearing::{hadamard_design, k_lsdp, BearingRig, HadamardDesign};
+use maglev::rigs::bearing::{hadamard_design, k_lsdp, BearingRig, HadamardDesign};
 use serde_json::{json, Value};
 
 /// Median, minimum and maximum of a set of durations, s.

@@ -34,17 +34,18 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
-use maglev::bearing::controller_file::ControllerFile;
-use maglev::bearing::{
+use maglev::lti::ncf_riccati;
+use maglev::rigs::bearing::controller_file::ControllerFile;
+use maglev::rigs::bearing::{
     k_lsdp, run_closed_loop, BearingRig, BearingSim, ControllerRunner, EndForces, Timing,
 };
-use maglev::control::SuspensionController;
-use maglev::lti::ncf_riccati;
-use maglev::rig::RigFile;
-use maglev::sensors::{Reading, SensorSuite, Truth};
-use maglev::sim::SuspensionSim;
+use maglev::rigs::suspension::control::SuspensionController;
+use maglev::rigs::suspension::sensors::{Reading, SensorSuite, Truth};
+use maglev::rigs::suspension::sim::SuspensionSim;
+use maglev::rigs::suspension::SuspensionMeasurement;
+use maglev::rigs::suspension::SuspensionRig;
 use maglev_bus::bus::Topic;
-use maglev_bus::{BusNode, Measurement, Rx, StackName, Tx};
+use maglev_bus::{BusNode, Rx, StackName, Tx};
 use nalgebra::DVector;
 use serde_json::{json, Value};
 
@@ -225,7 +226,7 @@ pub struct Trajectory {
 
 impl Trajectory {
     /// Runs `warmup` ticks from rest, then records `len` ticks.
-    pub fn record(rig: &RigFile, seed: u64, warmup: u64, len: usize) -> Trajectory {
+    pub fn record(rig: &SuspensionRig, seed: u64, warmup: u64, len: usize) -> Trajectory {
         let mut plant = SuspensionSim::new(rig);
         let mut sensors = SensorSuite::new(rig, seed);
         let mut controller = SuspensionController::from_rig(rig);
@@ -296,19 +297,19 @@ fn next(i: usize, len: usize) -> usize {
 
 /// One direction pair of a ping-pong: send a sample, poll for one.
 pub trait Link {
-    fn send(&mut self, m: &Measurement) -> Result<()>;
-    fn try_recv(&mut self) -> Result<Option<Measurement>>;
+    fn send(&mut self, m: &SuspensionMeasurement) -> Result<()>;
+    fn try_recv(&mut self) -> Result<Option<SuspensionMeasurement>>;
 }
 
 /// Two topics of the stack's bus: `tx` to the peer, `rx` from it.
 pub struct BusLink {
-    tx: Tx<Measurement>,
-    rx: Rx<Measurement>,
+    tx: Tx<SuspensionMeasurement>,
+    rx: Rx<SuspensionMeasurement>,
     checked: bool,
 }
 
 impl Link for BusLink {
-    fn send(&mut self, m: &Measurement) -> Result<()> {
+    fn send(&mut self, m: &SuspensionMeasurement) -> Result<()> {
         let reached = self.tx.send(m)?;
         if !self.checked {
             if reached == 0 {
@@ -321,13 +322,13 @@ impl Link for BusLink {
         }
         Ok(())
     }
-    fn try_recv(&mut self) -> Result<Option<Measurement>> {
+    fn try_recv(&mut self) -> Result<Option<SuspensionMeasurement>> {
         Ok(self.rx.try_recv()?)
     }
 }
 
-const PING: Topic<Measurement> = Topic::new("bench/ping");
-const PONG: Topic<Measurement> = Topic::new("bench/pong");
+const PING: Topic<SuspensionMeasurement> = Topic::new("bench/ping");
+const PONG: Topic<SuspensionMeasurement> = Topic::new("bench/pong");
 
 /// Subscriber buffer of the ping-pong topics: one sample is in flight.
 const HOP_BUFFER: usize = 4;
@@ -338,8 +339,8 @@ impl BusLink {
     fn open(
         stack: &StackName,
         node: &str,
-        tx: Topic<Measurement>,
-        rx: Topic<Measurement>,
+        tx: Topic<SuspensionMeasurement>,
+        rx: Topic<SuspensionMeasurement>,
     ) -> Result<(BusNode, BusLink)> {
         let bus = BusNode::new(stack, node)?;
         // Subscriber first: the peer may send as soon as both exist.
@@ -361,9 +362,9 @@ pub struct SocketLink {
     sock: UnixDatagram,
 }
 
-const WIRE: usize = std::mem::size_of::<Measurement>();
+const WIRE: usize = std::mem::size_of::<SuspensionMeasurement>();
 
-fn encode(m: &Measurement) -> [u8; WIRE] {
+fn encode(m: &SuspensionMeasurement) -> [u8; WIRE] {
     let mut b = [0u8; WIRE];
     let words = [
         m.seq,
@@ -381,14 +382,14 @@ fn encode(m: &Measurement) -> [u8; WIRE] {
     b
 }
 
-fn decode(b: &[u8; WIRE]) -> Measurement {
+fn decode(b: &[u8; WIRE]) -> SuspensionMeasurement {
     let mut w = [0u64; WIRE / 8];
     for (v, chunk) in w.iter_mut().zip(b.chunks_exact(8)) {
         let mut a = [0u8; 8];
         a.copy_from_slice(chunk);
         *v = u64::from_ne_bytes(a);
     }
-    Measurement {
+    SuspensionMeasurement {
         seq: w[0],
         t_sim_ns: w[1],
         state_seq: w[2],
@@ -401,14 +402,14 @@ fn decode(b: &[u8; WIRE]) -> Measurement {
 }
 
 impl Link for SocketLink {
-    fn send(&mut self, m: &Measurement) -> Result<()> {
+    fn send(&mut self, m: &SuspensionMeasurement) -> Result<()> {
         let n = self.sock.send(&encode(m)).context("socket send")?;
         if n != WIRE {
             bail!("socket sent {n} of {WIRE} bytes");
         }
         Ok(())
     }
-    fn try_recv(&mut self) -> Result<Option<Measurement>> {
+    fn try_recv(&mut self) -> Result<Option<SuspensionMeasurement>> {
         let mut b = [0u8; WIRE];
         match self.sock.recv(&mut b) {
             Ok(WIRE) => Ok(Some(decode(&b))),
@@ -433,7 +434,7 @@ fn poll_recv(
     timeout: Duration,
     abort: &AtomicBool,
     what: &str,
-) -> Result<Measurement> {
+) -> Result<SuspensionMeasurement> {
     let mut polls = 0u32;
     loop {
         if let Some(m) = link.try_recv()? {
@@ -480,11 +481,11 @@ fn ping(
 ) -> Result<Vec<f64>> {
     let result = (|| {
         let mut rtts = Vec::with_capacity(round_trips);
-        let mut m = Measurement {
+        let mut m = SuspensionMeasurement {
             gap_m: 0.006,
             velocity_m_s: 1e-4,
             current_a: 0.75,
-            ..Measurement::default()
+            ..SuspensionMeasurement::default()
         };
         for i in 0..(warmup + round_trips) as u64 {
             m.seq = i;
@@ -503,9 +504,9 @@ fn ping(
         }
         Ok(rtts)
     })();
-    let stop = Measurement {
+    let stop = SuspensionMeasurement {
         seq: STOP,
-        ..Measurement::default()
+        ..SuspensionMeasurement::default()
     };
     let _ = link.send(&stop);
     result
@@ -719,7 +720,7 @@ const WARMUP_TICKS: u64 = 5_000;
 
 /// Runs every benchmark of `cfg`.
 pub fn run(cfg: &Config) -> Result<Report> {
-    let rig = RigFile::load(&cfg.rig).map_err(|e| anyhow!("{e}"))?;
+    let rig = SuspensionRig::load(&cfg.rig).map_err(|e| anyhow!("{e}"))?;
     let stack = StackName::new(&cfg.stack)?;
     let batches = cfg.batches.max(1);
     let traj = Trajectory::record(&rig, rig.sensors.seed, WARMUP_TICKS, TRAJECTORY_TICKS);
@@ -879,8 +880,8 @@ fn bearing_entries(cfg: &Config, batches: usize) -> Result<Vec<Entry>> {
     let design = k_lsdp(&rig).map_err(|e| anyhow!("K_LSDP design: {e}"))?;
     let file = ControllerFile::from_lsdp(&design, &rig, "bearing", None)
         .map_err(|e| anyhow!("K_LSDP controller file: {e}"))?;
-    let loaded =
-        maglev::rigs::registry::load_controller(&file.to_toml()).map_err(|e| anyhow!("{e}"))?;
+    let loaded = maglev::rigs::bearing::controller_file::load(&file.to_toml())
+        .map_err(|e| anyhow!("{e}"))?;
     let k = loaded.discrete().clone();
     // Recorded inputs: K_LSDP holding a 20 N step at the left end, at the
     // rig's 10000 rpm, one period of delay as the stack runs it.
@@ -1217,7 +1218,7 @@ mod tests {
 
     #[test]
     fn socket_round_trip_survives_encoding() {
-        let m = Measurement {
+        let m = SuspensionMeasurement {
             seq: 7,
             t_sim_ns: 1,
             state_seq: 2,
@@ -1232,7 +1233,7 @@ mod tests {
 
     #[test]
     fn recorded_inputs_levitate_and_replay_exactly() {
-        let rig = RigFile::load("suspension").unwrap();
+        let rig = SuspensionRig::load("suspension").unwrap();
         let traj = Trajectory::record(&rig, 1, WARMUP_TICKS, 2000);
         assert_eq!(traj.ticks.len(), 2000);
         assert!(traj.stays_within(0.006, 0.3e-3));

@@ -15,7 +15,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use crate::error::BusError;
-use crate::samples::{Command, Drive, LoopStats, Measurement, Telemetry};
+use crate::samples::{Drive, LoopStats, Telemetry};
 use crate::stack::StackName;
 
 /// Publishers per topic: the owner, plus one spare (supervisor, tests).
@@ -90,13 +90,6 @@ impl<T> Debug for Topic<T> {
 
 /// Supervisor → plant, controller: inputs per tick.
 pub const DRIVE: Topic<Drive> = Topic::new("drive");
-/// The suspension's measurement and command topics: the rigs' own topics
-/// are theirs (`maglev::rigs::Rig::TOPICS`, made by `maglev-runtime`);
-/// these two serve the bus's own tests and tools.
-pub const MEASUREMENT: Topic<Measurement> =
-    Topic::new(<maglev::rig::RigFile as maglev::rigs::Rig>::TOPICS.measurement);
-pub const COMMAND: Topic<Command> =
-    Topic::new(<maglev::rig::RigFile as maglev::rigs::Rig>::TOPICS.command);
 /// Each child → supervisor: its loop statistics, a few times a second.
 /// One topic per process, because a topic admits two publishers.
 /// Their samples are 80 kB: a buffer of 4 keeps each publisher's shared

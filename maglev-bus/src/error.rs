@@ -50,7 +50,7 @@ pub enum BusError {
         owner: Option<String>,
     },
 
-    #[error("invalid service name {name:?}: {detail}; topic names are ASCII paths such as \"plant/state\"")]
+    #[error("invalid service name {name:?}: {detail}; topic names are ASCII paths such as \"stats/plant\"")]
     ServiceName { name: String, detail: String },
 
     #[error("cannot open or create the {pattern} service {topic:?} of stack {stack:?}: {detail}; IncompatibleTypes or DoesNotSupport… means a process of another build uses this stack (stop it); HangsInCreation or a corrupted state means a crashed run left files (stop the stack and clean it)")]

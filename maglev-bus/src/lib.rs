@@ -23,7 +23,7 @@ pub use bus::{poll_until, quiet_iceoryx2, BusNode, Rx, Topic, Tx, Wake};
 pub use clock::{monotonic_ns, sleep_until_ns, FixedRate, Slept, Tick};
 pub use error::BusError;
 pub use rt::{apply_rt, RtMode};
-pub use samples::{AppliedCommand, Command, Drive, LoopStats, Measurement, PlantState, Trigger};
+pub use samples::{Drive, LoopStats, Trigger};
 pub use signals::{install_shutdown_handler, shutdown_requested};
 pub use stack::{
     clean, footprint, leftovers, reclaim, CleanOnDrop, Footprint, Reclaimed, StackName,

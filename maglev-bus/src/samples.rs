@@ -1,5 +1,5 @@
-//! The sample types of the stack itself (loop statistics, telemetry), and
-//! the rigs' samples, which each rig defines in `maglev::rigs`.
+//! The sample types of the stack itself (loop statistics, telemetry); the
+//! rigs' samples are each rig's own, in `maglev::rigs`.
 //!
 //! All are `#[repr(C)]`, fixed size and `Copy`, so iceoryx2 moves them
 //! zero-copy. Timestamps are CLOCK_MONOTONIC nanoseconds (`*_ns`, 0 = not
@@ -8,7 +8,6 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-pub use maglev::rigs::suspension::{AppliedCommand, Command, Measurement, PlantState};
 pub use maglev::rigs::Drive;
 
 /// How a loop is woken.

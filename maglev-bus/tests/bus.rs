@@ -4,10 +4,13 @@
 use std::path::Path;
 use std::time::Duration;
 
-use maglev_bus::bus::{self, BusNode, Topic, Wake, MEASUREMENT, SUBSCRIBER_MAX_BUFFER};
+mod common;
+
+use common::{Order, Reading, ORDERS, READINGS};
+use maglev_bus::bus::{BusNode, Topic, Wake, SUBSCRIBER_MAX_BUFFER};
 use maglev_bus::clock::FixedRate;
 use maglev_bus::stack::{self, StackName, SHM_DIR};
-use maglev_bus::{BusError, Command, Measurement};
+use maglev_bus::BusError;
 
 fn stack(tag: &str) -> StackName {
     StackName::new(&format!("t{}{tag}", std::process::id())).unwrap()
@@ -31,8 +34,8 @@ fn shm_with_prefix(s: &StackName) -> Vec<String> {
         .collect()
 }
 
-fn measurement(seq: u64) -> Measurement {
-    Measurement {
+fn measurement(seq: u64) -> Reading {
+    Reading {
         seq,
         t_sim_ns: seq * 200_000,
         state_seq: seq + 7,
@@ -52,8 +55,8 @@ fn sample_round_trip_wait_latest_and_clean() {
     {
         let a = BusNode::new(&s, "pub-node").unwrap();
         let b = BusNode::new(&s, "sub-node").unwrap();
-        let rx = b.subscriber(MEASUREMENT, 16).unwrap();
-        let tx = a.publisher(MEASUREMENT).unwrap();
+        let rx = b.subscriber(READINGS, 16).unwrap();
+        let tx = a.publisher(READINGS).unwrap();
 
         // Nothing sent: times out.
         assert_eq!(rx.wait(Duration::from_millis(20)).unwrap(), Wake::TimedOut);
@@ -98,7 +101,7 @@ fn sample_round_trip_wait_latest_and_clean() {
         let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
         let sender = std::thread::spawn(move || -> Result<(), BusError> {
             let n = BusNode::new(&s2, "thread-pub")?;
-            let tx = n.publisher(MEASUREMENT)?;
+            let tx = n.publisher(READINGS)?;
             std::thread::sleep(Duration::from_millis(100));
             tx.send(&measurement(40))?;
             let _ = done_rx.recv_timeout(Duration::from_secs(10));
@@ -133,9 +136,9 @@ fn buffer_1024_at_5_khz() {
     {
         let a = BusNode::new(&s, "pub-node").unwrap();
         let b = BusNode::new(&s, "recorder").unwrap();
-        let rx = b.subscriber(MEASUREMENT, SUBSCRIBER_MAX_BUFFER).unwrap();
+        let rx = b.subscriber(READINGS, SUBSCRIBER_MAX_BUFFER).unwrap();
         assert_eq!(rx.buffer_size(), SUBSCRIBER_MAX_BUFFER);
-        let tx = a.publisher(MEASUREMENT).unwrap();
+        let tx = a.publisher(READINGS).unwrap();
 
         // 2000 samples at 5 kHz, recorded every 100: nothing lost, in order.
         let mut rate = FixedRate::new(maglev_bus::monotonic_ns(), 200_000, 0).unwrap();
@@ -177,21 +180,21 @@ fn late_subscriber_gets_new_samples_only() {
     let _guard = Cleanup(s.clone());
     {
         let a = BusNode::new(&s, "pub-node").unwrap();
-        let tx = a.publisher(bus::COMMAND).unwrap();
+        let tx = a.publisher(ORDERS).unwrap();
         for seq in 0..3 {
-            let c = Command {
+            let c = Order {
                 seq,
-                ..Command::default()
+                ..Order::default()
             };
             assert_eq!(tx.send(&c).unwrap(), 0);
         }
         let b = BusNode::new(&s, "late-sub").unwrap();
-        let rx = b.subscriber(bus::COMMAND, 4).unwrap();
+        let rx = b.subscriber(ORDERS, 4).unwrap();
         assert_eq!(rx.try_recv().unwrap(), None, "history is 0");
-        let c = Command {
+        let c = Order {
             seq: 99,
             voltage_v: 12.5,
-            ..Command::default()
+            ..Order::default()
         };
         assert_eq!(tx.send(&c).unwrap(), 1);
         assert_eq!(rx.wait(Duration::from_secs(2)).unwrap(), Wake::Notified);
@@ -208,16 +211,16 @@ fn bad_buffer_sizes_and_type_mismatch_are_errors() {
     {
         let n = BusNode::new(&s, "node").unwrap();
         assert!(matches!(
-            n.subscriber(MEASUREMENT, 0),
+            n.subscriber(READINGS, 0),
             Err(BusError::BufferSize { .. })
         ));
         assert!(matches!(
-            n.subscriber(MEASUREMENT, SUBSCRIBER_MAX_BUFFER + 1),
+            n.subscriber(READINGS, SUBSCRIBER_MAX_BUFFER + 1),
             Err(BusError::BufferSize { .. })
         ));
-        let _tx = n.publisher(MEASUREMENT).unwrap();
+        let _tx = n.publisher(READINGS).unwrap();
         // The same service name with another payload type must be refused.
-        let wrong: Topic<Command> = Topic::new(MEASUREMENT.name());
+        let wrong: Topic<Order> = Topic::new(READINGS.name());
         let err = n.subscriber(wrong, 4).err().unwrap();
         assert!(matches!(err, BusError::Service { .. }), "{err}");
         assert!(err.to_string().contains("IncompatibleTypes"), "{err}");
@@ -235,7 +238,7 @@ fn crash_child() {
     };
     let s = StackName::new(&name).unwrap();
     let n = BusNode::new(&s, "crasher").unwrap();
-    let tx = n.publisher(MEASUREMENT).unwrap();
+    let tx = n.publisher(READINGS).unwrap();
     tx.send(&measurement(1)).unwrap();
     // SAFETY: ends the process at once, skipping destructors on purpose.
     unsafe { libc::_exit(0) };
@@ -265,8 +268,8 @@ fn reclaim_removes_a_crashed_node() {
     // The stack is usable again.
     {
         let n = BusNode::new(&s, "after").unwrap();
-        let rx = n.subscriber(MEASUREMENT, 2).unwrap();
-        let tx = n.publisher(MEASUREMENT).unwrap();
+        let rx = n.subscriber(READINGS, 2).unwrap();
+        let tx = n.publisher(READINGS).unwrap();
         tx.send(&measurement(5)).unwrap();
         assert_eq!(rx.try_recv().unwrap().map(|m| m.seq), Some(5));
     }

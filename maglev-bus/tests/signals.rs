@@ -5,7 +5,10 @@
 
 use std::time::Duration;
 
-use maglev_bus::bus::{BusNode, Wake, MEASUREMENT};
+mod common;
+
+use common::READINGS;
+use maglev_bus::bus::{BusNode, Wake};
 use maglev_bus::clock::{monotonic_ns, sleep_until_ns, Slept};
 use maglev_bus::signals::{install_shutdown_handler, shutdown_requested};
 use maglev_bus::stack::{self, StackName};
@@ -40,8 +43,8 @@ fn sigterm_interrupts_wait_and_sleep() {
     let s = StackName::new(&format!("t{}sig", std::process::id())).unwrap();
     {
         let n = BusNode::new(&s, "sig-node").unwrap();
-        let rx = n.subscriber(MEASUREMENT, 4).unwrap();
-        let _tx = n.publisher(MEASUREMENT).unwrap();
+        let rx = n.subscriber(READINGS, 4).unwrap();
+        let _tx = n.publisher(READINGS).unwrap();
         assert!(!shutdown_requested());
 
         // SAFETY: pthread_self has no preconditions.

@@ -144,15 +144,15 @@ pub fn check_cover(columns: &[&str], channels: &[Channel]) -> Result<(), String>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rig::RigFile as SuspensionRig;
-    use crate::rigs::bearing::BearingRig;
-    use crate::rigs::pushpull::PushPullRig;
+    use crate::rigs::registry::Presentation;
+    use crate::rigs::suspension::SuspensionRig;
 
     #[test]
     fn every_rig_s_channels_carry_each_column_once() {
-        check_cover(SuspensionRig::COLUMNS, SuspensionRig::CHANNELS).unwrap();
-        check_cover(PushPullRig::COLUMNS, PushPullRig::CHANNELS).unwrap();
-        check_cover(BearingRig::COLUMNS, BearingRig::CHANNELS).unwrap();
+        for kind in RigKind::ALL {
+            let p = Presentation::for_kind(kind);
+            check_cover(p.columns, p.channels).unwrap_or_else(|e| panic!("{kind:?}: {e}"));
+        }
     }
 
     #[test]

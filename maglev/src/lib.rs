@@ -1,9 +1,10 @@
 //! Models, controllers and design of the maglev stack: no IPC, no OS calls,
 //! so that every piece is testable on its own and in lock-step.
 //!
-//! Each rig is one folder under `rigs/`; the names below the rigs' are
-//! their modules, re-exported here by the names the rest of the workspace
-//! uses.
+//! Each rig is one folder under `rigs/`, reached by its path
+//! (`maglev::rigs::suspension`); what every rig shares (the rig file's
+//! common sections and errors, sensor parts, recordings, channels) sits
+//! beside `rigs/`.
 
 pub mod analysis;
 pub mod channels;
@@ -11,10 +12,5 @@ pub mod lti;
 pub mod record;
 pub mod rig;
 pub mod rigs;
+pub mod sensor_parts;
 pub mod spec;
-
-pub use rigs::bearing;
-pub use rigs::pushpull;
-pub use rigs::pushpull::tune;
-pub use rigs::suspension::model as suspension;
-pub use rigs::suspension::{amplifier, control, sensors, sim};

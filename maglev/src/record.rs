@@ -1,67 +1,7 @@
-//! The recording: one CSV row per sensor sample, true plant values first,
-//! then what the sensors read and what the controller and chopper did.
+//! The recording of any rig: one CSV row per tick, in the rig's
+//! [`Rig::COLUMNS`](crate::rigs::Rig::COLUMNS), written and read back.
 
 use std::fmt::Write as _;
-
-pub const COLUMNS: &[&str] = &[
-    "t_s",
-    "gap_m",
-    "velocity_m_s",
-    "current_a",
-    "voltage_v",
-    "reference_m",
-    "force_n",
-    "gap_meas_m",
-    "velocity_meas_m_s",
-    "current_meas_a",
-    "command_v",
-    "amp_mean_v",
-    "amp_safe",
-];
-
-/// One row; fields missing from the stream are NaN.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Row {
-    pub t_s: f64,
-    pub gap_m: f64,
-    pub velocity_m_s: f64,
-    pub current_a: f64,
-    pub voltage_v: f64,
-    pub reference_m: f64,
-    pub force_n: f64,
-    pub gap_meas_m: f64,
-    pub velocity_meas_m_s: f64,
-    pub current_meas_a: f64,
-    pub command_v: f64,
-    pub amp_mean_v: f64,
-    pub amp_safe: f64,
-}
-
-impl Row {
-    /// The values in [`COLUMNS`] order.
-    pub fn values(&self) -> [f64; 13] {
-        [
-            self.t_s,
-            self.gap_m,
-            self.velocity_m_s,
-            self.current_a,
-            self.voltage_v,
-            self.reference_m,
-            self.force_n,
-            self.gap_meas_m,
-            self.velocity_meas_m_s,
-            self.current_meas_a,
-            self.command_v,
-            self.amp_mean_v,
-            self.amp_safe,
-        ]
-    }
-
-    /// Appends the row as CSV.
-    pub fn write_csv(&self, out: &mut String) {
-        write_csv(&self.values(), out);
-    }
-}
 
 /// Appends `values` as one CSV line (shortest round-trip decimal form, so
 /// equal runs give equal bytes).
@@ -75,8 +15,9 @@ pub fn write_csv(values: &[f64], out: &mut String) {
     out.push('\n');
 }
 
-pub fn header() -> String {
-    let mut h = COLUMNS.join(",");
+/// The header line of a recording with `columns`.
+pub fn header(columns: &[&str]) -> String {
+    let mut h = columns.join(",");
     h.push('\n');
     h
 }
@@ -140,14 +81,8 @@ mod tests {
 
     #[test]
     fn rows_round_trip() {
-        let r = Row {
-            t_s: 0.0002,
-            gap_m: 0.006,
-            current_a: f64::NAN,
-            ..Row::default()
-        };
-        let mut s = header();
-        r.write_csv(&mut s);
+        let mut s = header(&["t_s", "gap_m", "current_a"]);
+        write_csv(&[0.0002, 0.006, f64::NAN], &mut s);
         let rec = Recording::parse(&s).unwrap();
         assert_eq!(rec.column("t_s").unwrap(), &[0.0002]);
         assert_eq!(rec.column("gap_m").unwrap(), &[0.006]);

@@ -10,7 +10,7 @@
 //! `scipy.linalg.expm` of the augmented `[[A, B], [0, 0]]`. The Rust model
 //! is derived differently (directly in gap coordinates).
 
-use maglev::bearing::{
+use maglev::rigs::bearing::{
     horizontal_block, linear_model, rpm_to_rad_s, run_closed_loop, vertical_block, BearingRig,
     BearingSim, ControllerError, ControllerRunner, DiscreteController, EndForces, LinearModel,
     Timing, BUILT_IN_TEXT,
@@ -170,7 +170,7 @@ fn table_3_2_follows_from_table_3_1() {
         assert_eq!(m.c.sum(), 2.0);
     }
     // Ap: Jx ll / (Jy (ll + lr)) = 2.898e−2 (Table 3.2 prints 3.034e−2).
-    let ap = maglev::bearing::gyroscopic_block(&p);
+    let ap = maglev::rigs::bearing::gyroscopic_block(&p);
     for (r, c, sign) in [(2, 2, -1.0), (2, 3, 1.0), (3, 2, 1.0), (3, 3, -1.0)] {
         assert_printed(ap[(r, c)], sign * 2.898, -2, "Ap");
     }

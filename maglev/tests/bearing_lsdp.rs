@@ -19,13 +19,13 @@
 //! closed loop (continuous plant and continuous `K_LSDP`, exact matrix
 //! exponential at the sample instants); see that test for the tolerance.
 
-use maglev::bearing::controller_file::{self, ControllerFile};
-use maglev::bearing::design::{self, plant};
-use maglev::bearing::{
+use maglev::lti::{four_block_positive, hinf_norm, LsdpDesign, StateSpace};
+use maglev::rigs::bearing::controller_file::{self, ControllerFile};
+use maglev::rigs::bearing::design::{self, plant};
+use maglev::rigs::bearing::{
     k_lsdp, linear_model, rpm_to_rad_s, run_closed_loop, BearingRig, BearingSim, ClosedLoopTrace,
     DiscreteController, EndForces, Timing, BUILT_IN_TEXT,
 };
-use maglev::lti::{four_block_positive, hinf_norm, LsdpDesign, StateSpace};
 use nalgebra::{DMatrix, DVector};
 use std::sync::OnceLock;
 
@@ -220,7 +220,7 @@ fn with_the_real_magnets_k_lsdp_cannot_hold_100_n_within_the_clearance() {
         left_down: 100.0,
         ..EndForces::default()
     });
-    let mut runner = maglev::bearing::ControllerRunner::new(&loaded_controller(&real));
+    let mut runner = maglev::rigs::bearing::ControllerRunner::new(&loaded_controller(&real));
     let (mut pending, mut lowest, mut emptied_at) = ([0.0; 4], f64::INFINITY, None);
     for k in 0..500 {
         let u = runner.step(sim.gaps());
@@ -410,7 +410,7 @@ fn the_sampled_loop_is_stable_at_both_spins_with_the_stacks_timing() {
 /// sample of the first 0.1 s (the peak is near 20 ms), at both spins.
 #[test]
 fn the_reported_disturbance_response_is_the_continuous_linear_loop() {
-    use maglev::bearing::hadamard::{disturbance_response, DISTURBANCE_STEP_S};
+    use maglev::rigs::bearing::hadamard::{disturbance_response, DISTURBANCE_STEP_S};
     let rig = BearingRig::built_in().unwrap();
     let k = &design_k().controller;
     for rpm in [10000.0, 20000.0] {

@@ -1,12 +1,12 @@
-//! Bearing controller files (`maglev::bearing::controller_file`): the file
+//! Bearing controller files (`maglev::rigs::bearing::controller_file`): the file
 //! of `K_LSDP` reads back bit for bit and passes every check, and each kind
 //! of bad file is refused with a message that names the problem.
 //!
 //! The bad files are the good one edited through `toml::Value` (TOML has
 //! `nan` and `inf` literals, so a non-finite entry reaches the loader).
 
-use maglev::bearing::controller_file::{self, ControllerFile, ControllerFileError};
-use maglev::bearing::{design, k_lsdp, BearingRig, BUILT_IN_TEXT};
+use maglev::rigs::bearing::controller_file::{self, ControllerFile, ControllerFileError};
+use maglev::rigs::bearing::{design, k_lsdp, BearingRig, BUILT_IN_TEXT};
 use std::sync::OnceLock;
 
 fn rig() -> BearingRig {
@@ -52,7 +52,7 @@ fn row<'a>(t: &'a mut toml::Table, sec: &str, key: &str, r: usize) -> &'a mut Ve
 
 /// Loads an edited file, expecting a refusal; returns it and its message.
 fn refused(t: &toml::Table) -> (ControllerFileError, String) {
-    match maglev::rigs::registry::load_controller(&text_of(t)) {
+    match maglev::rigs::bearing::controller_file::load(&text_of(t)) {
         Ok(_) => panic!("the edited file was accepted"),
         Err(e) => {
             let m = e.to_string();
@@ -72,8 +72,8 @@ fn the_k_lsdp_file_reads_back_bit_for_bit_and_passes_its_checks() {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("k_lsdp.toml");
     std::fs::write(&path, good_text()).unwrap();
-    let from_path = maglev::rigs::registry::load_controller(path.to_str().unwrap()).unwrap();
-    let from_text = maglev::rigs::registry::load_controller(good_text()).unwrap();
+    let from_path = maglev::rigs::bearing::controller_file::load(path.to_str().unwrap()).unwrap();
+    let from_text = maglev::rigs::bearing::controller_file::load(good_text()).unwrap();
     std::fs::remove_dir_all(&dir).unwrap();
     assert_eq!(from_path.origin, path.to_str().unwrap());
     assert_eq!(from_text.origin, "(given as text)");
@@ -98,7 +98,7 @@ fn the_k_lsdp_file_reads_back_bit_for_bit_and_passes_its_checks() {
     }
     // A runner made from it computes what the design's discretisation does.
     let mut a = from_text.runner();
-    let mut b = maglev::bearing::ControllerRunner::new(&want);
+    let mut b = maglev::rigs::bearing::ControllerRunner::new(&want);
     for k in 0..50 {
         let y = [1e-6 * (k as f64).sin(), 2e-7, -3e-7, 1e-7];
         assert_eq!(a.step(y), b.step(y));
@@ -214,7 +214,7 @@ fn nan_and_infinite_entries_are_refused_by_position() {
             text.contains("nan") || text.contains("inf"),
             "TOML literal written"
         );
-        let e = maglev::rigs::registry::load_controller(&text).unwrap_err();
+        let e = maglev::rigs::bearing::controller_file::load(&text).unwrap_err();
         let m = e.to_string();
         let name = format!("{sec}.{key}");
         assert!(
@@ -350,7 +350,7 @@ fn a_discrete_part_that_is_not_the_tustin_of_the_continuous_is_refused() {
 
 #[test]
 fn a_missing_file_or_a_rig_of_another_kind_is_refused() {
-    let e = maglev::rigs::registry::load_controller("/nonexistent/k.toml").unwrap_err();
+    let e = maglev::rigs::bearing::controller_file::load("/nonexistent/k.toml").unwrap_err();
     let m = e.to_string();
     assert!(matches!(e, ControllerFileError::Read { .. }), "{m}");
     assert!(
@@ -369,7 +369,7 @@ fn a_missing_file_or_a_rig_of_another_kind_is_refused() {
     section(&mut t, "rig").insert("source".into(), toml::Value::String("bearnig".into()));
     let (_, m) = refused(&t);
     assert!(m.contains("no rig named 'bearnig'"), "{m}");
-    let (e, m) = match maglev::rigs::registry::load_controller("format = 3\n") {
+    let (e, m) = match maglev::rigs::bearing::controller_file::load("format = 3\n") {
         Err(e) => {
             let m = e.to_string();
             (e, m)

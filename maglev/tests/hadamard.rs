@@ -14,14 +14,15 @@
 
 use std::f64::consts::PI;
 
-use maglev::bearing::hadamard::{
-    bearing_hadamard_weight, disturbance_peaks, hadamard_design, DisturbancePeaks,
-};
-use maglev::bearing::{self, BearingRig};
+use maglev::lti::grid::log_grid;
 use maglev::lti::hadamard::*;
 use maglev::lti::{
     block_diag, four_block_positive, lsdp_design_from_plant, shape_plant, LsdpSpec, StateSpace,
 };
+use maglev::rigs::bearing::hadamard::{
+    bearing_hadamard_weight, disturbance_peaks, hadamard_design, DisturbancePeaks,
+};
+use maglev::rigs::bearing::{self, BearingRig};
 use nalgebra::DMatrix;
 
 fn plant_at(rpm: f64) -> StateSpace {
@@ -426,15 +427,15 @@ fn alpha_sweep_margins_rga_and_disturbance_against_k_lsdp() {
         // the rotor levitated. (tests/tests/bearing.rs runs α = 100 as
         // four processes, bit-identical to this loop.)
         let rig = BearingRig::built_in().unwrap();
-        let file = maglev::bearing::controller_file::ControllerFile::from_hadamard(
+        let file = maglev::rigs::bearing::controller_file::ControllerFile::from_hadamard(
             &d, 10000.0, &rig, "bearing",
         )
         .unwrap();
-        let loaded = maglev::rigs::registry::load_controller(&file.to_toml())
+        let loaded = maglev::rigs::bearing::controller_file::load(&file.to_toml())
             .unwrap_or_else(|e| panic!("α {alpha}: {e}"));
         assert_eq!(loaded.file.provenance.alpha, Some(alpha));
         let linear = BearingRig::parse(
-            &maglev::bearing::BUILT_IN_TEXT
+            &maglev::rigs::bearing::BUILT_IN_TEXT
                 .replace("magnets = \"nonlinear\"", "magnets = \"linearised\"")
                 .replace("clearance_m = 0.25e-3", "clearance_m = 0.54e-3"),
             "linearised",

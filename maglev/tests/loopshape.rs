@@ -8,17 +8,17 @@
 //! numpy, margins and sensitivity peaks by control.linfnorm (SLICOT AB13DD)
 //! on the closed loop, positive feedback `u = K y`.
 //!
-//! The plant comes from `maglev::bearing` (built from Table 3.1 with `Jy`
+//! The plant comes from `maglev::rigs::bearing` (built from Table 3.1 with `Jy`
 //! corrected).
 
 use std::f64::consts::PI;
 
-use maglev::bearing::{self, BearingRig};
 use maglev::lti::{
     self, c2d_tustin, c2d_zoh, central_controller, four_block_positive, lsdp_design,
     lsdp_design_from_plant, lsdp_margin, ncf_margin, ncf_riccati, rga_number, sensitivity_peaks,
     Gamma, Iso14839Zone, LsdpSpec, LtiError, SensitivityPoint, StateSpace,
 };
+use maglev::rigs::bearing::{self, BearingRig};
 use nalgebra::{Complex, DMatrix};
 
 type C64 = Complex<f64>;

@@ -50,11 +50,11 @@
 //!         print("linear", name, "y(t)", *(f"{t[k]:g}:{float(y[k])!r}" for k in (10000, 20000, 43190, 60000, 100000)))
 
 use maglev::analysis::step_metrics;
-use maglev::rig::RigFile;
-use maglev::suspension::{rk4, Design, Magnet, State, StateFeedback};
+use maglev::rigs::suspension::model::{rk4, Design, Magnet, State, StateFeedback};
+use maglev::rigs::suspension::SuspensionRig;
 
-fn rig() -> RigFile {
-    RigFile::load("suspension").expect("built-in suspension rig")
+fn rig() -> SuspensionRig {
+    SuspensionRig::load("suspension").expect("built-in suspension rig")
 }
 
 /// Asserts every `(t, rust, oracle)` row agrees within `tol`; prints the worst.

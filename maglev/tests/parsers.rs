@@ -3,9 +3,6 @@
 //! kind. Random and mutated input never panics, and whatever is accepted
 //! writes back to text that reads as the same values.
 
-use maglev::bearing::BearingRig;
-use maglev::pushpull::PushPullRig;
-use maglev::rig::RigFile;
 use maglev::rigs::registry::{AnyRig, BUILT_IN};
 use maglev::spec::{
     check_seconds, duration_ticks, format_quantity, parse_quantity, show, Dimension, Profile,
@@ -236,47 +233,33 @@ fn nudged(line: &str, key: &str, seed: usize) -> String {
     }
 }
 
-/// Parses `text` as the kind of built-in rig `idx`; if it is accepted,
-/// writes it as TOML and checks that it reads back equal.
-fn check_rig(idx: usize, text: &str) -> Result<(), TestCaseError> {
-    fn back<T: serde::Serialize + PartialEq + std::fmt::Debug>(
-        rig: &T,
-        parse: impl Fn(&str) -> Result<T, maglev::rig::RigError>,
-    ) -> Result<(), TestCaseError> {
-        let toml = toml::to_string(rig).map_err(|e| TestCaseError::fail(format!("{e}")))?;
-        match parse(&toml) {
-            Ok(again) => prop_assert_eq!(&again, rig, "{}", toml),
-            Err(e) => prop_assert!(
-                false,
-                "the accepted rig wrote back as refused: {}\n{}",
-                e,
-                toml
-            ),
-        }
-        Ok(())
+/// Parses `text` as a rig file of any kind; if it is accepted, writes it
+/// as TOML and checks that it reads back equal.
+fn check_rig(text: &str) -> Result<(), TestCaseError> {
+    let Ok(rig) = AnyRig::parse(text, "t") else {
+        return Ok(());
+    };
+    let toml = rig
+        .to_toml()
+        .map_err(|e| TestCaseError::fail(format!("{e}")))?;
+    match AnyRig::parse(&toml, "t") {
+        Ok(again) => prop_assert_eq!(&again, &rig, "{}", toml),
+        Err(e) => prop_assert!(
+            false,
+            "the accepted rig wrote back as refused: {}\n{}",
+            e,
+            toml
+        ),
     }
-    match BUILT_IN[idx].0 {
-        "suspension" => match RigFile::parse(text, "t") {
-            Ok(r) => back(&r, |t| RigFile::parse(t, "t")),
-            Err(_) => Ok(()),
-        },
-        "pushpull" => match PushPullRig::parse(text, "t") {
-            Ok(r) => back(&r, |t| PushPullRig::parse(t, "t")),
-            Err(_) => Ok(()),
-        },
-        _ => match BearingRig::parse(text, "t") {
-            Ok(r) => back(&r, |t| BearingRig::parse(t, "t")),
-            Err(_) => Ok(()),
-        },
-    }
+    Ok(())
 }
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(256))]
 
     #[test]
-    fn mutated_rig_files_never_panic_and_read_back((idx, text) in mutated_rig()) {
-        check_rig(idx, &text)?;
+    fn mutated_rig_files_never_panic_and_read_back((_idx, text) in mutated_rig()) {
+        check_rig(&text)?;
     }
 
     #[test]
@@ -288,14 +271,12 @@ proptest! {
         for (at, op, c) in edits {
             text = mutate(&text, at, op, c);
         }
-        check_rig(idx, &text)?;
+        check_rig(&text)?;
     }
 
     #[test]
     fn random_text_is_no_rig_file(text in ".{0,200}") {
-        for idx in 0..BUILT_IN.len() {
-            check_rig(idx, &text)?;
-        }
+        check_rig(&text)?;
     }
 
     /// The sweep's way in: a number at any dotted path of a built-in rig.
@@ -314,7 +295,7 @@ proptest! {
     ) {
         let loaded = AnyRig::load_with(BUILT_IN[idx].0, &[(path.to_string(), value)]);
         if let Ok(AnyRig::Suspension(r)) = &loaded {
-            prop_assert!(maglev::suspension::Design::check(r, "t").is_ok());
+            prop_assert!(maglev::rigs::suspension::model::Design::check(r, "t").is_ok());
         }
     }
 }
@@ -323,7 +304,7 @@ proptest! {
 /// rigs are accepted, and each accepted one reads back equal.
 #[test]
 fn nudged_rigs_are_mostly_accepted_and_read_back() {
-    for (idx, (name, text)) in BUILT_IN.iter().enumerate() {
+    for (name, text) in BUILT_IN {
         let lines: Vec<&str> = text.lines().collect();
         let (mut tried, mut accepted) = (0, 0);
         for i in 0..lines.len() {
@@ -337,13 +318,9 @@ fn nudged_rigs_are_mostly_accepted_and_read_back() {
             edited[i] = &line;
             let edited = edited.join("\n");
             tried += 1;
-            let ok = match *name {
-                "suspension" => RigFile::parse(&edited, "t").is_ok(),
-                "pushpull" => PushPullRig::parse(&edited, "t").is_ok(),
-                _ => BearingRig::parse(&edited, "t").is_ok(),
-            };
+            let ok = AnyRig::parse(&edited, "t").is_ok();
             accepted += usize::from(ok);
-            if let Err(e) = check_rig(idx, &edited) {
+            if let Err(e) = check_rig(&edited) {
                 panic!("{name}, line {i}: {e}");
             }
         }
@@ -351,6 +328,6 @@ fn nudged_rigs_are_mostly_accepted_and_read_back() {
             2 * accepted > tried,
             "{name}: {accepted} of {tried} accepted"
         );
-        check_rig(idx, text).unwrap_or_else(|e| panic!("{name}: {e}"));
+        check_rig(text).unwrap_or_else(|e| panic!("{name}: {e}"));
     }
 }

@@ -2,8 +2,8 @@
 //! identification, levitation, bias adjustment and PD tuning against the
 //! model's own physics.
 
-use maglev::pushpull::{Params, PushPullRig};
-use maglev::tune::{run_lockstep, Actuation, Report, Stage, Targets, TraceRow};
+use maglev::rigs::pushpull::tune::{run_lockstep, Actuation, Report, Stage, Targets, TraceRow};
+use maglev::rigs::pushpull::{Params, PushPullRig};
 use std::f64::consts::PI;
 
 fn rig() -> PushPullRig {
@@ -122,7 +122,9 @@ fn bias_adjustment_removes_the_mismatch_offset_eq_15_predicts() {
 /// step, zeta from the true position's overshoot and wn from its peak time,
 /// in the tuner's normalisation (t0 of the identified wn0).
 fn independent_response(r: &PushPullRig, report: &Report) -> (f64, f64) {
-    use maglev::pushpull::{DisplacementSensor, PdController, PushPullSim, SensorCalibration};
+    use maglev::rigs::pushpull::{
+        DisplacementSensor, PdController, PushPullSim, SensorCalibration,
+    };
     let mut r = r.clone();
     r.sensors.noise_m = 0.0;
     let t0 = 1.0 / (2.0 * PI * report.identified_wn0_hz.unwrap_or(f64::NAN));
@@ -236,7 +238,7 @@ fn a_relay_cycle_reaching_the_touchdown_bearings_fails_stage_b_safely() {
 fn a_dead_sensor_fails_calibration_with_the_coils_off() {
     let mut r = rig();
     r.sensors.gain = 1e-3; // reads almost nothing
-    let mut t = maglev::tune::Tuner::new(&r, Targets::PAPER);
+    let mut t = maglev::rigs::pushpull::tune::Tuner::new(&r, Targets::PAPER);
     let mut last = None;
     for _ in 0..(0.5 * r.sensors.rate_hz) as usize {
         last = Some(t.step(1e-9).actuation);
@@ -274,8 +276,14 @@ fn targets_outside_the_sensible_range_are_refused() {
 
 /// Host stalls in real time, reproduced in lock-step: the controller side
 /// misses `ticks` deadlines while the plant runs on with the last command.
-fn run_stalled(stalls: &[maglev::tune::Stall]) -> (Report, Vec<TraceRow>) {
-    maglev::tune::run_lockstep_stalled(&rig(), Targets::PAPER, 0.2, stalls, &mut |_| {})
+fn run_stalled(stalls: &[maglev::rigs::pushpull::tune::Stall]) -> (Report, Vec<TraceRow>) {
+    maglev::rigs::pushpull::tune::run_lockstep_stalled(
+        &rig(),
+        Targets::PAPER,
+        0.2,
+        stalls,
+        &mut |_| {},
+    )
 }
 
 fn relay_start(r: &Report) -> f64 {
@@ -288,7 +296,7 @@ fn relay_start(r: &Report) -> f64 {
 
 #[test]
 fn a_host_stall_in_the_relay_cycle_is_measured_again_not_failed_or_used() {
-    use maglev::tune::Stall;
+    use maglev::rigs::pushpull::tune::Stall;
     let r = rig();
     let (clean, _) = run(&r, Targets::PAPER);
     let model_hz = r.params().wn0() / (2.0 * PI);
@@ -337,7 +345,7 @@ fn a_host_stall_in_the_relay_cycle_is_measured_again_not_failed_or_used() {
 
 #[test]
 fn relay_cycles_stalled_again_and_again_fail_stage_b_with_the_coils_off() {
-    use maglev::tune::{Stall, RELAY_REMEASURES};
+    use maglev::rigs::pushpull::tune::{Stall, RELAY_REMEASURES};
     let r = rig();
     let (clean, _) = run(&r, Targets::PAPER);
     let first = relay_start(&clean) + r.tuning.relay_settle_s + 0.1;

@@ -2,9 +2,9 @@
 
 use anyhow::Context;
 use clap::{CommandFactory, Parser, Subcommand};
-use maglev::rig::RigFile;
 use maglev::rigs::registry::AnyRig;
 use maglev::rigs::registry::RigVisitor;
+use maglev::rigs::suspension::SuspensionRig;
 use maglev::rigs::Rig;
 use maglev_bus::{RtMode, StackName, Trigger};
 use std::path::PathBuf;
@@ -1017,7 +1017,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             }
             // The keys send absolute values, starting from the rig's
             // nominal gap and no force.
-            let rig = RigFile::load("suspension")?;
+            let rig = SuspensionRig::load("suspension")?;
             let (mut reference, mut force) = (rig.magnet.nominal_gap_m, 0.0f64);
             let stack = name.clone();
             let remote_tui = remote.clone();
@@ -1111,7 +1111,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 rig_arg: rig_arg.clone(),
                 name,
                 clock,
-                targets: maglev::tune::Targets { zeta, wn_star },
+                targets: maglev::rigs::pushpull::tune::Targets { zeta, wn_star },
                 json_out,
                 json_stdout: json,
                 plot,

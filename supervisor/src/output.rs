@@ -32,3 +32,16 @@ pub fn println(text: &str) -> anyhow::Result<()> {
 pub fn json(v: &serde_json::Value) -> anyhow::Result<()> {
     print(&(serde_json::to_string_pretty(v)? + "\n"))
 }
+
+/// An `f32` as the JSON number it prints as (12.3, not 12.300000190734863);
+/// `null` when not finite.
+pub fn f32_value(x: f32) -> serde_json::Value {
+    if !x.is_finite() {
+        return serde_json::Value::Null;
+    }
+    x.to_string()
+        .parse::<f64>()
+        .ok()
+        .and_then(serde_json::Number::from_f64)
+        .map_or(serde_json::Value::Null, serde_json::Value::Number)
+}

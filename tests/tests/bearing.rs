@@ -3,7 +3,7 @@
 //! the loader a controller process uses accepts), and refusals of bad
 //! arguments with nothing written.
 
-use maglev::bearing::controller_file;
+use maglev::rigs::bearing::controller_file;
 use maglev_tests::{scratch, supervisor, supervisor_ok};
 use serde_json::Value;
 
@@ -156,7 +156,7 @@ fn out_writes_a_controller_file_the_loader_accepts() {
         &std::fs::read(&png).expect("plot")[..8],
         b"\x89PNG\r\n\x1a\n"
     );
-    let k = maglev::rigs::registry::load_controller(p).unwrap_or_else(|e| panic!("{e}"));
+    let k = maglev::rigs::bearing::controller_file::load(p).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(k.discrete().order(), 36);
     assert_eq!(k.sample_time_s(), 2e-4);
     assert_eq!(k.file.rig.source, "bearing");
@@ -166,15 +166,15 @@ fn out_writes_a_controller_file_the_loader_accepts() {
     assert!(k.checks.iter().all(|c| c.is_stable()));
     // The same design in this process: the file holds exactly its
     // Tustin discretisation.
-    let rig = maglev::bearing::BearingRig::built_in().unwrap();
-    let d = maglev::bearing::k_lsdp(&rig).unwrap();
-    let want = maglev::bearing::design::tustin(&d.controller, 2e-4).unwrap();
+    let rig = maglev::rigs::bearing::BearingRig::built_in().unwrap();
+    let d = maglev::rigs::bearing::k_lsdp(&rig).unwrap();
+    let want = maglev::rigs::bearing::design::tustin(&d.controller, 2e-4).unwrap();
     let diff = (&k.discrete().ac - &want.ac).amax() / want.ac.amax();
     assert!(diff < 1e-12, "discrete A differs by {diff}");
     // A rig given as a file is recorded by its absolute path, so the
     // controller file loads from any directory.
     let rig_file = dir.join("my_bearing.toml");
-    std::fs::write(&rig_file, maglev::bearing::BUILT_IN_TEXT).unwrap();
+    std::fs::write(&rig_file, maglev::rigs::bearing::BUILT_IN_TEXT).unwrap();
     let out2 = dir.join("k2.toml");
     let o = supervisor(&[
         "design",
@@ -184,7 +184,7 @@ fn out_writes_a_controller_file_the_loader_accepts() {
         out2.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let k2 = maglev::rigs::registry::load_controller(out2.to_str().unwrap())
+    let k2 = maglev::rigs::bearing::controller_file::load(out2.to_str().unwrap())
         .unwrap_or_else(|e| panic!("{e}"));
     assert!(std::path::Path::new(&k2.file.rig.source).is_absolute());
     std::fs::remove_dir_all(&dir).unwrap();
@@ -297,11 +297,11 @@ fn hadamard_controller_runs_in_control_proc_with_less_cross_coupling_than_k_lsdp
 /// The built-in bearing with linearised magnets and the thesis's 0.54 mm
 /// stops, spinning at `rpm`, written into `dir`.
 fn linear_rig(dir: &std::path::Path, rpm: &str) -> std::path::PathBuf {
-    let rig_text = maglev::bearing::BUILT_IN_TEXT
+    let rig_text = maglev::rigs::bearing::BUILT_IN_TEXT
         .replace("magnets = \"nonlinear\"", "magnets = \"linearised\"")
         .replace("clearance_m = 0.25e-3", "clearance_m = 0.54e-3")
         .replace("rpm = 10000.0", &format!("rpm = {rpm}"));
-    assert_ne!(rig_text, maglev::bearing::BUILT_IN_TEXT);
+    assert_ne!(rig_text, maglev::rigs::bearing::BUILT_IN_TEXT);
     let rig_path = dir.join("bearing-linear.toml");
     std::fs::write(&rig_path, &rig_text).expect("rig written");
     rig_path
@@ -325,7 +325,7 @@ fn design_to(rig: &std::path::Path, k: &std::path::Path, args: &[&str]) {
 /// to the last bit, that nothing is left in /dev/shm, and that the rotor
 /// stays inside the clearance; returns the peak gap deviations.
 fn run_in_processes(rig_path: &std::path::Path, k_path: &std::path::Path, tag: &str) -> [f64; 4] {
-    use maglev::bearing::{run_closed_loop, BearingRig, BearingSim, Timing};
+    use maglev::rigs::bearing::{run_closed_loop, BearingRig, BearingSim, Timing};
     let rig_arg = rig_path.to_str().expect("utf-8");
     let rec = rig_path.with_file_name(format!("{tag}.csv"));
     let name = maglev_tests::unique_name(tag);
@@ -566,7 +566,7 @@ fn design_method_hadamard_reports_the_issues_keys() {
         assert!(vert > 100e-6 && horiz > 0.0 && horiz < vert, "{d}");
     }
     // The file holds the reduced controller and the design's provenance.
-    let loaded = maglev::rigs::registry::load_controller(kp).unwrap_or_else(|e| panic!("{e}"));
+    let loaded = maglev::rigs::bearing::controller_file::load(kp).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(loaded.discrete().order(), 36);
     let prov = &loaded.file.provenance;
     assert_eq!(prov.alpha, Some(0.0));

@@ -75,7 +75,7 @@ fn every_rig_in_lockstep_equals_the_in_process_reference() {
     };
     let none = ControllerChoice::default();
     // The suspension, with a reference step and a force.
-    let rig = maglev::rig::RigFile::load("suspension").expect("rig");
+    let rig = maglev::rigs::suspension::SuspensionRig::load("suspension").expect("rig");
     let xr = Profile::parse("step:6mm:5.5mm@0.3s", Dimension::Length).expect("spec");
     let f = Profile::parse("sine:0N:1N:3Hz", Dimension::Force).expect("spec");
     let drive = |k: u64| {
@@ -98,27 +98,30 @@ fn every_rig_in_lockstep_equals_the_in_process_reference() {
             "sine:0N:1N:3Hz",
         ],
     );
-    assert!(procs == csv_of::<maglev::rig::RigFile>(&rows), "suspension");
+    assert!(
+        procs == csv_of::<maglev::rigs::suspension::SuspensionRig>(&rows),
+        "suspension"
+    );
     // The push-pull axis with its rig file's PD gains.
-    let rig = maglev::pushpull::PushPullRig::built_in().expect("rig");
+    let rig = maglev::rigs::pushpull::PushPullRig::built_in().expect("rig");
     let drive = |k: u64| Drive {
         tick: k,
         ..rig.initial_drive()
     };
     let rows = reference::run(&rig, &none, Some(5), drive, 2500).expect("reference");
     assert!(
-        recorded("pushpull", "0.5", &[]) == csv_of::<maglev::pushpull::PushPullRig>(&rows),
+        recorded("pushpull", "0.5", &[]) == csv_of::<maglev::rigs::pushpull::PushPullRig>(&rows),
         "pushpull"
     );
     // The bearing with K_LSDP, through the 100 N step at 0.5 s.
-    let rig = maglev::bearing::BearingRig::built_in().expect("rig");
+    let rig = maglev::rigs::bearing::BearingRig::built_in().expect("rig");
     let drive = |k: u64| Drive {
         tick: k,
         ..rig.initial_drive()
     };
     let rows = reference::run(&rig, &none, None, drive, 3500).expect("reference");
     assert!(
-        recorded("bearing", "0.7", &[]) == csv_of::<maglev::bearing::BearingRig>(&rows),
+        recorded("bearing", "0.7", &[]) == csv_of::<maglev::rigs::bearing::BearingRig>(&rows),
         "bearing"
     );
     let _ = std::fs::remove_dir_all(&dir);
@@ -191,7 +194,10 @@ fn pushpull_runs_in_lockstep_reproducibly_and_levitates() {
 fn monitor_and_ctl_answer_for_every_rig() {
     let _alone = alone();
     for (rig, columns) in [
-        ("suspension", maglev::record::COLUMNS.to_vec()),
+        (
+            "suspension",
+            <maglev::rigs::suspension::SuspensionRig as maglev::rigs::Rig>::COLUMNS.to_vec(),
+        ),
         ("pushpull", vec!["t_s", "x_m", "current_p_a", "amp_safe"]),
         ("bearing", vec!["t_s", "g_l1_m", "e_r3_v", "touchdowns"]),
     ] {
@@ -455,10 +461,10 @@ fn kill_9_of_each_bearing_child_restarts_and_lifts_the_rotor_again() {
     let _alone = alone();
     let dir = scratch("k9b-rig");
     let rig = dir.join("bearing-10n.toml");
-    let text = maglev::bearing::BUILT_IN_TEXT
+    let text = maglev::rigs::bearing::BUILT_IN_TEXT
         .replace("down_n = 100.0", "down_n = 10.0")
         .replace("at_s = 0.5", "at_s = 0.2");
-    assert_ne!(text, maglev::bearing::BUILT_IN_TEXT);
+    assert_ne!(text, maglev::rigs::bearing::BUILT_IN_TEXT);
     std::fs::write(&rig, text).expect("rig file");
     let victims = ["control-proc", "sensor-proc", "plant-proc"];
     let (rec, events, kills) =

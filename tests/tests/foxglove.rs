@@ -134,7 +134,7 @@ fn subscribe(ws: &mut Ws, pairs: &[(u64, u64)]) {
 /// Frames of subscription `sub` (others skipped): checks each against the
 /// state channel and that their times do not go back.
 fn state_frames(ws: &mut Ws, sub: u32, n: usize) -> Vec<f64> {
-    let state = maglev::rig::RigFile::CHANNELS[0];
+    let state = maglev::rigs::suspension::SuspensionRig::CHANNELS[0];
     assert_eq!(state.topic, "state");
     let mut times = vec![];
     let mut last_ts = 0u64;
@@ -179,7 +179,7 @@ fn a_client_subscribes_to_state_and_garbage_breaks_nothing() {
         ]
     );
     let (_, state_id, schema) = &channels[0];
-    for c in maglev::rig::RigFile::CHANNELS[0].columns {
+    for c in maglev::rigs::suspension::SuspensionRig::CHANNELS[0].columns {
         assert!(schema["properties"].get(*c).is_some(), "schema lacks {c}");
     }
     subscribe(&mut ws, &[(7, *state_id)]);

@@ -70,9 +70,9 @@ fn iox2_lists_the_nodes_and_services_of_a_running_stack() {
     );
     let listed = services.to_string();
     for topic in [
-        "plant/state",
-        "sensor/measurement",
-        "control/command",
+        "suspension/state",
+        "suspension/measurement",
+        "suspension/command",
         "drive",
         "telemetry",
         "ctl",

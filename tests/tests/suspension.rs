@@ -3,8 +3,8 @@
 //! that the stack left nothing behind.
 
 use maglev::analysis::step_metrics;
-use maglev::rig::RigFile;
-use maglev::suspension::Design;
+use maglev::rigs::suspension::model::Design;
+use maglev::rigs::suspension::SuspensionRig;
 use maglev_tests::{column, read_recording, run_ok, scratch, supervisor, unique_name};
 use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
 
@@ -21,7 +21,7 @@ fn owning_cores() -> RwLockWriteGuard<'static, ()> {
 }
 
 fn design() -> Design {
-    Design::from_rig(&RigFile::load("suspension").expect("built-in rig"))
+    Design::from_rig(&SuspensionRig::load("suspension").expect("built-in rig"))
 }
 
 #[test]
@@ -238,7 +238,7 @@ fn lockstep_runs_are_reproducible_and_equal_the_in_process_loop() {
     assert!(files[0] != files[2], "another seed gave the same recording");
     // The four processes reproduce the single-process loop bit for bit.
     use maglev::spec::{Dimension, Profile};
-    let rig = RigFile::load("suspension").unwrap();
+    let rig = SuspensionRig::load("suspension").unwrap();
     let (xr, f) = (
         Profile::parse("step:6mm:5.5mm@0.4s", Dimension::Length).unwrap(),
         Profile::parse("sine:0N:1N:3Hz", Dimension::Force).unwrap(),
@@ -251,7 +251,7 @@ fn lockstep_runs_are_reproducible_and_equal_the_in_process_loop() {
     };
     let rows = maglev::rigs::reference::run(&rig, &Default::default(), Some(7), drive, 3000)
         .expect("the reference loop");
-    let mut text = maglev::record::header();
+    let mut text = maglev::record::header(<SuspensionRig as maglev::rigs::Rig>::COLUMNS);
     for r in &rows {
         maglev::record::write_csv(r, &mut text);
     }

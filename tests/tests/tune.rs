@@ -93,11 +93,11 @@ fn design_reports_the_models_wn0() {
 fn a_relay_reaching_the_bearings_fails_stage_b_and_says_so() {
     let dir = scratch("tune-fail");
     let rig = dir.join("wide-relay.toml");
-    let text = maglev::pushpull::BUILT_IN_TEXT
+    let text = maglev::rigs::pushpull::BUILT_IN_TEXT
         .replace("relay_hysteresis_m = 1.5e-5", "relay_hysteresis_m = 6e-5");
     assert_ne!(
         text,
-        maglev::pushpull::BUILT_IN_TEXT,
+        maglev::rigs::pushpull::BUILT_IN_TEXT,
         "the rig file changed its relay line"
     );
     std::fs::write(&rig, text).expect("rig written");
@@ -125,7 +125,7 @@ fn bad_rig_files_and_targets_are_refused_before_anything_runs() {
     let dir = scratch("tune-bad");
     let rig = dir.join("typo.toml");
     let text =
-        maglev::pushpull::BUILT_IN_TEXT.replace("[tuning]", "[tuning]\nrelay_curent_a = 0.2");
+        maglev::rigs::pushpull::BUILT_IN_TEXT.replace("[tuning]", "[tuning]\nrelay_curent_a = 0.2");
     std::fs::write(&rig, text).expect("rig written");
     let json = dir.join("never.json");
     let out = tune_rig_file(&rig, &json);

@@ -4,9 +4,9 @@
 
 use nalgebra::DMatrix;
 
+use super::error::{LtiError, Result};
 use super::linalg;
 use super::ss::StateSpace;
-use super::{LtiError, Result};
 
 fn check(sys: &StateSpace, ts: f64) -> Result<()> {
     if sys.is_discrete() {

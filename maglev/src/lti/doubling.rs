@@ -25,8 +25,8 @@ use faer::linalg::solvers::{DenseSolveCore, Solve};
 use faer::{Accum, Mat, Par, Scale};
 use nalgebra::DMatrix;
 
+use super::error::{LtiError, Result};
 use super::linalg::{from_faer, to_faer};
-use super::{LtiError, Result};
 
 /// Steps after which a doubling iteration is abandoned.
 const MAX_STEPS: usize = 60;

@@ -97,13 +97,15 @@ use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};
 
-use super::hinf::{golden_max_log, local_maxima_by_height};
+use super::discretize::c2d_zoh;
+use super::error::{check_finite, dim_err, LtiError, Result};
+use super::grid::{golden_max_log, local_maxima_by_height, log_grid};
 use super::linalg::{self, C64};
 use super::loopshape::{ncf_margin, shape_plant};
 use super::reduce::{balanced_truncation, Balancer};
 use super::riccati::{care, care_general, CareSolution};
+use super::robustness::rga_number;
 use super::ss::{FreqEvaluator, StateSpace};
-use super::{analysis::rga_number, c2d_zoh, check_finite, dim_err, LtiError, Result};
 
 /// Generalised plant (2.20) with `D22 = 0`:
 /// `ẋ = A x + B1 w + B2 u`, `z = C1 x + D11 w + D12 u`, `y = C2 x + D21 w`.
@@ -1385,16 +1387,6 @@ pub fn step_response_zoh(
         ys.push(y);
     }
     Ok(ys)
-}
-
-/// Logarithmic grid from `lo` to `hi` (any unit: Hz, rad/s), `points`
-/// points (at least 2).
-pub fn log_grid(lo: f64, hi: f64, points: usize) -> Vec<f64> {
-    let (l0, l1) = (lo.ln(), hi.ln());
-    let n = points.max(2);
-    (0..n)
-        .map(|i| (l0 + (l1 - l0) * i as f64 / (n - 1) as f64).exp())
-        .collect()
 }
 
 /// The RGA number of `(I − P K)⁻¹ P` at each frequency of `hz` (Figs.

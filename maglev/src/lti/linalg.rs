@@ -9,7 +9,7 @@
 
 use nalgebra::{Complex, DMatrix, DVector};
 
-use super::{LtiError, Result};
+use super::error::{LtiError, Result};
 
 pub type C64 = Complex<f64>;
 
@@ -140,7 +140,7 @@ impl ComplexSchur {
 fn schur_impl(a: DMatrix<C64>, want_z: bool) -> Result<(DMatrix<C64>, DMatrix<C64>)> {
     let n = a.nrows();
     if n != a.ncols() {
-        return Err(super::dim_err(
+        return Err(super::error::dim_err(
             "Schur decomposition",
             "matrix is not square",
         ));
@@ -388,9 +388,9 @@ pub fn balance_system(a: &DMatrix<f64>, b: &DMatrix<f64>, c: &DMatrix<f64>) -> D
 /// orders of the Hadamard design.
 pub fn eigenvalues(a: &DMatrix<f64>) -> Result<Vec<C64>> {
     if a.nrows() != a.ncols() {
-        return Err(super::dim_err("eigenvalues", "matrix is not square"));
+        return Err(super::error::dim_err("eigenvalues", "matrix is not square"));
     }
-    super::check_finite("matrix given to eigenvalues", a)?;
+    super::error::check_finite("matrix given to eigenvalues", a)?;
     let (b, _) = balance(a);
     let ev: Vec<C64> = if b.nrows() >= BLOCKED_EIGEN_MIN {
         to_faer(&b)

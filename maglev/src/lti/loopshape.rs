@@ -16,11 +16,11 @@ use std::time::Instant;
 
 use nalgebra::DMatrix;
 
+use super::error::{dim_err, LtiError, Result};
 use super::hinf::hinf_norm;
 use super::linalg;
 use super::riccati::care_general;
 use super::ss::{block_diag, StateSpace};
-use super::{dim_err, LtiError, Result};
 
 /// A SISO compensator `k Π(1 + s/(2π z_i)) / Π(1 + s/(2π p_j))`, zeros and
 /// poles in Hz (thesis eq. 4.3–4.4).

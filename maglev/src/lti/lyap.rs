@@ -4,8 +4,8 @@
 
 use nalgebra::DMatrix;
 
+use super::error::{check_finite, dim_err, LtiError, Result};
 use super::linalg::{self, ComplexSchur, C64};
-use super::{check_finite, dim_err, LtiError, Result};
 
 /// Solves `A X + X Aᵀ + Q = 0` (the control convention: the controllability
 /// gramian is `lyapunov(A, B Bᵀ)`). SciPy's `solve_continuous_lyapunov(a, q)`

@@ -4,9 +4,9 @@
 
 use nalgebra::DMatrix;
 
+use super::error::{LtiError, Result};
 use super::lyap::lyapunov_doubling_from;
 use super::ss::StateSpace;
-use super::{LtiError, Result};
 
 /// Controllability and observability gramians `(P, Q)` of a stable
 /// continuous system: `A P + P Aᵀ + B Bᵀ = 0`, `Aᵀ Q + Q A + Cᵀ C = 0`.

@@ -21,9 +21,9 @@
 use nalgebra::DMatrix;
 
 use super::doubling;
+use super::error::{check_finite, dim_err, LtiError, Result};
 use super::linalg::{self, ComplexSchur};
 use super::lyap::lyapunov_doubling_from;
-use super::{check_finite, dim_err, LtiError, Result};
 
 /// Residual above which a solution is refused (relative to the size of the
 /// terms of the equation).

@@ -3,8 +3,8 @@
 
 use nalgebra::DMatrix;
 
+use super::error::{check_finite, dim_err, LtiError, Result};
 use super::linalg::{self, C64};
-use super::{check_finite, dim_err, LtiError, Result};
 
 /// A linear time-invariant system. Continuous when `ts` is `None`, else
 /// discrete with sample time `ts` seconds. Fields are private so that every

@@ -11,6 +11,7 @@
 pub mod bearing;
 pub mod design_check;
 pub mod judge;
+pub mod kind;
 pub mod pushpull;
 pub mod reference;
 pub mod registry;

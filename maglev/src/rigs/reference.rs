@@ -277,7 +277,7 @@ mod tests {
     fn the_plant_ahead_gives_the_ticks_of_the_one_thread_loop() {
         // The suspension, whose chopper reads one command in ten, through
         // a reference step and a changing force.
-        let rig = crate::rig::RigFile::load("suspension").expect("rig");
+        let rig = crate::rigs::suspension::SuspensionRig::load("suspension").expect("rig");
         let xr = Profile::parse("step:6mm:5.5mm@0.1s", Dimension::Length).expect("spec");
         let f = Profile::parse("sine:0N:1N:7Hz", Dimension::Force).expect("spec");
         let period = rig.period_s();
@@ -293,7 +293,7 @@ mod tests {
         assert_eq!(n, 1500);
         assert_eq!(bits(&split), bits(&one));
         // The rig must have lifted for the comparison to mean anything.
-        let gap = <crate::rig::RigFile as Rig>::COLUMNS
+        let gap = <crate::rigs::suspension::SuspensionRig as Rig>::COLUMNS
             .iter()
             .position(|c| *c == "gap_m")
             .expect("a gap column");
@@ -305,7 +305,7 @@ mod tests {
         assert_eq!(bits(&part), bits(&one[..733]));
 
         // The push-pull axis reads every command: the plant waits for each.
-        let rig = crate::pushpull::PushPullRig::built_in().expect("rig");
+        let rig = crate::rigs::pushpull::PushPullRig::built_in().expect("rig");
         let base = rig.initial_drive();
         let drive = move |k: u64| Drive { tick: k, ..base };
         let one = run(&rig, &none, Some(3), drive, 600).expect("reference");

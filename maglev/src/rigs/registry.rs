@@ -1,27 +1,105 @@
-//! The rig kinds, listed once: the built-in rig files, [`AnyRig`] (a rig
-//! file of any kind, loaded by its `[rig] kind`), and the way generic code
-//! reaches the rig a file describes ([`AnyRig::visit`]). Nothing else in
-//! the crate imports the kinds all together, and no kind imports this.
+//! What is made of the list of kinds (`kind.rs`): the built-in rig
+//! files, [`AnyRig`] (a rig file of any kind, loaded by its `[rig]
+//! kind`), each kind's `load`, and the way generic code reaches the rig a
+//! file describes ([`AnyRig::visit`]). Nothing else in the crate imports
+//! the kinds all together, and no kind imports this.
 
+use super::kind::{for_each_kind, RigKind};
 use super::{Chart, Rig};
-use crate::bearing::controller_file::{self, ControllerFileError, LoadedController};
 use crate::channels::Channel;
-use crate::rig::{RigError, RigFile, RigKind};
+use crate::rig::RigError;
 use serde::Deserialize;
 
-/// The rig files that ship with the project, usable by name from anywhere.
-pub const BUILT_IN: &[(&str, &str)] = &[
-    ("suspension", crate::rig::BUILT_IN_TEXT),
-    ("pushpull", crate::pushpull::BUILT_IN_TEXT),
-    (crate::bearing::BUILT_IN_NAME, crate::bearing::BUILT_IN_TEXT),
-];
+/// Makes, of the list of kinds ([`for_each_kind!`]), everything that
+/// lists them beside [`RigKind`].
+macro_rules! define_registry {
+    ($(
+        $(#[$doc:meta])*
+        $variant:ident = $name:literal, $ty:ty, built_in [$(($file:expr, $text:expr)),* $(,)?];
+    )*) => {
+        // Each type says the kind it is registered as.
+        $(const _: () = assert!(matches!(<$ty as Rig>::KIND, RigKind::$variant));)*
 
-/// Any of the rigs, as its file's `[rig] kind` says.
-#[derive(Debug, Clone, PartialEq)]
-pub enum AnyRig {
-    Suspension(Box<RigFile>),
-    PushPull(Box<crate::pushpull::PushPullRig>),
-    Bearing(Box<crate::bearing::BearingRig>),
+        /// The rig files that ship with the project, usable by name from anywhere.
+        pub const BUILT_IN: &[(&str, &str)] = &[$($(($file, $text),)*)*];
+
+        /// Any of the rigs, as its file's `[rig] kind` says.
+        #[derive(Debug, Clone, PartialEq)]
+        pub enum AnyRig {
+            $($variant(Box<$ty>),)*
+        }
+
+        impl AnyRig {
+            /// Rig-file text of any kind; `origin` names it in errors.
+            pub fn parse(text: &str, origin: &str) -> Result<AnyRig, RigError> {
+                match peek_kind(text, origin)? {
+                    $(RigKind::$variant => Ok(AnyRig::$variant(Box::new(<$ty>::parse(text, origin)?))),)*
+                }
+            }
+
+            /// The rig as rig-file text, which parses back to the same rig.
+            pub fn to_toml(&self) -> Result<String, RigError> {
+                let text = match self {
+                    $(AnyRig::$variant(r) => toml::to_string(r.as_ref()),)*
+                };
+                text.map_err(|e| RigError::Parse {
+                    origin: format!("the {} rig written as TOML", self.kind().as_str()),
+                    message: e.to_string(),
+                })
+            }
+
+            pub fn kind(&self) -> RigKind {
+                match self {
+                    $(AnyRig::$variant(_) => RigKind::$variant,)*
+                }
+            }
+
+            /// Runs `v` on this rig, as its own type.
+            pub fn visit<V: RigVisitor>(self, v: V) -> V::Output {
+                match self {
+                    $(AnyRig::$variant(r) => v.visit(*r),)*
+                }
+            }
+        }
+
+        impl Presentation {
+            /// The presentation of `kind`.
+            pub fn for_kind(kind: RigKind) -> Presentation {
+                match kind {
+                    $(RigKind::$variant => Presentation::of::<$ty>(),)*
+                }
+            }
+        }
+
+        $(
+            impl $ty {
+                /// A built-in rig by name, or else a rig file at that path;
+                /// a rig of another kind is refused with its kind named.
+                pub fn load(name_or_path: &str) -> Result<$ty, RigError> {
+                    match AnyRig::load(name_or_path)? {
+                        AnyRig::$variant(r) => Ok(*r),
+                        #[allow(unreachable_patterns)]
+                        other => Err(wrong_kind(name_or_path, other.kind(), RigKind::$variant)),
+                    }
+                }
+            }
+        )*
+    };
+}
+
+for_each_kind!(define_registry);
+
+/// A rig of kind `found` where `wanted` is needed.
+fn wrong_kind(origin: &str, found: RigKind, wanted: RigKind) -> RigError {
+    RigError::WrongKind {
+        origin: origin.to_string(),
+        found: found.as_str(),
+        wanted: format!(
+            "this needs a {} rig (`supervisor run`, `supervisor design` and \
+             `supervisor latency` take every kind)",
+            wanted.as_str()
+        ),
+    }
 }
 
 impl AnyRig {
@@ -53,26 +131,6 @@ impl AnyRig {
         })?;
         let origin = format!("{origin} with {}", describe_values(values));
         Self::parse(&text, &origin)
-    }
-
-    fn parse(text: &str, origin: &str) -> Result<AnyRig, RigError> {
-        match peek_kind(text, origin)? {
-            RigKind::Suspension => Ok(AnyRig::Suspension(Box::new(RigFile::parse(text, origin)?))),
-            RigKind::PushPull => Ok(AnyRig::PushPull(Box::new(
-                crate::pushpull::PushPullRig::parse(text, origin)?,
-            ))),
-            RigKind::Bearing => Ok(AnyRig::Bearing(Box::new(
-                crate::bearing::BearingRig::parse(text, origin)?,
-            ))),
-        }
-    }
-
-    pub fn kind(&self) -> RigKind {
-        match self {
-            AnyRig::Suspension(_) => RigKind::Suspension,
-            AnyRig::PushPull(_) => RigKind::PushPull,
-            AnyRig::Bearing(_) => RigKind::Bearing,
-        }
     }
 }
 
@@ -173,67 +231,10 @@ fn peek_kind(text: &str, origin: &str) -> Result<RigKind, RigError> {
     Ok(head.rig.kind)
 }
 
-impl RigFile {
-    /// A built-in suspension rig by name, or else a rig file at that path;
-    /// a rig of another kind is refused with its kind named.
-    pub fn load(name_or_path: &str) -> Result<RigFile, RigError> {
-        match AnyRig::load(name_or_path)? {
-            AnyRig::Suspension(r) => Ok(*r),
-            other => Err(RigError::WrongKind {
-                origin: name_or_path.to_string(),
-                found: other.kind().as_str(),
-                wanted: "this needs a suspension rig (`supervisor run`, `supervisor design` \
-                         and `supervisor latency` take every kind)"
-                    .to_string(),
-            }),
-        }
-    }
-}
-
-/// Reads and checks a bearing controller file (a path, or the text
-/// itself), and checks its closed loop with the rig it names (`[rig]
-/// source`, a built-in name or a rig file).
-pub fn load_controller(path_or_text: &str) -> Result<LoadedController, ControllerFileError> {
-    let (file, origin) = controller_file::read(path_or_text)?;
-    let rig = match AnyRig::load(&file.rig.source) {
-        Ok(AnyRig::Bearing(r)) => *r,
-        Ok(other) => {
-            return Err(ControllerFileError::Rig {
-                origin,
-                rig: file.rig.source.clone(),
-                error: Box::new(RigError::WrongKind {
-                    origin: file.rig.source.clone(),
-                    found: other.kind().as_str(),
-                    wanted: "a bearing controller needs a bearing rig".to_string(),
-                }),
-            })
-        }
-        Err(error) => {
-            return Err(ControllerFileError::Rig {
-                origin,
-                rig: file.rig.source.clone(),
-                error: Box::new(error),
-            })
-        }
-    };
-    controller_file::finish(file, rig, origin)
-}
-
 /// Generic code to run on whichever rig a file describes.
 pub trait RigVisitor {
     type Output;
     fn visit<R: Rig>(self, rig: R) -> Self::Output;
-}
-
-impl AnyRig {
-    /// Runs `v` on this rig, as its own type.
-    pub fn visit<V: RigVisitor>(self, v: V) -> V::Output {
-        match self {
-            AnyRig::Suspension(r) => v.visit(*r),
-            AnyRig::PushPull(r) => v.visit(*r),
-            AnyRig::Bearing(r) => v.visit(*r),
-        }
-    }
 }
 
 /// How a rig's values are named, drawn and grouped into channels, for
@@ -258,15 +259,6 @@ impl Presentation {
             safe_flag: R::SAFE_FLAG,
             charts: R::CHARTS,
             channels: R::CHANNELS,
-        }
-    }
-
-    /// The presentation of `kind`.
-    pub fn for_kind(kind: RigKind) -> Presentation {
-        match kind {
-            RigKind::Suspension => Presentation::of::<crate::rig::RigFile>(),
-            RigKind::PushPull => Presentation::of::<crate::pushpull::PushPullRig>(),
-            RigKind::Bearing => Presentation::of::<crate::bearing::BearingRig>(),
         }
     }
 
@@ -296,7 +288,7 @@ mod tests {
         assert_eq!(rig.rotor.mass_kg, 13.9);
         assert_eq!(
             *rig,
-            crate::bearing::BearingRig::built_in().unwrap(),
+            crate::rigs::bearing::BearingRig::built_in().unwrap(),
             "the built-in list and BearingRig::built_in are the same file"
         );
         assert_eq!(AnyRig::Bearing(rig).kind(), RigKind::Bearing);
@@ -319,6 +311,6 @@ mod tests {
                 }
             }
         }
-        assert_eq!(RigKind::from_code(3), None);
+        assert_eq!(RigKind::from_code(RigKind::ALL.len() as u32), None);
     }
 }

@@ -249,7 +249,8 @@ mod tests {
 
     #[test]
     fn the_supervisor_refuses_what_the_rig_cannot_do() {
-        let rig = &Limits::of(&maglev::rig::RigFile::load("suspension").unwrap());
+        let rig =
+            &Limits::of(&maglev::rigs::suspension::SuspensionRig::load("suspension").unwrap());
         let r = |k, v| CtlRequest {
             kind: k,
             target: 0,
@@ -278,12 +279,12 @@ mod tests {
             .unwrap_err()
             .contains("unknown request"));
         // The bearing takes neither; the push-pull axis a force only.
-        let bearing = Limits::of(&maglev::bearing::BearingRig::built_in().unwrap());
+        let bearing = Limits::of(&maglev::rigs::bearing::BearingRig::built_in().unwrap());
         for k in [kind::SETPOINT, kind::FORCE] {
             let e = decide(&r(k, 0.001), &bearing).unwrap_err();
             assert!(e.contains("bearing rig takes no"), "{e}");
         }
-        let pushpull = Limits::of(&maglev::pushpull::PushPullRig::built_in().unwrap());
+        let pushpull = Limits::of(&maglev::rigs::pushpull::PushPullRig::built_in().unwrap());
         assert!(decide(&r(kind::SETPOINT, 0.0), &pushpull).is_err());
         assert_eq!(
             decide(&r(kind::FORCE, 0.5), &pushpull),

@@ -168,7 +168,7 @@ pub fn key(name: &str) -> String {
 /// telemetry's statistics ([`TELEMETRY_LATENCY`] names them) by
 /// [`key`]; a statistic without samples has no quantiles (`null`).
 pub fn latency_value(t_s: f64, briefs: &[LatencyBrief; 5]) -> serde_json::Value {
-    use crate::monitor::f32_value;
+    use crate::output::f32_value;
     let mut v = serde_json::Map::new();
     v.insert("t_s".into(), crate::run::json_number(t_s));
     for (b, name) in briefs.iter().zip(TELEMETRY_LATENCY) {

@@ -225,7 +225,7 @@ fn report(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use maglev::rig::RigFile as SuspensionRig;
+    use maglev::rigs::suspension::SuspensionRig;
     use maglev_bus::samples::{LatencyBrief, ProcInfo};
 
     fn sample(values: &[f64]) -> Telemetry {
@@ -295,7 +295,7 @@ mod tests {
             hint(&plan),
             "steer it with `supervisor ctl --name h1 status|setpoint 6mm|force 1N|stop|restart control-proc`"
         );
-        let rig = maglev::bearing::BearingRig::built_in().unwrap();
+        let rig = maglev::rigs::bearing::BearingRig::built_in().unwrap();
         let mut plan = crate::run::plan(rig, args("bearing", RunClock::Sim)).unwrap();
         plan.args.clock = RunClock::Lockstep;
         assert!(

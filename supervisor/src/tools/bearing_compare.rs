@@ -6,7 +6,7 @@
 use crate::bearing_design::{self, write_plot, PlotInputs, Staged};
 use crate::hadamard_design::{self, DESIGN_SPIN_RPM};
 use anyhow::{Context, Result};
-use maglev::bearing::BearingRig;
+use maglev::rigs::bearing::BearingRig;
 use serde_json::{json, Value};
 use std::path::Path;
 

@@ -3,20 +3,21 @@
 //! margin (B.9), stability and sensitivity peaks on the plant at the chosen
 //! spin, and optionally the controller file a controller process loads.
 //!
-//! The design is always appendix B's (see `maglev::bearing::design`): the
+//! The design is always appendix B's (see `maglev::rigs::bearing::design`): the
 //! rig file has no design section, and the spin only changes the plant it
 //! is evaluated on, never the design (done at p = 0).
 
 use crate::bearing_plot::{DesignPlot, DisturbanceTrace, SigmaCurve};
 use anyhow::{bail, Context, Result};
-use maglev::bearing::controller_file::{ControllerFile, CHECK_TIMING};
-use maglev::bearing::design::{plant, sampled_closed_loop, timing_name};
-use maglev::bearing::{
-    disturbance_response, k_lsdp, BearingRig, DisturbanceResponse, OUTPUT_NAMES,
-};
-use maglev::lti::hadamard::{log_grid, rga_curve, rga_numbers, sigma_curve};
+use maglev::lti::grid::log_grid;
+use maglev::lti::hadamard::{rga_curve, rga_numbers, sigma_curve};
 use maglev::lti::{
     four_block_positive, lsdp_margin, sensitivity_peaks, LtiError, SensitivityPoint,
+};
+use maglev::rigs::bearing::controller_file::{ControllerFile, CHECK_TIMING};
+use maglev::rigs::bearing::design::{plant, sampled_closed_loop, timing_name};
+use maglev::rigs::bearing::{
+    disturbance_response, k_lsdp, BearingRig, DisturbanceResponse, OUTPUT_NAMES,
 };
 use serde_json::{json, Value};
 use std::path::Path;
@@ -71,7 +72,7 @@ pub const DISTURBANCE_FORCE_N: f64 = 100.0;
 pub fn evaluate(
     rig: &BearingRig,
     controller: &maglev::lti::StateSpace,
-    discrete: &maglev::bearing::DiscreteController,
+    discrete: &maglev::rigs::bearing::DiscreteController,
     spin_rpm: f64,
 ) -> Result<Evaluation> {
     let params = rig.params();
@@ -444,7 +445,7 @@ impl BearingDesign {
         let mut staged = Staged::default();
         if let Some(p) = out {
             let text = self.file.to_toml();
-            maglev::rigs::registry::load_controller(&text).with_context(|| {
+            maglev::rigs::bearing::controller_file::load(&text).with_context(|| {
                 format!(
                     "the controller was not written to {}: the loader refuses it",
                     p.display()

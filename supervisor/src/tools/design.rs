@@ -1,10 +1,10 @@
 //! `supervisor design`: Table 2 of seed 000 from the rig file's values.
 
-use maglev::rig::RigFile;
-use maglev::suspension::Design;
+use maglev::rigs::suspension::model::Design;
+use maglev::rigs::suspension::SuspensionRig;
 use serde_json::json;
 
-pub fn report(rig: &RigFile) -> serde_json::Value {
+pub fn report(rig: &SuspensionRig) -> serde_json::Value {
     let d = Design::from_rig(rig);
     let b = d.base;
     let x_rest0 = rig.mechanics.rest_gap_m / b.x0;

@@ -141,7 +141,7 @@ impl DesignArgs {
 /// `supervisor design` for the bearing: the report (JSON and text) of the
 /// design `args` ask for, after checking every flag.
 pub fn run_bearing(
-    rig: &maglev::bearing::BearingRig,
+    rig: &maglev::rigs::bearing::BearingRig,
     rig_arg: &str,
     args: &DesignArgs,
 ) -> Result<(serde_json::Value, String)> {

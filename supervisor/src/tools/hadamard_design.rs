@@ -8,8 +8,8 @@ use crate::bearing_design::{
     check_spin_rpm, evaluation_text, outputs_text, rig_source, BearingDesign, PlotInputs,
 };
 use anyhow::{bail, Context, Result};
-use maglev::bearing::controller_file::ControllerFile;
-use maglev::bearing::{hadamard_design_on, BearingRig, HadamardOptions};
+use maglev::rigs::bearing::controller_file::ControllerFile;
+use maglev::rigs::bearing::{hadamard_design_on, BearingRig, HadamardOptions};
 use serde_json::{json, Value};
 
 /// The design methods of `supervisor design --rig bearing`.

@@ -12,6 +12,7 @@
 //! [`footer_lines`], [`key_action`], [`App::render`]) that are tested
 //! without a terminal.
 
+use crate::output::f32_value;
 use std::collections::VecDeque;
 use std::io::{self, Write};
 use std::time::{Duration, Instant};
@@ -95,19 +96,6 @@ pub fn state_name(state: u32) -> &'static str {
         .get(state as usize)
         .copied()
         .unwrap_or("unknown")
-}
-
-/// An `f32` as the JSON number it prints as (12.3, not 12.300000190734863);
-/// `null` when not finite.
-pub fn f32_value(x: f32) -> Value {
-    if !x.is_finite() {
-        return Value::Null;
-    }
-    x.to_string()
-        .parse::<f64>()
-        .ok()
-        .and_then(serde_json::Number::from_f64)
-        .map_or(Value::Null, Value::Number)
 }
 
 /// One telemetry sample as one line of JSON (no newline). Non-finite
@@ -939,7 +927,8 @@ mod tests {
         let mut t = Telemetry {
             seq: (t_s * 100.0) as u64,
             kind: RigKind::Suspension.code(),
-            len: maglev::record::COLUMNS.len() as u32,
+            len: <maglev::rigs::suspension::SuspensionRig as maglev::rigs::Rig>::COLUMNS.len()
+                as u32,
             run_state: proc_state::RUNNING,
             ..Telemetry::default()
         };

@@ -5,10 +5,12 @@
 use crate::launch::{check_binaries, ChildConfig, Children};
 use crate::plot::{line_panel, Line, Panel, COLOURS};
 use anyhow::Context;
-use maglev::pushpull::{Params, PushPullRig};
+use maglev::rigs::pushpull::tune::Tuner;
+use maglev::rigs::pushpull::tune::{
+    run_lockstep_reporting, Report, Stage, StageOutcome, Targets, TraceRow,
+};
+use maglev::rigs::pushpull::{Params, PushPullRig};
 use maglev::rigs::pushpull::{PushPullState, TuneLaw};
-use maglev::tune::Tuner;
-use maglev::tune::{run_lockstep_reporting, Report, Stage, StageOutcome, Targets, TraceRow};
 use maglev_bus::bus::DRIVE;
 use maglev_bus::{monotonic_ns, BusNode, Drive, StackName, Trigger};
 use maglev_runtime::child::ClockMode;
@@ -327,7 +329,7 @@ fn realtime_inner(
     let mut tuner = Tuner::new(rig, opts.targets);
     let dt = rig.sensor_period_s();
     // Wall-clock bound on the sequence, as in lock-step plus start-up.
-    let max_s = maglev::tune::sequence_bound_s(rig) + 2.0;
+    let max_s = maglev::rigs::pushpull::tune::sequence_bound_s(rig) + 2.0;
     let started = std::time::Instant::now();
     let mut rows = Vec::new();
     let mut seq0: Option<u64> = None;

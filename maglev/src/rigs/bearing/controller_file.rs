@@ -369,7 +369,7 @@ impl ControllerFile {
         let mut s = String::new();
         s.push_str(
             "# A bearing controller (rig 3) for maglev, as `supervisor design --rig bearing --out FILE`\n\
-             # writes it and maglev::bearing::controller_file::load reads it.\n\
+             # writes it and maglev::rigs::bearing::controller_file::load reads it.\n\
              #\n\
              # Convention: positive feedback u = K y. Inputs: the 4 gap deviations g_l1, g_r1,\n\
              # g_l3, g_r3 (m; positive: the gap of the axis's primary magnet, l1/r1 above,\n\
@@ -541,12 +541,25 @@ fn read_source(path_or_text: &str) -> Result<(String, String), ControllerFileErr
 }
 
 /// Reads and parses a controller file (a path, or the text itself): the
-/// file and how to name it. `rigs::registry::load_controller` then checks
-/// it against the rig it names, [`load_for_rig`] against a given one.
+/// file and how to name it. [`load`] then checks it against the rig it
+/// names, [`load_for_rig`] against a given one.
 pub fn read(path_or_text: &str) -> Result<(ControllerFile, String), ControllerFileError> {
     let (text, origin) = read_source(path_or_text)?;
     let file = parse(&text, &origin)?;
     Ok((file, origin))
+}
+
+/// Reads and checks a controller file (a path, or the text itself), and
+/// checks its closed loop with the rig it names (`[rig] source`, a
+/// built-in name or a rig file, which must be a bearing rig).
+pub fn load(path_or_text: &str) -> Result<LoadedController, ControllerFileError> {
+    let (file, origin) = read(path_or_text)?;
+    let rig = BearingRig::load(&file.rig.source).map_err(|error| ControllerFileError::Rig {
+        origin: origin.clone(),
+        rig: file.rig.source.clone(),
+        error: Box::new(error),
+    })?;
+    finish(file, rig, origin)
 }
 
 /// Reads a controller file and checks it against `rig` (the rig a process runs) instead
@@ -559,7 +572,7 @@ pub fn load_for_rig(
     finish(file, rig.clone(), origin)
 }
 
-pub(crate) fn finish(
+fn finish(
     file: ControllerFile,
     rig: BearingRig,
     origin: String,

@@ -4,9 +4,9 @@
 //! controller file, `u = K y`.
 
 use super::{BearingCommand, BearingMeasurement, BearingState};
-use crate::bearing::{controller_file, BearingRig, BearingSim, ControllerRunner};
 use crate::rig::RealtimeSection;
 use crate::rig::RigKind;
+use crate::rigs::bearing::{controller_file, BearingRig, BearingSim, ControllerRunner};
 use crate::rigs::{
     value, Applied, Channel, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps,
     PlantTick, Rig, SensorClock, StateNumbering, Topics, Tracking,
@@ -226,7 +226,7 @@ impl Rig for BearingRig {
         let loaded = match choice.file.as_deref() {
             Some(path) => controller_file::load_for_rig(path, self)?,
             None => {
-                let design = crate::bearing::k_lsdp(self)?;
+                let design = crate::rigs::bearing::k_lsdp(self)?;
                 let file = controller_file::ControllerFile::from_lsdp(
                     &design,
                     self,

@@ -2,8 +2,8 @@
 //! `supervisor run --rig pushpull --gains FILE` (TOML, SI units, every field
 //! required, unknown fields refused).
 
-use crate::pushpull::{Law, PushPullRig, SensorCalibration};
-use crate::tune::Report;
+use crate::rigs::pushpull::tune::Report;
+use crate::rigs::pushpull::{Law, PushPullRig, SensorCalibration};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use thiserror::Error;

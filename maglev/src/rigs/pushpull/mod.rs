@@ -18,7 +18,7 @@ pub use samples::{law_kind, PushPullCommand, PushPullMeasurement, PushPullState,
 
 use crate::rig::{RigError, RigSection};
 use crate::rigs::design_check::{check_finite, check_reachable, Figure, Limit};
-use crate::sensors::Adc;
+use crate::sensor_parts::Adc;
 use rand::Rng;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

@@ -4,11 +4,11 @@
 //! until one arrives, and whenever one is unusable, the coils stay off.
 
 use super::{Gains, PushPullCommand, PushPullMeasurement, PushPullState, TuneLaw};
-use crate::pushpull::SensorCalibration;
-use crate::pushpull::{
+use crate::rig::RigKind;
+use crate::rigs::pushpull::SensorCalibration;
+use crate::rigs::pushpull::{
     DisplacementSensor, Law, LawError, LawOutput, LawRunner, PushPullRig, PushPullSim,
 };
-use crate::rig::RigKind;
 use crate::rigs::{
     value, Applied, Channel, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps,
     PlantTick, Rig, SensorClock, StateNumbering, Topics, Tracking,

@@ -4,7 +4,7 @@
 use crate::rigs::{Sample, ZeroCopySend};
 
 /// Supervisor → control-proc on the push-pull rig: the control law to run
-/// from measurement `from_seq` on (see [`crate::pushpull::Law`]).
+/// from measurement `from_seq` on (see [`crate::rigs::pushpull::Law`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("maglev::TuneLaw")]
 #[repr(C)]
@@ -34,10 +34,10 @@ impl TuneLaw {
     pub fn new(
         seq: u64,
         from_seq: u64,
-        law: &crate::pushpull::Law,
-        cal: &crate::pushpull::SensorCalibration,
+        law: &crate::rigs::pushpull::Law,
+        cal: &crate::rigs::pushpull::SensorCalibration,
     ) -> TuneLaw {
-        use crate::pushpull::Law;
+        use crate::rigs::pushpull::Law;
         let (kind, values) = match *law {
             Law::Safe => (law_kind::SAFE, [0.0; 7]),
             Law::Open { ip, in_ } => (law_kind::OPEN, [ip, in_, 0.0, 0.0, 0.0, 0.0, 0.0]),
@@ -86,9 +86,14 @@ impl TuneLaw {
     pub fn law(
         &self,
         max_current_a: f64,
-    ) -> Result<(crate::pushpull::Law, crate::pushpull::SensorCalibration), crate::pushpull::LawError>
-    {
-        use crate::pushpull::{Law, LawError, SensorCalibration};
+    ) -> Result<
+        (
+            crate::rigs::pushpull::Law,
+            crate::rigs::pushpull::SensorCalibration,
+        ),
+        crate::rigs::pushpull::LawError,
+    > {
+        use crate::rigs::pushpull::{Law, LawError, SensorCalibration};
         let v = self.values;
         let law = match self.kind {
             law_kind::SAFE => Law::Safe,

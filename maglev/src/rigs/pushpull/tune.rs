@@ -9,7 +9,7 @@
 //! bias Ib, the touch-down clearance and the current limit; it never sees
 //! the mass, the force constant or the mismatch.
 
-use crate::pushpull::{Law, LawRunner, PushPullRig, SensorCalibration, TuningSection};
+use crate::rigs::pushpull::{Law, LawRunner, PushPullRig, SensorCalibration, TuningSection};
 use serde::Serialize;
 use std::f64::consts::PI;
 
@@ -1226,7 +1226,7 @@ pub fn run_lockstep_stalled(
     stalls: &[Stall],
     on_stage: &mut dyn FnMut(&StageOutcome),
 ) -> (Report, Vec<TraceRow>) {
-    use crate::pushpull::{DisplacementSensor, PushPullSim};
+    use crate::rigs::pushpull::{DisplacementSensor, PushPullSim};
     let mut plant = PushPullSim::new(rig);
     let mut sensor = DisplacementSensor::new(rig);
     let mut tuner = Tuner::new(rig, targets);

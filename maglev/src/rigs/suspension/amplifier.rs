@@ -3,7 +3,7 @@
 //! freewheeling (0 V) for the rest. Without a fresh command it stays off
 //! (its safe state): the coil freewheels and the mass comes down.
 
-use crate::rig::{AmplifierKind, RigFile};
+use super::{AmplifierKind, SuspensionRig};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Amplifier {
@@ -40,7 +40,7 @@ pub struct CommandIn {
 }
 
 impl Amplifier {
-    pub fn from_rig(rig: &RigFile) -> Amplifier {
+    pub fn from_rig(rig: &SuspensionRig) -> Amplifier {
         let a = &rig.amplifier;
         Amplifier {
             kind: a.kind,

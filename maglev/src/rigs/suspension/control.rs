@@ -2,8 +2,8 @@
 //! on every n-th measurement, holding its output in between, and asking
 //! for the amplifier's safe state when its input goes stale.
 
-use crate::rig::RigFile;
-use crate::suspension::{Design, StateFeedback};
+use super::model::{Design, StateFeedback};
+use super::SuspensionRig;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControlOutput {
@@ -22,7 +22,7 @@ pub struct SuspensionController {
 }
 
 impl SuspensionController {
-    pub fn from_rig(rig: &RigFile) -> SuspensionController {
+    pub fn from_rig(rig: &SuspensionRig) -> SuspensionController {
         SuspensionController {
             law: StateFeedback::from_design(&Design::from_rig(rig)),
             every: rig.ticks_per_control_step(),
@@ -66,7 +66,7 @@ mod tests {
 
     #[test]
     fn runs_every_nth_measurement_and_refuses_nan() {
-        let mut rig = RigFile::load("suspension").unwrap();
+        let mut rig = SuspensionRig::load("suspension").unwrap();
         rig.controller.rate_hz = 1000.0;
         let mut c = SuspensionController::from_rig(&rig);
         let a = c.on_measurement(0, 0.006, 0.0, 0.7, 0.006);
@@ -81,7 +81,7 @@ mod tests {
 
     #[test]
     fn at_the_design_point_it_commands_r_i0() {
-        let rig = RigFile::load("suspension").unwrap();
+        let rig = SuspensionRig::load("suspension").unwrap();
         let mut c = SuspensionController::from_rig(&rig);
         let d = Design::from_rig(&rig);
         let out = c.on_measurement(0, 0.006, 0.0, d.base.i0, 0.006);

@@ -2,7 +2,8 @@
 //! physics (eq. 3), normalisation (eq. 4–5) and the design procedure of
 //! Table 2 (Table 1, eq. 18, eq. 11').
 
-use crate::rig::{AmplifierPolarity, RigError, RigFile};
+use super::{AmplifierPolarity, SuspensionRig};
+use crate::rig::RigError;
 use crate::rigs::design_check::{check_finite, check_reachable, Figure, Limit};
 
 /// Physical values of the magnet and mass, SI.
@@ -18,7 +19,7 @@ pub struct Magnet {
 }
 
 impl Magnet {
-    pub fn from_rig(rig: &RigFile) -> Magnet {
+    pub fn from_rig(rig: &SuspensionRig) -> Magnet {
         let m = &rig.magnet;
         Magnet {
             mass: m.mass_kg,
@@ -269,7 +270,7 @@ impl Design {
         }
     }
 
-    pub fn from_rig(rig: &RigFile) -> Design {
+    pub fn from_rig(rig: &SuspensionRig) -> Design {
         Design::new(
             &Magnet::from_rig(rig),
             rig.controller.amplifier,
@@ -282,7 +283,7 @@ impl Design {
     /// output when on (below it the mass is pulled onto the magnet face,
     /// above it never held), and every figure of the design, its gains
     /// and closed-loop poles among them, must be finite.
-    pub fn check(rig: &RigFile, origin: &str) -> Result<Design, RigError> {
+    pub fn check(rig: &SuspensionRig, origin: &str) -> Result<Design, RigError> {
         let d = Design::from_rig(rig);
         let a = &rig.amplifier;
         check_reachable(
@@ -402,8 +403,8 @@ impl StateFeedback {
 mod tests {
     use super::*;
 
-    fn rig() -> RigFile {
-        RigFile::load("suspension").unwrap()
+    fn rig() -> SuspensionRig {
+        SuspensionRig::load("suspension").unwrap()
     }
 
     fn close(a: f64, b: f64, rel: f64) -> bool {

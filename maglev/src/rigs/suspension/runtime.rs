@@ -1,35 +1,50 @@
 //! Rig 1, the DC electromagnet suspension, as the runtime runs it: its
 //! samples and the plant, sensor and controller steps of one tick.
 
-use super::{AppliedCommand, Command, Measurement, PlantState};
-use crate::control::ControlOutput;
-use crate::control::SuspensionController;
+use super::control::ControlOutput;
+use super::control::SuspensionController;
+use super::sensors::{SensorSuite, Truth};
+use super::sim::SuspensionSim;
+use super::SuspensionRig;
+use super::{AppliedCommand, SuspensionCommand, SuspensionMeasurement, SuspensionState};
+use crate::rig::RigKind;
 use crate::rig::{RealtimeSection, SupervisionSection};
-use crate::rig::{RigFile, RigKind};
 use crate::rigs::{
     value, Applied, Channel, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps,
     PlantTick, Rig, SensorClock, StateNumbering, Topics, Tracking,
 };
-use crate::sensors::{SensorSuite, Truth};
-use crate::sim::SuspensionSim;
 
 /// Phase of the sensors' deadlines after the plant's, so that they read
 /// the state the plant published at the same tick.
 pub const SENSOR_PHASE_NS: u64 = 50_000;
 
-impl Rig for RigFile {
+impl Rig for SuspensionRig {
     const KIND: RigKind = RigKind::Suspension;
     const TOPICS: Topics = Topics {
-        state: "plant/state",
-        measurement: "sensor/measurement",
-        command: "control/command",
+        state: "suspension/state",
+        measurement: "suspension/measurement",
+        command: "suspension/command",
         param: None,
     };
     const SENSOR_CLOCK: SensorClock = SensorClock::Timer {
         phase_ns: SENSOR_PHASE_NS,
     };
     const STATE_NUMBERING: StateNumbering = StateNumbering::WallClock;
-    const COLUMNS: &'static [&'static str] = crate::record::COLUMNS;
+    const COLUMNS: &'static [&'static str] = &[
+        "t_s",
+        "gap_m",
+        "velocity_m_s",
+        "current_a",
+        "voltage_v",
+        "reference_m",
+        "force_n",
+        "gap_meas_m",
+        "velocity_meas_m_s",
+        "current_meas_a",
+        "command_v",
+        "amp_mean_v",
+        "amp_safe",
+    ];
     const FLAGS: &'static [&'static str] = &["amp_safe"];
     const SAFE_FLAG: Option<&'static str> = Some("amp_safe");
     const CHARTS: &'static [Chart] = &[
@@ -77,9 +92,9 @@ impl Rig for RigFile {
             columns: &["reference_m", "force_n"],
         },
     ];
-    type State = PlantState;
-    type Measurement = Measurement;
-    type Command = Command;
+    type State = SuspensionState;
+    type Measurement = SuspensionMeasurement;
+    type Command = SuspensionCommand;
     type Param = crate::rigs::NoParam;
     type Plant = SuspensionPlant;
     type Sensors = SuspensionSensors;
@@ -122,31 +137,31 @@ impl Rig for RigFile {
     fn row(
         &self,
         t_s: f64,
-        s: &PlantState,
-        m: Option<&Measurement>,
-        c: Option<&Command>,
+        s: &SuspensionState,
+        m: Option<&SuspensionMeasurement>,
+        c: Option<&SuspensionCommand>,
         out: &mut [f64],
     ) {
         let nan = f64::NAN;
-        let row = crate::record::Row {
+        let values = [
             t_s,
-            gap_m: s.gap_m,
-            velocity_m_s: s.velocity_m_s,
-            current_a: s.current_a,
-            voltage_v: s.voltage_v,
-            reference_m: c.map_or(nan, |c| c.reference_m),
-            force_n: s.force_n,
-            gap_meas_m: m.map_or(nan, |m| m.gap_m),
-            velocity_meas_m_s: m.map_or(nan, |m| m.velocity_m_s),
-            current_meas_a: m.map_or(nan, |m| m.current_a),
-            command_v: c.map_or(nan, |c| c.voltage_v),
-            amp_mean_v: s.applied.mean_voltage_v,
-            amp_safe: f64::from(s.applied.safe),
-        };
-        out[..Self::COLUMNS.len()].copy_from_slice(&row.values());
+            s.gap_m,
+            s.velocity_m_s,
+            s.current_a,
+            s.voltage_v,
+            c.map_or(nan, |c| c.reference_m),
+            s.force_n,
+            m.map_or(nan, |m| m.gap_m),
+            m.map_or(nan, |m| m.velocity_m_s),
+            m.map_or(nan, |m| m.current_a),
+            c.map_or(nan, |c| c.voltage_v),
+            s.applied.mean_voltage_v,
+            f64::from(s.applied.safe),
+        ];
+        out[..values.len()].copy_from_slice(&values);
     }
 
-    fn applied(s: &PlantState) -> Applied {
+    fn applied(s: &SuspensionState) -> Applied {
         let a = &s.applied;
         Applied {
             seq: (a.safe == 0 && a.seq != u64::MAX).then_some(a.seq),
@@ -157,14 +172,14 @@ impl Rig for RigFile {
         }
     }
 
-    fn measurement_stamps(m: &Measurement) -> MeasurementStamps {
+    fn measurement_stamps(m: &SuspensionMeasurement) -> MeasurementStamps {
         MeasurementStamps {
             t_state_publish_ns: m.t_plant_publish_ns,
             t_sample_ns: m.t_sensor_sample_ns,
         }
     }
 
-    fn command_stamps(c: &Command) -> CommandStamps {
+    fn command_stamps(c: &SuspensionCommand) -> CommandStamps {
         CommandStamps {
             t_sample_ns: c.t_sensor_sample_ns,
             t_receive_ns: c.t_ctrl_receive_ns,
@@ -210,7 +225,7 @@ impl Rig for RigFile {
 
     /// The gap against its reference; on the support or at the magnet
     /// face (the plant stops the mass exactly there) is contact.
-    fn tracking(&self, s: &PlantState, c: &Command) -> Tracking {
+    fn tracking(&self, s: &SuspensionState, c: &SuspensionCommand) -> Tracking {
         self.track(s.gap_m, c.reference_m)
     }
 
@@ -247,13 +262,13 @@ impl Rig for RigFile {
 #[derive(Debug, Clone)]
 pub struct SuspensionPlant {
     pub sim: SuspensionSim,
-    newest: Option<Command>,
+    newest: Option<SuspensionCommand>,
     newest_received_ns: u64,
     applied: AppliedCommand,
     period_ns: u64,
 }
 
-impl RigFile {
+impl SuspensionRig {
     fn track(&self, gap_m: f64, reference_m: f64) -> Tracking {
         let m = &self.mechanics;
         Tracking {
@@ -265,8 +280,8 @@ impl RigFile {
     }
 }
 
-impl crate::rigs::Plant<RigFile> for SuspensionPlant {
-    fn receive(&mut self, c: &Command, now_ns: u64) {
+impl crate::rigs::Plant<SuspensionRig> for SuspensionPlant {
+    fn receive(&mut self, c: &SuspensionCommand, now_ns: u64) {
         self.newest = Some(*c);
         self.newest_received_ns = now_ns;
         self.sim.receive(c.voltage_v, c.safe != 0);
@@ -275,7 +290,7 @@ impl crate::rigs::Plant<RigFile> for SuspensionPlant {
     fn expire(&mut self) {}
 
     /// Latches at a chopper boundary and publishes the state.
-    fn state(&mut self, seq: u64, _t: &PlantTick, drive: &Drive, now_ns: u64) -> PlantState {
+    fn state(&mut self, seq: u64, _t: &PlantTick, drive: &Drive, now_ns: u64) -> SuspensionState {
         if let Some(period) = self.sim.latch() {
             self.applied = match (period.safe, self.newest) {
                 (false, Some(c)) => AppliedCommand {
@@ -298,7 +313,7 @@ impl crate::rigs::Plant<RigFile> for SuspensionPlant {
             };
         }
         let s = self.sim.state();
-        PlantState {
+        SuspensionState {
             seq,
             t_sim_ns: seq * self.period_ns,
             t_publish_ns: now_ns,
@@ -328,15 +343,15 @@ pub struct SuspensionSensors {
     period_ns: u64,
 }
 
-impl crate::rigs::Sensors<RigFile> for SuspensionSensors {
-    fn measure(&mut self, seq: u64, s: &PlantState, now_ns: u64) -> Measurement {
+impl crate::rigs::Sensors<SuspensionRig> for SuspensionSensors {
+    fn measure(&mut self, seq: u64, s: &SuspensionState, now_ns: u64) -> SuspensionMeasurement {
         let truth = Truth {
             gap: s.gap_m,
             velocity: s.velocity_m_s,
             current: s.current_a,
         };
         let r = self.suite.sample(&truth, seq as f64 * self.period_s);
-        Measurement {
+        SuspensionMeasurement {
             seq,
             t_sim_ns: seq * self.period_ns,
             state_seq: s.seq,
@@ -356,8 +371,8 @@ pub struct SuspensionControl {
     out: ControlOutput,
 }
 
-impl crate::rigs::Controller<RigFile> for SuspensionControl {
-    fn step(&mut self, m: &Measurement, drive: &Drive) {
+impl crate::rigs::Controller<SuspensionRig> for SuspensionControl {
+    fn step(&mut self, m: &SuspensionMeasurement, drive: &Drive) {
         self.out = self.ctrl.on_measurement(
             m.seq,
             m.gap_m,
@@ -369,12 +384,12 @@ impl crate::rigs::Controller<RigFile> for SuspensionControl {
 
     fn command(
         &self,
-        m: &Measurement,
+        m: &SuspensionMeasurement,
         drive: &Drive,
         t_receive_ns: u64,
         t_publish_ns: u64,
-    ) -> Command {
-        Command {
+    ) -> SuspensionCommand {
+        SuspensionCommand {
             seq: m.seq,
             t_sim_ns: m.t_sim_ns,
             t_sensor_sample_ns: m.t_sensor_sample_ns,
@@ -387,15 +402,15 @@ impl crate::rigs::Controller<RigFile> for SuspensionControl {
         }
     }
 
-    fn stale(&mut self, seq: u64, now_ns: u64) -> Command {
-        Command {
+    fn stale(&mut self, seq: u64, now_ns: u64) -> SuspensionCommand {
+        SuspensionCommand {
             seq,
             t_ctrl_receive_ns: now_ns,
             t_ctrl_publish_ns: now_ns,
             voltage_v: 0.0,
             reference_m: f64::NAN,
             safe: 1,
-            ..Command::default()
+            ..SuspensionCommand::default()
         }
     }
 }

@@ -25,9 +25,9 @@ pub struct AppliedCommand {
 
 /// Plant → sensor and supervisor: the true physical state at `t_sim_ns`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("maglev::PlantState")]
+#[type_name("maglev::SuspensionState")]
 #[repr(C)]
-pub struct PlantState {
+pub struct SuspensionState {
     pub seq: u64,
     pub t_sim_ns: u64,
     pub t_publish_ns: u64,
@@ -43,9 +43,9 @@ pub struct PlantState {
 
 /// Sensor → controller and supervisor: what the sensors read.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("maglev::Measurement")]
+#[type_name("maglev::SuspensionMeasurement")]
 #[repr(C)]
-pub struct Measurement {
+pub struct SuspensionMeasurement {
     pub seq: u64,
     pub t_sim_ns: u64,
     /// `seq` of the plant state this reading was taken from.
@@ -59,9 +59,9 @@ pub struct Measurement {
 
 /// Controller → plant and supervisor: the voltage command.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("maglev::Command")]
+#[type_name("maglev::SuspensionCommand")]
 #[repr(C)]
-pub struct Command {
+pub struct SuspensionCommand {
     /// Equal to the `seq` of the measurement it answers.
     pub seq: u64,
     pub t_sim_ns: u64,
@@ -77,31 +77,31 @@ pub struct Command {
     pub _pad: u32,
 }
 
-impl Sample for PlantState {
+impl Sample for SuspensionState {
     fn seq(&self) -> u64 {
         self.seq
     }
 }
 
-impl StateSample for PlantState {
+impl StateSample for SuspensionState {
     fn t_publish_ns(&self) -> u64 {
         self.t_publish_ns
     }
 }
 
-impl Sample for Measurement {
+impl Sample for SuspensionMeasurement {
     fn seq(&self) -> u64 {
         self.seq
     }
 }
 
-impl MeasurementSample for Measurement {
+impl MeasurementSample for SuspensionMeasurement {
     fn t_sample_ns(&self) -> u64 {
         self.t_sensor_sample_ns
     }
 }
 
-impl Sample for Command {
+impl Sample for SuspensionCommand {
     fn seq(&self) -> u64 {
         self.seq
     }

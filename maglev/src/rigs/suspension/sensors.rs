@@ -4,7 +4,8 @@
 //! differentiated displacement, a current shunt; each with gain, offset,
 //! seeded noise and ADC quantisation.
 
-use crate::rig::{RigFile, VelocityKind};
+use super::{SuspensionRig, VelocityKind};
+use crate::sensor_parts::{Adc, Biquad};
 use rand::Rng;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -13,72 +14,6 @@ use std::f64::consts::PI;
 
 /// Substeps per sensor sample at which the carrier is simulated.
 const CARRIER_SUBSTEPS: usize = 20;
-
-/// Ideal ADC: clamps to [lo, hi] and rounds to 2^bits levels.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Adc {
-    pub lo: f64,
-    pub hi: f64,
-    pub bits: u32,
-}
-
-impl Adc {
-    pub fn lsb(&self) -> f64 {
-        (self.hi - self.lo) / (2f64).powi(self.bits as i32)
-    }
-
-    pub fn convert(&self, v: f64) -> f64 {
-        let q = self.lsb();
-        let max_code = (2f64).powi(self.bits as i32) - 1.0;
-        let code = ((v - self.lo) / q).round().clamp(0.0, max_code);
-        self.lo + code * q
-    }
-}
-
-/// A low-pass biquad (bilinear transform, Butterworth Q), direct form II transposed.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Biquad {
-    b0: f64,
-    b1: f64,
-    b2: f64,
-    a1: f64,
-    a2: f64,
-    z1: f64,
-    z2: f64,
-}
-
-impl Biquad {
-    pub fn lowpass(cutoff_hz: f64, sample_hz: f64) -> Biquad {
-        let w = 2.0 * PI * cutoff_hz / sample_hz;
-        let q = std::f64::consts::FRAC_1_SQRT_2;
-        let alpha = w.sin() / (2.0 * q);
-        let cw = w.cos();
-        let a0 = 1.0 + alpha;
-        Biquad {
-            b0: (1.0 - cw) / 2.0 / a0,
-            b1: (1.0 - cw) / a0,
-            b2: (1.0 - cw) / 2.0 / a0,
-            a1: -2.0 * cw / a0,
-            a2: (1.0 - alpha) / a0,
-            z1: 0.0,
-            z2: 0.0,
-        }
-    }
-
-    pub fn step(&mut self, u: f64) -> f64 {
-        let y = self.b0 * u + self.z1;
-        self.z1 = self.b1 * u - self.a1 * y + self.z2;
-        self.z2 = self.b2 * u - self.a2 * y;
-        y
-    }
-
-    /// Sets the state to the steady state for a constant input `u`.
-    pub fn settle(&mut self, u: f64) {
-        // DC gain is 1: y = u; from the update equations at rest.
-        self.z1 = self.b1 * u - self.a1 * u + self.b2 * u - self.a2 * u;
-        self.z2 = self.b2 * u - self.a2 * u;
-    }
-}
 
 /// Differential transformer: the gap modulates a carrier, a full-wave
 /// rectifier and a smoothing filter recover it.
@@ -222,7 +157,7 @@ impl MovingAverage {
 }
 
 impl SensorSuite {
-    pub fn new(rig: &RigFile, seed: u64) -> SensorSuite {
+    pub fn new(rig: &SuspensionRig, seed: u64) -> SensorSuite {
         let s = &rig.sensors;
         let sample_s = 1.0 / s.rate_hz;
         SensorSuite {
@@ -323,40 +258,6 @@ mod tests {
     }
 
     #[test]
-    fn adc_quantises_and_clamps() {
-        let adc = Adc {
-            lo: 0.0,
-            hi: 1.0,
-            bits: 2,
-        };
-        assert_eq!(adc.lsb(), 0.25);
-        assert_eq!(adc.convert(0.3), 0.25);
-        assert_eq!(adc.convert(0.4), 0.5);
-        assert_eq!(adc.convert(7.0), 0.75);
-        assert_eq!(adc.convert(-1.0), 0.0);
-    }
-
-    #[test]
-    fn biquad_has_unit_dc_gain_and_attenuates() {
-        let mut f = Biquad::lowpass(500.0, 100_000.0);
-        let mut y = 0.0;
-        for _ in 0..20_000 {
-            y = f.step(1.0);
-        }
-        assert!((y - 1.0).abs() < 1e-9);
-        // 10 kHz sine: a 2nd-order 500 Hz low-pass passes about (0.5/10)² = 0.25 %.
-        let mut f = Biquad::lowpass(500.0, 100_000.0);
-        let mut peak: f64 = 0.0;
-        for k in 0..20_000 {
-            let y = f.step((2.0 * PI * 10_000.0 * k as f64 / 100_000.0).sin());
-            if k > 10_000 {
-                peak = peak.max(y.abs());
-            }
-        }
-        assert!(peak > 0.001 && peak < 0.004, "{peak}");
-    }
-
-    #[test]
     fn transformer_reads_a_still_gap_and_lags_a_moving_one() {
         let mut t = DifferentialTransformer::new(5000.0, 500.0, 5000.0);
         let mut y = 0.0;
@@ -378,7 +279,7 @@ mod tests {
 
     #[test]
     fn same_seed_same_readings_other_seed_other_readings() {
-        let rig = RigFile::load("suspension").unwrap();
+        let rig = SuspensionRig::load("suspension").unwrap();
         let run = |seed| {
             let mut s = SensorSuite::new(&rig, seed);
             (0..100)
@@ -403,7 +304,7 @@ mod tests {
 
     #[test]
     fn differentiated_velocity_follows_a_ramp() {
-        let mut rig = RigFile::load("suspension").unwrap();
+        let mut rig = SuspensionRig::load("suspension").unwrap();
         rig.sensors.velocity.kind = VelocityKind::Differentiated;
         rig.sensors.displacement.noise_m = 0.0;
         let mut s = SensorSuite::new(&rig, 1);

@@ -3,9 +3,9 @@
 //! exactly at the chopper's switching instant. Time is counted in whole
 //! ticks so that every process agrees on it bit for bit.
 
-use crate::amplifier::{Amplifier, CommandIn, Period};
-use crate::rig::RigFile;
-use crate::suspension::{Limits, Magnet, Plant, State};
+use super::amplifier::{Amplifier, CommandIn, Period};
+use super::model::{Limits, Magnet, Plant, State};
+use super::SuspensionRig;
 
 #[derive(Debug, Clone)]
 pub struct SuspensionSim {
@@ -22,7 +22,7 @@ pub struct SuspensionSim {
 }
 
 impl SuspensionSim {
-    pub fn new(rig: &RigFile) -> SuspensionSim {
+    pub fn new(rig: &SuspensionRig) -> SuspensionSim {
         let limits = Limits {
             rest_gap: rig.mechanics.rest_gap_m,
             min_gap: rig.mechanics.min_gap_m,
@@ -117,15 +117,15 @@ impl SuspensionSim {
 
 #[cfg(test)]
 mod tests {
+    use super::super::AmplifierKind;
     use super::*;
-    use crate::rig::AmplifierKind;
 
     #[test]
     fn switched_and_averaged_chopper_give_the_same_mean_current() {
         // Hold the mass (it cannot lift at 30 V from 12 mm) and compare the
         // current after 1 s: the switched chopper's current ripples around
         // the averaged one's.
-        let mut rig = RigFile::load("suspension").unwrap();
+        let mut rig = SuspensionRig::load("suspension").unwrap();
         let mut currents = vec![];
         for kind in [AmplifierKind::Chopper, AmplifierKind::Averaged] {
             rig.amplifier.kind = kind;
@@ -154,7 +154,7 @@ mod tests {
 
     #[test]
     fn the_chopper_is_safe_within_two_periods_of_the_last_command() {
-        let rig = RigFile::load("suspension").unwrap();
+        let rig = SuspensionRig::load("suspension").unwrap();
         // The last command arrives at every tick of the second period in turn.
         for last in 1..=10u64 {
             let mut sim = SuspensionSim::new(&rig);
@@ -183,7 +183,7 @@ mod tests {
 
     #[test]
     fn without_commands_the_output_is_off() {
-        let rig = RigFile::load("suspension").unwrap();
+        let rig = SuspensionRig::load("suspension").unwrap();
         let mut sim = SuspensionSim::new(&rig);
         for _ in 0..100 {
             sim.latch();

@@ -288,7 +288,7 @@ mod tests {
     use maglev::rigs::registry::Presentation;
 
     fn topics() -> Topics {
-        Topics::of(Presentation::of::<maglev::rig::RigFile>())
+        Topics::of(Presentation::of::<maglev::rigs::suspension::SuspensionRig>())
     }
 
     fn parse(s: &str) -> Value {
@@ -298,7 +298,8 @@ mod tests {
     fn sample(t_s: f64) -> Telemetry {
         let mut t = Telemetry {
             kind: 0,
-            len: maglev::record::COLUMNS.len() as u32,
+            len: <maglev::rigs::suspension::SuspensionRig as maglev::rigs::Rig>::COLUMNS.len()
+                as u32,
             ..Telemetry::default()
         };
         t.values[0] = t_s;

@@ -440,10 +440,12 @@ mod tests {
 
     fn sample(t_s: f64) -> Telemetry {
         let mut t = Telemetry {
-            len: maglev::record::COLUMNS.len() as u32,
+            len: <maglev::rigs::suspension::SuspensionRig as maglev::rigs::Rig>::COLUMNS.len()
+                as u32,
             ..Telemetry::default()
         };
-        t.values[..maglev::record::COLUMNS.len()].fill(1.0);
+        t.values[..<maglev::rigs::suspension::SuspensionRig as maglev::rigs::Rig>::COLUMNS.len()]
+            .fill(1.0);
         t.values[0] = t_s;
         t
     }
@@ -455,7 +457,9 @@ mod tests {
     fn a_client_that_never_reads_costs_only_its_own_messages() {
         let mut srv = FoxgloveServer::bind("127.0.0.1:0".parse().unwrap()).unwrap();
         let addr = srv.local_addr();
-        let topics = Arc::new(Topics::of(Presentation::of::<maglev::rig::RigFile>()));
+        let topics = Arc::new(Topics::of(Presentation::of::<
+            maglev::rigs::suspension::SuspensionRig,
+        >()));
         let n = topics.len();
         let said = srv.start("unit", topics).unwrap();
         assert!(said.contains(&format!("ws://{addr}")), "{said}");

@@ -11,7 +11,8 @@
 //! (`plant_proc`, `hops_sensor_to_actuator`), so that a viewer plots
 //! `/latency.hops_sensor_to_actuator.p99_us` without configuration.
 
-use crate::monitor::{f32_value, state_name, PROC_NAMES};
+use crate::monitor::{state_name, PROC_NAMES};
+use crate::output::f32_value;
 use maglev::channels::{self, Channel};
 use maglev::rig::RigKind;
 use maglev::rigs::registry::Presentation;
@@ -198,12 +199,12 @@ mod tests {
     use maglev_bus::samples::{proc_state, LatencyBrief, ProcInfo};
 
     fn suspension() -> Topics {
-        Topics::of(Presentation::of::<maglev::rig::RigFile>())
+        Topics::of(Presentation::of::<maglev::rigs::suspension::SuspensionRig>())
     }
 
     /// A suspension sample at `t_s` whose values are their column index.
     fn sample(t_s: f64) -> Telemetry {
-        let cols = maglev::rig::RigFile::COLUMNS;
+        let cols = maglev::rigs::suspension::SuspensionRig::COLUMNS;
         let mut t = Telemetry {
             kind: RigKind::Suspension.code(),
             len: cols.len() as u32,
@@ -268,12 +269,12 @@ mod tests {
     #[test]
     fn a_rig_topic_carries_its_columns_and_the_time() {
         let topics = suspension();
-        let cols = maglev::rig::RigFile::COLUMNS;
+        let cols = maglev::rigs::suspension::SuspensionRig::COLUMNS;
         let mut out = String::from("stale");
         topics.write(0, &sample(1.5), &mut out);
         let v: Value = serde_json::from_str(&out).unwrap();
         assert_eq!(v["t_s"], 1.5);
-        let state = maglev::rig::RigFile::CHANNELS[0];
+        let state = maglev::rigs::suspension::SuspensionRig::CHANNELS[0];
         assert_eq!(v.as_object().unwrap().len(), state.columns.len() + 1);
         for c in state.columns {
             let i = cols.iter().position(|x| x == c).unwrap();

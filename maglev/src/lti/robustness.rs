@@ -4,10 +4,10 @@
 
 use nalgebra::DMatrix;
 
+use super::error::{dim_err, LtiError, Result};
 use super::hinf::hinf_norm;
 use super::linalg::{self, C64};
 use super::ss::{feedback_positive, series, StateSpace};
-use super::{dim_err, LtiError, Result};
 
 /// `Λ(G) = G ∘ (G⁻¹)ᵀ` (eq. 2.2) of a square complex matrix.
 pub fn rga(g: &DMatrix<C64>) -> Result<DMatrix<C64>> {
