@@ -194,7 +194,6 @@ fn late_subscriber_gets_new_samples_only() {
         let c = Order {
             seq: 99,
             voltage_v: 12.5,
-            ..Order::default()
         };
         assert_eq!(tx.send(&c).unwrap(), 1);
         assert_eq!(rx.wait(Duration::from_secs(2)).unwrap(), Wake::Notified);
