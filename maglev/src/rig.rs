@@ -85,14 +85,13 @@ impl SupervisionSection {
     /// Checks the section of rig file `origin`.
     pub fn validate(&self, origin: &str) -> Result<(), RigError> {
         let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
-        let sv = self;
         // (field, value, seconds per unit): at most a day, longer is a
         // typo, and its nanoseconds must fit the clock.
         for (field, v, unit_s) in [
-            ("supervision.stall_ms", sv.stall_ms, 1e-3),
-            ("supervision.backoff_ms", sv.backoff_ms, 1e-3),
-            ("supervision.restart_window_s", sv.restart_window_s, 1.0),
-            ("supervision.healthy_s", sv.healthy_s, 1.0),
+            ("supervision.stall_ms", self.stall_ms, 1e-3),
+            ("supervision.backoff_ms", self.backoff_ms, 1e-3),
+            ("supervision.restart_window_s", self.restart_window_s, 1.0),
+            ("supervision.healthy_s", self.healthy_s, 1.0),
         ] {
             if !v.is_finite() || v <= 0.0 || v * unit_s > 86_400.0 {
                 return Err(invalid(
@@ -119,15 +118,14 @@ impl RealtimeSection {
     /// Checks the section of rig file `origin`.
     pub fn validate(&self, origin: &str) -> Result<(), RigError> {
         let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
-        let rt = self;
-        if !(1..=99).contains(&rt.priority) {
+        if !(1..=99).contains(&self.priority) {
             return Err(invalid(
                 "realtime.priority",
-                rt.priority as f64,
+                self.priority as f64,
                 "must be a SCHED_FIFO priority, 1 to 99",
             ));
         }
-        if rt.cores.is_empty() {
+        if self.cores.is_empty() {
             return Err(invalid(
                 "realtime.cores",
                 0.0,

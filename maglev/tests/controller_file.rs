@@ -362,7 +362,7 @@ fn a_missing_file_or_a_rig_of_another_kind_is_refused() {
     let (e, m) = refused(&t);
     assert!(matches!(e, ControllerFileError::Rig { .. }), "{m}");
     assert!(
-        m.contains("suspension rig") && m.contains("bearing rig"),
+        m.contains("suspension rig") && m.contains("a bearing controller needs a bearing rig"),
         "{m}"
     );
     let mut t = table();

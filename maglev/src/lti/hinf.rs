@@ -408,7 +408,7 @@ mod tests {
             assert!(1.0 - v < 1e-12, "k {k}: value {v}");
             let brent = calls.get();
             calls.set(0);
-            super::super::grid::golden_max_log(2.0, 4.5, 1e-9, &f).unwrap();
+            crate::lti::grid::golden_max_log(2.0, 4.5, 1e-9, &f).unwrap();
             assert!(
                 brent < calls.get(),
                 "k {k}: brent {brent}, golden {}",

@@ -554,10 +554,22 @@ pub fn read(path_or_text: &str) -> Result<(ControllerFile, String), ControllerFi
 /// built-in name or a rig file, which must be a bearing rig).
 pub fn load(path_or_text: &str) -> Result<LoadedController, ControllerFileError> {
     let (file, origin) = read(path_or_text)?;
-    let rig = BearingRig::load(&file.rig.source).map_err(|error| ControllerFileError::Rig {
-        origin: origin.clone(),
-        rig: file.rig.source.clone(),
-        error: Box::new(error),
+    let rig = BearingRig::load(&file.rig.source).map_err(|error| {
+        // The loader's hint names the subcommands that take every kind;
+        // here the file itself must name a bearing.
+        let error = match error {
+            RigError::WrongKind { origin, found, .. } => RigError::WrongKind {
+                origin,
+                found,
+                wanted: "a bearing controller needs a bearing rig".to_string(),
+            },
+            other => other,
+        };
+        ControllerFileError::Rig {
+            origin: origin.clone(),
+            rig: file.rig.source.clone(),
+            error: Box::new(error),
+        }
     })?;
     finish(file, rig, origin)
 }

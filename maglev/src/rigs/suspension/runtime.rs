@@ -1,14 +1,12 @@
 //! Rig 1, the DC electromagnet suspension, as the runtime runs it: its
 //! samples and the plant, sensor and controller steps of one tick.
 
-use super::control::ControlOutput;
-use super::control::SuspensionController;
+use super::control::{ControlOutput, SuspensionController};
 use super::sensors::{SensorSuite, Truth};
 use super::sim::SuspensionSim;
 use super::SuspensionRig;
 use super::{AppliedCommand, SuspensionCommand, SuspensionMeasurement, SuspensionState};
-use crate::rig::RigKind;
-use crate::rig::{RealtimeSection, SupervisionSection};
+use crate::rig::{RealtimeSection, RigKind, SupervisionSection};
 use crate::rigs::{
     value, Applied, Channel, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps,
     PlantTick, Rig, SensorClock, StateNumbering, Topics, Tracking,
