@@ -109,6 +109,17 @@ enum RigCmd {
         #[arg(long)]
         json: bool,
     },
+    /// Check a controller file against a rig as `run --controller` does,
+    /// and print its closed loops with the rig's linearised plant.
+    Check {
+        /// Built-in rig name or path to a rig file.
+        rig: String,
+        /// The controller file.
+        controller: String,
+        /// One JSON object instead of the text.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -512,14 +523,26 @@ enum Cmd {
 }
 
 /// `supervisor design` of a rig with no design tools of its own: the
-/// report its folder gives.
-struct DesignCommand;
+/// report its folder gives, and its controller file written to `out`.
+struct DesignCommand<'a>(&'a supervisor::design_args::DesignArgs);
 
-impl RigVisitor for DesignCommand {
+impl RigVisitor for DesignCommand<'_> {
     type Output = anyhow::Result<DesignReport>;
 
     fn visit<R: Rig>(self, rig: R) -> Self::Output {
-        rig.design_report()
+        let file = rig.controller_file()?;
+        self.0.refuse_for(R::KIND.as_str(), file.is_some())?;
+        let mut report = rig.design_report()?;
+        if let (Some(path), Some(text)) = (&self.0.out, file) {
+            supervisor::design_args::write_controller_file(&rig, path, &text)?;
+            report.json["out"] = serde_json::json!(path.display().to_string());
+            report.text.push_str(&format!(
+                "controller file written to {} (run it with `supervisor run --controller {}`)\n",
+                path.display(),
+                path.display()
+            ));
+        }
+        Ok(report)
     }
 }
 
@@ -702,6 +725,37 @@ fn rig_command(command: RigCmd) -> anyhow::Result<()> {
                 supervisor::output::print(&interface.text())
             }
         }
+        RigCmd::Check {
+            rig,
+            controller,
+            json,
+        } => {
+            let (report, text) = AnyRig::load(&rig)?.visit(CheckCommand(&controller))?;
+            if json {
+                supervisor::output::println(&serde_json::to_string_pretty(&report)?)
+            } else {
+                supervisor::output::print(&text)
+            }
+        }
+    }
+}
+
+/// `supervisor rig check`: the rig's own loader first (what a control
+/// process runs), then the report of the closed loops.
+struct CheckCommand<'a>(&'a str);
+
+impl RigVisitor for CheckCommand<'_> {
+    type Output = anyhow::Result<(serde_json::Value, String)>;
+
+    fn visit<R: Rig>(self, rig: R) -> Self::Output {
+        let choice = maglev::rigs::ControllerChoice {
+            file: Some(self.0.to_string()),
+        };
+        rig.controller(&choice)?;
+        Ok(maglev::rigs::controller_file::check_report(
+            self.0,
+            &rig.controller_interface(),
+        )?)
     }
 }
 
@@ -1124,10 +1178,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             let report = match loaded {
                 // The bearing's design tools: methods, evaluation, plots.
                 AnyRig::Bearing(r) => supervisor::design_args::run_bearing(&r, &rig, &args)?,
-                other => {
-                    args.refuse_for(other.kind().as_str())?;
-                    other.visit(DesignCommand)?
-                }
+                other => other.visit(DesignCommand(&args))?,
             };
             if json {
                 supervisor::output::println(&serde_json::to_string_pretty(&report.json)?)?;

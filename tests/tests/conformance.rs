@@ -96,6 +96,77 @@ fn every_rig_in_lockstep_and_in_sim_equals_the_reference_loop() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The reference loop's recording with a controller file.
+struct ReferenceWith(String);
+
+impl RigVisitor for ReferenceWith {
+    type Output = Vec<Vec<f64>>;
+
+    fn visit<R: Rig>(self, rig: R) -> Self::Output {
+        let drive = |k: u64| Drive {
+            tick: k,
+            ..rig.initial_drive()
+        };
+        let choice = ControllerChoice { file: Some(self.0) };
+        reference::run(&rig, &choice, Some(5), drive, TICKS).expect("the reference loop runs")
+    }
+}
+
+/// `design --out` writes a rig's built-in controller as a controller
+/// file, and that file runs as the built-in controller does, bit for bit;
+/// `rig check` accepts it. A rig that writes none says so.
+#[test]
+fn every_rigs_design_out_runs_as_its_built_in_controller() {
+    let dir = scratch("design-out");
+    let mut wrote = vec![];
+    for (name, _) in BUILT_IN {
+        let path = dir.join(format!("{name}.toml"));
+        let path_s = path.to_str().expect("utf-8");
+        let out = supervisor(&["design", "--rig", name, "--out", path_s]);
+        if !out.status.success() {
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(err.contains("writes no controller file"), "{name}: {err}");
+            assert!(!path.exists(), "{name}: a refused --out left a file");
+            continue;
+        }
+        wrote.push(*name);
+        let rig = AnyRig::load(name).expect("rig");
+        let built_in = rig.clone().visit(ReferenceCsvRows);
+        let from_file = rig.visit(ReferenceWith(path_s.to_string()));
+        assert!(
+            built_in.len() == from_file.len()
+                && built_in
+                    .iter()
+                    .zip(&from_file)
+                    .all(|(a, b)| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())),
+            "{name}: the design's file does not run as the built-in controller"
+        );
+        let out = supervisor(&["rig", "check", name, path_s, "--json"]);
+        assert!(
+            out.status.success(),
+            "{name}: rig check refused its own file"
+        );
+    }
+    assert_eq!(wrote, ["suspension", "bearing", "ball"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The reference loop's rows with the built-in controller.
+struct ReferenceCsvRows;
+
+impl RigVisitor for ReferenceCsvRows {
+    type Output = Vec<Vec<f64>>;
+
+    fn visit<R: Rig>(self, rig: R) -> Self::Output {
+        let drive = |k: u64| Drive {
+            tick: k,
+            ..rig.initial_drive()
+        };
+        reference::run(&rig, &ControllerChoice::default(), Some(5), drive, TICKS)
+            .expect("the reference loop runs")
+    }
+}
+
 /// The first number of a rig file's TOML, by its dotted path.
 fn first_number(table: &toml::Table, prefix: &str) -> Option<String> {
     for (k, v) in table {

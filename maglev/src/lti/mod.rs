@@ -24,6 +24,7 @@ pub mod place;
 pub mod reduce;
 pub mod riccati;
 pub mod robustness;
+pub mod sampled;
 pub mod ss;
 
 pub use discretize::{c2d_tustin, c2d_zoh};

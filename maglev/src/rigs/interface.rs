@@ -4,6 +4,8 @@
 //! prints it and the controller files and external controllers are held
 //! to it.
 
+use crate::lti::{LtiError, StateSpace};
+use nalgebra::DMatrix;
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -29,7 +31,8 @@ pub struct Signal {
 pub struct ControllerInterface {
     pub rig: String,
     pub kind: &'static str,
-    /// The controller steps every measurement at this rate, Hz.
+    /// The rate the controller runs at, Hz (the suspension's may be a
+    /// fraction of its sensors' rate; the others step every measurement).
     pub rate_hz: f64,
     /// What the operating point is, in words.
     pub operating_point: String,
@@ -40,6 +43,71 @@ pub struct ControllerInterface {
     /// The reference it gets with each measurement (the drive's), if the
     /// rig takes one.
     pub reference: Option<Signal>,
+    /// The plant a controller closes the loop around, linearised at the
+    /// operating point.
+    pub plant: LinearPlant,
+}
+
+/// A rig's plant linearised at its operating point, in the interface's
+/// signals and units: `dx/dt = A x + B u`, `y = C x`, where `u` are the
+/// commands and `y` the measurements, in their order, both as deviations
+/// from their operating values. A controller file's closed loop is checked
+/// with it, and a controller designed from it (python-control's `ss`,
+/// `lqr`) sees the same numbers.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LinearPlant {
+    /// The states, as `name (unit)`.
+    pub states: Vec<&'static str>,
+    pub a: Vec<Vec<f64>>,
+    pub b: Vec<Vec<f64>>,
+    pub c: Vec<Vec<f64>>,
+    /// What the model leaves out of the rig, in words.
+    pub leaves_out: &'static str,
+}
+
+impl LinearPlant {
+    /// From row-major matrices of a strictly proper model.
+    pub fn new(
+        states: Vec<&'static str>,
+        a: &DMatrix<f64>,
+        b: &DMatrix<f64>,
+        c: &DMatrix<f64>,
+        leaves_out: &'static str,
+    ) -> LinearPlant {
+        let rows = |m: &DMatrix<f64>| -> Vec<Vec<f64>> {
+            (0..m.nrows())
+                .map(|r| (0..m.ncols()).map(|c| m[(r, c)]).collect())
+                .collect()
+        };
+        LinearPlant {
+            states,
+            a: rows(a),
+            b: rows(b),
+            c: rows(c),
+            leaves_out,
+        }
+    }
+
+    /// The model as a continuous state space (D = 0).
+    pub fn state_space(&self) -> Result<StateSpace, LtiError> {
+        let n = self.states.len();
+        let matrix = |rows: &[Vec<f64>], r: usize, c: usize| {
+            DMatrix::from_fn(r, c, |i, j| {
+                rows.get(i)
+                    .and_then(|x| x.get(j))
+                    .copied()
+                    .unwrap_or(f64::NAN)
+            })
+        };
+        let m = self.b.first().map_or(0, Vec::len);
+        let p = self.c.len();
+        StateSpace::new(
+            matrix(&self.a, n, n),
+            matrix(&self.b, n, m),
+            matrix(&self.c, p, n),
+            DMatrix::zeros(p, m),
+        )
+    }
 }
 
 /// A rig's controller interface, from its rig file.
@@ -53,7 +121,7 @@ impl ControllerInterface {
         let mut t = String::new();
         let _ = writeln!(
             t,
-            "rig {} ({}): the controller steps each measurement at {} Hz",
+            "rig {} ({}): the controller runs at {} Hz",
             self.rig, self.kind, self.rate_hz
         );
         let _ = writeln!(t, "operating point: {}", self.operating_point);
@@ -80,6 +148,21 @@ impl ControllerInterface {
                 std::slice::from_ref(r),
             ),
             None => table("reference: none", &[]),
+        }
+        let p = &self.plant;
+        let _ = writeln!(
+            t,
+            "plant, linearised at the operating point (dx/dt = A x + B u, y = C x, in deviations; \
+             it leaves out {}):",
+            p.leaves_out
+        );
+        let _ = writeln!(t, "  states: {}", p.states.join(", "));
+        for (name, m) in [("A", &p.a), ("B", &p.b), ("C", &p.c)] {
+            for (i, row) in m.iter().enumerate() {
+                let cells: Vec<String> = row.iter().map(|v| format!("{:>12}", short(*v))).collect();
+                let label = if i == 0 { name } else { "" };
+                let _ = writeln!(t, "  {label:<2}[{} ]", cells.join(""));
+            }
         }
         t
     }

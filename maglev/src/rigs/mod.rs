@@ -10,6 +10,7 @@
 
 pub mod ball;
 pub mod bearing;
+pub mod controller_file;
 pub mod design_check;
 pub mod interface;
 pub mod judge;
@@ -216,6 +217,12 @@ pub struct DesignReport {
 pub trait RigDesign {
     /// The design report, or why this rig file has none.
     fn design_report(&self) -> anyhow::Result<DesignReport>;
+
+    /// The built-in controller as a controller file's text, for `supervisor
+    /// design --out FILE`; `None` where the rig writes none.
+    fn controller_file(&self) -> anyhow::Result<Option<String>> {
+        Ok(None)
+    }
 }
 
 /// A rig kind: what the runtime needs to run it in processes, in either

@@ -4,7 +4,7 @@
 //! written.
 
 use crate::hadamard_design::{self, Method};
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
 /// `supervisor design`'s flags beyond `--rig` and `--json`.
@@ -57,10 +57,10 @@ pub const DEFAULT_ORDER: usize = 24;
 impl DesignArgs {
     /// For a rig of `kind` other than the bearing: refuses every bearing
     /// flag by name.
-    pub fn refuse_for(&self, kind: &str) -> Result<()> {
+    pub fn refuse_for(&self, kind: &str, writes_file: bool) -> Result<()> {
         let given = [
             ("--spin-rpm", self.spin_rpm.is_some()),
-            ("--out", self.out.is_some()),
+            ("--out", self.out.is_some() && !writes_file),
             ("--plot", self.plot.is_some()),
             ("--method", self.method.is_some()),
             ("--compare", self.compare),
@@ -69,10 +69,13 @@ impl DesignArgs {
         ];
         if let Some((flag, _)) = given.iter().find(|(_, g)| *g) {
             let hint = match *flag {
-                "--out" => "; this rig's design is its gains, printed by `supervisor design` (--json for a file)",
+                "--out" => "; its gains are printed by `supervisor design` (--json), and `supervisor tune --out FILE` writes a gains file",
                 "--plot" => "; `supervisor tune --plot` draws the push-pull tuning",
                 _ => "",
             };
+            if *flag == "--out" {
+                bail!("--out: the {kind} rig's design writes no controller file{hint}");
+            }
             bail!("{flag} is for the bearing rig (--rig bearing); this is a {kind} rig{hint}");
         }
         Ok(())
@@ -164,6 +167,27 @@ pub fn run_bearing(
     Ok(maglev::rigs::DesignReport { json, text })
 }
 
+/// Writes a rig's controller file to `path` once the rig's own loader,
+/// as a control process runs it, accepts it: a file that would be refused
+/// is never left behind.
+pub fn write_controller_file<R: maglev::rigs::Rig>(rig: &R, path: &Path, text: &str) -> Result<()> {
+    check_directory(path, "--out")?;
+    let mut staged = crate::bearing_design::Staged::default();
+    let tmp = staged.add(path);
+    std::fs::write(&tmp, text)
+        .with_context(|| format!("cannot write the controller file {}", path.display()))?;
+    let choice = maglev::rigs::ControllerChoice {
+        file: Some(tmp.display().to_string()),
+    };
+    rig.controller(&choice).with_context(|| {
+        format!(
+            "the controller was not written to {}: the loader refuses it",
+            path.display()
+        )
+    })?;
+    staged.commit()
+}
+
 /// Refuses an output path whose directory does not exist (before a design
 /// that can take a minute).
 fn check_directory(path: &Path, flag: &str) -> Result<()> {
@@ -191,7 +215,9 @@ mod tests {
 
     #[test]
     fn other_rigs_refuse_every_bearing_flag_by_name() {
-        assert!(DesignArgs::default().refuse_for("suspension").is_ok());
+        assert!(DesignArgs::default()
+            .refuse_for("suspension", false)
+            .is_ok());
         let cases: [(DesignArgs, &str); 5] = [
             (
                 DesignArgs {
@@ -230,9 +256,14 @@ mod tests {
             ),
         ];
         for (a, want) in cases {
-            let e = a.refuse_for("pushpull").unwrap_err().to_string();
+            let e = a.refuse_for("pushpull", false).unwrap_err().to_string();
             assert!(e.contains(want) && e.contains("pushpull"), "{e}");
         }
+        let out = DesignArgs {
+            out: Some("k.toml".into()),
+            ..Default::default()
+        };
+        assert!(out.refuse_for("ball", true).is_ok());
     }
 
     #[test]

@@ -122,7 +122,80 @@ impl BallDesign {
     }
 }
 
+/// `[law] name` of the tutorial's observer-based state feedback in a
+/// controller file: its poles, designed as the built-in controller is.
+pub const OBSERVER_FEEDBACK: &str = "observer-state-feedback";
+
+/// A controller file's `[law]` for [`OBSERVER_FEEDBACK`]: poles as
+/// `[re, im]`, rad/s.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolesLaw {
+    #[allow(dead_code)]
+    name: String,
+    pub state_poles: Vec<[f64; 2]>,
+    pub observer_poles: Vec<[f64; 2]>,
+}
+
+/// The design for `rig`'s poles, refused (naming `origin`) when the poles
+/// are not a stable conjugate set of three.
+pub fn checked_design(rig: &BallRig, origin: &str) -> anyhow::Result<BallDesign> {
+    for (field, poles) in [
+        ("law.state_poles", &rig.controller.state_poles),
+        ("law.observer_poles", &rig.controller.observer_poles),
+    ] {
+        check_poles(poles)
+            .map_err(|why| anyhow::anyhow!("controller file {origin}: {field} {why}"))?;
+    }
+    Ok(BallDesign::of(rig)?)
+}
+
 impl RigDesign for BallRig {
+    /// The rig file's poles as a `[law]` file: runs as the built-in
+    /// controller does.
+    fn controller_file(&self) -> anyhow::Result<Option<String>> {
+        use crate::rigs::controller_file::{self as cf, Body, ControllerFile, Provenance, RigRef};
+        let poles = |p: &[[f64; 2]]| {
+            toml::Value::Array(
+                p.iter()
+                    .map(|[re, im]| {
+                        toml::Value::Array(vec![toml::Value::Float(*re), toml::Value::Float(*im)])
+                    })
+                    .collect(),
+            )
+        };
+        let mut table = toml::Table::new();
+        table.insert("name".into(), toml::Value::String(OBSERVER_FEEDBACK.into()));
+        table.insert("state_poles".into(), poles(&self.controller.state_poles));
+        table.insert(
+            "observer_poles".into(),
+            poles(&self.controller.observer_poles),
+        );
+        let file = ControllerFile {
+            rig: RigRef {
+                kind: crate::rig::RigKind::Ball.as_str().to_string(),
+                name: Some(self.rig.name.clone()),
+                control_rate_hz: 1.0 / self.tick_s(),
+            },
+            provenance: Provenance {
+                method: Some(
+                    "observer-based state feedback by pole placement (Ackermann), as the \
+                     Control Tutorials for MATLAB and Simulink design it; poles [re, im] rad/s, \
+                     mapped to the tick by z = e^{sT}"
+                        .to_string(),
+                ),
+                created_by: Some(cf::created_by()),
+            },
+            body: Body::Law {
+                name: OBSERVER_FEEDBACK.to_string(),
+                table,
+            },
+        };
+        let header = "The ball's observer-based state feedback (rig 4) for maglev, as `supervisor design\n\
+                      --rig ball --out FILE` writes it: run it with `supervisor run --controller FILE`.";
+        Ok(Some(file.to_toml(header)))
+    }
+
     fn design_report(&self) -> anyhow::Result<DesignReport> {
         let d = BallDesign::of(self)?;
         let (a, b, c) = self.params().linear();

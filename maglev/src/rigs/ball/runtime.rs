@@ -208,18 +208,42 @@ impl Rig for BallRig {
         }
     }
 
-    /// The tutorial's design for this rig file; it takes no controller
-    /// file yet.
+    /// The tutorial's design for this rig file, the same design with the
+    /// poles of a `[law]` file, or a linear controller from a file.
     fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<BallControl> {
-        if let Some(f) = &choice.file {
-            anyhow::bail!(
-                "the ball rig runs the pole placement of its rig file's [controller] poles: it takes no controller file ({f})"
-            );
+        use crate::rigs::controller_file::{self, RigFile};
+        use crate::rigs::interface::RigInterface;
+        let max_v = self.amplifier.max_output_v;
+        let Some(path) = &choice.file else {
+            return Ok(BallControl::new(&BallDesign::of(self)?, max_v));
+        };
+        let iface = self.controller_interface();
+        match controller_file::load_for(path, &iface)? {
+            RigFile::Linear(checked) => Ok(BallControl {
+                linear: Some(Box::new(controller_file::LinearLaw::new(&checked))),
+                ..BallControl::new(&BallDesign::of(self)?, max_v)
+            }),
+            RigFile::Law(file) => {
+                let law: super::design::PolesLaw = controller_file::law_params(
+                    &file,
+                    path,
+                    &iface,
+                    super::design::OBSERVER_FEEDBACK,
+                )?;
+                let mut rig = self.clone();
+                rig.controller.state_poles = law.state_poles;
+                rig.controller.observer_poles = law.observer_poles;
+                let design = super::design::checked_design(&rig, path)?;
+                Ok(BallControl::new(&design, max_v))
+            }
+            RigFile::Other(_) => Err(controller_file::not_for_rig(
+                path,
+                &iface,
+                "a controller file (a linear controller, or the poles of its observer-based \
+                 state feedback)",
+            )
+            .into()),
         }
-        Ok(BallControl::new(
-            &BallDesign::of(self)?,
-            self.amplifier.max_output_v,
-        ))
     }
 
     fn tracking(&self, s: &BallState, c: &BallCommand) -> Tracking {
@@ -327,6 +351,8 @@ impl crate::rigs::Sensors<BallRig> for BallSensorsProc {
 #[derive(Debug, Clone)]
 pub struct BallControl {
     d: BallDesign,
+    /// A controller file's linear controller, run instead of the design.
+    linear: Option<Box<crate::rigs::controller_file::LinearLaw>>,
     max_v: f64,
     estimate: Vector3<f64>,
     /// The deviation of the voltage acting during this tick.
@@ -341,6 +367,7 @@ impl BallControl {
     pub fn new(d: &BallDesign, max_v: f64) -> BallControl {
         BallControl {
             d: d.clone(),
+            linear: None,
             max_v,
             estimate: Vector3::zeros(),
             // Before the first command the amplifier is off.
@@ -354,6 +381,17 @@ impl BallControl {
 
 impl crate::rigs::Controller<BallRig> for BallControl {
     fn step(&mut self, m: &BallMeasurement, drive: &Drive) {
+        if let Some(law) = &mut self.linear {
+            self.reference = drive.reference_m;
+            match law.step(&[m.gap_m, m.current_a], drive.reference_m) {
+                Some(u) => {
+                    self.voltage = u[0];
+                    self.stepped = true;
+                }
+                None => self.stepped = false,
+            }
+            return;
+        }
         let d = &self.d;
         let x = self.estimate;
         let u = (-(d.kd * x)[0] + d.nbar_d * (drive.reference_m - d.h0))
@@ -451,6 +489,22 @@ impl crate::rigs::interface::RigInterface for BallRig {
                 max: self.ball.support_m,
                 operating: p.h0,
             }),
+            plant: self.linear_plant(),
         }
+    }
+}
+
+impl BallRig {
+    /// The tutorial's A and B, read by the position sensor and the shunt.
+    pub fn linear_plant(&self) -> crate::rigs::interface::LinearPlant {
+        let (a, b, _) = self.params().linear();
+        let c = nalgebra::DMatrix::from_row_slice(2, 3, &[1.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        crate::rigs::interface::LinearPlant::new(
+            vec!["gap (m)", "velocity (m/s)", "current (A)"],
+            &a,
+            &b,
+            &c,
+            "the sensors' noise and ADCs, the amplifier's limits and the stops",
+        )
     }
 }

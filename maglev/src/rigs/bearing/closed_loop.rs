@@ -7,6 +7,7 @@
 //! feedback: `u` (coil voltage deviations, V) `= K y` (gap deviations, m).
 
 use super::sim::BearingSim;
+use crate::lti::sampled::Runner;
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
 
@@ -87,61 +88,36 @@ impl DiscreteController {
     }
 }
 
-/// Runs a [`DiscreteController`] one sample at a time without allocating
-/// (all buffers are made here).
+/// Runs a [`DiscreteController`] one sample at a time without allocating.
 #[derive(Debug, Clone)]
 pub struct ControllerRunner {
-    k: DiscreteController,
-    x: DVector<f64>,
-    x_next: DVector<f64>,
-    y: DVector<f64>,
-    u: DVector<f64>,
+    inner: Runner,
 }
 
 impl ControllerRunner {
     /// Starts from a zero controller state.
     pub fn new(k: &DiscreteController) -> ControllerRunner {
-        let n = k.order();
         ControllerRunner {
-            k: k.clone(),
-            x: DVector::zeros(n),
-            x_next: DVector::zeros(n),
-            y: DVector::zeros(4),
-            u: DVector::zeros(4),
+            inner: Runner::from_matrices(&k.ac, &k.bc, &k.cc, &k.dc),
         }
     }
 
     pub fn reset(&mut self) {
-        self.x.fill(0.0);
+        self.inner.reset();
     }
 
     /// `u[k] = Cc x[k] + Dc y[k]`, then `x[k+1] = Ac x[k] + Bc y[k]`.
     pub fn step(&mut self, y: [f64; 4]) -> [f64; 4] {
-        self.y.copy_from_slice(&y);
-        self.u.gemv(1.0, &self.k.cc, &self.x, 0.0);
-        self.u.gemv(1.0, &self.k.dc, &self.y, 1.0);
-        self.x_next.gemv(1.0, &self.k.ac, &self.x, 0.0);
-        self.x_next.gemv(1.0, &self.k.bc, &self.y, 1.0);
-        std::mem::swap(&mut self.x, &mut self.x_next);
-        [self.u[0], self.u[1], self.u[2], self.u[3]]
+        let u = self.inner.step(&y);
+        [u[0], u[1], u[2], u[3]]
     }
 
     pub fn state(&self) -> &DVector<f64> {
-        &self.x
+        self.inner.state()
     }
 }
 
-/// When the voltage computed from the gaps sampled at `t_k` is applied.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Timing {
-    /// Over `[t_k, t_k+1)`: the discrete design's own assumption (zero
-    /// computing time).
-    Immediate,
-    /// Over `[t_k+1, t_k+2)`, zero before: as the multi-process stack runs
-    /// it (`maglev::rigs::reference`: the command of tick k reaches the plant at
-    /// tick k + 1).
-    OneStepDelay,
-}
+pub use crate::lti::sampled::Timing;
 
 /// One row per control period: the state sampled at `t_s[k]` and the
 /// voltage deviations applied over the period that starts there.

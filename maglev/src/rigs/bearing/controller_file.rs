@@ -28,9 +28,11 @@ use super::design::{rig_spins_rpm, sampled_closed_loop, timing_name, SampledLoop
 use super::hadamard::HadamardDesign;
 use super::linear::{INPUT_NAMES, OUTPUT_NAMES};
 use super::BearingRig;
-use crate::lti::linalg::C64;
 use crate::lti::{c2d_tustin, LsdpDesign, StateSpace};
 use crate::rig::RigError;
+use crate::rigs::controller_file::{
+    check_same_response, describe_mode, toml_f64, toml_str, toml_str_list, write_matrix,
+};
 use nalgebra::DMatrix;
 use serde::Deserialize;
 use std::fmt::Write as _;
@@ -455,35 +457,6 @@ impl ControllerFile {
     }
 }
 
-fn toml_str(v: &str) -> String {
-    toml::Value::String(v.to_string()).to_string()
-}
-
-fn toml_str_list(v: &[&str]) -> String {
-    let items: Vec<String> = v.iter().map(|x| toml_str(x)).collect();
-    format!("[{}]", items.join(", "))
-}
-
-/// Shortest round-trip form, always a TOML float.
-fn toml_f64(v: f64) -> String {
-    if v.is_nan() {
-        "nan".into()
-    } else if v.is_infinite() {
-        if v > 0.0 { "inf" } else { "-inf" }.into()
-    } else {
-        format!("{v:e}")
-    }
-}
-
-fn write_matrix(s: &mut String, key: &str, m: &DMatrix<f64>) {
-    let _ = writeln!(s, "{key} = [  # {}x{}", m.nrows(), m.ncols());
-    for r in 0..m.nrows() {
-        let row: Vec<String> = (0..m.ncols()).map(|c| toml_f64(m[(r, c)])).collect();
-        let _ = writeln!(s, "  [{}],", row.join(", "));
-    }
-    s.push_str("]\n");
-}
-
 // ---------------------------------------------------------------------------
 // Reading
 
@@ -842,48 +815,14 @@ fn check_tustin(file: &ControllerFile, origin: &str) -> Result<(), ControllerFil
     let d = &file.discrete;
     let got = StateSpace::new_discrete(d.ac.clone(), d.bc.clone(), d.cc.clone(), d.dc.clone(), ts)
         .map_err(|e| fail(format!("[discrete]: {e}")))?;
-    let nyquist = 0.5 / ts;
-    let (f0, f1) = (0.1f64, 0.9 * nyquist);
-    let points = 24;
-    for i in 0..points {
-        let f = f0 * (f1 / f0).powf(i as f64 / (points - 1) as f64);
-        let w = 2.0 * std::f64::consts::PI * f;
-        let (kw, kg) = match (want.freq_resp(w), got.freq_resp(w)) {
-            (Ok(a), Ok(b)) => (a, b),
-            // On a pole of one of them: the other must have it too; compare elsewhere.
-            _ => continue,
-        };
-        let scale = kw.iter().map(|z: &C64| z.norm()).fold(0.0, f64::max);
-        let diff = (&kw - &kg).iter().map(|z| z.norm()).fold(0.0, f64::max);
-        let rel = diff / scale.max(f64::MIN_POSITIVE);
-        if rel.is_nan() || rel > 1e-6 {
-            return Err(ControllerFileError::Inconsistent {
-                origin: origin.to_string(),
-                sample_time_s: ts,
-                difference: rel,
-                frequency_hz: f,
-            });
+    check_same_response(&want, &got, ts).map_err(|(difference, frequency_hz)| {
+        ControllerFileError::Inconsistent {
+            origin: origin.to_string(),
+            sample_time_s: ts,
+            difference,
+            frequency_hz,
         }
-    }
-    Ok(())
-}
-
-/// An unstable eigenvalue `z = e^{sT}` in words.
-fn describe_mode(s: C64, z: C64) -> String {
-    let f = s.im.abs() / (2.0 * std::f64::consts::PI);
-    if z.re < 0.0 && z.im.abs() <= 1e-9 * z.norm() {
-        format!(
-            "a mode that alternates sign every sample and grows at {:.1} 1/s",
-            s.re
-        )
-    } else if s.im.abs() <= 1e-9 * s.norm().max(1.0) {
-        format!("a mode growing at {:.1} 1/s without oscillating", s.re)
-    } else {
-        format!(
-            "a mode growing at {:.1} 1/s, oscillating at {f:.1} Hz",
-            s.re
-        )
-    }
+    })
 }
 
 /// The checks that need the rig: its control rate, and the sampled closed

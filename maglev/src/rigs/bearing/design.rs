@@ -16,7 +16,7 @@ use super::linear::linear_model;
 use super::{rpm_to_rad_s, BearingParams, BearingRig};
 use crate::lti::linalg::{self, C64};
 use crate::lti::StateSpace;
-use crate::lti::{c2d_tustin, c2d_zoh, lsdp_design_from_plant, LsdpDesign, LsdpSpec, LtiError};
+use crate::lti::{c2d_tustin, lsdp_design_from_plant, LsdpDesign, LsdpSpec, LtiError};
 use nalgebra::DMatrix;
 
 /// The rig's linear model at `spin_rpm` as a continuous state-space system
@@ -82,33 +82,12 @@ pub fn sampled_closed_loop_matrix(
     ts: f64,
     timing: Timing,
 ) -> Result<DMatrix<f64>, LtiError> {
-    let (ad, bd, cp, _) = c2d_zoh(&plant(params, spin_rpm)?, ts)?.into_parts();
-    let (np, nk) = (ad.nrows(), k.order());
-    let (ny, nu) = (cp.nrows(), bd.ncols());
-    let bc_c = &k.bc * &cp;
-    let dc_c = &k.dc * &cp;
-    Ok(match timing {
-        Timing::Immediate => {
-            let mut a = DMatrix::zeros(np + nk, np + nk);
-            a.view_mut((0, 0), (np, np)).copy_from(&(&ad + &bd * &dc_c));
-            a.view_mut((0, np), (np, nk)).copy_from(&(&bd * &k.cc));
-            a.view_mut((np, 0), (nk, np)).copy_from(&bc_c);
-            a.view_mut((np, np), (nk, nk)).copy_from(&k.ac);
-            a
-        }
-        Timing::OneStepDelay => {
-            debug_assert_eq!(ny, nu);
-            let n = np + nk + nu;
-            let mut a = DMatrix::zeros(n, n);
-            a.view_mut((0, 0), (np, np)).copy_from(&ad);
-            a.view_mut((0, np + nk), (np, nu)).copy_from(&bd);
-            a.view_mut((np, 0), (nk, np)).copy_from(&bc_c);
-            a.view_mut((np, np), (nk, nk)).copy_from(&k.ac);
-            a.view_mut((np + nk, 0), (nu, np)).copy_from(&dc_c);
-            a.view_mut((np + nk, np), (nu, nk)).copy_from(&k.cc);
-            a
-        }
-    })
+    crate::lti::sampled::sampled_loop_matrix(
+        &plant(params, spin_rpm)?,
+        (&k.ac, &k.bc, &k.cc, &k.dc),
+        ts,
+        timing,
+    )
 }
 
 /// Eigenvalues of [`sampled_closed_loop_matrix`].
@@ -152,8 +131,5 @@ pub fn rig_spins_rpm(rig: &BearingRig) -> Vec<f64> {
 
 /// How a timing is named in messages and files.
 pub fn timing_name(t: Timing) -> &'static str {
-    match t {
-        Timing::Immediate => "immediate",
-        Timing::OneStepDelay => "one-step delay",
-    }
+    t.name()
 }

@@ -223,12 +223,32 @@ impl Rig for BearingRig {
     /// when none is given. Refuses wrong dimensions, non-finite entries and
     /// a loop this rig's plant makes unstable, before the stack starts.
     fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<BearingControl> {
+        use crate::rigs::controller_file::{self as generic, RigFile};
+        use crate::rigs::interface::RigInterface;
         let loaded = match choice.file.as_deref() {
-            Some(path) => controller_file::load_for_rig(path, self)?,
+            Some(path) => match generic::load_for(path, &self.controller_interface())? {
+                RigFile::Linear(checked) => {
+                    return Ok(BearingControl {
+                        runner: self.built_in_controller()?.1.runner(),
+                        linear: Some(Box::new(generic::LinearLaw::new(&checked))),
+                        u: [0.0; 4],
+                    })
+                }
+                RigFile::Law(_) => {
+                    return Err(generic::not_for_rig(
+                        path,
+                        &self.controller_interface(),
+                        "a linear controller (it has no law of its own)",
+                    )
+                    .into())
+                }
+                RigFile::Other(_) => controller_file::load_for_rig(path, self)?,
+            },
             None => self.built_in_controller()?.1,
         };
         Ok(BearingControl {
             runner: loaded.runner(),
+            linear: None,
             u: [0.0; 4],
         })
     }
@@ -314,12 +334,20 @@ impl crate::rigs::Sensors<BearingRig> for BearingSensors {
 #[derive(Debug, Clone)]
 pub struct BearingControl {
     pub runner: ControllerRunner,
+    /// A generic controller file's controller, run instead of `runner`.
+    linear: Option<Box<crate::rigs::controller_file::LinearLaw>>,
     u: [f64; 4],
 }
 
 impl crate::rigs::Controller<BearingRig> for BearingControl {
     fn step(&mut self, m: &BearingMeasurement, _drive: &Drive) {
-        self.u = self.runner.step(m.gaps_m);
+        self.u = match &mut self.linear {
+            None => self.runner.step(m.gaps_m),
+            // A non-finite input or output: the steady voltages.
+            Some(law) => law
+                .step(&m.gaps_m, f64::NAN)
+                .map_or([0.0; 4], |u| [u[0], u[1], u[2], u[3]]),
+        };
     }
 
     fn command(
@@ -398,6 +426,39 @@ impl crate::rigs::interface::RigInterface for BearingRig {
                 volts("e_r3_v", "the right horizontal pair"),
             ],
             reference: None,
+            plant: self.linear_plant(),
         }
+    }
+}
+
+impl BearingRig {
+    /// The 12-state model of eq. (3.1)-(3.2) at the rig's first spin.
+    pub fn linear_plant(&self) -> crate::rigs::interface::LinearPlant {
+        let spin = super::design::rig_spins_rpm(self)
+            .first()
+            .copied()
+            .unwrap_or(0.0);
+        let m = super::linear::linear_model(&self.params(), super::rpm_to_rad_s(spin));
+        crate::rigs::interface::LinearPlant::new(
+            vec![
+                "g_l1 (m)",
+                "g_r1 (m)",
+                "dg_l1 (m/s)",
+                "dg_r1 (m/s)",
+                "i_l1 (A)",
+                "i_r1 (A)",
+                "g_l3 (m)",
+                "g_r3 (m)",
+                "dg_l3 (m/s)",
+                "dg_r3 (m/s)",
+                "i_l3 (A)",
+                "i_r3 (A)",
+            ],
+            &m.a,
+            &m.b,
+            &m.c,
+            "the magnets' nonlinearity, the amplifiers' limits, a spin profile's other spins \
+             and the retainer bearings",
+        )
     }
 }

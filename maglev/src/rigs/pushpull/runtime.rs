@@ -240,13 +240,33 @@ impl Rig for PushPullRig {
     /// of a plain run), or from the start the one of a gains file
     /// (`supervisor tune --out FILE`).
     fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<PushPullControl> {
+        use crate::rigs::controller_file::{self, RigFile};
+        use crate::rigs::interface::RigInterface;
         let mut runner = LawRunner::new(self);
+        let mut linear = None;
         if let Some(path) = &choice.file {
-            let (law, cal) = Gains::load(path, self)?.law();
-            runner.set(law, cal);
+            let iface = self.controller_interface();
+            match controller_file::load_for(path, &iface)? {
+                RigFile::Linear(checked) => {
+                    linear = Some(Box::new(controller_file::LinearLaw::new(&checked)));
+                }
+                RigFile::Law(_) => {
+                    return Err(controller_file::not_for_rig(
+                        path,
+                        &iface,
+                        "a linear controller, or a gains file of `supervisor tune --out FILE`",
+                    )
+                    .into())
+                }
+                RigFile::Other(_) => {
+                    let (law, cal) = Gains::load(path, self)?.law();
+                    runner.set(law, cal);
+                }
+            }
         }
         Ok(PushPullControl {
             runner,
+            linear,
             max_current_a: self.amplifier.max_current_a,
             pending: None,
             last_law_seq: None,
@@ -349,6 +369,9 @@ impl crate::rigs::Sensors<PushPullRig> for PushPullSensor {
 #[derive(Debug, Clone)]
 pub struct PushPullControl {
     pub runner: LawRunner,
+    /// A controller file's linear controller, run instead of `runner`
+    /// (a tuner's laws are then ignored).
+    linear: Option<Box<crate::rigs::controller_file::LinearLaw>>,
     max_current_a: f64,
     pending: Option<TuneLaw>,
     last_law_seq: Option<u64>,
@@ -382,7 +405,25 @@ impl crate::rigs::Controller<PushPullRig> for PushPullControl {
                 }
             }
         }
-        self.out = self.runner.step(m.x_m);
+        self.out = match &mut self.linear {
+            None => self.runner.step(m.x_m),
+            Some(law) => match law.step(&[m.x_m], f64::NAN) {
+                Some(u) => LawOutput {
+                    x: m.x_m,
+                    ip: u[0],
+                    in_: u[1],
+                    bias_p: f64::NAN,
+                    safe: false,
+                },
+                None => LawOutput {
+                    x: m.x_m,
+                    ip: 0.0,
+                    in_: 0.0,
+                    bias_p: f64::NAN,
+                    safe: true,
+                },
+            },
+        };
     }
 
     fn command(
@@ -458,13 +499,58 @@ impl crate::rigs::interface::RigInterface for PushPullRig {
                 what: "the displacement towards magnet p, as read (gain and offset uncalibrated)",
                 min: -self.sensors.range_m,
                 max: self.sensors.range_m,
-                operating: 0.0,
+                operating: self.sensors.offset_m,
             }],
             commands: vec![
                 coil("command_p_a", "the current of magnet p"),
                 coil("command_n_a", "the current of magnet n"),
             ],
             reference: None,
+            plant: self.linear_plant(),
         }
+    }
+}
+
+impl PushPullRig {
+    /// The rotor between the two magnets linearised at the centre with
+    /// both coils at Ib (force `kp (ip/(Xg-x))² - kn (in/(Xg+x))²`), each
+    /// amplifier a first-order lag of the rig file's bandwidth, read by
+    /// the sensor's gain.
+    pub fn linear_plant(&self) -> crate::rigs::interface::LinearPlant {
+        use nalgebra::DMatrix;
+        let p = self.params();
+        let (g, ib, m) = (p.gap, p.bias, p.mass);
+        let stiffness = 2.0 * ib * ib * (p.kp + p.kn) / g.powi(3);
+        let gain_p = 2.0 * p.kp * ib / (g * g);
+        let gain_n = -2.0 * p.kn * ib / (g * g);
+        let w = 2.0 * std::f64::consts::PI * self.amplifier.bandwidth_hz;
+        #[rustfmt::skip]
+        let a = DMatrix::from_row_slice(4, 4, &[
+            0.0, 1.0, 0.0, 0.0,
+            stiffness / m, 0.0, gain_p / m, gain_n / m,
+            0.0, 0.0, -w, 0.0,
+            0.0, 0.0, 0.0, -w,
+        ]);
+        #[rustfmt::skip]
+        let b = DMatrix::from_row_slice(4, 2, &[
+            0.0, 0.0,
+            0.0, 0.0,
+            w, 0.0,
+            0.0, w,
+        ]);
+        let c = DMatrix::from_row_slice(1, 4, &[self.sensors.gain, 0.0, 0.0, 0.0]);
+        crate::rigs::interface::LinearPlant::new(
+            vec![
+                "displacement (m)",
+                "velocity (m/s)",
+                "current p (A)",
+                "current n (A)",
+            ],
+            &a,
+            &b,
+            &c,
+            "the static force (it shifts the equilibrium, not the dynamics), the sensor's \
+             filter, noise and ADC, the amplifiers' limits and the touch-down bearings",
+        )
     }
 }

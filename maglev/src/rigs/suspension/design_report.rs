@@ -7,6 +7,16 @@ use crate::rigs::{DesignReport, RigDesign};
 use serde_json::json;
 
 impl RigDesign for SuspensionRig {
+    /// Eq. (10) with the gains of Table 2: runs as the built-in controller.
+    fn controller_file(&self) -> anyhow::Result<Option<String>> {
+        let header = "The suspension's state feedback (rig 1, seed 000) for maglev, as `supervisor design\n\
+                      --rig suspension --out FILE` writes it: run it with `supervisor run --controller FILE`.\n\
+                      The operating point (X0, I0, E0) comes from the rig the file is run on.";
+        Ok(Some(
+            super::control::state_feedback_file(self).to_toml(header),
+        ))
+    }
+
     fn design_report(&self) -> anyhow::Result<DesignReport> {
         let json = report(self);
         let text = text(&json);

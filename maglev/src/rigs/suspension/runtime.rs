@@ -240,13 +240,12 @@ impl Rig for SuspensionRig {
     }
 
     fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<SuspensionControl> {
-        if let Some(f) = &choice.file {
-            anyhow::bail!(
-                "the suspension rig designs its own state feedback (Table 2): it takes no controller file ({f})"
-            );
-        }
+        let ctrl = match &choice.file {
+            Some(path) => SuspensionController::from_file(self, path)?,
+            None => SuspensionController::from_rig(self),
+        };
         Ok(SuspensionControl {
-            ctrl: SuspensionController::from_rig(self),
+            ctrl,
             out: ControlOutput {
                 voltage: 0.0,
                 safe: true,
@@ -431,7 +430,7 @@ impl crate::rigs::interface::RigInterface for SuspensionRig {
         ControllerInterface {
             rig: self.rig.name.clone(),
             kind: RigKind::Suspension.as_str(),
-            rate_hz: s.rate_hz,
+            rate_hz: self.controller.rate_hz,
             operating_point: format!(
                 "the mass held at the nominal gap {} m by I0 = {:.4} A, E0 = {:.4} V (eq. 4)",
                 self.magnet.nominal_gap_m, base.i0, base.e0
@@ -468,6 +467,51 @@ impl crate::rigs::interface::RigInterface for SuspensionRig {
                 max: self.mechanics.rest_gap_m,
                 ..r
             }),
+            plant: self.linear_plant(),
         }
+    }
+}
+
+impl SuspensionRig {
+    /// Eq. (3) linearised at the nominal gap X0 and I0, read by sensors of
+    /// the rig file's gains: with `k = L0 X0` and `L = L00 + L0`,
+    /// `dv/dt = k I0²/(M X0³) x − k I0/(M X0²) i` and
+    /// `di/dt = (k I0/(X0² L) v − R i + e)/L` (the back-EMF term of eq. 3).
+    pub fn linear_plant(&self) -> crate::rigs::interface::LinearPlant {
+        use nalgebra::DMatrix;
+        let m = crate::rigs::suspension::model::Magnet::from_rig(self);
+        let i0 = m.base().i0;
+        let k = m.l0 * m.x0;
+        let l = m.inductance(m.x0);
+        let a = DMatrix::from_row_slice(
+            3,
+            3,
+            &[
+                0.0,
+                1.0,
+                0.0,
+                k * i0 * i0 / (m.mass * m.x0.powi(3)),
+                0.0,
+                -k * i0 / (m.mass * m.x0 * m.x0),
+                0.0,
+                k * i0 / (m.x0 * m.x0 * l),
+                -m.r / l,
+            ],
+        );
+        let b = DMatrix::from_column_slice(3, 1, &[0.0, 0.0, 1.0 / l]);
+        let s = &self.sensors;
+        let c = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(&[
+            s.displacement.gain,
+            s.velocity.gain,
+            s.current.gain,
+        ]));
+        crate::rigs::interface::LinearPlant::new(
+            vec!["gap (m)", "velocity (m/s)", "current (A)"],
+            &a,
+            &b,
+            &c,
+            "the chopper's 500 Hz switching (its mean voltage is the input), the sensors' \
+             filters, noise and ADCs, and the stops",
+        )
     }
 }
