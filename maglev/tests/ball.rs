@@ -250,3 +250,18 @@ fn bad_ball_files_are_refused_naming_the_field() {
         assert!(e.contains(says), "{from} -> {to}: {e}");
     }
 }
+
+/// A tick far from the loop's time scale is refused by the rule that
+/// names it, before any design is tried (the design's matrix exponential
+/// of A·T is bounded too, `maglev::lti::discretize::c2d_zoh`).
+#[test]
+fn a_rate_outside_10_hz_to_100_khz_is_refused_by_name() {
+    for rate in [1e-300, 1e-3, 0.5, 5.0, 2e5, 1e9] {
+        let err = AnyRig::load_with("ball", &[("sensors.rate_hz".to_string(), rate)])
+            .err()
+            .unwrap_or_else(|| panic!("sensors.rate_hz = {rate} accepted"))
+            .to_string();
+        assert!(err.contains("sensors.rate_hz"), "{rate}: {err}");
+    }
+    assert!(AnyRig::load_with("ball", &[("sensors.rate_hz".to_string(), 2000.0)]).is_ok());
+}

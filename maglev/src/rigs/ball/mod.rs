@@ -228,10 +228,18 @@ impl BallRig {
                 format!("must exceed ball.support_m = {} so that the whole travel is measurable", b.support_m),
             ),
             (
+                "sensors.rate_hz",
+                s.rate_hz,
+                (10.0..=100_000.0).contains(&s.rate_hz),
+                "must be between 10 Hz and 100 kHz: the loop's poles are tens of rad/s, and \
+                 the processes keep a tick of 10 us at most"
+                    .to_string(),
+            ),
+            (
                 "ball.internal_step_s",
                 b.internal_step_s,
-                steps >= 2.0 - 1e-9 && (steps - steps.round()).abs() <= 1e-6,
-                "must divide the tick (1 / sensors.rate_hz) into a whole number (2 or more) of steps".to_string(),
+                (2.0 - 1e-9..=10_000.0).contains(&steps) && (steps - steps.round()).abs() <= 1e-6,
+                "must divide the tick (1 / sensors.rate_hz) into a whole number (2 to 10000) of steps".to_string(),
             ),
             (
                 "amplifier.max_output_v",
