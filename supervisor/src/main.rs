@@ -490,6 +490,23 @@ enum Cmd {
         #[arg(value_enum)]
         shell: clap_complete::Shell,
     },
+    /// The contract a controller of one's own keeps with a rig's stack:
+    /// services, payload layouts, type names and rules, generated from the
+    /// Rust types.
+    Contract {
+        /// Built-in rig name or path to a rig file.
+        #[arg(long, default_value = "suspension")]
+        rig: String,
+        /// As a Python module of ctypes structures (checks its layouts on import).
+        #[arg(long, conflicts_with_all = ["c", "json"])]
+        python: bool,
+        /// As a C header (checks its layouts when compiled).
+        #[arg(long, conflicts_with = "json")]
+        c: bool,
+        /// As one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// The rigs: which are built in, and what a controller of one reads
     /// and writes.
     Rig {
@@ -737,6 +754,17 @@ fn rig_command(command: RigCmd) -> anyhow::Result<()> {
                 supervisor::output::print(&text)
             }
         }
+    }
+}
+
+/// `supervisor contract`: the contract of whichever rig the rig file describes.
+struct ContractCommand;
+
+impl RigVisitor for ContractCommand {
+    type Output = maglev::rigs::contract::Contract;
+
+    fn visit<R: Rig>(self, rig: R) -> Self::Output {
+        maglev::rigs::contract::of(&rig)
     }
 }
 
@@ -1122,6 +1150,24 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         }
         Cmd::Man { out } => man_pages(out.as_deref()),
         Cmd::Rig { command } => rig_command(command),
+        Cmd::Contract {
+            rig,
+            python,
+            c,
+            json,
+        } => {
+            let contract = AnyRig::load(&rig)?.visit(ContractCommand);
+            let text = if python {
+                contract.python()
+            } else if c {
+                contract.c_header()
+            } else if json {
+                format!("{}\n", serde_json::to_string_pretty(&contract)?)
+            } else {
+                contract.text()
+            };
+            supervisor::output::print(&text)
+        }
         Cmd::Monitor {
             name,
             connect,

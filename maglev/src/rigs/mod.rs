@@ -10,11 +10,13 @@
 
 pub mod ball;
 pub mod bearing;
+pub mod contract;
 pub mod controller_file;
 pub mod design_check;
 pub mod interface;
 pub mod judge;
 pub mod kind;
+pub mod layout;
 pub mod pushpull;
 pub mod reference;
 pub mod registry;
@@ -247,8 +249,8 @@ pub trait Rig:
     /// column but `t_s` in exactly one.
     const CHANNELS: &'static [Channel];
     type State: StateSample;
-    type Measurement: MeasurementSample;
-    type Command: Sample;
+    type Measurement: MeasurementSample + layout::SampleLayout;
+    type Command: Sample + layout::SampleLayout;
     /// Run-time parameters of the controller ([`NoParam`] if none).
     type Param: Sample;
     type Plant: Plant<Self> + Send;
@@ -377,3 +379,12 @@ pub trait Controller<R: Rig> {
         None
     }
 }
+
+crate::sample_layout!(Drive {
+    tick: u64,
+    t_sim_ns: u64,
+    reference_m: f64,
+    force_n: f64,
+    stop: u32,
+    _pad: u32,
+});

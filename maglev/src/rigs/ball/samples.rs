@@ -91,3 +91,24 @@ impl Sample for BallCommand {
         self.seq
     }
 }
+
+crate::sample_layout!(BallMeasurement {
+    seq: u64,
+    t_sim_ns: u64,
+    t_plant_publish_ns: u64,
+    t_sensor_sample_ns: u64,
+    gap_m: f64,
+    current_a: f64,
+});
+
+crate::sample_layout!(BallCommand {
+    seq: u64,
+    t_sim_ns: u64,
+    t_sensor_sample_ns: u64,
+    t_ctrl_receive_ns: u64,
+    t_ctrl_publish_ns: u64,
+    voltage_v: f64,
+    reference_m: f64,
+    safe: u32,
+    _pad: u32,
+});

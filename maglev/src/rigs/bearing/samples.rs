@@ -86,3 +86,19 @@ impl Sample for BearingCommand {
         self.seq
     }
 }
+
+crate::sample_layout!(BearingMeasurement {
+    seq: u64,
+    t_sim_ns: u64,
+    t_plant_publish_ns: u64,
+    t_sensor_sample_ns: u64,
+    gaps_m: [f64; 4],
+});
+
+crate::sample_layout!(BearingCommand {
+    seq: u64,
+    t_sensor_sample_ns: u64,
+    t_ctrl_receive_ns: u64,
+    t_ctrl_publish_ns: u64,
+    voltages_v: [f64; 4],
+});

@@ -243,3 +243,25 @@ impl Sample for PushPullCommand {
         self.seq
     }
 }
+
+crate::sample_layout!(PushPullMeasurement {
+    seq: u64,
+    t_sim_ns: u64,
+    t_plant_publish_ns: u64,
+    t_sensor_sample_ns: u64,
+    x_m: f64,
+});
+
+crate::sample_layout!(PushPullCommand {
+    seq: u64,
+    t_sim_ns: u64,
+    t_sensor_sample_ns: u64,
+    t_ctrl_receive_ns: u64,
+    t_ctrl_publish_ns: u64,
+    current_p_a: f64,
+    current_n_a: f64,
+    bias_p_a: f64,
+    reference_m: f64,
+    safe: u32,
+    _pad: u32,
+});

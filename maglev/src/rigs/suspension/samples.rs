@@ -106,3 +106,26 @@ impl Sample for SuspensionCommand {
         self.seq
     }
 }
+
+crate::sample_layout!(SuspensionMeasurement {
+    seq: u64,
+    t_sim_ns: u64,
+    state_seq: u64,
+    t_plant_publish_ns: u64,
+    t_sensor_sample_ns: u64,
+    gap_m: f64,
+    velocity_m_s: f64,
+    current_a: f64,
+});
+
+crate::sample_layout!(SuspensionCommand {
+    seq: u64,
+    t_sim_ns: u64,
+    t_sensor_sample_ns: u64,
+    t_ctrl_receive_ns: u64,
+    t_ctrl_publish_ns: u64,
+    voltage_v: f64,
+    reference_m: f64,
+    safe: u32,
+    _pad: u32,
+});
