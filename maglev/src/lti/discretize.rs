@@ -29,12 +29,13 @@ pub fn c2d_zoh(sys: &StateSpace, ts: f64) -> Result<StateSpace> {
     let mut big = DMatrix::zeros(n + m, n + m);
     big.view_mut((0, 0), (n, n)).copy_from(&(sys.a() * ts));
     big.view_mut((0, n), (n, m)).copy_from(&(sys.b() * ts));
-    // Past this the exponential means nothing here (e^(10^6)), and its
-    // scaling and squaring would run for as long as the norm's exponent.
+    // Past this the discretisation means nothing (an unstable mode's
+    // e^(|A|T) overflows, a stable one's precision is gone), and the
+    // scaling and squaring of a non-finite matrix never ends.
     let norm = big.iter().fold(0.0f64, |s, v| s + v.abs());
-    if !norm.is_finite() || norm > 1e6 {
+    if !norm.is_finite() || norm > 1e12 {
         return Err(LtiError::InvalidParameter(format!(
-            "the ZOH discretisation needs |A|·T below 1e6, got {norm:.3e}: the sample time \
+            "the ZOH discretisation needs |A|·T below 1e12, got {norm:.3e}: the sample time \
              {ts} s is too long for this system"
         )));
     }
