@@ -216,7 +216,10 @@ fn bad_arguments_are_refused_and_nothing_is_written() {
     let out = supervisor(&["design", "--rig", "pushpull", "--out", p]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1));
-    assert!(err.contains("--out is for the bearing rig"), "{err}");
+    assert!(
+        err.contains("--out: the pushpull rig's design writes no controller file"),
+        "{err}"
+    );
     assert!(!path.exists());
     // An --out that cannot be written: named.
     let out = supervisor(&[
