@@ -438,8 +438,8 @@ pub fn not_for_rig(path: &str, iface: &ControllerInterface, what: &str) -> FileE
     }
 }
 
-/// The parameters of law `name` of a `[law]` file, read into `T` (whose
-/// serde attributes refuse unknown fields).
+/// The parameters of law `name` of a `[law]` file (all but `name`), read
+/// into `T` (whose serde attributes refuse unknown fields).
 pub fn law_params<T: serde::de::DeserializeOwned>(
     file: &ControllerFile,
     origin: &str,
@@ -455,8 +455,9 @@ pub fn law_params<T: serde::de::DeserializeOwned>(
         },
         why: format!("is not a law of rig '{}': it runs {name:?}", iface.rig),
     })?;
-    table
-        .clone()
+    let mut params = table.clone();
+    params.remove("name");
+    params
         .try_into()
         .map_err(|e: toml::de::Error| FileError::Parse {
             origin: origin.to_string(),

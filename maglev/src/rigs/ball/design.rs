@@ -131,8 +131,6 @@ pub const OBSERVER_FEEDBACK: &str = "observer-state-feedback";
 #[derive(Debug, Clone, PartialEq, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PolesLaw {
-    #[allow(dead_code)]
-    name: String,
     pub state_poles: Vec<[f64; 2]>,
     pub observer_poles: Vec<[f64; 2]>,
 }

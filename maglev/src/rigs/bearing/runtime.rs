@@ -229,8 +229,7 @@ impl Rig for BearingRig {
             Some(path) => match generic::load_for(path, &self.controller_interface())? {
                 RigFile::Linear(checked) => {
                     return Ok(BearingControl {
-                        runner: self.built_in_controller()?.1.runner(),
-                        linear: Some(Box::new(generic::LinearLaw::new(&checked))),
+                        law: BearingLaw::Linear(generic::LinearLaw::new(&checked)),
                         u: [0.0; 4],
                     })
                 }
@@ -247,8 +246,7 @@ impl Rig for BearingRig {
             None => self.built_in_controller()?.1,
         };
         Ok(BearingControl {
-            runner: loaded.runner(),
-            linear: None,
+            law: BearingLaw::Own(loaded.runner()),
             u: [0.0; 4],
         })
     }
@@ -333,18 +331,25 @@ impl crate::rigs::Sensors<BearingRig> for BearingSensors {
 /// A discrete state-space controller, stepped once per measurement.
 #[derive(Debug, Clone)]
 pub struct BearingControl {
-    pub runner: ControllerRunner,
-    /// A generic controller file's controller, run instead of `runner`.
-    linear: Option<Box<crate::rigs::controller_file::LinearLaw>>,
+    law: BearingLaw,
     u: [f64; 4],
+}
+
+/// What the bearing's controller runs.
+#[derive(Debug, Clone)]
+enum BearingLaw {
+    /// `K_LSDP`, or a file of the bearing's own format.
+    Own(ControllerRunner),
+    /// A controller file of the format every rig reads.
+    Linear(crate::rigs::controller_file::LinearLaw),
 }
 
 impl crate::rigs::Controller<BearingRig> for BearingControl {
     fn step(&mut self, m: &BearingMeasurement, _drive: &Drive) {
-        self.u = match &mut self.linear {
-            None => self.runner.step(m.gaps_m),
+        self.u = match &mut self.law {
+            BearingLaw::Own(runner) => runner.step(m.gaps_m),
             // A non-finite input or output: the steady voltages.
-            Some(law) => law
+            BearingLaw::Linear(law) => law
                 .step(&m.gaps_m, f64::NAN)
                 .map_or([0.0; 4], |u| [u[0], u[1], u[2], u[3]]),
         };

@@ -42,8 +42,6 @@ pub struct SuspensionController {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct StateFeedbackLaw {
-    #[allow(dead_code)]
-    name: String,
     /// V/m, V s/m, V/A.
     k: f64,
     kv: f64,
