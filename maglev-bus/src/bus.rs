@@ -18,23 +18,28 @@ use crate::error::BusError;
 use crate::samples::{Drive, LoopStats, Telemetry};
 use crate::stack::StackName;
 
+// The settings every service is made with: the controller contract's
+// (`maglev::rigs::contract`), which a controller of one's own opens with.
+const SETTINGS: maglev::rigs::contract::ServiceSettings = maglev::rigs::contract::SERVICE_SETTINGS;
+// The event builder below turns the lifecycle events off.
+const _: () = assert!(!SETTINGS.event_lifecycle);
 /// Publishers per topic: the owner, plus one spare (supervisor, tests).
-pub const MAX_PUBLISHERS: usize = 2;
+pub const MAX_PUBLISHERS: usize = SETTINGS.max_publishers;
 /// Subscribers per topic: the processes, the recorder and a few monitors.
-pub const MAX_SUBSCRIBERS: usize = 8;
+pub const MAX_SUBSCRIBERS: usize = SETTINGS.max_subscribers;
 /// Nodes that may open one service.
-pub const MAX_NODES: usize = 20;
+pub const MAX_NODES: usize = SETTINGS.max_nodes;
 /// Service-level subscriber buffer limit. It is part of the service's
 /// identity (every opener must ask for no more than the creator), so it is
 /// one constant, sized for the supervisor's recorder: ~0.2 s at 5 kHz.
-pub const SUBSCRIBER_MAX_BUFFER: usize = 1024;
+pub const SUBSCRIBER_MAX_BUFFER: usize = SETTINGS.subscriber_max_buffer_size;
 /// Samples a subscriber may hold at once; `Rx` copies out and releases at
 /// once, so one is used, the other is slack.
-pub const SUBSCRIBER_MAX_BORROWED: usize = 2;
+pub const SUBSCRIBER_MAX_BORROWED: usize = SETTINGS.subscriber_max_borrowed_samples;
 /// Event ports per topic: every process may notify and listen.
-pub const EVENT_MAX_NOTIFIERS: usize = 16;
+pub const EVENT_MAX_NOTIFIERS: usize = SETTINGS.event_max_notifiers;
 /// See [`EVENT_MAX_NOTIFIERS`].
-pub const EVENT_MAX_LISTENERS: usize = 16;
+pub const EVENT_MAX_LISTENERS: usize = SETTINGS.event_max_listeners;
 
 /// What a sample type must be to cross the bus: fixed size, `Copy`, and
 /// marked `ZeroCopySend` (`#[repr(C)]`, no pointers).
@@ -237,10 +242,10 @@ impl BusNode {
             .max_publishers(MAX_PUBLISHERS)
             .max_subscribers(MAX_SUBSCRIBERS)
             .max_nodes(MAX_NODES)
-            .history_size(0)
+            .history_size(SETTINGS.history_size)
             .subscriber_max_buffer_size(topic.max_buffer)
             .subscriber_max_borrowed_samples(SUBSCRIBER_MAX_BORROWED)
-            .enable_safe_overflow(true)
+            .enable_safe_overflow(SETTINGS.enable_safe_overflow)
             .open_or_create()
             .map_err(|e| BusError::Service {
                 stack: self.stack.to_string(),

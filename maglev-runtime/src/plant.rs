@@ -10,7 +10,7 @@
 //! and drop the mass.
 
 use crate::child::{self, ChildArgs, ClockMode, StatsPublisher};
-use maglev::rigs::{Plant, PlantTick, Rig, Sample};
+use maglev::rigs::{CommandSample, Plant, PlantTick, Rig, Sample};
 use maglev_bus::bus::{DRIVE, PLANT_STATS};
 use maglev_bus::{monotonic_ns, BusNode, Drive, FixedRate, Rx, Trigger, Tx, Wake};
 use std::time::Duration;
@@ -29,14 +29,16 @@ struct PlantLoop<R: Rig> {
 }
 
 impl<R: Rig> PlantLoop<R> {
-    /// Applies every command newer than the newest applied.
+    /// Applies every command newer than the newest applied; one the
+    /// amplifier cannot take (a NaN, an infinity) is applied as a request
+    /// for the safe state (the supervisor reports it from its own copy).
     fn take_commands(&mut self) -> anyhow::Result<()> {
         let (plant, newest, live) = (&mut self.plant, &mut self.newest_seq, &mut self.live);
         self.commands.drain(|c| {
             if newest.is_none_or(|n| c.seq() > n) {
                 *newest = Some(c.seq());
                 *live = true;
-                plant.receive(c, monotonic_ns());
+                plant.receive(&c.checked(), monotonic_ns());
             }
         })?;
         Ok(())

@@ -176,13 +176,18 @@ enum Cmd {
         /// rig file's, else 80; none with --rt off).
         #[arg(long, allow_hyphen_values = true)]
         priority: Option<i32>,
-        /// The file of the controller control-proc runs, where the rig
-        /// takes one: the bearing's controller (`supervisor design --rig
-        /// bearing --out FILE`; default K_LSDP), the push-pull axis's
-        /// gains (`supervisor tune --out FILE`, also as --gains; default
-        /// the rig file's PD gains, uncalibrated).
+        /// The controller file control-proc runs (`supervisor design
+        /// --rig R --out FILE`, or one of your own: docs/controllers.md),
+        /// or the push-pull axis's gains file (also as --gains); default:
+        /// the rig's built-in controller.
         #[arg(long, visible_alias = "gains")]
         controller: Option<String>,
+        /// A controller of one's own, in any language: the shell command
+        /// the supervisor starts in control-proc's place, with the stack
+        /// in its environment (`supervisor contract`); lock-step and real
+        /// time.
+        #[arg(long, value_name = "COMMAND")]
+        controller_cmd: Option<String>,
         /// Set a number of the rig file for this run: its dotted TOML path
         /// and a value in its SI unit (`--set magnet.mass_kg=5.5`);
         /// repeatable, checked as the rig file is.
@@ -268,10 +273,13 @@ enum Cmd {
         /// Draw the distributions (log scale, budgets marked) as a PNG.
         #[arg(long)]
         plot: Option<PathBuf>,
-        /// The file of the controller control-proc runs, where the rig
-        /// takes one (as `run --controller`).
+        /// The controller file control-proc runs (as `run --controller`).
         #[arg(long, visible_alias = "gains")]
         controller: Option<String>,
+        /// A controller of one's own in control-proc's place (as `run
+        /// --controller-cmd`).
+        #[arg(long, value_name = "COMMAND")]
+        controller_cmd: Option<String>,
         /// Record the stack's run: FILE.csv or FILE.mcap (with /latency).
         #[arg(long)]
         record: Option<PathBuf>,
@@ -425,10 +433,13 @@ enum Cmd {
         /// Write the report as JSON to FILE.
         #[arg(long, value_name = "FILE")]
         json_out: Option<PathBuf>,
-        /// The file of the controller control-proc runs, where the rig
-        /// takes one (as `run --controller`).
+        /// The controller file control-proc runs (as `run --controller`).
         #[arg(long, visible_alias = "gains")]
         controller: Option<String>,
+        /// A controller of one's own in control-proc's place (as `run
+        /// --controller-cmd`).
+        #[arg(long, value_name = "COMMAND")]
+        controller_cmd: Option<String>,
     },
     /// Run a rig file over a grid or a seeded random set of values at any
     /// of its TOML paths, each case with the sim clock, in parallel, and
@@ -458,8 +469,7 @@ enum Cmd {
         /// Force SPEC, as for `run`.
         #[arg(long)]
         force: Option<String>,
-        /// The file of the controller every case runs, where the rig
-        /// takes one (as `run --controller`).
+        /// The controller file every case runs (as `run --controller`).
         #[arg(long, visible_alias = "gains")]
         controller: Option<String>,
         /// Sensor noise seed of every case (default: the rig file's).
@@ -812,6 +822,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             seed,
             rt,
             controller,
+            controller_cmd,
             set,
             foxglove,
             zenoh,
@@ -841,6 +852,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                     .transpose()?,
                 priority,
                 controller,
+                controller_cmd,
                 foxglove: foxglove
                     .as_deref()
                     .map(supervisor::bridge::parse_addr)
@@ -865,6 +877,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             json,
             json_out,
             controller,
+            controller_cmd,
         } => {
             maglev_bus::install_shutdown_handler()?;
             let args = supervisor::soak::SoakArgs {
@@ -877,6 +890,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 bin_dir: launch::default_bin_dir()?,
                 record,
                 controller,
+                controller_cmd,
             };
             let report = AnyRig::load(&rig)?.visit(SoakCommand(args))?;
             if let Some(p) = &json_out {
@@ -966,6 +980,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             histogram,
             plot,
             controller,
+            controller_cmd,
             record,
         } => {
             maglev_bus::install_shutdown_handler()?;
@@ -983,6 +998,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 priority,
                 bin_dir: launch::default_bin_dir()?,
                 controller,
+                controller_cmd,
                 record,
             };
             let m = latency::measure(&args)?;

@@ -128,6 +128,27 @@ pub fn assert_nothing_left(name: &str) {
     assert!(left.is_empty(), "stack {name} left {left:?}");
 }
 
+/// The events file beside CSV recording `csv` (`run.events.csv`), as
+/// `(t_s, process, what)`.
+pub fn read_events(csv: &std::path::Path) -> Vec<(f64, String, String)> {
+    events_of(&std::fs::read_to_string(csv.with_extension("events.csv")).expect("events file"))
+}
+
+fn events_of(text: &str) -> Vec<(f64, String, String)> {
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let mut f = l.splitn(3, ',');
+            let t: f64 = f.next().expect("t").parse().expect("t_s");
+            (
+                t,
+                f.next().expect("process").to_string(),
+                f.next().expect("event").trim_matches('"').to_string(),
+            )
+        })
+        .collect()
+}
+
 pub fn read_recording(path: &std::path::Path) -> Recording {
     let text = std::fs::read_to_string(path).expect("read recording");
     Recording::parse(&text).expect("parse recording")

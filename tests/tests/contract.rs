@@ -15,7 +15,7 @@ fn every_rigs_contract_has_rusts_layouts_in_python_and_in_c() {
     for (name, _) in BUILT_IN {
         let json = supervisor_ok(&["contract", "--rig", name, "--json"]);
         let contract: Value = serde_json::from_slice(&json.stdout).expect("contract --json");
-        assert_eq!(contract["version"], 1);
+        assert_eq!(contract["version"], 2);
         let layouts = contract["layouts"].as_array().expect("layouts");
         let services = contract["services"].as_array().expect("services");
         assert_eq!(services.len(), 3, "{name}");

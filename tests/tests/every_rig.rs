@@ -7,8 +7,8 @@
 //! return to operation.
 
 use maglev_tests::{
-    assert_nothing_left, bin_dir, children_of, pid_of, read_recording, run_ok, scratch, supervisor,
-    unique_name, wait_exit, wait_for, window,
+    assert_nothing_left, bin_dir, children_of, pid_of, read_events, read_recording, run_ok,
+    scratch, supervisor, unique_name, wait_exit, wait_for, window,
 };
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
@@ -307,20 +307,7 @@ fn kill_each(
         "children outlived the supervisor"
     );
     assert_nothing_left(&name);
-    let events = std::fs::read_to_string(dir.join("run.events.csv"))
-        .expect("events file")
-        .lines()
-        .skip(1)
-        .map(|l| {
-            let mut f = l.splitn(3, ',');
-            let t: f64 = f.next().expect("t").parse().expect("t_s");
-            (
-                t,
-                f.next().expect("process").to_string(),
-                f.next().expect("event").trim_matches('"').to_string(),
-            )
-        })
-        .collect();
+    let events = read_events(&csv);
     (read_recording(&csv), events, kills)
 }
 

@@ -69,6 +69,25 @@ pub trait MeasurementSample: Sample {
     fn t_sample_ns(&self) -> u64;
 }
 
+/// The controller's command sample, which the plant checks before it
+/// applies it: a controller of one's own may send anything.
+pub trait CommandSample: Sample {
+    /// The first output the amplifier cannot take (NaN or infinite), by
+    /// its field's name; `None` for a command that asks for the safe state.
+    fn fault(&self) -> Option<&'static str>;
+    /// The same command (its numbering and stamps) asking for the safe
+    /// state instead.
+    fn into_safe(self) -> Self;
+    /// What the plant applies: the command, or its safe state if it has a
+    /// [`fault`](CommandSample::fault).
+    fn checked(&self) -> Self {
+        match self.fault() {
+            Some(_) => self.into_safe(),
+            None => *self,
+        }
+    }
+}
+
 /// A sample type for rigs whose controller takes no parameters at run time.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("maglev::NoParam")]
@@ -250,7 +269,7 @@ pub trait Rig:
     const CHANNELS: &'static [Channel];
     type State: StateSample;
     type Measurement: MeasurementSample + layout::SampleLayout;
-    type Command: Sample + layout::SampleLayout;
+    type Command: CommandSample + layout::SampleLayout;
     /// Run-time parameters of the controller ([`NoParam`] if none).
     type Param: Sample;
     type Plant: Plant<Self> + Send;

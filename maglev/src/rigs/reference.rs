@@ -10,7 +10,7 @@
 use crossbeam::queue::ArrayQueue;
 use crossbeam::utils::Backoff;
 
-use super::{Controller, ControllerChoice, Drive, Plant, PlantTick, Rig, Sensors};
+use super::{CommandSample, Controller, ControllerChoice, Drive, Plant, PlantTick, Rig, Sensors};
 
 /// One rig's plant, sensors and controller, stepped in one process.
 pub struct InProcess<R: Rig> {
@@ -50,7 +50,7 @@ impl<R: Rig> InProcess<R> {
     pub fn tick(&mut self, d: &Drive) -> TickSamples<R> {
         let k = self.k;
         if let Some(c) = self.in_flight.take() {
-            self.plant.receive(&c, 0);
+            self.plant.receive(&c.checked(), 0);
         }
         let state = plant_state::<R>(&mut self.plant, k, d);
         self.plant.advance(d);
@@ -210,7 +210,7 @@ fn run_plant_ahead<R: Rig>(
     commands: &ArrayQueue<(u64, R::Command)>,
 ) {
     if let Some(c) = in_flight {
-        plant.receive(&c, 0);
+        plant.receive(&c.checked(), 0);
     }
     let mut k = first;
     while last.is_none_or(|n| k < n) {
@@ -221,7 +221,7 @@ fn run_plant_ahead<R: Rig>(
                 // state of k is queued, so the newest is k - 1 or older.
                 match commands.pop() {
                     Some((seq, c)) if seq + 1 == k => {
-                        plant.receive(&c, 0);
+                        plant.receive(&c.checked(), 0);
                         break;
                     }
                     _ if states.is_abandoned() => return,

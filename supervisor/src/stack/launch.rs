@@ -136,7 +136,22 @@ pub struct ChildConfig {
     pub trigger: maglev_bus::Trigger,
     /// Controller file for control-proc, where the rig takes one.
     pub controller: Option<String>,
+    /// A controller of one's own, started in control-proc's place.
+    pub controller_cmd: Option<ControllerCmd>,
 }
+
+/// A controller of one's own (`run --controller-cmd`): a shell command
+/// the supervisor starts, watches and restarts in control-proc's slot.
+#[derive(Debug, Clone)]
+pub struct ControllerCmd {
+    pub command: String,
+    /// Its environment: the stack, its contract, its services
+    /// (`maglev::rigs::contract::ENVIRONMENT`).
+    pub env: Vec<(&'static str, String)>,
+}
+
+/// The slot of the controller in [`CHILDREN`].
+pub const CONTROL_SLOT: usize = 2;
 
 pub struct ChildProc {
     pub name: &'static str,
@@ -155,6 +170,9 @@ pub struct ChildProc {
     generation: u64,
     /// Its exit was reported by [`Children::next_exited`].
     reported: bool,
+    /// It leads a process group of its own (a shell command and what it
+    /// starts), which every signal goes to.
+    group: bool,
 }
 
 impl ChildProc {
@@ -164,6 +182,7 @@ impl ChildProc {
         child: Child,
         stdin: Option<ChildStdin>,
         generation: u64,
+        group: bool,
     ) -> ChildProc {
         let pidfd = pidfd_open(child.id());
         ChildProc {
@@ -176,6 +195,21 @@ impl ChildProc {
             awaiting_ready: false,
             generation,
             reported: false,
+            group,
+        }
+    }
+
+    /// Sends `sig` to it (to its whole group, if it leads one) unless it
+    /// has been reaped, when its pid may be another process's.
+    pub fn signal(&self, sig: libc::c_int) {
+        if self.status.is_some() {
+            return;
+        }
+        let pid = self.child.id() as libc::pid_t;
+        let target = if self.group { -pid } else { pid };
+        // SAFETY: kill with a pid (or group) we started and a valid signal.
+        unsafe {
+            libc::kill(target, sig);
         }
     }
 
@@ -196,6 +230,39 @@ fn pidfd_open(pid: u32) -> Option<OwnedFd> {
     // descriptor or -1; the descriptor is owned from here on.
     let fd = unsafe { libc::syscall(libc::SYS_pidfd_open, pid as libc::pid_t, 0) };
     (fd >= 0).then(|| unsafe { OwnedFd::from_raw_fd(fd as RawFd) })
+}
+
+/// A controller of one's own: `sh -c COMMAND` with the stack in its
+/// environment, leading a process group of its own (so that a kill reaches
+/// whatever the shell started), dying with the supervisor, and on the
+/// controller's core and priority where the run places control-proc.
+fn external_command(c: &ControllerCmd, cfg: &ChildConfig, idx: usize) -> Command {
+    use std::os::unix::process::CommandExt as _;
+    let mut cmd = Command::new("/bin/sh");
+    cmd.arg("-c").arg(&c.command);
+    cmd.envs(c.env.iter().map(|(k, v)| (k, v)));
+    let cpu = cfg.placement.cpus[idx];
+    let priority = cfg.placement.priority;
+    // SAFETY: between fork and exec only async-signal-safe calls, on this
+    // process alone; a failed placement is not fatal (the process inherits
+    // the supervisor's), as a child binary's `--rt warn` is not.
+    unsafe {
+        cmd.pre_exec(move || {
+            libc::setpgid(0, 0);
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            if let Some(cpu) = cpu.filter(|c| *c < libc::CPU_SETSIZE as usize) {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                libc::CPU_SET(cpu, &mut set);
+                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+            }
+            if let Some(p) = priority {
+                let param = libc::sched_param { sched_priority: p };
+                libc::sched_setscheduler(0, libc::SCHED_FIFO, &param);
+            }
+            Ok(())
+        });
+    }
+    cmd
 }
 
 /// Whether the process behind `fd` has exited, without waiting.
@@ -258,6 +325,49 @@ impl Children {
         let generation = self.spawned;
         let name = CHILDREN[idx];
         let cfg = &self.cfg;
+        let external = cfg.controller_cmd.as_ref().filter(|_| idx == CONTROL_SLOT);
+        let mut cmd = match external {
+            Some(c) => external_command(c, cfg, idx),
+            None => self.child_command(idx),
+        };
+        cmd.stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit());
+        let mut child = cmd.spawn().with_context(|| match external {
+            Some(c) => format!("cannot start the controller command {:?}", c.command),
+            None => format!("cannot start {name}"),
+        })?;
+        let group = external.is_some();
+        let stdout = child.stdout.take();
+        let stdin = child.stdin.take();
+        if let Some(out) = stdout {
+            let tx = self.lines_tx.clone();
+            let reader = std::thread::Builder::new().spawn(move || {
+                // Drain to the end even when nobody listens any more, so a
+                // child never writes into a closed pipe; never wait on a
+                // full channel (see LINES_BOUND), so it never blocks either.
+                for line in BufReader::new(out).lines().map_while(Result::ok) {
+                    let _ = tx.try_send((idx, generation, line));
+                }
+            });
+            if let Err(e) = reader {
+                // A child nobody reads is not left running.
+                let p = ChildProc::adopt(name, child, None, generation, group);
+                p.signal(libc::SIGKILL);
+                let mut child = p.child;
+                let _ = child.wait();
+                return Err(anyhow::Error::new(e).context(format!(
+                    "cannot start the thread that reads {name}'s output"
+                )));
+            }
+        }
+        Ok(ChildProc::adopt(name, child, stdin, generation, group))
+    }
+
+    /// The command line of child binary `idx`, from the config.
+    fn child_command(&self, idx: usize) -> Command {
+        let name = CHILDREN[idx];
+        let cfg = &self.cfg;
         let mut cmd = Command::new(self.dir.join(name));
         cmd.args([
             "--rig",
@@ -278,40 +388,13 @@ impl Children {
         if let Some(cpu) = cfg.placement.cpus[idx] {
             cmd.args(["--cpu", &cpu.to_string()]);
         }
-        if name == "control-proc" {
+        if idx == CONTROL_SLOT {
             cmd.args(["--trigger", cfg.trigger.as_str()]);
             if let Some(c) = &cfg.controller {
                 cmd.args(["--controller", c]);
             }
         }
-        cmd.stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit());
-        let mut child = cmd
-            .spawn()
-            .with_context(|| format!("cannot start {name}"))?;
-        let stdout = child.stdout.take();
-        let stdin = child.stdin.take();
-        if let Some(out) = stdout {
-            let tx = self.lines_tx.clone();
-            let reader = std::thread::Builder::new().spawn(move || {
-                // Drain to the end even when nobody listens any more, so a
-                // child never writes into a closed pipe; never wait on a
-                // full channel (see LINES_BOUND), so it never blocks either.
-                for line in BufReader::new(out).lines().map_while(Result::ok) {
-                    let _ = tx.try_send((idx, generation, line));
-                }
-            });
-            if let Err(e) = reader {
-                // A child nobody reads is not left running.
-                let _ = child.kill();
-                let _ = child.wait();
-                return Err(anyhow::Error::new(e).context(format!(
-                    "cannot start the thread that reads {name}'s output"
-                )));
-            }
-        }
-        Ok(ChildProc::adopt(name, child, stdin, generation))
+        cmd
     }
 
     /// Waits until the children `idxs` have printed READY.
@@ -361,9 +444,9 @@ impl Children {
         let mut fresh = self.spawn(idx)?;
         fresh.restarts = restarts;
         fresh.awaiting_ready = true;
-        let mut old = std::mem::replace(&mut self.procs[idx], fresh);
+        let old = std::mem::replace(&mut self.procs[idx], fresh);
         if old.status.is_none() {
-            let _ = old.child.kill();
+            old.signal(libc::SIGKILL);
             self.dying.push(old.child);
         }
         Ok(())
@@ -430,7 +513,7 @@ impl Children {
     /// SIGKILL to child `idx` (a stalled one); its exit shows in
     /// [`Children::next_exited`].
     pub fn kill(&mut self, idx: usize) {
-        let _ = self.procs[idx].child.kill();
+        self.procs[idx].signal(libc::SIGKILL);
     }
 
     /// The first child that has exited, with its status.
@@ -466,10 +549,7 @@ impl Children {
                     continue;
                 }
                 if let Some(sig) = signal {
-                    // SAFETY: kill with a pid we own and a valid signal.
-                    unsafe {
-                        libc::kill(p.child.id() as libc::pid_t, sig);
-                    }
+                    p.signal(sig);
                 }
             }
             let until = if signal.is_none() {
@@ -505,7 +585,7 @@ impl Drop for Children {
         }
         for p in &mut self.procs {
             if p.status.is_none() {
-                let _ = p.child.kill();
+                p.signal(libc::SIGKILL);
                 let _ = p.child.wait();
             }
         }
@@ -552,7 +632,7 @@ impl BridgeChild {
             .spawn()
             .context("cannot start the bridge (supervisor bridge)")?;
         Ok(BridgeChild {
-            proc: ChildProc::adopt("bridge", child, None, 0),
+            proc: ChildProc::adopt("bridge", child, None, 0, false),
             last_check: Instant::now(),
         })
     }

@@ -15,7 +15,7 @@ use crate::watch::{Action, Watch};
 use anyhow::{bail, Context};
 use maglev::rig::SupervisionSection;
 use maglev::rigs::reference::{InProcess, TickSamples};
-use maglev::rigs::{ControllerChoice, Rig, Sample};
+use maglev::rigs::{CommandSample, ControllerChoice, Rig, Sample};
 use maglev::spec::{duration_ticks, Dimension, Profile};
 use maglev_bus::bus::{CONTROL_STATS, DRIVE, PLANT_STATS, SENSOR_STATS, TELEMETRY};
 use maglev_bus::ctl::{CtlResponse, CtlServer};
@@ -85,6 +85,9 @@ pub struct RunArgs {
     /// `--controller`: the controller file control-proc runs, where the
     /// rig takes one.
     pub controller: Option<String>,
+    /// `--controller-cmd`: a controller of one's own, a shell command the
+    /// supervisor starts in control-proc's place.
+    pub controller_cmd: Option<String>,
     /// `--foxglove`: a `supervisor bridge` serves the telemetry here.
     pub foxglove: Option<std::net::SocketAddr>,
     /// `--zenoh-listen`/`--zenoh`: a `supervisor bridge` serves the stack
@@ -133,6 +136,21 @@ pub struct Fault {
     pub at_s: f64,
     /// Index into [`CHILDREN`].
     pub child: usize,
+}
+
+/// `--controller-cmd`: a command, in a clock with processes, instead of
+/// control-proc's controller.
+fn check_controller_cmd(cmd: &str, args: &RunArgs) -> anyhow::Result<()> {
+    if cmd.trim().is_empty() {
+        bail!("--controller-cmd: the command is empty; give the command that starts your controller, e.g. 'python3 my_controller.py'");
+    }
+    if args.clock == RunClock::Sim {
+        bail!("--controller-cmd: a --clock sim run is one process with no bus for a controller of one's own to join; use --clock lockstep (reproducible bit for bit) or --clock realtime");
+    }
+    if args.controller.is_some() {
+        bail!("--controller-cmd and --controller: the command runs in control-proc's place, and control-proc is what runs a controller file; give the file to your command instead");
+    }
+    Ok(())
 }
 
 /// Checks everything a user can get wrong, before anything starts.
@@ -235,13 +253,18 @@ pub fn plan<R: Rig>(rig: R, args: RunArgs) -> anyhow::Result<RunPlan<R>> {
         bail!("--priority {p} is not a SCHED_FIFO priority: use 1 to 99");
     }
     let placement = placement(&cores, priority);
+    if let Some(cmd) = &args.controller_cmd {
+        check_controller_cmd(cmd, &args)?;
+    }
     // A controller the rig refuses (a missing or bad file) is refused
     // here, before any process starts; with the sim clock, by the loop's
     // own making of it, before its first tick (a design is made once).
     if args.clock != RunClock::Sim {
-        rig.controller(&ControllerChoice {
-            file: args.controller.clone(),
-        })?;
+        if args.controller_cmd.is_none() {
+            rig.controller(&ControllerChoice {
+                file: args.controller.clone(),
+            })?;
+        }
         check_binaries(&args.bin_dir)?;
     }
     let supervision = rig.supervision();
@@ -282,8 +305,60 @@ pub struct RunSummary {
     pub loops: [Option<Box<LoopStats>>; 3],
     /// The supervisor's own 1 kHz loop (real time).
     pub supervisor_wakeup: Box<LatencyHistogram>,
-    /// Faults and recoveries of the children (real time).
+    /// Faults and recoveries of the children (real time), and refused
+    /// commands.
     pub events: Vec<crate::watch::Event>,
+    pub refusals: Refusals,
+}
+
+/// Commands the plant took as a request for its safe state because an
+/// output was NaN or infinite ([`CommandSample::fault`], which the plant
+/// checks too), seen in the supervisor's copy: an event when a run of them
+/// begins and one when the controller's commands are good again.
+#[derive(Debug, Clone, Default)]
+pub struct Refusals {
+    pub total: u64,
+    /// The run under way: its first command, the field, how many.
+    streak: Option<(u64, &'static str, u64)>,
+}
+
+impl Refusals {
+    fn see<C: CommandSample>(
+        &mut self,
+        c: &C,
+        period_s: f64,
+        events: &mut Vec<crate::watch::Event>,
+    ) {
+        let seq = c.seq();
+        let mut note = |what: String| {
+            events.push(crate::watch::Event {
+                t_s: seq as f64 * period_s,
+                process: crate::launch::CHILDREN[crate::launch::CONTROL_SLOT],
+                kind: crate::watch::EventKind::Refused,
+                what,
+            })
+        };
+        match (c.fault(), self.streak) {
+            (Some(field), None) => {
+                self.total += 1;
+                self.streak = Some((seq, field, 1));
+                note(format!(
+                    "command {seq} refused: its {field} is NaN or infinite; the amplifier takes its safe state until a good command comes"
+                ));
+            }
+            (Some(_), Some((first, field, n))) => {
+                self.total += 1;
+                self.streak = Some((first, field, n + 1));
+            }
+            (None, Some((first, field, n))) => {
+                self.streak = None;
+                note(format!(
+                    "commands good again from {seq}: {n} refused since command {first} ({field})"
+                ));
+            }
+            (None, None) => {}
+        }
+    }
 }
 
 /// What `supervisor ctl` set, in place of the profiles.
@@ -810,8 +885,8 @@ fn run_inner<R: Rig>(
         }
         None => None,
     };
+    let rig_path = crate::launch::snapshot(&plan.stack, "rig.toml", &rig_text)?;
     let cfg = ChildConfig {
-        rig: crate::launch::snapshot(&plan.stack, "rig.toml", &rig_text)?,
         name: plan.stack.to_string(),
         clock: child_clock,
         seed: plan.args.seed,
@@ -822,6 +897,11 @@ fn run_inner<R: Rig>(
         },
         trigger: plan.args.trigger,
         controller,
+        controller_cmd: match &plan.args.controller_cmd {
+            Some(command) => Some(controller_cmd(plan, command, &rig_path, child_clock)?),
+            None => None,
+        },
+        rig: rig_path,
     };
     let mut console = Console {
         server: CtlServer::new(&node)?,
@@ -878,6 +958,7 @@ fn run_inner<R: Rig>(
     ];
     let mut joiner = Joiner::new(&plan.rig);
     let period_ns = plan.rig.period_ns();
+    let period_s = plan.rig.period_s();
     let mut summary = RunSummary {
         rig: plan.rig.name().to_string(),
         clock: Some(plan.args.clock),
@@ -926,10 +1007,12 @@ fn run_inner<R: Rig>(
                 joiner.measurement(m)
             }
         })?;
+        let (refusals, events) = (&mut summary.refusals, &mut summary.events);
         commands_rx.drain(|c| {
             seen(n_cmd, c.seq());
             if c.seq() < end {
                 hops.command::<R>(c);
+                refusals.see(c, period_s, events);
                 joiner.command(c)
             }
         })?;
@@ -1060,6 +1143,8 @@ fn run_inner<R: Rig>(
                         let tick = t.woke_ns.saturating_sub(epoch) / period_ns;
                         drives.send(&drive(plan, tick, false, &console.overrides))?;
                         let seen = collect(&mut joiner, &mut summary, true)?;
+                        // One list of events, in order, for the recording.
+                        watch.events.append(&mut summary.events);
                         joiner.flush(500, |r| {
                             console.last = r;
                             recorder.row(&r)
@@ -1151,6 +1236,7 @@ fn run_inner<R: Rig>(
                 })();
                 summary.overruns = rate.overruns();
                 down_at_end = watch.restarting();
+                watch.events.append(&mut summary.events);
                 summary.events = std::mem::take(&mut watch.events);
                 result?;
             }
@@ -1177,6 +1263,42 @@ fn run_inner<R: Rig>(
     Ok(summary)
 }
 
+/// A controller of one's own and its environment: the stack, its
+/// iceoryx2 configuration, the rig and its contract, written beside the
+/// rig file in the stack's root.
+fn controller_cmd<R: Rig>(
+    plan: &RunPlan<R>,
+    command: &str,
+    rig_path: &str,
+    clock: ClockMode,
+) -> anyhow::Result<crate::launch::ControllerCmd> {
+    use maglev::rigs::contract::env;
+    let contract = maglev::rigs::contract::of(&plan.rig);
+    let snapshot = |name: &str, text: &str| crate::launch::snapshot(&plan.stack, name, text);
+    let json = snapshot("contract.json", &serde_json::to_string_pretty(&contract)?)?;
+    let python = snapshot("maglev_contract.py", &contract.python())?;
+    let c = snapshot("maglev_contract.h", &contract.c_header())?;
+    Ok(crate::launch::ControllerCmd {
+        command: command.to_string(),
+        env: vec![
+            (env::STACK, plan.stack.to_string()),
+            (
+                env::ICEORYX2_CONFIG,
+                plan.stack.iceoryx2_config_path().display().to_string(),
+            ),
+            (env::RIG, rig_path.to_string()),
+            (env::RIG_KIND, R::KIND.as_str().to_string()),
+            (env::CLOCK, clock.as_str().to_string()),
+            (env::CONTRACT_JSON, json),
+            (env::CONTRACT_PYTHON, python),
+            (env::CONTRACT_C, c),
+            (env::SERVICE_MEASUREMENT, R::TOPICS.measurement.to_string()),
+            (env::SERVICE_DRIVE, DRIVE.name().to_string()),
+            (env::SERVICE_COMMAND, R::TOPICS.command.to_string()),
+        ],
+    })
+}
+
 /// `supervisor run --json`: the summary as one object: `rig, clock,
 /// period_ns, rows, incomplete_rows, sim_time_s, wall_time_s, overruns,
 /// peaks` (by column), `problems`, and in real time `hops` (each with
@@ -1201,6 +1323,7 @@ pub fn summary_json(s: &RunSummary) -> serde_json::Value {
         "sim_time_s": json_number(s.sim_time_s),
         "wall_time_s": json_number(s.wall_time_s),
         "overruns": s.overruns,
+        "refused_commands": s.refusals.total,
         "peaks": peaks,
         "problems": s.problems,
     });
@@ -1257,6 +1380,12 @@ pub fn summary_text(s: &RunSummary) -> String {
         .map(|(name, v)| format!("{name} {v:.4e}"))
         .collect();
     t += &format!("peak |value|: {}\n", peaks.join(", "));
+    if s.refusals.total > 0 {
+        t += &format!(
+            "{} commands refused (an output NaN or infinite) and applied as the safe state: see the events\n",
+            s.refusals.total
+        );
+    }
     if s.clock != Some(RunClock::Realtime) {
         return t;
     }
@@ -1297,6 +1426,43 @@ pub fn summary_text(s: &RunSummary) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn refused_commands_make_an_event_when_they_begin_and_one_when_they_end() {
+        use maglev::rigs::suspension::SuspensionCommand;
+        let mut r = Refusals::default();
+        let mut events = vec![];
+        for seq in 0..10 {
+            let c = SuspensionCommand {
+                seq,
+                voltage_v: if (3..6).contains(&seq) {
+                    f64::NAN
+                } else {
+                    20.0
+                },
+                // A request for the safe state is no refusal.
+                safe: u32::from(seq == 8),
+                ..Default::default()
+            };
+            r.see(&c, 0.001, &mut events);
+        }
+        assert_eq!(r.total, 3);
+        assert_eq!(events.len(), 2, "{events:?}");
+        assert!((events[0].t_s - 0.003).abs() < 1e-12);
+        assert_eq!(events[0].kind, crate::watch::EventKind::Refused);
+        assert_eq!(events[0].process, "control-proc");
+        assert!(
+            events[0]
+                .what
+                .starts_with("command 3 refused: its voltage_v is NaN or infinite"),
+            "{}",
+            events[0].what
+        );
+        assert_eq!(
+            events[1].what,
+            "commands good again from 6: 3 refused since command 3 (voltage_v)"
+        );
+    }
 
     #[test]
     fn status_values_read_in_their_units() {

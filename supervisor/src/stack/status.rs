@@ -181,7 +181,7 @@ impl Drop for Reporter {
 
 fn log_event(e: &Event) {
     match e.kind {
-        EventKind::Exited | EventKind::Stalled => {
+        EventKind::Exited | EventKind::Stalled | EventKind::Refused => {
             tracing::warn!("{:8.3} s  {}: {}", e.t_s, e.process, e.what)
         }
         EventKind::Restarting | EventKind::Recovered | EventKind::Outside => {
@@ -284,6 +284,7 @@ mod tests {
             cores: None,
             priority: None,
             controller: None,
+            controller_cmd: None,
             foxglove: None,
             zenoh: None,
         };

@@ -47,6 +47,9 @@ pub enum EventKind {
     /// Done from outside the watch (a restart on request, an injected
     /// fault).
     Outside,
+    /// A command the plant took as a request for its safe state (an
+    /// output NaN or infinite), or the end of a run of them.
+    Refused,
 }
 
 impl EventKind {
@@ -58,6 +61,7 @@ impl EventKind {
             EventKind::Recovered => "recovered",
             EventKind::Stalled => "stalled",
             EventKind::Outside => "outside",
+            EventKind::Refused => "refused",
         }
     }
 }

@@ -346,8 +346,10 @@ pub struct LatencyArgs {
     /// `--priority`; default the rig file's, else [`crate::placement::DEFAULT_PRIORITY`].
     pub priority: Option<i32>,
     pub bin_dir: PathBuf,
-    /// The bearing rig: the controller file control-proc runs.
+    /// The controller file control-proc runs.
     pub controller: Option<String>,
+    /// A controller of one's own in control-proc's place (measured as it is).
+    pub controller_cmd: Option<String>,
     /// `--record`: the stack's run, CSV or MCAP.
     pub record: Option<PathBuf>,
 }
@@ -395,6 +397,7 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
             cores: a.cores.clone(),
             priority: a.priority,
             controller: a.controller.clone(),
+            controller_cmd: a.controller_cmd.clone(),
             foxglove: None,
             zenoh: None,
         },

@@ -41,8 +41,10 @@ pub struct SoakArgs {
     pub rt: RtMode,
     pub bin_dir: PathBuf,
     pub record: Option<PathBuf>,
-    /// Bearing: the controller file; push-pull: the gains file.
+    /// The controller file control-proc runs.
     pub controller: Option<String>,
+    /// A controller of one's own in control-proc's place (killed as it is).
+    pub controller_cmd: Option<String>,
 }
 
 /// Parses `--interval 4..6` (seconds).
@@ -350,6 +352,7 @@ pub fn soak<R: Rig>(rig: R, args: &SoakArgs) -> anyhow::Result<SoakReport> {
             cores: None,
             priority: None,
             controller: args.controller.clone(),
+            controller_cmd: args.controller_cmd.clone(),
             foxglove: None,
             zenoh: None,
         },

@@ -359,6 +359,7 @@ impl RigVisitor for Case<'_> {
                 cores: None,
                 priority: None,
                 controller: a.controller.clone(),
+                controller_cmd: None,
                 foxglove: None,
                 zenoh: None,
             },

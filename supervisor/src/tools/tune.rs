@@ -265,6 +265,7 @@ fn realtime_inner(
         placement: crate::placement::placement(&cores, Some(crate::placement::DEFAULT_PRIORITY)),
         trigger: Trigger::Event,
         controller: None,
+        controller_cmd: None,
     };
     let mut children = Children::start(&opts.bin_dir, &cfg, Duration::from_secs(10))?;
     // The tuner reads every measurement: below the loops, above the rest

@@ -92,6 +92,20 @@ impl Sample for BallCommand {
     }
 }
 
+impl crate::rigs::CommandSample for BallCommand {
+    fn fault(&self) -> Option<&'static str> {
+        (self.safe == 0 && !self.voltage_v.is_finite()).then_some("voltage_v")
+    }
+
+    fn into_safe(self) -> Self {
+        BallCommand {
+            voltage_v: 0.0,
+            safe: 1,
+            ..self
+        }
+    }
+}
+
 crate::sample_layout!(BallMeasurement {
     seq: u64,
     t_sim_ns: u64,

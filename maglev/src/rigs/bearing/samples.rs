@@ -87,6 +87,24 @@ impl Sample for BearingCommand {
     }
 }
 
+/// The bearing's amplifiers have no safe flag: their safe state is no
+/// voltage, as when the watchdog drops a stale command.
+impl crate::rigs::CommandSample for BearingCommand {
+    fn fault(&self) -> Option<&'static str> {
+        self.voltages_v
+            .iter()
+            .any(|v| !v.is_finite())
+            .then_some("voltages_v")
+    }
+
+    fn into_safe(self) -> Self {
+        BearingCommand {
+            voltages_v: [0.0; 4],
+            ..self
+        }
+    }
+}
+
 crate::sample_layout!(BearingMeasurement {
     seq: u64,
     t_sim_ns: u64,

@@ -244,6 +244,30 @@ impl Sample for PushPullCommand {
     }
 }
 
+impl crate::rigs::CommandSample for PushPullCommand {
+    fn fault(&self) -> Option<&'static str> {
+        if self.safe != 0 {
+            return None;
+        }
+        [
+            ("current_p_a", self.current_p_a),
+            ("current_n_a", self.current_n_a),
+        ]
+        .into_iter()
+        .find(|(_, v)| !v.is_finite())
+        .map(|(name, _)| name)
+    }
+
+    fn into_safe(self) -> Self {
+        PushPullCommand {
+            current_p_a: 0.0,
+            current_n_a: 0.0,
+            safe: 1,
+            ..self
+        }
+    }
+}
+
 crate::sample_layout!(PushPullMeasurement {
     seq: u64,
     t_sim_ns: u64,

@@ -107,6 +107,20 @@ impl Sample for SuspensionCommand {
     }
 }
 
+impl crate::rigs::CommandSample for SuspensionCommand {
+    fn fault(&self) -> Option<&'static str> {
+        (self.safe == 0 && !self.voltage_v.is_finite()).then_some("voltage_v")
+    }
+
+    fn into_safe(self) -> Self {
+        SuspensionCommand {
+            voltage_v: 0.0,
+            safe: 1,
+            ..self
+        }
+    }
+}
+
 crate::sample_layout!(SuspensionMeasurement {
     seq: u64,
     t_sim_ns: u64,
