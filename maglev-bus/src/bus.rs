@@ -102,6 +102,9 @@ pub const DRIVE: Topic<Drive> = Topic::new("drive");
 pub const PLANT_STATS: Topic<LoopStats> = Topic::with_max_buffer("stats/plant", 4);
 pub const SENSOR_STATS: Topic<LoopStats> = Topic::with_max_buffer("stats/sensor", 4);
 pub const CONTROL_STATS: Topic<LoopStats> = Topic::with_max_buffer("stats/control", 4);
+/// Supervisor → controller: the controller file to switch to.
+pub const CONTROLLER_SWITCH: Topic<crate::samples::ControllerSwitch> =
+    Topic::with_max_buffer("controller/switch", 4);
 /// Supervisor → monitors: decimated telemetry. A monitor's buffer is small
 /// and overflows safely: a slow or stopped monitor loses samples, the
 /// supervisor never waits for it.

@@ -18,9 +18,18 @@ pub mod kind {
     pub const FORCE: u32 = 3;
     pub const STOP: u32 = 4;
     pub const RESTART: u32 = 5;
+    /// What controller runs, since when.
+    pub const CONTROLLER: u32 = 6;
+    /// Switch to the controller file at `text`.
+    pub const CONTROLLER_LOAD: u32 = 7;
+    /// Set the number at the running controller file's path `text`.
+    pub const SET: u32 = 8;
 }
 
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+/// The longest path (a file's, or a TOML path) a request carries.
+pub const REQUEST_TEXT: usize = 512;
+
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("maglev::CtlRequest")]
 #[repr(C)]
 pub struct CtlRequest {
@@ -28,8 +37,47 @@ pub struct CtlRequest {
     pub kind: u32,
     /// RESTART: index of the child (plant, sensor, control).
     pub target: u32,
-    /// SETPOINT: gap, m; FORCE: downward force, N.
+    /// SETPOINT: gap, m; FORCE: downward force, N; SET: the value.
     pub value: f64,
+    pub len: u32,
+    pub _pad: u32,
+    /// CONTROLLER_LOAD: the file's absolute path; SET: the TOML path.
+    pub text: [u8; REQUEST_TEXT],
+}
+
+impl Default for CtlRequest {
+    fn default() -> Self {
+        CtlRequest {
+            kind: 0,
+            target: 0,
+            value: 0.0,
+            len: 0,
+            _pad: 0,
+            text: [0; REQUEST_TEXT],
+        }
+    }
+}
+
+impl CtlRequest {
+    /// A request carrying `text`; `None` if it is longer than
+    /// [`REQUEST_TEXT`] bytes.
+    pub fn with_text(kind: u32, value: f64, text: &str) -> Option<CtlRequest> {
+        let bytes = text.as_bytes();
+        let mut r = CtlRequest {
+            kind,
+            value,
+            len: u32::try_from(bytes.len()).ok()?,
+            ..CtlRequest::default()
+        };
+        r.text.get_mut(..bytes.len())?.copy_from_slice(bytes);
+        Some(r)
+    }
+
+    /// Its text, if it is UTF-8.
+    pub fn text(&self) -> Option<&str> {
+        let n = (self.len as usize).min(REQUEST_TEXT);
+        std::str::from_utf8(&self.text[..n]).ok()
+    }
 }
 
 pub const RESPONSE_TEXT: usize = 2048;

@@ -82,6 +82,46 @@ impl LoopStats {
     }
 }
 
+/// The longest controller file path a [`ControllerSwitch`] carries.
+pub const SWITCH_PATH: usize = 496;
+
+/// Supervisor → controller: switch to the controller file at `path` (a
+/// checked snapshot in the stack's root) from measurement `from_seq` on
+/// (`supervisor ctl controller load`, `ctl set`).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("maglev::ControllerSwitch")]
+#[repr(C)]
+pub struct ControllerSwitch {
+    /// The switch's number in the run, from 1.
+    pub n: u64,
+    pub from_seq: u64,
+    pub len: u32,
+    pub _pad: u32,
+    pub path: [u8; SWITCH_PATH],
+}
+
+impl ControllerSwitch {
+    /// `None` for a path longer than [`SWITCH_PATH`] bytes.
+    pub fn new(n: u64, from_seq: u64, path: &str) -> Option<ControllerSwitch> {
+        let bytes = path.as_bytes();
+        let mut s = ControllerSwitch {
+            n,
+            from_seq,
+            len: u32::try_from(bytes.len()).ok()?,
+            _pad: 0,
+            path: [0; SWITCH_PATH],
+        };
+        s.path.get_mut(..bytes.len())?.copy_from_slice(bytes);
+        Some(s)
+    }
+
+    /// The path, if it is UTF-8.
+    pub fn path(&self) -> Option<&str> {
+        let n = (self.len as usize).min(SWITCH_PATH);
+        std::str::from_utf8(&self.path[..n]).ok()
+    }
+}
+
 /// One child as the supervisor sees it, for monitors.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("maglev::ProcInfo")]

@@ -31,6 +31,7 @@ struct ControlLoop<R: Rig> {
     stats: StatsPublisher,
     period_ns: u64,
     last_seq: Option<u64>,
+    switch: crate::switch::Switcher<R>,
 }
 
 impl<R: Rig> ControlLoop<R> {
@@ -44,7 +45,7 @@ impl<R: Rig> ControlLoop<R> {
             let ctrl = &mut self.ctrl;
             rx.drain(|p| ctrl.param(p))?;
         }
-        Ok(())
+        self.switch.update()
     }
 
     /// Lock-step: waits until the drive of tick `k` is here; false if the
@@ -75,6 +76,8 @@ impl<R: Rig> ControlLoop<R> {
     /// against its deadline.
     fn step_new(&mut self, rx: &Rx<R::Measurement>, woke_ns: Option<u64>) -> anyhow::Result<bool> {
         let t_receive = monotonic_ns();
+        let next = self.last_seq.map_or(0, |s| s + 1);
+        self.switch.before_step(&mut self.ctrl, next, false);
         let (ctrl, drive, last) = (&mut self.ctrl, &self.drive, self.last_seq);
         let mut newest: Option<R::Measurement> = None;
         rx.drain(|m| {
@@ -101,8 +104,10 @@ impl<R: Rig> ControlLoop<R> {
         woke_ns: Option<u64>,
     ) -> anyhow::Result<()> {
         let t_publish = monotonic_ns();
-        self.tx
-            .send(&self.ctrl.command(m, &self.drive, t_receive, t_publish))?;
+        let c = self
+            .switch
+            .blend(self.ctrl.command(m, &self.drive, t_receive, t_publish));
+        self.tx.send(&c)?;
         let s = &mut self.stats.stats;
         if let Some(w) = woke_ns {
             s.wakeup.record(w.saturating_sub(m.t_sample_ns()));
@@ -125,6 +130,7 @@ impl<R: Rig> ControlLoop<R> {
         let seq = self.last_seq.map_or(0, |s| s + 1);
         let c = self.ctrl.stale(seq, monotonic_ns());
         self.tx.send(&c)?;
+        self.switch.safe_sent(c);
         Ok(())
     }
 }
@@ -135,6 +141,8 @@ pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<
         file: args.controller.clone(),
     })?;
     let measurements = node.subscriber(crate::measurement_topic::<R>(), 16)?;
+    // Before the real-time setup: the loader thread is not the loop's.
+    let switch = crate::switch::Switcher::new(rig, node)?;
     let trigger = match args.clock {
         ClockMode::Lockstep => Trigger::Event,
         ClockMode::Realtime => args.trigger,
@@ -153,6 +161,7 @@ pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<
         stats: StatsPublisher::new(node, CONTROL_STATS, trigger, 1000)?,
         period_ns: rig.period_ns(),
         last_seq: None,
+        switch,
     };
     let mut args = args.clone();
     if trigger == Trigger::Busy {
@@ -180,6 +189,11 @@ pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<
                     // it (a publisher delivers to one subscriber after the
                     // other, so it may still be on its way here).
                     if !lp.await_drive(m.seq())? {
+                        break;
+                    }
+                    // A switch due now waits for its controller: the run
+                    // stays reproducible.
+                    if !lp.switch.before_step(&mut lp.ctrl, m.seq(), true) {
                         break;
                     }
                     let t_receive = monotonic_ns();

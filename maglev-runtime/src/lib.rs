@@ -18,6 +18,7 @@ pub mod control;
 pub mod plant;
 pub mod role;
 pub mod sensor;
+pub mod switch;
 
 use child::ClockMode;
 use maglev::rigs::Rig;

@@ -280,6 +280,18 @@ fn kill_9_of_a_python_controller_restarts_it_and_the_gap_comes_back() {
     );
     let first = controllers();
     assert_eq!(first.len(), 1, "one controller process: {first:?}");
+    // Its place is the command's: no file is switched to there.
+    let said = supervisor(&["ctl", "--name", &name, "controller"]);
+    assert!(
+        String::from_utf8_lossy(&said.stdout).contains("the controller command `python3"),
+        "{said:?}"
+    );
+    let load = supervisor(&["ctl", "--name", &name, "controller", "load", &key]);
+    assert!(
+        !load.status.success()
+            && String::from_utf8_lossy(&load.stderr).contains("control-proc's place is"),
+        "{load:?}"
+    );
     // SAFETY: SIGKILL to this test's own controller process.
     unsafe { libc::kill(first[0] as libc::pid_t, libc::SIGKILL) };
     assert!(

@@ -69,6 +69,9 @@ pub trait MeasurementSample: Sample {
     fn t_sample_ns(&self) -> u64;
 }
 
+/// The most outputs a command has (the bearing's four voltages).
+pub const MAX_OUTPUTS: usize = 4;
+
 /// The controller's command sample, which the plant checks before it
 /// applies it: a controller of one's own may send anything.
 pub trait CommandSample: Sample {
@@ -78,6 +81,12 @@ pub trait CommandSample: Sample {
     /// The same command (its numbering and stamps) asking for the safe
     /// state instead.
     fn into_safe(self) -> Self;
+    /// The outputs the amplifiers take (the first `n` of the array).
+    fn outputs(&self) -> ([f64; MAX_OUTPUTS], usize);
+    /// The same command with outputs `u` (as many as [`outputs`](CommandSample::outputs) gives).
+    fn with_outputs(self, u: &[f64; MAX_OUTPUTS]) -> Self;
+    /// Whether it asks for the safe state.
+    fn is_safe(&self) -> bool;
     /// What the plant applies: the command, or its safe state if it has a
     /// [`fault`](CommandSample::fault).
     fn checked(&self) -> Self {
@@ -274,7 +283,8 @@ pub trait Rig:
     type Param: Sample;
     type Plant: Plant<Self> + Send;
     type Sensors: Sensors<Self>;
-    type Controller: Controller<Self>;
+    /// `Send`: a controller loaded by a switch is made off the loop.
+    type Controller: Controller<Self> + Send;
 
     /// The tick of plant, sensors and controller, ns.
     fn period_ns(&self) -> u64;

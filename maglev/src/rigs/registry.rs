@@ -153,9 +153,11 @@ pub fn describe_values(values: &[(String, f64)]) -> String {
     parts.join(", ")
 }
 
-/// Sets the number at dotted `path` of `table` to `v`; an integer field
-/// takes only a whole `v`.
-fn set_number(table: &mut toml::Table, path: &str, v: f64) -> Result<(), String> {
+/// Sets the number at dotted `path` of a TOML file's `table` (a rig file,
+/// a controller file) to `v`: a float, or a whole number where the file
+/// has one; a key the table lacks is added (the file's own parser refuses
+/// one it does not know).
+pub fn set_number(table: &mut toml::Table, path: &str, v: f64) -> Result<(), String> {
     if !v.is_finite() {
         return Err(format!("{path} = {v}: not a finite number"));
     }
@@ -168,7 +170,7 @@ fn set_number(table: &mut toml::Table, path: &str, v: f64) -> Result<(), String>
         here = match here.get_mut(key) {
             Some(toml::Value::Table(t)) => t,
             Some(_) => return Err(format!("{path}: '{key}' is not a table")),
-            None => return Err(format!("{path}: there is no '{key}' in the rig file")),
+            None => return Err(format!("{path}: there is no '{key}' in the file")),
         };
         key = next;
     }
@@ -178,13 +180,11 @@ fn set_number(table: &mut toml::Table, path: &str, v: f64) -> Result<(), String>
             *slot = toml::Value::Integer(v as i64)
         }
         Some(toml::Value::Integer(_)) => {
-            return Err(format!(
-                "{path} is a whole number in the rig file; {v} is not"
-            ))
+            return Err(format!("{path} is a whole number in the file; {v} is not"))
         }
         Some(other) => {
             return Err(format!(
-                "{path} is a {} in the rig file, not a number",
+                "{path} is a {} in the file, not a number",
                 other.type_str()
             ))
         }

@@ -10,7 +10,7 @@ use maglev::spec::{format_quantity, parse_quantity, Dimension};
 use maglev_bus::ctl::{kind, CtlRequest};
 
 /// The usage line, for errors.
-pub const USAGE: &str = "supervisor ctl [--name STACK] status [--json] | setpoint 5.5mm | force 2N | stop | restart plant-proc|sensor-proc|control-proc";
+pub const USAGE: &str = "supervisor ctl [--name STACK] status [--json] | setpoint 5.5mm | force 2N | stop | restart plant-proc|sensor-proc|control-proc | controller [load FILE] | set PATH VALUE";
 
 /// Parses the words after `supervisor ctl` into a request.
 pub fn parse(words: &[String]) -> anyhow::Result<CtlRequest> {
@@ -19,6 +19,15 @@ pub fn parse(words: &[String]) -> anyhow::Result<CtlRequest> {
         kind: k,
         target,
         value,
+        ..CtlRequest::default()
+    };
+    let with_text = |k, value, text: &str| {
+        CtlRequest::with_text(k, value, text).ok_or_else(|| {
+            anyhow::anyhow!(
+                "'{text}' is longer than {} bytes",
+                maglev_bus::ctl::REQUEST_TEXT
+            )
+        })
     };
     Ok(match w.as_slice() {
         ["status"] => req(kind::STATUS, 0, 0.0),
@@ -34,6 +43,26 @@ pub fn parse(words: &[String]) -> anyhow::Result<CtlRequest> {
                 CHILDREN.join(", ")
             ),
         },
+        ["controller"] => req(kind::CONTROLLER, 0, 0.0),
+        ["controller", "load", file] => {
+            // The supervisor reads it: a path from here, not from its
+            // working directory.
+            let path = std::path::absolute(file)
+                .map_err(|e| anyhow::anyhow!("controller load {file}: {e}"))?;
+            let Some(path) = path.to_str() else {
+                bail!("controller load {file}: the path is not UTF-8");
+            };
+            with_text(kind::CONTROLLER_LOAD, 0.0, path)?
+        }
+        ["set", path, value] => {
+            let v: f64 = value.parse().map_err(|_| {
+                anyhow::anyhow!("set {path} {value}: the value is not a number (give it in SI units: `set law.k 2.5e4`)")
+            })?;
+            if !v.is_finite() {
+                bail!("set {path} {value}: the value is not a finite number");
+            }
+            with_text(kind::SET, v, path)?
+        }
         [] => bail!("no command given; usage: {USAGE}"),
         _ => bail!("unknown command '{}'; usage: {USAGE}", w.join(" ")),
     })
@@ -58,13 +87,24 @@ pub fn words(req: &CtlRequest) -> Option<Vec<String>> {
             "restart".to_string(),
             CHILDREN.get(req.target as usize)?.to_string(),
         ],
+        kind::CONTROLLER => vec!["controller".to_string()],
+        kind::CONTROLLER_LOAD => vec![
+            "controller".to_string(),
+            "load".to_string(),
+            req.text()?.to_string(),
+        ],
+        kind::SET => vec![
+            "set".to_string(),
+            req.text()?.to_string(),
+            format!("{:?}", req.value),
+        ],
         _ => return None,
     };
     Some(w)
 }
 
 /// What an accepted request changes.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Change {
     /// `true`: as JSON.
     Status(bool),
@@ -72,6 +112,12 @@ pub enum Change {
     Force(f64),
     Stop,
     Restart(usize),
+    /// What controller runs.
+    Controller,
+    /// Switch to the controller file at this absolute path.
+    ControllerLoad(String),
+    /// Set the number at this TOML path of the running controller file.
+    Set(String, f64),
 }
 
 /// What a rig lets `ctl` (and the command line) set.
@@ -134,6 +180,16 @@ pub fn decide(req: &CtlRequest, limits: &Limits) -> Result<Change, String> {
             .map_err(|e| format!("refused: {e}; nothing changed")),
         kind::RESTART if (req.target as usize) < CHILDREN.len() => Ok(Change::Restart(req.target as usize)),
         kind::RESTART => Err(format!("refused: no process number {}", req.target)),
+        kind::CONTROLLER => Ok(Change::Controller),
+        kind::CONTROLLER_LOAD => match req.text() {
+            Some(p) if std::path::Path::new(p).is_absolute() => Ok(Change::ControllerLoad(p.to_string())),
+            _ => Err("refused: the controller file's path is not an absolute UTF-8 path; nothing changed".into()),
+        },
+        kind::SET if !req.value.is_finite() => Err("refused: the value is not a number; nothing changed".into()),
+        kind::SET => match req.text() {
+            Some(p) if !p.is_empty() => Ok(Change::Set(p.to_string(), req.value)),
+            _ => Err("refused: no path to set; nothing changed".into()),
+        },
         other => Err(format!("refused: unknown request kind {other}; this supervisor knows: {USAGE}")),
     }
 }
@@ -226,7 +282,8 @@ mod tests {
             CtlRequest {
                 kind: kind::SETPOINT,
                 target: 0,
-                value: 0.0055
+                value: 0.0055,
+                ..CtlRequest::default()
             }
         );
         assert_eq!(parse(&words("force 2N")).unwrap().value, 2.0);
@@ -248,6 +305,50 @@ mod tests {
     }
 
     #[test]
+    fn controller_words_carry_an_absolute_path_or_a_toml_path_and_a_number() {
+        let load = parse(&words("controller load k.toml")).unwrap();
+        assert_eq!(load.kind, kind::CONTROLLER_LOAD);
+        let path = load.text().unwrap();
+        assert!(path.starts_with('/') && path.ends_with("/k.toml"), "{path}");
+        let set = parse(&words("set law.k 2.5e4")).unwrap();
+        assert_eq!(
+            (set.kind, set.text(), set.value),
+            (kind::SET, Some("law.k"), 2.5e4)
+        );
+        assert_eq!(parse(&words("controller")).unwrap().kind, kind::CONTROLLER);
+        // What a remote client sends is what it parsed.
+        for w in [
+            "controller",
+            "controller load /x/k.toml",
+            "set law.kv 400.0",
+        ] {
+            let req = parse(&words(w)).unwrap();
+            assert_eq!(super::words(&req).unwrap().join(" "), w);
+        }
+        for (bad, says) in [
+            ("set law.k", "unknown command"),
+            ("set law.k fast", "not a number"),
+            ("set law.k NaN", "not a finite number"),
+            ("controller load", "unknown command"),
+        ] {
+            let e = parse(&words(bad)).unwrap_err().to_string();
+            assert!(e.contains(says), "{bad}: {e}");
+        }
+        let long = format!("controller load /{}", "x".repeat(600));
+        assert!(parse(&words(&long))
+            .unwrap_err()
+            .to_string()
+            .contains("longer than 512"));
+        let limits =
+            &Limits::of(&maglev::rigs::suspension::SuspensionRig::load("suspension").unwrap());
+        assert_eq!(decide(&set, limits), Ok(Change::Set("law.k".into(), 2.5e4)));
+        let relative = CtlRequest::with_text(kind::CONTROLLER_LOAD, 0.0, "k.toml").unwrap();
+        assert!(decide(&relative, limits)
+            .unwrap_err()
+            .contains("not an absolute"));
+    }
+
+    #[test]
     fn the_supervisor_refuses_what_the_rig_cannot_do() {
         let rig =
             &Limits::of(&maglev::rigs::suspension::SuspensionRig::load("suspension").unwrap());
@@ -255,6 +356,7 @@ mod tests {
             kind: k,
             target: 0,
             value: v,
+            ..CtlRequest::default()
         };
         assert_eq!(
             decide(&r(kind::SETPOINT, 0.0055), rig),
@@ -270,7 +372,8 @@ mod tests {
             &CtlRequest {
                 kind: kind::RESTART,
                 target: 7,
-                value: 0.0
+                value: 0.0,
+                ..CtlRequest::default()
             },
             rig
         )

@@ -232,6 +232,14 @@ fn pidfd_open(pid: u32) -> Option<OwnedFd> {
     (fd >= 0).then(|| unsafe { OwnedFd::from_raw_fd(fd as RawFd) })
 }
 
+/// Whether control-proc's line is about a switch (`maglev_runtime::switch`).
+fn is_switch_line(line: &str) -> bool {
+    use maglev_runtime::switch::{SWITCHED_WORD, SWITCH_REFUSED_WORD};
+    line.split_whitespace()
+        .next()
+        .is_some_and(|w| w == SWITCHED_WORD || w == SWITCH_REFUSED_WORD)
+}
+
 /// A controller of one's own: `sh -c COMMAND` with the stack in its
 /// environment, leading a process group of its own (so that a kill reaches
 /// whatever the shell started), dying with the supervisor, and on the
@@ -287,6 +295,8 @@ pub struct Children {
     /// Processes killed when they were replaced, reaped later.
     dying: Vec<Child>,
     spawned: u64,
+    /// Lines of the controller about its switches, not read yet.
+    switch_lines: Vec<String>,
 }
 
 /// A line of a child's stdout: its slot, its generation, the line.
@@ -310,6 +320,7 @@ impl Children {
             lines,
             dying: Vec::new(),
             spawned: 0,
+            switch_lines: Vec::new(),
         };
         for idx in 0..CHILDREN.len() {
             let p = children.spawn(idx)?;
@@ -459,6 +470,10 @@ impl Children {
     pub fn poll_started(&mut self, epoch_ns: u64) -> [bool; 3] {
         let mut started = [false; 3];
         while let Ok((idx, generation, line)) = self.lines.try_recv() {
+            if idx == CONTROL_SLOT && is_switch_line(&line) {
+                self.switch_lines.push(line);
+                continue;
+            }
             let p = &mut self.procs[idx];
             if p.awaiting_ready
                 && p.generation == generation
@@ -474,6 +489,17 @@ impl Children {
             }
         }
         started
+    }
+
+    /// The controller's lines about its switches since the last call
+    /// (read by [`Children::poll_started`], which every clock's loop calls).
+    pub fn take_switch_lines(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.switch_lines)
+    }
+
+    /// The controller file a control-proc started from now on loads.
+    pub fn set_controller(&mut self, snapshot: Option<String>) {
+        self.cfg.controller = snapshot;
     }
 
     fn send_start(&mut self, idx: usize, epoch_ns: u64) -> anyhow::Result<()> {

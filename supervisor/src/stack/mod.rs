@@ -18,4 +18,5 @@ pub mod placement;
 pub mod record;
 pub mod run;
 pub mod status;
+pub mod switching;
 pub mod watch;

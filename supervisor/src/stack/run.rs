@@ -11,13 +11,16 @@ use crate::placement::{
 };
 pub use crate::record::{events_path, RowObserver};
 use crate::record::{Recorder, RunInfo};
+use crate::stack::switching::Running;
 use crate::watch::{Action, Watch};
 use anyhow::{bail, Context};
 use maglev::rig::SupervisionSection;
 use maglev::rigs::reference::{InProcess, TickSamples};
 use maglev::rigs::{CommandSample, ControllerChoice, Rig, Sample};
 use maglev::spec::{duration_ticks, Dimension, Profile};
-use maglev_bus::bus::{CONTROL_STATS, DRIVE, PLANT_STATS, SENSOR_STATS, TELEMETRY};
+use maglev_bus::bus::{
+    CONTROLLER_SWITCH, CONTROL_STATS, DRIVE, PLANT_STATS, SENSOR_STATS, TELEMETRY,
+};
 use maglev_bus::ctl::{CtlResponse, CtlServer};
 use maglev_bus::hops::Hops;
 use maglev_bus::join::{Joiner, Row, MAX_COLUMNS};
@@ -495,6 +498,8 @@ struct Console {
     seq: u64,
     /// `--foxglove`: the bridge process beside the stack.
     bridge: Option<crate::launch::BridgeChild>,
+    /// What controller runs, and its switches.
+    switching: crate::stack::switching::Switching,
 }
 
 /// What a served request asks of the run loop.
@@ -511,12 +516,18 @@ impl Console {
     fn serve<R: Rig>(
         &mut self,
         plan: &RunPlan<R>,
-        children: &Children,
+        children: &mut Children,
         run_s: f64,
     ) -> anyhow::Result<Asked> {
         let mut asked = Asked::Nothing;
         let limits = Limits::of(&plan.rig);
-        let (ov, last) = (&mut self.overrides, &self.last);
+        let (ov, last, switching) = (&mut self.overrides, &self.last, &mut self.switching);
+        // A switch asked now starts with the next measurement.
+        let from_seq = (run_s / plan.rig.period_s()).round() as u64 + 1;
+        let answer = |r: Result<String, String>| match r {
+            Ok(text) => CtlResponse::new(true, &text),
+            Err(why) => CtlResponse::new(false, &why),
+        };
         self.server.serve(|req| match decide(req, &limits) {
             Err(why) => CtlResponse::new(false, &why),
             Ok(Change::Status(false)) => CtlResponse::new(true, &status_text(plan, children, ov, last, run_s)),
@@ -539,6 +550,13 @@ impl Console {
             Ok(Change::Restart(i)) => {
                 asked = Asked::Restart(i);
                 CtlResponse::new(true, &format!("restarting {}", CHILDREN[i]))
+            }
+            Ok(Change::Controller) => CtlResponse::new(true, &switching.status()),
+            Ok(Change::ControllerLoad(path)) => {
+                answer(switching.load(&plan.rig, &path, from_seq, children))
+            }
+            Ok(Change::Set(path, v)) => {
+                answer(switching.set(&plan.rig, &path, v, from_seq, children))
             }
         })?;
         Ok(asked)
@@ -916,6 +934,22 @@ fn run_inner<R: Rig>(
         },
         seq: 0,
         bridge: None,
+        switching: crate::stack::switching::Switching::new(
+            node.publisher(CONTROLLER_SWITCH)?,
+            plan.stack.clone(),
+            match (
+                &plan.args.controller_cmd,
+                &plan.args.controller,
+                &cfg.controller,
+            ) {
+                (Some(c), _, _) => Running::Command(c.clone()),
+                (None, Some(path), Some(snapshot)) => Running::File {
+                    what: format!("the controller file {path}"),
+                    snapshot: snapshot.clone(),
+                },
+                _ => Running::BuiltIn,
+            },
+        ),
     };
     // Before the children, so that it attaches while they start, and
     // before the supervisor pins itself, so that it does not inherit that.
@@ -1105,7 +1139,16 @@ fn run_inner<R: Rig>(
                     if k.is_multiple_of(telemetry_every) {
                         console.publish::<R>(&mut children, [false; 3], &summary)?;
                         let run_s = k as f64 * plan.rig.period_s();
-                        if console.serve(plan, &children, run_s)? == Asked::Stop {
+                        // Reads the children's lines (none awaits a start
+                        // in lock-step): the controller's switches.
+                        children.poll_started(0);
+                        console.switching.lines(
+                            period_s,
+                            run_s,
+                            &mut children,
+                            &mut summary.events,
+                        );
+                        if console.serve(plan, &mut children, run_s)? == Asked::Stop {
                             k += 1;
                             break;
                         }
@@ -1179,7 +1222,7 @@ fn run_inner<R: Rig>(
                             watch.host_stalled(now);
                         }
                         let run_s = now.saturating_sub(epoch) as f64 * 1e-9;
-                        match console.serve(plan, &children, run_s)? {
+                        match console.serve(plan, &mut children, run_s)? {
                             Asked::Nothing => {}
                             Asked::Stop => break,
                             Asked::Restart(idx) => {
@@ -1216,6 +1259,9 @@ fn run_inner<R: Rig>(
                             }
                         }
                         start_respawned(&mut children, &mut watch, epoch)?;
+                        console
+                            .switching
+                            .lines(period_s, run_s, &mut children, &mut watch.events);
                         while let Some(action) = watch.next(monotonic_ns()) {
                             match action {
                                 Action::Kill(idx) => children.kill(idx),

@@ -184,7 +184,10 @@ fn log_event(e: &Event) {
         EventKind::Exited | EventKind::Stalled | EventKind::Refused => {
             tracing::warn!("{:8.3} s  {}: {}", e.t_s, e.process, e.what)
         }
-        EventKind::Restarting | EventKind::Recovered | EventKind::Outside => {
+        EventKind::Restarting
+        | EventKind::Recovered
+        | EventKind::Outside
+        | EventKind::Controller => {
             tracing::info!("{:8.3} s  {}: {}", e.t_s, e.process, e.what)
         }
     }

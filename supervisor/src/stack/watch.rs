@@ -50,6 +50,8 @@ pub enum EventKind {
     /// A command the plant took as a request for its safe state (an
     /// output NaN or infinite), or the end of a run of them.
     Refused,
+    /// The controller switched (`ctl controller load`, `ctl set`).
+    Controller,
 }
 
 impl EventKind {
@@ -62,6 +64,7 @@ impl EventKind {
             EventKind::Stalled => "stalled",
             EventKind::Outside => "outside",
             EventKind::Refused => "refused",
+            EventKind::Controller => "controller",
         }
     }
 }

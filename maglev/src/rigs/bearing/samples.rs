@@ -90,6 +90,21 @@ impl Sample for BearingCommand {
 /// The bearing's amplifiers have no safe flag: their safe state is no
 /// voltage, as when the watchdog drops a stale command.
 impl crate::rigs::CommandSample for BearingCommand {
+    fn outputs(&self) -> ([f64; crate::rigs::MAX_OUTPUTS], usize) {
+        (self.voltages_v, 4)
+    }
+
+    fn with_outputs(self, u: &[f64; crate::rigs::MAX_OUTPUTS]) -> Self {
+        Self {
+            voltages_v: *u,
+            ..self
+        }
+    }
+
+    fn is_safe(&self) -> bool {
+        false
+    }
+
     fn fault(&self) -> Option<&'static str> {
         self.voltages_v
             .iter()

@@ -245,6 +245,22 @@ impl Sample for PushPullCommand {
 }
 
 impl crate::rigs::CommandSample for PushPullCommand {
+    fn outputs(&self) -> ([f64; crate::rigs::MAX_OUTPUTS], usize) {
+        ([self.current_p_a, self.current_n_a, 0.0, 0.0], 2)
+    }
+
+    fn with_outputs(self, u: &[f64; crate::rigs::MAX_OUTPUTS]) -> Self {
+        Self {
+            current_p_a: u[0],
+            current_n_a: u[1],
+            ..self
+        }
+    }
+
+    fn is_safe(&self) -> bool {
+        self.safe != 0
+    }
+
     fn fault(&self) -> Option<&'static str> {
         if self.safe != 0 {
             return None;

@@ -108,6 +108,21 @@ impl Sample for SuspensionCommand {
 }
 
 impl crate::rigs::CommandSample for SuspensionCommand {
+    fn outputs(&self) -> ([f64; crate::rigs::MAX_OUTPUTS], usize) {
+        ([self.voltage_v, 0.0, 0.0, 0.0], 1)
+    }
+
+    fn with_outputs(self, u: &[f64; crate::rigs::MAX_OUTPUTS]) -> Self {
+        Self {
+            voltage_v: u[0],
+            ..self
+        }
+    }
+
+    fn is_safe(&self) -> bool {
+        self.safe != 0
+    }
+
     fn fault(&self) -> Option<&'static str> {
         (self.safe == 0 && !self.voltage_v.is_finite()).then_some("voltage_v")
     }
