@@ -19,8 +19,8 @@ pub const CONTROL_PHASE_NS: u64 = 120_000;
 /// Longer than the host's own stalls, which freeze the plant too.
 pub const STALE_INPUT: Duration = Duration::from_millis(50);
 
-struct ControlLoop<R: Rig> {
-    ctrl: R::Controller,
+struct ControlLoop<R: Rig, C> {
+    ctrl: C,
     tx: Tx<R::Command>,
     drives: Rx<Drive>,
     params: Option<Rx<R::Param>>,
@@ -31,10 +31,10 @@ struct ControlLoop<R: Rig> {
     stats: StatsPublisher,
     period_ns: u64,
     last_seq: Option<u64>,
-    switch: crate::switch::Switcher<R>,
+    switch: crate::switch::Switcher<R, C>,
 }
 
-impl<R: Rig> ControlLoop<R> {
+impl<R: Rig, C: Controller<R> + Send + 'static> ControlLoop<R, C> {
     /// The newest drive, and any parameters sent.
     fn update(&mut self) -> anyhow::Result<()> {
         if let Some(d) = self.drives.latest()? {
@@ -135,19 +135,36 @@ impl<R: Rig> ControlLoop<R> {
     }
 }
 
+/// control-proc's loop: the rig's own controller, or the file's.
 pub fn run<R: Rig>(rig: &R, args: &ChildArgs, node: &BusNode) -> anyhow::Result<()> {
     // A controller the rig refuses fails the start, before the run.
     let ctrl = rig.controller(&ControllerChoice {
         file: args.controller.clone(),
     })?;
+    run_with(rig, args, node, ctrl, |rig, path| {
+        rig.controller(&ControllerChoice {
+            file: Some(path.to_string()),
+        })
+    })
+}
+
+/// The loop with controller `ctrl`, switched to those `make` makes of a
+/// controller file (`ctl controller load`).
+pub fn run_with<R: Rig, C: Controller<R> + Send + 'static>(
+    rig: &R,
+    args: &ChildArgs,
+    node: &BusNode,
+    ctrl: C,
+    make: crate::switch::Make<R, C>,
+) -> anyhow::Result<()> {
     let measurements = node.subscriber(crate::measurement_topic::<R>(), 16)?;
     // Before the real-time setup: the loader thread is not the loop's.
-    let switch = crate::switch::Switcher::new(rig, node)?;
+    let switch = crate::switch::Switcher::new(rig, node, make)?;
     let trigger = match args.clock {
         ClockMode::Lockstep => Trigger::Event,
         ClockMode::Realtime => args.trigger,
     };
-    let mut lp = ControlLoop::<R> {
+    let mut lp = ControlLoop::<R, C> {
         ctrl,
         tx: crate::chain_publisher(node, crate::command_topic::<R>(), args.clock)?,
         drives: node.subscriber(DRIVE, 16)?,

@@ -15,6 +15,7 @@
 
 pub mod child;
 pub mod control;
+pub mod own;
 pub mod plant;
 pub mod role;
 pub mod sensor;

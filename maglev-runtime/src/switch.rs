@@ -9,7 +9,7 @@
 //! supervisor's events: `SWITCHED <n> <seq>` or `SWITCH-REFUSED <n>`.
 
 use crossbeam::channel::{bounded, Receiver, RecvTimeoutError, Sender, TryRecvError};
-use maglev::rigs::{CommandSample, ControllerChoice, Rig, MAX_OUTPUTS};
+use maglev::rigs::{CommandSample, Rig, MAX_OUTPUTS};
 use maglev_bus::bus::CONTROLLER_SWITCH;
 use maglev_bus::samples::ControllerSwitch;
 use maglev_bus::{BusNode, Rx};
@@ -49,11 +49,14 @@ struct Loaded<C> {
     ctrl: Option<Box<C>>,
 }
 
-/// The loop's side of switching.
-pub struct Switcher<R: Rig> {
+/// How a controller of type `C` is made from a controller file.
+pub type Make<R, C> = fn(&R, &str) -> anyhow::Result<C>;
+
+/// The loop's side of switching, for controllers of type `C`.
+pub struct Switcher<R: Rig, C> {
     requests: Rx<ControllerSwitch>,
-    jobs: Sender<Job<R::Controller>>,
-    loaded: Receiver<Loaded<R::Controller>>,
+    jobs: Sender<Job<C>>,
+    loaded: Receiver<Loaded<C>>,
     /// The first measurements of the switches asked for and not swapped
     /// in or refused yet, oldest first (a ring of [`QUEUE`]).
     due: [u64; QUEUE],
@@ -124,10 +127,11 @@ impl TakeOver {
     }
 }
 
-impl<R: Rig> Switcher<R> {
-    /// Its subscription, and the loader thread (started here, before the
-    /// loop thread takes its real-time policy, which it does not share).
-    pub fn new(rig: &R, node: &BusNode) -> anyhow::Result<Switcher<R>> {
+impl<R: Rig, C: Send + 'static> Switcher<R, C> {
+    /// Its subscription, and the loader thread, which makes controllers
+    /// with `make` (started here, before the loop thread takes its
+    /// real-time policy, which it does not share).
+    pub fn new(rig: &R, node: &BusNode, make: Make<R, C>) -> anyhow::Result<Switcher<R, C>> {
         let requests = node.subscriber(CONTROLLER_SWITCH, 4)?;
         // Room for every switch on its way and the controllers it replaced.
         let (jobs, job_rx) = bounded(2 * QUEUE);
@@ -135,7 +139,7 @@ impl<R: Rig> Switcher<R> {
         let loader_rig = rig.clone();
         std::thread::Builder::new()
             .name("controller-loader".into())
-            .spawn(move || loader(loader_rig, job_rx, loaded_tx))?;
+            .spawn(move || loader(loader_rig, make, job_rx, loaded_tx))?;
         Ok(Switcher {
             requests,
             jobs,
@@ -166,7 +170,7 @@ impl<R: Rig> Switcher<R> {
     /// due and still being made, so that the switch falls on `from_seq`
     /// whatever the machine's speed. False if it stopped waiting for a
     /// shutdown.
-    pub fn before_step(&mut self, ctrl: &mut R::Controller, seq: u64, wait: bool) -> bool {
+    pub fn before_step(&mut self, ctrl: &mut C, seq: u64, wait: bool) -> bool {
         while self.in_flight > 0 && seq >= self.due[self.head] {
             let got = if wait {
                 match self.loaded.recv_timeout(Duration::from_millis(50)) {
@@ -218,11 +222,7 @@ impl<R: Rig> Switcher<R> {
 
 /// Makes each controller asked for and drops each one replaced; ends when
 /// the loop's side is dropped.
-fn loader<R: Rig>(
-    rig: R,
-    jobs: Receiver<Job<R::Controller>>,
-    loaded: Sender<Loaded<R::Controller>>,
-) {
+fn loader<R: Rig, C>(rig: R, make: Make<R, C>, jobs: Receiver<Job<C>>, loaded: Sender<Loaded<C>>) {
     let say = |line: String| {
         let mut out = std::io::stdout().lock();
         let _ = writeln!(out, "{line}");
@@ -232,11 +232,7 @@ fn loader<R: Rig>(
         match job {
             Job::Load(switch) => {
                 let made = match switch.path() {
-                    Some(path) => rig
-                        .controller(&ControllerChoice {
-                            file: Some(path.to_string()),
-                        })
-                        .map_err(|e| format!("{path}: {e:#}")),
+                    Some(path) => make(&rig, path).map_err(|e| format!("{path}: {e:#}")),
                     None => Err("the path is not UTF-8".to_string()),
                 };
                 let ctrl = match made {

@@ -5,6 +5,8 @@
 //! publishes gets the safe state and an event while the run goes on; a PD
 //! designed from the push-pull axis's interface centres the rotor; and in
 //! real time a kill -9 of it is answered with a restart and the gap back.
+//! A controller of one's own in Rust, on the runtime's controller trait,
+//! runs the same way.
 
 use maglev_tests::{
     assert_nothing_left, assert_refused, bin_dir, pids_where, read_events, read_recording, run_ok,
@@ -53,34 +55,29 @@ fn law_file(dir: &Path) -> PathBuf {
     k
 }
 
+/// A lock-step run of the suspension with `args` and then `extra`,
+/// recorded as `dir/TAG.csv`.
+fn record(dir: &Path, tag: &str, args: &[&str], extra: &[&str]) -> PathBuf {
+    let csv = dir.join(format!("{tag}.csv"));
+    let mut all = vec!["--rig", "suspension", "--clock", "lockstep"];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&["--record", csv.to_str().expect("utf-8")]);
+    all.extend_from_slice(extra);
+    run_ok(&unique_name(&format!("x{tag}")), &all);
+    csv
+}
+
 #[test]
 fn the_python_port_of_the_suspension_law_records_the_built_in_bytes_in_lockstep() {
     require_python_iceoryx2();
     let dir = scratch("ext-bytes");
     let k = law_file(&dir);
     let cmd = format!("python3 {} {}", example("suspension_law.py"), k.display());
-    let mut files = vec![];
-    for (tag, extra) in [
-        ("built-in", vec![]),
-        ("python", vec!["--controller-cmd", &cmd]),
-    ] {
-        let csv = dir.join(format!("{tag}.csv"));
-        let mut args = vec![
-            "--rig",
-            "suspension",
-            "--clock",
-            "lockstep",
-            "--duration",
-            "1",
-            "--reference",
-            "square:6mm:0.75mm:2Hz",
-            "--record",
-            csv.to_str().expect("utf-8"),
-        ];
-        args.extend(extra.iter().copied());
-        run_ok(&unique_name(&format!("xb{tag}")), &args);
-        files.push(std::fs::read(&csv).expect("recording"));
-    }
+    let args = ["--duration", "1", "--reference", "square:6mm:0.75mm:2Hz"];
+    let files: Vec<Vec<u8>> = [("bi", vec![]), ("py", vec!["--controller-cmd", &cmd])]
+        .iter()
+        .map(|(tag, extra)| std::fs::read(record(&dir, tag, &args, extra)).expect("recording"))
+        .collect();
     assert!(
         files[0].len() > 1000 && files[0] == files[1],
         "the Python port records other bytes than the built-in law"
@@ -188,6 +185,42 @@ fn a_python_pd_from_the_interface_centres_the_push_pull_rotor() {
     let worst = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     assert!(worst < 5e-6, "the rotor is {worst:e} m off centre");
     assert!(window(&rec, "amp_safe", 0.3, 1.0).iter().all(|s| *s == 0.0));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A controller of one's own in Rust (`maglev-runtime/examples/own_controller.rs`,
+/// built by `cargo test`): Table 2's law with an integral of the gap error
+/// brings the gap back to 6 mm under a 2 N force, where the built-in law
+/// holds it 0.7 mm off.
+#[test]
+fn a_rust_controller_of_ones_own_removes_the_offset_a_force_leaves() {
+    let bin = bin_dir().join("examples/own_controller");
+    assert!(
+        bin.is_file(),
+        "{} is missing: `cargo build --release --example own_controller` (`cargo test` builds it)",
+        bin.display()
+    );
+    let dir = scratch("ext-own");
+    let args = ["--duration", "3", "--force", "step:0N:2N@1s"];
+    let own = vec!["--controller-cmd", bin.to_str().expect("utf-8")];
+    let after: Vec<f64> = [("ob", vec![]), ("ow", own)]
+        .iter()
+        .map(|(tag, extra)| {
+            let rec = read_recording(&record(&dir, tag, &args, extra));
+            let gap = window(&rec, "gap_m", 2.5, 3.0);
+            gap.iter().sum::<f64>() / gap.len() as f64
+        })
+        .collect();
+    assert!(
+        after[0] - 6e-3 > 0.5e-3,
+        "the built-in law's offset under 2 N: {} m",
+        after[0]
+    );
+    assert!(
+        (after[1] - 6e-3).abs() < 0.01e-3,
+        "the integral leaves the gap at {} m",
+        after[1]
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

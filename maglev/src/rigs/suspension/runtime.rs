@@ -386,29 +386,18 @@ impl crate::rigs::Controller<SuspensionRig> for SuspensionControl {
         t_receive_ns: u64,
         t_publish_ns: u64,
     ) -> SuspensionCommand {
-        SuspensionCommand {
-            seq: m.seq,
-            t_sim_ns: m.t_sim_ns,
-            t_sensor_sample_ns: m.t_sensor_sample_ns,
-            t_ctrl_receive_ns: t_receive_ns,
-            t_ctrl_publish_ns: t_publish_ns,
-            voltage_v: self.out.voltage,
-            reference_m: drive.reference_m,
-            safe: u32::from(self.out.safe),
-            _pad: 0,
-        }
+        SuspensionCommand::answer(
+            m,
+            drive,
+            t_receive_ns,
+            t_publish_ns,
+            self.out.voltage,
+            self.out.safe,
+        )
     }
 
     fn stale(&mut self, seq: u64, now_ns: u64) -> SuspensionCommand {
-        SuspensionCommand {
-            seq,
-            t_ctrl_receive_ns: now_ns,
-            t_ctrl_publish_ns: now_ns,
-            voltage_v: 0.0,
-            reference_m: f64::NAN,
-            safe: 1,
-            ..SuspensionCommand::default()
-        }
+        SuspensionCommand::stale(seq, now_ns)
     }
 }
 

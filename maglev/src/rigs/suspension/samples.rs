@@ -107,6 +107,45 @@ impl Sample for SuspensionCommand {
     }
 }
 
+impl SuspensionCommand {
+    /// The answer to `m`, carrying its numbering and stamps and the
+    /// drive's reference: `voltage_v`, or the safe state.
+    pub fn answer(
+        m: &SuspensionMeasurement,
+        drive: &crate::rigs::Drive,
+        t_receive_ns: u64,
+        t_publish_ns: u64,
+        voltage_v: f64,
+        safe: bool,
+    ) -> SuspensionCommand {
+        SuspensionCommand {
+            seq: m.seq,
+            t_sim_ns: m.t_sim_ns,
+            t_sensor_sample_ns: m.t_sensor_sample_ns,
+            t_ctrl_receive_ns: t_receive_ns,
+            t_ctrl_publish_ns: t_publish_ns,
+            voltage_v,
+            reference_m: drive.reference_m,
+            safe: u32::from(safe),
+            _pad: 0,
+        }
+    }
+
+    /// The safe state, asked for with no measurement to answer (stale
+    /// input), numbered `seq`.
+    pub fn stale(seq: u64, now_ns: u64) -> SuspensionCommand {
+        SuspensionCommand {
+            seq,
+            t_ctrl_receive_ns: now_ns,
+            t_ctrl_publish_ns: now_ns,
+            voltage_v: 0.0,
+            reference_m: f64::NAN,
+            safe: 1,
+            ..SuspensionCommand::default()
+        }
+    }
+}
+
 impl crate::rigs::CommandSample for SuspensionCommand {
     fn outputs(&self) -> ([f64; crate::rigs::MAX_OUTPUTS], usize) {
         ([self.voltage_v, 0.0, 0.0, 0.0], 1)
