@@ -1284,8 +1284,15 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             let report = supervisor::tune::run(&rig, &opts)?;
             if let Some(path) = out {
                 match maglev::rigs::pushpull::Gains::from_report(&rig, &report) {
-                    Some(g) => std::fs::write(&path, g.to_toml())
-                        .with_context(|| format!("cannot write {}", path.display()))?,
+                    Some(g) => {
+                        let header = "The push-pull axis's PD law as `supervisor tune --out FILE` found it\n\
+                                      (seed 001, Fig. 1): run it with `supervisor run --rig pushpull --controller FILE`.";
+                        let method =
+                            "auto-tuning of seed 001: sensor calibration, relay feedback, bias \
+                                      integrator, initial-value responses (eq. 19)";
+                        let text = g.to_controller_file(&rig, method).to_toml(header);
+                        supervisor::design_args::write_controller_file(&*rig, &path, &text)?
+                    }
                     None => tracing::warn!(
                         "the tuning did not succeed: no gains written to {}",
                         path.display()

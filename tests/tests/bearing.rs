@@ -213,14 +213,12 @@ fn bad_arguments_are_refused_and_nothing_is_written() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1));
     assert!(err.contains("--spin-rpm is for the bearing rig"), "{err}");
+    // The push-pull axis writes its PD law.
     let out = supervisor(&["design", "--rig", "pushpull", "--out", p]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1));
-    assert!(
-        err.contains("--out: the pushpull rig's design writes no controller file"),
-        "{err}"
-    );
-    assert!(!path.exists());
+    assert!(out.status.success(), "{out:?}");
+    let text = std::fs::read_to_string(&path).expect("the PD law's file");
+    assert!(text.contains("name = \"pd\""), "{text}");
+    std::fs::remove_file(&path).expect("remove it");
     // An --out that cannot be written: named.
     let out = supervisor(&[
         "design",

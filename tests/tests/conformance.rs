@@ -114,7 +114,7 @@ impl RigVisitor for ReferenceWith {
 
 /// `design --out` writes a rig's built-in controller as a controller
 /// file, and that file runs as the built-in controller does, bit for bit;
-/// `rig check` accepts it. A rig that writes none says so.
+/// `rig check` accepts it. Every rig writes one.
 #[test]
 fn every_rigs_design_out_runs_as_its_built_in_controller() {
     let dir = scratch("design-out");
@@ -123,12 +123,11 @@ fn every_rigs_design_out_runs_as_its_built_in_controller() {
         let path = dir.join(format!("{name}.toml"));
         let path_s = path.to_str().expect("utf-8");
         let out = supervisor(&["design", "--rig", name, "--out", path_s]);
-        if !out.status.success() {
-            let err = String::from_utf8_lossy(&out.stderr);
-            assert!(err.contains("writes no controller file"), "{name}: {err}");
-            assert!(!path.exists(), "{name}: a refused --out left a file");
-            continue;
-        }
+        assert!(
+            out.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         wrote.push(*name);
         let rig = AnyRig::load(name).expect("rig");
         let built_in = rig.clone().visit(ReferenceCsvRows);
@@ -147,7 +146,7 @@ fn every_rigs_design_out_runs_as_its_built_in_controller() {
             "{name}: rig check refused its own file"
         );
     }
-    assert_eq!(wrote, ["suspension", "bearing", "ball"]);
+    assert_eq!(wrote, ["suspension", "pushpull", "bearing", "ball"]);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -251,7 +251,7 @@ fn tuned_gains_run_as_processes_and_centre_the_rotor() {
     );
     let text = std::fs::read_to_string(&gains).expect("gains written");
     assert!(
-        text.contains("[gains]") && text.contains("calibration_gain"),
+        text.contains("name = \"pd\"") && text.contains("calibration_gain"),
         "{text}"
     );
     let settled_x = |tag: &str, extra: &[&str]| -> f64 {
@@ -303,7 +303,7 @@ fn tuned_gains_run_as_processes_and_centre_the_rotor() {
     for (args, says) in [
         (
             vec!["run", "--rig", "bearing", "--gains", gains],
-            "a bearing controller file is what `supervisor design --rig bearing --out FILE` writes",
+            "rig.kind = \"pushpull\" is another kind of rig: this one is a bearing rig",
         ),
         (
             vec!["run", "--rig", "pushpull", "--controller", bearing_file],

@@ -1063,19 +1063,24 @@ fn run_inner<R: Rig>(
     // Respawned children get their start once they are ready, and a
     // restarted controller, which starts from nothing, what the first one
     // was sent.
-    let start_respawned =
-        |children: &mut Children, watch: &mut Watch, epoch: u64| -> anyhow::Result<()> {
-            for (idx, started) in children.poll_started(epoch).into_iter().enumerate() {
-                if !started {
-                    continue;
-                }
-                watch.started(idx);
-                if let (2, Some(tx), Some(p)) = (idx, &params, plan.rig.initial_param(&choice)) {
-                    tx.send(&p)?;
-                }
+    // `file`: the controller file it starts with now (a switch changes it).
+    let start_respawned = |children: &mut Children,
+                           watch: &mut Watch,
+                           epoch: u64,
+                           file: Option<String>|
+     -> anyhow::Result<()> {
+        let now = ControllerChoice { file };
+        for (idx, started) in children.poll_started(epoch).into_iter().enumerate() {
+            if !started {
+                continue;
             }
-            Ok(())
-        };
+            watch.started(idx);
+            if let (2, Some(tx), Some(p)) = (idx, &params, plan.rig.initial_param(&now)) {
+                tx.send(&p)?;
+            }
+        }
+        Ok(())
+    };
     let mut down_at_end = [false; 3];
     let outcome: anyhow::Result<()> = (|| {
         match child_clock {
@@ -1258,7 +1263,8 @@ fn run_inner<R: Rig>(
                                 bail!("{why}");
                             }
                         }
-                        start_respawned(&mut children, &mut watch, epoch)?;
+                        let file = console.switching.file();
+                        start_respawned(&mut children, &mut watch, epoch, file)?;
                         console
                             .switching
                             .lines(period_s, run_s, &mut children, &mut watch.events);

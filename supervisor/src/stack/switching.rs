@@ -66,6 +66,14 @@ impl Switching {
         }
     }
 
+    /// The controller file that runs (its snapshot), if one does.
+    pub fn file(&self) -> Option<String> {
+        match &self.running {
+            Running::File { snapshot, .. } => Some(snapshot.clone()),
+            Running::BuiltIn | Running::Command(_) => None,
+        }
+    }
+
     /// `ctl controller`: what runs, since when, and what is on its way.
     pub fn status(&self) -> String {
         let since = match self.since_s {
@@ -235,10 +243,7 @@ impl Switching {
                     self.since_s = Some(t);
                 }
                 (Some(SWITCH_REFUSED_WORD), _) => {
-                    children.set_controller(match &self.running {
-                        Running::File { snapshot, .. } => Some(snapshot.clone()),
-                        _ => None,
-                    });
+                    children.set_controller(self.file());
                     events.push(event(
                         now_s,
                         format!(

@@ -7,6 +7,22 @@ use serde_json::json;
 use std::f64::consts::PI;
 
 impl RigDesign for PushPullRig {
+    /// The rig file's PD law, uncalibrated: runs as the built-in controller.
+    fn controller_file(&self) -> anyhow::Result<Option<String>> {
+        let header = "The push-pull axis's PD law (rig 2, seed 001) for maglev, the rig file's\n\
+                      [controller] gains, uncalibrated, as `supervisor design --rig pushpull --out\n\
+                      FILE` writes it: run it with `supervisor run --controller FILE`; `supervisor\n\
+                      tune --out FILE` writes the tuned one.";
+        let method =
+            "PD of eq. (5)-(7) with the rig file's normalised gains Kp*, Kd*, T0 = 1/wn0, \
+                      both magnets at the nominal bias, the sensor uncalibrated";
+        Ok(Some(
+            super::Gains::of_rig(self)
+                .to_controller_file(self, method)
+                .to_toml(header),
+        ))
+    }
+
     fn design_report(&self) -> anyhow::Result<DesignReport> {
         let json = report(self);
         let text = text(&json);

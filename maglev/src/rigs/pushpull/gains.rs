@@ -2,6 +2,7 @@
 //! `supervisor run --rig pushpull --gains FILE` (TOML, SI units, every field
 //! required, unknown fields refused).
 
+use crate::rigs::controller_file::{self, ControllerFile};
 use crate::rigs::pushpull::tune::Report;
 use crate::rigs::pushpull::{Law, PushPullRig, SensorCalibration};
 use serde::{Deserialize, Serialize};
@@ -46,7 +47,69 @@ struct File {
     gains: Gains,
 }
 
+/// `[law] name` of the PD law in a controller file.
+pub const PD: &str = "pd";
+
 impl Gains {
+    /// The rig file's PD law, uncalibrated, around the nominal bias: what
+    /// the axis runs without a controller file.
+    pub fn of_rig(rig: &PushPullRig) -> Gains {
+        let p = rig.params();
+        Gains {
+            kp_star: rig.controller.kp_star,
+            kd_star: rig.controller.kd_star,
+            t0_s: 1.0 / p.wn0(),
+            bias_p_a: p.bias,
+            bias_n_a: p.bias,
+            calibration_offset_m: SensorCalibration::IDENTITY.offset_m,
+            calibration_gain: SensorCalibration::IDENTITY.gain,
+        }
+    }
+
+    /// As a controller file's `[law]` (`name = "pd"`), with what made it.
+    pub fn to_controller_file(&self, rig: &PushPullRig, method: &str) -> ControllerFile {
+        let mut table = toml::Table::new();
+        table.insert("name".into(), toml::Value::String(PD.into()));
+        for (k, v) in [
+            ("kp_star", self.kp_star),
+            ("kd_star", self.kd_star),
+            ("t0_s", self.t0_s),
+            ("bias_p_a", self.bias_p_a),
+            ("bias_n_a", self.bias_n_a),
+            ("calibration_offset_m", self.calibration_offset_m),
+            ("calibration_gain", self.calibration_gain),
+        ] {
+            table.insert(k.into(), toml::Value::Float(v));
+        }
+        ControllerFile {
+            rig: controller_file::RigRef {
+                kind: crate::rig::RigKind::PushPull.as_str().to_string(),
+                name: Some(rig.rig.name.clone()),
+                control_rate_hz: rig.controller.rate_hz,
+            },
+            provenance: controller_file::Provenance {
+                method: Some(method.to_string()),
+                created_by: Some(controller_file::created_by()),
+            },
+            body: controller_file::Body::Law {
+                name: PD.to_string(),
+                table,
+            },
+        }
+    }
+
+    /// The `[law]` of a controller file, checked as a gains file is.
+    pub fn from_law(
+        file: &ControllerFile,
+        origin: &str,
+        rig: &PushPullRig,
+        iface: &crate::rigs::interface::ControllerInterface,
+    ) -> anyhow::Result<Gains> {
+        let g: Gains = controller_file::law_params(file, origin, iface, PD)?;
+        g.check(origin, rig)?;
+        Ok(g)
+    }
+
     /// What a successful tuning found; `None` if it did not get that far.
     pub fn from_report(rig: &PushPullRig, report: &Report) -> Option<Gains> {
         if !report.succeeded {
@@ -61,11 +124,6 @@ impl Gains {
             calibration_offset_m: report.sensor_offset_m?,
             calibration_gain: report.sensor_gain?,
         })
-    }
-
-    pub fn to_toml(&self) -> String {
-        let body = toml::to_string(&File { gains: *self }).unwrap_or_default();
-        format!("# push-pull gains from `supervisor tune --out FILE`; run them with\n# `supervisor run --rig pushpull --gains FILE`.\n{body}")
     }
 
     /// Reads and checks a gains file against `rig`.
@@ -83,7 +141,13 @@ impl Gains {
             message: e.to_string(),
         })?;
         let g = file.gains;
-        let (law, cal) = g.law();
+        g.check(origin, rig)?;
+        Ok(g)
+    }
+
+    /// The law within the amplifiers' limits, the calibration finite.
+    fn check(&self, origin: &str, rig: &PushPullRig) -> Result<(), GainsError> {
+        let (law, cal) = self.law();
         let invalid = |message: String| GainsError::Invalid {
             origin: origin.to_string(),
             message,
@@ -96,7 +160,7 @@ impl Gains {
                 cal.offset_m, cal.gain
             )));
         }
-        Ok(g)
+        Ok(())
     }
 
     /// The PD law (bias integrator off, centred reference) and the
@@ -137,9 +201,34 @@ mod tests {
     }
 
     #[test]
+    fn a_pd_law_file_round_trips_and_is_checked_as_a_gains_file_is() {
+        use crate::rigs::interface::RigInterface;
+        let rig = PushPullRig::built_in().unwrap();
+        let iface = rig.controller_interface();
+        let text = gains().to_controller_file(&rig, "a test").to_toml("a test");
+        let load = |text: &str| {
+            let file = controller_file::parse(text, "t").map_err(anyhow::Error::from)?;
+            Gains::from_law(&file, "t", &rig, &iface)
+        };
+        assert_eq!(load(&text).unwrap(), gains());
+        for (bad, says) in [
+            (text.replace("kp_star", "kp_str"), "kp_str"),
+            (
+                text.replace("calibration_gain = 1.03e0", "calibration_gain = -1e0"),
+                "gain",
+            ),
+        ] {
+            let e = load(&bad).unwrap_err().to_string();
+            assert!(e.contains(says), "{says}: {e}\n{bad}");
+        }
+    }
+
+    #[test]
     fn a_gains_file_round_trips_and_bad_ones_are_refused_by_name() {
         let rig = PushPullRig::built_in().unwrap();
-        let text = gains().to_toml();
+        // The form `supervisor tune --out` wrote before the controller
+        // file's `[law]`, still read.
+        let text = toml::to_string(&File { gains: gains() }).unwrap();
         assert_eq!(Gains::parse(&text, "t", &rig).unwrap(), gains());
         for (bad, says) in [
             (text.replace("kp_star", "kp_str"), "kp_str"),

@@ -5,7 +5,6 @@
 
 use super::{Gains, PushPullCommand, PushPullMeasurement, PushPullState, TuneLaw};
 use crate::rig::RigKind;
-use crate::rigs::pushpull::SensorCalibration;
 use crate::rigs::pushpull::{
     DisplacementSensor, Law, LawError, LawOutput, LawRunner, PushPullRig, PushPullSim,
 };
@@ -188,17 +187,8 @@ impl Rig for PushPullRig {
         if choice.file.is_some() {
             return None;
         }
-        let p = self.params();
-        let law = Law::Pd {
-            kp_star: self.controller.kp_star,
-            kd_star: self.controller.kd_star,
-            t0_s: 1.0 / p.wn0(),
-            bias_p_a: Some(p.bias),
-            bias_n_a: p.bias,
-            bias_gain: 0.0,
-            reference_m: 0.0,
-        };
-        Some(TuneLaw::new(0, 0, &law, &SensorCalibration::IDENTITY))
+        let (law, cal) = Gains::of_rig(self).law();
+        Some(TuneLaw::new(0, 0, &law, &cal))
     }
 
     fn plant(&self) -> PushPullPlant {
@@ -250,13 +240,9 @@ impl Rig for PushPullRig {
                 RigFile::Linear(checked) => {
                     linear = Some(Box::new(controller_file::LinearLaw::new(&checked)));
                 }
-                RigFile::Law(_) => {
-                    return Err(controller_file::not_for_rig(
-                        path,
-                        &iface,
-                        "a linear controller, or a gains file of `supervisor tune --out FILE`",
-                    )
-                    .into())
+                RigFile::Law(file) => {
+                    let (law, cal) = Gains::from_law(&file, path, self, &iface)?.law();
+                    runner.set(law, cal);
                 }
                 RigFile::Other(_) => {
                     let (law, cal) = Gains::load(path, self)?.law();
