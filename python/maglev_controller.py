@@ -38,7 +38,13 @@ import sys
 import threading
 import time
 
-import iceoryx2 as iox2
+try:
+    import iceoryx2 as iox2
+except ImportError as e:
+    raise SystemExit(
+        "maglev_controller: cannot import iceoryx2 (%s): install the PyPI package with "
+        "`pip install iceoryx2==0.10.0`" % e
+    ) from e
 
 __all__ = ["Stack", "run"]
 
@@ -213,6 +219,9 @@ def _handshake():
     """READY on stdout, then `START <epoch_ns>` from stdin."""
     print("READY", flush=True)
     line = sys.stdin.readline()
+    if not line:
+        # The run ended before it started: nothing to do.
+        raise SystemExit(0)
     words = line.split()
     if len(words) != 2 or words[0] != "START":
         raise SystemExit("maglev_controller: expected `START <epoch_ns>` on stdin, got %r" % line)

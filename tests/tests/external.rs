@@ -353,6 +353,11 @@ fn kill_9_of_a_python_controller_restarts_it_and_the_gap_comes_back() {
     let (exited, recovered) = (of("exited"), of("recovered"));
     assert!(exited < recovered, "{ev:?}");
     let rec = read_recording(&csv);
+    // Without commands the amplifier's watchdog takes its safe state.
+    assert!(
+        window(&rec, "amp_safe", exited, recovered).contains(&1.0),
+        "no safe state between the kill ({exited} s) and the recovery ({recovered} s)"
+    );
     let after = window(&rec, "gap_m", recovered + 1.0, recovered + 1.5);
     assert!(
         after.iter().all(|g| (g - 6e-3).abs() < 0.1e-3),
