@@ -192,7 +192,16 @@ pub struct Telemetry {
     pub procs: [ProcInfo; 3],
     /// See [`TELEMETRY_LATENCY`].
     pub latency: [LatencyBrief; 5],
+    /// How many events the run has had (faults, restarts, refused
+    /// commands, controller switches), and the newest, as text.
+    pub events: u64,
+    pub event_len: u32,
+    pub _pad2: u32,
+    pub event: [u8; TELEMETRY_EVENT],
 }
+
+/// The longest event text a [`Telemetry`] sample carries, bytes.
+pub const TELEMETRY_EVENT: usize = 240;
 
 impl Default for Telemetry {
     fn default() -> Self {
@@ -206,11 +215,34 @@ impl Default for Telemetry {
             published_unix_ns: 0,
             procs: [ProcInfo::default(); 3],
             latency: [LatencyBrief::default(); 5],
+            events: 0,
+            event_len: 0,
+            _pad2: 0,
+            event: [0; TELEMETRY_EVENT],
         }
     }
 }
 
 impl Telemetry {
+    /// Sets the event count and the newest event's text, cut at a
+    /// character boundary to [`TELEMETRY_EVENT`] bytes.
+    pub fn set_event(&mut self, count: u64, text: &str) {
+        let mut n = text.len().min(TELEMETRY_EVENT);
+        while !text.is_char_boundary(n) {
+            n -= 1;
+        }
+        self.events = count;
+        self.event[..n].copy_from_slice(&text.as_bytes()[..n]);
+        self.event[n..].fill(0);
+        self.event_len = n as u32;
+    }
+
+    /// The newest event's text, if there is one.
+    pub fn event(&self) -> Option<&str> {
+        let n = (self.event_len as usize).min(TELEMETRY_EVENT);
+        (n > 0).then(|| std::str::from_utf8(&self.event[..n]).ok())?
+    }
+
     /// Run time of the row, s.
     pub fn t_s(&self) -> f64 {
         self.values[0]

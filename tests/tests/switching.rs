@@ -70,6 +70,20 @@ fn the_suspension_switches_between_two_designs_bumplessly_in_real_time() {
     assert!(wait_rig_time(&name, 2.5, Duration::from_secs(120)));
     let (ok, said) = ctl(&name, &["controller"]);
     assert!(ok && said.contains("with law.k = 32160 since"), "{said}");
+    // A monitor shows the switch as the run's newest event.
+    let seen = supervisor(&["monitor", "--name", &name, "--json", "--duration", "0.3"]);
+    let last = String::from_utf8_lossy(&seen.stdout)
+        .lines()
+        .last()
+        .map(str::to_string)
+        .unwrap_or_default();
+    let last: serde_json::Value = serde_json::from_str(&last).expect("a monitor line");
+    assert!(
+        last["last_event"].as_str().is_some_and(|e| e.contains(
+            "control-proc: switched to the rig's built-in controller with law.k = 32160"
+        )),
+        "{last}"
+    );
     // The second: the design's own file.
     let (ok, said) = ctl(&name, &["controller", "load", k]);
     assert!(ok, "{said}");

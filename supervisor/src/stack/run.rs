@@ -483,6 +483,7 @@ fn telemetry<R: Rig>(
             brief(&s.hops.sensor_to_controller),
             brief(&s.hops.sensor_to_actuator),
         ],
+        ..Telemetry::default()
     }
 }
 
@@ -500,6 +501,9 @@ struct Console {
     bridge: Option<crate::launch::BridgeChild>,
     /// What controller runs, and its switches.
     switching: crate::stack::switching::Switching,
+    /// The newest event as monitors get it, and how many there were then.
+    event_text: String,
+    events_shown: usize,
 }
 
 /// What a served request asks of the run loop.
@@ -562,14 +566,25 @@ impl Console {
         Ok(asked)
     }
 
+    /// `events`: the run's so far, the newest last.
     fn publish<R: Rig>(
         &mut self,
         children: &mut Children,
         restarting: [bool; 3],
         s: &RunSummary,
+        events: &[crate::watch::Event],
     ) -> anyhow::Result<Telemetry> {
         self.seq += 1;
         let mut t = telemetry::<R>(self.seq, &self.last, children, restarting, &mut self.cpu, s);
+        if let Some(e) = events.last() {
+            // Once per new event, not per sample: the text is formatted
+            // only when the count moves.
+            if events.len() != self.events_shown {
+                self.events_shown = events.len();
+                self.event_text = format!("{:.3} s {}: {}", e.t_s, e.process, e.what);
+            }
+            t.set_event(events.len() as u64, &self.event_text);
+        }
         t.published_unix_ns = maglev_bus::clock::unix_now_ns();
         self.telemetry.send(&t)?;
         if let Some(why) = self.bridge.as_mut().and_then(|b| b.check()) {
@@ -950,6 +965,8 @@ fn run_inner<R: Rig>(
                 _ => Running::BuiltIn,
             },
         ),
+        event_text: String::new(),
+        events_shown: 0,
     };
     // Before the children, so that it attaches while they start, and
     // before the supervisor pins itself, so that it does not inherit that.
@@ -1142,7 +1159,12 @@ fn run_inner<R: Rig>(
                         recorder.row(&r)
                     });
                     if k.is_multiple_of(telemetry_every) {
-                        console.publish::<R>(&mut children, [false; 3], &summary)?;
+                        console.publish::<R>(
+                            &mut children,
+                            [false; 3],
+                            &summary,
+                            &summary.events,
+                        )?;
                         let run_s = k as f64 * plan.rig.period_s();
                         // Reads the children's lines (none awaits a start
                         // in lock-step): the controller's switches.
@@ -1252,6 +1274,7 @@ fn run_inner<R: Rig>(
                                 &mut children,
                                 watch.restarting(),
                                 &summary,
+                                &watch.events,
                             )?;
                             recorder.latency(run_s, &sent.latency, sent.seq);
                         }

@@ -187,6 +187,8 @@ pub fn json_line(t: &Telemetry) -> String {
     v.insert("run_state".into(), json!(state_name(t.run_state)));
     v.insert("procs".into(), Value::Array(procs));
     v.insert("latency".into(), Value::Object(latency));
+    v.insert("events".into(), json!(t.events));
+    v.insert("last_event".into(), json!(t.event()));
     Value::Object(v).to_string()
 }
 
@@ -676,11 +678,12 @@ impl App {
 
     /// Draws the whole screen.
     pub fn render(&self, frame: &mut Frame, now: Instant) {
-        let [header, gap, row2, tables, footer] = Layout::vertical([
+        let [header, gap, row2, tables, last_event, footer] = Layout::vertical([
             Constraint::Length(1),
             Constraint::Fill(3),
             Constraint::Fill(2),
             Constraint::Length(8),
+            Constraint::Length(1),
             Constraint::Length(2),
         ])
         .areas(frame.area());
@@ -761,6 +764,12 @@ impl App {
             latency,
         );
 
+        if let Some(e) = t.event() {
+            frame.render_widget(
+                Paragraph::new(format!("events {}, the newest: {e}", t.events)),
+                last_event,
+            );
+        }
         let [keys, msg] = footer_lines(self.control, self.message.as_ref());
         let [k, m] = Layout::vertical([Constraint::Length(1), Constraint::Length(1)]).areas(footer);
         frame.render_widget(Paragraph::new(keys), k);
@@ -1334,10 +1343,12 @@ mod tests {
         for i in 0..500 {
             let mut t = sample(f64::from(i) * 0.01);
             set(&mut t, "gap_m", 6e-3 + 0.5e-3 * (f64::from(i) * 0.05).sin());
+            t.set_event(2, "1.790 s control-proc: switched to k.toml");
             app.push(t, now);
         }
         let s = screen(&app, now);
         for needle in [
+            "events 2, the newest: 1.790 s control-proc: switched to k.toml",
             "stack rig-ui",
             "run 4.99 s",
             "gap 5.909 mm",
