@@ -16,6 +16,15 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
+/// The tests of this file run one at a time: the real-time one needs both
+/// cores, and the lock-step ones with their Python processes would take
+/// them.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn alone() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn repo() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
@@ -69,6 +78,7 @@ fn record(dir: &Path, tag: &str, args: &[&str], extra: &[&str]) -> PathBuf {
 
 #[test]
 fn the_python_port_of_the_suspension_law_records_the_built_in_bytes_in_lockstep() {
+    let _alone = alone();
     require_python_iceoryx2();
     let dir = scratch("ext-bytes");
     let k = law_file(&dir);
@@ -90,6 +100,7 @@ fn the_python_port_of_the_suspension_law_records_the_built_in_bytes_in_lockstep(
 /// good again, and goes on to hold the gap.
 #[test]
 fn a_nan_from_an_external_controller_gets_the_safe_state_and_an_event() {
+    let _alone = alone();
     require_python_iceoryx2();
     let dir = scratch("ext-nan");
     let k = law_file(&dir);
@@ -161,6 +172,7 @@ fn a_nan_from_an_external_controller_gets_the_safe_state_and_an_event() {
 
 #[test]
 fn a_python_pd_from_the_interface_centres_the_push_pull_rotor() {
+    let _alone = alone();
     require_python_iceoryx2();
     let dir = scratch("ext-pd");
     let csv = dir.join("pd.csv");
@@ -194,6 +206,7 @@ fn a_python_pd_from_the_interface_centres_the_push_pull_rotor() {
 /// holds it 0.7 mm off.
 #[test]
 fn a_rust_controller_of_ones_own_removes_the_offset_a_force_leaves() {
+    let _alone = alone();
     let bin = bin_dir().join("examples/own_controller");
     assert!(
         bin.is_file(),
@@ -226,6 +239,7 @@ fn a_rust_controller_of_ones_own_removes_the_offset_a_force_leaves() {
 
 #[test]
 fn a_controller_command_is_refused_where_it_cannot_run() {
+    let _alone = alone();
     assert_refused(
         &["run", "--clock", "sim", "--controller-cmd", "python3 x.py"],
         "--controller-cmd: a --clock sim run is one process",
@@ -251,6 +265,7 @@ fn a_controller_command_is_refused_where_it_cannot_run() {
 /// A command that dies before its handshake fails the start, naming it.
 #[test]
 fn a_controller_command_that_dies_at_once_fails_the_start() {
+    let _alone = alone();
     let name = unique_name("xdie");
     let out = supervisor(&[
         "run",
@@ -279,6 +294,7 @@ fn a_controller_command_that_dies_at_once_fails_the_start() {
 /// comes back to 6 mm.
 #[test]
 fn kill_9_of_a_python_controller_restarts_it_and_the_gap_comes_back() {
+    let _alone = alone();
     require_python_iceoryx2();
     let dir = scratch("ext-kill");
     let k = law_file(&dir);
@@ -359,10 +375,10 @@ fn kill_9_of_a_python_controller_restarts_it_and_the_gap_comes_back() {
         "no safe state between the kill ({exited} s) and the recovery ({recovered} s)"
     );
     let after = window(&rec, "gap_m", recovered + 1.0, recovered + 1.5);
+    let worst = after.iter().fold(0.0f64, |m, g| m.max((g - 6e-3).abs()));
     assert!(
-        after.iter().all(|g| (g - 6e-3).abs() < 0.1e-3),
-        "the gap did not come back to 6 mm after the restart: {:?}",
-        after.first()
+        worst < 0.1e-3,
+        "the gap is {worst:e} m off 6 mm 1 s after the restart; events {ev:?}"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

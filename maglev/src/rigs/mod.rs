@@ -97,6 +97,42 @@ pub trait CommandSample: Sample {
     }
 }
 
+/// [`CommandSample`] for a command of one output, `voltage_v`, with a
+/// `safe` flag (the suspension's chopper, the ball's amplifier).
+macro_rules! voltage_command_sample {
+    ($ty:ident) => {
+        impl $crate::rigs::CommandSample for $ty {
+            fn outputs(&self) -> ([f64; $crate::rigs::MAX_OUTPUTS], usize) {
+                ([self.voltage_v, 0.0, 0.0, 0.0], 1)
+            }
+
+            fn with_outputs(self, u: &[f64; $crate::rigs::MAX_OUTPUTS]) -> Self {
+                Self {
+                    voltage_v: u[0],
+                    ..self
+                }
+            }
+
+            fn is_safe(&self) -> bool {
+                self.safe != 0
+            }
+
+            fn fault(&self) -> Option<&'static str> {
+                (self.safe == 0 && !self.voltage_v.is_finite()).then_some("voltage_v")
+            }
+
+            fn into_safe(self) -> Self {
+                Self {
+                    voltage_v: 0.0,
+                    safe: 1,
+                    ..self
+                }
+            }
+        }
+    };
+}
+pub(crate) use voltage_command_sample;
+
 /// A sample type for rigs whose controller takes no parameters at run time.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("maglev::NoParam")]

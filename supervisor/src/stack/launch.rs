@@ -326,7 +326,15 @@ impl Children {
             let p = children.spawn(idx)?;
             children.procs.push(p);
         }
-        children.wait_ready(&[0, 1, 2], timeout)?;
+        if let Err(e) = children.wait_ready(&[0, 1, 2], timeout) {
+            // The others may still be making their ports: killed half-way,
+            // a port's storage stays uninitialised and iceoryx2's cleanup
+            // of the dead node (the supervisor's, when its node goes)
+            // waits for it for ever. With stdin closed they finish, see
+            // no start and end by themselves.
+            children.stop_all(Duration::from_secs(5), [false; 3]);
+            return Err(e);
+        }
         Ok(children)
     }
 

@@ -92,34 +92,7 @@ impl Sample for BallCommand {
     }
 }
 
-impl crate::rigs::CommandSample for BallCommand {
-    fn outputs(&self) -> ([f64; crate::rigs::MAX_OUTPUTS], usize) {
-        ([self.voltage_v, 0.0, 0.0, 0.0], 1)
-    }
-
-    fn with_outputs(self, u: &[f64; crate::rigs::MAX_OUTPUTS]) -> Self {
-        Self {
-            voltage_v: u[0],
-            ..self
-        }
-    }
-
-    fn is_safe(&self) -> bool {
-        self.safe != 0
-    }
-
-    fn fault(&self) -> Option<&'static str> {
-        (self.safe == 0 && !self.voltage_v.is_finite()).then_some("voltage_v")
-    }
-
-    fn into_safe(self) -> Self {
-        BallCommand {
-            voltage_v: 0.0,
-            safe: 1,
-            ..self
-        }
-    }
-}
+crate::rigs::voltage_command_sample!(BallCommand);
 
 crate::sample_layout!(BallMeasurement {
     seq: u64,

@@ -146,34 +146,7 @@ impl SuspensionCommand {
     }
 }
 
-impl crate::rigs::CommandSample for SuspensionCommand {
-    fn outputs(&self) -> ([f64; crate::rigs::MAX_OUTPUTS], usize) {
-        ([self.voltage_v, 0.0, 0.0, 0.0], 1)
-    }
-
-    fn with_outputs(self, u: &[f64; crate::rigs::MAX_OUTPUTS]) -> Self {
-        Self {
-            voltage_v: u[0],
-            ..self
-        }
-    }
-
-    fn is_safe(&self) -> bool {
-        self.safe != 0
-    }
-
-    fn fault(&self) -> Option<&'static str> {
-        (self.safe == 0 && !self.voltage_v.is_finite()).then_some("voltage_v")
-    }
-
-    fn into_safe(self) -> Self {
-        SuspensionCommand {
-            voltage_v: 0.0,
-            safe: 1,
-            ..self
-        }
-    }
-}
+crate::rigs::voltage_command_sample!(SuspensionCommand);
 
 crate::sample_layout!(SuspensionMeasurement {
     seq: u64,
