@@ -228,9 +228,9 @@ def _handshake():
     return int(words[1])
 
 
-def _die_with_parent():
-    """Ends with the process that started it, and takes memory locked in
-    real time where it may (saying so where it may not)."""
+def _libc_dying_with_parent():
+    """Asks the kernel for SIGTERM when the process that started this one
+    ends; returns libc (for mlockall), or None where it cannot be loaded."""
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
@@ -244,7 +244,7 @@ def run(step, stack=None, node_name="controller"):
     run ends; `stack`: a `Stack()` read before (default: read now).
     Returns the number of commands sent."""
     stack = stack or Stack()
-    libc = _die_with_parent()
+    libc = _libc_dying_with_parent()
     stop = _Stop()
     ports = _Ports(stack, node_name)
     M, D, C = stack.measurement_type, stack.drive_type, stack.command_type
