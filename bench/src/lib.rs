@@ -35,7 +35,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 use maglev::lti::ncf_riccati;
-use maglev::rigs::bearing::controller_file::ControllerFile;
+use maglev::rigs::bearing::controller_file;
 use maglev::rigs::bearing::{
     k_lsdp, run_closed_loop, BearingRig, BearingSim, ControllerRunner, EndForces, Timing,
 };
@@ -878,11 +878,11 @@ const BEARING_PERIODS: usize = 1500;
 fn bearing_entries(cfg: &Config, batches: usize) -> Result<Vec<Entry>> {
     let rig = BearingRig::built_in().map_err(|e| anyhow!("{e}"))?;
     let design = k_lsdp(&rig).map_err(|e| anyhow!("K_LSDP design: {e}"))?;
-    let file = ControllerFile::from_lsdp(&design, &rig, "bearing", None)
+    let file = controller_file::lsdp_file(&design, &rig, None)
         .map_err(|e| anyhow!("K_LSDP controller file: {e}"))?;
-    let loaded = maglev::rigs::bearing::controller_file::load(&file.to_toml())
+    let checked = controller_file::check(&file.to_toml(controller_file::HEADER), "K_LSDP", &rig)
         .map_err(|e| anyhow!("{e}"))?;
-    let k = loaded.discrete().clone();
+    let k = controller_file::discrete_controller(&checked).map_err(|e| anyhow!("{e}"))?;
     // Recorded inputs: K_LSDP holding a 20 N step at the left end, at the
     // rig's 10000 rpm, one period of delay as the stack runs it.
     let mut sim = BearingSim::new(&rig);

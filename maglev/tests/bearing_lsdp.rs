@@ -20,7 +20,7 @@
 //! exponential at the sample instants); see that test for the tolerance.
 
 use maglev::lti::{four_block_positive, hinf_norm, LsdpDesign, StateSpace};
-use maglev::rigs::bearing::controller_file::{self, ControllerFile};
+use maglev::rigs::bearing::controller_file;
 use maglev::rigs::bearing::design::{self, plant};
 use maglev::rigs::bearing::{
     k_lsdp, linear_model, rpm_to_rad_s, run_closed_loop, BearingRig, BearingSim, ClosedLoopTrace,
@@ -60,11 +60,9 @@ fn rig_with(rate_hz: f64, magnets: &str, clearance: &str) -> BearingRig {
 /// `K_LSDP` as a controller process gets it: written to its file for `rig`
 /// and loaded back (every check of the loader passed).
 fn loaded_controller(rig: &BearingRig) -> DiscreteController {
-    let file = ControllerFile::from_lsdp(design_k(), rig, "test rig", None).unwrap();
-    controller_file::load_for_rig(&file.to_toml(), rig)
-        .unwrap()
-        .discrete()
-        .clone()
+    let file = controller_file::lsdp_file(design_k(), rig, None).unwrap();
+    let k = controller_file::check(&file.to_toml(controller_file::HEADER), "K_LSDP", rig).unwrap();
+    controller_file::discrete_controller(&k).unwrap()
 }
 
 /// A lock-step run from the levitated operating point with `force` N

@@ -1,12 +1,15 @@
-//! Bearing controller files (`maglev::rigs::bearing::controller_file`): the file
-//! of `K_LSDP` reads back bit for bit and passes every check, and each kind
-//! of bad file is refused with a message that names the problem.
+//! The bearing's controller files, in the format every rig reads
+//! (`maglev::rigs::controller_file`): the file of `K_LSDP` reads back bit
+//! for bit and passes every check, each kind of bad file is refused with a
+//! message that names the problem, and the loop is checked at each of the
+//! rig's spins.
 //!
 //! The bad files are the good one edited through `toml::Value` (TOML has
 //! `nan` and `inf` literals, so a non-finite entry reaches the loader).
 
-use maglev::rigs::bearing::controller_file::{self, ControllerFile, ControllerFileError};
+use maglev::rigs::bearing::controller_file::{self, HEADER};
 use maglev::rigs::bearing::{design, k_lsdp, BearingRig, BUILT_IN_TEXT};
+use maglev::rigs::controller_file::FileError;
 use std::sync::OnceLock;
 
 fn rig() -> BearingRig {
@@ -19,9 +22,9 @@ fn good_text() -> &'static str {
     TEXT.get_or_init(|| {
         let r = rig();
         let d = k_lsdp(&r).unwrap();
-        ControllerFile::from_lsdp(&d, &r, "bearing", Some((0.0, d.margin)))
+        controller_file::lsdp_file(&d, &r, Some((0.0, d.margin)))
             .unwrap()
-            .to_toml()
+            .to_toml(HEADER)
     })
 }
 
@@ -50,9 +53,10 @@ fn row<'a>(t: &'a mut toml::Table, sec: &str, key: &str, r: usize) -> &'a mut Ve
     rows(t, sec, key)[r].as_array_mut().unwrap()
 }
 
-/// Loads an edited file, expecting a refusal; returns it and its message.
-fn refused(t: &toml::Table) -> (ControllerFileError, String) {
-    match maglev::rigs::bearing::controller_file::load(&text_of(t)) {
+/// Checks an edited file against the built-in rig, expecting a refusal;
+/// returns it and its message.
+fn refused(t: &toml::Table) -> (FileError, String) {
+    match controller_file::check(&text_of(t), "k.toml", &rig()) {
         Ok(_) => panic!("the edited file was accepted"),
         Err(e) => {
             let m = e.to_string();
@@ -67,41 +71,38 @@ fn the_k_lsdp_file_reads_back_bit_for_bit_and_passes_its_checks() {
     let r = rig();
     let d = k_lsdp(&r).unwrap();
     let want = design::tustin(&d.controller, 2e-4).unwrap();
-    // From the text and from a file.
-    let dir = std::env::temp_dir().join(format!("maglev-cf-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("k_lsdp.toml");
-    std::fs::write(&path, good_text()).unwrap();
-    let from_path = maglev::rigs::bearing::controller_file::load(path.to_str().unwrap()).unwrap();
-    let from_text = maglev::rigs::bearing::controller_file::load(good_text()).unwrap();
-    std::fs::remove_dir_all(&dir).unwrap();
-    assert_eq!(from_path.origin, path.to_str().unwrap());
-    assert_eq!(from_text.origin, "(given as text)");
-    for l in [&from_path, &from_text] {
-        assert_eq!(l.discrete(), &want, "discrete part not bit-identical");
-        assert_eq!(
-            l.file.continuous, d.controller,
-            "continuous part not bit-identical"
-        );
-        assert_eq!(l.discrete().order(), 36);
-        assert_eq!(l.sample_time_s(), 2e-4);
-        assert_eq!(l.file.discretisation.method, "tustin");
-        assert_eq!(l.file.provenance.gamma_vertical, Some(7.0796));
-        assert_eq!(l.file.provenance.gamma_horizontal, Some(4.4222));
-        assert_eq!(l.file.rig.source, "bearing");
-        // Checked at the built-in rig's spin, 10000 rpm, with the stack's delay.
-        assert_eq!(l.checks.len(), 1);
-        assert_eq!(l.checks[0].spin_rpm, 10000.0);
-        assert_eq!(l.checks[0].eigenvalues.len(), 12 + 36 + 4);
-        let rho = l.worst_spectral_radius();
-        assert!(rho > 0.99 && rho < 0.995, "spectral radius {rho}");
-    }
-    // A runner made from it computes what the design's discretisation does.
-    let mut a = from_text.runner();
+    let file = maglev::rigs::controller_file::parse(good_text(), "k.toml").unwrap();
+    let maglev::rigs::controller_file::Body::Linear(lin) = &file.body else {
+        panic!("not a linear controller")
+    };
+    let (continuous, method) = lin.continuous.as_ref().expect("[continuous]");
+    assert_eq!(
+        continuous, &d.controller,
+        "continuous part not bit-identical"
+    );
+    assert_eq!(method, "tustin");
+    assert_eq!(file.provenance.design["gamma_vertical"], 7.0796);
+    assert_eq!(file.provenance.design["gamma_horizontal"], 4.4222);
+    assert_eq!(file.rig.kind, "bearing");
+    let k = controller_file::check(good_text(), "k.toml", &r).unwrap();
+    assert_eq!(
+        controller_file::discrete_controller(&k).unwrap(),
+        want,
+        "discrete part not bit-identical"
+    );
+    // Checked at the built-in rig's one spin, 10000 rpm, with the stack's
+    // delay.
+    assert!(k.other_loops.is_empty());
+    assert_eq!(k.sampled.eigenvalues.len(), 12 + 36 + 4);
+    let rho = k.sampled.spectral_radius();
+    assert!(rho > 0.99 && rho < 0.995, "spectral radius {rho}");
+    // What runs computes what the design's discretisation does.
+    let mut a = maglev::rigs::controller_file::LinearLaw::new(&k);
     let mut b = maglev::rigs::bearing::ControllerRunner::new(&want);
-    for k in 0..50 {
-        let y = [1e-6 * (k as f64).sin(), 2e-7, -3e-7, 1e-7];
-        assert_eq!(a.step(y), b.step(y));
+    for i in 0..50 {
+        let y = [1e-6 * (i as f64).sin(), 2e-7, -3e-7, 1e-7];
+        let u = a.step(&y, f64::NAN).expect("finite");
+        assert_eq!(u, &b.step(y)[..]);
     }
 }
 
@@ -111,7 +112,7 @@ fn unknown_fields_are_refused_by_name() {
         (None, "comment"),
         (Some("provenance"), "gamma_diagonal"),
         (Some("discrete"), "prewarp_hz"),
-        (Some("convention"), "sign"),
+        (Some("signals"), "sign"),
         (Some("rig"), "spin_rpm"),
     ] {
         let mut t = table();
@@ -121,16 +122,13 @@ fn unknown_fields_are_refused_by_name() {
         };
         target.insert(key.to_string(), toml::Value::Integer(1));
         let (e, m) = refused(&t);
-        assert!(matches!(e, ControllerFileError::Parse { .. }), "{m}");
+        assert!(matches!(e, FileError::Parse { .. }), "{m}");
         assert!(m.contains("unknown field") && m.contains(key), "{key}: {m}");
     }
     let mut t = table();
-    section(&mut t, "discrete").remove("sample_time_s");
+    section(&mut t, "signals").remove("outputs");
     let (_, m) = refused(&t);
-    assert!(
-        m.contains("missing field") && m.contains("sample_time_s"),
-        "{m}"
-    );
+    assert!(m.contains("missing field") && m.contains("outputs"), "{m}");
 }
 
 #[test]
@@ -140,64 +138,78 @@ fn inconsistent_shapes_are_refused_naming_the_matrix() {
     row(&mut t, "discrete", "a", 7).pop();
     let (e, m) = refused(&t);
     assert!(
-        matches!(&e, ControllerFileError::Ragged { matrix, row: 7, len: 35, expected: 36, .. } if matrix == "discrete.a"),
+        matches!(&e, FileError::Ragged { matrix, row: 7, len: 35, expected: 36, .. } if matrix == "discrete.a"),
         "{m}"
     );
     assert!(m.contains("row 7 of discrete.a has 35 entries"), "{m}");
-    // A not square: a row missing from A alone.
+    // Not square: a row missing from A alone.
     let mut t = table();
     rows(&mut t, "continuous", "a").pop();
     let (e, m) = refused(&t);
     assert!(
-        matches!(&e, ControllerFileError::Shape { matrix, rows: 35, cols: 36, .. } if matrix == "continuous.a"),
+        matches!(&e, FileError::Shape { matrix, rows: 35, cols: 36, .. } if matrix == "continuous.a"),
         "{m}"
     );
-    assert!(m.contains("expected 35x35"), "{m}");
     // B with a row too many for A.
     let mut t = table();
     let extra = rows(&mut t, "discrete", "b")[0].clone();
     rows(&mut t, "discrete", "b").push(extra);
-    let (_, m) = refused(&t);
-    assert!(m.contains("discrete.b is 37x4, expected 36x4"), "{m}");
+    let (e, m) = refused(&t);
+    assert!(
+        matches!(&e, FileError::Shape { matrix, rows: 37, cols: 4, .. } if matrix == "discrete.b"),
+        "{m}"
+    );
 }
 
 #[test]
-fn a_controller_that_is_not_4_by_4_is_refused() {
-    // 3 inputs: a column of B and of D gone.
+fn a_controller_without_every_command_or_with_a_signal_of_another_rig_is_refused() {
+    // 3 outputs: a row of C and of D gone, and e_r3_v no longer named.
     let mut t = table();
-    for r in 0..36 {
-        row(&mut t, "discrete", "b", r).pop();
+    for part in ["continuous", "discrete"] {
+        rows(&mut t, part, "c").pop();
+        rows(&mut t, part, "d").pop();
+    }
+    for key in ["outputs", "output_units", "output_operating"] {
+        section(&mut t, "signals")
+            .get_mut(key)
+            .and_then(|v| v.as_array_mut())
+            .unwrap()
+            .pop();
     }
     let (e, m) = refused(&t);
+    assert!(matches!(e, FileError::Invalid { .. }), "{m}");
     assert!(
-        matches!(&e, ControllerFileError::Shape { matrix, rows: 36, cols: 3, .. } if matrix == "discrete.b"),
+        m.contains("signals.outputs") && m.contains("e_r3_v is named 0 times"),
         "{m}"
     );
-    assert!(m.contains("expected 36x4") && m.contains("g_l1"), "{m}");
-    // 5 outputs: a row of C added.
+    // Names as the former format wrote them are not the rig's.
     let mut t = table();
-    let extra = rows(&mut t, "continuous", "c")[0].clone();
-    rows(&mut t, "continuous", "c").push(extra);
+    section(&mut t, "signals").insert(
+        "inputs".into(),
+        toml::Value::Array(
+            ["g_l1", "g_r1", "g_l3", "g_r3"]
+                .iter()
+                .map(|s| toml::Value::String(s.to_string()))
+                .collect(),
+        ),
+    );
     let (_, m) = refused(&t);
-    assert!(m.contains("continuous.c is 5x36, expected 4x36"), "{m}");
-    assert!(m.contains("e_l1"), "{m}");
-    // D 4x5.
+    assert!(
+        m.contains("signals.inputs[0] = \"g_l1\"") && m.contains("g_l1_m, g_r1_m, g_l3_m, g_r3_m"),
+        "{m}"
+    );
+    // A unit other than the signal's.
     let mut t = table();
-    for r in 0..4 {
-        row(&mut t, "discrete", "d", r).push(toml::Value::Float(0.0));
-    }
-    let (_, m) = refused(&t);
-    assert!(m.contains("discrete.d is 4x5, expected 4x4"), "{m}");
-    // The convention's names must be the rig's 4 signals, in order.
-    let mut t = table();
-    let names = section(&mut t, "convention")
-        .get_mut("inputs")
+    let units = section(&mut t, "signals")
+        .get_mut("input_units")
         .and_then(|v| v.as_array_mut())
         .unwrap();
-    names.pop();
-    let (e, m) = refused(&t);
-    assert!(matches!(e, ControllerFileError::Invalid { .. }), "{m}");
-    assert!(m.contains("convention.inputs") && m.contains("g_r3"), "{m}");
+    units[2] = toml::Value::String("mm".into());
+    let (_, m) = refused(&t);
+    assert!(
+        m.contains("signals.input_units[2] = \"mm\"") && m.contains("\"m\""),
+        "{m}"
+    );
 }
 
 #[test]
@@ -214,11 +226,11 @@ fn nan_and_infinite_entries_are_refused_by_position() {
             text.contains("nan") || text.contains("inf"),
             "TOML literal written"
         );
-        let e = maglev::rigs::bearing::controller_file::load(&text).unwrap_err();
+        let e = controller_file::check(&text, "k.toml", &rig()).unwrap_err();
         let m = e.to_string();
         let name = format!("{sec}.{key}");
         assert!(
-            matches!(&e, ControllerFileError::NotFinite { matrix, row, col, .. }
+            matches!(&e, FileError::NotFinite { matrix, row, col, .. }
                 if *matrix == name && *row == r && *col == c),
             "{m}"
         );
@@ -227,11 +239,6 @@ fn nan_and_infinite_entries_are_refused_by_position() {
             "{m}"
         );
     }
-    // A non-finite sample time too.
-    let mut t = table();
-    section(&mut t, "discrete").insert("sample_time_s".into(), toml::Value::Float(f64::NAN));
-    let (_, m) = refused(&t);
-    assert!(m.contains("discrete.sample_time_s = NaN"), "{m}");
 }
 
 #[test]
@@ -239,6 +246,7 @@ fn an_unstable_closed_loop_is_refused_naming_the_eigenvalue() {
     // The same controller with negative feedback (u = −K y), declared as
     // designed discrete so that only the stability check can catch it.
     let mut t = table();
+    t.remove("continuous");
     section(&mut t, "discrete").insert("method".into(), toml::Value::String("direct".into()));
     for key in ["c", "d"] {
         for r in rows(&mut t, "discrete", key).iter_mut() {
@@ -249,37 +257,37 @@ fn an_unstable_closed_loop_is_refused_naming_the_eigenvalue() {
         }
     }
     let (e, m) = refused(&t);
-    let ControllerFileError::Unstable(u) = e else {
+    let FileError::Unstable(u) = e else {
         panic!("not refused as unstable: {m}")
     };
-    let (spin_rpm, modulus, re, im, unstable, total) =
-        (u.spin_rpm, u.modulus, u.re, u.im, u.unstable, u.total);
-    println!("{m}");
-    assert_eq!(spin_rpm, 10000.0, "the rig's spin");
+    assert_eq!(
+        u.condition.as_deref(),
+        Some("at 10000 rpm"),
+        "the rig's spin"
+    );
     assert!(
-        modulus > 1.0 && (re.hypot(im) - modulus).abs() < 1e-12,
+        u.modulus > 1.0 && (u.re.hypot(u.im) - u.modulus).abs() < 1e-12,
         "{m}"
     );
-    assert!(unstable >= 1 && total == 52, "{m}");
+    assert!(u.unstable >= 1 && u.total == 52, "{m}");
     assert!(
         m.contains("at 10000 rpm")
             && m.contains("is unstable: eigenvalue z = ")
-            && m.contains("one-step delay")
-            && m.contains("supervisor design"),
+            && m.contains("one-step delay"),
         "{m}"
     );
 }
 
 #[test]
-fn the_spin_of_the_rig_it_is_loaded_for_decides_stability() {
+fn the_spin_of_the_rig_it_is_checked_against_decides_stability() {
     // K_LSDP's sampled loop loses stability as the spin grows (spectral
-    // radius 0.9912 at 0 rpm, 0.9945 at 20000 rpm): find where and check
-    // that a rig spinning beyond it refuses the same file.
+    // radius 0.9912 at 0 rpm, 0.9945 at 20000 rpm): a rig spinning far
+    // beyond refuses the same file.
     let radius = |rpm: f64| {
         let text = BUILT_IN_TEXT.replace("rpm = 10000.0 ", &format!("rpm = {rpm:.1} "));
         let r = BearingRig::parse(&text, "t").unwrap();
-        match controller_file::load_for_rig(good_text(), &r) {
-            Ok(l) => (l.worst_spectral_radius(), None),
+        match controller_file::check(good_text(), "k.toml", &r) {
+            Ok(k) => (k.sampled.spectral_radius(), None),
             Err(e) => (f64::NAN, Some(e.to_string())),
         }
     };
@@ -290,31 +298,45 @@ fn the_spin_of_the_rig_it_is_loaded_for_decides_stability() {
     let (_, e) = radius(100000.0);
     let m = e.expect("100000 rpm accepted");
     assert!(m.contains("at 100000 rpm") && m.contains("unstable"), "{m}");
-    // A spin profile is checked at each of its points.
+    // A spin profile is checked at each of its points: the interface
+    // carries the plant at each, and the first one that fails is named.
     let text = BUILT_IN_TEXT.replace(
         "rpm = 10000.0 ",
-        "profile = [[0.0, 10000.0], [1.0, 100000.0]] ",
+        "profile = [[0.0, 10000.0], [0.5, 0.0], [1.0, 100000.0]] ",
     );
     let r = BearingRig::parse(&text, "t").unwrap();
-    let m = controller_file::load_for_rig(good_text(), &r)
+    use maglev::rigs::interface::RigInterface;
+    let conditions: Vec<Option<String>> = r
+        .controller_interface()
+        .also_checked_at
+        .iter()
+        .map(|p| p.condition.clone())
+        .collect();
+    assert_eq!(
+        conditions,
+        [Some("at 10000 rpm".into()), Some("at 100000 rpm".into())]
+    );
+    let m = controller_file::check(good_text(), "k.toml", &r)
         .unwrap_err()
         .to_string();
     assert!(m.contains("at 100000 rpm"), "{m}");
+    // Without the unstable point, every spin's loop is reported.
+    let text = BUILT_IN_TEXT.replace(
+        "rpm = 10000.0 ",
+        "profile = [[0.0, 10000.0], [0.5, 0.0], [1.0, 20000.0]] ",
+    );
+    let r = BearingRig::parse(&text, "t").unwrap();
+    let k = controller_file::check(good_text(), "k.toml", &r).unwrap();
+    assert_eq!(k.other_loops.len(), 2);
+    assert!(k.other_loops.iter().all(|l| l.is_stable()));
 }
 
 #[test]
-fn sample_time_rate_and_convention_must_be_the_stacks() {
-    let mut t = table();
-    section(&mut t, "discrete").insert("sample_time_s".into(), toml::Value::Float(1e-4));
-    let (_, m) = refused(&t);
-    assert!(
-        m.contains("discrete.sample_time_s = 0.0001") && m.contains("0.0002"),
-        "{m}"
-    );
-    // The rig the file is loaded for controls at another rate.
+fn rate_version_and_a_discrete_part_not_its_methods_are_refused() {
+    // The rig the file is checked against controls at another rate.
     let text = BUILT_IN_TEXT.replace("control_rate_hz = 5000.0", "control_rate_hz = 10000.0");
     let r = BearingRig::parse(&text, "t").unwrap();
-    let m = controller_file::load_for_rig(good_text(), &r)
+    let m = controller_file::check(good_text(), "k.toml", &r)
         .unwrap_err()
         .to_string();
     assert!(
@@ -322,59 +344,47 @@ fn sample_time_rate_and_convention_must_be_the_stacks() {
         "{m}"
     );
     let mut t = table();
-    section(&mut t, "convention").insert("feedback".into(), toml::Value::String("negative".into()));
-    let (_, m) = refused(&t);
-    assert!(
-        m.contains("convention.feedback") && m.contains("u = K y"),
-        "{m}"
-    );
-    let mut t = table();
-    section(&mut t, "convention").insert("input_unit".into(), toml::Value::String("mm".into()));
-    let (_, m) = refused(&t);
-    assert!(m.contains("convention.input_unit = \"mm\""), "{m}");
-    let mut t = table();
     t.insert("version".into(), toml::Value::Integer(2));
     let (_, m) = refused(&t);
     assert!(m.contains("version = 2") && m.contains("version 1"), "{m}");
-}
-
-#[test]
-fn a_discrete_part_that_is_not_the_tustin_of_the_continuous_is_refused() {
     let mut t = table();
     let v = row(&mut t, "discrete", "a", 0)[0].as_float().unwrap();
     row(&mut t, "discrete", "a", 0)[0] = toml::Value::Float(v * (1.0 + 1e-4));
     let (e, m) = refused(&t);
-    assert!(matches!(e, ControllerFileError::Inconsistent { .. }), "{m}");
-    assert!(m.contains("not the Tustin transform"), "{m}");
+    assert!(matches!(e, FileError::Inconsistent { .. }), "{m}");
+    assert!(m.contains("not the tustin transform"), "{m}");
 }
 
 #[test]
-fn a_missing_file_or_a_rig_of_another_kind_is_refused() {
-    let e = maglev::rigs::bearing::controller_file::load("/nonexistent/k.toml").unwrap_err();
+fn a_missing_file_a_file_for_another_kind_and_the_former_format_are_refused() {
+    let e = controller_file::load_for_rig("/nonexistent/k.toml", &rig()).unwrap_err();
     let m = e.to_string();
-    assert!(matches!(e, ControllerFileError::Read { .. }), "{m}");
-    assert!(
-        m.contains("/nonexistent/k.toml") && m.contains("--out FILE"),
-        "{m}"
-    );
+    assert!(matches!(e, FileError::Read { .. }), "{m}");
+    assert!(m.contains("/nonexistent/k.toml"), "{m}");
     let mut t = table();
-    section(&mut t, "rig").insert("source".into(), toml::Value::String("suspension".into()));
-    let (e, m) = refused(&t);
-    assert!(matches!(e, ControllerFileError::Rig { .. }), "{m}");
-    assert!(
-        m.contains("suspension rig") && m.contains("a bearing controller needs a bearing rig"),
-        "{m}"
-    );
-    let mut t = table();
-    section(&mut t, "rig").insert("source".into(), toml::Value::String("bearnig".into()));
+    section(&mut t, "rig").insert("kind".into(), toml::Value::String("suspension".into()));
     let (_, m) = refused(&t);
-    assert!(m.contains("no rig named 'bearnig'"), "{m}");
-    let (e, m) = match maglev::rigs::bearing::controller_file::load("format = 3\n") {
-        Err(e) => {
-            let m = e.to_string();
-            (e, m)
-        }
-        Ok(_) => panic!("accepted"),
-    };
-    assert!(matches!(e, ControllerFileError::Parse { .. }), "{m}");
+    assert!(
+        m.contains("rig.kind = \"suspension\"") && m.contains("another kind of rig"),
+        "{m}"
+    );
+    let mut t = table();
+    t.insert(
+        "format".into(),
+        toml::Value::String(controller_file::FORMER_FORMAT.into()),
+    );
+    let (_, m) = refused(&t);
+    assert!(
+        m.contains("maglev-bearing-controller")
+            && m.contains("maglev-controller")
+            && m.contains("supervisor design --rig bearing --out FILE"),
+        "{m}"
+    );
+    let m = controller_file::check("format = 3\n", "k.toml", &rig())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        m.contains("k.toml") && m.contains("linear controller file"),
+        "{m}"
+    );
 }

@@ -427,13 +427,12 @@ fn alpha_sweep_margins_rga_and_disturbance_against_k_lsdp() {
         // the rotor levitated. (tests/tests/bearing.rs runs α = 100 as
         // four processes, bit-identical to this loop.)
         let rig = BearingRig::built_in().unwrap();
-        let file = maglev::rigs::bearing::controller_file::ControllerFile::from_hadamard(
-            &d, 10000.0, &rig, "bearing",
-        )
-        .unwrap();
-        let loaded = maglev::rigs::bearing::controller_file::load(&file.to_toml())
+        use maglev::rigs::bearing::controller_file;
+        let file = controller_file::hadamard_file(&d, 10000.0, &rig).unwrap();
+        assert_eq!(file.provenance.design["alpha"], alpha);
+        let checked = controller_file::check(&file.to_toml(controller_file::HEADER), "K_r", &rig)
             .unwrap_or_else(|e| panic!("α {alpha}: {e}"));
-        assert_eq!(loaded.file.provenance.alpha, Some(alpha));
+        let loaded = controller_file::discrete_controller(&checked).unwrap();
         let linear = BearingRig::parse(
             &maglev::rigs::bearing::BUILT_IN_TEXT
                 .replace("magnets = \"nonlinear\"", "magnets = \"linearised\"")
@@ -443,12 +442,8 @@ fn alpha_sweep_margins_rga_and_disturbance_against_k_lsdp() {
         .unwrap();
         let mut sim = bearing::BearingSim::new(&linear);
         let periods = (0.8 / linear.control_period_s()).round() as usize;
-        let trace = bearing::run_closed_loop(
-            &mut sim,
-            loaded.discrete(),
-            periods,
-            bearing::Timing::OneStepDelay,
-        );
+        let trace =
+            bearing::run_closed_loop(&mut sim, &loaded, periods, bearing::Timing::OneStepDelay);
         let peak = trace.peak_gaps();
         assert!(
             peak[0] > 300e-6 && peak.iter().all(|p| *p < linear.touchdown.clearance_m),

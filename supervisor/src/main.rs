@@ -1239,7 +1239,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             let loaded = AnyRig::load(&rig)?;
             let report = match loaded {
                 // The bearing's design tools: methods, evaluation, plots.
-                AnyRig::Bearing(r) => supervisor::design_args::run_bearing(&r, &rig, &args)?,
+                AnyRig::Bearing(r) => supervisor::design_args::run_bearing(&r, &args)?,
                 other => other.visit(DesignCommand(&args))?,
             };
             if json {

@@ -156,25 +156,35 @@ fn out_writes_a_controller_file_the_loader_accepts() {
         &std::fs::read(&png).expect("plot")[..8],
         b"\x89PNG\r\n\x1a\n"
     );
-    let k = maglev::rigs::bearing::controller_file::load(p).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(k.discrete().order(), 36);
-    assert_eq!(k.sample_time_s(), 2e-4);
-    assert_eq!(k.file.rig.source, "bearing");
-    assert_eq!(k.file.provenance.margin_spin_rpm, Some(10000.0));
-    assert!(rel(k.file.provenance.margin.unwrap(), num(&v, "margin")) < 1e-15);
-    assert_eq!(k.file.provenance.gamma_vertical, Some(7.0796));
-    assert!(k.checks.iter().all(|c| c.is_stable()));
+    // It is a file of the common format, checked as `--controller` checks
+    // it, with the design's numbers in its provenance.
+    let rig = maglev::rigs::bearing::BearingRig::built_in().unwrap();
+    let k = controller_file::load_for_rig(p, &rig).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(k.discrete.nstates(), 36);
+    assert_eq!(k.sampled.sample_time_s, 2e-4);
+    assert!(k.sampled.is_stable());
+    let file = maglev::rigs::controller_file::parse(&std::fs::read_to_string(p).unwrap(), p)
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(file.rig.kind, "bearing");
+    let numbers = &file.provenance.design;
+    assert_eq!(numbers["margin_spin_rpm"], 10000.0);
+    assert!(rel(numbers["margin"], num(&v, "margin")) < 1e-15);
+    assert_eq!(numbers["gamma_vertical"], 7.0796);
     // The same design in this process: the file holds exactly its
     // Tustin discretisation.
-    let rig = maglev::rigs::bearing::BearingRig::built_in().unwrap();
     let d = maglev::rigs::bearing::k_lsdp(&rig).unwrap();
     let want = maglev::rigs::bearing::design::tustin(&d.controller, 2e-4).unwrap();
-    let diff = (&k.discrete().ac - &want.ac).amax() / want.ac.amax();
+    let got = controller_file::discrete_controller(&k).unwrap();
+    let diff = (&got.ac - &want.ac).amax() / want.ac.amax();
     assert!(diff < 1e-12, "discrete A differs by {diff}");
-    // A rig given as a file is recorded by its absolute path, so the
-    // controller file loads from any directory.
+    // A rig given as a file: the file names that rig and is checked
+    // against it.
     let rig_file = dir.join("my_bearing.toml");
-    std::fs::write(&rig_file, maglev::rigs::bearing::BUILT_IN_TEXT).unwrap();
+    std::fs::write(
+        &rig_file,
+        maglev::rigs::bearing::BUILT_IN_TEXT.replace("name = \"bearing\"", "name = \"mine\""),
+    )
+    .unwrap();
     let out2 = dir.join("k2.toml");
     let o = supervisor(&[
         "design",
@@ -184,9 +194,9 @@ fn out_writes_a_controller_file_the_loader_accepts() {
         out2.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let k2 = maglev::rigs::bearing::controller_file::load(out2.to_str().unwrap())
-        .unwrap_or_else(|e| panic!("{e}"));
-    assert!(std::path::Path::new(&k2.file.rig.source).is_absolute());
+    let text2 = std::fs::read_to_string(&out2).unwrap();
+    let file2 = maglev::rigs::controller_file::parse(&text2, "k2").unwrap();
+    assert_eq!(file2.rig.name.as_deref(), Some("mine"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -350,11 +360,13 @@ fn run_in_processes(rig_path: &std::path::Path, k_path: &std::path::Path, tag: &
 
     let rig_text = std::fs::read_to_string(rig_path).expect("rig");
     let rig = BearingRig::parse(&rig_text, "test").expect("rig");
-    let loaded =
-        controller_file::load_for_rig(k_path.to_str().expect("utf-8"), &rig).expect("loads");
+    let loaded = controller_file::discrete_controller(
+        &controller_file::load_for_rig(k_path.to_str().expect("utf-8"), &rig).expect("loads"),
+    )
+    .expect("a 4x4 controller");
     let mut sim = BearingSim::new(&rig);
     let periods = (duration / rig.control_period_s()).round() as usize;
-    let reference = run_closed_loop(&mut sim, loaded.discrete(), periods, Timing::OneStepDelay);
+    let reference = run_closed_loop(&mut sim, &loaded, periods, Timing::OneStepDelay);
     assert_eq!(rows.len(), periods);
     for (k, row) in rows.iter().enumerate() {
         assert!((row[0] - reference.t_s[k]).abs() < 1e-12, "t at row {k}");
@@ -567,14 +579,18 @@ fn design_method_hadamard_reports_the_issues_keys() {
         assert!(vert > 100e-6 && horiz > 0.0 && horiz < vert, "{d}");
     }
     // The file holds the reduced controller and the design's provenance.
-    let loaded = maglev::rigs::bearing::controller_file::load(kp).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(loaded.discrete().order(), 36);
-    let prov = &loaded.file.provenance;
-    assert_eq!(prov.alpha, Some(0.0));
-    assert_eq!(prov.reduced_order, Some(24));
-    assert_eq!(prov.margin, v["margin_reduced"].as_f64());
-    assert_eq!(prov.design_spin_rpm, 10000.0);
-    assert!(loaded.checks.iter().all(|c| c.is_stable()));
+    let rig = maglev::rigs::bearing::BearingRig::built_in().unwrap();
+    let loaded = maglev::rigs::bearing::controller_file::load_for_rig(kp, &rig)
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(loaded.discrete.nstates(), 36);
+    assert!(loaded.sampled.is_stable());
+    let file = maglev::rigs::controller_file::parse(&std::fs::read_to_string(kp).unwrap(), kp)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let numbers = &file.provenance.design;
+    assert_eq!(numbers["alpha"], 0.0);
+    assert_eq!(numbers["reduced_order"], 24.0);
+    assert_eq!(Some(numbers["margin"]), v["margin_reduced"].as_f64());
+    assert_eq!(numbers["design_spin_rpm"], 10000.0);
     let bytes = std::fs::read(&png).expect("plot written");
     assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
     assert_eq!(v["plot"], pp);

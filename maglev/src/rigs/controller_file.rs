@@ -136,6 +136,9 @@ pub enum FileError {
 pub struct UnstableLoop {
     pub origin: String,
     pub rig: String,
+    /// The condition of the plant it was closed with, if it names one
+    /// ([`super::interface::LinearPlant::condition`]).
+    pub condition: Option<String>,
     pub sample_time_s: f64,
     pub timing: &'static str,
     /// The eigenvalue of largest modulus, `z = re + i im`.
@@ -153,11 +156,12 @@ pub struct UnstableLoop {
 }
 
 impl UnstableLoop {
-    fn of(origin: &str, rig: &str, l: &SampledLoop) -> UnstableLoop {
+    fn of(origin: &str, rig: &str, condition: Option<&str>, l: &SampledLoop) -> UnstableLoop {
         let s = l.worst_as_continuous();
         UnstableLoop {
             origin: origin.to_string(),
             rig: rig.to_string(),
+            condition: condition.map(str::to_string),
             sample_time_s: l.sample_time_s,
             timing: l.timing.name(),
             re: l.worst.re,
@@ -176,13 +180,16 @@ impl std::fmt::Display for UnstableLoop {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "controller file {}: the sampled closed loop with the linearised plant of rig '{}' \
+            "controller file {}: the sampled closed loop with the linearised plant of rig '{}'{} \
              (held by a zero-order hold at {} s, {} as the stack runs it) is unstable: \
              eigenvalue z = {:.6} {:+.6}i has |z| = {:.6} >= 1 (s = ln z / T = {:.1} {:+.1}i \
              rad/s: {}); {} of {} eigenvalues are on or outside the unit circle. Redesign the \
              controller for the plant `supervisor rig show` prints",
             self.origin,
             self.rig,
+            self.condition
+                .as_ref()
+                .map_or(String::new(), |c| format!(" {c}")),
             self.sample_time_s,
             self.timing,
             self.re,
@@ -225,7 +232,8 @@ pub struct RigRef {
     pub control_rate_hz: f64,
 }
 
-/// Where the controller came from.
+/// Where the controller came from: informational, never read by the
+/// stack.
 #[derive(Debug, Clone, PartialEq, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct Provenance {
@@ -233,6 +241,10 @@ pub struct Provenance {
     pub method: Option<String>,
     #[serde(default)]
     pub created_by: Option<String>,
+    /// The design's own numbers (`[provenance.design]`: a γ, a margin, the
+    /// spin it was designed at), by name.
+    #[serde(default)]
+    pub design: std::collections::BTreeMap<String, f64>,
 }
 
 /// The named inputs and outputs, their units and operating values.
@@ -331,18 +343,27 @@ pub enum RigFile {
 
 /// Reads `path` for a rig of interface `iface`.
 pub fn load_for(path: &str, iface: &ControllerInterface) -> Result<RigFile, FileError> {
-    let text = read_text(path)?;
-    match declared_format(&text) {
+    from_text(&read_text(path)?, path, iface)
+}
+
+/// A file's text, named `origin` in messages, for a rig of interface
+/// `iface`.
+pub fn from_text(
+    text: &str,
+    origin: &str,
+    iface: &ControllerInterface,
+) -> Result<RigFile, FileError> {
+    match declared_format(text) {
         Some(f) if f == FORMAT => {}
-        _ => return Ok(RigFile::Other(text)),
+        _ => return Ok(RigFile::Other(text.to_string())),
     }
-    let file = parse(&text, path)?;
+    let file = parse(text, origin)?;
     match &file.body {
         Body::Linear(lin) => Ok(RigFile::Linear(Box::new(check_linear(
-            &file, lin, path, iface,
+            &file, lin, origin, iface,
         )?))),
         Body::Law { .. } => {
-            check_rig(&file, path, iface)?;
+            check_rig(&file, origin, iface)?;
             Ok(RigFile::Law(Box::new(file)))
         }
     }
@@ -366,14 +387,21 @@ pub fn check_report(
                 k.discrete.nstates(),
                 iface.rig
             );
-            let _ = writeln!(
-                text,
-                "sampled closed loop ({} s, {}): spectral radius {:.6}, {} eigenvalues",
-                l.sample_time_s,
-                l.timing.name(),
-                l.spectral_radius(),
-                l.eigenvalues.len()
-            );
+            let plants = std::iter::once(&iface.plant).chain(&iface.also_checked_at);
+            for (l, plant) in std::iter::once(l).chain(&k.other_loops).zip(plants) {
+                let at = plant
+                    .condition
+                    .as_ref()
+                    .map_or(String::new(), |c| format!(" {c}"));
+                let _ = writeln!(
+                    text,
+                    "sampled closed loop{at} ({} s, {}): spectral radius {:.6}, {} eigenvalues",
+                    l.sample_time_s,
+                    l.timing.name(),
+                    l.spectral_radius(),
+                    l.eigenvalues.len()
+                );
+            }
             if let Some(poles) = &k.continuous_poles {
                 let _ = writeln!(text, "continuous closed-loop poles (rad/s):");
                 for p in sorted(poles) {
@@ -391,6 +419,11 @@ pub fn check_report(
                 "spectral_radius": l.spectral_radius(),
                 "sampled_eigenvalues": sorted(&l.eigenvalues).iter().map(pair).collect::<Vec<_>>(),
                 "continuous_poles": k.continuous_poles.as_ref().map(|p| sorted(p).iter().map(pair).collect::<Vec<_>>()),
+                "condition": iface.plant.condition,
+                "other_loops": k.other_loops.iter().zip(&iface.also_checked_at).map(|(l, p)| serde_json::json!({
+                    "condition": p.condition,
+                    "spectral_radius": l.spectral_radius(),
+                })).collect::<Vec<_>>(),
             })
         }
         RigFile::Law(file) => {
@@ -737,7 +770,8 @@ pub fn check_same_response(want: &StateSpace, got: &StateSpace, ts: f64) -> Resu
     Ok(())
 }
 
-type Abcd = (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>);
+/// A state space as its four matrices `(A, B, C, D)`.
+pub type Abcd = (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>);
 
 /// `[section] a, b, c, d` as matrices: rows of equal length, `A` n×n,
 /// `B` n×m, `C` p×n, `D` p×m, finite entries. With no states, `a`, `b`
@@ -879,6 +913,9 @@ pub struct CheckedLinear {
     pub output_operating: Vec<f64>,
     /// The sampled closed loop with the rig's linearised plant.
     pub sampled: SampledLoop,
+    /// The sampled closed loops with its plants at the interface's other
+    /// conditions (`also_checked_at`), in its order.
+    pub other_loops: Vec<SampledLoop>,
     /// The continuous closed loop's poles, for a file with a continuous part.
     pub continuous_poles: Option<Vec<C64>>,
 }
@@ -1041,18 +1078,8 @@ pub fn check_linear(
         message: format!("the linearised plant of rig '{}': {e}", iface.rig),
     })?;
     let (ac, bc, cc, dc) = feedback_part(&discrete, &inputs, &outputs, iface.measurements.len());
-    let sampled =
-        sampled::sampled_loop(&plant, (&ac, &bc, &cc, &dc), ts, CHECK_TIMING).map_err(|e| {
-            FileError::Check {
-                origin: origin.to_string(),
-                message: format!("closed-loop eigenvalues: {e}"),
-            }
-        })?;
-    if !sampled.is_stable() {
-        return Err(FileError::Unstable(Box::new(UnstableLoop::of(
-            origin, &iface.rig, &sampled,
-        ))));
-    }
+    let mut loops = stable_loops(origin, iface, (&ac, &bc, &cc, &dc))?;
+    let sampled = loops.remove(0);
     let continuous_poles = match &lin.continuous {
         None => None,
         Some((c, _)) => {
@@ -1077,8 +1104,41 @@ pub fn check_linear(
         input_operating: s.input_operating.clone(),
         output_operating: s.output_operating.clone(),
         sampled,
+        other_loops: loops,
         continuous_poles,
     })
+}
+
+/// The sampled closed loops of controller `k` (in the interface's signals)
+/// with the rig's plant at its operating point and at each of its other
+/// conditions, all stable; refuses the first that is not.
+fn stable_loops(
+    origin: &str,
+    iface: &ControllerInterface,
+    k: (&DMatrix<f64>, &DMatrix<f64>, &DMatrix<f64>, &DMatrix<f64>),
+) -> Result<Vec<SampledLoop>, FileError> {
+    let ts = 1.0 / iface.rate_hz;
+    let mut loops = Vec::new();
+    for plant in std::iter::once(&iface.plant).chain(&iface.also_checked_at) {
+        let condition = plant.condition.as_deref();
+        let at = condition.map_or(String::new(), |c| format!(" {c}"));
+        let plant = plant.state_space().map_err(|e| FileError::Check {
+            origin: origin.to_string(),
+            message: format!("the linearised plant of rig '{}'{at}: {e}", iface.rig),
+        })?;
+        let l =
+            sampled::sampled_loop(&plant, k, ts, CHECK_TIMING).map_err(|e| FileError::Check {
+                origin: origin.to_string(),
+                message: format!("closed-loop eigenvalues{at}: {e}"),
+            })?;
+        if !l.is_stable() {
+            return Err(FileError::Unstable(Box::new(UnstableLoop::of(
+                origin, &iface.rig, condition, &l,
+            ))));
+        }
+        loops.push(l);
+    }
+    Ok(loops)
 }
 
 /// Checks a static law `u - u0 = D (y - y0)` of the interface's
@@ -1089,28 +1149,12 @@ pub fn check_static(
     iface: &ControllerInterface,
     d: &DMatrix<f64>,
 ) -> Result<SampledLoop, FileError> {
-    let plant = iface.plant.state_space().map_err(|e| FileError::Check {
-        origin: origin.to_string(),
-        message: format!("the linearised plant of rig '{}': {e}", iface.rig),
-    })?;
-    let ts = 1.0 / iface.rate_hz;
     let (a, b, c) = (
         DMatrix::zeros(0, 0),
         DMatrix::zeros(0, d.ncols()),
         DMatrix::zeros(d.nrows(), 0),
     );
-    let l = sampled::sampled_loop(&plant, (&a, &b, &c, d), ts, CHECK_TIMING).map_err(|e| {
-        FileError::Check {
-            origin: origin.to_string(),
-            message: format!("closed-loop eigenvalues: {e}"),
-        }
-    })?;
-    if !l.is_stable() {
-        return Err(FileError::Unstable(Box::new(UnstableLoop::of(
-            origin, &iface.rig, &l,
-        ))));
-    }
-    Ok(l)
+    Ok(stable_loops(origin, iface, (&a, &b, &c, d))?.remove(0))
 }
 
 /// `[provenance] created_by` of the files this program writes.
@@ -1194,6 +1238,15 @@ impl LinearLaw {
 // ---------------------------------------------------------------------------
 // Writing
 
+impl CheckedLinear {
+    /// What runs, from the interface's `measurements` measurements (in
+    /// their order; a reference input left out) to its commands: the part
+    /// that closes the loop.
+    pub fn feedback(&self, measurements: usize) -> Abcd {
+        feedback_part(&self.discrete, &self.inputs, &self.outputs, measurements)
+    }
+}
+
 impl ControllerFile {
     /// The file's text (TOML), preceded by `header` (comment lines).
     pub fn to_toml(&self, header: &str) -> String {
@@ -1215,13 +1268,19 @@ impl ControllerFile {
             toml_f64(self.rig.control_rate_hz)
         );
         let p = &self.provenance;
-        if p.method.is_some() || p.created_by.is_some() {
+        if p.method.is_some() || p.created_by.is_some() || !p.design.is_empty() {
             s.push_str("\n[provenance]\n");
             if let Some(m) = &p.method {
                 let _ = writeln!(s, "method = {}", toml_str(m));
             }
             if let Some(c) = &p.created_by {
                 let _ = writeln!(s, "created_by = {}", toml_str(c));
+            }
+            if !p.design.is_empty() {
+                s.push_str("\n[provenance.design]\n");
+                for (k, v) in &p.design {
+                    let _ = writeln!(s, "{} = {}", toml_key(k), toml_f64(*v));
+                }
             }
         }
         match &self.body {
@@ -1284,6 +1343,18 @@ fn write_abcd(s: &mut String, k: &StateSpace) {
     write_matrix(s, "b", k.b());
     write_matrix(s, "c", k.c());
     write_matrix(s, "d", k.d());
+}
+
+/// A bare key as is, anything else quoted.
+fn toml_key(k: &str) -> String {
+    let bare = !k.is_empty()
+        && k.chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if bare {
+        k.to_string()
+    } else {
+        toml_str(k)
+    }
 }
 
 pub(crate) fn toml_str(v: &str) -> String {

@@ -46,6 +46,11 @@ pub struct ControllerInterface {
     /// The plant a controller closes the loop around, linearised at the
     /// operating point.
     pub plant: LinearPlant,
+    /// Other conditions the rig runs in (a spin profile's other spins),
+    /// each with its linearised plant: a controller file's loop is checked
+    /// with these too.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub also_checked_at: Vec<LinearPlant>,
 }
 
 /// A rig's plant linearised at its operating point, in the interface's
@@ -63,6 +68,10 @@ pub struct LinearPlant {
     pub c: Vec<Vec<f64>>,
     /// What the model leaves out of the rig, in words.
     pub leaves_out: &'static str,
+    /// The condition it is linearised at, where the operating point leaves
+    /// one open ("at 3000 rpm"), in words.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub condition: Option<String>,
 }
 
 impl LinearPlant {
@@ -85,6 +94,15 @@ impl LinearPlant {
             b: rows(b),
             c: rows(c),
             leaves_out,
+            condition: None,
+        }
+    }
+
+    /// The same plant, named by the condition it holds at.
+    pub fn at(self, condition: String) -> LinearPlant {
+        LinearPlant {
+            condition: Some(condition),
+            ..self
         }
     }
 
@@ -163,6 +181,18 @@ impl ControllerInterface {
                 let label = if i == 0 { name } else { "" };
                 let _ = writeln!(t, "  {label:<2}[{} ]", cells.join(""));
             }
+        }
+        if !self.also_checked_at.is_empty() {
+            let at: Vec<&str> = self
+                .also_checked_at
+                .iter()
+                .filter_map(|p| p.condition.as_deref())
+                .collect();
+            let _ = writeln!(
+                t,
+                "a controller file's loop is also checked with the plant {} (`--json` has them)",
+                at.join(", ")
+            );
         }
         t
     }

@@ -18,24 +18,19 @@ pub const ALPHAS: [f64; 3] = [0.0, 10.0, 100.0];
 /// design spin, where every margin in the table is then taken), draws them
 /// into `plot` if given; returns the JSON (`designs`, one report each) and
 /// the table.
-pub fn run(
-    rig: &BearingRig,
-    rig_arg: &str,
-    order: usize,
-    plot: Option<&Path>,
-) -> Result<(Value, String)> {
+pub fn run(rig: &BearingRig, order: usize, plot: Option<&Path>) -> Result<(Value, String)> {
     hadamard_design::check(0.0, order)?;
     let spin = DESIGN_SPIN_RPM;
     let steps = ALPHAS.len() + 1 + usize::from(plot.is_some());
     let progress = crate::progress::Progress::steps(steps as u64, "steps");
     progress.step("designing K_LSDP ...");
-    let mut designs = vec![bearing_design::design(rig, rig_arg, spin)?];
+    let mut designs = vec![bearing_design::design(rig, spin)?];
     for alpha in ALPHAS {
         progress.inc();
         progress.step(&format!(
             "designing the Hadamard-weighted controller, alpha = {alpha} (a few seconds) ..."
         ));
-        designs.push(hadamard_design::design(rig, rig_arg, alpha, order, spin)?);
+        designs.push(hadamard_design::design(rig, alpha, order, spin)?);
     }
     progress.inc();
     let mut v = json!({

@@ -14,11 +14,12 @@ use maglev::lti::hadamard::{rga_curve, rga_numbers, sigma_curve};
 use maglev::lti::{
     four_block_positive, lsdp_margin, sensitivity_peaks, LtiError, SensitivityPoint,
 };
-use maglev::rigs::bearing::controller_file::{ControllerFile, CHECK_TIMING};
+use maglev::rigs::bearing::controller_file;
 use maglev::rigs::bearing::design::{plant, sampled_closed_loop, timing_name};
 use maglev::rigs::bearing::{
     disturbance_response, k_lsdp, BearingRig, DisturbanceResponse, OUTPUT_NAMES,
 };
+use maglev::rigs::controller_file::{ControllerFile, CHECK_TIMING};
 use serde_json::{json, Value};
 use std::path::Path;
 use std::time::Instant;
@@ -42,21 +43,6 @@ pub struct BearingDesign {
     pub plot: PlotInputs,
     /// The spin of the plant it was evaluated on, rpm.
     pub spin_rpm: f64,
-}
-
-/// What `--rig` named, as the controller file records it: a built-in name
-/// as is, a rig file by its absolute path (so that the file loads from
-/// anywhere).
-pub fn rig_source(rig_arg: &str) -> String {
-    if maglev::rigs::registry::BUILT_IN
-        .iter()
-        .any(|(n, _)| *n == rig_arg)
-    {
-        return rig_arg.to_string();
-    }
-    std::fs::canonicalize(rig_arg)
-        .map(|p| p.display().to_string())
-        .unwrap_or_else(|_| rig_arg.to_string())
 }
 
 /// Spins of the 100 N left-end disturbance responses (thesis Figs. 5.1-5.8).
@@ -164,7 +150,7 @@ pub fn merge(v: &mut Value, extra: Value) {
 }
 
 /// Designs `K_LSDP` for `rig` and evaluates it on the plant at `spin_rpm`.
-pub fn design(rig: &BearingRig, rig_arg: &str, spin_rpm: f64) -> Result<BearingDesign> {
+pub fn design(rig: &BearingRig, spin_rpm: f64) -> Result<BearingDesign> {
     let spin_rpm = check_spin_rpm(spin_rpm)?;
     let progress = crate::progress::Progress::spinner();
     progress.message("K_LSDP: loop-shaping design (appendix B)");
@@ -179,7 +165,7 @@ pub fn design(rig: &BearingRig, rig_arg: &str, spin_rpm: f64) -> Result<BearingD
     let params = rig.params();
     let p = plant(&params, spin_rpm)?;
     let margin = lsdp_margin(&d, &p).context("margin (B.9)")?;
-    let file = ControllerFile::from_lsdp(&d, rig, &rig_source(rig_arg), Some((spin_rpm, margin)))?;
+    let file = controller_file::lsdp_file(&d, rig, Some((spin_rpm, margin)))?;
     let poles: Vec<Value> = d
         .controller
         .poles()?
@@ -221,7 +207,9 @@ impl BearingDesign {
         spin_rpm: f64,
         mut plot: PlotInputs,
     ) -> Result<BearingDesign> {
-        let e = evaluate(rig, &plot.controller, &file.discrete, spin_rpm)?;
+        let discrete =
+            maglev::rigs::bearing::design::tustin(&plot.controller, rig.control_period_s())?;
+        let e = evaluate(rig, &plot.controller, &discrete, spin_rpm)?;
         merge(&mut json, e.json);
         plot.responses = e.responses;
         Ok(BearingDesign {
@@ -444,8 +432,8 @@ impl BearingDesign {
     ) -> Result<()> {
         let mut staged = Staged::default();
         if let Some(p) = out {
-            let text = self.file.to_toml();
-            maglev::rigs::bearing::controller_file::load(&text).with_context(|| {
+            let text = self.file.to_toml(controller_file::HEADER);
+            controller_file::check(&text, &p.display().to_string(), rig).with_context(|| {
                 format!(
                     "the controller was not written to {}: the loader refuses it",
                     p.display()
@@ -545,7 +533,7 @@ mod tests {
     #[test]
     fn the_report_of_an_unstable_spin_says_so() {
         let rig = BearingRig::built_in().unwrap();
-        let d = design(&rig, "bearing", 200000.0).unwrap();
+        let d = design(&rig, 200000.0).unwrap();
         assert_eq!(d.json["closed_loop_stable"], false);
         assert_eq!(d.json["sampled"]["stable"], false);
         let t = text(&d.json);
@@ -553,8 +541,7 @@ mod tests {
         assert!(t.contains("none: the closed loop is unstable"), "{t}");
         // The design is the same at any spin; only its evaluation changes.
         assert_eq!(d.json["controller_order"], 36);
-        let stable = design(&rig, "bearing", 0.0).unwrap();
+        let stable = design(&rig, 0.0).unwrap();
         assert_eq!(d.json["controller_poles"], stable.json["controller_poles"]);
-        assert_eq!(rig_source("bearing"), "bearing");
     }
 }

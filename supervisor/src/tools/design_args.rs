@@ -145,25 +145,25 @@ impl DesignArgs {
 /// design `args` ask for, after checking every flag.
 pub fn run_bearing(
     rig: &maglev::rigs::bearing::BearingRig,
-    rig_arg: &str,
     args: &DesignArgs,
 ) -> Result<maglev::rigs::DesignReport> {
     use crate::bearing_design;
     let (out, plot) = (args.out.as_deref(), args.plot.as_deref());
-    let (json, text) = match args.bearing_choice()? {
-        BearingChoice::Lsdp => bearing_design::design(rig, rig_arg, args.spin_rpm.unwrap_or(0.0))?
-            .report(rig, out, plot, bearing_design::text)?,
-        BearingChoice::Hadamard { alpha, order } => {
-            let spin = args.spin_rpm.unwrap_or(hadamard_design::DESIGN_SPIN_RPM);
-            hadamard_design::design(rig, rig_arg, alpha, order, spin)?.report(
-                rig,
-                out,
-                plot,
-                hadamard_design::text,
-            )?
-        }
-        BearingChoice::Compare { order } => crate::bearing_compare::run(rig, rig_arg, order, plot)?,
-    };
+    let (json, text) =
+        match args.bearing_choice()? {
+            BearingChoice::Lsdp => bearing_design::design(rig, args.spin_rpm.unwrap_or(0.0))?
+                .report(rig, out, plot, bearing_design::text)?,
+            BearingChoice::Hadamard { alpha, order } => {
+                let spin = args.spin_rpm.unwrap_or(hadamard_design::DESIGN_SPIN_RPM);
+                hadamard_design::design(rig, alpha, order, spin)?.report(
+                    rig,
+                    out,
+                    plot,
+                    hadamard_design::text,
+                )?
+            }
+            BearingChoice::Compare { order } => crate::bearing_compare::run(rig, order, plot)?,
+        };
     Ok(maglev::rigs::DesignReport { json, text })
 }
 

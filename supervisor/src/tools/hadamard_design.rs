@@ -5,10 +5,10 @@
 //! JSON and text; the reduced controller as a controller file.
 
 use crate::bearing_design::{
-    check_spin_rpm, evaluation_text, outputs_text, rig_source, BearingDesign, PlotInputs,
+    check_spin_rpm, evaluation_text, outputs_text, BearingDesign, PlotInputs,
 };
 use anyhow::{bail, Context, Result};
-use maglev::rigs::bearing::controller_file::ControllerFile;
+use maglev::rigs::bearing::controller_file;
 use maglev::rigs::bearing::{hadamard_design_on, BearingRig, HadamardOptions};
 use serde_json::{json, Value};
 
@@ -38,13 +38,7 @@ pub const DESIGN_SPIN_RPM: f64 = 10000.0;
 /// Designs the Hadamard-weighted controller for `rig` at 10000 rpm, reduces
 /// `K_h` to `order` states and evaluates the reduced controller on the
 /// plant at `spin_rpm` (see [`crate::bearing_design::evaluate`]).
-pub fn design(
-    rig: &BearingRig,
-    rig_arg: &str,
-    alpha: f64,
-    order: usize,
-    spin_rpm: f64,
-) -> Result<BearingDesign> {
+pub fn design(rig: &BearingRig, alpha: f64, order: usize, spin_rpm: f64) -> Result<BearingDesign> {
     check(alpha, order)?;
     let spin_rpm = check_spin_rpm(spin_rpm)?;
     let opts = HadamardOptions::thesis(alpha, order);
@@ -58,7 +52,7 @@ pub fn design(
             rig.rig.name
         )
     })?;
-    let file = ControllerFile::from_hadamard(&d, opts.spin_rpm, rig, &rig_source(rig_arg))?;
+    let file = controller_file::hadamard_file(&d, opts.spin_rpm, rig)?;
     let hsv: Vec<f64> = d.hankel_singular_values.iter().take(40).copied().collect();
     let regularity = d.regularity.as_ref().map(|r| r.passed);
     let json = json!({

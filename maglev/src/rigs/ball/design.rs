@@ -183,6 +183,7 @@ impl RigDesign for BallRig {
                         .to_string(),
                 ),
                 created_by: Some(cf::created_by()),
+                design: Default::default(),
             },
             body: Body::Law {
                 name: OBSERVER_FEEDBACK.to_string(),

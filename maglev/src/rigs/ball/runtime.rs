@@ -490,6 +490,7 @@ impl crate::rigs::interface::RigInterface for BallRig {
                 operating: p.h0,
             }),
             plant: self.linear_plant(),
+            also_checked_at: Vec::new(),
         }
     }
 }

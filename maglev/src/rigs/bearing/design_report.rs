@@ -3,31 +3,41 @@
 //! `supervisor design --rig bearing` adds the evaluation and plots of its
 //! own tools.
 
-use super::controller_file::{self, ControllerFile, LoadedController};
+use super::controller_file;
 use super::BearingRig;
+use crate::rigs::controller_file::CheckedLinear;
 use crate::rigs::{DesignReport, RigDesign};
 use serde_json::json;
 
 impl BearingRig {
-    /// `K_LSDP` designed for this rig, discretised and checked as a
-    /// controller file is: what the bearing runs without `--controller`.
-    pub fn built_in_controller(
-        &self,
-    ) -> anyhow::Result<(crate::lti::LsdpDesign, LoadedController)> {
+    /// `K_LSDP` designed for this rig, written to its controller file and
+    /// checked as `--controller` checks one: what the bearing runs without
+    /// `--controller`.
+    pub fn built_in_controller(&self) -> anyhow::Result<(crate::lti::LsdpDesign, CheckedLinear)> {
         let design = super::k_lsdp(self)?;
-        let file = ControllerFile::from_lsdp(&design, self, "built-in K_LSDP", None)?;
-        let loaded = controller_file::load_for_rig(&file.to_toml(), self)?;
-        Ok((design, loaded))
+        let file = controller_file::lsdp_file(&design, self, None)?;
+        let k = controller_file::check(
+            &file.to_toml(controller_file::HEADER),
+            "built-in K_LSDP",
+            self,
+        )?;
+        Ok((design, k))
     }
 }
 
 impl RigDesign for BearingRig {
     fn design_report(&self) -> anyhow::Result<DesignReport> {
-        let (d, loaded) = self.built_in_controller()?;
-        let loops: Vec<_> = loaded
-            .checks
+        let (d, k) = self.built_in_controller()?;
+        // The loops in the order the interface checks them: its spins.
+        let checked: Vec<(f64, f64)> = super::design::rig_spins_rpm(self)
+            .into_iter()
+            .zip(std::iter::once(&k.sampled).chain(&k.other_loops))
+            .map(|(rpm, l)| (rpm, l.spectral_radius()))
+            .collect();
+        let sample_time_s = k.sampled.sample_time_s;
+        let loops: Vec<_> = checked
             .iter()
-            .map(|l| json!({ "spin_rpm": l.spin_rpm, "spectral_radius": l.spectral_radius() }))
+            .map(|(rpm, rho)| json!({ "spin_rpm": rpm, "spectral_radius": rho }))
             .collect();
         let json = json!({
             "rig": self.rig.name,
@@ -39,13 +49,12 @@ impl RigDesign for BearingRig {
             "eps_max_v": d.eps_max_v,
             "eps_max_h": d.eps_max_h,
             "margin": d.margin,
-            "sample_time_s": loaded.sample_time_s(),
+            "sample_time_s": sample_time_s,
             "sampled_loops": loops,
         });
-        let spins: Vec<String> = loaded
-            .checks
+        let spins: Vec<String> = checked
             .iter()
-            .map(|l| format!("{} rpm: {:.4}", l.spin_rpm, l.spectral_radius()))
+            .map(|(rpm, rho)| format!("{rpm} rpm: {rho:.4}"))
             .collect();
         let text = format!(
             "rig {}: K_LSDP of appendix B (seed 002), order {}\n\
@@ -58,7 +67,7 @@ impl RigDesign for BearingRig {
             d.eps_max_v,
             d.eps_max_h,
             d.margin,
-            1.0 / loaded.sample_time_s(),
+            1.0 / sample_time_s,
             spins.join("   "),
         );
         Ok(DesignReport { json, text })

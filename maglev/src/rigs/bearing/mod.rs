@@ -33,7 +33,6 @@ pub mod sim;
 pub use closed_loop::{
     run_closed_loop, ClosedLoopTrace, ControllerError, ControllerRunner, DiscreteController, Timing,
 };
-pub use controller_file::{ControllerFile, ControllerFileError, LoadedController};
 pub use design::{k_lsdp, sampled_closed_loop, SampledLoop};
 pub use hadamard::{
     bearing_hadamard_weight, disturbance_peaks, disturbance_response, hadamard_design,

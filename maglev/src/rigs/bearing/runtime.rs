@@ -6,7 +6,7 @@
 use super::{BearingCommand, BearingMeasurement, BearingState};
 use crate::rig::RealtimeSection;
 use crate::rig::RigKind;
-use crate::rigs::bearing::{controller_file, BearingRig, BearingSim, ControllerRunner};
+use crate::rigs::bearing::{controller_file, BearingRig, BearingSim};
 use crate::rigs::{
     value, Applied, Channel, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps,
     PlantTick, Rig, SensorClock, StateNumbering, Topics, Tracking,
@@ -223,30 +223,12 @@ impl Rig for BearingRig {
     /// when none is given. Refuses wrong dimensions, non-finite entries and
     /// a loop this rig's plant makes unstable, before the stack starts.
     fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<BearingControl> {
-        use crate::rigs::controller_file::{self as generic, RigFile};
-        use crate::rigs::interface::RigInterface;
-        let loaded = match choice.file.as_deref() {
-            Some(path) => match generic::load_for(path, &self.controller_interface())? {
-                RigFile::Linear(checked) => {
-                    return Ok(BearingControl {
-                        law: BearingLaw::Linear(generic::LinearLaw::new(&checked)),
-                        u: [0.0; 4],
-                    })
-                }
-                RigFile::Law(_) => {
-                    return Err(generic::not_for_rig(
-                        path,
-                        &self.controller_interface(),
-                        "a linear controller (it has no law of its own)",
-                    )
-                    .into())
-                }
-                RigFile::Other(_) => controller_file::load_for_rig(path, self)?,
-            },
+        let k = match choice.file.as_deref() {
+            Some(path) => controller_file::load_for_rig(path, self)?,
             None => self.built_in_controller()?.1,
         };
         Ok(BearingControl {
-            law: BearingLaw::Own(loaded.runner()),
+            law: crate::rigs::controller_file::LinearLaw::new(&k),
             u: [0.0; 4],
         })
     }
@@ -331,28 +313,17 @@ impl crate::rigs::Sensors<BearingRig> for BearingSensors {
 /// A discrete state-space controller, stepped once per measurement.
 #[derive(Debug, Clone)]
 pub struct BearingControl {
-    law: BearingLaw,
+    law: crate::rigs::controller_file::LinearLaw,
     u: [f64; 4],
-}
-
-/// What the bearing's controller runs.
-#[derive(Debug, Clone)]
-enum BearingLaw {
-    /// `K_LSDP`, or a file of the bearing's own format.
-    Own(ControllerRunner),
-    /// A controller file of the format every rig reads.
-    Linear(crate::rigs::controller_file::LinearLaw),
 }
 
 impl crate::rigs::Controller<BearingRig> for BearingControl {
     fn step(&mut self, m: &BearingMeasurement, _drive: &Drive) {
-        self.u = match &mut self.law {
-            BearingLaw::Own(runner) => runner.step(m.gaps_m),
-            // A non-finite input or output: the steady voltages.
-            BearingLaw::Linear(law) => law
-                .step(&m.gaps_m, f64::NAN)
-                .map_or([0.0; 4], |u| [u[0], u[1], u[2], u[3]]),
-        };
+        // A non-finite input or output: the steady voltages.
+        self.u = self
+            .law
+            .step(&m.gaps_m, f64::NAN)
+            .map_or([0.0; 4], |u| [u[0], u[1], u[2], u[3]]);
     }
 
     fn command(
@@ -409,9 +380,14 @@ impl crate::rigs::interface::RigInterface for BearingRig {
             rig: self.rig.name.clone(),
             kind: RigKind::Bearing.as_str(),
             rate_hz: self.simulation.control_rate_hz,
-            operating_point: "the rotor centred, every coil at its steady current (the rig \
-                              file's [magnets]); gaps and voltages are deviations from it"
-                .to_string(),
+            operating_point: format!(
+                "the rotor centred, spinning at {} rpm, every coil at its steady current (the \
+                 rig file's [magnets]); gaps and voltages are deviations from it",
+                super::design::rig_spins_rpm(self)
+                    .first()
+                    .copied()
+                    .unwrap_or(0.0)
+            ),
             measurements: vec![
                 gap("g_l1_m", "the upper gap at the left end"),
                 gap("g_r1_m", "the upper gap at the right end"),
@@ -432,6 +408,11 @@ impl crate::rigs::interface::RigInterface for BearingRig {
             ],
             reference: None,
             plant: self.linear_plant(),
+            also_checked_at: super::design::rig_spins_rpm(self)
+                .iter()
+                .skip(1)
+                .map(|&rpm| self.linear_plant_at(rpm))
+                .collect(),
         }
     }
 }
@@ -443,7 +424,12 @@ impl BearingRig {
             .first()
             .copied()
             .unwrap_or(0.0);
-        let m = super::linear::linear_model(&self.params(), super::rpm_to_rad_s(spin));
+        self.linear_plant_at(spin)
+    }
+
+    /// The 12-state model at `spin_rpm`.
+    pub fn linear_plant_at(&self, spin_rpm: f64) -> crate::rigs::interface::LinearPlant {
+        let m = super::linear::linear_model(&self.params(), super::rpm_to_rad_s(spin_rpm));
         crate::rigs::interface::LinearPlant::new(
             vec![
                 "g_l1 (m)",
@@ -465,5 +451,6 @@ impl BearingRig {
             "the magnets' nonlinearity, the amplifiers' limits, a spin profile's other spins \
              and the retainer bearings",
         )
+        .at(format!("at {spin_rpm} rpm"))
     }
 }

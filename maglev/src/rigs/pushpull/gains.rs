@@ -90,6 +90,7 @@ impl Gains {
             provenance: controller_file::Provenance {
                 method: Some(method.to_string()),
                 created_by: Some(controller_file::created_by()),
+                design: Default::default(),
             },
             body: controller_file::Body::Law {
                 name: PD.to_string(),

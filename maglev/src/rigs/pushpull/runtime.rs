@@ -493,6 +493,7 @@ impl crate::rigs::interface::RigInterface for PushPullRig {
             ],
             reference: None,
             plant: self.linear_plant(),
+            also_checked_at: Vec::new(),
         }
     }
 }

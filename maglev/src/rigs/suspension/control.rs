@@ -180,6 +180,7 @@ pub fn state_feedback_file(rig: &SuspensionRig) -> ControllerFile {
                     .to_string(),
             ),
             created_by: Some(controller_file::created_by()),
+            design: Default::default(),
         },
         body: controller_file::Body::Law {
             name: STATE_FEEDBACK.to_string(),

@@ -457,6 +457,7 @@ impl crate::rigs::interface::RigInterface for SuspensionRig {
                 ..r
             }),
             plant: self.linear_plant(),
+            also_checked_at: Vec::new(),
         }
     }
 }
