@@ -307,7 +307,7 @@ fn tuned_gains_run_as_processes_and_centre_the_rotor() {
         ),
         (
             vec!["run", "--rig", "pushpull", "--controller", bearing_file],
-            "a gains file is what `supervisor tune --out FILE` writes",
+            "rig.kind = \"bearing\" is another kind of rig: this one is a pushpull rig",
         ),
         (
             vec!["run", "--rig", "pushpull", "--gains", "/nonexistent/g.toml"],
