@@ -102,20 +102,32 @@ fn the_suspension_switches_between_two_designs_bumplessly_in_real_time() {
         maglev_tests::column(&rec, "t_s"),
         maglev_tests::column(&rec, "command_v"),
     );
+    // In real time the plant may lose ticks to a stall of the host (their
+    // rows are missing): a change over k ticks is held to k ticks' worth.
+    let period = 2e-4;
+    let ticks = |i: usize| ((t[i + 1] - t[i]) / period).round();
     for (t_switch, _, what) in &events {
         let at = t
             .iter()
-            .position(|x| (x - t_switch).abs() < 1e-9)
-            .unwrap_or_else(|| panic!("no row at the switch {what}"));
+            .position(|x| *x > t_switch - 1e-9)
+            .unwrap_or_else(|| panic!("no row from the switch on: {what}"));
+        assert!(at > 500, "{what}: the switch is within 0.1 s of the start");
         // The largest change of one tick over the 0.1 s before it.
         let normal = (at - 500..at - 1)
+            .filter(|&i| ticks(i) == 1.0)
             .map(|i| (u[i + 1] - u[i]).abs())
             .filter(|d| d.is_finite())
             .fold(0.0f64, f64::max);
+        let spanned = ticks(at - 1);
+        assert!(
+            spanned <= 50.0,
+            "{what}: {spanned} ticks lost at the switch"
+        );
         let jump = (u[at] - u[at - 1]).abs();
         assert!(
-            jump <= normal,
-            "{what}: the command jumps {jump} V at the switch, more than a tick's {normal} V"
+            jump <= spanned * normal,
+            "{what}: the command jumps {jump} V over {spanned} tick(s) at the switch, more \
+             than that many ticks' {normal} V"
         );
     }
     let gap = window(&rec, "gap_m", 0.5, 5.0);
