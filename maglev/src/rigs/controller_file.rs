@@ -1154,7 +1154,18 @@ pub fn check_static(
         DMatrix::zeros(0, d.ncols()),
         DMatrix::zeros(d.nrows(), 0),
     );
-    Ok(stable_loops(origin, iface, (&a, &b, &c, d))?.remove(0))
+    check_discrete(origin, iface, &(a, b, c, d.clone()))
+}
+
+/// Checks a discrete law of the interface's measurements and commands, in
+/// deviations, run at the control rate (a rig's own law with states of
+/// its own), by its sampled closed loops with the linearised plant.
+pub fn check_discrete(
+    origin: &str,
+    iface: &ControllerInterface,
+    k: &Abcd,
+) -> Result<SampledLoop, FileError> {
+    Ok(stable_loops(origin, iface, (&k.0, &k.1, &k.2, &k.3))?.remove(0))
 }
 
 /// `[provenance] created_by` of the files this program writes.

@@ -25,6 +25,8 @@ pub enum GainsError {
     Parse { origin: String, message: String },
     #[error("gains file {origin}: {message}")]
     Invalid { origin: String, message: String },
+    #[error(transparent)]
+    Loop(#[from] controller_file::FileError),
 }
 
 /// The tuned PD law and the sensor calibration it reads through.
@@ -161,6 +163,10 @@ impl Gains {
                 cal.offset_m, cal.gain
             )));
         }
+        use crate::rigs::interface::RigInterface;
+        let mut runner = super::LawRunner::new(rig);
+        runner.set(law, cal);
+        controller_file::check_discrete(origin, &rig.controller_interface(), &runner.pd.linear())?;
         Ok(())
     }
 
@@ -250,5 +256,54 @@ mod tests {
             e.contains("/nonexistent/g.toml") && e.contains("--out FILE"),
             "{e}"
         );
+    }
+
+    /// The PD's state space is what `PdController::step` computes: from
+    /// the same readings (after its first, which only starts the rate),
+    /// the same currents in deviations to rounding.
+    #[test]
+    fn the_pd_s_state_space_steps_as_the_pd_does() {
+        let rig = PushPullRig::built_in().unwrap();
+        let g = gains();
+        let (law, cal) = g.law();
+        let mut runner = crate::rigs::pushpull::LawRunner::new(&rig);
+        runner.set(law, cal);
+        let (a, b, c, d) = runner.pd.linear();
+        let k = crate::lti::StateSpace::new(a, b, c, d).unwrap();
+        let reading = |i: usize| cal.offset_m + 40e-6 * (0.37 * i as f64).sin();
+        // After the first step the state is its displacement and no rate.
+        let first = runner.step(reading(0));
+        let mut x = nalgebra::DVector::from_vec(vec![first.x, 0.0]);
+        for i in 1..200 {
+            let y = nalgebra::DVector::from_vec(vec![reading(i) - cal.offset_m]);
+            let u = k.c() * &x + k.d() * &y;
+            x = k.a() * &x + k.b() * &y;
+            let o = runner.step(reading(i));
+            let (dp, dn) = (o.ip - g.bias_p_a, o.in_ - g.bias_n_a);
+            assert!(
+                (u[0] - dp).abs() < 1e-12 && (u[1] - dn).abs() < 1e-12,
+                "step {i}: {u} vs {dp}, {dn}"
+            );
+        }
+    }
+
+    /// The rig file's gains hold the linearised axis; a rate gain that
+    /// the sampled loop cannot carry is refused with its eigenvalue.
+    #[test]
+    fn a_pd_law_whose_sampled_loop_is_unstable_is_refused() {
+        let rig = PushPullRig::built_in().unwrap();
+        assert!(Gains::of_rig(&rig).check("t", &rig).is_ok());
+        assert!(gains().check("t", &rig).is_ok());
+        let too_fast = Gains {
+            kd_star: 400.0,
+            ..gains()
+        };
+        let e = too_fast.check("t", &rig).unwrap_err();
+        let m = e.to_string();
+        assert!(
+            matches!(e, GainsError::Loop(controller_file::FileError::Unstable(_))),
+            "{m}"
+        );
+        assert!(m.contains("is unstable: eigenvalue z = "), "{m}");
     }
 }

@@ -671,6 +671,29 @@ impl PdController {
     fn bias(&self) -> f64 {
         self.bias_n
     }
+
+    /// [`Self::step`] with the bias integrator off, as a discrete state
+    /// space in deviations: from the sensor reading to the two coil
+    /// currents (the interface's signals), its states the last calibrated
+    /// displacement and the filtered rate. What the closed-loop check of a
+    /// PD law runs on; constant offsets (biases, calibration offset) leave
+    /// it out, as they do not change stability.
+    pub fn linear(&self) -> crate::rigs::controller_file::Abcd {
+        use nalgebra::DMatrix;
+        let (a, dt, g) = (self.deriv_alpha, self.dt, self.calibration.gain);
+        let kp = self.kp_star * self.kp0;
+        let kd = self.kd_star * self.kp0 * self.t0;
+        let r = a / dt;
+        // v[k] = (1 - a) v[k-1] + r (x[k] - x[k-1]), x = reading / g;
+        // i = -(kp x + kd v); ip = +i, in = -i.
+        let am = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, -r, 1.0 - a]);
+        let bm = DMatrix::from_row_slice(2, 1, &[1.0 / g, r / g]);
+        let ci = [kd * r, -kd * (1.0 - a)];
+        let di = -(kp + kd * r) / g;
+        let cm = DMatrix::from_row_slice(2, 2, &[ci[0], ci[1], -ci[0], -ci[1]]);
+        let dm = DMatrix::from_row_slice(2, 1, &[di, -di]);
+        (am, bm, cm, dm)
+    }
 }
 
 /// A per-tick control law of the push-pull axis: what `control-proc`
