@@ -61,7 +61,7 @@ fn bearing_recordings_are_unchanged() {
     );
 }
 
-/// Rig 2 with the PD gains of its rig file, 1 s: the lift off the
+/// Rig 2 with its design's PD law (the rig file's gains and calibration), 1 s: the lift off the
 /// touch-down bearing. Taken from a recording equal to the in-process
 /// reference (`every_rig`).
 #[test]
@@ -75,4 +75,4 @@ fn pushpull_recordings_are_unchanged() {
 
 const SUSPENSION_SHA256: &str = "9aafc0ceae259363bd7beeb4e12dac90f22c6552b46275803fb061a52b89c84f";
 const BEARING_SHA256: &str = "b1f37e8e83e13678f8b4cec0c10ac0aa517b38bb84747a244a14cabbf7276da7";
-const PUSHPULL_SHA256: &str = "1975b9e4f8f433628b7512afc21dc4b5870e3663b9d0b8cd67ac4a7fe351f407";
+const PUSHPULL_SHA256: &str = "8adf750970f1f47e2ed43219b230f25c4e1857318b1b4d3c2725e6082131d8b8";

@@ -236,9 +236,9 @@ fn tune_rig_file(rig: &std::path::Path, json: &std::path::Path) -> std::process:
 }
 
 /// `tune --out FILE` writes the gains it found; `run --rig pushpull
-/// --gains FILE` runs them as four processes. The tuned, calibrated law
-/// holds the rotor centred where the rig file's uncalibrated gains leave
-/// it off centre (the sensor's offset and the magnets' mismatch).
+/// --gains FILE` runs them as four processes. Tuning measures the sensor's
+/// calibration and the balancing bias that the design takes from the rig
+/// file, and both laws hold the rotor centred.
 #[test]
 fn tuned_gains_run_as_processes_and_centre_the_rotor() {
     let dir = scratch("tune-gains");
@@ -279,9 +279,25 @@ fn tuned_gains_run_as_processes_and_centre_the_rotor() {
             .collect();
         last.iter().sum::<f64>() / last.len() as f64
     };
-    let design = settled_x("pgd", &[]);
+    let file = maglev::rigs::controller_file::parse(&text, "g.toml").expect("a controller file");
+    let rig = maglev::rigs::pushpull::PushPullRig::built_in().expect("rig");
+    let design = maglev::rigs::pushpull::Gains::of_rig(&rig);
+    let law = file.law("pd").expect("a pd law");
+    let found = |key: &str| law[key].as_float().expect(key);
+    for (key, want) in [
+        ("calibration_gain", design.calibration_gain),
+        ("calibration_offset_m", design.calibration_offset_m),
+        ("bias_p_a", design.bias_p_a),
+    ] {
+        let got = found(key);
+        assert!(
+            (got / want - 1.0).abs() < 5e-3,
+            "tuning found {key} = {got}, the rig file's is {want}"
+        );
+    }
+    let designed = settled_x("pgd", &[]);
     let tuned = settled_x("pgt", &["--gains", gains.to_str().expect("utf-8")]);
-    assert!(design.abs() > 10e-6, "the design's offset: {design}");
+    assert!(designed.abs() < 2e-6, "the design leaves x at {designed} m");
     assert!(tuned.abs() < 2e-6, "tuned gains leave x at {tuned} m");
     // A gains file on another rig, or another rig's controller file on
     // this one: refused, saying what the file should be.
@@ -315,6 +331,45 @@ fn tuned_gains_run_as_processes_and_centre_the_rotor() {
         ),
     ] {
         maglev_tests::assert_refused(&args, says);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A run with no flags shows the axis at its best: from its start on the
+/// touch-down bearing the rotor lifts and stays within 5 µm of centre, in
+/// lock-step throughout and in real time for 95 % of the rows (a loaded
+/// host may stall a process without SCHED_FIFO, which this suite does not
+/// count on).
+#[test]
+fn the_default_run_centres_the_rotor_in_both_clocks() {
+    let dir = scratch("pushpull-default");
+    for clock in ["lockstep", "realtime"] {
+        let csv = dir.join(format!("{clock}.csv"));
+        maglev_tests::run_ok(
+            &maglev_tests::unique_name("ppd"),
+            &[
+                "--rig",
+                "pushpull",
+                "--clock",
+                clock,
+                "--duration",
+                "5",
+                "--record",
+                csv.to_str().expect("utf-8"),
+            ],
+        );
+        let rec = maglev_tests::read_recording(&csv);
+        let x = maglev_tests::window(&rec, "x_m", 1.0, 5.0);
+        assert!(x.len() > 15_000, "{clock}: {} rows from 1 s on", x.len());
+        let mut abs: Vec<f64> = x.iter().map(|v| v.abs()).collect();
+        abs.sort_by(f64::total_cmp);
+        let share = if clock == "lockstep" { 1.0 } else { 0.95 };
+        let at = abs[((abs.len() - 1) as f64 * share) as usize];
+        assert!(
+            at < 5e-6,
+            "{clock}: {} % of |x| after 1 s within {at} m",
+            share * 100.0
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

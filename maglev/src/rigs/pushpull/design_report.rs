@@ -7,15 +7,18 @@ use serde_json::json;
 use std::f64::consts::PI;
 
 impl RigDesign for PushPullRig {
-    /// The rig file's PD law, uncalibrated: runs as the built-in controller.
+    /// The rig file's PD law, calibrated from the rig file: runs as the
+    /// built-in controller.
     fn controller_file(&self) -> anyhow::Result<Option<String>> {
         let header = "The push-pull axis's PD law (rig 2, seed 001) for maglev, the rig file's\n\
-                      [controller] gains, uncalibrated, as `supervisor design --rig pushpull --out\n\
-                      FILE` writes it: run it with `supervisor run --controller FILE`; `supervisor\n\
-                      tune --out FILE` writes the tuned one.";
+                      [controller] gains with the rig file's sensor calibration and balancing bias,\n\
+                      as `supervisor design --rig pushpull --out FILE` writes it: run it with\n\
+                      `supervisor run --controller FILE`; `supervisor tune --out FILE` writes the\n\
+                      gains and calibration tuning measures.";
         let method =
             "PD of eq. (5)-(7) with the rig file's normalised gains Kp*, Kd*, T0 = 1/wn0, \
-                      both magnets at the nominal bias, the sensor uncalibrated";
+             the sensor read through the rig file's gain and offset, magnet p at the bias \
+             that balances the mismatch (eq. 15)";
         Ok(Some(
             super::Gains::of_rig(self)
                 .to_controller_file(self, method)

@@ -53,18 +53,22 @@ struct File {
 pub const PD: &str = "pd";
 
 impl Gains {
-    /// The rig file's PD law, uncalibrated, around the nominal bias: what
-    /// the axis runs without a controller file.
+    /// The rig file's PD law as the model designs it: the sensor read
+    /// through the rig file's own gain and offset, magnet p at the bias
+    /// that balances the magnets' mismatch at the centre (eq. 15; kp ip² =
+    /// kn Ib²). What the axis runs without a controller file; `supervisor
+    /// tune` finds the same calibration and bias by measuring, as on an
+    /// axis whose numbers are not known.
     pub fn of_rig(rig: &PushPullRig) -> Gains {
         let p = rig.params();
         Gains {
             kp_star: rig.controller.kp_star,
             kd_star: rig.controller.kd_star,
             t0_s: 1.0 / p.wn0(),
-            bias_p_a: p.bias,
+            bias_p_a: p.bias * (p.kn / p.kp).sqrt(),
             bias_n_a: p.bias,
-            calibration_offset_m: SensorCalibration::IDENTITY.offset_m,
-            calibration_gain: SensorCalibration::IDENTITY.gain,
+            calibration_offset_m: rig.sensors.offset_m,
+            calibration_gain: rig.sensors.gain,
         }
     }
 

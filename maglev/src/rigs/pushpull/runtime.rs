@@ -180,9 +180,9 @@ impl Rig for PushPullRig {
         }
     }
 
-    /// The PD law of the rig file's `[controller]` gains around the
-    /// nominal bias, uncalibrated (what `supervisor tune` improves on);
-    /// nothing with a gains file, which the controller loads itself.
+    /// The PD law of the rig file's `[controller]` gains, calibrated and
+    /// balanced from the rig file ([`Gains::of_rig`]); nothing with a
+    /// gains file, which the controller loads itself.
     fn initial_param(&self, choice: &ControllerChoice) -> Option<TuneLaw> {
         if choice.file.is_some() {
             return None;
