@@ -161,18 +161,36 @@ pub fn set_number(table: &mut toml::Table, path: &str, v: f64) -> Result<(), Str
     if !v.is_finite() {
         return Err(format!("{path} = {v}: not a finite number"));
     }
-    let mut parts = path.split('.');
-    let Some(mut key) = parts.next() else {
+    let parts: Vec<&str> = path.split('.').collect();
+    let Some((&key, walk)) = parts.split_last() else {
         return Err("an empty TOML path".into());
     };
     let mut here = table;
-    for next in parts {
-        here = match here.get_mut(key) {
+    let mut steps = walk.iter();
+    while let Some(&name) = steps.next() {
+        here = match here.get_mut(name) {
             Some(toml::Value::Table(t)) => t,
-            Some(_) => return Err(format!("{path}: '{key}' is not a table")),
-            None => return Err(format!("{path}: there is no '{key}' in the file")),
+            // A list of tables ([[disturbance]]): the next part is an index.
+            Some(toml::Value::Array(list)) => {
+                let len = list.len();
+                let index = steps.next().and_then(|i| i.parse::<usize>().ok());
+                match index.and_then(|i| list.get_mut(i)) {
+                    Some(toml::Value::Table(t)) => t,
+                    Some(_) => {
+                        return Err(format!("{path}: the entries of '{name}' are not tables"))
+                    }
+                    None => {
+                        return Err(format!(
+                            "{path}: '{name}' is a list of {len}: name an entry by its index, \
+                             0 to {}, as in {name}.0.…",
+                            len.saturating_sub(1)
+                        ))
+                    }
+                }
+            }
+            Some(_) => return Err(format!("{path}: '{name}' is not a table")),
+            None => return Err(format!("{path}: there is no '{name}' in the file")),
         };
-        key = next;
     }
     match here.get_mut(key) {
         Some(slot @ toml::Value::Float(_)) => *slot = toml::Value::Float(v),
@@ -302,6 +320,30 @@ mod tests {
             "the built-in list and BearingRig::built_in are the same file"
         );
         assert_eq!(AnyRig::Bearing(rig).kind(), RigKind::Bearing);
+    }
+
+    /// `--set` reaches an entry of a list of tables by its index, and
+    /// names the list's length when the index is missing or out of range.
+    #[test]
+    fn set_number_indexes_a_list_of_tables() {
+        let mut t: toml::Table =
+            toml::from_str("[[disturbance]]\ndown_n = 30.0\n[[disturbance]]\ndown_n = 1.0\n")
+                .unwrap();
+        set_number(&mut t, "disturbance.1.down_n", 100.0).unwrap();
+        let list = t["disturbance"].as_array().unwrap();
+        assert_eq!(list[0]["down_n"].as_float(), Some(30.0));
+        assert_eq!(list[1]["down_n"].as_float(), Some(100.0));
+        for bad in [
+            "disturbance.2.down_n",
+            "disturbance.x.down_n",
+            "disturbance.down_n",
+        ] {
+            let e = set_number(&mut t, bad, 1.0).unwrap_err();
+            assert!(
+                e.contains("'disturbance' is a list of 2") && e.contains("0 to 1"),
+                "{bad}: {e}"
+            );
+        }
     }
 
     /// Each built-in rig reports its design, named by the rig.
