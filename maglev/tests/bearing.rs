@@ -396,7 +396,9 @@ fn operating_point_is_an_equilibrium() {
 
 #[test]
 fn a_step_force_acts_where_and_when_the_rig_file_says() {
-    // The built-in rig: 100 N downward at the left end from 0.5 s.
+    // The built-in rig: its step downward at the left end from 0.5 s.
+    let f = rig().disturbance[0].down_n;
+    assert_eq!(f, 30.0);
     let mut sim = BearingSim::new(&rig());
     sim.set_spin_rad_s(0.0);
     for _ in 0..2500 {
@@ -405,12 +407,12 @@ fn a_step_force_acts_where_and_when_the_rig_file_says() {
     assert_eq!(sim.gaps(), [0.0; 4], "nothing before 0.5 s");
     let t = 2e-4;
     sim.advance([0.0; 4], t);
-    // g̈ = G f: 100 (1/m + ll²/Jy) at the left, 100 (1/m − ll lr/Jy) at
+    // g̈ = G f: f (1/m + ll²/Jy) at the left, f (1/m − ll lr/Jy) at
     // the right; g = a t²/2 (cosh correction (λt)²/12 < 0.03 %).
     let (m, jy, l) = (13.9, 0.2326, 0.13);
     let g = sim.gaps();
-    let want_l = 0.5 * 100.0 * (1.0 / m + l * l / jy) * t * t;
-    let want_r = 0.5 * 100.0 * (1.0 / m - l * l / jy) * t * t;
+    let want_l = 0.5 * f * (1.0 / m + l * l / jy) * t * t;
+    let want_r = 0.5 * f * (1.0 / m - l * l / jy) * t * t;
     assert!(rel_close(g[0], want_l, 1e-3), "{} vs {want_l}", g[0]);
     assert!(rel_close(g[1], want_r, 1e-2), "{} vs {want_r}", g[1]);
     assert_eq!([g[2], g[3]], [0.0, 0.0], "no horizontal motion at rest");

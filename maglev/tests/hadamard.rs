@@ -434,7 +434,7 @@ fn alpha_sweep_margins_rga_and_disturbance_against_k_lsdp() {
             .unwrap_or_else(|e| panic!("α {alpha}: {e}"));
         let loaded = controller_file::discrete_controller(&checked).unwrap();
         let linear = BearingRig::parse(
-            &maglev::rigs::bearing::BUILT_IN_TEXT
+            &maglev::rigs::bearing::thesis_rig_text()
                 .replace("magnets = \"nonlinear\"", "magnets = \"linearised\"")
                 .replace("clearance_m = 0.25e-3", "clearance_m = 0.54e-3"),
             "linearised",

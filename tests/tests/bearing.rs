@@ -305,14 +305,17 @@ fn hadamard_controller_runs_in_control_proc_with_less_cross_coupling_than_k_lsdp
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The built-in bearing with linearised magnets and the thesis's 0.54 mm
-/// stops, spinning at `rpm`, written into `dir`.
+/// The built-in bearing with the thesis's test (its 100 N step,
+/// linearised magnets and 0.54 mm stops), spinning at `rpm`, written into
+/// `dir`.
 fn linear_rig(dir: &std::path::Path, rpm: &str) -> std::path::PathBuf {
-    let rig_text = maglev::rigs::bearing::BUILT_IN_TEXT
+    let thesis = maglev::rigs::bearing::thesis_rig_text();
+    assert_ne!(thesis, maglev::rigs::bearing::BUILT_IN_TEXT);
+    let rig_text = thesis
         .replace("magnets = \"nonlinear\"", "magnets = \"linearised\"")
         .replace("clearance_m = 0.25e-3", "clearance_m = 0.54e-3")
         .replace("rpm = 10000.0", &format!("rpm = {rpm}"));
-    assert_ne!(rig_text, maglev::rigs::bearing::BUILT_IN_TEXT);
+    assert_ne!(rig_text, thesis);
     let rig_path = dir.join("bearing-linear.toml");
     std::fs::write(&rig_path, &rig_text).expect("rig written");
     rig_path
@@ -446,6 +449,61 @@ fn the_bearing_runs_k_lsdp_by_default_and_refuses_what_it_cannot_take() {
             says,
         );
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The built-in bearing's run with no flags demonstrates the rig: K_LSDP
+/// levitates the rotor and rides out the rig file's 30 N load at the left
+/// end (from 0.5 s) without a touch-down, back within 1 µm of centre from
+/// 2 s on: 8 s in the sim clock, and the step in lock-step. The thesis's
+/// 100 N is one `--set` away, and is more than these magnets hold.
+#[test]
+fn the_default_bearing_run_rides_out_its_load_step() {
+    let dir = scratch("bearing-step");
+    let check = |clock: &str, seconds: &str, set: &[&str]| {
+        let csv = dir.join(format!("{clock}.csv"));
+        let mut args = vec![
+            "--rig",
+            "bearing",
+            "--clock",
+            clock,
+            "--duration",
+            seconds,
+            "--record",
+            csv.to_str().expect("utf-8"),
+        ];
+        args.extend_from_slice(set);
+        maglev_tests::run_ok(&maglev_tests::unique_name("bstep"), &args);
+        maglev_tests::read_recording(&csv)
+    };
+    let rec = check("sim", "8", &[]);
+    let touchdowns = maglev_tests::column(&rec, "touchdowns");
+    assert_eq!(touchdowns.last().copied(), Some(0.0), "touched down");
+    let peak = maglev_tests::window(&rec, "g_l1_m", 0.5, 8.0)
+        .iter()
+        .fold(0.0f64, |w, g| w.max(g.abs()));
+    assert!(peak > 50e-6 && peak < 0.25e-3, "the step's peak {peak} m");
+    for axis in ["g_l1_m", "g_r1_m", "g_l3_m", "g_r3_m"] {
+        let late = maglev_tests::window(&rec, axis, 2.0, 8.0)
+            .iter()
+            .fold(0.0f64, |w, g| w.max(g.abs()));
+        assert!(late < 1e-6, "{axis} reaches {late} m after 2 s");
+    }
+    let rec = check("lockstep", "1.5", &[]);
+    let touchdowns = maglev_tests::column(&rec, "touchdowns");
+    assert_eq!(
+        touchdowns.last().copied(),
+        Some(0.0),
+        "touched down in lock-step"
+    );
+    // The thesis's step, by --set: the real magnets and the retainer
+    // bearings do not let K_LSDP carry it.
+    let rec = check("sim", "1.5", &["--set", "disturbance.0.down_n=100"]);
+    let touchdowns = maglev_tests::column(&rec, "touchdowns");
+    assert!(
+        touchdowns.last().copied().unwrap_or(0.0) > 0.0,
+        "100 N held"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -115,7 +115,7 @@ fn every_rig_in_lockstep_equals_the_in_process_reference() {
         recorded("pushpull", "0.5", &[]) == csv_of::<maglev::rigs::pushpull::PushPullRig>(&rows),
         "pushpull"
     );
-    // The bearing with K_LSDP, through the 100 N step at 0.5 s.
+    // The bearing with K_LSDP, through its load step at 0.5 s.
     let rig = maglev::rigs::bearing::BearingRig::built_in().expect("rig");
     let drive = |k: u64| Drive {
         tick: k,
@@ -380,7 +380,7 @@ fn kill_9_of_each_bearing_child_restarts_and_lifts_the_rotor_again() {
     let dir = scratch("k9b-rig");
     let rig = dir.join("bearing-10n.toml");
     let text = maglev::rigs::bearing::BUILT_IN_TEXT
-        .replace("down_n = 100.0", "down_n = 10.0")
+        .replace("down_n = 30.0", "down_n = 10.0")
         .replace("at_s = 0.5", "at_s = 0.2");
     assert_ne!(text, maglev::rigs::bearing::BUILT_IN_TEXT);
     std::fs::write(&rig, text).expect("rig file");

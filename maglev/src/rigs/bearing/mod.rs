@@ -56,6 +56,18 @@ pub const BUILT_IN_NAME: &str = "bearing";
 /// The built-in rig file (Table 3.1 with `Jy` corrected).
 pub const BUILT_IN_TEXT: &str = include_str!("../../../../rigs/bearing.toml");
 
+/// The thesis's disturbance test (Figs. 5.1-5.8): its left-end step, N,
+/// where the built-in rig has a load K_LSDP rides out.
+pub const THESIS_STEP_N: f64 = 100.0;
+
+/// The built-in rig with the thesis's step, as `supervisor run --rig
+/// bearing --set disturbance.0.down_n=100` runs it.
+pub fn thesis_rig_text() -> String {
+    let text = BUILT_IN_TEXT.replace("down_n = 30.0", &format!("down_n = {THESIS_STEP_N:.1}"));
+    debug_assert_ne!(text, BUILT_IN_TEXT, "the built-in rig's step is 30 N");
+    text
+}
+
 /// The eight coils, in the order of every `[f64; 8]` of this module: the
 /// primary magnet of each axis, then the opposite magnet of each axis.
 pub const COIL_NAMES: [&str; 8] = ["l1", "r1", "l3", "r3", "l2", "r2", "l4", "r4"];
