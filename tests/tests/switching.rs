@@ -102,28 +102,35 @@ fn the_suspension_switches_between_two_designs_bumplessly_in_real_time() {
         maglev_tests::column(&rec, "t_s"),
         maglev_tests::column(&rec, "command_v"),
     );
-    // In real time the plant may lose ticks to a stall of the host (their
-    // rows are missing): a change over k ticks is held to k ticks' worth.
+    // In real time a stall of the host may cost the plant ticks (their
+    // rows are missing) or a command its latch (its row has none): the
+    // jump is taken between the rows with commands on either side of the
+    // switch, and a change over k ticks is held to k ticks' worth.
     let period = 2e-4;
-    let ticks = |i: usize| ((t[i + 1] - t[i]) / period).round();
+    let commanded: Vec<(f64, f64)> = t
+        .iter()
+        .zip(u)
+        .filter(|(_, u)| u.is_finite())
+        .map(|(t, u)| (*t, *u))
+        .collect();
+    let ticks = |i: usize| ((commanded[i + 1].0 - commanded[i].0) / period).round();
     for (t_switch, _, what) in &events {
-        let at = t
+        let at = commanded
             .iter()
-            .position(|x| *x > t_switch - 1e-9)
-            .unwrap_or_else(|| panic!("no row from the switch on: {what}"));
+            .position(|(t, _)| *t > t_switch - 1e-9)
+            .unwrap_or_else(|| panic!("no command from the switch on: {what}"));
         assert!(at > 500, "{what}: the switch is within 0.1 s of the start");
         // The largest change of one tick over the 0.1 s before it.
         let normal = (at - 500..at - 1)
             .filter(|&i| ticks(i) == 1.0)
-            .map(|i| (u[i + 1] - u[i]).abs())
-            .filter(|d| d.is_finite())
+            .map(|i| (commanded[i + 1].1 - commanded[i].1).abs())
             .fold(0.0f64, f64::max);
         let spanned = ticks(at - 1);
         assert!(
             spanned <= 50.0,
-            "{what}: {spanned} ticks lost at the switch"
+            "{what}: {spanned} ticks without a command at the switch"
         );
-        let jump = (u[at] - u[at - 1]).abs();
+        let jump = (commanded[at].1 - commanded[at - 1].1).abs();
         assert!(
             jump <= spanned * normal,
             "{what}: the command jumps {jump} V over {spanned} tick(s) at the switch, more \
