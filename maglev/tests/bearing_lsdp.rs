@@ -157,18 +157,32 @@ fn with_the_real_magnets_k_lsdp_cannot_hold_100_n_within_the_clearance() {
     let linear = rig_with(5000.0, "linearised", PHYSICAL_CLEARANCE);
     let c = real.touchdown.clearance_m;
     for rpm in [10000.0, 20000.0] {
-        // 100 N: the left end lands on its retainer bearing and stays there.
-        let tr = run(&real, rpm, 100.0, 0.5, Timing::OneStepDelay);
-        let last = *tr.gaps.last().unwrap();
+        // 100 N: the left end is thrown from one retainer bearing to the
+        // other for as long as the load stays, over the whole 2 s window
+        // (K_LSDP has nothing for the moment the rotor lands).
+        let tr = run(&real, rpm, 100.0, 2.0, Timing::OneStepDelay);
+        let g: Vec<f64> = tr.gaps.iter().map(|g| g[0]).collect();
+        let at_stop = |k: usize| g[k].abs() >= c * (1.0 - 1e-9);
+        let late = g.len() / 2..g.len();
+        let stopped = late.clone().filter(|&k| at_stop(k)).count();
+        let landings = late
+            .clone()
+            .skip(1)
+            .filter(|&k| at_stop(k) && !at_stop(k - 1))
+            .count();
+        let both = late.clone().any(|k| g[k] >= c * (1.0 - 1e-9))
+            && late.clone().any(|k| g[k] <= -c * (1.0 - 1e-9));
         let report = format!(
-            "{rpm} rpm, 100 N, real magnets: peaks {:?} µm, after 0.5 s {:?} µm, {} touchdowns",
-            um(tr.peak_gaps()),
-            um(last),
-            tr.touchdowns
+            "{rpm} rpm, 100 N, real magnets: {} touchdowns in 2 s; in the second second \
+             {landings} landings, {:.0} % of the rows on a stop, both stops: {both}",
+            tr.touchdowns,
+            100.0 * stopped as f64 / late.len() as f64
         );
         println!("{report}");
-        assert!(tr.touchdowns > 0, "{report}");
-        assert_eq!(last[0], c, "not resting on the stop: {report}");
+        assert!(
+            landings >= 5 && both,
+            "not a cycle between the stops: {report}"
+        );
         // Even with no retainer bearing short of the pole faces it fails.
         let free = rig_with(5000.0, "nonlinear", PHYSICAL_CLEARANCE);
         let tr = run(&free, rpm, 100.0, 0.3, Timing::OneStepDelay);
