@@ -207,8 +207,8 @@ impl BearingDesign {
         spin_rpm: f64,
         mut plot: PlotInputs,
     ) -> Result<BearingDesign> {
-        let discrete =
-            maglev::rigs::bearing::design::tustin(&plot.controller, rig.control_period_s())?;
+        let discrete = controller_file::discrete_part(&file)
+            .context("the design's controller file has no 4x4 discrete part")?;
         let e = evaluate(rig, &plot.controller, &discrete, spin_rpm)?;
         merge(&mut json, e.json);
         plot.responses = e.responses;

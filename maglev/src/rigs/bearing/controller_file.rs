@@ -184,6 +184,17 @@ fn not_a_controller_file(
     generic::not_for_rig(origin, iface, "a linear controller file")
 }
 
+/// What a design's file runs (written by [`lsdp_file`] or
+/// [`hadamard_file`], so in the interface's order), as the bearing's
+/// closed-loop tools step it; `None` for a file without a discrete part.
+pub fn discrete_part(file: &ControllerFile) -> Option<DiscreteController> {
+    let Body::Linear(lin) = &file.body else {
+        return None;
+    };
+    let (a, b, c, d) = lin.discrete.as_ref()?.0.clone().into_parts();
+    DiscreteController::new(a, b, c, d).ok()
+}
+
 /// The checked controller as the bearing's closed-loop tools step it:
 /// the four gaps in, the four voltages out, in the interface's order.
 pub fn discrete_controller(k: &CheckedLinear) -> Result<DiscreteController, FileError> {
