@@ -10,7 +10,6 @@
 
 use crate::rig::RigKind;
 use crate::rigs::Rig;
-use std::fmt::Write as _;
 
 /// One channel: a topic and the columns of [`Rig::COLUMNS`] it carries
 /// (`t_s`, the first column, is in every message and named by none).
@@ -56,7 +55,7 @@ fn write_value(v: f64, out: &mut String) {
     } else if v.is_infinite() {
         out.push_str(if v > 0.0 { "\"inf\"" } else { "\"-inf\"" });
     } else {
-        let _ = write!(out, "{v}");
+        crate::record::write_number(v, out);
     }
 }
 
