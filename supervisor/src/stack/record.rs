@@ -1,6 +1,7 @@
-//! A run's recording, CSV or MCAP by the file's extension, written by the
-//! supervisor outside the real-time loops (it sees each joined row after
-//! the children have moved on); and the MCAP file's extra channels.
+//! A run's recording, CSV or MCAP by the file's extension, written by a
+//! thread of its own outside every loop (the supervisor sees each joined
+//! row after the children have moved on, and only queues it); and the MCAP
+//! file's extra channels.
 //!
 //! CSV: a header and one row per sensor tick (the rig's
 //! [`Rig::COLUMNS`]), the events beside it in `NAME.events.csv`.
@@ -27,6 +28,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 /// A recording's format, chosen by its file's extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -363,7 +365,6 @@ impl Mcap {
 }
 
 enum Sink {
-    None,
     Csv {
         out: BufWriter<File>,
         path: PathBuf,
@@ -377,89 +378,67 @@ enum Sink {
     Mcap(Box<Mcap>),
 }
 
-/// Something that sees every recorded row as it is recorded (outside the
-/// real-time loops, as the recorder is): `supervisor soak`'s judge.
-pub type RowObserver<'a> = &'a mut dyn FnMut(&Row);
+/// What the loop hands the writer, in the order it is to be written.
+enum Item {
+    Row(Row),
+    Event(EventRecord),
+    Latency {
+        t_s: f64,
+        briefs: [LatencyBrief; 5],
+        sequence: u64,
+    },
+    /// A `/latency` message as a remote stack sent it.
+    LatencyMessage(Vec<u8>),
+}
 
-/// Records a run's rows, events and latency, to CSV or MCAP or nowhere;
-/// counts the rows and keeps each column's peak either way.
-pub struct Recorder<'o> {
+/// How many items the loop may be ahead of the writer: 3.3 s of rows at
+/// 5 kHz (2.5 MB), so that a disk that stalls for seconds loses nothing.
+pub const QUEUE_ROWS: usize = 1 << 14;
+
+/// The writer's nap when the queue is empty: the loop fills at most 0.3 %
+/// of [`QUEUE_ROWS`] meanwhile (the sim clock's 400 rows per ms).
+const WRITER_NAP: Duration = Duration::from_micros(500);
+
+/// The writer's side: formats and writes what the queue brings, on its
+/// own thread.
+struct Writer {
     sink: Sink,
     line: String,
-    pub rows: u64,
-    peaks: [f64; MAX_COLUMNS],
-    pub observe: Option<RowObserver<'o>>,
-    /// How many events were recorded.
+    /// Rows written (or refused by a failed file).
+    rows: u64,
+    /// Events written.
     events: u32,
-    /// How many of the watch's events have been taken.
-    taken: usize,
-    /// How many `/latency` messages [`Recorder::latency_message`] wrote.
+    /// `/latency` messages of [`Item::LatencyMessage`] written.
     latency_seen: u64,
 }
 
-impl<'o> Recorder<'o> {
-    /// A recorder of rig `R` to `path` (by its extension), or to nowhere.
-    pub fn create<R: Rig>(path: Option<&Path>, info: &RunInfo) -> anyhow::Result<Recorder<'o>> {
-        Recorder::create_for(path, &Presentation::of::<R>(), info)
-    }
-
-    /// [`Recorder::create`] for a rig known by its columns and channels
-    /// (a remote stack's telemetry names only its kind).
-    pub fn create_for(
-        path: Option<&Path>,
-        rig: &Presentation,
-        info: &RunInfo,
-    ) -> anyhow::Result<Recorder<'o>> {
-        let sink = match path {
-            None => Sink::None,
-            Some(p) => match Format::of(p)? {
-                Format::Csv => {
-                    let mut out =
-                        BufWriter::new(File::create(p).with_context(|| {
-                            format!("cannot create the recording {}", p.display())
-                        })?);
-                    out.write_all(header(rig.columns).as_bytes())?;
-                    let events_path = events_path(p);
-                    let mut events = File::create(&events_path).with_context(|| {
-                        format!("cannot create the events file {}", events_path.display())
-                    })?;
-                    events.write_all(EVENTS_HEADER.as_bytes())?;
-                    Sink::Csv {
-                        out,
-                        path: p.to_path_buf(),
-                        events,
-                        events_path,
-                        failed: None,
-                    }
+impl Writer {
+    fn write(&mut self, item: Item) {
+        match item {
+            Item::Row(r) => self.row(&r),
+            Item::Event(e) => self.event(e),
+            Item::Latency {
+                t_s,
+                briefs,
+                sequence,
+            } => {
+                if let Sink::Mcap(m) = &mut self.sink {
+                    m.write(
+                        m.latency_id,
+                        sequence as u32,
+                        t_s,
+                        latency_message(t_s, &briefs).as_bytes(),
+                    );
                 }
-                Format::Mcap => Sink::Mcap(Box::new(Mcap::create(p, rig, info)?)),
-            },
-        };
-        Ok(Recorder {
-            sink,
-            line: String::new(),
-            rows: 0,
-            peaks: [0.0; MAX_COLUMNS],
-            observe: None,
-            events: 0,
-            taken: 0,
-            latency_seen: 0,
-        })
+            }
+            Item::LatencyMessage(message) => self.latency_message(&message),
+        }
     }
 
-    pub fn row(&mut self, r: &Row) {
+    fn row(&mut self, r: &Row) {
         let sequence = self.rows as u32;
         self.rows += 1;
-        if let Some(f) = &mut self.observe {
-            f(r);
-        }
-        for (p, v) in self.peaks.iter_mut().zip(r.values()) {
-            if v.is_finite() {
-                *p = p.max(v.abs());
-            }
-        }
         match &mut self.sink {
-            Sink::None => {}
             Sink::Csv { out, failed, .. } => {
                 if failed.is_none() {
                     self.line.clear();
@@ -475,10 +454,8 @@ impl<'o> Recorder<'o> {
         }
     }
 
-    /// Records one event.
-    pub fn event(&mut self, e: EventRecord) {
+    fn event(&mut self, e: EventRecord) {
         match &mut self.sink {
-            Sink::None => {}
             // Events are rare (faults, restarts): each reaches the file
             // at once, with the rows before it.
             Sink::Csv {
@@ -501,31 +478,8 @@ impl<'o> Recorder<'o> {
         self.events += 1;
     }
 
-    /// Records the watch's events not recorded yet (`events` only grows).
-    pub fn events(&mut self, events: &[Event]) {
-        for e in events.get(self.taken..).unwrap_or(&[]) {
-            self.event(e.into());
-        }
-        self.taken = self.taken.max(events.len());
-    }
-
-    /// Records the telemetry's latency statistics at run time `t_s` (MCAP
-    /// only: the CSV has no place for them).
-    pub fn latency(&mut self, t_s: f64, briefs: &[LatencyBrief; 5], sequence: u64) {
-        if let Sink::Mcap(m) = &mut self.sink {
-            m.write(
-                m.latency_id,
-                sequence as u32,
-                t_s,
-                latency_message(t_s, briefs).as_bytes(),
-            );
-        }
-    }
-
-    /// Records a `/latency` message as it came (MCAP only), at its own
-    /// `t_s`: a remote stack's, which `record --connect` receives encoded.
     /// A message without a number `t_s` is left out.
-    pub fn latency_message(&mut self, message: &[u8]) {
+    fn latency_message(&mut self, message: &[u8]) {
         let Sink::Mcap(m) = &mut self.sink else {
             return;
         };
@@ -539,17 +493,25 @@ impl<'o> Recorder<'o> {
         }
     }
 
-    /// Each column's peak |value| with its name (`t_s` left out).
-    pub fn named_peaks<R: Rig>(&self) -> Vec<(&'static str, f64)> {
-        R::COLUMNS.iter().copied().zip(self.peaks).skip(1).collect()
+    /// Writes what comes until the loop's side is gone, then ends the file.
+    fn run(mut self, mut queue: rtrb::Consumer<Item>) -> anyhow::Result<()> {
+        loop {
+            match queue.pop() {
+                Ok(item) => self.write(item),
+                Err(_) if queue.is_abandoned() => {
+                    // The producer pushed its last item before it went.
+                    while let Ok(item) = queue.pop() {
+                        self.write(item);
+                    }
+                    return self.finish();
+                }
+                Err(_) => std::thread::sleep(WRITER_NAP),
+            }
+        }
     }
 
-    /// Ends the recording: the CSV and its events file flushed and synced
-    /// to disk, the MCAP file's summary written. A write that failed on
-    /// the way is the error, saying how many rows the file holds.
-    pub fn finish(&mut self) -> anyhow::Result<()> {
+    fn finish(&mut self) -> anyhow::Result<()> {
         match &mut self.sink {
-            Sink::None => Ok(()),
             Sink::Csv {
                 out,
                 path,
@@ -583,9 +545,441 @@ impl<'o> Recorder<'o> {
     }
 }
 
+/// How the caller's rows reach the file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Delivery {
+    /// Written by the caller's thread as they come: `--clock sim`, whose
+    /// two threads already keep both cores busy (a writer thread there
+    /// only takes turns with them: 2.6× the unrecorded run, against 1.3×
+    /// inline), and recordings made after the fact.
+    Inline,
+    /// Queued for the writer thread; the caller waits for room when it is
+    /// [`QUEUE_ROWS`] behind: lock-step, which must record every row and
+    /// leaves a core idle between hand-overs.
+    Wait,
+    /// Queued, and dropped when there is no room: a real-time loop never
+    /// waits, and the recording's end reports how many rows it lacks.
+    Drop,
+}
+
+/// Where a [`Recorder`]'s items go.
+enum Route {
+    None,
+    Inline(Box<Writer>),
+    Queue {
+        producer: rtrb::Producer<Item>,
+        thread: std::thread::JoinHandle<anyhow::Result<()>>,
+    },
+}
+
+/// Something that sees every recorded row as it is recorded (outside the
+/// real-time loops, as the recorder is): `supervisor soak`'s judge.
+pub type RowObserver<'a> = &'a mut dyn FnMut(&Row);
+
+/// Records a run's rows, events and latency, to CSV or MCAP or nowhere;
+/// counts the rows and keeps each column's peak either way.
+///
+/// Queued ([`Delivery`]), the caller's loop only copies each row into a
+/// bounded queue ([`QUEUE_ROWS`]); a thread of the recorder's own formats,
+/// compresses and writes it, so that neither the encoding nor a slow disk
+/// sits in the loop. The thread is started by `create`, before the caller
+/// takes a real-time policy or a CPU, so it has neither.
+pub struct Recorder<'o> {
+    /// [`Route::None`] without a file, and once finished.
+    route: Route,
+    path: Option<PathBuf>,
+    delivery: Delivery,
+    /// Rows handed to the recorder.
+    pub rows: u64,
+    /// Rows the queue had no room for ([`Delivery::Drop`]).
+    dropped: u64,
+    /// Events the queue had no room for, queued again before the next
+    /// row: an event is never dropped.
+    overflow: Vec<EventRecord>,
+    peaks: [f64; MAX_COLUMNS],
+    pub observe: Option<RowObserver<'o>>,
+    /// How many of the watch's events have been taken.
+    taken: usize,
+}
+
+impl<'o> Recorder<'o> {
+    /// A recorder of rig `R` to `path` (by its extension), or to nowhere.
+    pub fn create<R: Rig>(
+        path: Option<&Path>,
+        info: &RunInfo,
+        delivery: Delivery,
+    ) -> anyhow::Result<Recorder<'o>> {
+        Recorder::create_for(path, &Presentation::of::<R>(), info, delivery)
+    }
+
+    /// [`Recorder::create`] for a rig known by its columns and channels
+    /// (a remote stack's telemetry names only its kind).
+    pub fn create_for(
+        path: Option<&Path>,
+        rig: &Presentation,
+        info: &RunInfo,
+        delivery: Delivery,
+    ) -> anyhow::Result<Recorder<'o>> {
+        let sink = match path {
+            None => None,
+            Some(p) => Some(match Format::of(p)? {
+                Format::Csv => {
+                    let mut out =
+                        BufWriter::new(File::create(p).with_context(|| {
+                            format!("cannot create the recording {}", p.display())
+                        })?);
+                    out.write_all(header(rig.columns).as_bytes())?;
+                    let events_path = events_path(p);
+                    let mut events = File::create(&events_path).with_context(|| {
+                        format!("cannot create the events file {}", events_path.display())
+                    })?;
+                    events.write_all(EVENTS_HEADER.as_bytes())?;
+                    Sink::Csv {
+                        out,
+                        path: p.to_path_buf(),
+                        events,
+                        events_path,
+                        failed: None,
+                    }
+                }
+                Format::Mcap => Sink::Mcap(Box::new(Mcap::create(p, rig, info)?)),
+            }),
+        };
+        let writer = sink.map(|sink| Writer {
+            sink,
+            line: String::new(),
+            rows: 0,
+            events: 0,
+            latency_seen: 0,
+        });
+        let route = match (writer, delivery) {
+            (None, _) => Route::None,
+            (Some(w), Delivery::Inline) => Route::Inline(Box::new(w)),
+            (Some(w), Delivery::Wait | Delivery::Drop) => {
+                let (producer, consumer) = rtrb::RingBuffer::new(QUEUE_ROWS);
+                let thread = std::thread::Builder::new()
+                    .name("recorder".into())
+                    .spawn(move || w.run(consumer))
+                    .context("cannot start the recording's writer thread")?;
+                Route::Queue { producer, thread }
+            }
+        };
+        Ok(Recorder {
+            route,
+            path: path.map(Path::to_path_buf),
+            delivery,
+            rows: 0,
+            dropped: 0,
+            overflow: Vec::new(),
+            peaks: [0.0; MAX_COLUMNS],
+            observe: None,
+            taken: 0,
+        })
+    }
+
+    /// The writer thread, when rows are queued for one.
+    pub fn writer_thread(&self) -> Option<libc::pthread_t> {
+        use std::os::unix::thread::JoinHandleExt;
+        match &self.route {
+            Route::Queue { thread, .. } => Some(thread.as_pthread_t()),
+            Route::None | Route::Inline(_) => None,
+        }
+    }
+
+    /// Hands `item` to the writer; `false` if it was dropped.
+    fn push(&mut self, mut item: Item) -> bool {
+        let producer = match &mut self.route {
+            Route::None => return true,
+            Route::Inline(w) => {
+                w.write(item);
+                return true;
+            }
+            Route::Queue { producer, .. } => producer,
+        };
+        loop {
+            match producer.push(item) {
+                Ok(()) => return true,
+                // The writer is gone (it panicked): `finish` says so.
+                Err(_) if producer.is_abandoned() => return false,
+                Err(rtrb::PushError::Full(back)) => match self.delivery {
+                    Delivery::Drop => return false,
+                    Delivery::Inline | Delivery::Wait => {
+                        item = back;
+                        std::thread::sleep(WRITER_NAP);
+                    }
+                },
+            }
+        }
+    }
+
+    pub fn row(&mut self, r: &Row) {
+        self.rows += 1;
+        if let Some(f) = &mut self.observe {
+            f(r);
+        }
+        for (p, v) in self.peaks.iter_mut().zip(r.values()) {
+            if v.is_finite() {
+                *p = p.max(v.abs());
+            }
+        }
+        if !self.overflow.is_empty() {
+            self.push_overflow();
+        }
+        if !self.push(Item::Row(*r)) {
+            self.dropped += 1;
+        }
+    }
+
+    /// Queues the events that found no room, as far as there is room now.
+    fn push_overflow(&mut self) {
+        let waiting = std::mem::take(&mut self.overflow);
+        let mut waiting = waiting.into_iter();
+        for e in waiting.by_ref() {
+            if let Err(e) = self.try_push_event(e) {
+                self.overflow.push(e);
+                break;
+            }
+        }
+        self.overflow.extend(waiting);
+    }
+
+    /// Queues `e`, or hands it back when the queue is full.
+    fn try_push_event(&mut self, e: EventRecord) -> Result<(), EventRecord> {
+        match &mut self.route {
+            Route::Queue { producer, .. } if self.delivery == Delivery::Drop => {
+                match producer.push(Item::Event(e)) {
+                    Ok(()) => Ok(()),
+                    Err(_) if producer.is_abandoned() => Ok(()),
+                    Err(rtrb::PushError::Full(Item::Event(e))) => Err(e),
+                    Err(rtrb::PushError::Full(_)) => Ok(()),
+                }
+            }
+            _ => {
+                self.push(Item::Event(e));
+                Ok(())
+            }
+        }
+    }
+
+    /// Records one event. A real-time loop that finds the queue full keeps
+    /// it until there is room: events are few and each one counts.
+    pub fn event(&mut self, e: EventRecord) {
+        if !self.overflow.is_empty() {
+            self.push_overflow();
+        }
+        if self.overflow.is_empty() {
+            if let Err(e) = self.try_push_event(e) {
+                self.overflow.push(e);
+            }
+        } else {
+            self.overflow.push(e);
+        }
+    }
+
+    /// Records the watch's events not recorded yet (`events` only grows).
+    pub fn events(&mut self, events: &[Event]) {
+        for e in events.get(self.taken..).unwrap_or(&[]) {
+            self.event(e.into());
+        }
+        self.taken = self.taken.max(events.len());
+    }
+
+    /// Records the telemetry's latency statistics at run time `t_s` (MCAP
+    /// only: the CSV has no place for them).
+    pub fn latency(&mut self, t_s: f64, briefs: &[LatencyBrief; 5], sequence: u64) {
+        self.push(Item::Latency {
+            t_s,
+            briefs: *briefs,
+            sequence,
+        });
+    }
+
+    /// Records a `/latency` message as it came (MCAP only), at its own
+    /// `t_s`: a remote stack's, which `record --connect` receives encoded.
+    /// A message without a number `t_s` is left out.
+    pub fn latency_message(&mut self, message: &[u8]) {
+        self.push(Item::LatencyMessage(message.to_vec()));
+    }
+
+    /// Each column's peak |value| with its name (`t_s` left out).
+    pub fn named_peaks<R: Rig>(&self) -> Vec<(&'static str, f64)> {
+        R::COLUMNS.iter().copied().zip(self.peaks).skip(1).collect()
+    }
+
+    /// Ends the recording once the writer has written everything queued:
+    /// the CSV and its events file flushed and synced to disk, the MCAP
+    /// file's summary written. A write that failed on the way, or rows the
+    /// queue had no room for, are the error, saying what the file holds.
+    pub fn finish(&mut self) -> anyhow::Result<()> {
+        // Off the loop now: the events still waiting may wait for room.
+        self.delivery = Delivery::Wait;
+        for e in std::mem::take(&mut self.overflow) {
+            self.push(Item::Event(e));
+        }
+        let written = match std::mem::replace(&mut self.route, Route::None) {
+            Route::None => return Ok(()),
+            Route::Inline(mut w) => Ok(w.finish()),
+            // Dropping the producer tells the writer that nothing follows.
+            Route::Queue { producer, thread } => {
+                drop(producer);
+                thread.join()
+            }
+        };
+        let path = self.path.as_deref().unwrap_or(Path::new("")).display();
+        match written {
+            Ok(Ok(())) if self.dropped == 0 => Ok(()),
+            Ok(Ok(())) => Err(crate::exit::Exit::Failed.error(format!(
+                "the recording {path} lacks {} of {} rows: its writer fell more than \
+                 {QUEUE_ROWS} rows behind the loop (a disk that stalled for seconds, or a \
+                 host without a spare core); record to a faster disk or give the run \
+                 fewer neighbours",
+                self.dropped, self.rows
+            ))),
+            Ok(Err(e)) => Err(e),
+            Err(_) => Err(crate::exit::Exit::Failed.error(format!(
+                "the recording {path} is incomplete: its writer thread panicked (a bug; \
+                 please report it with the run's command)"
+            ))),
+        }
+    }
+}
+
+impl Drop for Recorder<'_> {
+    /// A recorder dropped unfinished (an error ended the run) still ends
+    /// its file, so that what was recorded stays readable.
+    fn drop(&mut self) {
+        let _ = self.finish();
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use maglev::rigs::suspension::SuspensionRig;
+
+    fn scratch(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("maglev-record-{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir.join("run.csv")
+    }
+
+    fn row(k: u64) -> Row {
+        let mut values = [f64::NAN; MAX_COLUMNS];
+        values[0] = k as f64 * 2e-4;
+        values[1] = k as f64;
+        Row {
+            seq: k,
+            values,
+            len: SuspensionRig::COLUMNS.len(),
+        }
+    }
+
+    /// The `t_s` and second column of each data line of a CSV.
+    fn lines(path: &Path) -> Vec<(f64, f64)> {
+        std::fs::read_to_string(path)
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let mut v = l.split(',').map(|x| x.parse::<f64>().unwrap());
+                (v.next().unwrap(), v.next().unwrap())
+            })
+            .collect()
+    }
+
+    /// A queued recorder whose writer starts only when told: the queue
+    /// fills as it would behind a stalled disk.
+    fn stalled(
+        path: &Path,
+        delivery: Delivery,
+    ) -> (Recorder<'static>, std::sync::mpsc::Sender<()>) {
+        let info = RunInfo::default();
+        let mut r = Recorder::create::<SuspensionRig>(Some(path), &info, Delivery::Inline).unwrap();
+        let Route::Inline(w) = std::mem::replace(&mut r.route, Route::None) else {
+            panic!("an inline recorder has its writer");
+        };
+        let (producer, consumer) = rtrb::RingBuffer::new(QUEUE_ROWS);
+        let (go, wait) = std::sync::mpsc::channel::<()>();
+        let thread = std::thread::spawn(move || {
+            let _ = wait.recv();
+            w.run(consumer)
+        });
+        r.route = Route::Queue { producer, thread };
+        r.delivery = delivery;
+        (r, go)
+    }
+
+    #[test]
+    fn a_queued_recording_keeps_every_row_and_event_in_order() {
+        let path = scratch("wait");
+        let info = RunInfo::default();
+        let mut r = Recorder::create::<SuspensionRig>(Some(&path), &info, Delivery::Wait).unwrap();
+        let n = 3 * QUEUE_ROWS as u64;
+        for k in 0..n {
+            r.row(&row(k));
+            if k == n / 2 {
+                r.event(EventRecord {
+                    t_s: k as f64 * 2e-4,
+                    kind: "exited".into(),
+                    child: "plant-proc".into(),
+                    text: "half way".into(),
+                });
+            }
+        }
+        r.finish().unwrap();
+        let got = lines(&path);
+        assert_eq!(got.len() as u64, n);
+        assert!(got.iter().enumerate().all(|(k, (_, v))| *v == k as f64));
+        let events = std::fs::read_to_string(events_path(&path)).unwrap();
+        assert!(events.ends_with("plant-proc,\"half way\"\n"), "{events}");
+        let _ = std::fs::remove_dir_all(path.parent().unwrap());
+    }
+
+    #[test]
+    fn a_stalled_writer_holds_up_a_waiting_loop_and_loses_nothing() {
+        let path = scratch("stall-wait");
+        let (mut r, go) = stalled(&path, Delivery::Wait);
+        for k in 0..QUEUE_ROWS as u64 {
+            r.row(&row(k));
+        }
+        // The queue is full: the next row waits until the writer starts.
+        let release = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(50));
+            let _ = go.send(());
+        });
+        r.row(&row(QUEUE_ROWS as u64));
+        r.finish().unwrap();
+        release.join().unwrap();
+        assert_eq!(lines(&path).len(), QUEUE_ROWS + 1);
+        let _ = std::fs::remove_dir_all(path.parent().unwrap());
+    }
+
+    #[test]
+    fn a_real_time_loop_drops_what_the_queue_cannot_hold_and_the_end_says_so() {
+        let path = scratch("stall-drop");
+        let (mut r, go) = stalled(&path, Delivery::Drop);
+        for k in 0..QUEUE_ROWS as u64 + 25 {
+            r.row(&row(k));
+        }
+        // The queue is full, yet an event is kept for later.
+        r.event(EventRecord {
+            t_s: 3.0,
+            kind: "stalled".into(),
+            child: "sensor-proc".into(),
+            text: "kept".into(),
+        });
+        go.send(()).unwrap();
+        let e = r.finish().unwrap_err().to_string();
+        assert!(e.contains("lacks 25 of 16409 rows"), "{e}");
+        assert_eq!(r.rows, QUEUE_ROWS as u64 + 25);
+        // What fitted is there, in order.
+        let got = lines(&path);
+        assert_eq!(got.len(), QUEUE_ROWS);
+        assert!(got.iter().enumerate().all(|(k, (_, v))| *v == k as f64));
+        let events = std::fs::read_to_string(events_path(&path)).unwrap();
+        assert!(events.ends_with("sensor-proc,\"kept\"\n"), "{events}");
+        let _ = std::fs::remove_dir_all(path.parent().unwrap());
+    }
 
     #[test]
     fn the_extension_chooses_the_format() {

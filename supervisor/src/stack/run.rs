@@ -10,7 +10,7 @@ use crate::placement::{
     allowed_cpus, check_cores, lockstep_placement, placement, PinnedThread, Placement,
 };
 pub use crate::record::{events_path, RowObserver};
-use crate::record::{Recorder, RunInfo};
+use crate::record::{Delivery, Recorder, RunInfo};
 use crate::stack::switching::Running;
 use crate::watch::{Action, Watch};
 use anyhow::{bail, Context};
@@ -851,7 +851,11 @@ fn run_sim<R: Rig>(
     plan: &RunPlan<R>,
     observe: Option<RowObserver<'_>>,
 ) -> anyhow::Result<RunSummary> {
-    let mut recorder = Recorder::create::<R>(plan.args.record.as_deref(), &run_info(plan))?;
+    let mut recorder = Recorder::create::<R>(
+        plan.args.record.as_deref(),
+        &run_info(plan),
+        Delivery::Inline,
+    )?;
     recorder.observe = observe;
     let started = Instant::now();
     let mut row = Row {
@@ -887,7 +891,12 @@ fn run_inner<R: Rig>(
     child_clock: ClockMode,
     observe: Option<RowObserver<'_>>,
 ) -> anyhow::Result<RunSummary> {
-    let mut recorder = Recorder::create::<R>(plan.args.record.as_deref(), &run_info(plan))?;
+    let delivery = match child_clock {
+        ClockMode::Realtime => Delivery::Drop,
+        ClockMode::Lockstep => Delivery::Wait,
+    };
+    let mut recorder =
+        Recorder::create::<R>(plan.args.record.as_deref(), &run_info(plan), delivery)?;
     recorder.observe = observe;
     let node = BusNode::new(&plan.stack, "supervisor")?;
     let drives = maglev_runtime::chain_publisher(&node, DRIVE, child_clock)?;

@@ -144,7 +144,7 @@ pub fn record(
     rows: &[TraceRow],
     report: &Report,
 ) -> anyhow::Result<()> {
-    use crate::record::{EventRecord, Recorder, RunInfo};
+    use crate::record::{Delivery, EventRecord, Recorder, RunInfo};
     use maglev::rigs::Rig;
     use maglev_bus::join::{Row, MAX_COLUMNS};
     let clock = match opts.clock {
@@ -157,7 +157,7 @@ pub fn record(
     if opts.clock == Clock::Realtime {
         info.set("stack", &opts.name);
     }
-    let mut recorder = Recorder::create::<PushPullRig>(Some(path), &info)?;
+    let mut recorder = Recorder::create::<PushPullRig>(Some(path), &info, Delivery::Inline)?;
     let col = |name: &str| PushPullRig::COLUMNS.iter().position(|c| *c == name);
     let cols = [
         col("t_s"),

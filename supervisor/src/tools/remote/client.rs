@@ -497,7 +497,12 @@ fn start_recorder(out: &Path, first: &Telemetry) -> anyhow::Result<Recorder<'sta
         .set("kind", kind.as_str())
         .set("clock", "remote")
         .set("version", env!("CARGO_PKG_VERSION"));
-    Recorder::create_for(Some(out), &Presentation::for_kind(kind), &info)
+    Recorder::create_for(
+        Some(out),
+        &Presentation::for_kind(kind),
+        &info,
+        crate::record::Delivery::Wait,
+    )
 }
 
 #[cfg(test)]
