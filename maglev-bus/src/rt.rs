@@ -120,6 +120,12 @@ fn check_cpu(cpu: usize) -> Result<(), BusError> {
 
 /// Switches the calling thread to SCHED_FIFO at `prio` (1..=99 on Linux).
 pub fn set_fifo_priority(prio: i32) -> Result<(), BusError> {
+    set_fifo_priority_of(thread_native_id(), prio)
+}
+
+/// Switches thread `thread` of this process (a `pthread_t`, as
+/// `JoinHandleExt::as_pthread_t` gives it) to SCHED_FIFO at `prio`.
+pub fn set_fifo_priority_of(thread: libc::pthread_t, prio: i32) -> Result<(), BusError> {
     check_fifo_priority(prio)?;
     // For a real-time policy thread-priority passes a `Crossplatform` value
     // through unchanged as sched_priority (`ThreadPriority::to_posix` only
@@ -137,14 +143,9 @@ pub fn set_fifo_priority(prio: i32) -> Result<(), BusError> {
                 ThreadPriorityValue::MAX
             ))
         })?;
-    // pthread_setschedparam(pthread_self(), SCHED_FIFO, ..): the calling
-    // thread only, as sched_setscheduler(0, ..) did.
-    set_thread_priority_and_policy(
-        thread_native_id(),
-        ThreadPriority::Crossplatform(value),
-        FIFO,
-    )
-    .map_err(|e| fifo_error(prio, e))
+    // pthread_setschedparam(thread, SCHED_FIFO, ..): that thread only.
+    set_thread_priority_and_policy(thread, ThreadPriority::Crossplatform(value), FIFO)
+        .map_err(|e| fifo_error(prio, e))
 }
 
 /// Pins the calling thread to CPU `cpu`.

@@ -87,8 +87,12 @@ pub fn report_frozen(process: &str, frozen_ticks: u64, period_ns: u64) {
 /// fail the start, before the supervisor starts the run.
 pub fn start(args: &ChildArgs, process: &str) -> anyhow::Result<Started> {
     let outcome = maglev_bus::rt::apply_rt_outcome(args.rt, args.priority, args.cpu)?;
-    for w in &outcome.warnings {
-        eprintln!("{process}: {w}");
+    // In lock-step a refusal only makes the run slower beside other load
+    // (the supervisor says so with -v); in real time it costs deadlines.
+    if args.clock == ClockMode::Realtime {
+        for w in &outcome.warnings {
+            eprintln!("{process}: {w}");
+        }
     }
     let epoch_ns = ready_and_wait_for_start()?;
     Ok(Started {

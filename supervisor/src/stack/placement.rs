@@ -36,23 +36,40 @@ pub fn placement(cores: &[usize], priority: Option<i32>) -> Placement {
     }
 }
 
+/// The SCHED_FIFO priority of a lock-step run's processes and its
+/// recorder's writer, where the system permits it: the lowest, below every
+/// real-time loop. Lock-step has no deadlines, but each tick passes between
+/// four processes several times, each by a yield to the process that waits:
+/// at SCHED_OTHER beside CPU hogs every yield hands the core to a hog for
+/// its time slice (2 s of the suspension took 35 s beside `stress-ng --cpu
+/// 2`, 0.7 s idle); at SCHED_FIFO a yield passes only to the stack's own
+/// processes. The polls nap once a partner has been silent for 2 ms, so a
+/// stopped stack does not hold a core.
+pub const LOCKSTEP_PRIORITY: i32 = 1;
+
 /// Where a lock-step run's processes go on the `allowed` cores: the three
 /// children together on the first, where each tick passes from one to the
 /// next by a yield on the same core, and the supervisor (the recorder,
 /// the heaviest of the four) alone on the second, where its polling
-/// takes nothing from them. No priorities: lock-step has no deadlines.
-/// On one core, nothing is placed. The measurement behind it is in
-/// docs/timing.md.
+/// takes nothing from them; all at [`LOCKSTEP_PRIORITY`]. On one core,
+/// only the priority. The measurement behind it is in docs/timing.md.
 pub fn lockstep_placement(allowed: &[usize]) -> (Placement, Option<usize>) {
+    let priority = Some(LOCKSTEP_PRIORITY);
     match allowed {
         [children, supervisor, ..] => (
             Placement {
-                priority: None,
+                priority,
                 cpus: [Some(*children); 3],
             },
             Some(*supervisor),
         ),
-        _ => (Placement::default(), None),
+        _ => (
+            Placement {
+                priority,
+                cpus: [None; 3],
+            },
+            None,
+        ),
     }
 }
 

@@ -886,6 +886,30 @@ fn run_sim<R: Rig>(
     })
 }
 
+/// The supervisor's thread and its recorder's writer at
+/// [`LOCKSTEP_PRIORITY`], as the children are (the policy of `_sched`'s
+/// saving comes back after the run). A refusal only makes lock-step slower
+/// beside other load: it is said at debug level, unless `--rt strict`.
+fn lockstep_priority(rt: RtMode, recorder: &Recorder<'_>) -> anyhow::Result<()> {
+    use crate::placement::LOCKSTEP_PRIORITY;
+    let set = maglev_bus::rt::set_fifo_priority(LOCKSTEP_PRIORITY).and_then(|()| {
+        match recorder.writer_thread() {
+            Some(t) => maglev_bus::rt::set_fifo_priority_of(t, LOCKSTEP_PRIORITY),
+            None => Ok(()),
+        }
+    });
+    match set {
+        Ok(()) => Ok(()),
+        Err(e) if rt == RtMode::Strict => {
+            Err(e).context("while starting the stack: the supervisor's lock-step priority")
+        }
+        Err(e) => {
+            tracing::debug!("lock-step at the default policy: {e}");
+            Ok(())
+        }
+    }
+}
+
 fn run_inner<R: Rig>(
     plan: &RunPlan<R>,
     child_clock: ClockMode,
@@ -1011,6 +1035,9 @@ fn run_inner<R: Rig>(
         (ClockMode::Lockstep, Some(cpu)) => PinnedThread::pin(cpu),
         _ => None,
     };
+    if child_clock == ClockMode::Lockstep && plan.args.rt != RtMode::Off {
+        lockstep_priority(plan.args.rt, &recorder)?;
+    }
     let stats_rx = [
         node.subscriber(PLANT_STATS, 4)?,
         node.subscriber(SENSOR_STATS, 4)?,
