@@ -392,11 +392,13 @@ enum Item {
 }
 
 /// How many items the loop may be ahead of the writer: 3.3 s of rows at
-/// 5 kHz (2.5 MB), so that a disk that stalls for seconds loses nothing.
+/// 5 kHz (under 3 MiB), so that a disk that stalls for seconds loses
+/// nothing.
 pub const QUEUE_ROWS: usize = 1 << 14;
 
-/// The writer's nap when the queue is empty: the loop fills at most 0.3 %
-/// of [`QUEUE_ROWS`] meanwhile (the sim clock's 400 rows per ms).
+/// The writer's nap when the queue is empty: lock-step, the fastest
+/// queued clock at about 30 rows per ms, fills 0.1 % of [`QUEUE_ROWS`]
+/// meanwhile.
 const WRITER_NAP: Duration = Duration::from_micros(500);
 
 /// The writer's side: formats and writes what the queue brings, on its
@@ -550,8 +552,8 @@ impl Writer {
 pub enum Delivery {
     /// Written by the caller's thread as they come: `--clock sim`, whose
     /// two threads already keep both cores busy (a writer thread there
-    /// only takes turns with them: 2.6× the unrecorded run, against 1.3×
-    /// inline), and recordings made after the fact.
+    /// only takes turns with them: 2.6× the unrecorded run with a CSV,
+    /// against 1.6× inline), and recordings made after the fact.
     Inline,
     /// Queued for the writer thread; the caller waits for room when it is
     /// [`QUEUE_ROWS`] behind: lock-step, which must record every row and
@@ -907,6 +909,12 @@ mod tests {
         r.route = Route::Queue { producer, thread };
         r.delivery = delivery;
         (r, go)
+    }
+
+    #[test]
+    fn the_queue_holds_its_rows_in_under_3_mib() {
+        assert!(std::mem::size_of::<Item>() * QUEUE_ROWS <= 3 << 20);
+        assert!(QUEUE_ROWS as f64 * 2e-4 >= 3.2, "3.3 s at 5 kHz");
     }
 
     #[test]
