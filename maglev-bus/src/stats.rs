@@ -63,6 +63,9 @@ impl Default for LatencyHistogram {
 pub struct Summary {
     pub count: u64,
     pub min_us: f64,
+    /// The samples' mean, as cyclictest's `Avg` (for a cyclictest
+    /// baseline, its whole-µs averages weighted by their counts).
+    pub mean_us: f64,
     pub p50_us: f64,
     pub p99_us: f64,
     pub p999_us: f64,
@@ -170,6 +173,11 @@ impl LatencyHistogram {
             } else {
                 self.min_ns as f64 / 1000.0
             },
+            mean_us: if empty {
+                f64::NAN
+            } else {
+                self.sum_ns as f64 / self.count as f64 / 1000.0
+            },
             p50_us: self.quantile_us(0.5),
             p99_us: self.quantile_us(0.99),
             p999_us: self.quantile_us(0.999),
@@ -198,6 +206,7 @@ mod tests {
         let s = h.summary();
         assert_eq!(s.count, 1000);
         assert_eq!(s.min_us, 0.5);
+        assert_eq!(s.mean_us, 500.0);
         assert_eq!(s.max_us, 999.5);
         assert_eq!(s.p50_us, 500.0);
         assert_eq!(s.p99_us, 990.0);
@@ -223,6 +232,9 @@ mod tests {
         assert_eq!(b.summary().min_us, 10.0);
         assert_eq!(b.misses, 2);
         assert!(LatencyHistogram::new().summary().p50_us.is_nan());
+        assert!(LatencyHistogram::new().summary().mean_us.is_nan());
+        // The merged mean is over all four samples: (10 + 50 + 250 + 30000) / 4 µs.
+        assert_eq!(b.summary().mean_us, 30_310.0 / 4.0);
         assert_eq!(b.tail.iter().sum::<u32>(), 1);
     }
 

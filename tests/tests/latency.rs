@@ -80,7 +80,8 @@ fn report_json_histogram_and_plot() {
     ];
     for s in stats {
         for key in [
-            "count", "min_us", "p50_us", "p99_us", "p999_us", "p9999_us", "max_us", "misses",
+            "count", "min_us", "mean_us", "p50_us", "p99_us", "p999_us", "p9999_us", "max_us",
+            "misses",
         ] {
             assert!(s.get(key).is_some(), "a statistic lacks {key}: {s}");
         }

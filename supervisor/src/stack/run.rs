@@ -1413,7 +1413,8 @@ fn controller_cmd<R: Rig>(
 /// `supervisor run --json`: the summary as one object: `rig, clock,
 /// period_ns, rows, incomplete_rows, sim_time_s, wall_time_s, overruns,
 /// peaks` (by column), `problems`, and in real time `hops` (each with
-/// `count, min_us, p50_us, p99_us, p999_us, p9999_us, max_us, misses`),
+/// `count, min_us, mean_us, p50_us, p99_us, p999_us, p9999_us, max_us,
+/// misses`),
 /// `late_applications, uncommanded_applications`, `loops` (`plant`,
 /// `sensor`, `control`, `supervisor`: `wakeup` and `compute`) and `events`
 /// (`t_s, process, kind, what`).

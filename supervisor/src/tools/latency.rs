@@ -113,6 +113,7 @@ fn stat_json(s: &Summary) -> Value {
     json!({
         "count": s.count,
         "min_us": s.min_us,
+        "mean_us": s.mean_us,
         "p50_us": s.p50_us,
         "p99_us": s.p99_us,
         "p999_us": s.p999_us,
@@ -132,7 +133,7 @@ impl Measured {
     }
 
     /// The JSON report: `loops`, `hops`, `baseline`, each statistic with
-    /// `count, min_us, p50_us, p99_us, p999_us, p9999_us, max_us, misses`; a row also
+    /// `count, min_us, mean_us, p50_us, p99_us, p999_us, p9999_us, max_us, misses`; a row also
     /// names its baseline and its p50/p99 ratios to it.
     pub fn json(&self) -> Value {
         let mut loops = serde_json::Map::new();
@@ -184,10 +185,11 @@ impl Measured {
         let mut out = String::new();
         let _ = writeln!(
             out,
-            "{:<30} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>7}  {:<26}",
+            "{:<30} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>7}  {:<26}",
             "loop / hop (µs)",
             "count",
             "min",
+            "mean",
             "p50",
             "p99",
             "p99.9",
@@ -199,10 +201,11 @@ impl Measured {
         let line = |out: &mut String, name: &str, s: &Summary, cmp: String| {
             let _ = writeln!(
                 out,
-                "{:<30} {:>8} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>7}  {}",
+                "{:<30} {:>8} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>7}  {}",
                 name,
                 s.count,
                 s.min_us,
+                s.mean_us,
                 s.p50_us,
                 s.p99_us,
                 s.p999_us,
@@ -543,7 +546,8 @@ mod tests {
         let v = measured().json();
         let plant = &v["loops"]["plant"]["wakeup"];
         for key in [
-            "count", "min_us", "p50_us", "p99_us", "p999_us", "p9999_us", "max_us", "misses",
+            "count", "min_us", "mean_us", "p50_us", "p99_us", "p999_us", "p9999_us", "max_us",
+            "misses",
         ] {
             assert!(
                 plant.get(key).is_some(),
@@ -558,6 +562,8 @@ mod tests {
         assert_eq!(plant["baseline"], "cyclictest");
         // p50 of 10,20,30,40 (+0.5) µs is the bucket edge 21; of 5..20 it is 11.
         assert_eq!(plant["p50_us"], 21.0);
+        // The mean of 10.5, 20.5, 30.5 and 40.5 µs.
+        assert_eq!(plant["mean_us"], 25.5);
         assert!((plant["p50_ratio"].as_f64().unwrap() - 21.0 / 11.0).abs() < 1e-12);
         // The event-woken controller compares with the iceoryx2 hop.
         assert_eq!(v["loops"]["control"]["wakeup"]["baseline"], "iceoryx2_hop");
@@ -583,6 +589,9 @@ mod tests {
         }
         assert!(t.contains("baseline.cyclictest") && t.contains("baseline.iceoryx2_hop"));
         assert!(t.contains("1.91 /"), "plant wake-up p50 ratio 21/11:\n{t}");
+        let header: Vec<&str> = t.lines().next().unwrap_or("").split_whitespace().collect();
+        assert!(header.contains(&"mean"), "{t}");
+        assert!(t.contains("25.5"), "the plant wake-up's mean:\n{t}");
     }
 
     #[test]
