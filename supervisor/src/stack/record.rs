@@ -597,7 +597,7 @@ pub struct Recorder<'o> {
     dropped: u64,
     /// Events the queue had no room for, queued again before the next
     /// row: an event is never dropped.
-    overflow: Vec<EventRecord>,
+    overflow: std::collections::VecDeque<EventRecord>,
     peaks: [f64; MAX_COLUMNS],
     pub observe: Option<RowObserver<'o>>,
     /// How many of the watch's events have been taken.
@@ -672,7 +672,7 @@ impl<'o> Recorder<'o> {
             delivery,
             rows: 0,
             dropped: 0,
-            overflow: Vec::new(),
+            overflow: std::collections::VecDeque::new(),
             peaks: [0.0; MAX_COLUMNS],
             observe: None,
             taken: 0,
@@ -688,23 +688,25 @@ impl<'o> Recorder<'o> {
         }
     }
 
-    /// Hands `item` to the writer; `false` if it was dropped.
-    fn push(&mut self, mut item: Item) -> bool {
+    /// Hands `item` to the writer; what did not fit, when the queue is
+    /// full under [`Delivery::Drop`], comes back. A writer that is gone (it
+    /// panicked) takes everything: `finish` reports it.
+    #[must_use]
+    fn push(&mut self, mut item: Item) -> Option<Item> {
         let producer = match &mut self.route {
-            Route::None => return true,
+            Route::None => return None,
             Route::Inline(w) => {
                 w.write(item);
-                return true;
+                return None;
             }
             Route::Queue { producer, .. } => producer,
         };
         loop {
             match producer.push(item) {
-                Ok(()) => return true,
-                // The writer is gone (it panicked): `finish` says so.
-                Err(_) if producer.is_abandoned() => return false,
+                Ok(()) => return None,
+                Err(_) if producer.is_abandoned() => return None,
                 Err(rtrb::PushError::Full(back)) => match self.delivery {
-                    Delivery::Drop => return false,
+                    Delivery::Drop => return Some(back),
                     Delivery::Inline | Delivery::Wait => {
                         item = back;
                         std::thread::sleep(WRITER_NAP);
@@ -727,54 +729,31 @@ impl<'o> Recorder<'o> {
         if !self.overflow.is_empty() {
             self.push_overflow();
         }
-        if !self.push(Item::Row(*r)) {
+        if self.push(Item::Row(*r)).is_some() {
             self.dropped += 1;
         }
     }
 
-    /// Queues the events that found no room, as far as there is room now.
+    /// Queues the events that found no room, oldest first, as far as
+    /// there is room now.
     fn push_overflow(&mut self) {
-        let waiting = std::mem::take(&mut self.overflow);
-        let mut waiting = waiting.into_iter();
-        for e in waiting.by_ref() {
-            if let Err(e) = self.try_push_event(e) {
-                self.overflow.push(e);
-                break;
-            }
-        }
-        self.overflow.extend(waiting);
-    }
-
-    /// Queues `e`, or hands it back when the queue is full.
-    fn try_push_event(&mut self, e: EventRecord) -> Result<(), EventRecord> {
-        match &mut self.route {
-            Route::Queue { producer, .. } if self.delivery == Delivery::Drop => {
-                match producer.push(Item::Event(e)) {
-                    Ok(()) => Ok(()),
-                    Err(_) if producer.is_abandoned() => Ok(()),
-                    Err(rtrb::PushError::Full(Item::Event(e))) => Err(e),
-                    Err(rtrb::PushError::Full(_)) => Ok(()),
-                }
-            }
-            _ => {
-                self.push(Item::Event(e));
-                Ok(())
+        while let Some(e) = self.overflow.pop_front() {
+            if let Some(Item::Event(e)) = self.push(Item::Event(e)) {
+                self.overflow.push_front(e);
+                return;
             }
         }
     }
 
     /// Records one event. A real-time loop that finds the queue full keeps
-    /// it until there is room: events are few and each one counts.
+    /// it until there is room, after those already waiting: events are few
+    /// and each one counts.
     pub fn event(&mut self, e: EventRecord) {
+        self.push_overflow();
         if !self.overflow.is_empty() {
-            self.push_overflow();
-        }
-        if self.overflow.is_empty() {
-            if let Err(e) = self.try_push_event(e) {
-                self.overflow.push(e);
-            }
-        } else {
-            self.overflow.push(e);
+            self.overflow.push_back(e);
+        } else if let Some(Item::Event(e)) = self.push(Item::Event(e)) {
+            self.overflow.push_back(e);
         }
     }
 
@@ -788,8 +767,10 @@ impl<'o> Recorder<'o> {
 
     /// Records the telemetry's latency statistics at run time `t_s` (MCAP
     /// only: the CSV has no place for them).
+    /// A real-time loop that finds the queue full leaves one out: each
+    /// holds the statistics since the start, and the next follows in 10 ms.
     pub fn latency(&mut self, t_s: f64, briefs: &[LatencyBrief; 5], sequence: u64) {
-        self.push(Item::Latency {
+        let _ = self.push(Item::Latency {
             t_s,
             briefs: *briefs,
             sequence,
@@ -800,7 +781,7 @@ impl<'o> Recorder<'o> {
     /// `t_s`: a remote stack's, which `record --connect` receives encoded.
     /// A message without a number `t_s` is left out.
     pub fn latency_message(&mut self, message: &[u8]) {
-        self.push(Item::LatencyMessage(message.to_vec()));
+        let _ = self.push(Item::LatencyMessage(message.to_vec()));
     }
 
     /// Each column's peak |value| with its name (`t_s` left out).
@@ -815,9 +796,7 @@ impl<'o> Recorder<'o> {
     pub fn finish(&mut self) -> anyhow::Result<()> {
         // Off the loop now: the events still waiting may wait for room.
         self.delivery = Delivery::Wait;
-        for e in std::mem::take(&mut self.overflow) {
-            self.push(Item::Event(e));
-        }
+        self.push_overflow();
         let written = match std::mem::replace(&mut self.route, Route::None) {
             Route::None => return Ok(()),
             Route::Inline(mut w) => Ok(w.finish()),
