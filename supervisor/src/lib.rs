@@ -1,34 +1,31 @@
-//! The supervisor's logic as a library; `main.rs` only parses the command
-//! line.
+//! The tools built on the stack ([`maglev_stack`]), one concern each;
+//! `main.rs` and its `commands` only parse the command line and call them.
 //!
-//! - [`stack`]: control of a running stack: start and watch the children,
-//!   restart them, drive the run in either clock, record it, serve `ctl`
-//!   and the telemetry, detach as a daemon.
-//! - [`tools`]: what is built on top: designs and their reports and plots,
-//!   the push-pull tuner, the latency report and its baselines, the monitor
-//!   and the bridge.
-//!
-//! - [`exit`]: the exit codes, and the typed error that carries one.
-//!
-//! Both are re-exported here by module name (`supervisor::run`, …).
+//! - Designs, their evaluation, reports and plots: `design_args`,
+//!   `bearing_design`, `hadamard_design`, `bearing_compare`,
+//!   `bearing_plot`, `plot`.
+//! - The push-pull tuner: `tune`.
+//! - Timing: the latency report and its baselines (`latency`, `baseline`).
+//! - Watching and serving a stack: the monitor (`monitor`), the bridge that
+//!   serves the telemetry to Foxglove and Zenoh (`bridge`), remote stacks
+//!   over Zenoh (`remote`).
+//! - Many runs: parameter sweeps (`sweep`), kill-and-recover (`soak`).
 
-pub mod exit;
-pub mod log;
-pub mod output;
-pub mod progress;
-pub mod stack;
-pub mod tools;
-
-pub use exit::Exit;
-pub use stack::{ctl, daemon, export, info, launch, logs, placement, record, run, status, watch};
-
-/// The stack name every subcommand uses without `--name`.
-pub const DEFAULT_STACK: &str = "maglev";
+pub mod baseline;
+pub mod bearing_compare;
+pub mod bearing_design;
+pub mod bearing_plot;
+pub mod bridge;
+pub mod design_args;
+pub mod hadamard_design;
+pub mod latency;
+pub mod monitor;
+pub mod plot;
+pub mod remote;
+pub mod soak;
+pub mod sweep;
+pub mod tune;
 
 /// `supervisor --version`: the workspace's version, and the git commit it
 /// was built from when the build could tell (`build.rs`).
 pub const VERSION: &str = env!("SUPERVISOR_VERSION");
-pub use tools::{
-    baseline, bearing_compare, bearing_design, bearing_plot, bridge, design_args, hadamard_design,
-    latency, monitor, plot, remote, soak, sweep, tune,
-};

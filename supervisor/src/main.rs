@@ -6,16 +6,17 @@ use maglev::rigs::registry::AnyRig;
 use maglev::rigs::registry::RigVisitor;
 use maglev::rigs::{DesignReport, Rig};
 use maglev_bus::{RtMode, StackName, Trigger};
+use maglev_stack::exit::Exit;
+use maglev_stack::{launch, run, DEFAULT_STACK};
 use std::path::PathBuf;
-use supervisor::exit::Exit;
-use supervisor::{latency, launch, run, DEFAULT_STACK};
+use supervisor::latency;
 
 #[derive(Debug, Parser)]
 #[command(
     name = "supervisor",
     version = supervisor::VERSION,
     about = "Runs, designs and cleans up maglev rig stacks",
-    after_help = supervisor::exit::help_text()
+    after_help = maglev_stack::exit::help_text()
 )]
 struct Cli {
     #[command(subcommand)]
@@ -135,8 +136,8 @@ enum Cmd {
         /// realtime: four processes on deadlines; lockstep: four processes,
         /// one tick at a time; sim: one process, the same recording as
         /// lockstep, no monitor or ctl.
-        #[arg(long, value_enum, default_value_t = run::RunClock::Realtime)]
-        clock: run::RunClock,
+        #[arg(long, value_enum, default_value_t = maglev_stack::clock::RunClock::Realtime)]
+        clock: maglev_stack::clock::RunClock,
         /// Seconds of simulated time; default: until Ctrl-C or SIGTERM.
         #[arg(long, allow_hyphen_values = true)]
         duration: Option<f64>,
@@ -614,7 +615,7 @@ impl RigVisitor for RunCommand {
             Some(n) => format!("{:.3} s", n as f64 * plan.rig.period_s()),
             None => "until stopped (Ctrl-C)".to_string(),
         };
-        if clock == run::RunClock::Sim {
+        if clock == maglev_stack::clock::RunClock::Sim {
             if self.daemon {
                 anyhow::bail!("--daemon: a --clock sim run has no stack to watch or steer; run it in the foreground");
             }
@@ -634,30 +635,33 @@ impl RigVisitor for RunCommand {
             );
         }
         if self.daemon {
-            let d = supervisor::daemon::detach(&plan.stack, self.pid_file)?;
+            let d = maglev_stack::daemon::detach(&plan.stack, self.pid_file)?;
             return match self.json {
-                true => supervisor::output::json(&d.json()),
-                false => supervisor::output::println(&d.text()),
+                true => maglev_stack::output::json(&d.json()),
+                false => maglev_stack::output::println(&d.text()),
             };
         }
-        if clock != run::RunClock::Sim && supervisor::progress::visible() {
-            tracing::info!("{}", supervisor::status::hint(&plan));
+        if clock != maglev_stack::clock::RunClock::Sim && maglev_stack::progress::visible() {
+            tracing::info!(
+                "{}",
+                maglev_stack::status::hint(&plan.stack, &plan.rig, plan.args.clock)
+            );
         }
         let _pid = self
             .pid_file
-            .map(supervisor::daemon::PidFile::create)
+            .map(maglev_stack::daemon::PidFile::create)
             .transpose()?;
         let s = run::run(&plan)?;
         if self.json {
             let mut v = run::summary_json(&s);
             v["stack"] = match clock {
-                run::RunClock::Sim => serde_json::Value::Null,
+                maglev_stack::clock::RunClock::Sim => serde_json::Value::Null,
                 _ => plan.stack.to_string().into(),
             };
             v["kind"] = R::KIND.as_str().into();
-            supervisor::output::json(&v)?;
+            maglev_stack::output::json(&v)?;
         } else {
-            supervisor::output::print(&run::summary_text(&s))?;
+            maglev_stack::output::print(&run::summary_text(&s))?;
         }
         if !s.problems.is_empty() {
             return Err(Exit::Failed.error(s.problems.join("; ")));
@@ -668,17 +672,17 @@ impl RigVisitor for RunCommand {
 
 fn main() {
     let cli = Cli::parse();
-    supervisor::log::init(cli.verbose, cli.quiet);
+    maglev_stack::log::init(cli.verbose, cli.quiet);
     if let Err(e) = dispatch(cli) {
         tracing::error!("{e:#}");
-        std::process::exit(supervisor::exit::code_of(&e));
+        std::process::exit(maglev_stack::exit::code_of(&e));
     }
 }
 
 /// Writes `text` to `path`, or to stdout for `-`.
 fn write_out(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
     if path.as_os_str() == "-" {
-        supervisor::output::print(text)
+        maglev_stack::output::print(text)
     } else {
         std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
     }
@@ -701,7 +705,7 @@ fn man_pages(dir: Option<&std::path::Path>) -> anyhow::Result<()> {
         Ok(buf)
     };
     let Some(dir) = dir else {
-        supervisor::output::write(&render(cmd)?)?;
+        maglev_stack::output::write(&render(cmd)?)?;
         return Ok(());
     };
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -723,7 +727,7 @@ fn man_pages(dir: Option<&std::path::Path>) -> anyhow::Result<()> {
         write(name.to_string(), render(page)?)?;
     }
     write("supervisor".to_string(), render(cmd)?)?;
-    supervisor::output::println(&format!("wrote {}", written.join(", ")))
+    maglev_stack::output::println(&format!("wrote {}", written.join(", ")))
 }
 
 /// `supervisor rig list|show`.
@@ -742,14 +746,14 @@ fn rig_command(command: RigCmd) -> anyhow::Result<()> {
                     }
                 })
                 .collect();
-            supervisor::output::println(&lines.join("\n"))
+            maglev_stack::output::println(&lines.join("\n"))
         }
         RigCmd::Show { rig, json } => {
             let interface = AnyRig::load(&rig)?.visit(InterfaceCommand);
             if json {
-                supervisor::output::println(&serde_json::to_string_pretty(&interface)?)
+                maglev_stack::output::println(&serde_json::to_string_pretty(&interface)?)
             } else {
-                supervisor::output::print(&interface.text())
+                maglev_stack::output::print(&interface.text())
             }
         }
         RigCmd::Check {
@@ -759,9 +763,9 @@ fn rig_command(command: RigCmd) -> anyhow::Result<()> {
         } => {
             let (report, text) = AnyRig::load(&rig)?.visit(CheckCommand(&controller))?;
             if json {
-                supervisor::output::println(&serde_json::to_string_pretty(&report)?)
+                maglev_stack::output::println(&serde_json::to_string_pretty(&report)?)
             } else {
-                supervisor::output::print(&text)
+                maglev_stack::output::print(&text)
             }
         }
     }
@@ -848,7 +852,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 trigger,
                 cores: cores
                     .as_deref()
-                    .map(supervisor::placement::parse_cores)
+                    .map(maglev_stack::placement::parse_cores)
                     .transpose()?,
                 priority,
                 controller,
@@ -857,7 +861,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                     .as_deref()
                     .map(supervisor::bridge::parse_addr)
                     .transpose()?,
-                zenoh: zenoh.args()?,
+                zenoh: zenoh.args()?.map(|z| z.flags()),
             };
             loaded.visit(RunCommand {
                 args,
@@ -897,9 +901,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 write_json(p, &report.json())?;
             }
             if json {
-                supervisor::output::json(&report.json())?;
+                maglev_stack::output::json(&report.json())?;
             } else {
-                supervisor::output::print(&report.text())?;
+                maglev_stack::output::print(&report.text())?;
             }
             if !report.passed() {
                 return Err(Exit::Failed.error(format!(
@@ -954,14 +958,14 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             let summary = sweep::run(&args)?;
             match &csv {
                 Some(p) => write_out(p, &summary.csv())?,
-                None if !json => supervisor::output::print(&summary.csv())?,
+                None if !json => maglev_stack::output::print(&summary.csv())?,
                 None => {}
             }
             if let Some(p) = &json_out {
                 write_json(p, &summary.json())?;
             }
             if json {
-                supervisor::output::json(&summary.json())?;
+                maglev_stack::output::json(&summary.json())?;
             }
             tracing::info!("{}", summary.brief());
             Ok(())
@@ -991,7 +995,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 load,
                 cores: cores
                     .as_deref()
-                    .map(supervisor::placement::parse_cores)
+                    .map(maglev_stack::placement::parse_cores)
                     .transpose()?,
                 trigger,
                 rt,
@@ -1003,9 +1007,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             };
             let m = latency::measure(&args)?;
             if json {
-                supervisor::output::json(&m.json())?;
+                maglev_stack::output::json(&m.json())?;
             } else {
-                supervisor::output::print(&m.table())?;
+                maglev_stack::output::print(&m.table())?;
             }
             if let Some(p) = json_out {
                 write_json(&p, &m.json())?;
@@ -1043,7 +1047,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 words.push("--json".into());
             }
             let (ok, text) = if connect.connect.is_empty() {
-                supervisor::ctl::send(&name, &words)?
+                maglev_stack::ctl::send(&name, &words)?
             } else {
                 let session = supervisor::remote::client::connect(&connect.connect)?;
                 supervisor::remote::client::ctl(&session, &connect.connect, &name, &words)?
@@ -1053,16 +1057,16 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             match (ok, json, status_json) {
                 // The supervisor's own object, pretty.
                 (true, _, true) => match serde_json::from_str::<serde_json::Value>(&text) {
-                    Ok(v) => supervisor::output::json(&v)?,
-                    Err(_) => supervisor::output::println(&text)?,
+                    Ok(v) => maglev_stack::output::json(&v)?,
+                    Err(_) => maglev_stack::output::println(&text)?,
                 },
-                (_, true, _) => supervisor::output::json(&serde_json::json!({
+                (_, true, _) => maglev_stack::output::json(&serde_json::json!({
                     "stack": name,
                     "request": words.join(" "),
                     "ok": ok,
                     "answer": text,
                 }))?,
-                (true, false, _) => supervisor::output::println(&text)?,
+                (true, false, _) => maglev_stack::output::println(&text)?,
                 (false, false, _) => {}
             }
             if ok {
@@ -1112,7 +1116,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 .as_ref()
                 .map_or(name.clone(), |k| format!("{}/{}", k.host, k.stack));
             if json {
-                supervisor::output::json(&serde_json::json!({
+                maglev_stack::output::json(&serde_json::json!({
                     "stack": stack,
                     "out": out.display().to_string(),
                     "rows": r.rows,
@@ -1120,7 +1124,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                     "ended": r.why,
                 }))
             } else {
-                supervisor::output::println(&format!(
+                maglev_stack::output::println(&format!(
                     "recorded {} rows and {} events of stack {stack} to {} ({})",
                     r.rows,
                     r.events,
@@ -1130,28 +1134,30 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             }
         }
         Cmd::List { connect, json } => {
-            let now = supervisor::info::unix_now_s();
+            let now = maglev_stack::info::unix_now_s();
             if !connect.connect.is_empty() {
                 let session = supervisor::remote::client::connect(&connect.connect)?;
                 let stacks = supervisor::remote::client::list(&session)?;
                 return if json {
-                    supervisor::output::json(&supervisor::remote::client::list_json(&stacks, now))
+                    maglev_stack::output::json(&supervisor::remote::client::list_json(&stacks, now))
                 } else {
-                    supervisor::output::print(&supervisor::remote::client::list_text(&stacks, now))
+                    maglev_stack::output::print(&supervisor::remote::client::list_text(
+                        &stacks, now,
+                    ))
                 };
             }
-            let l = supervisor::info::scan();
+            let l = maglev_stack::info::scan();
             if json {
-                supervisor::output::json(&supervisor::info::list_json(&l, now))
+                maglev_stack::output::json(&maglev_stack::info::list_json(&l, now))
             } else {
-                supervisor::output::print(&supervisor::info::list_text(&l, now))
+                maglev_stack::output::print(&maglev_stack::info::list_text(&l, now))
             }
         }
-        Cmd::Logs { name, follow } => supervisor::logs::print(&name, follow),
+        Cmd::Logs { name, follow } => maglev_stack::logs::print(&name, follow),
         Cmd::Stop { name, timeout } => {
             let t = maglev::spec::check_seconds("--timeout", timeout)?;
-            let s = supervisor::ctl::stop(&name, t)?;
-            supervisor::output::println(&format!(
+            let s = maglev_stack::ctl::stop(&name, t)?;
+            maglev_stack::output::println(&format!(
                 "stopped stack '{name}'{} in {:.1} s",
                 s.pid
                     .map(|p| format!(" (supervisor pid {p})"))
@@ -1162,7 +1168,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Cmd::Completions { shell } => {
             let mut buf = Vec::new();
             clap_complete::generate(shell, &mut Cli::command(), "supervisor", &mut buf);
-            supervisor::output::write(&buf).map(drop)
+            maglev_stack::output::write(&buf).map(drop)
         }
         Cmd::Man { out } => man_pages(out.as_deref()),
         Cmd::Rig { command } => rig_command(command),
@@ -1182,7 +1188,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             } else {
                 contract.text()
             };
-            supervisor::output::print(&text)
+            maglev_stack::output::print(&text)
         }
         Cmd::Monitor {
             name,
@@ -1221,7 +1227,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                   -> anyhow::Result<String> {
                 let words = setting.words(key)?;
                 let (_, text) = match &remote {
-                    None => supervisor::ctl::send(&stack, &words)?,
+                    None => maglev_stack::ctl::send(&stack, &words)?,
                     Some(session) => {
                         supervisor::remote::client::ctl(session, &endpoints, &stack, &words)?
                     }
@@ -1243,9 +1249,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 other => other.visit(DesignCommand(&args))?,
             };
             if json {
-                supervisor::output::println(&serde_json::to_string_pretty(&report.json)?)?;
+                maglev_stack::output::println(&serde_json::to_string_pretty(&report.json)?)?;
             } else {
-                supervisor::output::print(&report.text)?;
+                maglev_stack::output::print(&report.text)?;
             }
             Ok(())
         }
@@ -1307,8 +1313,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Cmd::Export { mcap, csv, events } => {
-            let events = events.unwrap_or_else(|| supervisor::record::events_path(&csv));
-            let done = supervisor::export::export(&mcap, &csv, &events)?;
+            let events = events.unwrap_or_else(|| maglev_stack::record::events_path(&csv));
+            let done = maglev_stack::export::export(&mcap, &csv, &events)?;
             if done.truncated {
                 tracing::warn!(
                     "{} ends in the middle of a record (its run did not end cleanly): exported \
@@ -1329,7 +1335,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Cmd::Clean { name } => {
             let stack = StackName::new(&name)?;
             let r = maglev_bus::reclaim(&stack).context("cleaning")?;
-            supervisor::output::println(&format!(
+            maglev_stack::output::println(&format!(
                 "removed {} and {} dead node(s) of stack '{}'",
                 r.removed, r.dead_nodes, stack
             ))

@@ -4,9 +4,9 @@
 //! text that reads as the same values.
 
 use maglev_bus::{RtMode, StackName};
+use maglev_stack::ctl;
+use maglev_stack::placement::parse_cores;
 use proptest::prelude::*;
-use supervisor::ctl;
-use supervisor::placement::parse_cores;
 use supervisor::sweep::Axis;
 
 fn number_text() -> impl Strategy<Value = String> {

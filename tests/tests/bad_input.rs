@@ -322,7 +322,7 @@ fn a_name_starting_with_a_dash_is_refused_as_a_name() {
 #[test]
 fn strict_real_time_refuses_the_rig_files_unusable_cores() {
     // Where this process may use core 5, the rig's cores are usable.
-    if supervisor::placement::allowed_cpus().contains(&5) {
+    if maglev_stack::placement::allowed_cpus().contains(&5) {
         return;
     }
     let rig = rig_with("strictcores", "cores = [0, 1]", "cores = [5, 9]");

@@ -15,7 +15,7 @@ fn the_second_stack_names_the_first_whose_cores_it_shares() {
     let file = maglev_bus::StackName::new(&a)
         .expect("valid stack name")
         .root_path()
-        .join(supervisor::placement::CORES_FILE);
+        .join(maglev_stack::placement::CORES_FILE);
     let mut published = String::new();
     assert!(
         wait_for(

@@ -640,16 +640,13 @@ pub struct BridgeChild {
 const BRIDGE_GRACE: Duration = Duration::from_secs(3);
 
 impl BridgeChild {
-    /// Starts `supervisor bridge --name STACK` with the flags of `serve`
+    /// Starts `supervisor bridge --name STACK` with the flags `serve`
     /// (this very executable); its output goes where the supervisor's goes.
-    pub fn spawn(
-        stack: &maglev_bus::StackName,
-        serve: &crate::bridge::BridgeArgs,
-    ) -> anyhow::Result<BridgeChild> {
+    pub fn spawn(stack: &maglev_bus::StackName, serve: &[String]) -> anyhow::Result<BridgeChild> {
         let exe = std::env::current_exe().context("cannot find the supervisor's own executable")?;
         let mut cmd = Command::new(exe);
         cmd.args(["bridge", "--name", &stack.to_string()])
-            .args(serve.flags())
+            .args(serve)
             .stdin(Stdio::null())
             .stdout(Stdio::inherit())
             .stderr(Stdio::inherit());

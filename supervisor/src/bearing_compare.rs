@@ -22,7 +22,7 @@ pub fn run(rig: &BearingRig, order: usize, plot: Option<&Path>) -> Result<(Value
     hadamard_design::check(0.0, order)?;
     let spin = DESIGN_SPIN_RPM;
     let steps = ALPHAS.len() + 1 + usize::from(plot.is_some());
-    let progress = crate::progress::Progress::steps(steps as u64, "steps");
+    let progress = maglev_stack::progress::Progress::steps(steps as u64, "steps");
     progress.step("designing K_LSDP ...");
     let mut designs = vec![bearing_design::design(rig, spin)?];
     for alpha in ALPHAS {

@@ -95,8 +95,8 @@ impl StackInfo {
             "command": self.command,
             "state": self.state,
             "pid": self.pid,
-            "uptime_s": crate::run::json_number(self.uptime_s(now_unix_s)),
-            "started_unix_s": crate::run::json_number(self.started_unix_s),
+            "uptime_s": crate::output::json_number(self.uptime_s(now_unix_s)),
+            "started_unix_s": crate::output::json_number(self.started_unix_s),
         })
     }
 }

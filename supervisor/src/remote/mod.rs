@@ -10,7 +10,7 @@
 //!   epoch, 8 bytes little-endian) as its attachment;
 //! - `events`: what changed in the stack's process table and state, one
 //!   JSON `/events` message of a recording each
-//!   ([`crate::record::EventRecord`]);
+//!   ([`maglev_stack::record::EventRecord`]);
 //! - `latency`: the latency summaries, once a second, the `/latency`
 //!   message of a recording;
 //! - `info` (query): the stack's `list` entry, JSON;

@@ -12,7 +12,7 @@
 //! [`footer_lines`], [`key_action`], [`App::render`]) that are tested
 //! without a terminal.
 
-use crate::output::f32_value;
+use maglev_stack::output::f32_value;
 use std::collections::VecDeque;
 use std::io::{self, Write};
 use std::time::{Duration, Instant};
@@ -182,7 +182,11 @@ pub fn json_line(t: &Telemetry) -> String {
     v.insert("seq".into(), json!(t.seq));
     if let Some(p) = presentation(t) {
         v.insert("rig".into(), json!(p.kind.as_str()));
-        v.extend(crate::run::values_json(p.columns, p.flags, t.values()));
+        v.extend(maglev_stack::run::values_json(
+            p.columns,
+            p.flags,
+            t.values(),
+        ));
     }
     v.insert("run_state".into(), json!(state_name(t.run_state)));
     v.insert("procs".into(), Value::Array(procs));
@@ -198,9 +202,9 @@ pub fn presentation(t: &Telemetry) -> Option<Presentation> {
     RigKind::from_code(t.kind).map(Presentation::for_kind)
 }
 
-/// The stack is not there, or went silent: [`crate::Exit::NoStack`].
+/// The stack is not there, or went silent: [`maglev_stack::Exit::NoStack`].
 fn no_telemetry(name: &str) -> anyhow::Error {
-    crate::Exit::NoStack.error(format!(
+    maglev_stack::Exit::NoStack.error(format!(
         "no telemetry from stack {name}: is `supervisor run --name {name}` running?"
     ))
 }

@@ -42,7 +42,7 @@ pub fn design(rig: &BearingRig, alpha: f64, order: usize, spin_rpm: f64) -> Resu
     check(alpha, order)?;
     let spin_rpm = check_spin_rpm(spin_rpm)?;
     let opts = HadamardOptions::thesis(alpha, order);
-    let progress = crate::progress::Progress::spinner();
+    let progress = maglev_stack::progress::Progress::spinner();
     progress.message(&format!(
         "Hadamard-weighted synthesis, K_h reduced to {order} states"
     ));

@@ -12,11 +12,11 @@
 //! `/latency.hops_sensor_to_actuator.p99_us` without configuration.
 
 use crate::monitor::{state_name, PROC_NAMES};
-use crate::output::f32_value;
 use maglev::channels::{self, Channel};
 use maglev::rig::RigKind;
 use maglev::rigs::registry::Presentation;
 use maglev_bus::samples::Telemetry;
+use maglev_stack::output::f32_value;
 use serde_json::{json, Map, Value};
 
 /// What a topic's messages carry.
@@ -50,7 +50,7 @@ pub struct Topics {
     topics: Vec<Topic>,
 }
 
-pub use crate::record::key;
+pub use maglev_stack::record::key;
 
 /// A row's time as a message timestamp, ns (0 for a time that is not a
 /// finite non-negative number).
@@ -88,7 +88,7 @@ fn processes_schema() -> Value {
 }
 
 fn t_s_value(t: &Telemetry) -> Value {
-    crate::run::json_number(t.t_s())
+    maglev_stack::output::json_number(t.t_s())
 }
 
 fn processes_message(t: &Telemetry) -> Value {
@@ -130,14 +130,14 @@ impl Topics {
                 Content::Processes,
             ),
             (
-                crate::record::LATENCY,
-                crate::record::LATENCY_SCHEMA.to_string(),
-                crate::record::latency_schema(),
+                maglev_stack::record::LATENCY,
+                maglev_stack::record::LATENCY_SCHEMA.to_string(),
+                maglev_stack::record::latency_schema(),
                 Content::Latency,
             ),
         ] {
             topics.push(Topic {
-                name: crate::record::topic(topic),
+                name: maglev_stack::record::topic(topic),
                 schema_name,
                 schema,
                 content,
@@ -187,7 +187,9 @@ impl Topics {
         match &topic.content {
             Content::Rig(ch) => channels::write_message(self.columns, ch, t.values(), out),
             Content::Processes => out.push_str(&processes_message(t).to_string()),
-            Content::Latency => out.push_str(&crate::record::latency_message(t.t_s(), &t.latency)),
+            Content::Latency => {
+                out.push_str(&maglev_stack::record::latency_message(t.t_s(), &t.latency))
+            }
         }
     }
 }
@@ -245,7 +247,7 @@ mod tests {
                 assert!(
                     t.schema_name
                         .starts_with(&format!("maglev.{}.", kind.as_str()))
-                        || t.schema_name == crate::record::LATENCY_SCHEMA,
+                        || t.schema_name == maglev_stack::record::LATENCY_SCHEMA,
                     "{}",
                     t.schema_name
                 );

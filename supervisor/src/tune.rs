@@ -1,7 +1,6 @@
 //! `supervisor tune`: the auto-tuning sequence of seed 001 on the push-pull
 //! rig, its summary, JSON and plot (the paper's Figs. 5-7).
 
-use crate::launch::{check_binaries, ChildConfig, Children};
 use crate::plot::{line_panel, Line, Panel, COLOURS};
 use anyhow::Context;
 use maglev::rigs::pushpull::tune::Tuner;
@@ -13,6 +12,7 @@ use maglev::rigs::pushpull::{PushPullState, TuneLaw};
 use maglev_bus::bus::DRIVE;
 use maglev_bus::{monotonic_ns, BusNode, Drive, StackName, Trigger};
 use maglev_runtime::child::ClockMode;
+use maglev_stack::launch::{check_binaries, ChildConfig, Children};
 use plotters::prelude::*;
 use serde_json::json;
 use std::f64::consts::PI;
@@ -83,12 +83,12 @@ pub struct TuneOptions {
 pub fn run(rig: &PushPullRig, opts: &TuneOptions) -> anyhow::Result<Report> {
     opts.targets.validate().map_err(anyhow::Error::msg)?;
     if let Some(p) = &opts.record {
-        crate::record::Format::of(p)?;
+        maglev_stack::record::Format::of(p)?;
     }
     // The stage under way on a terminal's stderr; each stage's line once
     // it ended: on stdout, or on stderr when stdout carries the JSON (to
     // a closed stdout it is dropped, the run goes on).
-    let progress = crate::progress::Progress::steps(Stage::ALL.len() as u64, "stages");
+    let progress = maglev_stack::progress::Progress::steps(Stage::ALL.len() as u64, "stages");
     progress.message(Stage::ALL[0].label());
     let mut print = |o: &StageOutcome| {
         progress.suspend(|| {
@@ -96,7 +96,7 @@ pub fn run(rig: &PushPullRig, opts: &TuneOptions) -> anyhow::Result<Report> {
                 use std::io::Write as _;
                 let _ = writeln!(std::io::stderr(), "{}", progress_line(o));
             } else {
-                let _ = crate::output::println(&progress_line(o));
+                let _ = maglev_stack::output::println(&progress_line(o));
             }
         });
         progress.inc();
@@ -125,9 +125,9 @@ pub fn run(rig: &PushPullRig, opts: &TuneOptions) -> anyhow::Result<Report> {
         record(path, rig, opts, &rows, &report)?;
     }
     if opts.json_stdout {
-        crate::output::json(&v)?;
+        maglev_stack::output::json(&v)?;
     } else {
-        crate::output::print(&summary(rig, &report))?;
+        maglev_stack::output::print(&summary(rig, &report))?;
     }
     Ok(report)
 }
@@ -144,9 +144,9 @@ pub fn record(
     rows: &[TraceRow],
     report: &Report,
 ) -> anyhow::Result<()> {
-    use crate::record::{Delivery, EventRecord, Recorder, RunInfo};
     use maglev::rigs::Rig;
     use maglev_bus::join::{Row, MAX_COLUMNS};
+    use maglev_stack::record::{Delivery, EventRecord, Recorder, RunInfo};
     let clock = match opts.clock {
         Clock::Lockstep => "lockstep",
         Clock::Realtime => "realtime",
@@ -224,9 +224,9 @@ fn run_realtime(
     on_stage: &mut dyn FnMut(&StageOutcome),
 ) -> anyhow::Result<(Report, Vec<TraceRow>)> {
     check_binaries(&opts.bin_dir)?;
-    crate::launch::reclaim_reporting(stack)?;
+    maglev_stack::launch::reclaim_reporting(stack)?;
     let _guard = maglev_bus::CleanOnDrop(stack);
-    let _info = crate::info::publish(&crate::info::StackInfo::here(
+    let _info = maglev_stack::info::publish(&maglev_stack::info::StackInfo::here(
         stack,
         &rig.rig.name,
         "pushpull",
@@ -255,14 +255,17 @@ fn realtime_inner(
         node.subscriber(maglev_runtime::measurement_topic::<PushPullRig>(), buffer)?;
     let states = node.subscriber(maglev_runtime::state_topic::<PushPullRig>(), buffer)?;
     drives.send(&Drive::default())?;
-    let cores = crate::placement::allowed_cpus();
+    let cores = maglev_stack::placement::allowed_cpus();
     let cfg = ChildConfig {
         rig: opts.rig_arg.clone(),
         name: stack.to_string(),
         clock: ClockMode::Realtime,
         seed: None,
         rt: "warn".to_string(),
-        placement: crate::placement::placement(&cores, Some(crate::placement::DEFAULT_PRIORITY)),
+        placement: maglev_stack::placement::placement(
+            &cores,
+            Some(maglev_stack::placement::DEFAULT_PRIORITY),
+        ),
         trigger: Trigger::Event,
         controller: None,
         controller_cmd: None,
@@ -272,8 +275,8 @@ fn realtime_inner(
     // of the machine, so that a busy host does not overflow its buffer.
     match maglev_bus::rt::apply_rt_outcome(
         maglev_bus::RtMode::Warn,
-        Some(crate::placement::supervisor_priority(
-            crate::placement::DEFAULT_PRIORITY,
+        Some(maglev_stack::placement::supervisor_priority(
+            maglev_stack::placement::DEFAULT_PRIORITY,
         )),
         None,
     ) {
@@ -281,7 +284,7 @@ fn realtime_inner(
         Err(e) => tracing::warn!("real-time setup of the tuner: {e}"),
     }
     children.start_run(monotonic_ns() + 20_000_000)?;
-    crate::info::mark_running(stack);
+    maglev_stack::info::mark_running(stack);
     let mut tuner = Tuner::new(rig, opts.targets);
     let dt = rig.sensor_period_s();
     // Wall-clock bound on the sequence, as in lock-step plus start-up.

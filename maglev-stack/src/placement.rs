@@ -351,39 +351,6 @@ pub fn publish(stack: &maglev_bus::StackName, placement: &Placement) -> anyhow::
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// `plan` with its real-time cores chosen beside the other stacks that
-/// run now ([`choose_cores`]), which it then publishes for the next one;
-/// says on stderr when it moved them or shares them.
-pub fn beside_others<R: maglev::rigs::Rig>(
-    plan: &crate::run::RunPlan<R>,
-) -> anyhow::Result<crate::run::RunPlan<R>> {
-    let others = cores_of_others(&plan.stack);
-    let choice = choose_cores(
-        &plan.placement,
-        plan.args.cores.is_some(),
-        &allowed_cpus(),
-        &others,
-    );
-    if let Some(m) = &choice.moved {
-        tracing::info!("{m}");
-    }
-    if let Some(w) = &choice.shared {
-        tracing::warn!("{w}");
-    }
-    publish(&plan.stack, &choice.placement)?;
-    let mut beside = plan.clone();
-    beside.cores = beside
-        .cores
-        .iter()
-        .map(|c| {
-            let at = plan.placement.cpus.iter().position(|p| *p == Some(*c));
-            at.and_then(|i| choice.placement.cpus[i]).unwrap_or(*c)
-        })
-        .collect();
-    beside.placement = choice.placement;
-    Ok(beside)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,13 +4,13 @@
 //! and reports every loop and hop against the budgets and its baseline.
 
 use crate::baseline::{self, Baseline, CpuLoad};
-use crate::run::{self, RunArgs, RunSummary};
 use anyhow::bail;
 use maglev::rigs::registry::RigVisitor;
 use maglev::rigs::Rig;
 use maglev_bus::stats::{LatencyHistogram, Summary, HIST_BUCKETS};
 use maglev_bus::RtMode;
 use maglev_bus::{LoopStats, Trigger};
+use maglev_stack::run::{self, RunArgs, RunSummary};
 use serde_json::{json, Value};
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -346,7 +346,7 @@ pub struct LatencyArgs {
     pub cores: Option<Vec<usize>>,
     pub trigger: Trigger,
     pub rt: RtMode,
-    /// `--priority`; default the rig file's, else [`crate::placement::DEFAULT_PRIORITY`].
+    /// `--priority`; default the rig file's, else [`maglev_stack::placement::DEFAULT_PRIORITY`].
     pub priority: Option<i32>,
     pub bin_dir: PathBuf,
     /// The controller file control-proc runs.
@@ -388,7 +388,7 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
         RunArgs {
             rig: a.rig.clone(),
             name: a.name.clone(),
-            clock: run::RunClock::Realtime,
+            clock: maglev_stack::clock::RunClock::Realtime,
             duration: Some(a.duration_s),
             reference: None,
             force: None,
@@ -421,9 +421,9 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
     let priority = plan
         .placement
         .priority
-        .or((a.rt != RtMode::Off).then_some(crate::placement::DEFAULT_PRIORITY));
+        .or((a.rt != RtMode::Off).then_some(maglev_stack::placement::DEFAULT_PRIORITY));
     let plan = run::RunPlan {
-        placement: crate::placement::placement(&cores, priority),
+        placement: maglev_stack::placement::placement(&cores, priority),
         command: "latency",
         ..plan
     };
@@ -432,7 +432,7 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
         Load::Cpu => Some(CpuLoad::start(&cores)?),
     };
     let duration = Duration::from_secs_f64(a.duration_s);
-    let progress = crate::progress::Progress::steps(3, "phases");
+    let progress = maglev_stack::progress::Progress::steps(3, "phases");
     progress.step(&format!(
         "latency: the {} stack, {:.0} s in real time ...",
         R::KIND.as_str(),
@@ -440,7 +440,7 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
     ));
     let summary = run::run(&plan)?;
     if !summary.problems.is_empty() {
-        return Err(crate::Exit::Failed.error(format!(
+        return Err(maglev_stack::Exit::Failed.error(format!(
             "the stack's run failed: {}",
             summary.problems.join("; ")
         )));

@@ -121,21 +121,6 @@ impl ZenohArgs {
     }
 }
 
-impl BridgeArgs {
-    /// The `supervisor bridge` flags for these transports.
-    pub fn flags(&self) -> Vec<String> {
-        let mut f = Vec::new();
-        if let Some(a) = self.foxglove {
-            f.push("--foxglove".to_string());
-            f.push(a.to_string());
-        }
-        if let Some(z) = &self.zenoh {
-            f.extend(z.flags());
-        }
-        f
-    }
-}
-
 /// `supervisor bridge`: binds every transport (so that a taken port fails
 /// at once), waits up to [`NO_TELEMETRY_TIMEOUT`] for the stack (an error
 /// if it does not appear), then serves its telemetry, from its first
@@ -197,7 +182,7 @@ pub fn run(args: &BridgeArgs) -> anyhow::Result<()> {
             return Err(e);
         }
         if started {
-            let mut ask = |words: &[String]| crate::ctl::send(name, words);
+            let mut ask = |words: &[String]| maglev_stack::ctl::send(name, words);
             for tr in transports.iter_mut() {
                 tr.serve(&mut ask);
             }

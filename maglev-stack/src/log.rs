@@ -3,13 +3,13 @@
 //! `debug: ` or `trace: ` after the colon for those levels. The level is
 //! `info` by default, `-v` debug, `-vv` trace, `-q` warnings and errors
 //! only; without `-v`/`-q`, `RUST_LOG` (an `EnvFilter` directive such as
-//! `debug` or `supervisor=trace`) sets it when it is set.
+//! `debug` or `maglev_stack=trace`) sets it when it is set.
 //!
 //! A line is written around the progress bar or status line on the
 //! terminal ([`crate::progress::suspend`]); a closed or full stderr drops
 //! it rather than failing the command. Nothing that runs in a real-time
 //! loop logs: `run` hands its events to a thread of its own
-//! ([`crate::stack::status`]).
+//! ([`crate::status`]).
 
 use std::fmt;
 use std::io::Write;

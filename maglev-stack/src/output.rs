@@ -45,3 +45,9 @@ pub fn f32_value(x: f32) -> serde_json::Value {
         .and_then(serde_json::Number::from_f64)
         .map_or(serde_json::Value::Null, serde_json::Value::Number)
 }
+
+/// A number as JSON; `null` when it is not finite (a value that never
+/// arrived).
+pub fn json_number(v: f64) -> serde_json::Value {
+    serde_json::Number::from_f64(v).map_or(serde_json::Value::Null, Into::into)
+}

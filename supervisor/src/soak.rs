@@ -7,12 +7,13 @@
 //! blamed; there must be none), the touches of a stop the rig must never
 //! reach (the suspension's magnet face), and the files the stack left.
 
-use crate::run::{self, Fault, RunArgs, RunClock, RunPlan};
-use crate::watch::{Event, EventKind};
 use anyhow::{bail, Context};
 use maglev::rigs::{Rig, Tracking};
 use maglev_bus::join::Row;
 use maglev_bus::{RtMode, Trigger};
+use maglev_stack::clock::RunClock;
+use maglev_stack::run::{self, Fault, RunArgs, RunPlan};
+use maglev_stack::watch::{Event, EventKind};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -90,7 +91,7 @@ pub fn schedule(kills: u32, seed: u64, interval_s: (f64, f64)) -> Vec<Fault> {
             }
             Fault {
                 at_s,
-                child: rng.random_range(0..crate::launch::CHILDREN.len()),
+                child: rng.random_range(0..maglev_stack::launch::CHILDREN.len()),
             }
         })
         .collect()
@@ -302,9 +303,9 @@ impl SoakReport {
             "band_m": self.band_m,
             "kills": self.kills.len(),
             "recovered": self.recovered(),
-            "recovery_p50_s": run::json_number(self.recovery_quantile(0.5)),
-            "recovery_p99_s": run::json_number(self.recovery_quantile(0.99)),
-            "recovery_max_s": run::json_number(self.recovery_quantile(1.0)),
+            "recovery_p50_s": maglev_stack::output::json_number(self.recovery_quantile(0.5)),
+            "recovery_p99_s": maglev_stack::output::json_number(self.recovery_quantile(0.99)),
+            "recovery_max_s": maglev_stack::output::json_number(self.recovery_quantile(1.0)),
             "healthy_children_killed": self.supervisor_kills.len(),
             "face_hits": self.face_hits,
             "files_left": self.files_left,
@@ -389,7 +390,7 @@ pub fn soak<R: Rig>(rig: R, args: &SoakArgs) -> anyhow::Result<SoakReport> {
         .iter()
         .map(|p| p.display().to_string())
         .collect();
-    let restarts = crate::launch::CHILDREN
+    let restarts = maglev_stack::launch::CHILDREN
         .iter()
         .map(|c| {
             let n = summary
@@ -405,7 +406,7 @@ pub fn soak<R: Rig>(rig: R, args: &SoakArgs) -> anyhow::Result<SoakReport> {
         .zip(&judge.recovery_s)
         .map(|(f, r)| Kill {
             at_s: f.at_s,
-            child: crate::launch::CHILDREN[f.child],
+            child: maglev_stack::launch::CHILDREN[f.child],
             recovery_s: *r,
         })
         .collect();

@@ -4,13 +4,14 @@
 //! process, the cases in parallel on every core, each scored by
 //! [`maglev::rigs::judge`] into one summary row.
 
-use crate::run::{self, RunArgs, RunClock};
 use anyhow::{bail, Context};
 use maglev::rigs::judge::{Judge, Score};
 use maglev::rigs::registry::{describe_values, AnyRig, RigVisitor};
 use maglev::rigs::Rig;
 use maglev::spec::show;
 use maglev_bus::{RtMode, Trigger};
+use maglev_stack::clock::RunClock;
+use maglev_stack::run::{self, RunArgs};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -293,15 +294,15 @@ impl SweepSummary {
                 let values: serde_json::Map<String, serde_json::Value> = c
                     .values
                     .iter()
-                    .map(|(p, v)| (p.clone(), run::json_number(*v)))
+                    .map(|(p, v)| (p.clone(), maglev_stack::output::json_number(*v)))
                     .collect();
                 let score = c.score.map(|s| {
                     serde_json::json!({
-                        "overshoot_pct": run::json_number(s.overshoot_pct),
-                        "settling_s": run::json_number(s.settling_s),
-                        "peak_error_m": run::json_number(s.peak_error_m),
-                        "final_error_m": run::json_number(s.final_error_m),
-                        "peak_position_m": run::json_number(s.peak_position_m),
+                        "overshoot_pct": maglev_stack::output::json_number(s.overshoot_pct),
+                        "settling_s": maglev_stack::output::json_number(s.settling_s),
+                        "peak_error_m": maglev_stack::output::json_number(s.peak_error_m),
+                        "final_error_m": maglev_stack::output::json_number(s.final_error_m),
+                        "peak_position_m": maglev_stack::output::json_number(s.peak_position_m),
                         "touchdowns": s.touchdowns,
                         "stable": s.stable,
                     })
@@ -384,12 +385,12 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<SweepSummary> {
     let rig_name = AnyRig::load(&args.rig)?.visit(RigName)?;
     let threads = args
         .jobs
-        .unwrap_or_else(|| crate::placement::allowed_cpus().len())
+        .unwrap_or_else(|| maglev_stack::placement::allowed_cpus().len())
         .clamp(1, all.len());
     let bar = if args.progress {
-        crate::progress::Progress::bar(all.len() as u64, "cases")
+        maglev_stack::progress::Progress::bar(all.len() as u64, "cases")
     } else {
-        crate::progress::Progress::hidden()
+        maglev_stack::progress::Progress::hidden()
     };
     let started = Instant::now();
     let next = AtomicUsize::new(0);

@@ -755,7 +755,7 @@ pub fn hop_probe(
                     }
                 })?;
             }
-            crate::output::println(&serde_json::to_string(&HistogramJson::from(&h))?)?;
+            maglev_stack::output::println(&serde_json::to_string(&HistogramJson::from(&h))?)?;
         }
     }
     Ok(())

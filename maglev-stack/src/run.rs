@@ -3,15 +3,17 @@
 //! monitors, restarts what dies, and removes every file of the stack when
 //! it ends, however it ends. One driver for every rig.
 
+use crate::clock::RunClock;
 use crate::ctl::{decide, Change, Limits};
 use crate::exit::{Exit, WithExit};
 use crate::launch::{check_binaries, ChildConfig, Children, CHILDREN};
+use crate::output::json_number;
 use crate::placement::{
     allowed_cpus, check_cores, lockstep_placement, placement, PinnedThread, Placement,
 };
 pub use crate::record::{events_path, RowObserver};
 use crate::record::{Delivery, Recorder, RunInfo};
-use crate::stack::switching::Running;
+use crate::switching::Running;
 use crate::watch::{Action, Watch};
 use anyhow::{bail, Context};
 use maglev::rig::SupervisionSection;
@@ -33,38 +35,6 @@ use maglev_bus::{
 use maglev_runtime::child::ClockMode;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-
-/// `supervisor run --clock`: what drives the rig's time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum RunClock {
-    /// Four processes on absolute deadlines of the monotonic clock.
-    Realtime,
-    /// Four processes, one tick at a time, as fast as the machine allows.
-    Lockstep,
-    /// One process: the same rig code stepped in the supervisor, in the
-    /// lock-step order, with a recording byte-identical to `lockstep`'s.
-    /// No bus: no monitor, no ctl. The mode for sweeps.
-    Sim,
-}
-
-impl RunClock {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            RunClock::Realtime => "realtime",
-            RunClock::Lockstep => "lockstep",
-            RunClock::Sim => "sim",
-        }
-    }
-
-    /// The clock the child processes run in; `None`: there are none.
-    pub fn children(self) -> Option<ClockMode> {
-        match self {
-            RunClock::Realtime => Some(ClockMode::Realtime),
-            RunClock::Lockstep => Some(ClockMode::Lockstep),
-            RunClock::Sim => None,
-        }
-    }
-}
 
 /// The command line of `supervisor run`, before checking.
 #[derive(Debug, Clone)]
@@ -94,8 +64,9 @@ pub struct RunArgs {
     /// `--foxglove`: a `supervisor bridge` serves the telemetry here.
     pub foxglove: Option<std::net::SocketAddr>,
     /// `--zenoh-listen`/`--zenoh`: a `supervisor bridge` serves the stack
-    /// to remote clients.
-    pub zenoh: Option<crate::bridge::ZenohArgs>,
+    /// to remote clients, started with these flags of its own (the
+    /// bridge's `ZenohArgs::flags`).
+    pub zenoh: Option<Vec<String>>,
 }
 
 /// How long the lock-step supervisor, alone on its core, polls without
@@ -500,7 +471,7 @@ struct Console {
     /// `--foxglove`: the bridge process beside the stack.
     bridge: Option<crate::launch::BridgeChild>,
     /// What controller runs, and its switches.
-    switching: crate::stack::switching::Switching,
+    switching: crate::switching::Switching,
     /// The newest event as monitors get it, and how many there were then.
     event_text: String,
     events_shown: usize,
@@ -669,12 +640,6 @@ fn status_text<R: Rig>(
     t
 }
 
-/// A number as JSON; `null` when it is not finite (a value that never
-/// arrived).
-pub fn json_number(v: f64) -> serde_json::Value {
-    serde_json::Number::from_f64(v).map_or(serde_json::Value::Null, Into::into)
-}
-
 /// A row's values by column name, the flags as booleans.
 pub fn values_json(
     columns: &[&str],
@@ -779,7 +744,7 @@ pub fn run_observed<R: Rig>(
         plan.command,
     ))?;
     let beside = match child_clock {
-        ClockMode::Realtime => Some(crate::placement::beside_others(plan)?),
+        ClockMode::Realtime => Some(beside_others(plan)?),
         ClockMode::Lockstep => None,
     };
     let result = run_inner(beside.as_ref().unwrap_or(plan), child_clock, observe);
@@ -982,7 +947,7 @@ fn run_inner<R: Rig>(
         },
         seq: 0,
         bridge: None,
-        switching: crate::stack::switching::Switching::new(
+        switching: crate::switching::Switching::new(
             node.publisher(CONTROLLER_SWITCH)?,
             plan.stack.clone(),
             match (
@@ -1004,11 +969,11 @@ fn run_inner<R: Rig>(
     // Before the children, so that it attaches while they start, and
     // before the supervisor pins itself, so that it does not inherit that.
     if plan.args.foxglove.is_some() || plan.args.zenoh.is_some() {
-        let serve = crate::bridge::BridgeArgs {
-            name: plan.stack.to_string(),
-            foxglove: plan.args.foxglove,
-            zenoh: plan.args.zenoh.clone(),
-        };
+        let mut serve = Vec::new();
+        if let Some(a) = plan.args.foxglove {
+            serve.extend(["--foxglove".to_string(), a.to_string()]);
+        }
+        serve.extend(plan.args.zenoh.iter().flatten().cloned());
         match crate::launch::BridgeChild::spawn(&plan.stack, &serve) {
             Ok(b) => console.bridge = Some(b),
             Err(e) => tracing::warn!("{e:#}; the run goes on without its bridge"),
@@ -1533,6 +1498,37 @@ pub fn summary_text(s: &RunSummary) -> String {
         }
     }
     t
+}
+
+/// `plan` with its real-time cores chosen beside the other stacks that
+/// run now ([`crate::placement::choose_cores`]), which it then publishes for the next one;
+/// says on stderr when it moved them or shares them.
+fn beside_others<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunPlan<R>> {
+    let others = crate::placement::cores_of_others(&plan.stack);
+    let choice = crate::placement::choose_cores(
+        &plan.placement,
+        plan.args.cores.is_some(),
+        &crate::placement::allowed_cpus(),
+        &others,
+    );
+    if let Some(m) = &choice.moved {
+        tracing::info!("{m}");
+    }
+    if let Some(w) = &choice.shared {
+        tracing::warn!("{w}");
+    }
+    crate::placement::publish(&plan.stack, &choice.placement)?;
+    let mut beside = plan.clone();
+    beside.cores = beside
+        .cores
+        .iter()
+        .map(|c| {
+            let at = plan.placement.cpus.iter().position(|p| *p == Some(*c));
+            at.and_then(|i| choice.placement.cpus[i]).unwrap_or(*c)
+        })
+        .collect();
+    beside.placement = choice.placement;
+    Ok(beside)
 }
 
 #[cfg(test)]

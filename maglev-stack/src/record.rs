@@ -175,7 +175,7 @@ pub fn key(name: &str) -> String {
 pub fn latency_value(t_s: f64, briefs: &[LatencyBrief; 5]) -> serde_json::Value {
     use crate::output::f32_value;
     let mut v = serde_json::Map::new();
-    v.insert("t_s".into(), crate::run::json_number(t_s));
+    v.insert("t_s".into(), crate::output::json_number(t_s));
     for (b, name) in briefs.iter().zip(TELEMETRY_LATENCY) {
         let q = |x: f32| {
             if b.count == 0 {

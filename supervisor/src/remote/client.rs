@@ -4,16 +4,16 @@
 //! shared memory and writes nothing but its own output.
 
 use super::{selector, SessionConfig, StackKeys, QUERY_TIMEOUT};
-use crate::exit::Exit;
-use crate::info::StackInfo;
 use crate::monitor::{Source, NO_TELEMETRY_TIMEOUT};
-use crate::record::{EventRecord, Recorder, RunInfo};
 use anyhow::Context;
 use maglev::rig::RigKind;
 use maglev::rigs::registry::Presentation;
 use maglev_bus::join::{Row, MAX_COLUMNS};
 use maglev_bus::samples::Telemetry;
 use maglev_bus::Wake;
+use maglev_stack::exit::Exit;
+use maglev_stack::info::StackInfo;
+use maglev_stack::record::{EventRecord, Recorder, RunInfo};
 use std::cell::RefCell;
 use std::io::Write;
 use std::path::Path;
@@ -120,7 +120,7 @@ pub fn list_text(stacks: &[RemoteStack], now_unix_s: f64) -> String {
         .iter()
         .map(|s| (Some(s.keys.host.as_str()), &s.info))
         .collect();
-    crate::info::stacks_text(&rows, now_unix_s)
+    maglev_stack::info::stacks_text(&rows, now_unix_s)
 }
 
 /// `ctl --connect`: sends `words` to stack `name` (`STACK` or
@@ -135,7 +135,7 @@ pub fn ctl(
 ) -> anyhow::Result<(bool, String)> {
     // The same parser as the bridge's and the local ctl's: a typo is
     // refused here, before anything goes out.
-    crate::ctl::parse(words)?;
+    maglev_stack::ctl::parse(words)?;
     // Resolved first, so that a name two hosts share is refused before
     // any of them receives the command.
     let no_stack = || {
@@ -311,7 +311,7 @@ pub fn json_line(t: &Telemetry, meta: &SampleMeta) -> String {
         v.insert("host".into(), serde_json::json!(k.host));
         v.insert("stack".into(), serde_json::json!(k.stack));
     }
-    let us = |d: Option<f64>| d.map_or(serde_json::Value::Null, crate::run::json_number);
+    let us = |d: Option<f64>| d.map_or(serde_json::Value::Null, maglev_stack::output::json_number);
     v.insert("delay_us".into(), us(meta.delay_us));
     v.insert("bridge_delay_us".into(), us(meta.bridge_delay_us));
     serde_json::Value::Object(v).to_string()
@@ -400,7 +400,7 @@ pub fn record(
     out: &Path,
     duration: Option<Duration>,
 ) -> anyhow::Result<Recorded> {
-    crate::record::Format::of(out)?;
+    maglev_stack::record::Format::of(out)?;
     maglev_bus::install_shutdown_handler()?;
     let mut telemetry = RemoteTelemetry::subscribe(session, name)?;
     let fifo = |what: &str| -> anyhow::Result<Subscriber<FifoChannelHandler<Sample>>> {
@@ -501,7 +501,7 @@ fn start_recorder(out: &Path, first: &Telemetry) -> anyhow::Result<Recorder<'sta
         Some(out),
         &Presentation::for_kind(kind),
         &info,
-        crate::record::Delivery::Wait,
+        maglev_stack::record::Delivery::Wait,
     )
 }
 

@@ -152,7 +152,7 @@ pub fn merge(v: &mut Value, extra: Value) {
 /// Designs `K_LSDP` for `rig` and evaluates it on the plant at `spin_rpm`.
 pub fn design(rig: &BearingRig, spin_rpm: f64) -> Result<BearingDesign> {
     let spin_rpm = check_spin_rpm(spin_rpm)?;
-    let progress = crate::progress::Progress::spinner();
+    let progress = maglev_stack::progress::Progress::spinner();
     progress.message("K_LSDP: loop-shaping design (appendix B)");
     let t0 = Instant::now();
     let d = k_lsdp(rig).with_context(|| {

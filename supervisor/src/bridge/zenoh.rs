@@ -9,12 +9,12 @@
 //! time, through the stack's own `ctl` channel.
 
 use super::{Ask, Topics, Transport};
-use crate::record::{latency_message, EventRecord};
 use crate::remote::StackKeys;
 use maglev::rigs::registry::Presentation;
 use maglev_bus::clock::unix_now_ns;
 use maglev_bus::ctl::kind;
 use maglev_bus::samples::{proc_state, Telemetry};
+use maglev_stack::record::{latency_message, EventRecord};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use zenoh::handlers::FifoChannelHandler;
@@ -174,7 +174,7 @@ impl Transport for ZenohTransport {
         let Some(s) = &self.serving else { return };
         while let Ok(Some(q)) = s.info.try_recv() {
             let stack = maglev_bus::StackName::new(&s.keys.stack).ok();
-            if let Some(info) = stack.and_then(|n| crate::info::running(&n)) {
+            if let Some(info) = stack.and_then(|n| maglev_stack::info::running(&n)) {
                 if let Ok(text) = serde_json::to_string(&info) {
                     let _ = q.reply(s.keys.key("info"), text).wait();
                 }
@@ -247,7 +247,7 @@ pub fn answer(payload: &[u8], allow_control: bool, ask: &mut Ask) -> (bool, Stri
             )
         }
     };
-    let req = match crate::ctl::parse(&words) {
+    let req = match maglev_stack::ctl::parse(&words) {
         Ok(r) => r,
         Err(e) => return (false, format!("{e:#}")),
     };

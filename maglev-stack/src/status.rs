@@ -10,7 +10,7 @@
 //! thread logs (`tracing`) and draws the line ([`crate::progress`]); the
 //! line is drawn only when stderr is a terminal and `-q` is not given.
 
-use crate::run::{RunClock, RunPlan};
+use crate::clock::RunClock;
 use crate::watch::{Event, EventKind};
 use crossbeam::channel::{bounded, Receiver, RecvTimeoutError, Sender, TrySendError};
 use maglev::rigs::{Chart, Rig};
@@ -68,20 +68,19 @@ pub fn status_line(columns: &[&str], charts: &[Chart], t: &Telemetry, realtime: 
 /// What `run` says once, on a terminal, of how to steer it: the `ctl`
 /// words this rig and clock take (its first line has already said how
 /// to watch it, with the monitor).
-pub fn hint<R: Rig>(plan: &RunPlan<R>) -> String {
-    let name = &plan.stack;
+pub fn hint<R: Rig>(name: &maglev_bus::StackName, rig: &R, clock: RunClock) -> String {
     let mut words = vec!["status".to_string()];
-    if plan.rig.reference_range().is_some() {
+    if rig.reference_range().is_some() {
         words.push(format!(
             "setpoint {}mm",
-            plan.rig.initial_drive().reference_m * 1e3
+            rig.initial_drive().reference_m * 1e3
         ));
     }
-    if plan.rig.force_limit().is_some() {
+    if rig.force_limit().is_some() {
         words.push("force 1N".into());
     }
     words.push("stop".into());
-    if plan.args.clock == RunClock::Realtime {
+    if clock == RunClock::Realtime {
         words.push("restart control-proc".into());
     }
     format!(
@@ -272,40 +271,17 @@ mod tests {
 
     #[test]
     fn the_hint_names_the_stack_and_the_words_its_rig_takes() {
-        let args = |rig: &str, clock| crate::run::RunArgs {
-            rig: rig.into(),
-            name: "h1".into(),
-            clock,
-            duration: Some(1.0),
-            reference: None,
-            force: None,
-            record: None,
-            seed: None,
-            rt: maglev_bus::RtMode::Off,
-            bin_dir: std::path::PathBuf::new(),
-            trigger: maglev_bus::Trigger::Event,
-            cores: None,
-            priority: None,
-            controller: None,
-            controller_cmd: None,
-            foxglove: None,
-            zenoh: None,
-        };
-        // The sim clock checks no binaries; the hint reads only the clock.
+        let name: maglev_bus::StackName = "h1".parse().unwrap();
         let rig = SuspensionRig::load("suspension").unwrap();
-        let mut plan = crate::run::plan(rig, args("suspension", RunClock::Sim)).unwrap();
-        plan.args.clock = RunClock::Realtime;
         assert_eq!(
-            hint(&plan),
+            hint(&name, &rig, RunClock::Realtime),
             "steer it with `supervisor ctl --name h1 status|setpoint 6mm|force 1N|stop|restart control-proc`"
         );
         let rig = maglev::rigs::bearing::BearingRig::built_in().unwrap();
-        let mut plan = crate::run::plan(rig, args("bearing", RunClock::Sim)).unwrap();
-        plan.args.clock = RunClock::Lockstep;
+        let bearing = hint(&name, &rig, RunClock::Lockstep);
         assert!(
-            hint(&plan).ends_with("`supervisor ctl --name h1 status|stop`"),
-            "{}",
-            hint(&plan)
+            bearing.ends_with("`supervisor ctl --name h1 status|stop`"),
+            "{bearing}"
         );
     }
 
