@@ -16,6 +16,7 @@ pub mod bearing_compare;
 pub mod bearing_design;
 pub mod bearing_plot;
 pub mod bridge;
+pub mod cli;
 pub mod design_args;
 pub mod hadamard_design;
 pub mod latency;

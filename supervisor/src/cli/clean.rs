@@ -1,0 +1,24 @@
+//! `supervisor clean`: remove what a stack left in /dev/shm and its root
+//! path.
+
+use anyhow::Context;
+use maglev_bus::StackName;
+use maglev_stack::DEFAULT_STACK;
+
+#[derive(Debug, clap::Args)]
+pub struct CleanCmd {
+    #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
+    pub name: String,
+}
+
+impl CleanCmd {
+    pub fn run(self) -> anyhow::Result<()> {
+        let CleanCmd { name } = self;
+        let stack = StackName::new(&name)?;
+        let r = maglev_bus::reclaim(&stack).context("cleaning")?;
+        maglev_stack::output::println(&format!(
+            "removed {} and {} dead node(s) of stack '{}'",
+            r.removed, r.dead_nodes, stack
+        ))
+    }
+}
