@@ -63,6 +63,9 @@ pub struct RunArgs {
     pub controller_cmd: Option<String>,
     /// `--foxglove`: a `supervisor bridge` serves the telemetry here.
     pub foxglove: Option<std::net::SocketAddr>,
+    /// `--foxglove-origin`: the `supervisor bridge` flags that let other
+    /// web pages open that view (the bridge's `Origins::flags`).
+    pub foxglove_origins: Vec<String>,
     /// `--zenoh-listen`/`--zenoh`: a `supervisor bridge` serves the stack
     /// to remote clients, started with these flags of its own (the
     /// bridge's `ZenohArgs::flags`).
@@ -972,6 +975,7 @@ fn run_inner<R: Rig>(
         let mut serve = Vec::new();
         if let Some(a) = plan.args.foxglove {
             serve.extend(["--foxglove".to_string(), a.to_string()]);
+            serve.extend(plan.args.foxglove_origins.iter().cloned());
         }
         serve.extend(plan.args.zenoh.iter().flatten().cloned());
         match crate::launch::BridgeChild::spawn(&plan.stack, &serve) {

@@ -402,6 +402,7 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
             controller: a.controller.clone(),
             controller_cmd: a.controller_cmd.clone(),
             foxglove: None,
+            foxglove_origins: Vec::new(),
             zenoh: None,
         },
     )?;

@@ -355,6 +355,7 @@ pub fn soak<R: Rig>(rig: R, args: &SoakArgs) -> anyhow::Result<SoakReport> {
             controller: args.controller.clone(),
             controller_cmd: args.controller_cmd.clone(),
             foxglove: None,
+            foxglove_origins: Vec::new(),
             zenoh: None,
         },
     )?;

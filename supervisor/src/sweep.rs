@@ -362,6 +362,7 @@ impl RigVisitor for Case<'_> {
                 controller: a.controller.clone(),
                 controller_cmd: None,
                 foxglove: None,
+                foxglove_origins: Vec::new(),
                 zenoh: None,
             },
         )

@@ -16,6 +16,7 @@
 //! beside its stack.
 
 pub mod foxglove;
+pub mod origin;
 pub mod server;
 pub mod topics;
 pub mod zenoh;
@@ -83,6 +84,9 @@ pub fn parse_addr(text: &str) -> anyhow::Result<SocketAddr> {
 pub struct BridgeArgs {
     pub name: String,
     pub foxglove: Option<SocketAddr>,
+    /// `--foxglove-origin`: the web pages besides the defaults that may
+    /// open the Foxglove view.
+    pub origins: origin::Origins,
     pub zenoh: Option<ZenohArgs>,
 }
 
@@ -130,7 +134,10 @@ pub fn run(args: &BridgeArgs) -> anyhow::Result<()> {
     maglev_bus::install_shutdown_handler()?;
     let mut transports: Vec<Box<dyn Transport>> = Vec::new();
     if let Some(addr) = args.foxglove {
-        transports.push(Box::new(server::FoxgloveServer::bind(addr)?));
+        transports.push(Box::new(server::FoxgloveServer::bind(
+            addr,
+            args.origins.clone(),
+        )?));
     }
     if let Some(z) = &args.zenoh {
         transports.push(Box::new(zenoh::ZenohTransport::open(

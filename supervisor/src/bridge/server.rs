@@ -12,6 +12,7 @@
 //! itself is disconnected.
 
 use super::foxglove::{self, Level, Session, SUBPROTOCOL};
+use super::origin::Origins;
 use super::topics::Topics;
 use super::{note, Transport};
 use crossbeam::channel::{self, Receiver, RecvTimeoutError, Sender, TrySendError};
@@ -22,7 +23,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tungstenite::handshake::server::{ErrorResponse, Request, Response};
-use tungstenite::http::{header::SEC_WEBSOCKET_PROTOCOL, HeaderMap, HeaderValue, StatusCode};
+use tungstenite::http::header::{ORIGIN, SEC_WEBSOCKET_PROTOCOL};
+use tungstenite::http::{HeaderMap, HeaderValue, StatusCode};
 use tungstenite::protocol::WebSocketConfig;
 use tungstenite::{Message, WebSocket};
 
@@ -67,6 +69,7 @@ struct Slot {
 /// What every client is told and served.
 struct Served {
     topics: Arc<Topics>,
+    origins: Origins,
     server_info: String,
     advertise: String,
 }
@@ -74,6 +77,7 @@ struct Served {
 /// `supervisor bridge --foxglove ADDR`.
 pub struct FoxgloveServer {
     listener: Option<TcpListener>,
+    origins: Option<Origins>,
     addr: SocketAddr,
     new_clients: Option<Receiver<Slot>>,
     slots: Vec<Slot>,
@@ -82,14 +86,16 @@ pub struct FoxgloveServer {
 
 impl FoxgloveServer {
     /// Listens on `addr` (port 0: one the system picks; see
-    /// [`FoxgloveServer::local_addr`]).
-    pub fn bind(addr: SocketAddr) -> anyhow::Result<FoxgloveServer> {
+    /// [`FoxgloveServer::local_addr`]), for clients whose pages `origins`
+    /// allows.
+    pub fn bind(addr: SocketAddr, origins: Origins) -> anyhow::Result<FoxgloveServer> {
         let listener = TcpListener::bind(addr).map_err(|e| {
             anyhow::anyhow!("cannot listen on {addr} for Foxglove: {e}; give another --foxglove HOST:PORT (port 0 picks a free one)")
         })?;
         let addr = listener.local_addr()?;
         Ok(FoxgloveServer {
             listener: Some(listener),
+            origins: Some(origins),
             addr,
             new_clients: None,
             slots: Vec::new(),
@@ -114,7 +120,9 @@ impl Transport for FoxgloveServer {
             .take()
             .ok_or_else(|| anyhow::anyhow!("the Foxglove server was started twice"))?;
         let session_id = format!("{}-{}", std::process::id(), maglev_bus::monotonic_ns());
+        let origins = self.origins.take().unwrap_or_default();
         let served = Arc::new(Served {
+            origins,
             server_info: foxglove::server_info(stack, &topics, &session_id),
             advertise: foxglove::advertise(&topics),
             topics,
@@ -173,9 +181,24 @@ pub fn offers_subprotocol(headers: &HeaderMap) -> bool {
         .any(|p| p.trim() == SUBPROTOCOL)
 }
 
-/// Accepts the handshake of a client that offers [`SUBPROTOCOL`], with it
-/// chosen; refuses any other with 400 and why.
-fn negotiate(req: &Request, mut resp: Response) -> Result<Response, ErrorResponse> {
+/// Accepts the handshake of a client that offers [`SUBPROTOCOL`] from a
+/// page `origins` allows, with the subprotocol chosen; refuses another
+/// page with 403 and a client without the subprotocol with 400, saying why.
+fn negotiate(
+    origins: &Origins,
+    req: &Request,
+    mut resp: Response,
+) -> Result<Response, ErrorResponse> {
+    let origin = req.headers().get(ORIGIN).map(|v| v.to_str().unwrap_or("?"));
+    if !origins.allows(origin) {
+        let origin = origin.unwrap_or_default();
+        let mut e = ErrorResponse::new(Some(format!(
+            "the web page {origin} may not open this stack's Foxglove view: only pages of this \
+             host and the Foxglove app may; let it with `--foxglove-origin {origin}`\n"
+        )));
+        *e.status_mut() = StatusCode::FORBIDDEN;
+        return Err(e);
+    }
     if offers_subprotocol(req.headers()) {
         resp.headers_mut().insert(
             SEC_WEBSOCKET_PROTOCOL,
@@ -337,6 +360,7 @@ fn serve_client(
         .set_write_timeout(Some(HANDSHAKE_TIMEOUT))
         .map_err(setup)?;
     stream.set_nodelay(true).map_err(setup)?;
+    let negotiate = |req: &Request, resp| negotiate(&served.origins, req, resp);
     let mut ws = tungstenite::accept_hdr_with_config(stream, negotiate, Some(config()))
         .map_err(|e| format!("WebSocket handshake failed: {e}"))?;
     // From here on nothing waits on the socket: the thread waits on its
@@ -455,7 +479,8 @@ mod tests {
     /// newest, and both end when the server stops.
     #[test]
     fn a_client_that_never_reads_costs_only_its_own_messages() {
-        let mut srv = FoxgloveServer::bind("127.0.0.1:0".parse().unwrap()).unwrap();
+        let mut srv =
+            FoxgloveServer::bind("127.0.0.1:0".parse().unwrap(), Origins::default()).unwrap();
         let addr = srv.local_addr();
         let topics = Arc::new(Topics::of(Presentation::of::<
             maglev::rigs::suspension::SuspensionRig,
@@ -535,11 +560,56 @@ mod tests {
         assert!(offers_subprotocol(&h));
     }
 
+    /// A foreign web page's handshake is refused with 403 and the flag
+    /// that would let it; the same page once allowed, and a loopback page,
+    /// get the protocol's greeting.
+    #[test]
+    fn a_foreign_web_page_is_refused_at_the_handshake() {
+        let allowed = Origins::parse(&["https://studio.example.com".into()]).unwrap();
+        let mut srv = FoxgloveServer::bind("127.0.0.1:0".parse().unwrap(), allowed).unwrap();
+        let addr = srv.local_addr();
+        let topics = Arc::new(Topics::of(Presentation::of::<
+            maglev::rigs::suspension::SuspensionRig,
+        >()));
+        srv.start("origin", topics).unwrap();
+        let handshake = |origin: &str| {
+            let stream = TcpStream::connect(addr).unwrap();
+            stream
+                .set_read_timeout(Some(Duration::from_secs(60)))
+                .unwrap();
+            let mut req = format!("ws://{addr}").into_client_request().unwrap();
+            let h = req.headers_mut();
+            h.insert(
+                SEC_WEBSOCKET_PROTOCOL,
+                HeaderValue::from_static(SUBPROTOCOL),
+            );
+            h.insert(ORIGIN, HeaderValue::from_str(origin).unwrap());
+            tungstenite::client(req, stream).map_err(Box::new)
+        };
+        match handshake("https://evil.example").map_err(|e| *e) {
+            Err(tungstenite::HandshakeError::Failure(tungstenite::Error::Http(r))) => {
+                assert_eq!(r.status(), StatusCode::FORBIDDEN);
+                let body = String::from_utf8_lossy(r.body().as_deref().unwrap_or_default());
+                assert!(
+                    body.contains("--foxglove-origin https://evil.example"),
+                    "{body}"
+                );
+            }
+            Err(e) => panic!("not refused as a foreign page: {e}"),
+            Ok(_) => panic!("a foreign page was served"),
+        }
+        for origin in ["https://studio.example.com", "http://localhost:3000"] {
+            let (mut ws, _) = handshake(origin).unwrap_or_else(|e| panic!("{origin}: {e}"));
+            assert_eq!(text(&mut ws)["op"], "serverInfo", "{origin}");
+        }
+        srv.stop();
+    }
+
     #[test]
     fn a_port_in_use_is_refused_with_what_to_do() {
-        let a = FoxgloveServer::bind("127.0.0.1:0".parse().unwrap()).unwrap();
+        let a = FoxgloveServer::bind("127.0.0.1:0".parse().unwrap(), Origins::default()).unwrap();
         assert_ne!(a.local_addr().port(), 0);
-        let e = FoxgloveServer::bind(a.local_addr())
+        let e = FoxgloveServer::bind(a.local_addr(), Origins::default())
             .err()
             .unwrap()
             .to_string();

@@ -13,6 +13,11 @@ pub struct BridgeCmd {
     /// --zenoh: 127.0.0.1:8765.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::bridge::DEFAULT_FOXGLOVE)]
     pub foxglove: Option<String>,
+    /// A web page besides this host's and the Foxglove app's that may
+    /// open the Foxglove view, as its browser sends it
+    /// (https://studio.example.com), or * for any; repeatable.
+    #[arg(long, value_name = "ORIGIN")]
+    pub foxglove_origin: Vec<String>,
     #[command(flatten)]
     pub zenoh: ZenohServe,
 }
@@ -22,8 +27,10 @@ impl BridgeCmd {
         let BridgeCmd {
             name,
             foxglove,
+            foxglove_origin,
             zenoh,
         } = self;
+        let origins = crate::bridge::origin::Origins::parse(&foxglove_origin)?;
         let zenoh = zenoh.args()?;
         // Foxglove on its default address unless only Zenoh was asked for.
         let foxglove = match (foxglove, &zenoh) {
@@ -37,6 +44,7 @@ impl BridgeCmd {
                 .as_deref()
                 .map(crate::bridge::parse_addr)
                 .transpose()?,
+            origins,
             zenoh,
         })
     }

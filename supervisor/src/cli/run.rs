@@ -82,6 +82,11 @@ pub struct RunCmd {
     /// 127.0.0.1:8765, loopback only): a `supervisor bridge` beside the stack.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::bridge::DEFAULT_FOXGLOVE)]
     pub foxglove: Option<String>,
+    /// A web page besides this host's and the Foxglove app's that may
+    /// open the Foxglove view, as its browser sends it
+    /// (https://studio.example.com), or * for any; repeatable.
+    #[arg(long, value_name = "ORIGIN", requires = "foxglove")]
+    pub foxglove_origin: Vec<String>,
     #[command(flatten)]
     pub zenoh: ZenohServe,
     /// Print the final summary as one JSON object (with --daemon: the
@@ -111,6 +116,7 @@ impl RunCmd {
             controller_cmd,
             set,
             foxglove,
+            foxglove_origin,
             zenoh,
             json,
         } = self;
@@ -143,6 +149,7 @@ impl RunCmd {
                 .as_deref()
                 .map(crate::bridge::parse_addr)
                 .transpose()?,
+            foxglove_origins: crate::bridge::origin::Origins::parse(&foxglove_origin)?.flags(),
             zenoh: zenoh.args()?.map(|z| z.flags()),
         };
         loaded.visit(RunCommand {
