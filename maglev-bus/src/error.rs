@@ -121,6 +121,17 @@ pub enum BusError {
     #[error("stack {stack:?} is in use by live nodes {alive:?}; stop that stack first or pick another stack name")]
     StackInUse { stack: String, alive: Vec<String> },
 
+    #[error("stack {stack:?} is run by {}: stop it first (`supervisor stop --name {stack}`) or pick another --name", match pid { Some(p) => format!("supervisor pid {p}"), None => "another supervisor".to_string() })]
+    StackLocked { stack: String, pid: Option<u32> },
+
+    #[error("cannot take the lock of stack {stack:?}, {}: {source}; check who owns it (it must be a file of this user's, no link)", path.display())]
+    Lock {
+        stack: String,
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
     #[error("cannot remove the leftovers of stack {stack:?}: {source}; remove /dev/shm/mlv_{stack}.* and /tmp/maglev/{stack}/ by hand")]
     Cleanup {
         stack: String,

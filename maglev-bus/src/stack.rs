@@ -143,18 +143,9 @@ const SUBDIRS: [&str; 2] = ["nodes", "services"];
 /// user's) is refused: the stack's files would sit where another user
 /// could reach them.
 pub fn prepare_root(stack: &StackName) -> std::io::Result<()> {
-    use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
-    let make = |path: &Path, mode: u32| -> std::io::Result<()> {
-        match std::fs::DirBuilder::new().mode(mode).create(path) {
-            // The umask may have taken bits off: set them as meant.
-            Ok(()) => std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode)),
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(()),
-            Err(e) => Err(e),
-        }
-    };
-    make(Path::new(ROOT_BASE), BASE_MODE)?;
+    prepare_base()?;
     let root = stack.root_path();
-    make(&root, DIR_MODE)?;
+    make_dir(&root, DIR_MODE)?;
     {
         use std::os::unix::fs::MetadataExt;
         let meta = root.symlink_metadata()?;
@@ -177,9 +168,25 @@ pub fn prepare_root(stack: &StackName) -> std::io::Result<()> {
         }
     }
     for sub in SUBDIRS {
-        make(&root.join(sub), DIR_MODE)?;
+        make_dir(&root.join(sub), DIR_MODE)?;
     }
     Ok(())
+}
+
+/// Makes `path` with `mode` (by `chmod` after `mkdir`, so the umask does
+/// not take bits off); an existing one is kept as it is.
+fn make_dir(path: &Path, mode: u32) -> std::io::Result<()> {
+    use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
+    match std::fs::DirBuilder::new().mode(mode).create(path) {
+        Ok(()) => std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode)),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(()),
+        Err(e) => Err(e),
+    }
+}
+
+/// [`ROOT_BASE`], made 1777 if missing.
+fn prepare_base() -> std::io::Result<()> {
+    make_dir(Path::new(ROOT_BASE), BASE_MODE)
 }
 
 /// The TOML text of `cfg` in the format iceoryx2 0.10 reads
@@ -513,6 +520,94 @@ pub fn remove_dead_nodes(stack: &StackName) -> Result<usize, BusError> {
     Ok(n)
 }
 
+/// The one supervisor of a stack name on this host: an exclusive `flock`
+/// on `/tmp/maglev/<name>.lock` (mode 0600, no link followed), taken before
+/// anything of the name is reclaimed and held for the run's life. The
+/// kernel releases it whatever way the process ends, kill -9 included, so
+/// a crashed supervisor never leaves its name locked. The file holds the
+/// holder's pid, which a refused second run names.
+#[derive(Debug)]
+pub struct NameLock {
+    /// Held, never read: the lock lives as long as this descriptor.
+    _file: std::fs::File,
+    path: PathBuf,
+}
+
+impl NameLock {
+    /// Takes `stack`'s lock, or says who holds it
+    /// ([`BusError::StackLocked`]); never waits.
+    pub fn take(stack: &StackName) -> Result<NameLock, BusError> {
+        use std::io::{Read, Seek, Write};
+        use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
+        let path = Path::new(ROOT_BASE).join(format!("{}.lock", stack.as_str()));
+        let fail = |source: std::io::Error| BusError::Lock {
+            stack: stack.to_string(),
+            path: path.clone(),
+            source,
+        };
+        prepare_base().map_err(fail)?;
+        // A holder that unlinks its file on release can leave a waiter
+        // locking a file no longer at the path: lock again until the path
+        // names the file locked.
+        loop {
+            let mut file = std::fs::OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .mode(0o600)
+                .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
+                .open(&path)
+                .map_err(fail)?;
+            let meta = file.metadata().map_err(fail)?;
+            // SAFETY: geteuid has no preconditions and cannot fail.
+            let me = unsafe { libc::geteuid() };
+            if meta.uid() != me || !meta.is_file() {
+                return Err(fail(std::io::Error::new(
+                    std::io::ErrorKind::PermissionDenied,
+                    format!("it is uid {}'s, not this user's (uid {me})", meta.uid()),
+                )));
+            }
+            // SAFETY: flock on a descriptor this owns.
+            if unsafe {
+                libc::flock(
+                    std::os::fd::AsRawFd::as_raw_fd(&file),
+                    libc::LOCK_EX | libc::LOCK_NB,
+                )
+            } != 0
+            {
+                let e = std::io::Error::last_os_error();
+                if e.raw_os_error() != Some(libc::EWOULDBLOCK) {
+                    return Err(fail(e));
+                }
+                let mut text = String::new();
+                let _ = file.read_to_string(&mut text);
+                return Err(BusError::StackLocked {
+                    stack: stack.to_string(),
+                    pid: text.trim().parse().ok(),
+                });
+            }
+            let same = std::fs::symlink_metadata(&path)
+                .is_ok_and(|now| now.ino() == meta.ino() && now.dev() == meta.dev());
+            if !same {
+                continue;
+            }
+            file.set_len(0).map_err(fail)?;
+            file.rewind().map_err(fail)?;
+            write!(file, "{}", std::process::id()).map_err(fail)?;
+            return Ok(NameLock { _file: file, path });
+        }
+    }
+}
+
+impl Drop for NameLock {
+    /// Removes the file while still holding it; the lock goes with the
+    /// file's descriptor right after: a name leaves nothing behind.
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
 /// Prepares `stack` for a fresh start: iceoryx2 first removes the resources
 /// of dead nodes (crashed processes), then `clean` removes whatever is still
 /// on disk (orphaned services, the global management segment).
@@ -710,6 +805,33 @@ mod tests {
         assert!(accessible(&s).unwrap());
         clean(&s).unwrap();
         assert!(!accessible(&s).unwrap());
+    }
+
+    /// A second holder is refused with the first one's pid, the lock is
+    /// free again once dropped, and it leaves no file; a link at its path
+    /// is refused, not followed.
+    #[test]
+    fn a_name_has_one_holder_and_its_lock_leaves_nothing() {
+        let s = StackName::new(&format!("lk{}", std::process::id())).unwrap();
+        let path = Path::new(ROOT_BASE).join(format!("{}.lock", s.as_str()));
+        let first = NameLock::take(&s).unwrap();
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap(),
+            std::process::id().to_string()
+        );
+        match NameLock::take(&s) {
+            Err(BusError::StackLocked { pid, .. }) => assert_eq!(pid, Some(std::process::id())),
+            other => panic!("a second holder was not refused: {other:?}"),
+        }
+        drop(first);
+        assert!(!path.exists(), "the lock file is left behind");
+        drop(NameLock::take(&s).unwrap());
+
+        std::os::unix::fs::symlink("/tmp/elsewhere", &path).unwrap();
+        let e = NameLock::take(&s).unwrap_err();
+        std::fs::remove_file(&path).unwrap();
+        assert!(matches!(e, BusError::Lock { .. }), "{e}");
+        assert!(e.to_string().contains(".lock"), "{e}");
     }
 
     #[test]

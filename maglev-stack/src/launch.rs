@@ -729,7 +729,15 @@ impl Drop for BridgeChild {
 /// before and is gone now, whoever of iceoryx2 and `clean` removed it.
 /// Then writes the stack's iceoryx2 config file, for `iox2` (see
 /// [`maglev_bus::stack::write_iceoryx2_config`]).
-pub fn reclaim_reporting(stack: &maglev_bus::StackName) -> anyhow::Result<()> {
+///
+/// First takes the name's lock ([`maglev_bus::stack::NameLock`]), which
+/// the caller holds until the stack's files are removed: a second
+/// supervisor of the name is refused with this one's pid before it
+/// reclaims anything.
+pub fn reclaim_reporting(
+    stack: &maglev_bus::StackName,
+) -> anyhow::Result<maglev_bus::stack::NameLock> {
+    let lock = maglev_bus::stack::NameLock::take(stack)?;
     let reclaimed = maglev_bus::reclaim(stack)?;
     if !reclaimed.removed.is_empty() || reclaimed.dead_nodes > 0 {
         tracing::info!(
@@ -744,7 +752,7 @@ pub fn reclaim_reporting(stack: &maglev_bus::StackName) -> anyhow::Result<()> {
         config.display(),
         stack.root_path().display()
     );
-    Ok(())
+    Ok(lock)
 }
 
 #[cfg(test)]

@@ -735,7 +735,8 @@ pub fn run_observed<R: Rig>(
     let Some(child_clock) = plan.args.clock.children() else {
         return run_sim(plan, observe);
     };
-    crate::launch::reclaim_reporting(&plan.stack)?;
+    // Held until after the files are removed (dropped after `_guard`).
+    let _lock = crate::launch::reclaim_reporting(&plan.stack)?;
     // Removes the stack's files also if run_inner panics.
     let _guard = maglev_bus::CleanOnDrop(&plan.stack);
     // For `supervisor list`, from now until the end.

@@ -224,7 +224,7 @@ fn run_realtime(
     on_stage: &mut dyn FnMut(&StageOutcome),
 ) -> anyhow::Result<(Report, Vec<TraceRow>)> {
     check_binaries(&opts.bin_dir)?;
-    maglev_stack::launch::reclaim_reporting(stack)?;
+    let _lock = maglev_stack::launch::reclaim_reporting(stack)?;
     let _guard = maglev_bus::CleanOnDrop(stack);
     let _info = maglev_stack::info::publish(&maglev_stack::info::StackInfo::here(
         stack,

@@ -15,6 +15,8 @@ impl CleanCmd {
     pub fn run(self) -> anyhow::Result<()> {
         let CleanCmd { name } = self;
         let stack = StackName::new(&name)?;
+        // A running supervisor's name is refused with its pid.
+        let _lock = maglev_bus::stack::NameLock::take(&stack)?;
         let r = maglev_bus::reclaim(&stack).context("cleaning")?;
         maglev_stack::output::println(&format!(
             "removed {} and {} dead node(s) of stack '{}'",
