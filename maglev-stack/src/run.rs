@@ -1260,8 +1260,17 @@ fn run_inner<R: Rig>(
                             Asked::Stop => break,
                             Asked::Restart(idx) => {
                                 watch.note(now, idx, "restarting on request (ctl)".into());
-                                children.respawn(idx)?;
-                                watch.respawned(idx, now);
+                                match children.respawn(idx) {
+                                    Ok(()) => watch.respawned(idx, now),
+                                    Err(e) => {
+                                        if let Err(why) =
+                                            watch.restart_failed(idx, &format!("{e:#}"), now)
+                                        {
+                                            console.reporter.events(&watch.events, &mut logged);
+                                            bail!("{why}");
+                                        }
+                                    }
+                                }
                             }
                         }
                         while faults.peek().is_some_and(|f| run_s >= f.at_s) {
@@ -1300,7 +1309,19 @@ fn run_inner<R: Rig>(
                         while let Some(action) = watch.next(monotonic_ns()) {
                             match action {
                                 Action::Kill(idx) => children.kill(idx),
-                                Action::Restart(idx) => children.respawn(idx)?,
+                                // A start that fails (fork, exec, a binary
+                                // being replaced) is retried after the backoff.
+                                Action::Restart(idx) => {
+                                    if let Err(e) = children.respawn(idx) {
+                                        let why = format!("{e:#}");
+                                        if let Err(why) =
+                                            watch.restart_failed(idx, &why, monotonic_ns())
+                                        {
+                                            console.reporter.events(&watch.events, &mut logged);
+                                            bail!("{why}");
+                                        }
+                                    }
+                                }
                             }
                         }
                         recorder.events(&watch.events);

@@ -174,6 +174,25 @@ impl Watch {
     /// if the policy allows one; otherwise why the run must stop.
     pub fn exited(&mut self, idx: usize, status: &str, now_ns: u64) -> Result<(), String> {
         self.event(now_ns, idx, EventKind::Exited, format!("exited ({status})"));
+        self.fault(idx, now_ns)
+    }
+
+    /// The restart of child `idx` failed (`why`: it could not be started,
+    /// say its binary is being replaced): a fault like an exit, counted
+    /// against the budget and retried after the backoff, not the run's end.
+    pub fn restart_failed(&mut self, idx: usize, why: &str, now_ns: u64) -> Result<(), String> {
+        self.event(
+            now_ns,
+            idx,
+            EventKind::Exited,
+            format!("could not be restarted ({why})"),
+        );
+        self.fault(idx, now_ns)
+    }
+
+    /// A fault of child `idx`: a restart scheduled after its backoff if the
+    /// budget allows one, else why the run must stop.
+    fn fault(&mut self, idx: usize, now_ns: u64) -> Result<(), String> {
         let window_ns = (self.policy.restart_window_s * 1e9) as u64;
         let recent = &mut self.recent[idx];
         while recent
@@ -370,6 +389,42 @@ mod tests {
         assert_eq!(w.events[0].process, "control-proc");
         assert!((w.events[2].t_s - 0.2).abs() < 1e-12);
         assert_eq!(w.restarting(), [false; 3]);
+    }
+
+    /// A restart that cannot start its child is one more fault: retried
+    /// after the backoff, and the budget still ends a crash loop.
+    #[test]
+    fn a_failed_restart_is_retried_after_the_backoff_within_the_budget() {
+        let p = policy();
+        let mut w = Watch::new(p.clone(), 0, 0);
+        let ms = 1_000_000;
+        assert_eq!(w.exited(2, "killed by SIGKILL", 10 * ms), Ok(()));
+        assert_eq!(w.next(10 * ms), Some(Action::Restart(2)));
+        assert_eq!(
+            w.restart_failed(2, "cannot start control-proc", 11 * ms),
+            Ok(())
+        );
+        assert!(w.restarting()[2]);
+        let retry = 11 * ms + (p.backoff_ms * 1e6) as u64;
+        assert_eq!(w.next(retry - 1), None, "retried before its backoff");
+        assert_eq!(w.next(retry), Some(Action::Restart(2)));
+        let said = w.events.iter().any(|e| {
+            e.process == "control-proc" && e.what.contains("could not be restarted (cannot start")
+        });
+        assert!(said, "{:?}", w.events);
+        let mut now = retry;
+        let mut last = Ok(());
+        for _ in 0..p.max_restarts {
+            now += 10_000 * ms;
+            last = w.restart_failed(2, "cannot start control-proc", now);
+            if last.is_err() {
+                break;
+            }
+            while w.next(now).is_none() {
+                now += ms;
+            }
+        }
+        assert!(last.is_err_and(|why| why.contains("max_restarts")));
     }
 
     #[test]

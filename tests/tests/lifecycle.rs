@@ -685,3 +685,69 @@ fn the_next_start_reports_exactly_what_a_killed_supervisor_left() {
         assert_nothing_left(&name);
     }
 }
+
+/// A restart whose child cannot be started (its binary not executable for
+/// a moment, as while a rebuild replaces it) is one failure with backoff,
+/// not the run's end: the next attempt, once the binary is back, recovers.
+#[test]
+fn a_restart_that_cannot_start_its_child_is_retried_after_the_backoff() {
+    let _alone = alone();
+    use std::os::unix::fs::PermissionsExt;
+    let name = unique_name("respawn-fails");
+    let dir = maglev_tests::scratch("respawn-fails");
+    // A private copy of the binaries, so that only this run's control-proc
+    // is made unstartable.
+    let bins = dir.join("bin");
+    std::fs::create_dir_all(&bins).unwrap();
+    for b in ["supervisor", "plant-proc", "sensor-proc", "control-proc"] {
+        std::fs::copy(bin_dir().join(b), bins.join(b)).unwrap();
+    }
+    let csv = dir.join("run.csv");
+    let events_csv = dir.join("run.events.csv");
+    let mut sup = Command::new(bins.join("supervisor"))
+        .args(["run", "--name", &name, "--rt", "off", "--duration", "8"])
+        .args(["--set", "supervision.backoff_ms=1000", "--record"])
+        .arg(&csv)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start supervisor");
+    wait_running(&name);
+    let control = bins.join("control-proc");
+    std::fs::set_permissions(&control, std::fs::Permissions::from_mode(0o644)).unwrap();
+    signal(&name, "control-proc", libc::SIGKILL);
+    let said = wait_for(
+        || std::fs::read_to_string(&events_csv).is_ok_and(|t| t.contains("could not be restarted")),
+        Duration::from_secs(20),
+    );
+    std::fs::set_permissions(&control, std::fs::Permissions::from_mode(0o755)).unwrap();
+    assert!(said, "no failed restart was reported");
+    let status = wait_exit(&mut sup, Duration::from_secs(60));
+    let mut err = String::new();
+    use std::io::Read;
+    if let Some(mut e) = sup.stderr.take() {
+        let _ = e.read_to_string(&mut err);
+    }
+    assert!(status.success(), "{err}");
+    let events = maglev_tests::read_events(&csv);
+    let failed = events
+        .iter()
+        .position(|e| e.1 == "control-proc" && e.2.starts_with("could not be restarted"))
+        .expect("the failed restart's event");
+    assert!(
+        events[failed].2.contains("cannot start control-proc"),
+        "{:?}",
+        events[failed]
+    );
+    assert!(
+        events[failed..]
+            .iter()
+            .any(|e| e.1 == "control-proc" && e.2.starts_with("recovered")),
+        "{events:?}"
+    );
+    assert!(
+        children_of(&name).is_empty(),
+        "children outlived the supervisor"
+    );
+    assert_nothing_left(&name);
+}
