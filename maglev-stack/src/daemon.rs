@@ -2,11 +2,13 @@
 //! checked in the foreground first, so bad input still fails where the
 //! user sees it; the detached supervisor writes a pid file and a log.
 
+use crate::exit::Exit;
 use anyhow::Context;
 use maglev_bus::StackName;
 use std::os::unix::process::CommandExt;
-use std::path::PathBuf;
-use std::process::{Command, Stdio};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
 
 pub fn default_pid_file(stack: &StackName) -> PathBuf {
     PathBuf::from(format!("/tmp/maglev-{stack}.pid"))
@@ -48,8 +50,14 @@ impl Detached {
     }
 }
 
+/// How long [`detach`] waits for the detached stack to run.
+const UP_TIMEOUT: Duration = Duration::from_secs(60);
+
 /// Starts this command line again without `--daemon`, in its own session,
-/// with its output in the log, and returns once it runs.
+/// with its output in the log, and returns once its stack runs (its info
+/// file says so), or fails with the detached supervisor's own error and
+/// exit code when it ends first: a name in use or a recording that cannot
+/// be written fail here, where the user sees them, not only in the log.
 pub fn detach(stack: &StackName, pid_file: Option<PathBuf>) -> anyhow::Result<Detached> {
     let exe = std::env::current_exe().context("cannot find the supervisor's own executable")?;
     let pid_file = pid_file.unwrap_or_else(|| default_pid_file(stack));
@@ -64,6 +72,10 @@ pub fn detach(stack: &StackName, pid_file: Option<PathBuf>) -> anyhow::Result<De
         args.push("--pid-file".into());
         args.push(pid_file.display().to_string());
     }
+    // A name in use is refused here, with its supervisor's pid, before
+    // this start truncates the log or rewrites the pid file of the running
+    // one. The lock is let go at once: the detached supervisor takes it.
+    drop(maglev_bus::stack::NameLock::take(stack)?);
     let log_path = log_file(stack);
     let log = std::fs::File::create(&log_path)
         .with_context(|| format!("cannot create the log {}", log_path.display()))?;
@@ -79,15 +91,61 @@ pub fn detach(stack: &StackName, pid_file: Option<PathBuf>) -> anyhow::Result<De
             Ok(())
         });
     }
-    let child = cmd
+    let mut child = cmd
         .spawn()
         .context("cannot start the detached supervisor")?;
+    wait_up(&mut child, stack, &log_path)?;
     Ok(Detached {
         stack: stack.to_string(),
         pid: child.id(),
         log: log_path,
         pid_file,
     })
+}
+
+/// Waits until the detached supervisor `child` runs `stack`, or has ended
+/// (successfully: a short run that is over already). One that ended with
+/// an error gives that error, the last `error:` line of its log, with its
+/// exit code. After [`UP_TIMEOUT`] it is taken as running, with a warning.
+fn wait_up(child: &mut Child, stack: &StackName, log: &Path) -> anyhow::Result<()> {
+    let end = Instant::now() + UP_TIMEOUT;
+    loop {
+        if let Some(status) = child
+            .try_wait()
+            .context("cannot watch the detached supervisor")?
+        {
+            if status.success() {
+                return Ok(());
+            }
+            let text = std::fs::read_to_string(log).unwrap_or_default();
+            let why = text
+                .lines()
+                .rev()
+                .find_map(|l| l.strip_prefix("supervisor: error: "))
+                .unwrap_or("see its log")
+                .to_string();
+            let exit = Exit::ALL
+                .into_iter()
+                .find(|e| Some(e.code()) == status.code())
+                .unwrap_or(Exit::Failed);
+            return Err(exit.error(format!(
+                "the detached supervisor ended before its stack ran ({status}): {why} (log {})",
+                log.display()
+            )));
+        }
+        if crate::info::running(stack).is_some_and(|i| i.pid == child.id() && i.is_running()) {
+            return Ok(());
+        }
+        if Instant::now() >= end {
+            tracing::warn!(
+                "the detached supervisor (pid {}) has not said its stack runs within {UP_TIMEOUT:?}; see its log {}",
+                child.id(),
+                log.display()
+            );
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 /// The pid file of a running supervisor; removed when dropped.

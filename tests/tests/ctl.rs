@@ -174,3 +174,72 @@ fn a_daemon_detaches_writes_its_pid_file_and_stops_on_request() {
     // The log stays for `supervisor logs`; the test's own goes.
     let _ = std::fs::remove_file(format!("/tmp/maglev-{name}.log"));
 }
+
+/// One name, one stack, detached too: a second `run --daemon` of a running
+/// daemon's name is refused (exit 1) with the first one's pid, and the
+/// first one goes on untouched: its pid file, its log and its recording.
+/// A daemon whose stack cannot start fails in the foreground with the
+/// detached supervisor's own error and exit code.
+#[test]
+fn a_second_daemon_of_a_name_is_refused_and_a_failed_start_is_reported() {
+    let name = unique_name("dmn2");
+    let dir = maglev_tests::scratch("dmn2");
+    let csv = dir.join("first.csv");
+    let pid_file = dir.join("first.pid");
+    let daemon = |extra: &[&str]| {
+        let mut args = vec!["run", "--daemon", "--name", &name, "--clock", "lockstep"];
+        args.extend(["--rt", "off"]);
+        args.extend_from_slice(extra);
+        supervisor(&args)
+    };
+    let first = daemon(&[
+        "--record",
+        csv.to_str().unwrap(),
+        "--pid-file",
+        pid_file.to_str().unwrap(),
+    ]);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    // It returns once the stack runs: ctl answers at once.
+    assert!(
+        ctl(&name, &["status"]).0,
+        "the daemon did not run when run --daemon returned"
+    );
+    let pid = std::fs::read_to_string(&pid_file).expect("pid file");
+    let log = std::path::PathBuf::from(format!("/tmp/maglev-{name}.log"));
+    let log_before = std::fs::metadata(&log).map(|m| m.len()).unwrap_or(0);
+
+    let second = daemon(&[]);
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!("is run by supervisor pid {}", pid.trim())),
+        "{err}"
+    );
+    assert_eq!(std::fs::read_to_string(&pid_file).expect("pid file"), pid);
+    assert!(std::fs::metadata(&log).map(|m| m.len()).unwrap_or(0) >= log_before);
+    assert!(ctl(&name, &["stop"]).0);
+    assert!(
+        wait_until(|| !pid_file.exists()),
+        "the first daemon did not end"
+    );
+    let rec = maglev_tests::read_recording(&csv);
+    assert!(maglev_tests::column(&rec, "t_s").len() > 10);
+    assert_nothing_left(&name);
+
+    // A recording that cannot be written: the detached supervisor's error,
+    // and its exit code (1, refused input), from `run --daemon` itself.
+    let bad = daemon(&["--record", "/nonexistent/dir/r.csv"]);
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(bad.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("the detached supervisor ended before its stack ran")
+            && err.contains("/nonexistent/dir"),
+        "{err}"
+    );
+    assert_nothing_left(&name);
+    let _ = std::fs::remove_file(&log);
+}
