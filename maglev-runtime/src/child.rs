@@ -162,12 +162,15 @@ impl StatsPublisher {
     }
 }
 
-/// Asks the kernel to send SIGTERM when the supervisor dies, so that no
-/// child outlives its stack.
+/// Asks the kernel to kill this process when the supervisor dies, so that
+/// no child outlives its stack: SIGKILL, which also ends a child that is
+/// stopped (SIGSTOP, a debugger) and could never act on a SIGTERM. What
+/// it leaves in shared memory the next start of the name, or `clean`,
+/// reclaims.
 pub fn die_with_parent() {
     // SAFETY: prctl with PR_SET_PDEATHSIG takes a signal number only.
     unsafe {
-        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong);
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong);
     }
 }
 

@@ -240,6 +240,25 @@ fn is_switch_line(line: &str) -> bool {
         .is_some_and(|w| w == SWITCHED_WORD || w == SWITCH_REFUSED_WORD)
 }
 
+/// Makes `cmd`'s process die (SIGKILL, which also ends a stopped one)
+/// when this supervisor does, from before its `exec`: one whose parent is
+/// already gone by then exits at once instead of living on unwatched.
+fn die_with_this_process(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt as _;
+    let parent = std::process::id() as libc::pid_t;
+    // SAFETY: between fork and exec only async-signal-safe calls (prctl,
+    // getppid, _exit), on the new process alone.
+    unsafe {
+        cmd.pre_exec(move || {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            if libc::getppid() != parent {
+                libc::_exit(1);
+            }
+            Ok(())
+        });
+    }
+}
+
 /// A controller of one's own: `sh -c COMMAND` with the stack in its
 /// environment, leading a process group of its own (so that a kill reaches
 /// whatever the shell started), dying with the supervisor, and on the
@@ -254,10 +273,15 @@ fn external_command(c: &ControllerCmd, cfg: &ChildConfig, idx: usize) -> Command
     // SAFETY: between fork and exec only async-signal-safe calls, on this
     // process alone; a failed placement is not fatal (the process inherits
     // the supervisor's), as a child binary's `--rt warn` is not.
+    let parent = std::process::id() as libc::pid_t;
     unsafe {
         cmd.pre_exec(move || {
             libc::setpgid(0, 0);
             libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            // The supervisor died before the prctl: no signal will come.
+            if libc::getppid() != parent {
+                libc::_exit(1);
+            }
             if let Some(cpu) = cpu.filter(|c| *c < libc::CPU_SETSIZE as usize) {
                 let mut set: libc::cpu_set_t = std::mem::zeroed();
                 libc::CPU_SET(cpu, &mut set);
@@ -413,6 +437,7 @@ impl Children {
                 cmd.args(["--controller", c]);
             }
         }
+        die_with_this_process(&mut cmd);
         cmd
     }
 

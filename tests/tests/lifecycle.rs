@@ -751,3 +751,33 @@ fn a_restart_that_cannot_start_its_child_is_retried_after_the_backoff() {
     );
     assert_nothing_left(&name);
 }
+
+/// A child that is stopped (SIGSTOP, as a debugger leaves it) when its
+/// supervisor is killed dies with it, and `clean` then takes what is left:
+/// a stopped process cannot act on a SIGTERM, so the kernel sends SIGKILL.
+#[test]
+fn a_stopped_child_dies_with_a_killed_supervisor() {
+    let _alone = alone();
+    let name = unique_name("stopped-orphan");
+    let mut sup = start(&name, "realtime");
+    wait_running(&name);
+    let stopped = pid_of(&name, "control-proc");
+    // SAFETY: signals to processes this test started.
+    unsafe {
+        libc::kill(stopped as libc::pid_t, libc::SIGSTOP);
+        libc::kill(sup.id() as libc::pid_t, libc::SIGKILL);
+    }
+    let _ = wait_exit(&mut sup, Duration::from_secs(10));
+    assert!(
+        wait_for(|| children_of(&name).is_empty(), Duration::from_secs(10)),
+        "a child outlived its killed supervisor: {:?}",
+        children_of(&name)
+    );
+    let cleaned = maglev_tests::supervisor(&["clean", "--name", &name]);
+    assert!(
+        cleaned.status.success(),
+        "{}",
+        String::from_utf8_lossy(&cleaned.stderr)
+    );
+    assert_nothing_left(&name);
+}
