@@ -608,13 +608,23 @@ impl Drop for NameLock {
     }
 }
 
+/// Takes `stack`'s name ([`NameLock`]) and then reclaims it ([`reclaim`]):
+/// what every process that starts or cleans a stack does first, so that
+/// nothing of a running stack is ever removed. Hold the lock until the
+/// stack's files are gone.
+pub fn claim(stack: &StackName) -> Result<(NameLock, Reclaimed), BusError> {
+    let lock = NameLock::take(stack)?;
+    Ok((lock, reclaim(stack)?))
+}
+
 /// Prepares `stack` for a fresh start: iceoryx2 first removes the resources
 /// of dead nodes (crashed processes), then `clean` removes whatever is still
 /// on disk (orphaned services, the global management segment).
 ///
 /// Fails with [`BusError::StackInUse`] when a live node of the stack exists,
 /// because cleaning would break that running stack. Call it only from the
-/// process that starts a stack (the supervisor), before creating any node.
+/// process that starts a stack (the supervisor), before creating any node,
+/// and there through [`claim`], under the name's lock.
 pub fn reclaim(stack: &StackName) -> Result<Reclaimed, BusError> {
     let mut out = Reclaimed::default();
     accessible(stack)?;

@@ -270,18 +270,13 @@ fn external_command(c: &ControllerCmd, cfg: &ChildConfig, idx: usize) -> Command
     cmd.envs(c.env.iter().map(|(k, v)| (k, v)));
     let cpu = cfg.placement.cpus[idx];
     let priority = cfg.placement.priority;
+    die_with_this_process(&mut cmd);
     // SAFETY: between fork and exec only async-signal-safe calls, on this
     // process alone; a failed placement is not fatal (the process inherits
     // the supervisor's), as a child binary's `--rt warn` is not.
-    let parent = std::process::id() as libc::pid_t;
     unsafe {
         cmd.pre_exec(move || {
             libc::setpgid(0, 0);
-            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
-            // The supervisor died before the prctl: no signal will come.
-            if libc::getppid() != parent {
-                libc::_exit(1);
-            }
             if let Some(cpu) = cpu.filter(|c| *c < libc::CPU_SETSIZE as usize) {
                 let mut set: libc::cpu_set_t = std::mem::zeroed();
                 libc::CPU_SET(cpu, &mut set);
@@ -755,15 +750,14 @@ impl Drop for BridgeChild {
 /// Then writes the stack's iceoryx2 config file, for `iox2` (see
 /// [`maglev_bus::stack::write_iceoryx2_config`]).
 ///
-/// First takes the name's lock ([`maglev_bus::stack::NameLock`]), which
-/// the caller holds until the stack's files are removed: a second
-/// supervisor of the name is refused with this one's pid before it
-/// reclaims anything.
+/// First takes the name's lock ([`maglev_bus::stack::claim`]), which the
+/// caller holds until the stack's files are removed: a second supervisor
+/// of the name is refused with this one's pid before it reclaims
+/// anything.
 pub fn reclaim_reporting(
     stack: &maglev_bus::StackName,
 ) -> anyhow::Result<maglev_bus::stack::NameLock> {
-    let lock = maglev_bus::stack::NameLock::take(stack)?;
-    let reclaimed = maglev_bus::reclaim(stack)?;
+    let (lock, reclaimed) = maglev_bus::stack::claim(stack)?;
     if !reclaimed.removed.is_empty() || reclaimed.dead_nodes > 0 {
         tracing::info!(
             "removed what an earlier stack '{stack}' left behind ({} dead nodes, {})",

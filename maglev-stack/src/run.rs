@@ -9,7 +9,8 @@ use crate::exit::{Exit, WithExit};
 use crate::launch::{check_binaries, ChildConfig, Children, CHILDREN};
 use crate::output::json_number;
 use crate::placement::{
-    allowed_cpus, check_cores, lockstep_placement, placement, PinnedThread, Placement,
+    allowed_cpus, check_cores, choose_cores, cores_of_others, lockstep_placement, placement,
+    PinnedThread, Placement,
 };
 pub use crate::record::{events_path, RowObserver};
 use crate::record::{Delivery, Recorder, RunInfo};
@@ -1260,15 +1261,12 @@ fn run_inner<R: Rig>(
                             Asked::Stop => break,
                             Asked::Restart(idx) => {
                                 watch.note(now, idx, "restarting on request (ctl)".into());
-                                match children.respawn(idx) {
-                                    Ok(()) => watch.respawned(idx, now),
-                                    Err(e) => {
-                                        if let Err(why) =
-                                            watch.restart_failed(idx, &format!("{e:#}"), now)
-                                        {
-                                            console.reporter.events(&watch.events, &mut logged);
-                                            bail!("{why}");
-                                        }
+                                match respawn(&mut children, &mut watch, idx, now) {
+                                    Ok(true) => watch.respawned(idx, now),
+                                    Ok(false) => {}
+                                    Err(why) => {
+                                        console.reporter.events(&watch.events, &mut logged);
+                                        bail!("{why}");
                                     }
                                 }
                             }
@@ -1309,17 +1307,11 @@ fn run_inner<R: Rig>(
                         while let Some(action) = watch.next(monotonic_ns()) {
                             match action {
                                 Action::Kill(idx) => children.kill(idx),
-                                // A start that fails (fork, exec, a binary
-                                // being replaced) is retried after the backoff.
                                 Action::Restart(idx) => {
-                                    if let Err(e) = children.respawn(idx) {
-                                        let why = format!("{e:#}");
-                                        if let Err(why) =
-                                            watch.restart_failed(idx, &why, monotonic_ns())
-                                        {
-                                            console.reporter.events(&watch.events, &mut logged);
-                                            bail!("{why}");
-                                        }
+                                    let now = monotonic_ns();
+                                    if let Err(why) = respawn(&mut children, &mut watch, idx, now) {
+                                        console.reporter.events(&watch.events, &mut logged);
+                                        bail!("{why}");
                                     }
                                 }
                             }
@@ -1526,15 +1518,33 @@ pub fn summary_text(s: &RunSummary) -> String {
     t
 }
 
+/// Respawns child `idx`: `Ok(true)`. A start that fails (fork, exec, a
+/// binary being replaced) is one more fault of that child, which the watch
+/// retries after its backoff: `Ok(false)`; `Err`: the restart budget is
+/// spent, and why.
+fn respawn(
+    children: &mut Children,
+    watch: &mut Watch,
+    idx: usize,
+    now_ns: u64,
+) -> Result<bool, String> {
+    match children.respawn(idx) {
+        Ok(()) => Ok(true),
+        Err(e) => watch
+            .restart_failed(idx, &format!("{e:#}"), now_ns)
+            .map(|()| false),
+    }
+}
+
 /// `plan` with its real-time cores chosen beside the other stacks that
-/// run now ([`crate::placement::choose_cores`]), which it then publishes for the next one;
+/// run now ([`choose_cores`]), which it then publishes for the next one;
 /// says on stderr when it moved them or shares them.
 fn beside_others<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunPlan<R>> {
-    let others = crate::placement::cores_of_others(&plan.stack);
-    let choice = crate::placement::choose_cores(
+    let others = cores_of_others(&plan.stack);
+    let choice = choose_cores(
         &plan.placement,
         plan.args.cores.is_some(),
-        &crate::placement::allowed_cpus(),
+        &allowed_cpus(),
         &others,
     );
     if let Some(m) = &choice.moved {

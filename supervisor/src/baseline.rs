@@ -497,8 +497,7 @@ pub fn iceoryx2_hop_with_exe(
         bail!("iceoryx2 hop duration must be > 0");
     }
     let stack = StackName::new(stack_name)?;
-    let _lock = maglev_bus::stack::NameLock::take(&stack)?;
-    maglev_bus::reclaim(&stack)
+    let (_lock, _) = maglev_bus::stack::claim(&stack)
         .with_context(|| format!("cannot prepare stack '{stack}' for the iceoryx2 hop"))?;
     // Dropped after the probes below (declared before them).
     let _guard = maglev_bus::CleanOnDrop(&stack);

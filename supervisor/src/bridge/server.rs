@@ -77,7 +77,7 @@ struct Served {
 /// `supervisor bridge --foxglove ADDR`.
 pub struct FoxgloveServer {
     listener: Option<TcpListener>,
-    origins: Option<Origins>,
+    origins: Origins,
     addr: SocketAddr,
     new_clients: Option<Receiver<Slot>>,
     slots: Vec<Slot>,
@@ -95,7 +95,7 @@ impl FoxgloveServer {
         let addr = listener.local_addr()?;
         Ok(FoxgloveServer {
             listener: Some(listener),
-            origins: Some(origins),
+            origins,
             addr,
             new_clients: None,
             slots: Vec::new(),
@@ -120,9 +120,8 @@ impl Transport for FoxgloveServer {
             .take()
             .ok_or_else(|| anyhow::anyhow!("the Foxglove server was started twice"))?;
         let session_id = format!("{}-{}", std::process::id(), maglev_bus::monotonic_ns());
-        let origins = self.origins.take().unwrap_or_default();
         let served = Arc::new(Served {
-            origins,
+            origins: self.origins.clone(),
             server_info: foxglove::server_info(stack, &topics, &session_id),
             advertise: foxglove::advertise(&topics),
             topics,

@@ -16,8 +16,7 @@ impl CleanCmd {
         let CleanCmd { name } = self;
         let stack = StackName::new(&name)?;
         // A running supervisor's name is refused with its pid.
-        let _lock = maglev_bus::stack::NameLock::take(&stack)?;
-        let r = maglev_bus::reclaim(&stack).context("cleaning")?;
+        let (_lock, r) = maglev_bus::stack::claim(&stack).context("cleaning")?;
         maglev_stack::output::println(&format!(
             "removed {} and {} dead node(s) of stack '{}'",
             r.removed, r.dead_nodes, stack

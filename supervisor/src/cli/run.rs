@@ -5,6 +5,7 @@ use super::ZenohServe;
 use maglev::rigs::registry::{AnyRig, RigVisitor};
 use maglev::rigs::Rig;
 use maglev_bus::{RtMode, Trigger};
+use maglev_stack::clock::RunClock;
 use maglev_stack::exit::Exit;
 use maglev_stack::{launch, run, DEFAULT_STACK};
 use std::path::PathBuf;
@@ -20,8 +21,8 @@ pub struct RunCmd {
     /// realtime: four processes on deadlines; lockstep: four processes,
     /// one tick at a time; sim: one process, the same recording as
     /// lockstep, no monitor or ctl.
-    #[arg(long, value_enum, default_value_t = maglev_stack::clock::RunClock::Realtime)]
-    pub clock: maglev_stack::clock::RunClock,
+    #[arg(long, value_enum, default_value_t = RunClock::Realtime)]
+    pub clock: RunClock,
     /// Seconds of simulated time; default: until Ctrl-C or SIGTERM.
     #[arg(long, allow_hyphen_values = true)]
     pub duration: Option<f64>,
@@ -179,7 +180,7 @@ impl RigVisitor for RunCommand {
             Some(n) => format!("{:.3} s", n as f64 * plan.rig.period_s()),
             None => "until stopped (Ctrl-C)".to_string(),
         };
-        if clock == maglev_stack::clock::RunClock::Sim {
+        if clock == RunClock::Sim {
             if self.daemon {
                 anyhow::bail!("--daemon: a --clock sim run has no stack to watch or steer; run it in the foreground");
             }
@@ -205,7 +206,7 @@ impl RigVisitor for RunCommand {
                 false => maglev_stack::output::println(&d.text()),
             };
         }
-        if clock != maglev_stack::clock::RunClock::Sim && maglev_stack::progress::visible() {
+        if clock != RunClock::Sim && maglev_stack::progress::visible() {
             tracing::info!(
                 "{}",
                 maglev_stack::status::hint(&plan.stack, &plan.rig, plan.args.clock)
@@ -219,7 +220,7 @@ impl RigVisitor for RunCommand {
         if self.json {
             let mut v = run::summary_json(&s);
             v["stack"] = match clock {
-                maglev_stack::clock::RunClock::Sim => serde_json::Value::Null,
+                RunClock::Sim => serde_json::Value::Null,
                 _ => plan.stack.to_string().into(),
             };
             v["kind"] = R::KIND.as_str().into();
