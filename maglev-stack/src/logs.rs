@@ -39,11 +39,18 @@ pub fn print(name: &str, follow: bool) -> anyhow::Result<()> {
         return Ok(());
     }
     maglev_bus::install_shutdown_handler()?;
-    let mut seen_running = false;
+    // The supervisor last seen running the stack: it removes its info file
+    // before it prints its summary, so the follow ends when that process
+    // has, not when the file goes.
+    let mut seen: Option<crate::info::StackInfo> = None;
     loop {
-        let running = crate::info::running(&stack).is_some();
-        seen_running |= running;
-        let starting = !seen_running && written_within(&path, STARTING);
+        if let Some(info) = crate::info::running(&stack) {
+            seen = Some(info);
+        }
+        let running = seen
+            .as_ref()
+            .is_some_and(|info| crate::info::check_alive(info).is_ok());
+        let starting = seen.is_none() && written_within(&path, STARTING);
         if !(running || starting) {
             // Its last lines, written as it ended.
             copy_new(&mut file, &mut at)?;
