@@ -184,9 +184,98 @@ fn make_dir(path: &Path, mode: u32) -> std::io::Result<()> {
     }
 }
 
-/// [`ROOT_BASE`], made 1777 if missing.
+/// [`ROOT_BASE`], made 1777 if missing. An existing one must be a
+/// directory, no link, owned by root or this user, and if others may
+/// write to it, sticky (as `/tmp` is): otherwise another user could
+/// remove or replace this user's stack files in it.
 fn prepare_base() -> std::io::Result<()> {
-    make_dir(Path::new(ROOT_BASE), BASE_MODE)
+    use std::os::unix::fs::MetadataExt;
+    let base = Path::new(ROOT_BASE);
+    make_dir(base, BASE_MODE)?;
+    let meta = base.symlink_metadata()?;
+    let me = euid();
+    let sticky = meta.mode() & 0o1000 != 0;
+    let others_write = meta.mode() & 0o022 != 0;
+    if !meta.is_dir() || (meta.uid() != me && meta.uid() != 0) || (others_write && !sticky) {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::PermissionDenied,
+            format!(
+                "{ROOT_BASE} is {} of uid {}, mode {:o}: it must be a directory of root's or this user's (uid {me}), sticky where others may write (as /tmp is); remove it or ask its owner to",
+                if meta.is_dir() { "a directory" } else { "no directory" },
+                meta.uid(),
+                meta.mode() & 0o7777
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// This process's effective uid.
+fn euid() -> u32 {
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    unsafe { libc::geteuid() }
+}
+
+/// Opens `path` for this user alone: created 0600 if missing, never
+/// through a link, and refused unless it is a plain file of this user's
+/// (an error that names its owner). Its mode is set to 0600 and, with
+/// `truncate`, its content cut, only after those checks. For files beside
+/// the stacks' roots, in [`ROOT_BASE`], that outlive a run: the daemon's
+/// log and pid file.
+pub fn open_private(path: &Path, truncate: bool) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+    if path.starts_with(ROOT_BASE) {
+        prepare_base()?;
+    }
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .mode(0o600)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
+        .open(path)?;
+    check_own_file(path, &file.metadata()?)?;
+    file.set_permissions(std::fs::Permissions::from_mode(0o600))?;
+    if truncate {
+        file.set_len(0)?;
+    }
+    Ok(file)
+}
+
+/// Opens `path` to read it, never through a link, refused unless it is a
+/// plain file of this user's: what [`open_private`] wrote.
+pub fn read_private(path: &Path) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
+        .open(path)?;
+    check_own_file(path, &file.metadata()?)?;
+    Ok(file)
+}
+
+/// `Ok` if `meta` is a plain file of this user's; else an error naming
+/// `path`, what it is and its owner.
+fn check_own_file(path: &Path, meta: &std::fs::Metadata) -> std::io::Result<()> {
+    use std::os::unix::fs::MetadataExt;
+    let me = euid();
+    if meta.is_file() && meta.uid() == me {
+        return Ok(());
+    }
+    Err(std::io::Error::new(
+        std::io::ErrorKind::PermissionDenied,
+        format!(
+            "{} is {} of uid {}, not a file of this user's (uid {me}); its owner may remove it",
+            path.display(),
+            if meta.is_file() {
+                "a file"
+            } else {
+                "no plain file"
+            },
+            meta.uid()
+        ),
+    ))
 }
 
 /// The TOML text of `cfg` in the format iceoryx2 0.10 reads
@@ -528,16 +617,26 @@ pub fn remove_dead_nodes(stack: &StackName) -> Result<usize, BusError> {
 /// holder's pid, which a refused second run names.
 #[derive(Debug)]
 pub struct NameLock {
-    /// Held, never read: the lock lives as long as this descriptor.
-    _file: std::fs::File,
+    /// The lock lives as long as this descriptor (and any copy of it a
+    /// child inherited: [`NameLock::hand_to`]).
+    file: std::fs::File,
     path: PathBuf,
+    /// Whether dropping removes the file: not once a child holds the lock.
+    unlink: bool,
 }
+
+/// The environment variable that gives a supervisor started by
+/// [`NameLock::hand_to`] the descriptor of its name's lock.
+pub const LOCK_FD_ENV: &str = "MAGLEV_NAME_LOCK_FD";
+
+/// Whether this process has taken the lock its parent handed it.
+static INHERITED_TAKEN: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 impl NameLock {
     /// Takes `stack`'s lock, or says who holds it
     /// ([`BusError::StackLocked`]); never waits.
     pub fn take(stack: &StackName) -> Result<NameLock, BusError> {
-        use std::io::{Read, Seek, Write};
+        use std::io::Read;
         use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
         let path = Path::new(ROOT_BASE).join(format!("{}.lock", stack.as_str()));
         let fail = |source: std::io::Error| BusError::Lock {
@@ -546,6 +645,15 @@ impl NameLock {
             source,
         };
         prepare_base().map_err(fail)?;
+        if let Some(file) = inherited(&path) {
+            let mut lock = NameLock {
+                file,
+                path: path.clone(),
+                unlink: true,
+            };
+            lock.name_holder(std::process::id()).map_err(fail)?;
+            return Ok(lock);
+        }
         // A holder that unlinks its file on release can leave a waiter
         // locking a file no longer at the path: lock again until the path
         // names the file locked.
@@ -592,11 +700,94 @@ impl NameLock {
             if !same {
                 continue;
             }
-            file.set_len(0).map_err(fail)?;
-            file.rewind().map_err(fail)?;
-            write!(file, "{}", std::process::id()).map_err(fail)?;
-            return Ok(NameLock { _file: file, path });
+            let mut lock = NameLock {
+                file,
+                path: path.clone(),
+                unlink: true,
+            };
+            lock.name_holder(std::process::id()).map_err(fail)?;
+            return Ok(lock);
         }
+    }
+
+    /// Writes `pid` into the lock file: the holder a refused start names.
+    fn name_holder(&mut self, pid: u32) -> std::io::Result<()> {
+        use std::io::{Seek, Write};
+        self.file.set_len(0)?;
+        self.file.rewind()?;
+        write!(self.file, "{pid}")
+    }
+
+    /// Hands the lock to the supervisor `cmd` starts: the child inherits
+    /// its descriptor (and so holds the lock from its first instruction),
+    /// and its [`NameLock::take`] takes that one over ([`LOCK_FD_ENV`]).
+    /// This process lets go of its own copy when the returned guard is
+    /// dropped, without removing the file the child still locks. Between
+    /// the two no third process can take the name: one owner throughout.
+    pub fn hand_to(mut self, cmd: &mut std::process::Command) -> HandedLock {
+        use std::os::fd::AsRawFd;
+        use std::os::unix::process::CommandExt;
+        let fd = self.file.as_raw_fd();
+        cmd.env(LOCK_FD_ENV, fd.to_string());
+        // SAFETY: fcntl is async-signal-safe; it changes only the child's
+        // copy of the descriptor table, after fork.
+        unsafe {
+            cmd.pre_exec(move || {
+                if libc::fcntl(fd, libc::F_SETFD, 0) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        self.unlink = false;
+        HandedLock(self)
+    }
+}
+
+/// A [`NameLock`] handed to a child ([`NameLock::hand_to`]): dropping it
+/// closes this process's descriptor only.
+#[derive(Debug)]
+pub struct HandedLock(NameLock);
+
+impl HandedLock {
+    /// Writes the child's `pid` into the lock file, so that a start
+    /// refused from now on names the supervisor that runs the stack.
+    pub fn held_by(&mut self, pid: u32) -> std::io::Result<()> {
+        self.0.name_holder(pid)
+    }
+
+    /// Takes the lock back (the child failed to start): dropping it then
+    /// removes the file as a [`NameLock`] does.
+    pub fn take_back(mut self) -> NameLock {
+        self.0.unlink = true;
+        self.0
+    }
+}
+
+/// The lock file `path`'s descriptor this process inherited from the
+/// supervisor that started it ([`NameLock::hand_to`]), once: only if
+/// [`LOCK_FD_ENV`] names a descriptor that is the file now at `path`.
+fn inherited(path: &Path) -> Option<std::fs::File> {
+    use std::os::fd::FromRawFd;
+    use std::os::unix::fs::MetadataExt;
+    let fd: libc::c_int = std::env::var(LOCK_FD_ENV).ok()?.parse().ok()?;
+    let at_path = std::fs::symlink_metadata(path).ok()?;
+    // SAFETY: fstat writes into the struct given; a bad descriptor fails.
+    let mut st: libc::stat = unsafe { std::mem::zeroed() };
+    if fd < 3 || unsafe { libc::fstat(fd, &mut st) } != 0 {
+        return None;
+    }
+    if st.st_dev != at_path.dev() || st.st_ino != at_path.ino() {
+        return None;
+    }
+    if INHERITED_TAKEN.swap(true, std::sync::atomic::Ordering::SeqCst) {
+        return None;
+    }
+    // SAFETY: the descriptor is open (fstat succeeded), is the lock file,
+    // and is taken over once in this process (the flag above).
+    unsafe {
+        libc::fcntl(fd, libc::F_SETFD, libc::FD_CLOEXEC);
+        Some(std::fs::File::from_raw_fd(fd))
     }
 }
 
@@ -604,7 +795,9 @@ impl Drop for NameLock {
     /// Removes the file while still holding it; the lock goes with the
     /// file's descriptor right after: a name leaves nothing behind.
     fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
+        if self.unlink {
+            let _ = std::fs::remove_file(&self.path);
+        }
     }
 }
 
@@ -680,6 +873,29 @@ fn node_label(details: &Option<iceoryx2::node::NodeDetails>, id: &impl fmt::Debu
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_private_file_is_this_users_plain_file_and_no_link() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = std::env::temp_dir().join(format!("maglev-private-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("f.log");
+        std::fs::write(&path, b"old").unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
+        drop(open_private(&path, true).unwrap());
+        let meta = std::fs::metadata(&path).unwrap();
+        assert_eq!((meta.len(), meta.permissions().mode() & 0o777), (0, 0o600));
+        let link = dir.join("link.log");
+        std::os::unix::fs::symlink(&path, &link).unwrap();
+        assert!(open_private(&link, true).is_err(), "followed a link");
+        assert!(read_private(&link).is_err(), "read through a link");
+        let sub = dir.join("sub");
+        std::fs::create_dir_all(&sub).unwrap();
+        assert!(open_private(&sub, false).is_err(), "opened a directory");
+        let e = read_private(&sub).unwrap_err();
+        assert!(e.to_string().contains("no plain file"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     use super::*;
 
     #[test]

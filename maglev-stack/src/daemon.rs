@@ -10,12 +10,17 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// The detached supervisor's pid file, `/tmp/maglev/STACK.pid`: beside
+/// the stack's root (which goes when the stack ends), this user's only
+/// ([`maglev_bus::stack::open_private`]).
 pub fn default_pid_file(stack: &StackName) -> PathBuf {
-    PathBuf::from(format!("/tmp/maglev-{stack}.pid"))
+    Path::new(maglev_bus::stack::ROOT_BASE).join(format!("{stack}.pid"))
 }
 
+/// The detached supervisor's log, `/tmp/maglev/STACK.log`, 0600: it
+/// outlives the run, so that `supervisor logs` shows how it ended.
 pub fn log_file(stack: &StackName) -> PathBuf {
-    PathBuf::from(format!("/tmp/maglev-{stack}.log"))
+    Path::new(maglev_bus::stack::ROOT_BASE).join(format!("{stack}.log"))
 }
 
 /// A supervisor [`detach`] started.
@@ -73,11 +78,13 @@ pub fn detach(stack: &StackName, pid_file: Option<PathBuf>) -> anyhow::Result<De
         args.push(pid_file.display().to_string());
     }
     // A name in use is refused here, with its supervisor's pid, before
-    // this start truncates the log or rewrites the pid file of the running
-    // one. The lock is let go at once: the detached supervisor takes it.
-    drop(maglev_bus::stack::NameLock::take(stack)?);
+    // this start truncates the log of the running one. The lock is held
+    // from here and handed to the detached supervisor, which writes the
+    // pid file under it: two starts of one name at the same instant
+    // cannot both get past this line.
+    let lock = maglev_bus::stack::NameLock::take(stack)?;
     let log_path = log_file(stack);
-    let log = std::fs::File::create(&log_path)
+    let log = maglev_bus::stack::open_private(&log_path, true)
         .with_context(|| format!("cannot create the log {}", log_path.display()))?;
     let mut cmd = Command::new(exe);
     cmd.args(&args)
@@ -91,9 +98,17 @@ pub fn detach(stack: &StackName, pid_file: Option<PathBuf>) -> anyhow::Result<De
             Ok(())
         });
     }
-    let mut child = cmd
-        .spawn()
-        .context("cannot start the detached supervisor")?;
+    let mut handed = lock.hand_to(&mut cmd);
+    let mut child = match cmd.spawn() {
+        Ok(child) => child,
+        Err(e) => {
+            drop(handed.take_back());
+            return Err(e).context("cannot start the detached supervisor");
+        }
+    };
+    // Until then a refused start names this process, which is starting it.
+    let _ = handed.held_by(child.id());
+    drop(handed);
     wait_up(&mut child, stack, &log_path)?;
     Ok(Detached {
         stack: stack.to_string(),
@@ -148,12 +163,15 @@ fn wait_up(child: &mut Child, stack: &StackName, log: &Path) -> anyhow::Result<(
     }
 }
 
-/// The pid file of a running supervisor; removed when dropped.
+/// The pid file of a running supervisor, 0600, written once it holds
+/// its stack's name; removed when dropped.
 pub struct PidFile(PathBuf);
 
 impl PidFile {
     pub fn create(path: PathBuf) -> anyhow::Result<PidFile> {
-        std::fs::write(&path, format!("{}\n", std::process::id()))
+        use std::io::Write;
+        maglev_bus::stack::open_private(&path, true)
+            .and_then(|mut f| writeln!(f, "{}", std::process::id()))
             .with_context(|| format!("cannot write the pid file {}", path.display()))?;
         Ok(PidFile(path))
     }

@@ -1,5 +1,5 @@
 //! `supervisor logs --name STACK [--follow]`: the log a detached stack
-//! writes (`run --daemon`: `/tmp/maglev-STACK.log`, [`crate::daemon`]),
+//! writes (`run --daemon`: `/tmp/maglev/STACK.log`, [`crate::daemon`]),
 //! printed whole; with `--follow`, then what it adds, until the stack ends,
 //! Ctrl-C or SIGTERM, or stdout closes.
 
@@ -24,7 +24,7 @@ const STARTING: Duration = Duration::from_secs(5);
 pub fn print(name: &str, follow: bool) -> anyhow::Result<()> {
     let stack = StackName::new(name)?;
     let path = crate::daemon::log_file(&stack);
-    let mut file = match File::open(&path) {
+    let mut file = match maglev_bus::stack::read_private(&path) {
         Ok(f) => f,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             return Err(Exit::NoStack.error(format!(
@@ -62,7 +62,7 @@ pub fn print(name: &str, follow: bool) -> anyhow::Result<()> {
         std::thread::sleep(POLL);
         // A new run of the name made a new log: follow that one.
         if replaced(&file, &path) {
-            if let Ok(f) = File::open(&path) {
+            if let Ok(f) = maglev_bus::stack::read_private(&path) {
                 (file, at) = (f, 0);
             }
         }
@@ -170,7 +170,7 @@ mod tests {
         let e = print(&name, false).unwrap_err();
         assert_eq!(crate::exit::code_of(&e), 4);
         assert!(
-            e.to_string().contains(&format!("/tmp/maglev-{name}.log")),
+            e.to_string().contains(&format!("/tmp/maglev/{name}.log")),
             "{e}"
         );
     }

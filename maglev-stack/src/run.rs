@@ -71,6 +71,9 @@ pub struct RunArgs {
     /// to remote clients, started with these flags of its own (the
     /// bridge's `ZenohArgs::flags`).
     pub zenoh: Option<Vec<String>>,
+    /// `--pid-file`: written once the run holds its stack's name, removed
+    /// at its end.
+    pub pid_file: Option<PathBuf>,
 }
 
 /// How long the lock-step supervisor, alone on its core, polls without
@@ -723,6 +726,12 @@ pub fn run_info<R: Rig>(plan: &RunPlan<R>) -> RunInfo {
     info
 }
 
+/// The plan's pid file, written now.
+fn pid_file<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<Option<crate::daemon::PidFile>> {
+    let path = plan.args.pid_file.clone();
+    path.map(crate::daemon::PidFile::create).transpose()
+}
+
 /// Runs the plan. The stack's files are removed at the end in every case.
 pub fn run<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<RunSummary> {
     run_observed(plan, None)
@@ -738,6 +747,7 @@ pub fn run_observed<R: Rig>(
     };
     // Held until after the files are removed (dropped after `_guard`).
     let _lock = crate::launch::reclaim_reporting(&plan.stack)?;
+    let _pid = pid_file(plan)?;
     // Removes the stack's files also if run_inner panics.
     let _guard = maglev_bus::CleanOnDrop(&plan.stack);
     // For `supervisor list`, from now until the end.
@@ -821,6 +831,7 @@ fn run_sim<R: Rig>(
     plan: &RunPlan<R>,
     observe: Option<RowObserver<'_>>,
 ) -> anyhow::Result<RunSummary> {
+    let _pid = pid_file(plan)?;
     let mut recorder = Recorder::create::<R>(
         plan.args.record.as_deref(),
         &run_info(plan),

@@ -404,6 +404,7 @@ fn measure_rig<R: Rig>(a: &LatencyArgs, rig: R) -> anyhow::Result<Measured> {
             foxglove: None,
             foxglove_origins: Vec::new(),
             zenoh: None,
+            pid_file: None,
         },
     )?;
     // Measure on the cores the stack used; a rig without any runs on all.

@@ -357,6 +357,7 @@ pub fn soak<R: Rig>(rig: R, args: &SoakArgs) -> anyhow::Result<SoakReport> {
             foxglove: None,
             foxglove_origins: Vec::new(),
             zenoh: None,
+            pid_file: None,
         },
     )?;
     // The soak judges recovery, not the restart budget: every kill may

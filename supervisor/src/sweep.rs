@@ -364,6 +364,7 @@ impl RigVisitor for Case<'_> {
                 foxglove: None,
                 foxglove_origins: Vec::new(),
                 zenoh: None,
+                pid_file: None,
             },
         )
         .with_context(|| describe_values(self.values))?;

@@ -340,7 +340,7 @@ fn a_soak_reports_one_json_document_and_its_verdict_is_the_exit_code() {
 fn logs_prints_and_follows_a_daemon_until_it_ends() {
     let name = unique_name("cli-logs");
     let pid_file = std::env::temp_dir().join(format!("maglev-test-{name}.pid"));
-    let log = std::path::PathBuf::from(format!("/tmp/maglev-{name}.log"));
+    let log = std::path::PathBuf::from(format!("/tmp/maglev/{name}.log"));
     let _stop = StopOnDrop(name.clone());
     supervisor_ok(&[
         "run",

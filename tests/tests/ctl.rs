@@ -172,7 +172,7 @@ fn a_daemon_detaches_writes_its_pid_file_and_stops_on_request() {
     );
     assert_nothing_left(&name);
     // The log stays for `supervisor logs`; the test's own goes.
-    let _ = std::fs::remove_file(format!("/tmp/maglev-{name}.log"));
+    let _ = std::fs::remove_file(format!("/tmp/maglev/{name}.log"));
 }
 
 /// One name, one stack, detached too: a second `run --daemon` of a running
@@ -209,7 +209,7 @@ fn a_second_daemon_of_a_name_is_refused_and_a_failed_start_is_reported() {
         "the daemon did not run when run --daemon returned"
     );
     let pid = std::fs::read_to_string(&pid_file).expect("pid file");
-    let log = std::path::PathBuf::from(format!("/tmp/maglev-{name}.log"));
+    let log = std::path::PathBuf::from(format!("/tmp/maglev/{name}.log"));
     let log_before = std::fs::metadata(&log).map(|m| m.len()).unwrap_or(0);
 
     let second = daemon(&[]);
@@ -242,4 +242,90 @@ fn a_second_daemon_of_a_name_is_refused_and_a_failed_start_is_reported() {
     );
     assert_nothing_left(&name);
     let _ = std::fs::remove_file(&log);
+}
+
+/// Two `run --daemon` of one name started at the same instant: one runs,
+/// the other is refused with the running one's pid, and the pid file and
+/// the log (both 0600) are the running one's. A log another user put in
+/// the name's place is refused, naming its owner, and left as it is.
+#[test]
+fn daemons_started_together_leave_one_owner_and_a_squatted_log_is_refused() {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let name = unique_name("dmn3");
+    let start = || {
+        Command::new(bin_dir().join("supervisor"))
+            .args(["run", "--daemon", "--name", &name, "--clock", "lockstep"])
+            .args(["--rt", "off"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("supervisor run --daemon")
+    };
+    let (a, b) = (start(), start());
+    let starters = [a.id(), b.id()];
+    let outs = [a, b].map(|c| c.wait_with_output().expect("run --daemon"));
+    let codes: Vec<Option<i32>> = outs.iter().map(|o| o.status.code()).collect();
+    let said = |o: &std::process::Output| String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(
+        codes.contains(&Some(0)) && codes.contains(&Some(1)),
+        "{codes:?}: {} | {}",
+        said(&outs[0]),
+        said(&outs[1])
+    );
+    let pid_file = std::path::PathBuf::from(format!("/tmp/maglev/{name}.pid"));
+    let log = std::path::PathBuf::from(format!("/tmp/maglev/{name}.log"));
+    let pid = std::fs::read_to_string(&pid_file).expect("pid file");
+    // The refusal names the running supervisor, or, in the moment before
+    // it has started, the command starting it.
+    let refused = outs
+        .iter()
+        .position(|o| o.status.code() == Some(1))
+        .unwrap();
+    let holders = [pid.trim().to_string(), starters[1 - refused].to_string()];
+    assert!(
+        holders
+            .iter()
+            .any(|p| said(&outs[refused]).contains(&format!("is run by supervisor pid {p}"))),
+        "{holders:?}: {}",
+        said(&outs[refused])
+    );
+    for f in [&pid_file, &log] {
+        let mode = std::fs::metadata(f)
+            .expect("daemon file")
+            .permissions()
+            .mode();
+        assert_eq!(mode & 0o777, 0o600, "{}", f.display());
+    }
+    assert!(ctl(&name, &["status"]).0, "the running one does not answer");
+    assert!(ctl(&name, &["stop"]).0);
+    assert!(wait_until(|| !pid_file.exists()), "the daemon did not end");
+    assert_nothing_left(&name);
+    std::fs::remove_file(&log).expect("the log");
+
+    // Root can hand the file to another user; others cannot test this.
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        return;
+    }
+    std::fs::write(&log, b"not yours\n").expect("squatted log");
+    std::os::unix::fs::chown(&log, Some(65534), Some(65534)).expect("chown");
+    let out = Command::new(bin_dir().join("supervisor"))
+        .args(["run", "--daemon", "--name", &name, "--clock", "lockstep"])
+        .args(["--rt", "off"])
+        .output()
+        .expect("run --daemon");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("uid 65534"), "{err}");
+    assert_eq!(std::fs::read(&log).expect("log"), b"not yours\n");
+    assert_eq!(std::fs::metadata(&log).expect("log").uid(), 65534);
+    let logs = supervisor(&["logs", "--name", &name]);
+    assert_ne!(logs.status.code(), Some(0));
+    assert!(
+        String::from_utf8_lossy(&logs.stderr).contains("uid 65534"),
+        "{}",
+        String::from_utf8_lossy(&logs.stderr)
+    );
+    std::fs::remove_file(&log).expect("the squatted log");
+    assert_nothing_left(&name);
 }

@@ -1,5 +1,5 @@
 //! `supervisor logs`: print the log of a stack started with `run --daemon`
-//! (/tmp/maglev-STACK.log).
+//! (/tmp/maglev/STACK.log).
 
 use maglev_stack::DEFAULT_STACK;
 

@@ -65,7 +65,7 @@ pub enum Cmd {
     /// pid and uptime.
     List(list::ListCmd),
     /// Print the log of a stack started with `run --daemon`
-    /// (/tmp/maglev-STACK.log).
+    /// (/tmp/maglev/STACK.log).
     Logs(logs::LogsCmd),
     /// Stop a running stack (`ctl stop`) and wait until its supervisor is gone.
     Stop(stop::StopCmd),

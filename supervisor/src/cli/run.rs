@@ -47,11 +47,11 @@ pub struct RunCmd {
     /// How control-proc is woken in real time.
     #[arg(long, value_enum, default_value_t = Trigger::Event)]
     pub trigger: Trigger,
-    /// Detach: run in the background (log in /tmp/maglev-STACK.log).
+    /// Detach: run in the background (log in /tmp/maglev/STACK.log).
     #[arg(long)]
     pub daemon: bool,
     /// Write the supervisor's pid here while it runs (default with
-    /// --daemon: /tmp/maglev-STACK.pid); removed when it ends.
+    /// --daemon: /tmp/maglev/STACK.pid); removed when it ends.
     #[arg(long)]
     pub pid_file: Option<PathBuf>,
     /// Cores for the children in real time: the plant on the first,
@@ -152,6 +152,8 @@ impl RunCmd {
                 .transpose()?,
             foxglove_origins: crate::bridge::origin::Origins::parse(&foxglove_origin)?.flags(),
             zenoh: zenoh.args()?.map(|z| z.flags()),
+            // With --daemon the detached supervisor writes it, under the lock.
+            pid_file: if daemon { None } else { pid_file.clone() },
         };
         loaded.visit(RunCommand {
             args,
@@ -178,6 +180,9 @@ impl RigVisitor for RunCommand {
         let plan = run::plan(rig, self.args)?;
         let span = match plan.ticks {
             Some(n) => format!("{:.3} s", n as f64 * plan.rig.period_s()),
+            None if self.daemon => {
+                format!("until stopped (`supervisor stop --name {}`)", plan.stack)
+            }
             None => "until stopped (Ctrl-C)".to_string(),
         };
         if clock == RunClock::Sim {
@@ -212,10 +217,6 @@ impl RigVisitor for RunCommand {
                 maglev_stack::status::hint(&plan.stack, &plan.rig, plan.args.clock)
             );
         }
-        let _pid = self
-            .pid_file
-            .map(maglev_stack::daemon::PidFile::create)
-            .transpose()?;
         let s = run::run(&plan)?;
         if self.json {
             let mut v = run::summary_json(&s);
