@@ -646,13 +646,7 @@ impl NameLock {
         };
         prepare_base().map_err(fail)?;
         if let Some(file) = inherited(&path) {
-            let mut lock = NameLock {
-                file,
-                path: path.clone(),
-                unlink: true,
-            };
-            lock.name_holder(std::process::id()).map_err(fail)?;
-            return Ok(lock);
+            return NameLock::holding(file, path.clone()).map_err(fail);
         }
         // A holder that unlinks its file on release can leave a waiter
         // locking a file no longer at the path: lock again until the path
@@ -700,14 +694,19 @@ impl NameLock {
             if !same {
                 continue;
             }
-            let mut lock = NameLock {
-                file,
-                path: path.clone(),
-                unlink: true,
-            };
-            lock.name_holder(std::process::id()).map_err(fail)?;
-            return Ok(lock);
+            return NameLock::holding(file, path.clone()).map_err(fail);
         }
+    }
+
+    /// The lock `file` (at `path`) this process holds, its pid written in.
+    fn holding(file: std::fs::File, path: PathBuf) -> std::io::Result<NameLock> {
+        let mut lock = NameLock {
+            file,
+            path,
+            unlink: true,
+        };
+        lock.name_holder(std::process::id())?;
+        Ok(lock)
     }
 
     /// Writes `pid` into the lock file: the holder a refused start names.
