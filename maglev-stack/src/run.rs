@@ -495,11 +495,14 @@ enum Asked {
 impl Console {
     /// Answers pending requests. Setpoint and force take effect with the
     /// next drive; stop and restart are the caller's to carry out.
+    /// `restart_allowed`: whether a restart of a child may be asked for
+    /// now (counting it if so), else the refusal.
     fn serve<R: Rig>(
         &mut self,
         plan: &RunPlan<R>,
         children: &mut Children,
         run_s: f64,
+        restart_allowed: &mut dyn FnMut(usize) -> Result<(), String>,
     ) -> anyhow::Result<Asked> {
         let mut asked = Asked::Nothing;
         let limits = Limits::of(&plan.rig);
@@ -529,10 +532,13 @@ impl Console {
             Ok(Change::Restart(_)) if plan.args.clock == RunClock::Lockstep => {
                 CtlResponse::new(false, "refused: a lock-step run cannot restart a process (its ring would lose its place); nothing changed")
             }
-            Ok(Change::Restart(i)) => {
-                asked = Asked::Restart(i);
-                CtlResponse::new(true, &format!("restarting {}", CHILDREN[i]))
-            }
+            Ok(Change::Restart(i)) => match restart_allowed(i) {
+                Ok(()) => {
+                    asked = Asked::Restart(i);
+                    CtlResponse::new(true, &format!("restarting {}", CHILDREN[i]))
+                }
+                Err(why) => CtlResponse::new(false, &why),
+            },
             Ok(Change::Controller) => CtlResponse::new(true, &switching.status()),
             Ok(Change::ControllerLoad(path)) => {
                 answer(switching.load(&plan.rig, &path, from_seq, children))
@@ -1193,7 +1199,12 @@ fn run_inner<R: Rig>(
                             &mut children,
                             &mut summary.events,
                         );
-                        if console.serve(plan, &mut children, run_s)? == Asked::Stop {
+                        // Refused above, before the budget is asked.
+                        let mut no_restart =
+                            |_| Err("a lock-step run cannot restart a process".to_string());
+                        if console.serve(plan, &mut children, run_s, &mut no_restart)?
+                            == Asked::Stop
+                        {
                             k += 1;
                             break;
                         }
@@ -1267,7 +1278,8 @@ fn run_inner<R: Rig>(
                             watch.host_stalled(now);
                         }
                         let run_s = now.saturating_sub(epoch) as f64 * 1e-9;
-                        match console.serve(plan, &mut children, run_s)? {
+                        let mut budget = |idx| watch.request_restart(idx, now);
+                        match console.serve(plan, &mut children, run_s, &mut budget)? {
                             Asked::Nothing => {}
                             Asked::Stop => break,
                             Asked::Restart(idx) => {

@@ -193,20 +193,13 @@ impl Watch {
     /// A fault of child `idx`: a restart scheduled after its backoff if the
     /// budget allows one, else why the run must stop.
     fn fault(&mut self, idx: usize, now_ns: u64) -> Result<(), String> {
-        let window_ns = (self.policy.restart_window_s * 1e9) as u64;
-        let recent = &mut self.recent[idx];
-        while recent
-            .front()
-            .is_some_and(|t| now_ns.saturating_sub(*t) > window_ns)
-        {
-            recent.pop_front();
-        }
-        if recent.len() >= self.policy.max_restarts as usize {
+        let recent = self.restarts_within_window(idx, now_ns);
+        if recent >= self.policy.max_restarts as usize {
             return Err(format!(
                 "{} failed {} times within {} s; the restart policy allows {} restarts in that time \
                  (supervision.max_restarts, supervision.restart_window_s)",
                 CHILDREN[idx],
-                recent.len() + 1,
+                recent + 1,
                 self.policy.restart_window_s,
                 self.policy.max_restarts
             ));
@@ -223,8 +216,41 @@ impl Watch {
         Ok(())
     }
 
-    /// Child `idx` was restarted on request: it counts as spawned (no
-    /// fault, no backoff, nothing of the budget).
+    /// How many restarts of child `idx` fall within the window ending at
+    /// `now_ns` (older ones are forgotten).
+    fn restarts_within_window(&mut self, idx: usize, now_ns: u64) -> usize {
+        let window_ns = (self.policy.restart_window_s * 1e9) as u64;
+        let recent = &mut self.recent[idx];
+        while recent
+            .front()
+            .is_some_and(|t| now_ns.saturating_sub(*t) > window_ns)
+        {
+            recent.pop_front();
+        }
+        recent.len()
+    }
+
+    /// A restart of child `idx` asked for through `ctl`: it counts against
+    /// the restart budget as a fault's restart does (with no backoff), so
+    /// that requests cannot restart a child more often than the policy
+    /// lets its faults. With the budget spent it is refused (`Err`, the
+    /// answer), and nothing is counted.
+    pub fn request_restart(&mut self, idx: usize, now_ns: u64) -> Result<(), String> {
+        let recent = self.restarts_within_window(idx, now_ns);
+        if recent >= self.policy.max_restarts as usize {
+            return Err(format!(
+                "refused: {} was restarted {recent} times within the last {} s, as many as the restart policy allows \
+                 (supervision.max_restarts, supervision.restart_window_s); nothing changed",
+                CHILDREN[idx], self.policy.restart_window_s
+            ));
+        }
+        self.restarts[idx] += 1;
+        self.recent[idx].push_back(now_ns);
+        Ok(())
+    }
+
+    /// Child `idx` was restarted on request ([`Watch::request_restart`]):
+    /// it counts as spawned (no fault, no backoff).
     pub fn respawned(&mut self, idx: usize, now_ns: u64) {
         self.state[idx] = State::Spawned;
         self.last_advance_ns[idx] = now_ns;
@@ -393,6 +419,27 @@ mod tests {
 
     /// A restart that cannot start its child is one more fault: retried
     /// after the backoff, and the budget still ends a crash loop.
+    #[test]
+    fn restarts_asked_for_count_against_the_budget_and_are_refused_beyond_it() {
+        let p = policy();
+        let mut w = Watch::new(p.clone(), 0, 0);
+        for k in 0..p.max_restarts as u64 {
+            assert_eq!(w.request_restart(1, k * 1_000_000_000), Ok(()));
+        }
+        let t = p.max_restarts as u64 * 1_000_000_000;
+        let refused = w.request_restart(1, t).unwrap_err();
+        assert!(
+            refused.contains("max_restarts") && refused.contains("nothing changed"),
+            "{refused}"
+        );
+        // The budget spent on requests leaves none for a fault either.
+        assert!(w.restart_failed(1, "test", t).is_err());
+        // Other children have their own; the window forgets old restarts.
+        assert_eq!(w.request_restart(0, t), Ok(()));
+        let later = t + (p.restart_window_s * 1e9) as u64 + 1_000_000_000;
+        assert_eq!(w.request_restart(1, later), Ok(()));
+    }
+
     #[test]
     fn a_failed_restart_is_retried_after_the_backoff_within_the_budget() {
         let p = policy();

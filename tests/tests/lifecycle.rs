@@ -781,3 +781,61 @@ fn a_stopped_child_dies_with_a_killed_supervisor() {
     );
     assert_nothing_left(&name);
 }
+
+/// Restarts asked for through `ctl` count against the restart budget: with
+/// `supervision.max_restarts = 2`, two `ctl restart control-proc` restart
+/// it, the third is refused (exit 1, naming the policy) and changes
+/// nothing, and the stack runs on.
+#[test]
+fn ctl_restarts_count_against_the_restart_budget() {
+    let _alone = alone();
+    let name = unique_name("budget");
+    let mut sup = Command::new(bin_dir().join("supervisor"))
+        .args(["run", "--name", &name, "--rt", "off", "--duration", "60"])
+        .args(["--set", "supervision.max_restarts=2"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start supervisor");
+    wait_running(&name);
+    let ctl = |words: &[&str]| {
+        let mut args = vec!["ctl", "--name", name.as_str()];
+        args.extend_from_slice(words);
+        maglev_tests::supervisor(&args)
+    };
+    for _ in 0..2 {
+        let before = pid_of(&name, "control-proc");
+        let out = ctl(&["restart", "control-proc"]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let back = || {
+            children_of(&name).into_iter().any(|p| {
+                p != before
+                    && std::fs::read(format!("/proc/{p}/cmdline"))
+                        .is_ok_and(|c| String::from_utf8_lossy(&c).contains("control-proc"))
+            })
+        };
+        assert!(
+            wait_for(back, Duration::from_secs(20)),
+            "control-proc did not come back"
+        );
+    }
+    let before = pid_of(&name, "control-proc");
+    let out = ctl(&["restart", "control-proc"]);
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{said}");
+    assert!(
+        said.contains("max_restarts") && said.contains("nothing changed"),
+        "{said}"
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(pid_of(&name, "control-proc"), before, "restarted anyway");
+    assert!(ctl(&["status"]).status.success(), "the stack stopped");
+    assert!(ctl(&["stop"]).status.success());
+    let status = wait_exit(&mut sup, Duration::from_secs(20));
+    assert!(status.success(), "{status}");
+    assert_nothing_left(&name);
+}
