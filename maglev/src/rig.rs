@@ -81,6 +81,16 @@ impl Default for SupervisionSection {
     }
 }
 
+/// The slowest input the real-time watch sees, Hz: the supervisor's drive
+/// and every child's output arrive at least this often.
+pub const SLOWEST_INPUT_HZ: f64 = 500.0;
+
+/// The shortest `stall_ms`: the watch takes an input as stopped once it is
+/// older than a quarter of `stall_ms`, so a quarter must span several of
+/// the slowest input's periods (5), or the gap between two samples would
+/// read as a stop and a child as stalled.
+pub const MIN_STALL_MS: f64 = 4.0 * 5.0 * 1e3 / SLOWEST_INPUT_HZ;
+
 impl SupervisionSection {
     /// Checks the section of rig file `origin`.
     pub fn validate(&self, origin: &str) -> Result<(), RigError> {
@@ -100,6 +110,16 @@ impl SupervisionSection {
                     "must be a positive duration of at most a day",
                 ));
             }
+        }
+        if self.stall_ms < MIN_STALL_MS {
+            return Err(invalid(
+                "supervision.stall_ms",
+                self.stall_ms,
+                &format!(
+                    "must be at least {MIN_STALL_MS} ms: the watch takes an input as stopped after a quarter of it, and inputs arrive every {} ms, so a shorter one would take the gap between two samples for a stall",
+                    1e3 / SLOWEST_INPUT_HZ
+                ),
+            ));
         }
         Ok(())
     }
@@ -145,3 +165,31 @@ pub struct RigSection {
 
 /// The kinds are declared once, in `rigs/kind.rs`.
 pub use crate::rigs::kind::RigKind;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stall_ms_must_span_several_periods_of_the_slowest_input() {
+        let ok = SupervisionSection::default();
+        assert!(ok.validate("t").is_ok());
+        for (stall_ms, good) in [
+            (MIN_STALL_MS, true),
+            (39.9, false),
+            (0.5, false),
+            (-1.0, false),
+        ] {
+            let s = SupervisionSection {
+                stall_ms,
+                ..ok.clone()
+            };
+            let r = s.validate("t");
+            assert_eq!(r.is_ok(), good, "{stall_ms}: {r:?}");
+            if let Err(e) = r {
+                assert!(e.to_string().contains("supervision.stall_ms"), "{e}");
+            }
+        }
+        assert_eq!(MIN_STALL_MS, 40.0);
+    }
+}
