@@ -670,11 +670,15 @@ impl BridgeChild {
             .stdin(Stdio::null())
             .stdout(Stdio::inherit())
             .stderr(Stdio::inherit());
-        // SAFETY: prctl and setpriority are async-signal-safe and change
-        // only the new process.
+        // Its own end is a SIGTERM with a grace (`Drop`); this one is for a
+        // supervisor killed outright, whose stack is reclaimed by the next
+        // run: a bridge stopped then (SIGSTOP) would otherwise live on as
+        // a node of the name and block that run.
+        die_with_this_process(&mut cmd);
+        // SAFETY: setpriority is async-signal-safe and changes only the
+        // new process.
         unsafe {
             cmd.pre_exec(|| {
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
                 libc::setpriority(libc::PRIO_PROCESS as _, 0, 10);
                 Ok(())
             });

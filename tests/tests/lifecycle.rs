@@ -759,19 +759,48 @@ fn a_restart_that_cannot_start_its_child_is_retried_after_the_backoff() {
 fn a_stopped_child_dies_with_a_killed_supervisor() {
     let _alone = alone();
     let name = unique_name("stopped-orphan");
-    let mut sup = start(&name, "realtime");
+    // With a Foxglove bridge, the supervisor's fourth child.
+    let mut sup = Command::new(bin_dir().join("supervisor"))
+        .args([
+            "run",
+            "--name",
+            &name,
+            "--rt",
+            "off",
+            "--foxglove",
+            "127.0.0.1:0",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start supervisor");
     wait_running(&name);
-    let stopped = pid_of(&name, "control-proc");
+    let bridge = || {
+        maglev_tests::pids_where(|a| {
+            a.get(1).is_some_and(|b| b == "bridge") && maglev_tests::names_stack(a, &name)
+        })
+    };
+    assert!(
+        wait_for(|| !bridge().is_empty(), Duration::from_secs(30)),
+        "no bridge started"
+    );
+    let stopped = [pid_of(&name, "control-proc"), bridge()[0]];
     // SAFETY: signals to processes this test started.
     unsafe {
-        libc::kill(stopped as libc::pid_t, libc::SIGSTOP);
+        for pid in stopped {
+            libc::kill(pid as libc::pid_t, libc::SIGSTOP);
+        }
         libc::kill(sup.id() as libc::pid_t, libc::SIGKILL);
     }
     let _ = wait_exit(&mut sup, Duration::from_secs(10));
     assert!(
-        wait_for(|| children_of(&name).is_empty(), Duration::from_secs(10)),
-        "a child outlived its killed supervisor: {:?}",
-        children_of(&name)
+        wait_for(
+            || children_of(&name).is_empty() && bridge().is_empty(),
+            Duration::from_secs(10)
+        ),
+        "a child outlived its killed supervisor: {:?} {:?}",
+        children_of(&name),
+        bridge()
     );
     let cleaned = maglev_tests::supervisor(&["clean", "--name", &name]);
     assert!(
