@@ -15,6 +15,7 @@
 //! or SIGINT; `supervisor run --foxglove`/`--zenoh-listen` starts one
 //! beside its stack.
 
+pub mod ctl_worker;
 pub mod foxglove;
 pub mod origin;
 pub mod server;
@@ -36,8 +37,7 @@ pub const DEFAULT_FOXGLOVE: &str = "127.0.0.1:8765";
 /// Without telemetry this long, the bridge checks whether the stack still runs.
 const STACK_CHECK: Duration = Duration::from_secs(1);
 
-/// Hands a `ctl` command (its words) to the stack: `(done, answer)`.
-pub type Ask<'a> = dyn FnMut(&[String]) -> anyhow::Result<(bool, String)> + 'a;
+pub use ctl_worker::CtlWorker;
 
 /// One way of serving the telemetry.
 pub trait Transport {
@@ -48,9 +48,9 @@ pub trait Transport {
     /// Hands on one sample. Must not block: the bridge reads the stack's
     /// telemetry at its own pace whatever the clients do.
     fn publish(&mut self, t: &Telemetry);
-    /// Answers whatever clients asked since the last call (`ask` hands a
-    /// `ctl` command to the stack). Must not block beyond `ask`.
-    fn serve(&mut self, _ask: &mut Ask) {}
+    /// Answers whatever clients asked since the last call; `ctl` commands
+    /// go to the stack through `ctl`, off this loop. Must not block.
+    fn serve(&mut self, _ctl: &CtlWorker) {}
     /// Stops serving: the stack ended or the bridge was told to stop.
     fn stop(&mut self);
 }
@@ -150,6 +150,10 @@ pub fn run(args: &BridgeArgs) -> anyhow::Result<()> {
         anyhow::bail!("supervisor bridge: give --foxglove ADDR, --zenoh-listen ENDPOINT or --zenoh CONFIG.json5 (what to serve the stack on)");
     }
     let name = args.name.as_str();
+    let ctl = {
+        let name = name.to_string();
+        CtlWorker::spawn(move |words| maglev_stack::ctl::send(&name, words))?
+    };
     let start = Instant::now();
     let role = format!("bridge-{}", std::process::id());
     let Some(att) = attach_as(name, &role, start + NO_TELEMETRY_TIMEOUT)? else {
@@ -189,9 +193,8 @@ pub fn run(args: &BridgeArgs) -> anyhow::Result<()> {
             return Err(e);
         }
         if started {
-            let mut ask = |words: &[String]| maglev_stack::ctl::send(name, words);
             for tr in transports.iter_mut() {
-                tr.serve(&mut ask);
+                tr.serve(&ctl);
             }
         }
         let now = Instant::now();

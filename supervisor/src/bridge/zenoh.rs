@@ -8,7 +8,7 @@
 //! arrive), and commands are answered from the bridge's loop, one at a
 //! time, through the stack's own `ctl` channel.
 
-use super::{Ask, Topics, Transport};
+use super::{CtlWorker, Topics, Transport};
 use crate::remote::StackKeys;
 use maglev::rigs::registry::Presentation;
 use maglev_bus::clock::unix_now_ns;
@@ -170,7 +170,7 @@ impl Transport for ZenohTransport {
         }
     }
 
-    fn serve(&mut self, ask: &mut Ask) {
+    fn serve(&mut self, ctl: &CtlWorker) {
         let Some(s) = &self.serving else { return };
         while let Ok(Some(q)) = s.info.try_recv() {
             let stack = maglev_bus::StackName::new(&s.keys.stack).ok();
@@ -185,9 +185,15 @@ impl Transport for ZenohTransport {
                 .payload()
                 .map(|p| p.to_bytes().into_owned())
                 .unwrap_or_default();
-            let (ok, answer) = answer(&words, self.allow_control, ask);
-            let reply = serde_json::json!({ "ok": ok, "answer": answer }).to_string();
-            let _ = q.reply(s.keys.key("ctl"), reply).wait();
+            let key = s.keys.key("ctl");
+            let reply = move |(ok, answer): (bool, String)| {
+                let reply = serde_json::json!({ "ok": ok, "answer": answer }).to_string();
+                let _ = q.reply(key, reply).wait();
+            };
+            match command(&words, self.allow_control) {
+                Ok(words) => ctl.submit(words, Box::new(reply)),
+                Err(why) => reply((false, why)),
+            }
         }
     }
 
@@ -234,36 +240,21 @@ impl RateLimit {
     }
 }
 
-/// The answer to a `ctl` query whose payload is `payload`: the words are
-/// parsed as the local `ctl` parses them, anything but `status` is refused
-/// without `--allow-control`, and the rest goes to the stack (`ask`).
-pub fn answer(payload: &[u8], allow_control: bool, ask: &mut Ask) -> (bool, String) {
-    let words: Vec<String> = match serde_json::from_slice(payload) {
-        Ok(w) => w,
-        Err(e) => {
-            return (
-                false,
-                format!("a ctl query carries its words as a JSON array of strings: {e}"),
-            )
-        }
-    };
-    let req = match maglev_stack::ctl::parse(&words) {
-        Ok(r) => r,
-        Err(e) => return (false, format!("{e:#}")),
-    };
+/// The command a `ctl` query whose payload is `payload` asks the stack
+/// for, or why it is refused here: the words are parsed as the local `ctl`
+/// parses them, and anything but `status` is refused without
+/// `--allow-control`.
+pub fn command(payload: &[u8], allow_control: bool) -> Result<Vec<String>, String> {
+    let words: Vec<String> = serde_json::from_slice(payload)
+        .map_err(|e| format!("a ctl query carries its words as a JSON array of strings: {e}"))?;
+    let req = maglev_stack::ctl::parse(&words).map_err(|e| format!("{e:#}"))?;
     if req.kind != kind::STATUS && !allow_control {
-        return (
-            false,
-            format!(
-                "'{}' refused: this bridge serves commands from the network only when started with --allow-control; nothing changed",
-                words.join(" ")
-            ),
-        );
+        return Err(format!(
+            "'{}' refused: this bridge serves commands from the network only when started with --allow-control; nothing changed",
+            words.join(" ")
+        ));
     }
-    match ask(&words) {
-        Ok(a) => a,
-        Err(e) => (false, format!("{e:#}")),
-    }
+    Ok(words)
 }
 
 /// Events seen in successive telemetry samples: each child's state and
@@ -445,30 +436,17 @@ mod tests {
 
     #[test]
     fn commands_are_parsed_as_ctl_does_and_refused_without_allow_control() {
-        let mut asked = Vec::new();
-        let mut ask = |w: &[String]| {
-            asked.push(w.join(" "));
-            Ok((true, format!("done: {}", w.join(" "))))
-        };
+        let words = |v: &[&str]| v.iter().map(|w| w.to_string()).collect::<Vec<_>>();
+        assert_eq!(command(br#"["status"]"#, false), Ok(words(&["status"])));
+        let text = command(br#"["setpoint", "5.5mm"]"#, false).unwrap_err();
+        assert!(text.contains("--allow-control"), "{text}");
         assert_eq!(
-            answer(br#"["status"]"#, false, &mut ask),
-            (true, "done: status".to_string())
+            command(br#"["setpoint", "5.5mm"]"#, true),
+            Ok(words(&["setpoint", "5.5mm"]))
         );
-        let (ok, text) = answer(br#"["setpoint", "5.5mm"]"#, false, &mut ask);
-        assert!(!ok && text.contains("--allow-control"), "{text}");
-        assert_eq!(
-            answer(br#"["setpoint", "5.5mm"]"#, true, &mut ask),
-            (true, "done: setpoint 5.5mm".to_string())
-        );
-        let (ok, text) = answer(br#"["jump"]"#, true, &mut ask);
-        assert!(!ok && !text.is_empty(), "{text}");
-        let (ok, text) = answer(b"setpoint 5mm", true, &mut ask);
-        assert!(!ok && text.contains("JSON array"), "{text}");
-        assert_eq!(asked, ["status", "setpoint 5.5mm"]);
-        let mut failing = |_: &[String]| Err(anyhow::anyhow!("no answer from stack"));
-        assert_eq!(
-            answer(br#"["status"]"#, true, &mut failing),
-            (false, "no answer from stack".to_string())
-        );
+        let text = command(br#"["jump"]"#, true).unwrap_err();
+        assert!(!text.is_empty(), "{text}");
+        let text = command(b"setpoint 5mm", true).unwrap_err();
+        assert!(text.contains("JSON array"), "{text}");
     }
 }
