@@ -401,6 +401,17 @@ pub fn accessible(stack: &StackName) -> Result<bool, BusError> {
         owner: owner.map(user_name),
     };
     let owner_of = |p: &Path| p.symlink_metadata().ok().map(|m| m.uid());
+    let me = euid();
+    // Another user's file or root under the name is theirs, root's view
+    // included: stack names are per host, not per user, and removing it
+    // would destroy their stack. A file put there to squat the name is
+    // refused the same way, naming who put it there.
+    let others_file = || {
+        shm_files(stack).into_iter().find_map(|file| {
+            let uid = owner_of(&file).filter(|uid| *uid != me)?;
+            Some(denied(file, Some(uid)))
+        })
+    };
     let root = stack.root_path();
     let meta = match root.symlink_metadata() {
         Ok(m) => m,
@@ -409,9 +420,12 @@ pub fn accessible(stack: &StackName) -> Result<bool, BusError> {
             // unknown, the base's is what refuses.
             return Err(denied(root, owner_of(Path::new(ROOT_BASE))));
         }
-        Err(_) => return Ok(false),
+        Err(_) => return others_file().map_or(Ok(false), Err),
     };
     let owner = Some(meta.uid());
+    if meta.uid() != me {
+        return Err(denied(root, owner));
+    }
     let mut dirs = vec![root.clone()];
     dirs.extend(SUBDIRS.iter().map(|d| root.join(d)));
     for dir in dirs.iter().filter(|d| d.is_dir()) {
@@ -420,6 +434,9 @@ pub fn accessible(stack: &StackName) -> Result<bool, BusError> {
                 return Err(denied(dir.clone(), owner));
             }
         }
+    }
+    if let Some(denied) = others_file() {
+        return Err(denied);
     }
     for file in shm_files(stack) {
         let opened = std::fs::OpenOptions::new()

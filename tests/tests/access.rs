@@ -109,3 +109,46 @@ fn a_stacks_files_are_its_users_alone_and_another_user_is_told_so() {
     assert!(status.success(), "SIGTERM gave {status}");
     assert_nothing_left(&name);
 }
+
+/// A file another user put in `/dev/shm` under a stack's name squats it:
+/// `run` of that name is refused (exit 1), naming the file and its owner,
+/// and the file is left alone; root's run too, since names are per host
+/// and the file may be that user's running stack.
+#[test]
+fn a_squatted_name_is_refused_naming_its_owner_and_left_alone() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("not root: no file of another user's can be made");
+        return;
+    }
+    let name = unique_name("squat");
+    let stack = maglev_bus::StackName::new(&name).expect("valid stack name");
+    let squat = PathBuf::from(maglev_bus::stack::SHM_DIR).join(format!("{}squat", stack.prefix()));
+    std::fs::write(&squat, b"").expect("the squatting file");
+    std::os::unix::fs::chown(&squat, Some(65534), Some(65534)).expect("chown");
+    for args in [
+        vec![
+            "run",
+            "--name",
+            &name,
+            "--clock",
+            "lockstep",
+            "--duration",
+            "0.1",
+        ],
+        vec!["clean", "--name", &name],
+    ] {
+        let out = maglev_tests::supervisor(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.contains("permission denied")
+                && err.contains(&squat.display().to_string())
+                && err.contains("uid 65534"),
+            "{args:?}: {err}"
+        );
+        assert!(squat.exists(), "{args:?} removed another user's file");
+    }
+    std::fs::remove_file(&squat).expect("remove the squatting file");
+    assert_nothing_left(&name);
+}
