@@ -519,3 +519,13 @@ pub fn status_values(name: &str, columns: &[&str]) -> Option<Vec<f64>> {
         .map(|c| v.get("values")?.get(*c)?.as_f64())
         .collect()
 }
+
+/// Stops stack `.0` when dropped (`supervisor stop`), so that a test
+/// that fails while a detached stack runs does not leave it running.
+pub struct StopOnDrop(pub String);
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        let _ = supervisor(&["stop", "--name", &self.0]);
+    }
+}

@@ -36,13 +36,7 @@ fn listed(name: &str) -> Option<Value> {
 
 /// Stops stack `name` when dropped, so that a failed test leaves no
 /// lock-step stack spinning for ever (a no-op once the stack has ended).
-struct StopOnDrop(String);
-
-impl Drop for StopOnDrop {
-    fn drop(&mut self) {
-        let _ = supervisor(&["stop", "--name", &self.0]);
-    }
-}
+use maglev_tests::StopOnDrop;
 
 fn code(args: &[&str]) -> (Option<i32>, String) {
     let out = supervisor(args);

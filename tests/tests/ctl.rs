@@ -127,6 +127,7 @@ fn a_stack_that_is_not_running_is_named_and_nothing_is_created() {
 #[test]
 fn a_daemon_detaches_writes_its_pid_file_and_stops_on_request() {
     let name = unique_name("dmn");
+    let _stop = maglev_tests::StopOnDrop(name.clone());
     let pid_file = std::env::temp_dir().join(format!("maglev-test-{name}.pid"));
     let out = supervisor(&[
         "run",
@@ -183,6 +184,7 @@ fn a_daemon_detaches_writes_its_pid_file_and_stops_on_request() {
 #[test]
 fn a_second_daemon_of_a_name_is_refused_and_a_failed_start_is_reported() {
     let name = unique_name("dmn2");
+    let _stop = maglev_tests::StopOnDrop(name.clone());
     let dir = maglev_tests::scratch("dmn2");
     let csv = dir.join("first.csv");
     let pid_file = dir.join("first.pid");
@@ -252,6 +254,7 @@ fn a_second_daemon_of_a_name_is_refused_and_a_failed_start_is_reported() {
 fn daemons_started_together_leave_one_owner_and_a_squatted_log_is_refused() {
     use std::os::unix::fs::{MetadataExt, PermissionsExt};
     let name = unique_name("dmn3");
+    let _stop = maglev_tests::StopOnDrop(name.clone());
     let start = || {
         Command::new(bin_dir().join("supervisor"))
             .args(["run", "--daemon", "--name", &name, "--clock", "lockstep"])
