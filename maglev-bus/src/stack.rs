@@ -653,8 +653,7 @@ impl NameLock {
     /// Takes `stack`'s lock, or says who holds it
     /// ([`BusError::StackLocked`]); never waits.
     pub fn take(stack: &StackName) -> Result<NameLock, BusError> {
-        use std::io::Read;
-        use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
+        use std::os::unix::fs::MetadataExt;
         let path = Path::new(ROOT_BASE).join(format!("{}.lock", stack.as_str()));
         let fail = |source: std::io::Error| BusError::Lock {
             stack: stack.to_string(),
@@ -669,24 +668,8 @@ impl NameLock {
         // locking a file no longer at the path: lock again until the path
         // names the file locked.
         loop {
-            let mut file = std::fs::OpenOptions::new()
-                .read(true)
-                .write(true)
-                .create(true)
-                .truncate(false)
-                .mode(0o600)
-                .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
-                .open(&path)
-                .map_err(fail)?;
+            let mut file = open_private(&path, false).map_err(fail)?;
             let meta = file.metadata().map_err(fail)?;
-            // SAFETY: geteuid has no preconditions and cannot fail.
-            let me = unsafe { libc::geteuid() };
-            if meta.uid() != me || !meta.is_file() {
-                return Err(fail(std::io::Error::new(
-                    std::io::ErrorKind::PermissionDenied,
-                    format!("it is uid {}'s, not this user's (uid {me})", meta.uid()),
-                )));
-            }
             // SAFETY: flock on a descriptor this owns.
             if unsafe {
                 libc::flock(
@@ -699,11 +682,9 @@ impl NameLock {
                 if e.raw_os_error() != Some(libc::EWOULDBLOCK) {
                     return Err(fail(e));
                 }
-                let mut text = String::new();
-                let _ = file.read_to_string(&mut text);
                 return Err(BusError::StackLocked {
                     stack: stack.to_string(),
-                    pid: text.trim().parse().ok(),
+                    pid: holder_of(&mut file),
                 });
             }
             let same = std::fs::symlink_metadata(&path)
@@ -727,11 +708,14 @@ impl NameLock {
     }
 
     /// Writes `pid` into the lock file: the holder a refused start names.
+    /// One write of a fixed width at the start, so that a start refused
+    /// meanwhile reads the old holder or the new one, never an empty or
+    /// mixed file (it trims the padding).
     fn name_holder(&mut self, pid: u32) -> std::io::Result<()> {
-        use std::io::{Seek, Write};
-        self.file.set_len(0)?;
-        self.file.rewind()?;
-        write!(self.file, "{pid}")
+        use std::os::unix::fs::FileExt;
+        let text = format!("{pid:>10}");
+        self.file.write_all_at(text.as_bytes(), 0)?;
+        self.file.set_len(text.len() as u64)
     }
 
     /// Hands the lock to the supervisor `cmd` starts: the child inherits
@@ -758,6 +742,22 @@ impl NameLock {
         self.unlink = false;
         HandedLock(self)
     }
+}
+
+/// The pid in a lock file another process holds. Its holder writes it
+/// right after locking: an empty file is read again for up to 50 ms.
+fn holder_of(file: &mut std::fs::File) -> Option<u32> {
+    use std::os::unix::fs::FileExt;
+    for _ in 0..10 {
+        let mut buf = [0u8; 16];
+        let n = file.read_at(&mut buf, 0).ok()?;
+        let text = String::from_utf8_lossy(&buf[..n]);
+        if let Ok(pid) = text.trim().parse() {
+            return Some(pid);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    None
 }
 
 /// A [`NameLock`] handed to a child ([`NameLock::hand_to`]): dropping it
@@ -1058,7 +1058,7 @@ mod tests {
         let path = Path::new(ROOT_BASE).join(format!("{}.lock", s.as_str()));
         let first = NameLock::take(&s).unwrap();
         assert_eq!(
-            std::fs::read_to_string(&path).unwrap(),
+            std::fs::read_to_string(&path).unwrap().trim(),
             std::process::id().to_string()
         );
         match NameLock::take(&s) {

@@ -18,8 +18,14 @@ fn alone() -> std::sync::MutexGuard<'static, ()> {
 }
 
 fn start(name: &str, clock: &str) -> Child {
+    start_with(name, &["--clock", clock])
+}
+
+/// `supervisor run --name NAME --rt off EXTRA…`, its stderr piped.
+fn start_with(name: &str, extra: &[&str]) -> Child {
     Command::new(bin_dir().join("supervisor"))
-        .args(["run", "--name", name, "--clock", clock, "--rt", "off"])
+        .args(["run", "--name", name, "--rt", "off"])
+        .args(extra)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -760,20 +766,7 @@ fn a_stopped_child_dies_with_a_killed_supervisor() {
     let _alone = alone();
     let name = unique_name("stopped-orphan");
     // With a Foxglove bridge, the supervisor's fourth child.
-    let mut sup = Command::new(bin_dir().join("supervisor"))
-        .args([
-            "run",
-            "--name",
-            &name,
-            "--rt",
-            "off",
-            "--foxglove",
-            "127.0.0.1:0",
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start supervisor");
+    let mut sup = start_with(&name, &["--foxglove", "127.0.0.1:0"]);
     wait_running(&name);
     let bridge = || {
         maglev_tests::pids_where(|a| {
@@ -819,13 +812,10 @@ fn a_stopped_child_dies_with_a_killed_supervisor() {
 fn ctl_restarts_count_against_the_restart_budget() {
     let _alone = alone();
     let name = unique_name("budget");
-    let mut sup = Command::new(bin_dir().join("supervisor"))
-        .args(["run", "--name", &name, "--rt", "off", "--duration", "60"])
-        .args(["--set", "supervision.max_restarts=2"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start supervisor");
+    let mut sup = start_with(
+        &name,
+        &["--duration", "60", "--set", "supervision.max_restarts=2"],
+    );
     wait_running(&name);
     let ctl = |words: &[&str]| {
         let mut args = vec!["ctl", "--name", name.as_str()];
