@@ -406,12 +406,6 @@ pub fn accessible(stack: &StackName) -> Result<bool, BusError> {
     // included: stack names are per host, not per user, and removing it
     // would destroy their stack. A file put there to squat the name is
     // refused the same way, naming who put it there.
-    let others_file = || {
-        shm_files(stack).into_iter().find_map(|file| {
-            let uid = owner_of(&file).filter(|uid| *uid != me)?;
-            Some(denied(file, Some(uid)))
-        })
-    };
     let root = stack.root_path();
     let meta = match root.symlink_metadata() {
         Ok(m) => m,
@@ -420,7 +414,15 @@ pub fn accessible(stack: &StackName) -> Result<bool, BusError> {
             // unknown, the base's is what refuses.
             return Err(denied(root, owner_of(Path::new(ROOT_BASE))));
         }
-        Err(_) => return others_file().map_or(Ok(false), Err),
+        Err(_) => {
+            return shm_files(stack)
+                .into_iter()
+                .find_map(|file| {
+                    let uid = owner_of(&file).filter(|uid| *uid != me)?;
+                    Some(Err(denied(file, Some(uid))))
+                })
+                .unwrap_or(Ok(false))
+        }
     };
     let owner = Some(meta.uid());
     if meta.uid() != me {
@@ -435,10 +437,10 @@ pub fn accessible(stack: &StackName) -> Result<bool, BusError> {
             }
         }
     }
-    if let Some(denied) = others_file() {
-        return Err(denied);
-    }
     for file in shm_files(stack) {
+        if let Some(uid) = owner_of(&file).filter(|uid| *uid != me) {
+            return Err(denied(file, Some(uid)));
+        }
         let opened = std::fs::OpenOptions::new()
             .read(true)
             .write(true)
@@ -660,7 +662,7 @@ impl NameLock {
             path: path.clone(),
             source,
         };
-        prepare_base().map_err(fail)?;
+        // open_private below prepares the base; an inherited lock has one.
         if let Some(file) = inherited(&path) {
             return NameLock::holding(file, path.clone()).map_err(fail);
         }
