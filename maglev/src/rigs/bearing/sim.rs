@@ -195,7 +195,8 @@ impl BearingSim {
         self.state = next;
         self.held = held;
         self.steps_done += 1;
-        self.enforce_stops();
+        let c = self.clearance;
+        self.enforce_stops(&[0, 1, 2, 3].map(|a| s0[a].abs() >= c));
     }
 
     /// Net force of each axis towards its primary magnet, with the static
@@ -356,7 +357,7 @@ impl BearingSim {
 
     /// Puts any end past its stop back on it and stops it there: a fully
     /// inelastic impact, whose impulse also acts on the plane's other end.
-    fn enforce_stops(&mut self) {
+    fn enforce_stops(&mut self, was_on: &[bool; 4]) {
         let c = self.clearance;
         let g = self.compliance;
         for plane in 0..2 {
@@ -385,7 +386,13 @@ impl BearingSim {
                 }
                 [false, false] => {}
             }
-            self.touchdowns += hit.iter().filter(|&&h| h).count() as u64;
+            // An end that began the step on its stop is resting there,
+            // pressed on by the load, not landing: only an arrival counts.
+            self.touchdowns += [l, r]
+                .iter()
+                .zip(hit)
+                .filter(|&(&a, h)| h && !was_on[a])
+                .count() as u64;
         }
     }
 
