@@ -60,6 +60,11 @@ impl<R: Rig> InProcess<R> {
         samples
     }
 
+    /// The controller, as the last tick left it.
+    pub fn controller(&self) -> &R::Controller {
+        &self.controller
+    }
+
     /// What the controller has to say at the end (as control-proc prints).
     pub fn report(&self) -> Option<String> {
         self.controller.report()

@@ -29,6 +29,7 @@ pub mod linear;
 pub mod runtime;
 mod samples;
 pub mod sim;
+pub mod touchdown;
 
 pub use closed_loop::{
     run_closed_loop, ClosedLoopTrace, ControllerError, ControllerRunner, DiscreteController, Timing,
@@ -149,6 +150,23 @@ pub struct AmplifierSection {
 pub struct TouchdownSection {
     /// Largest gap deviation of any axis, either way.
     pub clearance_m: f64,
+    /// The largest load pressing an axis onto its stop that the controller
+    /// lifts and holds, N: the touch-down guard gives a lift up above it
+    /// before that axis leaves its stop (`touchdown::TouchdownGuard`).
+    /// Optional, [`DEFAULT_LIFT_LIMIT_N`] when left out.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lift_limit_n: Option<f64>,
+}
+
+/// What `K_LSDP` lifts from the stops and holds on the built-in rig:
+/// 60 N at the left end (a 70 N load defeats its lift), measured by
+/// `maglev/tests/touchdown.rs`.
+pub const DEFAULT_LIFT_LIMIT_N: f64 = 65.0;
+
+impl TouchdownSection {
+    pub fn lift_limit(&self) -> f64 {
+        self.lift_limit_n.unwrap_or(DEFAULT_LIFT_LIMIT_N)
+    }
 }
 
 /// Exactly one of `rpm` and `profile`.
@@ -338,7 +356,7 @@ impl BearingRig {
         let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
         let r = &self.rotor;
         let m = &self.magnets;
-        let positive: [(&'static str, f64); 12] = [
+        let positive: [(&'static str, f64); 13] = [
             ("rotor.mass_kg", r.mass_kg),
             ("rotor.polar_inertia_kg_m2", r.polar_inertia_kg_m2),
             ("rotor.transverse_inertia_kg_m2", r.transverse_inertia_kg_m2),
@@ -349,6 +367,7 @@ impl BearingRig {
             ("magnets.inductance_h", m.inductance_h),
             ("amplifier.supply_v", self.amplifier.supply_v),
             ("touchdown.clearance_m", self.touchdown.clearance_m),
+            ("touchdown.lift_limit_n", self.touchdown.lift_limit()),
             (
                 "simulation.control_rate_hz",
                 self.simulation.control_rate_hz,

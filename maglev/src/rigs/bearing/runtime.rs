@@ -229,6 +229,7 @@ impl Rig for BearingRig {
         };
         Ok(BearingControl {
             law: crate::rigs::controller_file::LinearLaw::new(&k),
+            guard: super::touchdown::TouchdownGuard::new(self),
             u: [0.0; 4],
         })
     }
@@ -310,20 +311,25 @@ impl crate::rigs::Sensors<BearingRig> for BearingSensors {
     }
 }
 
-/// A discrete state-space controller, stepped once per measurement.
+/// A discrete state-space controller behind the touch-down guard, stepped
+/// once per measurement.
 #[derive(Debug, Clone)]
 pub struct BearingControl {
     law: crate::rigs::controller_file::LinearLaw,
+    guard: super::touchdown::TouchdownGuard,
     u: [f64; 4],
+}
+
+impl BearingControl {
+    pub fn guard(&self) -> &super::touchdown::TouchdownGuard {
+        &self.guard
+    }
 }
 
 impl crate::rigs::Controller<BearingRig> for BearingControl {
     fn step(&mut self, m: &BearingMeasurement, _drive: &Drive) {
         // A non-finite input or output: the steady voltages.
-        self.u = self
-            .law
-            .step(&m.gaps_m, f64::NAN)
-            .map_or([0.0; 4], |u| [u[0], u[1], u[2], u[3]]);
+        self.u = self.guard.step(&m.gaps_m, &mut self.law);
     }
 
     fn command(
