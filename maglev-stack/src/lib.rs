@@ -5,7 +5,7 @@
 //! - The children's placement and start-up (`placement`, `launch`), the one
 //!   driver of a run for every rig and clock (`run`), fault detection and
 //!   the restart policy (`watch`), a controller changed while it runs
-//!   (`switching`).
+//!   (`switching`), touch-downs seen in the rows (`contacts`).
 //! - The command channel (`ctl`, and `stop` on top of it), what a run tells
 //!   its terminal (`status`), the detached daemon and its log (`daemon`,
 //!   `logs`), the info file by which `list` finds a running stack (`info`).
@@ -16,6 +16,7 @@
 //!   a closed pipe (`output`), progress of long work (`progress`).
 
 pub mod clock;
+pub mod contacts;
 pub mod ctl;
 pub mod daemon;
 pub mod exit;

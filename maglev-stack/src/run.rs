@@ -290,6 +290,8 @@ pub struct RunSummary {
     /// commands.
     pub events: Vec<crate::watch::Event>,
     pub refusals: Refusals,
+    /// Touch-downs and lifts seen in the rows.
+    pub contacts: crate::contacts::Contacts,
 }
 
 /// Commands the plant took as a request for its safe state because an
@@ -850,11 +852,15 @@ fn run_sim<R: Rig>(
         values: [f64::NAN; MAX_COLUMNS],
         len: R::COLUMNS.len(),
     };
+    let mut contacts = crate::contacts::Contacts::default();
+    let mut events = Vec::new();
     let (ticks, report) = sim_loop(plan, SimThreads::PlantAhead, |k, samples| {
         row.seq = k;
         maglev::rigs::reference::row(&plan.rig, k, samples, &mut row.values);
+        contacts.see(&plan.rig, &row, &mut events);
         recorder.row(&row);
     })?;
+    recorder.events(&events);
     recorder.finish()?;
     if let Some(r) = report {
         tracing::info!("controller: {r}");
@@ -869,6 +875,8 @@ fn run_sim<R: Rig>(
         sim_time_s: (ticks * period_ns) as f64 * 1e-9,
         wall_time_s: started.elapsed().as_secs_f64(),
         hops: Hops::new(period_ns),
+        events,
+        contacts,
         ..RunSummary::default()
     })
 }
@@ -1180,6 +1188,7 @@ fn run_inner<R: Rig>(
                     }
                     joiner.flush(0, |r| {
                         console.last = r;
+                        summary.contacts.see(&plan.rig, &r, &mut summary.events);
                         recorder.row(&r)
                     });
                     if k.is_multiple_of(telemetry_every) {
@@ -1246,6 +1255,7 @@ fn run_inner<R: Rig>(
                         watch.events.append(&mut summary.events);
                         joiner.flush(500, |r| {
                             console.last = r;
+                            summary.contacts.see(&plan.rig, &r, &mut summary.events);
                             recorder.row(&r)
                         });
                         // The run's end: its last tick by the wall clock, or
@@ -1366,7 +1376,10 @@ fn run_inner<R: Rig>(
     summary.problems = children.stop(Duration::from_secs(2), down_at_end);
     let _ = collect(&mut joiner, &mut summary, true);
     if child_clock == ClockMode::Realtime {
-        joiner.finish(|r| recorder.row(&r));
+        joiner.finish(|r| {
+            summary.contacts.see(&plan.rig, &r, &mut summary.events);
+            recorder.row(&r)
+        });
     }
     recorder.events(&summary.events);
     recorder.finish()?;
@@ -1442,6 +1455,8 @@ pub fn summary_json(s: &RunSummary) -> serde_json::Value {
         "wall_time_s": json_number(s.wall_time_s),
         "overruns": s.overruns,
         "refused_commands": s.refusals.total,
+        "touchdowns": s.contacts.touchdowns(),
+        "resting_since_s": s.contacts.resting_since().map(json_number),
         "peaks": peaks,
         "problems": s.problems,
     });
@@ -1503,6 +1518,14 @@ pub fn summary_text(s: &RunSummary) -> String {
             "{} commands refused (an output NaN or infinite) and applied as the safe state: see the events\n",
             s.refusals.total
         );
+    }
+    if s.contacts.touchdowns() > 0 {
+        let n = s.contacts.touchdowns();
+        t += &format!("{n} touch-down{} on a stop", if n == 1 { "" } else { "s" });
+        t += &match s.contacts.resting_since() {
+            Some(at) => format!("; resting on its stops since {at:.3} s\n"),
+            None => "; off the stops at the end\n".to_string(),
+        };
     }
     if s.clock != Some(RunClock::Realtime) {
         return t;

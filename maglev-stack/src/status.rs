@@ -180,7 +180,7 @@ impl Drop for Reporter {
 
 fn log_event(e: &Event) {
     match e.kind {
-        EventKind::Exited | EventKind::Stalled | EventKind::Refused => {
+        EventKind::Exited | EventKind::Stalled | EventKind::Refused | EventKind::Contact => {
             tracing::warn!("{:8.3} s  {}: {}", e.t_s, e.process, e.what)
         }
         EventKind::Restarting

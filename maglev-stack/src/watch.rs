@@ -52,6 +52,9 @@ pub enum EventKind {
     Refused,
     /// The controller switched (`ctl controller load`, `ctl set`).
     Controller,
+    /// The rig touched down on a stop, or lifted off it
+    /// ([`crate::contacts`]).
+    Contact,
 }
 
 impl EventKind {
@@ -65,6 +68,7 @@ impl EventKind {
             EventKind::Outside => "outside",
             EventKind::Refused => "refused",
             EventKind::Controller => "controller",
+            EventKind::Contact => "contact",
         }
     }
 }

@@ -456,10 +456,13 @@ fn the_bearing_runs_k_lsdp_by_default_and_refuses_what_it_cannot_take() {
 /// levitates the rotor and rides out the rig file's 30 N load at the left
 /// end (from 0.5 s) without a touch-down, back within 1 µm of centre from
 /// 2 s on: 8 s in the sim clock, and the step in lock-step. The thesis's
-/// 100 N is one `--set` away, and is more than these magnets hold.
+/// 100 N is one `--set` away, and is more than these magnets hold: the
+/// touch-down guard sets the rotor down on its stops, where it rests, and
+/// the run says so in its events and its summary.
 #[test]
 fn the_default_bearing_run_rides_out_its_load_step() {
     let dir = scratch("bearing-step");
+    let summary = std::cell::RefCell::new(String::new());
     let check = |clock: &str, seconds: &str, set: &[&str]| {
         let csv = dir.join(format!("{clock}.csv"));
         let mut args = vec![
@@ -473,7 +476,8 @@ fn the_default_bearing_run_rides_out_its_load_step() {
             csv.to_str().expect("utf-8"),
         ];
         args.extend_from_slice(set);
-        maglev_tests::run_ok(&maglev_tests::unique_name("bstep"), &args);
+        let out = maglev_tests::run_ok(&maglev_tests::unique_name("bstep"), &args);
+        *summary.borrow_mut() = String::from_utf8_lossy(&out.stdout).into_owned();
         maglev_tests::read_recording(&csv)
     };
     let rec = check("sim", "8", &[]);
@@ -498,11 +502,32 @@ fn the_default_bearing_run_rides_out_its_load_step() {
     );
     // The thesis's step, by --set: the real magnets and the retainer
     // bearings do not let K_LSDP carry it.
+    let events_of = |clock: &str| {
+        std::fs::read_to_string(dir.join(format!("{clock}.events.csv"))).expect("events file")
+    };
+    assert_eq!(
+        events_of("sim"),
+        "t_s,process,event\n",
+        "events of the 30 N run"
+    );
     let rec = check("sim", "1.5", &["--set", "disturbance.0.down_n=100"]);
     let touchdowns = maglev_tests::column(&rec, "touchdowns");
     assert!(
         touchdowns.last().copied().unwrap_or(0.0) > 0.0,
         "100 N held"
+    );
+    // One landing, at the step, and no lift: it rests.
+    let events = events_of("sim");
+    let lines: Vec<&str> = events.lines().skip(1).collect();
+    assert_eq!(lines.len(), 1, "{events}");
+    assert!(
+        lines[0].starts_with("0.5") && lines[0].contains("plant-proc,\"touched down on a stop"),
+        "{events}"
+    );
+    let summary = summary.borrow();
+    assert!(
+        summary.contains("1 touch-down on a stop; resting on its stops since 0.50"),
+        "{summary}"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -138,8 +138,19 @@ fn check_rig(tag: &str, rig: &str, kind: &str) {
     for (topic, c) in &channels {
         assert_eq!(c.schema_encoding, "jsonschema", "{topic}");
         assert_eq!(c.message_encoding, "json", "{topic}");
-        if ["/events", "/latency"].contains(&topic.as_str()) {
-            // Lock-step has no faults, and no latency worth recording.
+        if topic == "/events" {
+            // Lock-step has no faults; the suspension's square wave
+            // throws the mass onto its magnet face, which is an event.
+            let kind = c.first.as_ref().map(|e| e["kind"].clone());
+            assert!(
+                kind.is_none() || kind == Some("contact".into()),
+                "{topic}: {:?}",
+                c.first
+            );
+            continue;
+        }
+        if topic == "/latency" {
+            // Lock-step has no latency worth recording.
             assert!(c.log_times.is_empty(), "{topic}");
             continue;
         }
@@ -250,9 +261,10 @@ fn the_python_mcap_reader_opens_every_rig_s_recording() {
             .expect("fields");
         assert!(fields.len() > 2 && fields.contains(&"t_s".into()), "{v}");
         assert_eq!(v["metadata"]["maglev"]["kind"], kind);
+        let events = v["channels"]["/events"]["messages"].as_u64().unwrap_or(0);
         assert_eq!(
             v["message_count"].as_u64(),
-            Some(rig_topics.len() as u64 * ticks)
+            Some(rig_topics.len() as u64 * ticks + events)
         );
     }
     let _ = std::fs::remove_dir_all(&dir);
