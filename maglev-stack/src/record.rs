@@ -358,7 +358,10 @@ impl Mcap {
         }
         if let Some(mut w) = self.writer.take() {
             w.finish().with_context(ctx)?;
-            w.into_inner().flush().with_context(ctx)?;
+            // On disk before the run reports it written, as the CSV is.
+            let mut out = w.into_inner();
+            out.flush().with_context(ctx)?;
+            out.get_ref().sync_all().with_context(ctx)?;
         }
         Ok(())
     }
