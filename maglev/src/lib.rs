@@ -8,6 +8,7 @@
 
 pub mod analysis;
 pub mod channels;
+pub mod figure;
 pub mod lti;
 pub mod record;
 pub mod rig;

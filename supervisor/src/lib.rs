@@ -1,9 +1,9 @@
 //! The tools built on the stack ([`maglev_stack`]), one concern each;
 //! `main.rs` and its `commands` only parse the command line and call them.
 //!
-//! - Designs, their evaluation, reports and plots: `design_args`,
-//!   `bearing_design`, `hadamard_design`, `bearing_compare`,
-//!   `bearing_plot`, `plot`.
+//! - Designs: `design_args` (the files of `supervisor design`, whose
+//!   designs each rig's folder makes), `plot` (draws any figure a rig's
+//!   tools describe, and the latency plots).
 //! - The push-pull tuner: `tune`.
 //! - Timing: the latency report and its baselines (`latency`, `baseline`).
 //! - Watching and serving a stack: the monitor (`monitor`), the bridge that
@@ -12,13 +12,9 @@
 //! - Many runs: parameter sweeps (`sweep`), kill-and-recover (`soak`).
 
 pub mod baseline;
-pub mod bearing_compare;
-pub mod bearing_design;
-pub mod bearing_plot;
 pub mod bridge;
 pub mod cli;
 pub mod design_args;
-pub mod hadamard_design;
 pub mod latency;
 pub mod monitor;
 pub mod plot;

@@ -15,6 +15,7 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 use anyhow::{anyhow, Context};
+use maglev::figure::{Cell, Corner, Figure, Panel, Rgb};
 use maglev_bus::stats::{LatencyHistogram, HIST_BUCKETS};
 use plotters::coord::ranged1d::{KeyPointHint, NoDefaultFormatting, ValueFormatter};
 use plotters::coord::types::RangedCoordf64;
@@ -29,19 +30,6 @@ pub const HEIGHT: u32 = 700;
 /// The font family name the plot's text uses (registered from the embedded
 /// DejaVu Sans).
 pub(crate) const FONT: &str = "sans-serif";
-
-/// Colours of the series, in order (the Tableau 10 palette: distinct for
-/// most colour vision, and legible on white).
-pub(crate) const COLOURS: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(23, 190, 207),
-];
 
 /// Registers the embedded fonts with plotters, once per process.
 pub(crate) fn register_fonts() -> anyhow::Result<()> {
@@ -218,7 +206,7 @@ fn draw(
     }
 
     for (i, (name, h)) in drawn.iter().enumerate() {
-        let colour = COLOURS[i % COLOURS.len()];
+        let colour = rgb(maglev::figure::colour(i));
         chart
             .draw_series(LineSeries::new(
                 ccdf_points(h, X_LO),
@@ -240,93 +228,53 @@ fn draw(
     Ok(())
 }
 
-/// How a [`line_panel`] draws: its title, axis names, whether an axis is
-/// log10, and where its legend goes (none by default).
-pub(crate) struct Panel<'a> {
-    pub title: &'a str,
-    pub x_desc: &'a str,
-    pub y_desc: &'a str,
-    pub x_log: bool,
-    pub y_log: bool,
-    pub legend: Option<SeriesLabelPosition>,
+/// Draws `figure` into a PNG at `path`: its cells on their grid, each
+/// panel as a [`line_panel`].
+pub fn draw_figure(path: &Path, figure: &Figure) -> anyhow::Result<()> {
+    register_fonts()?;
+    render_figure(path, figure).with_context(|| format!("writing the plot {}", path.display()))
 }
 
-impl<'a> Panel<'a> {
-    /// Linear axes, no legend.
-    pub fn new(title: &'a str, x_desc: &'a str, y_desc: &'a str) -> Self {
-        Panel {
-            title,
-            x_desc,
-            y_desc,
-            x_log: false,
-            y_log: false,
-            legend: None,
+fn render_figure(path: &Path, figure: &Figure) -> anyhow::Result<()> {
+    let root = BitMapBackend::new(path, (figure.width, figure.height)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((figure.rows(), figure.columns.max(1)));
+    for (cell, area) in figure.cells.iter().zip(&areas) {
+        match cell {
+            Cell::Panel(panel) => line_panel(area, panel)?,
+            Cell::Stacked(panels) => {
+                for (panel, half) in panels.iter().zip(area.split_evenly((panels.len(), 1))) {
+                    line_panel(&half, panel)?;
+                }
+            }
+            Cell::Note(title) => {
+                area.titled(title, (FONT, 20))?;
+            }
         }
     }
+    root.present()?;
+    Ok(())
+}
 
-    pub fn log_x(mut self) -> Self {
-        self.x_log = true;
-        self
-    }
+fn rgb(c: Rgb) -> RGBColor {
+    RGBColor(c.0, c.1, c.2)
+}
 
-    pub fn log_y(mut self) -> Self {
-        self.y_log = true;
-        self
-    }
-
-    /// A legend of the labelled lines at `position`.
-    pub fn legend(mut self, position: SeriesLabelPosition) -> Self {
-        self.legend = Some(position);
-        self
+fn position(c: Corner) -> SeriesLabelPosition {
+    match c {
+        Corner::UpperLeft => SeriesLabelPosition::UpperLeft,
+        Corner::UpperRight => SeriesLabelPosition::UpperRight,
+        Corner::LowerLeft => SeriesLabelPosition::LowerLeft,
+        Corner::LowerRight => SeriesLabelPosition::LowerRight,
     }
 }
 
-/// One line of a [`line_panel`].
-pub(crate) struct Line {
-    /// Its legend entry; `None` draws the line without one, so that several
-    /// lines (e.g. all singular values of one controller) share an entry.
-    pub label: Option<String>,
-    pub points: Vec<(f64, f64)>,
-    pub colour: RGBColor,
-    pub dashed: bool,
-}
-
-impl Line {
-    /// A solid line with a legend entry.
-    pub fn new(label: impl Into<String>, points: Vec<(f64, f64)>, colour: RGBColor) -> Self {
-        Line {
-            label: Some(label.into()),
-            points,
-            colour,
-            dashed: false,
-        }
-    }
-
-    /// A solid line without a legend entry.
-    pub fn unlabelled(points: Vec<(f64, f64)>, colour: RGBColor) -> Self {
-        Line {
-            label: None,
-            points,
-            colour,
-            dashed: false,
-        }
-    }
-
-    pub fn dashed(mut self) -> Self {
-        self.dashed = true;
-        self
-    }
-}
-
-/// Draws `lines` into `area` as one chart, scaled to the data (y padded by
+/// Draws `panel`'s lines into `area` as one chart, scaled to the data (y padded by
 /// 8 %). On a log axis the data are drawn as their log10, and points that
 /// axis cannot show (≤ 0) are left out; non-finite points are always left
 /// out.
-pub(crate) fn line_panel(
-    area: &DrawingArea<BitMapBackend, Shift>,
-    panel: &Panel,
-    lines: &[Line],
-) -> anyhow::Result<()> {
+fn line_panel(area: &DrawingArea<BitMapBackend, Shift>, panel: &Panel) -> anyhow::Result<()> {
+    let lines = &panel.lines;
     let to_axis = |v: f64, log: bool| match log {
         false => Some(v),
         true => (v > 0.0).then(|| v.log10()),
@@ -359,7 +307,7 @@ pub(crate) fn line_panel(
     // its tick despite rounding in log10.
     let x_nudge = if panel.x_log { 1e-9 } else { 0.0 };
     let mut chart = ChartBuilder::on(area)
-        .caption(panel.title, (FONT, 20))
+        .caption(&panel.title, (FONT, 20))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(56)
@@ -369,12 +317,12 @@ pub(crate) fn line_panel(
         )?;
     chart
         .configure_mesh()
-        .x_desc(panel.x_desc)
-        .y_desc(panel.y_desc)
+        .x_desc(&panel.x_desc)
+        .y_desc(&panel.y_desc)
         .label_style((FONT, 14))
         .draw()?;
     for (line, points) in lines.iter().zip(drawn) {
-        let (c, dashed) = (line.colour, line.dashed);
+        let (c, dashed) = (rgb(line.colour), line.dashed);
         let style = c.stroke_width(2);
         let series = if dashed {
             chart.draw_series(DashedLineSeries::new(points, 8, 5, style))?
@@ -393,11 +341,11 @@ pub(crate) fn line_panel(
             });
         }
     }
-    if let Some(position) = &panel.legend {
+    if let Some(corner) = panel.legend {
         if lines.iter().any(|l| l.label.is_some()) {
             chart
                 .configure_series_labels()
-                .position(position.clone())
+                .position(position(corner))
                 .label_font((FONT, 14))
                 .background_style(WHITE.mix(0.85))
                 .draw()?;
@@ -651,6 +599,44 @@ mod tests {
         // Light lines at every mantissa of 1 … 100, none if too many.
         assert_eq!(log_ticks(0.0, 2.0, 100, true).len(), 19);
         assert!(log_ticks(0.0, 20.0, 100, true).is_empty());
+    }
+
+    #[test]
+    fn draws_a_figure_of_every_kind_of_cell_at_its_size() {
+        use maglev::figure::{colour, Line};
+        let dir = TempDir::new();
+        let path = dir.0.join("figure.png");
+        let wave: Vec<(f64, f64)> = (1..200)
+            .map(|k| (k as f64, (k as f64 / 9.0).sin()))
+            .collect();
+        let panel = |title: &str| {
+            Panel::new(title, "x", "y")
+                .legend(Corner::UpperRight)
+                .lines(vec![
+                    Line::new("sin", wave.clone(), colour(0)),
+                    Line::unlabelled(wave.iter().map(|&(x, y)| (x, y + 2.0)).collect(), colour(1))
+                        .dashed(),
+                ])
+        };
+        let figure = Figure {
+            width: 900,
+            height: 600,
+            columns: 2,
+            cells: vec![
+                Cell::Panel(panel("linear")),
+                Cell::Panel(panel("log").log_x()),
+                Cell::Stacked(vec![panel("above"), panel("below")]),
+                Cell::Note("nothing to draw".into()),
+                Cell::Panel(Panel::new("empty", "x", "y")),
+            ],
+        };
+        draw_figure(&path, &figure).unwrap();
+        assert_eq!(png_size(&path), (900, 600));
+        let e = format!(
+            "{:#}",
+            draw_figure(&dir.0.join("no/such/dir.png"), &figure).unwrap_err()
+        );
+        assert!(e.contains("no/such/dir.png"), "{e}");
     }
 
     #[test]

@@ -1,8 +1,8 @@
 //! `supervisor tune`: the auto-tuning sequence of seed 001 on the push-pull
 //! rig, its summary, JSON and plot (the paper's Figs. 5-7).
 
-use crate::plot::{line_panel, Line, Panel, COLOURS};
 use anyhow::Context;
+use maglev::figure::{Cell, Corner, Figure, Line, Panel, PALETTE};
 use maglev::rigs::pushpull::tune::Tuner;
 use maglev::rigs::pushpull::tune::{
     run_lockstep_reporting, Report, Stage, StageOutcome, Targets, TraceRow,
@@ -13,7 +13,6 @@ use maglev_bus::bus::DRIVE;
 use maglev_bus::{monotonic_ns, BusNode, Drive, StackName, Trigger};
 use maglev_runtime::child::ClockMode;
 use maglev_stack::launch::{check_binaries, ChildConfig, Children};
-use plotters::prelude::*;
 use serde_json::json;
 use std::f64::consts::PI;
 use std::path::Path;
@@ -432,10 +431,11 @@ pub fn summary(rig: &PushPullRig, r: &Report) -> String {
 /// bias adjustment (Fig. 6), the first and the last initial-value
 /// response of the PD tuning (Fig. 7).
 pub fn plot(path: &Path, rows: &[TraceRow], report: &Report) -> anyhow::Result<()> {
-    crate::plot::register_fonts()?;
-    let root = BitMapBackend::new(path, (1500, 500)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let panels = root.split_evenly((1, 3));
+    crate::plot::draw_figure(path, &figure(rows, report))
+}
+
+/// The figure [`plot`] draws.
+fn figure(rows: &[TraceRow], report: &Report) -> Figure {
     let in_stage = |s: Stage| -> Vec<(f64, f64)> {
         rows.iter()
             .filter(|r| r.stage == s && r.x_meas_m.is_finite())
@@ -450,19 +450,13 @@ pub fn plot(path: &Path, rows: &[TraceRow], report: &Report) -> anyhow::Result<(
         .filter(|p| p.0 >= relay_end - 0.1)
         .map(|(t, x)| ((t - relay_end + 0.1) * 1e3, x))
         .collect();
-    line_panel(
-        &panels[0],
-        &Panel::new("(b) relay oscillation", "t (ms)", "x (µm)"),
-        &lines(vec![("x", relay)]),
-    )?;
+    let relay =
+        Panel::new("(b) relay oscillation", "t (ms)", "x (µm)").lines(lines(vec![("x", relay)]));
     let bias = in_stage(Stage::BiasAdjustment);
     let smooth = moving_mean(&bias, 50);
-    line_panel(
-        &panels[1],
-        &Panel::new("(d) bias adjustment", "t (s)", "x (µm)")
-            .legend(SeriesLabelPosition::LowerRight),
-        &lines(vec![("x", bias), ("10 ms mean", smooth)]),
-    )?;
+    let bias = Panel::new("(d) bias adjustment", "t (s)", "x (µm)")
+        .legend(Corner::LowerRight)
+        .lines(lines(vec![("x", bias), ("10 ms mean", smooth)]));
     // Responses of stage (e): segments between reference changes.
     let tuning: Vec<&TraceRow> = rows.iter().filter(|r| r.stage == Stage::PdTuning).collect();
     let mut segments: Vec<Vec<&TraceRow>> = Vec::new();
@@ -498,13 +492,21 @@ pub fn plot(path: &Path, rows: &[TraceRow], report: &Report) -> anyhow::Result<(
         (Some(z), Some(w)) => format!("(e) responses: zeta {z:.2}, wn* {w:.2}"),
         _ => "(e) responses".to_string(),
     };
-    let mut panel = Panel::new(&title, "t after the step (ms)", "x, normalised");
+    let mut responses = Panel::new(title, "t after the step (ms)", "x, normalised");
     if series.len() > 1 {
-        panel = panel.legend(SeriesLabelPosition::LowerRight);
+        responses = responses.legend(Corner::LowerRight);
     }
-    line_panel(&panels[2], &panel, &lines(series))?;
-    root.present()?;
-    Ok(())
+    let responses = responses.lines(lines(series));
+    Figure {
+        width: 1500,
+        height: 500,
+        columns: 3,
+        cells: vec![
+            Cell::Panel(relay),
+            Cell::Panel(bias),
+            Cell::Panel(responses),
+        ],
+    }
 }
 
 /// Mean of each point's last `n` values (fewer at the start).
@@ -524,7 +526,7 @@ fn moving_mean(pts: &[(f64, f64)], n: usize) -> Vec<(f64, f64)> {
 
 /// The lines of a panel, blue then red.
 fn lines(series: Vec<(&str, Vec<(f64, f64)>)>) -> Vec<Line> {
-    let colours = [COLOURS[0], COLOURS[3]];
+    let colours = [PALETTE[0], PALETTE[3]];
     series
         .into_iter()
         .zip(colours.into_iter().cycle())

@@ -279,8 +279,17 @@ pub struct DesignReport {
     pub text: String,
 }
 
-/// A rig's design, as its source derives it from the rig file.
+/// A rig's design, as its source derives it from the rig file, and the
+/// design tools `supervisor design` offers for it.
 pub trait RigDesign {
+    /// The flags `supervisor design` takes for this kind beyond `--rig`,
+    /// `--json`, `--out` and `--plot` ([`NoDesignOptions`] for none). Each
+    /// kind names its own: the command line holds every kind's at once.
+    type DesignOptions: DesignOptions;
+
+    /// Whether the design draws a figure, for `--plot`.
+    const DRAWS: bool = false;
+
     /// The design report, or why this rig file has none.
     fn design_report(&self) -> anyhow::Result<DesignReport>;
 
@@ -288,6 +297,96 @@ pub trait RigDesign {
     /// design --out FILE`; `None` where the rig writes none.
     fn controller_file(&self) -> anyhow::Result<Option<String>> {
         Ok(None)
+    }
+
+    /// Where a user finds what a `supervisor design` flag this kind does
+    /// not take would have given (appended to the refusal), e.g. "; `supervisor
+    /// tune --plot` draws …".
+    fn elsewhere(_flag: &str) -> &'static str {
+        ""
+    }
+
+    /// Refuses, before anything is designed, options that do not go
+    /// together or with the files `wants` asks for, and bad values.
+    fn check_design(
+        &self,
+        _options: &Self::DesignOptions,
+        _wants: DesignWants,
+    ) -> anyhow::Result<()> {
+        Ok(())
+    }
+
+    /// The design `options` ask for: its report, its controller file where
+    /// `wants` asks for one and it makes one, and its figure where asked;
+    /// `progress` hears what is under way (a design may take a minute).
+    fn design(
+        &self,
+        _options: &Self::DesignOptions,
+        wants: DesignWants,
+        _progress: &mut dyn DesignProgress,
+    ) -> anyhow::Result<Design> {
+        Ok(Design {
+            report: self.design_report()?,
+            controller_file: match wants.controller_file {
+                true => self.controller_file()?,
+                false => None,
+            },
+            figure: None,
+        })
+    }
+}
+
+/// What a design reports of its progress while it runs.
+pub trait DesignProgress {
+    /// What is under way now.
+    fn message(&mut self, what: &str);
+
+    /// The next part of a design of several parts begins.
+    fn step(&mut self, what: &str) {
+        self.message(what)
+    }
+}
+
+/// A closure hears every message.
+impl<F: FnMut(&str)> DesignProgress for F {
+    fn message(&mut self, what: &str) {
+        self(what)
+    }
+}
+
+/// Which files `supervisor design` was asked to write.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DesignWants {
+    /// `--out FILE`.
+    pub controller_file: bool,
+    /// `--plot FILE.png`.
+    pub figure: bool,
+}
+
+/// A design as `supervisor design` writes and prints it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Design {
+    pub report: DesignReport,
+    /// The controller file's text, where one was asked for and the design
+    /// makes one.
+    pub controller_file: Option<String>,
+    pub figure: Option<crate::figure::Figure>,
+}
+
+/// A kind's `supervisor design` flags.
+pub trait DesignOptions: clap::Args + Clone + Debug + Default + Send + Sync + 'static {
+    /// The flags given, as the command line names them (`--alpha`).
+    fn given(&self) -> Vec<&'static str>;
+}
+
+/// The options of a kind whose design takes none.
+#[derive(Debug, Clone, Default, PartialEq, clap::Args)]
+#[group(skip)]
+pub struct NoDesignOptions {}
+
+impl DesignOptions for NoDesignOptions {
+    fn given(&self) -> Vec<&'static str> {
+        Vec::new()
     }
 }
 

@@ -5,7 +5,9 @@
 //! the kinds all together, and no kind imports this.
 
 use super::kind::{for_each_kind, RigKind};
-use super::{Chart, Rig};
+use super::{
+    Chart, ControllerChoice, Design, DesignOptions, DesignProgress, DesignWants, Rig, RigDesign,
+};
 use crate::channels::Channel;
 use crate::rig::RigError;
 use serde::Deserialize;
@@ -62,6 +64,74 @@ macro_rules! define_registry {
             }
         }
 
+        /// `supervisor design`'s flags of every kind, each kind's under
+        /// its own names (its folder's [`RigDesign::DesignOptions`]).
+        #[derive(Debug, Clone, Default, clap::Args)]
+        #[group(skip)]
+        #[allow(non_snake_case)]
+        pub struct DesignFlags {
+            $(#[command(flatten)] pub $variant: <$ty as RigDesign>::DesignOptions,)*
+        }
+
+        impl DesignFlags {
+            /// A flag given that belongs to another kind than `kind`, and
+            /// the kind it belongs to.
+            fn foreign(&self, kind: RigKind) -> Option<(&'static str, RigKind)> {
+                $(
+                    if kind != RigKind::$variant {
+                        if let Some(flag) = self.$variant.given().first() {
+                            return Some((flag, RigKind::$variant));
+                        }
+                    }
+                )*
+                None
+            }
+        }
+
+        /// The kinds whose design draws a figure.
+        fn drawing_kinds() -> Vec<RigKind> {
+            let mut kinds = Vec::new();
+            $(if <$ty as RigDesign>::DRAWS { kinds.push(RigKind::$variant); })*
+            kinds
+        }
+
+        impl AnyRig {
+            /// `supervisor design` of this rig with `flags`: refuses, before
+            /// designing, a flag of another kind and a file this kind's
+            /// design does not make, then designs.
+            pub fn design(
+                &self,
+                flags: &DesignFlags,
+                wants: DesignWants,
+                progress: &mut dyn DesignProgress,
+            ) -> anyhow::Result<Design> {
+                if let Some((flag, owner)) = flags.foreign(self.kind()) {
+                    let hint = match self {
+                        $(AnyRig::$variant(_) => <$ty as RigDesign>::elsewhere(flag),)*
+                    };
+                    anyhow::bail!(
+                        "{flag} is for the {0} rig (--rig {0}); this is a {1} rig{hint}",
+                        owner.as_str(),
+                        self.kind().as_str()
+                    );
+                }
+                match self {
+                    $(AnyRig::$variant(r) => design_with(r.as_ref(), &flags.$variant, wants, progress),)*
+                }
+            }
+
+            /// Loads the controller file at `path` as this rig's control
+            /// process would, for a file about to be put in place.
+            pub fn load_controller(&self, path: &str) -> anyhow::Result<()> {
+                let choice = ControllerChoice {
+                    file: Some(path.to_string()),
+                };
+                match self {
+                    $(AnyRig::$variant(r) => r.controller(&choice).map(|_| ()),)*
+                }
+            }
+        }
+
         impl Presentation {
             /// The presentation of `kind`.
             pub fn for_kind(kind: RigKind) -> Presentation {
@@ -88,6 +158,38 @@ macro_rules! define_registry {
 }
 
 for_each_kind!(define_registry);
+
+/// The rig a command runs without `--rig`: the first kind's first built-in
+/// file (the suspension's).
+pub const DEFAULT_RIG: &str = BUILT_IN[0].0;
+
+/// [`AnyRig::design`] of a rig of its own type: the rig's checks, then
+/// the files its design cannot make refused by name, then the design.
+fn design_with<R: Rig>(
+    rig: &R,
+    options: &R::DesignOptions,
+    wants: DesignWants,
+    progress: &mut dyn DesignProgress,
+) -> anyhow::Result<Design> {
+    rig.check_design(options, wants)?;
+    let kind = R::KIND.as_str();
+    if wants.figure && !R::DRAWS {
+        let owners: Vec<&str> = drawing_kinds().iter().map(|k| k.as_str()).collect();
+        anyhow::bail!(
+            "--plot is for the {0} rig (--rig {0}); this is a {kind} rig{1}",
+            owners.join(" or "),
+            R::elsewhere("--plot")
+        );
+    }
+    let design = rig.design(options, wants, progress)?;
+    if wants.controller_file && design.controller_file.is_none() {
+        anyhow::bail!(
+            "--out: the {kind} rig's design writes no controller file{}",
+            R::elsewhere("--out")
+        );
+    }
+    Ok(design)
+}
 
 /// A rig of kind `found` where `wanted` is needed.
 fn wrong_kind(origin: &str, found: RigKind, wanted: RigKind) -> RigError {

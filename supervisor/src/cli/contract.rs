@@ -8,7 +8,7 @@ use maglev::rigs::Rig;
 #[derive(Debug, clap::Args)]
 pub struct ContractCmd {
     /// Built-in rig name or path to a rig file.
-    #[arg(long, default_value = "suspension")]
+    #[arg(long, default_value = maglev::rigs::registry::DEFAULT_RIG)]
     pub rig: String,
     /// As a Python module of ctypes structures (checks its layouts on import).
     #[arg(long, conflicts_with_all = ["c", "json"])]

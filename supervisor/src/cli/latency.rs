@@ -11,7 +11,7 @@ use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
 pub struct LatencyCmd {
-    #[arg(long, default_value = "suspension")]
+    #[arg(long, default_value = maglev::rigs::registry::DEFAULT_RIG)]
     pub rig: String,
     #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
     pub name: String,

@@ -15,7 +15,7 @@ use std::path::PathBuf;
 #[derive(Debug, clap::Args)]
 pub struct SoakCmd {
     /// Built-in rig name or path to a rig file.
-    #[arg(long, default_value = "suspension")]
+    #[arg(long, default_value = maglev::rigs::registry::DEFAULT_RIG)]
     pub rig: String,
     /// Stack name.
     #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]

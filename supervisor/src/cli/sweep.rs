@@ -9,7 +9,7 @@ use std::path::PathBuf;
 #[derive(Debug, clap::Args)]
 pub struct SweepCmd {
     /// Built-in rig name or path to a rig file.
-    #[arg(long, default_value = "suspension")]
+    #[arg(long, default_value = maglev::rigs::registry::DEFAULT_RIG)]
     pub rig: String,
     /// PATH=VALUES, repeatable: magnet.mass_kg=1.5,2,2.5 (a list), or
     /// magnet.mass_kg=1.5..2.5x5 (5 points of a range; a range without

@@ -149,6 +149,8 @@ pub fn checked_design(rig: &BallRig, origin: &str) -> anyhow::Result<BallDesign>
 }
 
 impl RigDesign for BallRig {
+    type DesignOptions = crate::rigs::NoDesignOptions;
+
     /// The rig file's poles as a `[law]` file: runs as the built-in
     /// controller does.
     fn controller_file(&self) -> anyhow::Result<Option<String>> {

@@ -1,12 +1,12 @@
 //! The bearing's design report: the thesis's `K_LSDP` (appendix B) for
 //! this rig file, and its sampled closed loop at each of the rig's spins.
-//! `supervisor design --rig bearing` adds the evaluation and plots of its
-//! own tools.
+//! `supervisor design --rig bearing` designs with its tools (`tools`),
+//! which evaluate and draw.
 
 use super::controller_file;
 use super::BearingRig;
 use crate::rigs::controller_file::CheckedLinear;
-use crate::rigs::{DesignReport, RigDesign};
+use crate::rigs::{Design, DesignProgress, DesignReport, DesignWants, RigDesign};
 use serde_json::json;
 
 impl BearingRig {
@@ -26,6 +26,26 @@ impl BearingRig {
 }
 
 impl RigDesign for BearingRig {
+    type DesignOptions = super::tools::BearingDesignOptions;
+    const DRAWS: bool = true;
+
+    fn check_design(
+        &self,
+        options: &Self::DesignOptions,
+        wants: DesignWants,
+    ) -> anyhow::Result<()> {
+        options.choice(wants).map(|_| ())
+    }
+
+    fn design(
+        &self,
+        options: &Self::DesignOptions,
+        wants: DesignWants,
+        progress: &mut dyn DesignProgress,
+    ) -> anyhow::Result<Design> {
+        super::tools::design(self, options, wants, progress)
+    }
+
     fn design_report(&self) -> anyhow::Result<DesignReport> {
         let (d, k) = self.built_in_controller()?;
         // The loops in the order the interface checks them: its spins.

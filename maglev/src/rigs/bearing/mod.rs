@@ -29,6 +29,7 @@ pub mod linear;
 pub mod runtime;
 mod samples;
 pub mod sim;
+pub mod tools;
 pub mod touchdown;
 
 pub use closed_loop::{

@@ -7,6 +7,15 @@ use serde_json::json;
 use std::f64::consts::PI;
 
 impl RigDesign for PushPullRig {
+    type DesignOptions = crate::rigs::NoDesignOptions;
+
+    fn elsewhere(flag: &str) -> &'static str {
+        match flag {
+            "--plot" => "; `supervisor tune --plot` draws the push-pull tuning",
+            _ => "",
+        }
+    }
+
     /// The rig file's PD law, calibrated from the rig file: runs as the
     /// built-in controller.
     fn controller_file(&self) -> anyhow::Result<Option<String>> {

@@ -7,6 +7,8 @@ use crate::rigs::{DesignReport, RigDesign};
 use serde_json::json;
 
 impl RigDesign for SuspensionRig {
+    type DesignOptions = crate::rigs::NoDesignOptions;
+
     /// Eq. (10) with the gains of Table 2: runs as the built-in controller.
     fn controller_file(&self) -> anyhow::Result<Option<String>> {
         let header = "The suspension's state feedback (rig 1, seed 000) for maglev, as `supervisor design\n\

@@ -1,27 +1,26 @@
-//! `supervisor design --rig bearing [--spin-rpm N] [--json] [--out FILE]`:
-//! the thesis's `K_LSDP` (appendix B) for the bearing rig, its numbers, the
-//! margin (B.9), stability and sensitivity peaks on the plant at the chosen
-//! spin, and optionally the controller file a controller process loads.
+//! `supervisor design --rig bearing [--spin-rpm N]`: the thesis's
+//! `K_LSDP` (appendix B) for the bearing rig, its numbers, the margin
+//! (B.9), stability and sensitivity peaks on the plant at the chosen spin,
+//! and its controller file; and the evaluation every bearing controller
+//! gets ([`evaluate`]).
 //!
-//! The design is always appendix B's (see `maglev::rigs::bearing::design`): the
+//! The design is always appendix B's (see `rigs::bearing::design`): the
 //! rig file has no design section, and the spin only changes the plant it
 //! is evaluated on, never the design (done at p = 0).
 
-use crate::bearing_plot::{DesignPlot, DisturbanceTrace, SigmaCurve};
-use anyhow::{bail, Context, Result};
-use maglev::lti::grid::log_grid;
-use maglev::lti::hadamard::{rga_curve, rga_numbers, sigma_curve};
-use maglev::lti::{
-    four_block_positive, lsdp_margin, sensitivity_peaks, LtiError, SensitivityPoint,
-};
-use maglev::rigs::bearing::controller_file;
-use maglev::rigs::bearing::design::{plant, sampled_closed_loop, timing_name};
-use maglev::rigs::bearing::{
+use super::figure::{DesignPlot, DisturbanceTrace, SigmaCurve};
+use crate::lti::grid::log_grid;
+use crate::lti::hadamard::{rga_curve, rga_numbers, sigma_curve};
+use crate::lti::{four_block_positive, lsdp_margin, sensitivity_peaks, LtiError, SensitivityPoint};
+use crate::rigs::bearing::controller_file;
+use crate::rigs::bearing::design::{plant, sampled_closed_loop, timing_name};
+use crate::rigs::bearing::{
     disturbance_response, k_lsdp, BearingRig, DisturbanceResponse, OUTPUT_NAMES,
 };
-use maglev::rigs::controller_file::{ControllerFile, CHECK_TIMING};
+use crate::rigs::controller_file::{ControllerFile, CHECK_TIMING};
+use crate::rigs::DesignProgress;
+use anyhow::{bail, Context, Result};
 use serde_json::{json, Value};
-use std::path::Path;
 use std::time::Instant;
 
 /// Checks `--spin-rpm`: any finite number (negative spins the rotor the
@@ -57,8 +56,8 @@ pub const DISTURBANCE_FORCE_N: f64 = 100.0;
 /// responses to the 100 N left-end step at 10000 and 20000 rpm.
 pub fn evaluate(
     rig: &BearingRig,
-    controller: &maglev::lti::StateSpace,
-    discrete: &maglev::rigs::bearing::DiscreteController,
+    controller: &crate::lti::StateSpace,
+    discrete: &crate::rigs::bearing::DiscreteController,
     spin_rpm: f64,
 ) -> Result<Evaluation> {
     let params = rig.params();
@@ -150,9 +149,12 @@ pub fn merge(v: &mut Value, extra: Value) {
 }
 
 /// Designs `K_LSDP` for `rig` and evaluates it on the plant at `spin_rpm`.
-pub fn design(rig: &BearingRig, spin_rpm: f64) -> Result<BearingDesign> {
+pub fn design(
+    rig: &BearingRig,
+    spin_rpm: f64,
+    progress: &mut dyn DesignProgress,
+) -> Result<BearingDesign> {
     let spin_rpm = check_spin_rpm(spin_rpm)?;
-    let progress = maglev_stack::progress::Progress::spinner();
     progress.message("K_LSDP: loop-shaping design (appendix B)");
     let t0 = Instant::now();
     let d = k_lsdp(rig).with_context(|| {
@@ -229,9 +231,9 @@ impl BearingDesign {
 /// `controller` (`u = K y` on the bearing).
 pub struct PlotInputs {
     pub label: String,
-    pub full: maglev::lti::StateSpace,
-    pub reduced: Option<maglev::lti::StateSpace>,
-    pub controller: maglev::lti::StateSpace,
+    pub full: crate::lti::StateSpace,
+    pub reduced: Option<crate::lti::StateSpace>,
+    pub controller: crate::lti::StateSpace,
     /// From [`evaluate`].
     pub responses: Vec<DisturbanceResponse>,
 }
@@ -243,7 +245,7 @@ impl PlotInputs {
     /// The curves of the plot, RGA number at `spin_rpm`.
     pub fn curves(&self, rig: &BearingRig, spin_rpm: f64) -> Result<DesignPlot> {
         let hz = log_grid(PLOT_HZ.0, PLOT_HZ.1, PLOT_HZ.2);
-        let sigma = |sys: &maglev::lti::StateSpace| -> Result<SigmaCurve> {
+        let sigma = |sys: &crate::lti::StateSpace| -> Result<SigmaCurve> {
             Ok(hz.iter().copied().zip(sigma_curve(sys, &hz)?).collect())
         };
         let rga = rga_curve(&plant(&rig.params(), spin_rpm)?, &self.controller, &hz)?;
@@ -312,7 +314,6 @@ pub fn text(v: &Value) -> String {
         "design time                       {:.1} ms\n",
         f("design_seconds") * 1e3
     ));
-    s.push_str(&outputs_text(v));
     s
 }
 
@@ -389,133 +390,6 @@ pub fn evaluation_text(v: &Value) -> String {
     s
 }
 
-/// The lines naming the files a report wrote.
-pub fn outputs_text(v: &Value) -> String {
-    let mut s = String::new();
-    if let Some(out) = v["out"].as_str() {
-        s.push_str(&format!("controller written to             {out}\n"));
-    }
-    if let Some(p) = v["plot"].as_str() {
-        s.push_str(&format!("plot written to                   {p}\n"));
-    }
-    s
-}
-
-/// Draws `designs` (their RGA numbers at `spin_rpm`) into the PNG `path`.
-pub fn write_plot(
-    path: &Path,
-    rig: &BearingRig,
-    spin_rpm: f64,
-    designs: &[&PlotInputs],
-) -> Result<()> {
-    let curves = designs
-        .iter()
-        .map(|d| {
-            d.curves(rig, spin_rpm)
-                .with_context(|| format!("the curves of {} for the plot", d.label))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    crate::bearing_plot::draw(path, &curves)
-}
-
-impl BearingDesign {
-    /// Checks the controller file by loading it back the way a controller
-    /// process will, draws the plot, and only when both succeeded puts
-    /// both in place: a file the loader would refuse (e.g. a rig whose
-    /// sampled loop is unstable), a plot that cannot be drawn or a file
-    /// that cannot be written leaves neither behind.
-    pub fn write_outputs(
-        &mut self,
-        rig: &BearingRig,
-        out: Option<&Path>,
-        plot: Option<&Path>,
-    ) -> Result<()> {
-        let mut staged = Staged::default();
-        if let Some(p) = out {
-            let text = self.file.to_toml(controller_file::HEADER);
-            controller_file::check(&text, &p.display().to_string(), rig).with_context(|| {
-                format!(
-                    "the controller was not written to {}: the loader refuses it",
-                    p.display()
-                )
-            })?;
-            let tmp = staged.add(p);
-            std::fs::write(&tmp, &text)
-                .with_context(|| format!("cannot write the controller file {}", p.display()))?;
-        }
-        if let Some(p) = plot {
-            let tmp = staged.add(p);
-            write_plot(&tmp, rig, self.spin_rpm, &[&self.plot])
-                .with_context(|| format!("cannot draw the plot {}", p.display()))?;
-        }
-        staged.commit()?;
-        if let Some(p) = out {
-            self.json["out"] = json!(p.display().to_string());
-        }
-        if let Some(p) = plot {
-            self.json["plot"] = json!(p.display().to_string());
-        }
-        Ok(())
-    }
-}
-
-/// Files written under a temporary name beside their own and renamed into
-/// place together by [`Staged::commit`]; dropped uncommitted, it removes
-/// them.
-#[derive(Default)]
-pub struct Staged {
-    files: Vec<(std::path::PathBuf, std::path::PathBuf)>,
-}
-
-impl Staged {
-    /// The temporary path for `path` (same directory and extension, so
-    /// that the PNG encoder still recognises it).
-    pub fn add(&mut self, path: &Path) -> std::path::PathBuf {
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let tmp = path.with_file_name(format!(".{}-partial-{name}", std::process::id()));
-        self.files.push((tmp.clone(), path.to_path_buf()));
-        tmp
-    }
-
-    /// Renames each file into place; on a failure the ones not yet
-    /// renamed are removed (by `drop`).
-    pub fn commit(mut self) -> Result<()> {
-        while let Some((tmp, path)) = self.files.first().cloned() {
-            std::fs::rename(&tmp, &path)
-                .with_context(|| format!("cannot write {}", path.display()))?;
-            self.files.remove(0);
-        }
-        Ok(())
-    }
-}
-
-impl Drop for Staged {
-    fn drop(&mut self) {
-        for (tmp, _) in &self.files {
-            let _ = std::fs::remove_file(tmp);
-        }
-    }
-}
-
-impl BearingDesign {
-    /// The report `supervisor design` prints (JSON and `text` of it),
-    /// after drawing `plot` and writing the controller to `out` if given.
-    pub fn report(
-        mut self,
-        rig: &BearingRig,
-        out: Option<&Path>,
-        plot: Option<&Path>,
-        text: fn(&Value) -> String,
-    ) -> Result<(Value, String)> {
-        self.write_outputs(rig, out, plot)?;
-        let t = text(&self.json);
-        Ok((self.json, t))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -533,7 +407,7 @@ mod tests {
     #[test]
     fn the_report_of_an_unstable_spin_says_so() {
         let rig = BearingRig::built_in().unwrap();
-        let d = design(&rig, 200000.0).unwrap();
+        let d = design(&rig, 200000.0, &mut |_: &str| {}).unwrap();
         assert_eq!(d.json["closed_loop_stable"], false);
         assert_eq!(d.json["sampled"]["stable"], false);
         let t = text(&d.json);
@@ -541,7 +415,7 @@ mod tests {
         assert!(t.contains("none: the closed loop is unstable"), "{t}");
         // The design is the same at any spin; only its evaluation changes.
         assert_eq!(d.json["controller_order"], 36);
-        let stable = design(&rig, 0.0).unwrap();
+        let stable = design(&rig, 0.0, &mut |_: &str| {}).unwrap();
         assert_eq!(d.json["controller_poles"], stable.json["controller_poles"]);
     }
 }

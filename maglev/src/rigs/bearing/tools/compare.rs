@@ -1,56 +1,61 @@
 //! `supervisor design --rig bearing --compare`: `K_LSDP` and the
 //! Hadamard-weighted designs for α = 0, 10, 100 side by side (thesis
 //! Tables 4.2 and chapter 5), each evaluated as
-//! [`crate::bearing_design::evaluate`] evaluates any bearing controller.
+//! [`super::lsdp::evaluate`] evaluates any bearing controller.
 
-use crate::bearing_design::{self, write_plot, PlotInputs, Staged};
-use crate::hadamard_design::{self, DESIGN_SPIN_RPM};
-use anyhow::{Context, Result};
-use maglev::rigs::bearing::BearingRig;
+use super::hadamard::{self, DESIGN_SPIN_RPM};
+use super::lsdp::{self, PlotInputs};
+use crate::rigs::bearing::BearingRig;
+use crate::rigs::{Design, DesignProgress, DesignReport};
+use anyhow::Result;
 use serde_json::{json, Value};
-use std::path::Path;
 
 /// The thesis's cross-coupling weights.
 pub const ALPHAS: [f64; 3] = [0.0, 10.0, 100.0];
 
 /// Designs `K_LSDP` and the three Hadamard designs (`K_h` reduced to
 /// `order`), evaluates them all on the plant at 10000 rpm (the Hadamard
-/// design spin, where every margin in the table is then taken), draws them
-/// into `plot` if given; returns the JSON (`designs`, one report each) and
-/// the table.
-pub fn run(rig: &BearingRig, order: usize, plot: Option<&Path>) -> Result<(Value, String)> {
-    hadamard_design::check(0.0, order)?;
+/// design spin, where every margin in the table is then taken), and their
+/// figure if `figure`; the report's JSON has `designs`, one report each,
+/// and its text is the table.
+pub fn run(
+    rig: &BearingRig,
+    order: usize,
+    figure: bool,
+    progress: &mut dyn DesignProgress,
+) -> Result<Design> {
+    hadamard::check(0.0, order)?;
     let spin = DESIGN_SPIN_RPM;
-    let steps = ALPHAS.len() + 1 + usize::from(plot.is_some());
-    let progress = maglev_stack::progress::Progress::steps(steps as u64, "steps");
-    progress.step("designing K_LSDP ...");
-    let mut designs = vec![bearing_design::design(rig, spin)?];
-    for alpha in ALPHAS {
-        progress.inc();
+    let count = ALPHAS.len() + 1;
+    progress.step(&format!("design 1 of {count}: K_LSDP"));
+    let mut designs = vec![lsdp::design(rig, spin, progress)?];
+    for (i, alpha) in ALPHAS.into_iter().enumerate() {
         progress.step(&format!(
-            "designing the Hadamard-weighted controller, alpha = {alpha} (a few seconds) ..."
+            "design {} of {count}: the Hadamard-weighted controller, alpha = {alpha} (a few seconds)",
+            i + 2
         ));
-        designs.push(hadamard_design::design(rig, alpha, order, spin)?);
+        designs.push(hadamard::design(rig, alpha, order, spin, progress)?);
     }
-    progress.inc();
-    let mut v = json!({
+    let json = json!({
         "rig": rig.rig.name,
         "spin_rpm": spin,
         "designs": designs.iter().map(|d| d.json.clone()).collect::<Vec<_>>(),
     });
-    if let Some(p) = plot {
-        progress.step(&format!("drawing {} ...", p.display()));
-        let inputs: Vec<&PlotInputs> = designs.iter().map(|d| &d.plot).collect();
-        let mut staged = Staged::default();
-        let tmp = staged.add(p);
-        write_plot(&tmp, rig, spin, &inputs)
-            .with_context(|| format!("cannot draw the plot {}", p.display()))?;
-        staged.commit()?;
-        v["plot"] = json!(p.display().to_string());
-    }
+    let figure = match figure {
+        true => {
+            progress.message("the curves of the plot");
+            let inputs: Vec<&PlotInputs> = designs.iter().map(|d| &d.plot).collect();
+            Some(super::figure::figure_of(rig, spin, &inputs)?)
+        }
+        false => None,
+    };
     let labels: Vec<String> = designs.iter().map(|d| d.plot.label.clone()).collect();
-    let t = table(&v, &labels);
-    Ok((v, t))
+    let text = table(&json, &labels);
+    Ok(Design {
+        report: DesignReport { json, text },
+        controller_file: None,
+        figure,
+    })
 }
 
 /// The margin a report gives for its controller as run: (B.9) for
@@ -95,7 +100,7 @@ pub fn table(v: &Value, labels: &[String]) -> String {
     for (d, label) in designs.iter().zip(labels) {
         let r = &d["rga_number"];
         let mut dist = String::new();
-        for rpm in bearing_design::DISTURBANCE_SPINS_RPM {
+        for rpm in lsdp::DISTURBANCE_SPINS_RPM {
             let entry = d["disturbance"]
                 .as_array()
                 .and_then(|a| a.iter().find(|e| f(&e["spin_rpm"]) == rpm));
@@ -133,9 +138,6 @@ pub fn table(v: &Value, labels: &[String]) -> String {
          the 10000 rpm plant.\nRGA number of (I - P K)^-1 P; disturbance: peak gap deviation, \
          the larger of the two ends, for a 100 N step at the left end (linear loop).\n",
     );
-    if let Some(p) = v["plot"].as_str() {
-        s.push_str(&format!("plot written to {p}\n"));
-    }
     s
 }
 

@@ -1,25 +1,15 @@
 //! `supervisor design --rig bearing --method hadamard [--alpha A]
-//! [--order N] [--spin-rpm N] [--out FILE] [--plot FILE.png]`: the
-//! Hadamard-weighted design of seed 002 (sections 2.3, 4.1-4.2), its
-//! reduction and the evaluation every bearing controller gets, reported as
-//! JSON and text; the reduced controller as a controller file.
+//! [--order N] [--spin-rpm N]`: the Hadamard-weighted design of seed 002
+//! (sections 2.3, 4.1-4.2), its reduction and the evaluation every bearing
+//! controller gets, reported as JSON and text; the reduced controller as a
+//! controller file.
 
-use crate::bearing_design::{
-    check_spin_rpm, evaluation_text, outputs_text, BearingDesign, PlotInputs,
-};
+use super::lsdp::{check_spin_rpm, evaluation_text, BearingDesign, PlotInputs};
+use crate::rigs::bearing::controller_file;
+use crate::rigs::bearing::{hadamard_design_on, BearingRig, HadamardOptions};
+use crate::rigs::DesignProgress;
 use anyhow::{bail, Context, Result};
-use maglev::rigs::bearing::controller_file;
-use maglev::rigs::bearing::{hadamard_design_on, BearingRig, HadamardOptions};
 use serde_json::{json, Value};
-
-/// The design methods of `supervisor design --rig bearing`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Method {
-    /// McFarlane-Glover loop shaping, K_LSDP of appendix B.
-    Lsdp,
-    /// Hadamard-weighted H-infinity-Frobenius loop shaping, reduced.
-    Hadamard,
-}
 
 /// Checks `alpha` and `order` before a design that takes a minute starts.
 pub fn check(alpha: f64, order: usize) -> Result<()> {
@@ -37,14 +27,19 @@ pub const DESIGN_SPIN_RPM: f64 = 10000.0;
 
 /// Designs the Hadamard-weighted controller for `rig` at 10000 rpm, reduces
 /// `K_h` to `order` states and evaluates the reduced controller on the
-/// plant at `spin_rpm` (see [`crate::bearing_design::evaluate`]).
-pub fn design(rig: &BearingRig, alpha: f64, order: usize, spin_rpm: f64) -> Result<BearingDesign> {
+/// plant at `spin_rpm` (see [`super::lsdp::evaluate`]).
+pub fn design(
+    rig: &BearingRig,
+    alpha: f64,
+    order: usize,
+    spin_rpm: f64,
+    progress: &mut dyn DesignProgress,
+) -> Result<BearingDesign> {
     check(alpha, order)?;
     let spin_rpm = check_spin_rpm(spin_rpm)?;
     let opts = HadamardOptions::thesis(alpha, order);
-    let progress = maglev_stack::progress::Progress::spinner();
     progress.message(&format!(
-        "Hadamard-weighted synthesis, K_h reduced to {order} states"
+        "alpha = {alpha}: Hadamard-weighted synthesis, K_h reduced to {order} states"
     ));
     let d = hadamard_design_on(&rig.params(), &opts).with_context(|| {
         format!(
@@ -83,7 +78,9 @@ pub fn design(rig: &BearingRig, alpha: f64, order: usize, spin_rpm: f64) -> Resu
         controller: d.controller.clone(),
         responses: Vec::new(),
     };
-    progress.message("evaluation: loops, sensitivities, step responses");
+    progress.message(&format!(
+        "alpha = {alpha}: evaluation: loops, sensitivities, step responses"
+    ));
     BearingDesign::evaluated(rig, json, file, spin_rpm, plot)
 }
 
@@ -135,7 +132,6 @@ pub fn text(v: &Value) -> String {
         "design time                       {:.1} s\n",
         f("design_seconds")
     ));
-    s.push_str(&outputs_text(v));
     s
 }
 

@@ -1,5 +1,5 @@
-//! The PNG of `supervisor design --rig bearing --plot FILE.png`, in four
-//! panels: the controllers' singular values (thesis Figs. 4.3–4.5), the RGA
+//! The figure of `supervisor design --rig bearing --plot FILE.png`, in four
+//! cells: the controllers' singular values (thesis Figs. 4.3–4.5), the RGA
 //! number of the disturbance-to-gap map (Figs. 5.9–5.12), and the response
 //! to a 100 N step at the left bearing end at two spins.
 //!
@@ -8,13 +8,10 @@
 //! horizontal below, each scaled to its own data, so that the horizontal
 //! responses of different designs can be told apart.
 
-use std::path::Path;
-
+use super::lsdp::PlotInputs;
+use crate::figure::{colour, Cell, Corner, Figure, Line, Panel};
+use crate::rigs::bearing::BearingRig;
 use anyhow::{bail, Context, Result};
-use plotters::coord::Shift;
-use plotters::prelude::*;
-
-use crate::plot::{line_panel, register_fonts, Line, Panel, COLOURS, FONT};
 
 /// The PNG's size in pixels.
 pub const WIDTH: u32 = 1500;
@@ -49,19 +46,66 @@ pub struct DesignPlot {
 const G_L1: usize = 0;
 const G_L3: usize = 2;
 
-/// Draws `designs` (one or several, e.g. K_LSDP and three alpha designs) into a PNG at `path`.
-pub fn draw(path: &Path, designs: &[DesignPlot]) -> anyhow::Result<()> {
+/// The figure of `designs` (their RGA numbers at `spin_rpm`).
+pub fn figure_of(rig: &BearingRig, spin_rpm: f64, designs: &[&PlotInputs]) -> Result<Figure> {
+    let curves = designs
+        .iter()
+        .map(|d| {
+            d.curves(rig, spin_rpm)
+                .with_context(|| format!("the curves of {} for the plot", d.label))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    figure(&curves)
+}
+
+/// The figure of `designs` (one or several, e.g. K_LSDP and three alpha
+/// designs), refusing a number that cannot be drawn.
+pub fn figure(designs: &[DesignPlot]) -> Result<Figure> {
     if designs.is_empty() {
-        bail!(
-            "no controller designs to draw into {}: give at least one",
-            path.display()
-        );
+        bail!("no controller designs to draw: give at least one");
     }
     for d in designs {
         check(d)?;
     }
-    register_fonts()?;
-    render(path, designs).with_context(|| format!("writing the plot {}", path.display()))
+    let sigma = Panel::new(
+        "singular values of K_inf, K_h (shaped plant)",
+        "frequency (Hz)",
+        "σ",
+    )
+    .log_x()
+    .log_y()
+    .legend(Corner::LowerLeft)
+    .lines(sigma_lines(designs));
+    let rga: Vec<Line> = designs
+        .iter()
+        .enumerate()
+        .map(|(i, d)| Line::new(&d.label, d.rga.clone(), colour(i)))
+        .collect();
+    let rga = Panel::new(
+        "RGA number of (I - P K)⁻¹ P",
+        "frequency (Hz)",
+        "RGA number",
+    )
+    .log_x()
+    .legend(Corner::UpperRight)
+    .lines(rga);
+    let mut cells = vec![Cell::Panel(sigma), Cell::Panel(rga)];
+    let spins = spins(designs);
+    for i in 0..2 {
+        cells.push(match spins.get(i) {
+            Some(&rpm) => Cell::Stacked(disturbance_panels(designs, rpm)),
+            None if spins.is_empty() => {
+                Cell::Note("100 N at the left end: no responses to draw".into())
+            }
+            None => Cell::Note("100 N at the left end: no response at another spin".into()),
+        });
+    }
+    Ok(Figure {
+        width: WIDTH,
+        height: HEIGHT,
+        columns: 2,
+        cells,
+    })
 }
 
 /// Refuses a design with a number that cannot be drawn, naming where it is.
@@ -117,68 +161,6 @@ fn check(d: &DesignPlot) -> Result<()> {
     Ok(())
 }
 
-fn render(path: &Path, designs: &[DesignPlot]) -> Result<()> {
-    let root = BitMapBackend::new(path, (WIDTH, HEIGHT)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let cells = root.split_evenly((2, 2));
-    line_panel(
-        &cells[0],
-        &Panel::new(
-            "singular values of K_inf, K_h (shaped plant)",
-            "frequency (Hz)",
-            "σ",
-        )
-        .log_x()
-        .log_y()
-        .legend(SeriesLabelPosition::LowerLeft),
-        &sigma_lines(designs),
-    )?;
-    let rga: Vec<Line> = designs
-        .iter()
-        .enumerate()
-        .map(|(i, d)| Line::new(&d.label, d.rga.clone(), colour(i)))
-        .collect();
-    line_panel(
-        &cells[1],
-        &Panel::new(
-            "RGA number of (I - P K)⁻¹ P",
-            "frequency (Hz)",
-            "RGA number",
-        )
-        .log_x()
-        .legend(SeriesLabelPosition::UpperRight),
-        &rga,
-    )?;
-    let spins = spins(designs);
-    for (i, cell) in cells[2..].iter().enumerate() {
-        match spins.get(i) {
-            Some(&rpm) => disturbance_panels(cell, designs, rpm)?,
-            None if spins.is_empty() => {
-                cell.titled("100 N at the left end: no responses to draw", (FONT, 20))?;
-            }
-            None => {
-                cell.titled(
-                    "100 N at the left end: no response at another spin",
-                    (FONT, 20),
-                )?;
-            }
-        };
-    }
-    root.present()?;
-    Ok(())
-}
-
-/// Design `i`'s colour.
-fn colour(i: usize) -> RGBColor {
-    COLOURS[i % COLOURS.len()]
-}
-
-/// Halfway to white: the reduced controller's shade of a design's colour.
-fn lighter(c: RGBColor) -> RGBColor {
-    let half = |v: u8| v + (255 - v) / 2;
-    RGBColor(half(c.0), half(c.1), half(c.2))
-}
-
 /// Each design's singular values, the full order solid and the reduced
 /// dashed in a lighter shade (drawn on top, so that where the two agree
 /// both still show); one legend entry per design and kind.
@@ -190,7 +172,7 @@ fn sigma_lines(designs: &[DesignPlot]) -> Vec<Line> {
                 let Some(curve) = &d.sigma_reduced else {
                     continue;
                 };
-                (curve, lighter(colour(i)), "reduced")
+                (curve, colour(i).lighter(), "reduced")
             } else {
                 (&d.sigma_full, colour(i), "full")
             };
@@ -227,67 +209,40 @@ fn spins(designs: &[DesignPlot]) -> Vec<f64> {
 }
 
 /// The responses at `rpm`: g_l1 of each design above, g_l3 below.
-fn disturbance_panels(
-    cell: &DrawingArea<BitMapBackend, Shift>,
-    designs: &[DesignPlot],
-    rpm: f64,
-) -> Result<()> {
-    let halves = cell.split_evenly((2, 1));
+fn disturbance_panels(designs: &[DesignPlot], rpm: f64) -> Vec<Panel> {
     let gaps = [(G_L1, "vertical", "g_l1"), (G_L3, "horizontal", "g_l3")];
-    for (half, (gap, direction, name)) in halves.iter().zip(gaps) {
-        let lines: Vec<Line> = designs
-            .iter()
-            .enumerate()
-            .filter_map(|(i, d)| {
-                let trace = d.disturbance.iter().find(|t| t.spin_rpm == rpm)?;
-                let points = trace
-                    .t_s
-                    .iter()
-                    .zip(&trace.gaps_m)
-                    .map(|(t, g)| (t * 1e3, g[gap] * 1e6))
-                    .collect();
-                Some(Line::new(
-                    format!("{} {direction}", d.label),
-                    points,
-                    colour(i),
-                ))
-            })
-            .collect();
-        let title = format!("100 N at the left end, {rpm:.0} rpm: {direction} gap {name}");
-        let y_desc = format!("{name} (µm)");
-        line_panel(
-            half,
-            &Panel::new(&title, "t (ms)", &y_desc).legend(SeriesLabelPosition::UpperRight),
-            &lines,
-        )?;
-    }
-    Ok(())
+    gaps.into_iter()
+        .map(|(gap, direction, name)| {
+            let lines: Vec<Line> = designs
+                .iter()
+                .enumerate()
+                .filter_map(|(i, d)| {
+                    let trace = d.disturbance.iter().find(|t| t.spin_rpm == rpm)?;
+                    let points = trace
+                        .t_s
+                        .iter()
+                        .zip(&trace.gaps_m)
+                        .map(|(t, g)| (t * 1e3, g[gap] * 1e6))
+                        .collect();
+                    Some(Line::new(
+                        format!("{} {direction}", d.label),
+                        points,
+                        colour(i),
+                    ))
+                })
+                .collect();
+            let title = format!("100 N at the left end, {rpm:.0} rpm: {direction} gap {name}");
+            Panel::new(title, "t (ms)", format!("{name} (µm)"))
+                .legend(Corner::UpperRight)
+                .lines(lines)
+        })
+        .collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::f64::consts::TAU;
-
-    /// A file name under the system's temp dir, removed on drop.
-    struct TempFile(std::path::PathBuf);
-    impl TempFile {
-        fn new(name: &str) -> Self {
-            let nanos = std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .unwrap()
-                .as_nanos();
-            TempFile(std::env::temp_dir().join(format!(
-                "maglev-bearing-plot-{}-{nanos}-{name}",
-                std::process::id()
-            )))
-        }
-    }
-    impl Drop for TempFile {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_file(&self.0);
-        }
-    }
 
     /// Made-up curves of roughly the right shape: `gain` scales the
     /// singular values, `damping` the responses; the horizontal gap moves
@@ -333,47 +288,68 @@ mod tests {
     }
 
     #[test]
-    fn writes_a_png_of_the_expected_size() {
-        let file = TempFile::new("designs.png");
+    fn four_cells_sigma_rga_and_a_response_per_spin() {
         let designs = [
             design("K_LSDP", 2e4, 150.0, false),
             design("alpha = 10", 5e4, 300.0, true),
         ];
-        draw(&file.0, &designs).unwrap();
-        assert_eq!(crate::plot::png_size(&file.0), (WIDTH, HEIGHT));
-        if let Ok(keep) = std::env::var("MAGLEV_BEARING_PLOT_KEEP") {
-            std::fs::copy(&file.0, keep).unwrap();
+        let f = figure(&designs).unwrap();
+        assert_eq!(
+            (f.width, f.height, f.columns, f.rows()),
+            (WIDTH, HEIGHT, 2, 2)
+        );
+        let Cell::Panel(sigma) = &f.cells[0] else {
+            panic!("{:?}", f.cells[0]);
+        };
+        // Three singular values each, full for both and reduced for one,
+        // one legend entry per design and kind, the reduced dashed.
+        assert_eq!(sigma.lines.len(), 9);
+        let labels: Vec<_> = sigma.lines.iter().filter_map(|l| l.label.clone()).collect();
+        assert_eq!(
+            labels,
+            ["K_LSDP full", "alpha = 10 full", "alpha = 10 reduced"]
+        );
+        assert!(sigma.lines[6..].iter().all(|l| l.dashed));
+        assert_eq!(sigma.lines[6].colour, colour(1).lighter());
+        assert!(sigma.x_log && sigma.y_log);
+        // The slower spin first, the vertical gap above the horizontal, in µm.
+        for (cell, rpm) in f.cells[2..].iter().zip(["10000", "20000"]) {
+            let Cell::Stacked(halves) = cell else {
+                panic!("{cell:?}");
+            };
+            assert!(halves[0].title.contains(rpm) && halves[0].title.contains("g_l1"));
+            assert!(halves[1].title.contains("g_l3"));
+            assert_eq!(halves[0].lines.len(), 2);
         }
-        // One design without responses: still a plot.
+        let Cell::Stacked(halves) = &f.cells[2] else {
+            unreachable!()
+        };
+        let (t, g) = (
+            designs[0].disturbance[0].t_s[5],
+            designs[0].disturbance[0].gaps_m[5][G_L1],
+        );
+        assert_eq!(halves[0].lines[0].points[5], (t * 1e3, g * 1e6));
+        // One design without responses: still a figure, saying so.
         let mut lone = design("K_LSDP", 2e4, 150.0, true);
         lone.disturbance.clear();
-        draw(&file.0, &[lone]).unwrap();
-        assert_eq!(&std::fs::read(&file.0).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
+        let f = figure(&[lone]).unwrap();
+        assert!(matches!(&f.cells[2], Cell::Note(n) if n.contains("no responses")));
     }
 
     #[test]
     fn refuses_what_it_cannot_draw() {
-        let file = TempFile::new("refused.png");
-        let e = draw(&file.0, &[]).unwrap_err().to_string();
+        let e = figure(&[]).unwrap_err().to_string();
         assert!(e.contains("no controller designs"), "{e}");
 
         let mut d = design("alpha = 100", 2e4, 150.0, true);
         d.disturbance[1].gaps_m[7][G_L3] = f64::NAN;
-        let e = draw(&file.0, &[d]).unwrap_err().to_string();
+        let e = figure(&[d]).unwrap_err().to_string();
         assert!(e.contains("alpha = 100") && e.contains("20000 rpm"), "{e}");
         assert!(e.contains("NaN"), "{e}");
 
         let mut d = design("K_LSDP", 2e4, 150.0, true);
         d.rga[3].1 = f64::INFINITY;
-        let e = draw(&file.0, &[d]).unwrap_err().to_string();
+        let e = figure(&[d]).unwrap_err().to_string();
         assert!(e.contains("RGA number"), "{e}");
-        assert!(!file.0.exists());
-
-        let unwritable = std::env::temp_dir()
-            .join(format!("maglev-no-such-dir-{}", std::process::id()))
-            .join("plot.png");
-        let e = draw(&unwritable, &[design("K_LSDP", 2e4, 150.0, false)]).unwrap_err();
-        let e = format!("{e:#}");
-        assert!(e.contains(&unwritable.display().to_string()), "{e}");
     }
 }
