@@ -45,7 +45,7 @@ pub fn run(
         true => {
             progress.message("the curves of the plot");
             let inputs: Vec<&PlotInputs> = designs.iter().map(|d| &d.plot).collect();
-            Some(super::figure::figure_of(rig, spin, &inputs)?)
+            Some(lsdp::figure_of(rig, spin, &inputs)?)
         }
         false => None,
     };

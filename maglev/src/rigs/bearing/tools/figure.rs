@@ -8,10 +8,8 @@
 //! horizontal below, each scaled to its own data, so that the horizontal
 //! responses of different designs can be told apart.
 
-use super::lsdp::PlotInputs;
 use crate::figure::{colour, Cell, Corner, Figure, Line, Panel};
-use crate::rigs::bearing::BearingRig;
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 
 /// The PNG's size in pixels.
 pub const WIDTH: u32 = 1500;
@@ -45,18 +43,6 @@ pub struct DesignPlot {
 /// Indices into [`DisturbanceTrace::gaps_m`] of the gaps drawn.
 const G_L1: usize = 0;
 const G_L3: usize = 2;
-
-/// The figure of `designs` (their RGA numbers at `spin_rpm`).
-pub fn figure_of(rig: &BearingRig, spin_rpm: f64, designs: &[&PlotInputs]) -> Result<Figure> {
-    let curves = designs
-        .iter()
-        .map(|d| {
-            d.curves(rig, spin_rpm)
-                .with_context(|| format!("the curves of {} for the plot", d.label))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    figure(&curves)
-}
 
 /// The figure of `designs` (one or several, e.g. K_LSDP and three alpha
 /// designs), refusing a number that cannot be drawn.

@@ -9,6 +9,7 @@
 //! is evaluated on, never the design (done at p = 0).
 
 use super::figure::{DesignPlot, DisturbanceTrace, SigmaCurve};
+use crate::figure::Figure;
 use crate::lti::grid::log_grid;
 use crate::lti::hadamard::{rga_curve, rga_numbers, sigma_curve};
 use crate::lti::{four_block_positive, lsdp_margin, sensitivity_peaks, LtiError, SensitivityPoint};
@@ -266,6 +267,18 @@ impl PlotInputs {
             disturbance,
         })
     }
+}
+
+/// The figure of `designs` (their RGA numbers at `spin_rpm`).
+pub fn figure_of(rig: &BearingRig, spin_rpm: f64, designs: &[&PlotInputs]) -> Result<Figure> {
+    let curves = designs
+        .iter()
+        .map(|d| {
+            d.curves(rig, spin_rpm)
+                .with_context(|| format!("the curves of {} for the plot", d.label))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    super::figure::figure(&curves)
 }
 
 /// The report as text, one quantity per line.

@@ -150,7 +150,7 @@ pub fn design(
             }
         };
     let figure = match wants.figure {
-        true => Some(figure::figure_of(rig, one.spin_rpm, &[&one.plot])?),
+        true => Some(lsdp::figure_of(rig, one.spin_rpm, &[&one.plot])?),
         false => None,
     };
     let controller_file = wants
