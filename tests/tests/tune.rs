@@ -138,7 +138,16 @@ fn bad_rig_files_and_targets_are_refused_before_anything_runs() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("wn*"));
     let out = supervisor(&["tune", "--rig", "suspension"]);
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("push-pull"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("is a suspension rig; tuning is for the pushpull rig"),
+        "{err}"
+    );
+    // The push-pull axis's flags do not make another kind tunable.
+    let out = supervisor(&["tune", "--rig", "bearing", "--zeta", "0.7"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("is a bearing rig; tuning is for"), "{err}");
     // `run` refuses the same rig file, and what the axis does not take.
     let rig_arg = rig.to_str().expect("utf-8");
     for (args, says) in [

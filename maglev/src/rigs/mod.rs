@@ -21,6 +21,7 @@ pub mod pushpull;
 pub mod reference;
 pub mod registry;
 pub mod suspension;
+pub mod tuning;
 
 pub use iceoryx2_bb_derive_macros::ZeroCopySend;
 pub use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
@@ -283,9 +284,9 @@ pub struct DesignReport {
 /// design tools `supervisor design` offers for it.
 pub trait RigDesign {
     /// The flags `supervisor design` takes for this kind beyond `--rig`,
-    /// `--json`, `--out` and `--plot` ([`NoDesignOptions`] for none). Each
+    /// `--json`, `--out` and `--plot` ([`NoOptions`] for none). Each
     /// kind names its own: the command line holds every kind's at once.
-    type DesignOptions: DesignOptions;
+    type DesignOptions: KindOptions;
 
     /// Whether the design draws a figure, for `--plot`.
     const DRAWS: bool = false;
@@ -373,18 +374,18 @@ pub struct Design {
     pub figure: Option<crate::figure::Figure>,
 }
 
-/// A kind's `supervisor design` flags.
-pub trait DesignOptions: clap::Args + Clone + Debug + Default + Send + Sync + 'static {
+/// A kind's own flags of a `supervisor` command (`design`, `tune`).
+pub trait KindOptions: clap::Args + Clone + Debug + Default + Send + Sync + 'static {
     /// The flags given, as the command line names them (`--alpha`).
     fn given(&self) -> Vec<&'static str>;
 }
 
-/// The options of a kind whose design takes none.
+/// The options of a kind whose command takes none.
 #[derive(Debug, Clone, Default, PartialEq, clap::Args)]
 #[group(skip)]
-pub struct NoDesignOptions {}
+pub struct NoOptions {}
 
-impl DesignOptions for NoDesignOptions {
+impl KindOptions for NoOptions {
     fn given(&self) -> Vec<&'static str> {
         Vec::new()
     }

@@ -5,8 +5,9 @@
 //! the kinds all together, and no kind imports this.
 
 use super::kind::{for_each_kind, RigKind};
+use super::tuning::RigTuning;
 use super::{
-    Chart, ControllerChoice, Design, DesignOptions, DesignProgress, DesignWants, Rig, RigDesign,
+    Chart, ControllerChoice, Design, DesignProgress, DesignWants, KindOptions, Rig, RigDesign,
 };
 use crate::channels::Channel;
 use crate::rig::RigError;
@@ -74,17 +75,73 @@ macro_rules! define_registry {
         }
 
         impl DesignFlags {
-            /// A flag given that belongs to another kind than `kind`, and
-            /// the kind it belongs to.
             fn foreign(&self, kind: RigKind) -> Option<(&'static str, RigKind)> {
-                $(
-                    if kind != RigKind::$variant {
-                        if let Some(flag) = self.$variant.given().first() {
-                            return Some((flag, RigKind::$variant));
-                        }
+                foreign(kind, &[$((RigKind::$variant, self.$variant.given()),)*])
+            }
+        }
+
+        /// `supervisor tune`'s flags of every kind, each kind's under its
+        /// own names (its folder's [`RigTuning::TuneOptions`]).
+        #[derive(Debug, Clone, Default, clap::Args)]
+        #[group(skip)]
+        #[allow(non_snake_case)]
+        pub struct TuneFlags {
+            $(#[command(flatten)] pub $variant: <$ty as RigTuning>::TuneOptions,)*
+        }
+
+        impl TuneFlags {
+            fn foreign(&self, kind: RigKind) -> Option<(&'static str, RigKind)> {
+                foreign(kind, &[$((RigKind::$variant, self.$variant.given()),)*])
+            }
+        }
+
+        /// The kinds that tune, in the order of the list.
+        pub fn tuning_kinds() -> Vec<RigKind> {
+            let mut kinds = Vec::new();
+            $(if <$ty as RigTuning>::TUNES { kinds.push(RigKind::$variant); })*
+            kinds
+        }
+
+        /// The rig `supervisor tune` tunes without `--rig`: the first
+        /// built-in file of the first kind that tunes.
+        pub fn default_tuned_rig() -> &'static str {
+            $(
+                if <$ty as RigTuning>::TUNES {
+                    if let Some(name) = [$($file),*].first() {
+                        return name;
                     }
-                )*
-                None
+                }
+            )*
+            ""
+        }
+
+        impl AnyRig {
+            /// `supervisor tune` of this rig (`origin`, as the user named
+            /// it): refuses a kind that does not tune and a flag of
+            /// another kind, then runs `v` on the rig with its options.
+            pub fn tune<V: TuningVisitor>(
+                self,
+                origin: &str,
+                flags: &TuneFlags,
+                v: V,
+            ) -> anyhow::Result<V::Output> {
+                let kind = self.kind().as_str();
+                if !tuning_kinds().contains(&self.kind()) {
+                    let names: Vec<&str> = tuning_kinds().iter().map(|k| k.as_str()).collect();
+                    anyhow::bail!(
+                        "rig '{origin}' is a {kind} rig; tuning is for the {0} rig (--rig {0})",
+                        names.join(" or ")
+                    );
+                }
+                if let Some((flag, owner)) = flags.foreign(self.kind()) {
+                    anyhow::bail!(
+                        "{flag} is for the {0} rig (--rig {0}); this is a {kind} rig",
+                        owner.as_str()
+                    );
+                }
+                Ok(match self {
+                    $(AnyRig::$variant(r) => v.visit(*r, &flags.$variant),)*
+                })
             }
         }
 
@@ -163,6 +220,18 @@ for_each_kind!(define_registry);
 /// file (the suspension's).
 pub const DEFAULT_RIG: &str = BUILT_IN[0].0;
 
+/// Of each kind's flags given (`given`), the first that belongs to another
+/// kind than `kind`, and the kind it belongs to.
+fn foreign(
+    kind: RigKind,
+    given: &[(RigKind, Vec<&'static str>)],
+) -> Option<(&'static str, RigKind)> {
+    given
+        .iter()
+        .filter(|(owner, _)| *owner != kind)
+        .find_map(|(owner, flags)| flags.first().map(|f| (*f, *owner)))
+}
+
 /// [`AnyRig::design`] of a rig of its own type: the rig's checks, then
 /// the files its design cannot make refused by name, then the design.
 fn design_with<R: Rig>(
@@ -189,6 +258,13 @@ fn design_with<R: Rig>(
         );
     }
     Ok(design)
+}
+
+/// What `supervisor tune` does with a rig of a kind that tunes, as its
+/// own type, with its own flags ([`AnyRig::tune`]).
+pub trait TuningVisitor {
+    type Output;
+    fn visit<R: RigTuning>(self, rig: R, options: &R::TuneOptions) -> Self::Output;
 }
 
 /// A rig of kind `found` where `wanted` is needed.

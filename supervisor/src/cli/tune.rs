@@ -1,8 +1,9 @@
-//! `supervisor tune`: auto-tune the push-pull rig from a cold start (seed
-//! 001): sensor calibration, relay identification, levitation, bias
-//! adjustment, PD tuning.
+//! `supervisor tune`: auto-tune a rig from a cold start, as its folder's
+//! `RigTuning` says (the push-pull axis: sensor calibration, relay
+//! identification, levitation, bias adjustment, PD tuning, seed 001).
 
-use maglev::rigs::registry::AnyRig;
+use maglev::rigs::registry::{default_tuned_rig, AnyRig, TuneFlags, TuningVisitor};
+use maglev::rigs::tuning::RigTuning;
 use maglev_bus::StackName;
 use maglev_stack::exit::Exit;
 use maglev_stack::{launch, DEFAULT_STACK};
@@ -10,19 +11,13 @@ use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
 pub struct TuneCmd {
-    #[arg(long, default_value = "pushpull")]
+    #[arg(long, default_value_t = default_tuned_rig().to_string())]
     pub rig: String,
     /// Stack name (for --clock realtime).
     #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
     pub name: String,
     #[arg(long, value_enum, default_value = "lockstep")]
     pub clock: crate::tune::Clock,
-    /// Damping ratio of the reference model.
-    #[arg(long, default_value_t = 0.5, allow_hyphen_values = true)]
-    pub zeta: f64,
-    /// Natural frequency of the reference model, in units of the identified wn0.
-    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
-    pub wn_star: f64,
     /// Print the summary, every stage's outcome and the iterations as
     /// one JSON object instead of the summary (the stages' lines go to
     /// stderr).
@@ -31,73 +26,67 @@ pub struct TuneCmd {
     /// Write that JSON to FILE.
     #[arg(long, value_name = "FILE")]
     pub json_out: Option<PathBuf>,
-    /// Draw the relay oscillation, the bias adjustment and the responses before and after tuning.
+    /// Draw the sequence (the push-pull axis: the relay oscillation, the
+    /// bias adjustment and the responses before and after tuning).
     #[arg(long)]
     pub plot: Option<PathBuf>,
-    /// Write the tuned gains for `supervisor run --rig pushpull --gains FILE`.
+    /// Write the tuned law as a controller file, for `supervisor run
+    /// --controller FILE` (or `--gains FILE` on the push-pull axis).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Record every stage in one file: FILE.csv or FILE.mcap.
     #[arg(long)]
     pub record: Option<PathBuf>,
+    #[command(flatten)]
+    pub flags: TuneFlags,
 }
 
 impl TuneCmd {
     pub fn run(self) -> anyhow::Result<()> {
-        let TuneCmd {
-            rig,
-            name,
-            clock,
-            zeta,
-            wn_star,
-            json,
-            json_out,
-            plot,
-            out,
-            record,
-        } = self;
-        StackName::new(&name)?;
-        let rig_arg = rig.clone();
-        let rig = match AnyRig::load(&rig)? {
-            AnyRig::PushPull(r) => r,
-            other => anyhow::bail!(
-                "rig '{rig}' is a {} rig; tuning is for the push-pull axis (--rig pushpull)",
-                other.kind().as_str()
-            ),
-        };
+        StackName::new(&self.name)?;
         let opts = crate::tune::TuneOptions {
-            rig_arg: rig_arg.clone(),
-            name,
-            clock,
-            targets: maglev::rigs::pushpull::tune::Targets { zeta, wn_star },
-            json_out,
-            json_stdout: json,
-            plot,
+            rig_arg: self.rig.clone(),
+            name: self.name.clone(),
+            clock: self.clock,
+            json_out: self.json_out.clone(),
+            json_stdout: self.json,
+            plot: self.plot.clone(),
             bin_dir: launch::default_bin_dir()?,
-            record,
+            record: self.record.clone(),
         };
-        let report = crate::tune::run(&rig, &opts)?;
-        if let Some(path) = out {
-            match maglev::rigs::pushpull::Gains::from_report(&rig, &report) {
-                Some(g) => {
-                    let header = "The push-pull axis's PD law as `supervisor tune --out FILE` found it\n\
-                                  (seed 001, Fig. 1): run it with `supervisor run --rig pushpull --controller FILE`.";
-                    let method =
-                        "auto-tuning of seed 001: sensor calibration, relay feedback, bias \
-                                  integrator, initial-value responses (eq. 19)";
-                    let text = g.to_controller_file(&rig, method).to_toml(header);
-                    crate::design_args::write_controller_file(&*rig, &path, &text)?
-                }
+        let tuned = Tuned {
+            opts: &opts,
+            out: self.out.as_deref(),
+        };
+        AnyRig::load(&self.rig)?.tune(&self.rig, &self.flags, tuned)?
+    }
+}
+
+/// The tuning of a rig of its own type, and its law written to `out`.
+struct Tuned<'a> {
+    opts: &'a crate::tune::TuneOptions,
+    out: Option<&'a std::path::Path>,
+}
+
+impl TuningVisitor for Tuned<'_> {
+    type Output = anyhow::Result<()>;
+
+    fn visit<R: RigTuning>(self, rig: R, options: &R::TuneOptions) -> anyhow::Result<()> {
+        let outcome = crate::tune::run(&rig, options, self.opts)?;
+        if let Some(path) = self.out {
+            match &outcome.controller_file {
+                Some(text) => crate::design_args::write_controller_file(&rig, path, text)?,
                 None => tracing::warn!(
                     "the tuning did not succeed: no gains written to {}",
                     path.display()
                 ),
             }
         }
-        if !report.succeeded {
-            return Err(Exit::Failed.error(
-                "the tuning did not succeed: a stage failed (see its line); both coils are off",
-            ));
+        if !outcome.succeeded {
+            let why = outcome.failure.as_deref().unwrap_or("a stage failed");
+            return Err(Exit::Failed.error(format!(
+                "the tuning did not succeed: {why} (see the stages' lines)"
+            )));
         }
         Ok(())
     }

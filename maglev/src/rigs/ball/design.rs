@@ -149,7 +149,7 @@ pub fn checked_design(rig: &BallRig, origin: &str) -> anyhow::Result<BallDesign>
 }
 
 impl RigDesign for BallRig {
-    type DesignOptions = crate::rigs::NoDesignOptions;
+    type DesignOptions = crate::rigs::NoOptions;
 
     /// The rig file's poles as a `[law]` file: runs as the built-in
     /// controller does.
@@ -258,4 +258,10 @@ impl RigDesign for BallRig {
         );
         Ok(DesignReport { json, text })
     }
+}
+
+/// No auto-tuning: `supervisor tune` refuses this kind.
+impl crate::rigs::tuning::RigTuning for BallRig {
+    type TuneOptions = crate::rigs::NoOptions;
+    type Tuner = crate::rigs::tuning::NoTuner;
 }

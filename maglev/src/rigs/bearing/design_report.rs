@@ -93,3 +93,9 @@ impl RigDesign for BearingRig {
         Ok(DesignReport { json, text })
     }
 }
+
+/// No auto-tuning: `supervisor tune` refuses this kind.
+impl crate::rigs::tuning::RigTuning for BearingRig {
+    type TuneOptions = crate::rigs::NoOptions;
+    type Tuner = crate::rigs::tuning::NoTuner;
+}

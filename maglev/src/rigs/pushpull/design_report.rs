@@ -7,7 +7,7 @@ use serde_json::json;
 use std::f64::consts::PI;
 
 impl RigDesign for PushPullRig {
-    type DesignOptions = crate::rigs::NoDesignOptions;
+    type DesignOptions = crate::rigs::NoOptions;
 
     fn elsewhere(flag: &str) -> &'static str {
         match flag {

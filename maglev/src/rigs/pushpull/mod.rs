@@ -13,9 +13,11 @@ mod gains;
 pub mod runtime;
 mod samples;
 pub mod tune;
+mod tuning;
 
 pub use gains::{Gains, GainsError};
 pub use samples::{law_kind, PushPullCommand, PushPullMeasurement, PushPullState, TuneLaw};
+pub use tuning::{PushPullTuneOptions, PushPullTuner};
 
 use crate::rig::{RigError, RigSection};
 use crate::rigs::design_check::{check_finite, check_reachable, Figure, Limit};

@@ -36,7 +36,7 @@ impl Stage {
         Stage::PdTuning,
     ];
 
-    pub fn label(self) -> &'static str {
+    pub const fn label(self) -> &'static str {
         match self {
             Stage::Calibration => "(a) sensor calibration",
             Stage::Relay => "(b) relay identification",

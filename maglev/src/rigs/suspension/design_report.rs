@@ -7,7 +7,7 @@ use crate::rigs::{DesignReport, RigDesign};
 use serde_json::json;
 
 impl RigDesign for SuspensionRig {
-    type DesignOptions = crate::rigs::NoDesignOptions;
+    type DesignOptions = crate::rigs::NoOptions;
 
     /// Eq. (10) with the gains of Table 2: runs as the built-in controller.
     fn controller_file(&self) -> anyhow::Result<Option<String>> {
@@ -94,4 +94,10 @@ fn text(v: &serde_json::Value) -> String {
         ts = f("settling_time_2pct_s"),
         fs = f("force_sensitivity_dx0_dF0"),
     )
+}
+
+/// No auto-tuning: `supervisor tune` refuses this kind.
+impl crate::rigs::tuning::RigTuning for SuspensionRig {
+    type TuneOptions = crate::rigs::NoOptions;
+    type Tuner = crate::rigs::tuning::NoTuner;
 }

@@ -12,7 +12,7 @@ pub mod hadamard;
 pub mod lsdp;
 
 use super::BearingRig;
-use crate::rigs::{Design, DesignOptions, DesignProgress, DesignReport, DesignWants};
+use crate::rigs::{Design, DesignProgress, DesignReport, DesignWants, KindOptions};
 use anyhow::{bail, Result};
 
 /// `supervisor design --rig bearing`'s own flags.
@@ -43,7 +43,7 @@ pub struct BearingDesignOptions {
     pub order: Option<usize>,
 }
 
-impl DesignOptions for BearingDesignOptions {
+impl KindOptions for BearingDesignOptions {
     fn given(&self) -> Vec<&'static str> {
         [
             ("--spin-rpm", self.spin_rpm.is_some()),
