@@ -47,6 +47,45 @@ impl RigError {
     }
 }
 
+/// What each number of a list in a rig file must be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Bound {
+    Positive,
+    NonNegative,
+    Finite,
+}
+
+impl Bound {
+    fn holds(self, v: f64) -> bool {
+        match self {
+            Bound::Positive => v.is_finite() && v > 0.0,
+            Bound::NonNegative => v.is_finite() && v >= 0.0,
+            Bound::Finite => v.is_finite(),
+        }
+    }
+
+    fn why(self) -> &'static str {
+        match self {
+            Bound::Positive => "must be a positive, finite number",
+            Bound::NonNegative => "must be a finite number, zero or more",
+            Bound::Finite => "must be finite",
+        }
+    }
+}
+
+/// The first of `fields` (name, value) of rig file `origin` that breaks
+/// `bound`, as the error that names it: one rule table of a kind's checks.
+pub fn check_bound(
+    origin: &str,
+    bound: Bound,
+    fields: &[(&'static str, f64)],
+) -> Result<(), RigError> {
+    match fields.iter().find(|(_, v)| !bound.holds(*v)) {
+        Some(&(field, v)) => Err(RigError::invalid(origin, field, v, bound.why())),
+        None => Ok(()),
+    }
+}
+
 /// Restart policy: a child that exits, or whose samples stop advancing for
 /// `stall_ms` while its inputs arrive, is restarted at once if it had run
 /// healthy for `healthy_s`, else after `backoff_ms` doubling with each
@@ -169,6 +208,24 @@ pub use crate::rigs::kind::RigKind;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_bound_names_the_first_field_that_breaks_it() {
+        let fields = [("a", 1.0), ("b", 0.0), ("c", f64::NAN)];
+        let named = |bound| match check_bound("r.toml", bound, &fields) {
+            Err(RigError::Invalid { field, why, .. }) => Some((field, why)),
+            _ => None,
+        };
+        assert_eq!(
+            named(Bound::Positive),
+            Some(("b", "must be a positive, finite number".to_string()))
+        );
+        assert_eq!(named(Bound::NonNegative).map(|n| n.0), Some("c"));
+        assert_eq!(named(Bound::Finite).map(|n| n.0), Some("c"));
+        assert!(check_bound("r.toml", Bound::NonNegative, &fields[..2]).is_ok());
+        let e = check_bound("r.toml", Bound::Finite, &[("x", f64::INFINITY)]).unwrap_err();
+        assert_eq!(e.to_string(), "rig file r.toml: x = inf must be finite");
+    }
 
     #[test]
     fn stall_ms_must_span_several_periods_of_the_slowest_input() {

@@ -48,7 +48,7 @@ pub use linear::{
 pub use samples::{BearingCommand, BearingMeasurement, BearingState};
 pub use sim::{BearingSim, EndForces};
 
-use crate::rig::RigError;
+use crate::rig::{check_bound, Bound, RigError};
 use crate::rigs::design_check::{check_finite, Figure};
 use serde::{Deserialize, Serialize};
 
@@ -354,42 +354,52 @@ impl BearingRig {
 
     /// Refuses non-physical values, naming the field and the reason.
     pub fn validate(&self, origin: &str) -> Result<(), RigError> {
-        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
         let r = &self.rotor;
         let m = &self.magnets;
-        let positive: [(&'static str, f64); 13] = [
-            ("rotor.mass_kg", r.mass_kg),
-            ("rotor.polar_inertia_kg_m2", r.polar_inertia_kg_m2),
-            ("rotor.transverse_inertia_kg_m2", r.transverse_inertia_kg_m2),
-            ("rotor.left_distance_m", r.left_distance_m),
-            ("rotor.right_distance_m", r.right_distance_m),
-            ("magnets.nominal_gap_m", m.nominal_gap_m),
-            ("magnets.resistance_ohm", m.resistance_ohm),
-            ("magnets.inductance_h", m.inductance_h),
-            ("amplifier.supply_v", self.amplifier.supply_v),
-            ("touchdown.clearance_m", self.touchdown.clearance_m),
-            ("touchdown.lift_limit_n", self.touchdown.lift_limit()),
-            (
-                "simulation.control_rate_hz",
-                self.simulation.control_rate_hz,
-            ),
-            (
-                "simulation.internal_step_s",
-                self.simulation.internal_step_s,
-            ),
-        ];
-        for (field, v) in positive {
-            if !v.is_finite() || v <= 0.0 {
-                return Err(invalid(field, v, "must be a positive, finite number"));
-            }
-        }
-        if !r.gravity_m_s2.is_finite() || r.gravity_m_s2 < 0.0 {
-            return Err(invalid(
-                "rotor.gravity_m_s2",
-                r.gravity_m_s2,
-                "must be a finite number, zero or more",
-            ));
-        }
+        check_bound(
+            origin,
+            Bound::Positive,
+            &[
+                ("rotor.mass_kg", r.mass_kg),
+                ("rotor.polar_inertia_kg_m2", r.polar_inertia_kg_m2),
+                ("rotor.transverse_inertia_kg_m2", r.transverse_inertia_kg_m2),
+                ("rotor.left_distance_m", r.left_distance_m),
+                ("rotor.right_distance_m", r.right_distance_m),
+                ("magnets.nominal_gap_m", m.nominal_gap_m),
+                ("magnets.resistance_ohm", m.resistance_ohm),
+                ("magnets.inductance_h", m.inductance_h),
+                ("amplifier.supply_v", self.amplifier.supply_v),
+                ("touchdown.clearance_m", self.touchdown.clearance_m),
+                ("touchdown.lift_limit_n", self.touchdown.lift_limit()),
+                (
+                    "simulation.control_rate_hz",
+                    self.simulation.control_rate_hz,
+                ),
+                (
+                    "simulation.internal_step_s",
+                    self.simulation.internal_step_s,
+                ),
+            ],
+        )?;
+        check_bound(
+            origin,
+            Bound::NonNegative,
+            &[("rotor.gravity_m_s2", r.gravity_m_s2)],
+        )?;
+        self.check_biases(origin)?;
+        self.check_geometry(origin)?;
+        let p = self.params();
+        self.check_figures(origin, &p)?;
+        self.check_balance(origin, &p)?;
+        self.check_simulation(origin, &p)?;
+        self.check_spin(origin)?;
+        self.check_disturbances(origin)
+    }
+
+    /// Every magnet's steady force and current: each carries a bias.
+    fn check_biases(&self, origin: &str) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
+        let m = &self.magnets;
         let pairs: [(&'static str, [f64; 2]); 6] = [
             ("magnets.upper_force_n", m.upper_force_n),
             ("magnets.upper_current_a", m.upper_current_a),
@@ -409,6 +419,13 @@ impl BearingRig {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// What no rigid body and no retainer bearing can be.
+    fn check_geometry(&self, origin: &str) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
+        let (r, m) = (&self.rotor, &self.magnets);
         // Perpendicular-axis bound, true of every rigid body: Jx ≤ Jy + Jz = 2 Jy.
         if r.polar_inertia_kg_m2 > 2.0 * r.transverse_inertia_kg_m2 {
             return Err(invalid(
@@ -427,8 +444,12 @@ impl BearingRig {
                 ),
             ));
         }
-        let p = self.params();
-        self.check_figures(origin, &p)?;
+        Ok(())
+    }
+
+    /// The operating point, an equilibrium of the weight the supply can hold.
+    fn check_balance(&self, origin: &str, p: &BearingParams) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
         // The operating point must be an equilibrium of the weight; the
         // trim force that makes it exact is kept small.
         let share = p.weight_share();
@@ -457,6 +478,12 @@ impl BearingRig {
                 "must exceed the largest steady coil voltage R I, or the bias cannot be held",
             ));
         }
+        Ok(())
+    }
+
+    /// The plant's steps: a whole number per control period, fine enough for its fastest rate.
+    fn check_simulation(&self, origin: &str, p: &BearingParams) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
         let sim = &self.simulation;
         let period = 1.0 / sim.control_rate_hz;
         if sim.internal_step_s > period / 2.0 {
@@ -490,6 +517,12 @@ impl BearingRig {
                 ),
             ));
         }
+        Ok(())
+    }
+
+    /// Exactly one of a constant spin and a profile, with finite values.
+    fn check_spin(&self, origin: &str) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
         match (&self.spin.rpm, &self.spin.profile) {
             (Some(_), Some(_)) | (None, None) => {
                 return Err(RigError::Invalid {
@@ -534,6 +567,12 @@ impl BearingRig {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// Each disturbance: finite forces, and a finite window in time.
+    fn check_disturbances(&self, origin: &str) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
         for d in &self.disturbance {
             for (field, v) in [
                 ("disturbance.down_n", d.down_n),

@@ -19,7 +19,7 @@ pub use gains::{Gains, GainsError};
 pub use samples::{law_kind, PushPullCommand, PushPullMeasurement, PushPullState, TuneLaw};
 pub use tuning::{PushPullTuneOptions, PushPullTuner};
 
-use crate::rig::{RigError, RigSection};
+use crate::rig::{check_bound, Bound, RigError, RigSection};
 use crate::rigs::design_check::{check_finite, check_reachable, Figure, Limit};
 use crate::sensor_parts::Adc;
 use rand::Rng;
@@ -123,7 +123,6 @@ impl PushPullRig {
 
     /// Checks every value a user can get wrong; the error names the field.
     pub fn validate(&self, origin: &str) -> Result<(), RigError> {
-        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
         let (r, a, s, c, t) = (
             &self.rotor,
             &self.amplifier,
@@ -131,53 +130,63 @@ impl PushPullRig {
             &self.controller,
             &self.tuning,
         );
-        let positive: [(&'static str, f64); 28] = [
-            ("rotor.mass_kg", r.mass_kg),
-            ("rotor.nominal_gap_m", r.nominal_gap_m),
-            ("rotor.bias_current_a", r.bias_current_a),
-            ("rotor.force_constant_n_m2_a2", r.force_constant_n_m2_a2),
-            ("rotor.touchdown_m", r.touchdown_m),
-            ("rotor.internal_step_s", r.internal_step_s),
-            ("amplifier.bandwidth_hz", a.bandwidth_hz),
-            ("amplifier.max_current_a", a.max_current_a),
-            ("sensors.rate_hz", s.rate_hz),
-            ("sensors.gain", s.gain),
-            ("sensors.filter_hz", s.filter_hz),
-            ("sensors.range_m", s.range_m),
-            ("controller.rate_hz", c.rate_hz),
-            ("controller.kp_star", c.kp_star),
-            ("controller.kd_star", c.kd_star),
-            ("controller.derivative_filter_hz", c.derivative_filter_hz),
-            ("tuning.calibration_s", t.calibration_s),
-            ("tuning.relay_current_a", t.relay_current_a),
-            ("tuning.relay_settle_s", t.relay_settle_s),
-            ("tuning.relay_measure_s", t.relay_measure_s),
-            ("tuning.levitation_kp_star", t.levitation_kp_star),
-            ("tuning.levitation_kd_star", t.levitation_kd_star),
-            ("tuning.levitation_s", t.levitation_s),
-            ("tuning.bias_gain", t.bias_gain),
-            ("tuning.bias_tolerance", t.bias_tolerance),
-            ("tuning.bias_max_s", t.bias_max_s),
-            ("tuning.step_m", t.step_m),
-            ("tuning.tune_gain", t.tune_gain),
-        ];
-        for (field, v) in positive {
-            if !v.is_finite() || v <= 0.0 {
-                return Err(invalid(field, v, "must be a positive, finite number"));
-            }
-        }
-        for (field, v) in [
-            ("rotor.static_force_n", r.static_force_n),
-            ("sensors.offset_m", s.offset_m),
-            ("sensors.noise_m", s.noise_m),
-            ("tuning.relay_lead_s", t.relay_lead_s),
-            ("tuning.relay_hysteresis_m", t.relay_hysteresis_m),
-            ("tuning.tune_tolerance", t.tune_tolerance),
-        ] {
-            if !v.is_finite() {
-                return Err(invalid(field, v, "must be finite"));
-            }
-        }
+        check_bound(
+            origin,
+            Bound::Positive,
+            &[
+                ("rotor.mass_kg", r.mass_kg),
+                ("rotor.nominal_gap_m", r.nominal_gap_m),
+                ("rotor.bias_current_a", r.bias_current_a),
+                ("rotor.force_constant_n_m2_a2", r.force_constant_n_m2_a2),
+                ("rotor.touchdown_m", r.touchdown_m),
+                ("rotor.internal_step_s", r.internal_step_s),
+                ("amplifier.bandwidth_hz", a.bandwidth_hz),
+                ("amplifier.max_current_a", a.max_current_a),
+                ("sensors.rate_hz", s.rate_hz),
+                ("sensors.gain", s.gain),
+                ("sensors.filter_hz", s.filter_hz),
+                ("sensors.range_m", s.range_m),
+                ("controller.rate_hz", c.rate_hz),
+                ("controller.kp_star", c.kp_star),
+                ("controller.kd_star", c.kd_star),
+                ("controller.derivative_filter_hz", c.derivative_filter_hz),
+                ("tuning.calibration_s", t.calibration_s),
+                ("tuning.relay_current_a", t.relay_current_a),
+                ("tuning.relay_settle_s", t.relay_settle_s),
+                ("tuning.relay_measure_s", t.relay_measure_s),
+                ("tuning.levitation_kp_star", t.levitation_kp_star),
+                ("tuning.levitation_kd_star", t.levitation_kd_star),
+                ("tuning.levitation_s", t.levitation_s),
+                ("tuning.bias_gain", t.bias_gain),
+                ("tuning.bias_tolerance", t.bias_tolerance),
+                ("tuning.bias_max_s", t.bias_max_s),
+                ("tuning.step_m", t.step_m),
+                ("tuning.tune_gain", t.tune_gain),
+            ],
+        )?;
+        check_bound(
+            origin,
+            Bound::Finite,
+            &[
+                ("rotor.static_force_n", r.static_force_n),
+                ("sensors.offset_m", s.offset_m),
+                ("sensors.noise_m", s.noise_m),
+                ("tuning.relay_lead_s", t.relay_lead_s),
+                ("tuning.relay_hysteresis_m", t.relay_hysteresis_m),
+                ("tuning.tune_tolerance", t.tune_tolerance),
+            ],
+        )?;
+        self.check_non_negative(origin)?;
+        self.check_geometry(origin)?;
+        self.check_sampling(origin)?;
+        self.check_tuning(origin)?;
+        self.check_design(origin)
+    }
+
+    /// Noise and the relay's lead and hysteresis: zero or more.
+    fn check_non_negative(&self, origin: &str) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
+        let (s, t) = (&self.sensors, &self.tuning);
         for (field, v) in [
             ("sensors.noise_m", s.noise_m),
             ("tuning.relay_lead_s", t.relay_lead_s),
@@ -187,6 +196,13 @@ impl PushPullRig {
                 return Err(invalid(field, v, "must be zero or more"));
             }
         }
+        Ok(())
+    }
+
+    /// The mismatch, the touch-down bearings inside the gap, the current above the bias and the sensor's range over the travel.
+    fn check_geometry(&self, origin: &str) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
+        let (r, a, s) = (&self.rotor, &self.amplifier, &self.sensors);
         if !(0.0..0.5).contains(&r.mismatch_beta) {
             return Err(invalid(
                 "rotor.mismatch_beta",
@@ -218,6 +234,13 @@ impl PushPullRig {
                 "must exceed rotor.touchdown_m so that the whole travel is measurable",
             ));
         }
+        Ok(())
+    }
+
+    /// The ADC, the plant's steps per sensor period, and the PD on every measurement.
+    fn check_sampling(&self, origin: &str) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
+        let (r, s, c) = (&self.rotor, &self.sensors, &self.controller);
         if !(1..=32).contains(&s.adc_bits) {
             return Err(invalid(
                 "sensors.adc_bits",
@@ -241,6 +264,13 @@ impl PushPullRig {
                 "must equal sensors.rate_hz on this rig (the PD runs on every measurement)",
             ));
         }
+        Ok(())
+    }
+
+    /// The tuning sequence's own limits.
+    fn check_tuning(&self, origin: &str) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
+        let (r, c, t) = (&self.rotor, &self.controller, &self.tuning);
         if c.kp_star <= 1.0 || t.levitation_kp_star <= 1.0 {
             let (f, v) = if c.kp_star <= 1.0 {
                 ("controller.kp_star", c.kp_star)
@@ -274,7 +304,7 @@ impl PushPullRig {
                 "must be below half of rotor.touchdown_m",
             ));
         }
-        self.check_design(origin)
+        Ok(())
     }
 
     /// Refuses an axis the amplifiers cannot hold at the centre (the

@@ -2,7 +2,9 @@
 //! chopper, the sensors and the controller's design values, with the
 //! shared `[rig]`, `[realtime]` and `[supervision]` sections.
 
-use crate::rig::{RealtimeSection, RigError, RigKind, RigSection, SupervisionSection};
+use crate::rig::{
+    check_bound, Bound, RealtimeSection, RigError, RigKind, RigSection, SupervisionSection,
+};
 use serde::{Deserialize, Serialize};
 
 /// The suspension rig file that ships with the project (built-in
@@ -151,7 +153,6 @@ impl SuspensionRig {
     }
 
     fn validate(&self, origin: &str) -> Result<(), RigError> {
-        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
         if self.rig.kind != RigKind::Suspension {
             return Err(RigError::WrongKind {
                 origin: origin.to_string(),
@@ -159,90 +160,105 @@ impl SuspensionRig {
                 wanted: "its sections are not those of a suspension rig".to_string(),
             });
         }
-        let positive: [(&'static str, f64); 20] = [
-            ("magnet.mass_kg", self.magnet.mass_kg),
-            ("magnet.nominal_gap_m", self.magnet.nominal_gap_m),
-            ("magnet.resistance_ohm", self.magnet.resistance_ohm),
-            ("magnet.gap_inductance_h", self.magnet.gap_inductance_h),
-            ("magnet.gravity_m_s2", self.magnet.gravity_m_s2),
-            ("mechanics.rest_gap_m", self.mechanics.rest_gap_m),
-            ("mechanics.min_gap_m", self.mechanics.min_gap_m),
-            ("mechanics.internal_step_s", self.mechanics.internal_step_s),
-            ("amplifier.supply_v", self.amplifier.supply_v),
-            ("amplifier.period_s", self.amplifier.period_s),
-            ("amplifier.max_output_v", self.amplifier.max_output_v),
-            ("sensors.rate_hz", self.sensors.rate_hz),
-            (
-                "sensors.displacement.carrier_hz",
-                self.sensors.displacement.carrier_hz,
-            ),
-            (
-                "sensors.displacement.filter_hz",
-                self.sensors.displacement.filter_hz,
-            ),
-            ("sensors.displacement.gain", self.sensors.displacement.gain),
-            (
-                "sensors.displacement.range_m",
-                self.sensors.displacement.range_m,
-            ),
-            (
-                "sensors.velocity.filter_hz",
-                self.sensors.velocity.filter_hz,
-            ),
-            (
-                "sensors.velocity.range_m_s",
-                self.sensors.velocity.range_m_s,
-            ),
-            ("sensors.current.range_a", self.sensors.current.range_a),
-            ("controller.rate_hz", self.controller.rate_hz),
-        ];
-        for (field, v) in positive {
-            if !v.is_finite() || v <= 0.0 {
-                return Err(invalid(field, v, "must be a positive, finite number"));
-            }
+        check_bound(
+            origin,
+            Bound::Positive,
+            &[
+                ("magnet.mass_kg", self.magnet.mass_kg),
+                ("magnet.nominal_gap_m", self.magnet.nominal_gap_m),
+                ("magnet.resistance_ohm", self.magnet.resistance_ohm),
+                ("magnet.gap_inductance_h", self.magnet.gap_inductance_h),
+                ("magnet.gravity_m_s2", self.magnet.gravity_m_s2),
+                ("mechanics.rest_gap_m", self.mechanics.rest_gap_m),
+                ("mechanics.min_gap_m", self.mechanics.min_gap_m),
+                ("mechanics.internal_step_s", self.mechanics.internal_step_s),
+                ("amplifier.supply_v", self.amplifier.supply_v),
+                ("amplifier.period_s", self.amplifier.period_s),
+                ("amplifier.max_output_v", self.amplifier.max_output_v),
+                ("sensors.rate_hz", self.sensors.rate_hz),
+                (
+                    "sensors.displacement.carrier_hz",
+                    self.sensors.displacement.carrier_hz,
+                ),
+                (
+                    "sensors.displacement.filter_hz",
+                    self.sensors.displacement.filter_hz,
+                ),
+                ("sensors.displacement.gain", self.sensors.displacement.gain),
+                (
+                    "sensors.displacement.range_m",
+                    self.sensors.displacement.range_m,
+                ),
+                (
+                    "sensors.velocity.filter_hz",
+                    self.sensors.velocity.filter_hz,
+                ),
+                (
+                    "sensors.velocity.range_m_s",
+                    self.sensors.velocity.range_m_s,
+                ),
+                ("sensors.current.range_a", self.sensors.current.range_a),
+                ("controller.rate_hz", self.controller.rate_hz),
+            ],
+        )?;
+        check_bound(
+            origin,
+            Bound::NonNegative,
+            &[
+                (
+                    "magnet.leakage_inductance_h",
+                    self.magnet.leakage_inductance_h,
+                ),
+                ("amplifier.min_output_v", self.amplifier.min_output_v),
+                (
+                    "sensors.displacement.noise_m",
+                    self.sensors.displacement.noise_m,
+                ),
+                (
+                    "sensors.velocity.noise_m_s",
+                    self.sensors.velocity.noise_m_s,
+                ),
+                (
+                    "sensors.velocity.vibration_m_s",
+                    self.sensors.velocity.vibration_m_s,
+                ),
+                (
+                    "sensors.velocity.vibration_hz",
+                    self.sensors.velocity.vibration_hz,
+                ),
+                ("sensors.current.noise_a", self.sensors.current.noise_a),
+                ("sensors.velocity.gain", self.sensors.velocity.gain.abs()),
+                ("sensors.current.gain", self.sensors.current.gain.abs()),
+            ],
+        )?;
+        check_bound(
+            origin,
+            Bound::Finite,
+            &[
+                (
+                    "sensors.displacement.offset_m",
+                    self.sensors.displacement.offset_m,
+                ),
+                ("sensors.current.offset_a", self.sensors.current.offset_a),
+            ],
+        )?;
+        self.check_gaps_and_rates(origin)?;
+        self.check_amplifier(origin)?;
+        self.check_timing(origin)?;
+        self.check_sensor_parts(origin)?;
+        self.supervision.validate(origin)?;
+        if let Some(rt) = &self.realtime {
+            rt.validate(origin)?;
         }
-        let non_negative: [(&'static str, f64); 9] = [
-            (
-                "magnet.leakage_inductance_h",
-                self.magnet.leakage_inductance_h,
-            ),
-            ("amplifier.min_output_v", self.amplifier.min_output_v),
-            (
-                "sensors.displacement.noise_m",
-                self.sensors.displacement.noise_m,
-            ),
-            (
-                "sensors.velocity.noise_m_s",
-                self.sensors.velocity.noise_m_s,
-            ),
-            (
-                "sensors.velocity.vibration_m_s",
-                self.sensors.velocity.vibration_m_s,
-            ),
-            (
-                "sensors.velocity.vibration_hz",
-                self.sensors.velocity.vibration_hz,
-            ),
-            ("sensors.current.noise_a", self.sensors.current.noise_a),
-            ("sensors.velocity.gain", self.sensors.velocity.gain.abs()),
-            ("sensors.current.gain", self.sensors.current.gain.abs()),
-        ];
-        for (field, v) in non_negative {
-            if !v.is_finite() || v < 0.0 {
-                return Err(invalid(field, v, "must be a finite number, zero or more"));
-            }
+        if let Some(wn) = self.controller.wn {
+            check_bound(origin, Bound::Positive, &[("controller.wn", wn)])?;
         }
-        for (field, v) in [
-            (
-                "sensors.displacement.offset_m",
-                self.sensors.displacement.offset_m,
-            ),
-            ("sensors.current.offset_a", self.sensors.current.offset_a),
-        ] {
-            if !v.is_finite() {
-                return Err(invalid(field, v, "must be finite"));
-            }
-        }
+        Ok(())
+    }
+
+    /// The gaps in their order, and the sensors' rates the simulation can take.
+    fn check_gaps_and_rates(&self, origin: &str) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
         let m = &self.mechanics;
         // Below 10 µm an RK4 stage can step past x = 0, where eq. (3) is singular.
         if m.min_gap_m < 1e-5 {
@@ -293,6 +309,12 @@ impl SuspensionRig {
                 "must lie between mechanics.min_gap_m and mechanics.rest_gap_m",
             ));
         }
+        Ok(())
+    }
+
+    /// The chopper's outputs within its supply, and its watchdog.
+    fn check_amplifier(&self, origin: &str) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
         let a = &self.amplifier;
         if a.max_output_v > a.supply_v {
             return Err(invalid(
@@ -315,12 +337,19 @@ impl SuspensionRig {
                 "must be at least 2 (a command can only arrive between two boundaries)",
             ));
         }
+        Ok(())
+    }
+
+    /// The chopper, the plant's steps and the controller on the sensor's tick.
+    fn check_timing(&self, origin: &str) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
+        let m = &self.mechanics;
         let sensor_period = 1.0 / self.sensors.rate_hz;
-        let ratio = a.period_s / sensor_period;
+        let ratio = self.amplifier.period_s / sensor_period;
         if (ratio - ratio.round()).abs() > 1e-6 || ratio.round() < 1.0 {
             return Err(invalid(
                 "amplifier.period_s",
-                a.period_s,
+                self.amplifier.period_s,
                 "must be a whole number of sensor periods (1 / sensors.rate_hz)",
             ));
         }
@@ -347,6 +376,13 @@ impl SuspensionRig {
                 "must divide sensors.rate_hz (the controller runs on every n-th measurement)",
             ));
         }
+        Ok(())
+    }
+
+    /// The ADCs, the current's averaging, and the displacement's range over the travel.
+    fn check_sensor_parts(&self, origin: &str) -> Result<(), RigError> {
+        let invalid = |field, value, why: &str| RigError::invalid(origin, field, value, why);
+        let m = &self.mechanics;
         for (field, bits) in [
             (
                 "sensors.displacement.adc_bits",
@@ -373,19 +409,6 @@ impl SuspensionRig {
                 self.sensors.displacement.range_m,
                 "must exceed mechanics.rest_gap_m so that the whole travel is measurable",
             ));
-        }
-        self.supervision.validate(origin)?;
-        if let Some(rt) = &self.realtime {
-            rt.validate(origin)?;
-        }
-        if let Some(wn) = self.controller.wn {
-            if !wn.is_finite() || wn <= 0.0 {
-                return Err(invalid(
-                    "controller.wn",
-                    wn,
-                    "must be a positive, finite number",
-                ));
-            }
         }
         Ok(())
     }
