@@ -166,7 +166,7 @@ impl<R: Rig> Joiner<R> {
 }
 
 /// The CSV header of a recording of these columns (a rig's
-/// [`Rig::COLUMNS`]).
+/// [`RigRecording::COLUMNS`]).
 pub fn header(columns: &[&str]) -> String {
     let mut h = columns.join(",");
     h.push('\n');

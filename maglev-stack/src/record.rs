@@ -4,9 +4,9 @@
 //! file's extra channels.
 //!
 //! CSV: a header and one row per sensor tick (the rig's
-//! [`Rig::COLUMNS`]), the events beside it in `NAME.events.csv`.
+//! [`RigRecording::COLUMNS`]), the events beside it in `NAME.events.csv`.
 //!
-//! MCAP: one channel per topic of [`Rig::CHANNELS`] (`/state`,
+//! MCAP: one channel per topic of [`RigRecording::CHANNELS`] (`/state`,
 //! `/measurement`, `/command`, `/drive`; JSON messages of
 //! [`maglev::channels`], JSON schemas), one message per row and channel,
 //! log and publish time the row's own `t_s`; `/events` (the watch's
@@ -260,7 +260,7 @@ struct Mcap {
     path: PathBuf,
     columns: &'static [&'static str],
     channels: &'static [maglev::channels::Channel],
-    /// Ids of the rig's channels, in [`Rig::CHANNELS`] order.
+    /// Ids of the rig's channels, in [`RigRecording::CHANNELS`] order.
     rig_ids: Vec<u16>,
     events_id: u16,
     latency_id: u16,
@@ -840,6 +840,7 @@ impl Drop for Recorder<'_> {
 mod tests {
     use super::*;
     use maglev::rigs::suspension::SuspensionRig;
+    use maglev::rigs::RigRecording;
 
     fn scratch(name: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("maglev-record-{name}-{}", std::process::id()));

@@ -228,6 +228,7 @@ fn report(
 mod tests {
     use super::*;
     use maglev::rigs::suspension::SuspensionRig;
+    use maglev::rigs::RigRecording;
     use maglev_bus::samples::{LatencyBrief, ProcInfo};
 
     fn sample(values: &[f64]) -> Telemetry {

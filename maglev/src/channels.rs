@@ -11,7 +11,7 @@
 use crate::rig::RigKind;
 use crate::rigs::Rig;
 
-/// One channel: a topic and the columns of [`Rig::COLUMNS`] it carries
+/// One channel: a topic and the columns of [`RigRecording::COLUMNS`] it carries
 /// (`t_s`, the first column, is in every message and named by none).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Channel {
@@ -60,7 +60,7 @@ fn write_value(v: f64, out: &mut String) {
 }
 
 /// Writes (replacing `out`) the message of `channel` for `row`, a row of
-/// `columns` (the rig's [`Rig::COLUMNS`]). Does not allocate once `out`
+/// `columns` (the rig's [`RigRecording::COLUMNS`]). Does not allocate once `out`
 /// has grown to a message's size.
 pub fn write_message(columns: &[&str], channel: &Channel, row: &[f64], out: &mut String) {
     let value = |name: &str| {
@@ -145,6 +145,7 @@ mod tests {
     use super::*;
     use crate::rigs::registry::Presentation;
     use crate::rigs::suspension::SuspensionRig;
+    use crate::rigs::RigRecording;
 
     #[test]
     fn every_rig_s_channels_carry_each_column_once() {

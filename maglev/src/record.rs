@@ -1,5 +1,5 @@
 //! The recording of any rig: one CSV row per tick, in the rig's
-//! [`Rig::COLUMNS`](crate::rigs::Rig::COLUMNS), written and read back.
+//! [`RigRecording::COLUMNS`](crate::rigs::RigRecording::COLUMNS), written and read back.
 
 /// Appends `values` as one CSV line (shortest round-trip decimal form, so
 /// equal runs give equal bytes).

@@ -988,8 +988,8 @@ mod tests {
         let mut t = Telemetry {
             seq: (t_s * 100.0) as u64,
             kind: RigKind::Suspension.code(),
-            len: <maglev::rigs::suspension::SuspensionRig as maglev::rigs::Rig>::COLUMNS.len()
-                as u32,
+            len: <maglev::rigs::suspension::SuspensionRig as maglev::rigs::RigRecording>::COLUMNS
+                .len() as u32,
             run_state: proc_state::RUNNING,
             ..Telemetry::default()
         };

@@ -4,7 +4,7 @@
 //! status errors, and a churn of clients leaves the run's recording
 //! byte-identical to the same run without a bridge.
 
-use maglev::rigs::Rig;
+use maglev::rigs::RigRecording;
 use maglev_tests::{
     assert_nothing_left, lockstep_run, scratch, stop_run, supervisor_ok, unique_name, wait_for,
     Proc, PATIENCE,

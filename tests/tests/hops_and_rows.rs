@@ -5,7 +5,7 @@
 use maglev::rigs::suspension::{
     AppliedCommand, SuspensionCommand, SuspensionMeasurement, SuspensionRig, SuspensionState,
 };
-use maglev::rigs::Rig;
+use maglev::rigs::RigRecording;
 use maglev_bus::hops::Hops;
 use maglev_bus::join::{Joiner, Row};
 

@@ -251,7 +251,7 @@ fn lockstep_runs_are_reproducible_and_equal_the_in_process_loop() {
     };
     let rows = maglev::rigs::reference::run(&rig, &Default::default(), Some(7), drive, 3000)
         .expect("the reference loop");
-    let mut text = maglev::record::header(<SuspensionRig as maglev::rigs::Rig>::COLUMNS);
+    let mut text = maglev::record::header(<SuspensionRig as maglev::rigs::RigRecording>::COLUMNS);
     for r in &rows {
         maglev::record::write_csv(r, &mut text);
     }

@@ -391,15 +391,23 @@ impl KindOptions for NoOptions {
     }
 }
 
-/// A rig kind: what the runtime needs to run it in processes, in either
-/// clock, and what the supervisor records, shows and accepts of it.
-pub trait Rig:
-    RigDesign + interface::RigInterface + serde::Serialize + Clone + Debug + Send + Sync + 'static
-{
+/// A rig kind and the samples its processes exchange.
+pub trait RigSamples: Clone + Debug + Send + Sync + 'static {
     const KIND: RigKind;
     const TOPICS: Topics;
     const SENSOR_CLOCK: SensorClock;
     const STATE_NUMBERING: StateNumbering;
+    type State: StateSample;
+    type Measurement: MeasurementSample + layout::SampleLayout;
+    type Command: CommandSample + layout::SampleLayout;
+    /// Run-time parameters of the controller ([`NoParam`] if none).
+    type Param: Sample;
+}
+
+/// What is recorded and shown of a rig's ticks: the columns of its row,
+/// which are flags, its charts and channels, and the timestamps of a
+/// sample's path (the hops).
+pub trait RigRecording: RigSamples {
     /// The recording's columns, one row per tick (the first is `t_s`);
     /// telemetry carries the same values.
     const COLUMNS: &'static [&'static str];
@@ -409,14 +417,66 @@ pub trait Rig:
     const SAFE_FLAG: Option<&'static str>;
     /// What a monitor draws.
     const CHARTS: &'static [Chart];
-    /// [`COLUMNS`](Rig::COLUMNS) by topic, for MCAP and live views: each
-    /// column but `t_s` in exactly one.
+    /// [`COLUMNS`](RigRecording::COLUMNS) by topic, for MCAP and live
+    /// views: each column but `t_s` in exactly one.
     const CHANNELS: &'static [Channel];
-    type State: StateSample;
-    type Measurement: MeasurementSample + layout::SampleLayout;
-    type Command: CommandSample + layout::SampleLayout;
-    /// Run-time parameters of the controller ([`NoParam`] if none).
-    type Param: Sample;
+
+    /// Fills `out[..COLUMNS.len()]` with the row of tick `t_s`; what is
+    /// missing is NaN.
+    fn row(
+        &self,
+        t_s: f64,
+        s: &Self::State,
+        m: Option<&Self::Measurement>,
+        c: Option<&Self::Command>,
+        out: &mut [f64],
+    );
+    /// The command `s` says is applied.
+    fn applied(s: &Self::State) -> Applied;
+    fn measurement_stamps(m: &Self::Measurement) -> MeasurementStamps;
+    fn command_stamps(c: &Self::Command) -> CommandStamps;
+}
+
+/// How well a rig is held: what [`judge`] scores, and when it is back
+/// after a fault.
+pub trait RigScoring: RigSamples {
+    /// The tick's [`Tracking`].
+    fn tracking(&self, s: &Self::State, c: &Self::Command) -> Tracking;
+
+    /// The same from a recorded row of [`RigRecording::COLUMNS`] (a
+    /// recording's row, whose command may be missing).
+    fn row_tracking(&self, row: &[f64]) -> Tracking;
+
+    /// Back after a fault: the position within this of its reference (m).
+    fn recovery_band_m(&self) -> f64;
+}
+
+/// What a run may set on a rig: `--reference`/`ctl setpoint` and
+/// `--force`/`ctl force`.
+pub trait RigLimits {
+    /// The open interval a reference may take, m; `None`: the rig takes none.
+    fn reference_range(&self) -> Option<(f64, f64)> {
+        None
+    }
+    /// The largest external force the rig accepts, N; `None`: it takes none.
+    fn force_limit(&self) -> Option<f64> {
+        None
+    }
+}
+
+/// A rig kind: what the runtime needs to run it in processes, in either
+/// clock, with what the supervisor records ([`RigRecording`]), scores
+/// ([`RigScoring`]), accepts ([`RigLimits`]), designs ([`RigDesign`]) and
+/// tells a controller ([`interface::RigInterface`]) of it.
+pub trait Rig:
+    RigSamples
+    + RigRecording
+    + RigScoring
+    + RigLimits
+    + RigDesign
+    + interface::RigInterface
+    + serde::Serialize
+{
     type Plant: Plant<Self> + Send;
     type Sensors: Sensors<Self>;
     /// `Send`: a controller loaded by a switch is made off the loop.
@@ -441,28 +501,6 @@ pub trait Rig:
     fn realtime(&self) -> Option<RealtimeSection> {
         None
     }
-    /// The open interval a reference may take, m; `None`: the rig takes none.
-    fn reference_range(&self) -> Option<(f64, f64)> {
-        None
-    }
-    /// The largest external force the rig accepts, N; `None`: it takes none.
-    fn force_limit(&self) -> Option<f64> {
-        None
-    }
-    /// Fills `out[..COLUMNS.len()]` with the row of tick `t_s`; what is
-    /// missing is NaN.
-    fn row(
-        &self,
-        t_s: f64,
-        s: &Self::State,
-        m: Option<&Self::Measurement>,
-        c: Option<&Self::Command>,
-        out: &mut [f64],
-    );
-    /// The command `s` says is applied.
-    fn applied(s: &Self::State) -> Applied;
-    fn measurement_stamps(m: &Self::Measurement) -> MeasurementStamps;
-    fn command_stamps(c: &Self::Command) -> CommandStamps;
     /// What the supervisor sends the controller of a plain run with
     /// `choice` before it starts (the push-pull axis: the PD law of its
     /// design, unless a gains file gives one); `None`: nothing.
@@ -483,16 +521,6 @@ pub trait Rig:
     /// The controller, or why it cannot run on this rig (checked before
     /// the stack starts).
     fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<Self::Controller>;
-
-    /// The tick's [`Tracking`]: what [`judge`] scores.
-    fn tracking(&self, s: &Self::State, c: &Self::Command) -> Tracking;
-
-    /// The same from a recorded row of [`Rig::COLUMNS`] (a recording's
-    /// row, whose command may be missing).
-    fn row_tracking(&self, row: &[f64]) -> Tracking;
-
-    /// Back after a fault: the position within this of its reference (m).
-    fn recovery_band_m(&self) -> f64;
 }
 
 /// The plant side of one tick: commands arrive, the state is published,

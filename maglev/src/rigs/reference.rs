@@ -252,6 +252,7 @@ fn run_plant_ahead<R: Rig>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rigs::RigRecording;
     use crate::spec::{Dimension, Profile};
 
     /// Rows of `run_split` from tick 0 while `go` says so.
@@ -298,7 +299,7 @@ mod tests {
         assert_eq!(n, 1500);
         assert_eq!(bits(&split), bits(&one));
         // The rig must have lifted for the comparison to mean anything.
-        let gap = <crate::rigs::suspension::SuspensionRig as Rig>::COLUMNS
+        let gap = <crate::rigs::suspension::SuspensionRig as RigRecording>::COLUMNS
             .iter()
             .position(|c| *c == "gap_m")
             .expect("a gap column");

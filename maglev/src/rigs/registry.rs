@@ -8,6 +8,7 @@ use super::kind::{for_each_kind, RigKind};
 use super::tuning::RigTuning;
 use super::{
     Chart, ControllerChoice, Design, DesignProgress, DesignWants, KindOptions, Rig, RigDesign,
+    RigSamples,
 };
 use crate::channels::Channel;
 use crate::rig::RigError;
@@ -21,7 +22,7 @@ macro_rules! define_registry {
         $variant:ident = $name:literal, $ty:ty, built_in [$(($file:expr, $text:expr)),* $(,)?];
     )*) => {
         // Each type says the kind it is registered as.
-        $(const _: () = assert!(matches!(<$ty as Rig>::KIND, RigKind::$variant));)*
+        $(const _: () = assert!(matches!(<$ty as RigSamples>::KIND, RigKind::$variant));)*
 
         /// The rig files that ship with the project, usable by name from anywhere.
         pub const BUILT_IN: &[(&str, &str)] = &[$($(($file, $text),)*)*];

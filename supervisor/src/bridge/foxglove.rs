@@ -298,8 +298,8 @@ mod tests {
     fn sample(t_s: f64) -> Telemetry {
         let mut t = Telemetry {
             kind: 0,
-            len: <maglev::rigs::suspension::SuspensionRig as maglev::rigs::Rig>::COLUMNS.len()
-                as u32,
+            len: <maglev::rigs::suspension::SuspensionRig as maglev::rigs::RigRecording>::COLUMNS
+                .len() as u32,
             ..Telemetry::default()
         };
         t.values[0] = t_s;

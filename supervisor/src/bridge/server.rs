@@ -463,11 +463,13 @@ mod tests {
 
     fn sample(t_s: f64) -> Telemetry {
         let mut t = Telemetry {
-            len: <maglev::rigs::suspension::SuspensionRig as maglev::rigs::Rig>::COLUMNS.len()
-                as u32,
+            len: <maglev::rigs::suspension::SuspensionRig as maglev::rigs::RigRecording>::COLUMNS
+                .len() as u32,
             ..Telemetry::default()
         };
-        t.values[..<maglev::rigs::suspension::SuspensionRig as maglev::rigs::Rig>::COLUMNS.len()]
+        t.values
+            [..<maglev::rigs::suspension::SuspensionRig as maglev::rigs::RigRecording>::COLUMNS
+                .len()]
             .fill(1.0);
         t.values[0] = t_s;
         t

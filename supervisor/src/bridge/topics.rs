@@ -1,6 +1,6 @@
 //! The channels a bridge serves from a stack's telemetry, with their
 //! schemas and messages, in one place for every transport: the rig's own
-//! ([`maglev::rigs::Rig::CHANNELS`]: `/state`, `/measurement`, `/command`,
+//! ([`maglev::rigs::RigRecording::CHANNELS`]: `/state`, `/measurement`, `/command`,
 //! `/drive`, the topics of an MCAP recording, messages by
 //! [`maglev::channels::write_message`]) and two of the stack's,
 //! `/processes` (the process table) and `/latency` (the latency
@@ -197,7 +197,7 @@ impl Topics {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use maglev::rigs::Rig;
+    use maglev::rigs::RigRecording;
     use maglev_bus::samples::{proc_state, LatencyBrief, ProcInfo};
 
     fn suspension() -> Topics {

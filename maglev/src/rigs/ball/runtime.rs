@@ -18,18 +18,32 @@ pub const WATCHDOG_TICKS: u64 = 10;
 /// Phase of the sensors' deadlines after the plant's.
 pub const SENSOR_PHASE_NS: u64 = 50_000;
 
-impl Rig for BallRig {
+impl crate::rigs::RigSamples for BallRig {
     const KIND: RigKind = RigKind::Ball;
+
     const TOPICS: Topics = Topics {
         state: "ball/state",
         measurement: "ball/measurement",
         command: "ball/command",
         param: None,
     };
+
     const SENSOR_CLOCK: SensorClock = SensorClock::Timer {
         phase_ns: SENSOR_PHASE_NS,
     };
+
     const STATE_NUMBERING: StateNumbering = StateNumbering::WallClock;
+
+    type State = BallState;
+
+    type Measurement = BallMeasurement;
+
+    type Command = BallCommand;
+
+    type Param = NoParam;
+}
+
+impl crate::rigs::RigRecording for BallRig {
     const COLUMNS: &'static [&'static str] = &[
         "t_s",
         "gap_m",
@@ -43,8 +57,11 @@ impl Rig for BallRig {
         "reference_m",
         "amp_safe",
     ];
+
     const FLAGS: &'static [&'static str] = &["amp_safe"];
+
     const SAFE_FLAG: Option<&'static str> = Some("amp_safe");
+
     const CHARTS: &'static [Chart] = &[
         Chart {
             traces: &[
@@ -69,6 +86,7 @@ impl Rig for BallRig {
             decimals: 2,
         },
     ];
+
     const CHANNELS: &'static [Channel] = &[
         Channel {
             topic: "state",
@@ -93,43 +111,6 @@ impl Rig for BallRig {
             columns: &["reference_m", "force_n"],
         },
     ];
-    type State = BallState;
-    type Measurement = BallMeasurement;
-    type Command = BallCommand;
-    type Param = NoParam;
-    type Plant = BallPlant;
-    type Sensors = BallSensorsProc;
-    type Controller = BallControl;
-
-    fn period_ns(&self) -> u64 {
-        (self.tick_s() * 1e9).round() as u64
-    }
-
-    fn period_s(&self) -> f64 {
-        self.tick_s()
-    }
-
-    fn name(&self) -> &str {
-        &self.rig.name
-    }
-
-    fn supervision(&self) -> SupervisionSection {
-        self.supervision.clone()
-    }
-
-    fn realtime(&self) -> Option<RealtimeSection> {
-        self.realtime.clone()
-    }
-
-    /// Between the magnet's face and the support.
-    fn reference_range(&self) -> Option<(f64, f64)> {
-        Some((self.ball.magnet_stop_m, self.ball.support_m))
-    }
-
-    /// Ten times the weight is far beyond anything the magnet holds.
-    fn force_limit(&self) -> Option<f64> {
-        Some(10.0 * self.ball.mass_kg * self.ball.gravity_m_s2)
-    }
 
     fn row(
         &self,
@@ -179,6 +160,64 @@ impl Rig for BallRig {
             t_receive_ns: c.t_ctrl_receive_ns,
             t_publish_ns: c.t_ctrl_publish_ns,
         }
+    }
+}
+
+impl crate::rigs::RigScoring for BallRig {
+    fn tracking(&self, s: &BallState, c: &BallCommand) -> Tracking {
+        self.track(s.gap_m, c.reference_m)
+    }
+
+    fn row_tracking(&self, row: &[f64]) -> Tracking {
+        self.track(
+            value::<Self>(row, "gap_m"),
+            value::<Self>(row, "reference_m"),
+        )
+    }
+
+    /// A tenth of a millimetre, a twentieth of the way to the support.
+    fn recovery_band_m(&self) -> f64 {
+        1e-4
+    }
+}
+
+impl crate::rigs::RigLimits for BallRig {
+    /// Between the magnet's face and the support.
+    fn reference_range(&self) -> Option<(f64, f64)> {
+        Some((self.ball.magnet_stop_m, self.ball.support_m))
+    }
+
+    /// Ten times the weight is far beyond anything the magnet holds.
+    fn force_limit(&self) -> Option<f64> {
+        Some(10.0 * self.ball.mass_kg * self.ball.gravity_m_s2)
+    }
+}
+
+impl Rig for BallRig {
+    type Plant = BallPlant;
+
+    type Sensors = BallSensorsProc;
+
+    type Controller = BallControl;
+
+    fn period_ns(&self) -> u64 {
+        (self.tick_s() * 1e9).round() as u64
+    }
+
+    fn period_s(&self) -> f64 {
+        self.tick_s()
+    }
+
+    fn name(&self) -> &str {
+        &self.rig.name
+    }
+
+    fn supervision(&self) -> SupervisionSection {
+        self.supervision.clone()
+    }
+
+    fn realtime(&self) -> Option<RealtimeSection> {
+        self.realtime.clone()
     }
 
     fn watchdog_ticks(&self) -> Option<u64> {
@@ -244,22 +283,6 @@ impl Rig for BallRig {
             )
             .into()),
         }
-    }
-
-    fn tracking(&self, s: &BallState, c: &BallCommand) -> Tracking {
-        self.track(s.gap_m, c.reference_m)
-    }
-
-    fn row_tracking(&self, row: &[f64]) -> Tracking {
-        self.track(
-            value::<Self>(row, "gap_m"),
-            value::<Self>(row, "reference_m"),
-        )
-    }
-
-    /// A tenth of a millimetre, a twentieth of the way to the support.
-    fn recovery_band_m(&self) -> f64 {
-        1e-4
     }
 }
 

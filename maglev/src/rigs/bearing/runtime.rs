@@ -18,16 +18,30 @@ use crate::rigs::{
 /// against the rotor's unstable time constant (about 10 ms).
 pub const WATCHDOG_TICKS: u64 = 10;
 
-impl Rig for BearingRig {
+impl crate::rigs::RigSamples for BearingRig {
     const KIND: RigKind = RigKind::Bearing;
+
     const TOPICS: Topics = Topics {
         state: "bearing/state",
         measurement: "bearing/measurement",
         command: "bearing/command",
         param: None,
     };
+
     const SENSOR_CLOCK: SensorClock = SensorClock::Event;
+
     const STATE_NUMBERING: StateNumbering = StateNumbering::RigTicks;
+
+    type State = BearingState;
+
+    type Measurement = BearingMeasurement;
+
+    type Command = BearingCommand;
+
+    type Param = crate::rigs::NoParam;
+}
+
+impl crate::rigs::RigRecording for BearingRig {
     /// The state sampled at t, the current deviations, the voltages
     /// applied from t on (the answer to the previous tick), touch-downs so far.
     const COLUMNS: &'static [&'static str] = &[
@@ -46,8 +60,11 @@ impl Rig for BearingRig {
         "e_r3_v",
         "touchdowns",
     ];
+
     const FLAGS: &'static [&'static str] = &[];
+
     const SAFE_FLAG: Option<&'static str> = None;
+
     const CHARTS: &'static [Chart] = &[
         Chart {
             traces: &[
@@ -83,6 +100,7 @@ impl Rig for BearingRig {
             decimals: 2,
         },
     ];
+
     /// The rig records no measurement of its own: its sensors read the
     /// gaps without noise.
     const CHANNELS: &'static [Channel] = &[
@@ -105,38 +123,6 @@ impl Rig for BearingRig {
             columns: &["e_l1_v", "e_r1_v", "e_l3_v", "e_r3_v"],
         },
     ];
-    type State = BearingState;
-    type Measurement = BearingMeasurement;
-    type Command = BearingCommand;
-    type Param = crate::rigs::NoParam;
-    type Plant = BearingPlant;
-    type Sensors = BearingSensors;
-    type Controller = BearingControl;
-
-    fn period_ns(&self) -> u64 {
-        (self.control_period_s() * 1e9).round() as u64
-    }
-
-    fn watchdog_ticks(&self) -> Option<u64> {
-        Some(WATCHDOG_TICKS)
-    }
-
-    fn period_s(&self) -> f64 {
-        self.control_period_s()
-    }
-
-    fn name(&self) -> &str {
-        &self.rig.name
-    }
-
-    /// SCHED_FIFO 80 on the first two cores: the rotor's unstable time
-    /// constant (about 10 ms) leaves no room for an unprioritised loop.
-    fn realtime(&self) -> Option<RealtimeSection> {
-        Some(RealtimeSection {
-            priority: 80,
-            cores: vec![0, 1],
-        })
-    }
 
     fn row(
         &self,
@@ -190,19 +176,9 @@ impl Rig for BearingRig {
             t_publish_ns: c.t_ctrl_publish_ns,
         }
     }
+}
 
-    fn plant(&self) -> BearingPlant {
-        BearingPlant {
-            sim: BearingSim::new(self),
-            newest: None,
-            period_ns: self.period_ns(),
-        }
-    }
-
-    fn sensors(&self, _seed: Option<u64>) -> BearingSensors {
-        BearingSensors
-    }
-
+impl crate::rigs::RigScoring for BearingRig {
     /// The largest of the four gap deviations (signed) against zero, the
     /// bearing's own reference; a gap at the retainer bearing's clearance
     /// is contact.
@@ -217,6 +193,53 @@ impl Rig for BearingRig {
 
     fn row_tracking(&self, row: &[f64]) -> Tracking {
         self.track(&["g_l1_m", "g_r1_m", "g_l3_m", "g_r3_m"].map(|c| value::<Self>(row, c)))
+    }
+}
+
+impl crate::rigs::RigLimits for BearingRig {}
+
+impl Rig for BearingRig {
+    type Plant = BearingPlant;
+
+    type Sensors = BearingSensors;
+
+    type Controller = BearingControl;
+
+    fn period_ns(&self) -> u64 {
+        (self.control_period_s() * 1e9).round() as u64
+    }
+
+    fn watchdog_ticks(&self) -> Option<u64> {
+        Some(WATCHDOG_TICKS)
+    }
+
+    fn period_s(&self) -> f64 {
+        self.control_period_s()
+    }
+
+    fn name(&self) -> &str {
+        &self.rig.name
+    }
+
+    /// SCHED_FIFO 80 on the first two cores: the rotor's unstable time
+    /// constant (about 10 ms) leaves no room for an unprioritised loop.
+    fn realtime(&self) -> Option<RealtimeSection> {
+        Some(RealtimeSection {
+            priority: 80,
+            cores: vec![0, 1],
+        })
+    }
+
+    fn plant(&self) -> BearingPlant {
+        BearingPlant {
+            sim: BearingSim::new(self),
+            newest: None,
+            period_ns: self.period_ns(),
+        }
+    }
+
+    fn sensors(&self, _seed: Option<u64>) -> BearingSensors {
+        BearingSensors
     }
 
     /// A controller file, or the thesis's `K_LSDP` designed for this rig

@@ -356,7 +356,7 @@ impl PushPullRig {
                 ),
                 figure(
                     "the force limit (N)",
-                    crate::rigs::Rig::force_limit(self).unwrap_or(0.0),
+                    crate::rigs::RigLimits::force_limit(self).unwrap_or(0.0),
                 ),
             ],
         )

@@ -21,18 +21,32 @@ pub const WATCHDOG_TICKS: u64 = 10;
 /// Phase of the sensor's deadlines after the plant's.
 pub const SENSOR_PHASE_NS: u64 = 50_000;
 
-impl Rig for PushPullRig {
+impl crate::rigs::RigSamples for PushPullRig {
     const KIND: RigKind = RigKind::PushPull;
+
     const TOPICS: Topics = Topics {
         state: "pushpull/state",
         measurement: "pushpull/measurement",
         command: "pushpull/command",
         param: Some("pushpull/law"),
     };
+
     const SENSOR_CLOCK: SensorClock = SensorClock::Timer {
         phase_ns: SENSOR_PHASE_NS,
     };
+
     const STATE_NUMBERING: StateNumbering = StateNumbering::WallClock;
+
+    type State = PushPullState;
+
+    type Measurement = PushPullMeasurement;
+
+    type Command = PushPullCommand;
+
+    type Param = TuneLaw;
+}
+
+impl crate::rigs::RigRecording for PushPullRig {
     const COLUMNS: &'static [&'static str] = &[
         "t_s",
         "x_m",
@@ -47,8 +61,11 @@ impl Rig for PushPullRig {
         "reference_m",
         "amp_safe",
     ];
+
     const FLAGS: &'static [&'static str] = &["amp_safe"];
+
     const SAFE_FLAG: Option<&'static str> = Some("amp_safe");
+
     const CHARTS: &'static [Chart] = &[
         Chart {
             traces: &[("x_m", "x"), ("x_meas_m", "x (sensor)")],
@@ -69,6 +86,7 @@ impl Rig for PushPullRig {
             decimals: 3,
         },
     ];
+
     const CHANNELS: &'static [Channel] = &[
         Channel {
             topic: "state",
@@ -93,41 +111,6 @@ impl Rig for PushPullRig {
             columns: &["reference_m", "force_n"],
         },
     ];
-    type State = PushPullState;
-    type Measurement = PushPullMeasurement;
-    type Command = PushPullCommand;
-    type Param = TuneLaw;
-    type Plant = PushPullPlant;
-    type Sensors = PushPullSensor;
-    type Controller = PushPullControl;
-
-    fn period_ns(&self) -> u64 {
-        (self.sensor_period_s() * 1e9).round() as u64
-    }
-
-    fn watchdog_ticks(&self) -> Option<u64> {
-        Some(WATCHDOG_TICKS)
-    }
-
-    fn period_s(&self) -> f64 {
-        self.sensor_period_s()
-    }
-
-    fn name(&self) -> &str {
-        &self.rig.name
-    }
-
-    /// The law carries the reference (the tuner's steps).
-    fn reference_range(&self) -> Option<(f64, f64)> {
-        None
-    }
-
-    /// Along the axis; ten times what the magnets pull at bias is far
-    /// beyond anything they hold.
-    fn force_limit(&self) -> Option<f64> {
-        let p = self.params();
-        Some(10.0 * p.kp * (p.bias / p.gap).powi(2))
-    }
 
     fn row(
         &self,
@@ -179,6 +162,61 @@ impl Rig for PushPullRig {
             t_publish_ns: c.t_ctrl_publish_ns,
         }
     }
+}
+
+impl crate::rigs::RigScoring for PushPullRig {
+    /// The rotor's displacement against its reference; at the touch-down
+    /// bearing's clearance is contact.
+    fn tracking(&self, s: &PushPullState, c: &PushPullCommand) -> Tracking {
+        self.track(s.x_m, c.reference_m)
+    }
+
+    /// A tenth of the way to the touch-down bearings (12 µm).
+    fn recovery_band_m(&self) -> f64 {
+        0.1 * self.rotor.touchdown_m
+    }
+
+    fn row_tracking(&self, row: &[f64]) -> Tracking {
+        self.track(value::<Self>(row, "x_m"), value::<Self>(row, "reference_m"))
+    }
+}
+
+impl crate::rigs::RigLimits for PushPullRig {
+    /// The law carries the reference (the tuner's steps).
+    fn reference_range(&self) -> Option<(f64, f64)> {
+        None
+    }
+
+    /// Along the axis; ten times what the magnets pull at bias is far
+    /// beyond anything they hold.
+    fn force_limit(&self) -> Option<f64> {
+        let p = self.params();
+        Some(10.0 * p.kp * (p.bias / p.gap).powi(2))
+    }
+}
+
+impl Rig for PushPullRig {
+    type Plant = PushPullPlant;
+
+    type Sensors = PushPullSensor;
+
+    type Controller = PushPullControl;
+
+    fn period_ns(&self) -> u64 {
+        (self.sensor_period_s() * 1e9).round() as u64
+    }
+
+    fn watchdog_ticks(&self) -> Option<u64> {
+        Some(WATCHDOG_TICKS)
+    }
+
+    fn period_s(&self) -> f64 {
+        self.sensor_period_s()
+    }
+
+    fn name(&self) -> &str {
+        &self.rig.name
+    }
 
     /// The PD law of the rig file's `[controller]` gains, calibrated and
     /// balanced from the rig file ([`Gains::of_rig`]); nothing with a
@@ -209,21 +247,6 @@ impl Rig for PushPullRig {
             sensor: DisplacementSensor::new(&rig),
             period_ns: self.period_ns(),
         }
-    }
-
-    /// The rotor's displacement against its reference; at the touch-down
-    /// bearing's clearance is contact.
-    fn tracking(&self, s: &PushPullState, c: &PushPullCommand) -> Tracking {
-        self.track(s.x_m, c.reference_m)
-    }
-
-    /// A tenth of the way to the touch-down bearings (12 µm).
-    fn recovery_band_m(&self) -> f64 {
-        0.1 * self.rotor.touchdown_m
-    }
-
-    fn row_tracking(&self, row: &[f64]) -> Tracking {
-        self.track(value::<Self>(row, "x_m"), value::<Self>(row, "reference_m"))
     }
 
     /// The laws the supervisor sends (the tuner's, or the design's PD law

@@ -9,7 +9,7 @@ use super::tune::{
 use super::{Gains, PushPullMeasurement, PushPullRig, PushPullState, TuneLaw};
 use crate::figure::{Cell, Corner, Figure, Line, Panel, PALETTE};
 use crate::rigs::tuning::{RigTuning, StageEnd, TuneOutcome};
-use crate::rigs::{KindOptions, Rig};
+use crate::rigs::{KindOptions, RigRecording};
 use serde_json::json;
 use std::f64::consts::PI;
 

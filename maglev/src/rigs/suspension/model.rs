@@ -327,7 +327,7 @@ impl Design {
                 ),
                 figure(
                     "the force limit (N)",
-                    crate::rigs::Rig::force_limit(rig).unwrap_or(0.0),
+                    crate::rigs::RigLimits::force_limit(rig).unwrap_or(0.0),
                 ),
             ],
         )?;

@@ -16,18 +16,32 @@ use crate::rigs::{
 /// the state the plant published at the same tick.
 pub const SENSOR_PHASE_NS: u64 = 50_000;
 
-impl Rig for SuspensionRig {
+impl crate::rigs::RigSamples for SuspensionRig {
     const KIND: RigKind = RigKind::Suspension;
+
     const TOPICS: Topics = Topics {
         state: "suspension/state",
         measurement: "suspension/measurement",
         command: "suspension/command",
         param: None,
     };
+
     const SENSOR_CLOCK: SensorClock = SensorClock::Timer {
         phase_ns: SENSOR_PHASE_NS,
     };
+
     const STATE_NUMBERING: StateNumbering = StateNumbering::WallClock;
+
+    type State = SuspensionState;
+
+    type Measurement = SuspensionMeasurement;
+
+    type Command = SuspensionCommand;
+
+    type Param = crate::rigs::NoParam;
+}
+
+impl crate::rigs::RigRecording for SuspensionRig {
     const COLUMNS: &'static [&'static str] = &[
         "t_s",
         "gap_m",
@@ -43,8 +57,11 @@ impl Rig for SuspensionRig {
         "amp_mean_v",
         "amp_safe",
     ];
+
     const FLAGS: &'static [&'static str] = &["amp_safe"];
+
     const SAFE_FLAG: Option<&'static str> = Some("amp_safe");
+
     const CHARTS: &'static [Chart] = &[
         Chart {
             traces: &[("gap_m", "gap"), ("reference_m", "reference")],
@@ -65,6 +82,7 @@ impl Rig for SuspensionRig {
             decimals: 2,
         },
     ];
+
     const CHANNELS: &'static [Channel] = &[
         Channel {
             topic: "state",
@@ -90,47 +108,6 @@ impl Rig for SuspensionRig {
             columns: &["reference_m", "force_n"],
         },
     ];
-    type State = SuspensionState;
-    type Measurement = SuspensionMeasurement;
-    type Command = SuspensionCommand;
-    type Param = crate::rigs::NoParam;
-    type Plant = SuspensionPlant;
-    type Sensors = SuspensionSensors;
-    type Controller = SuspensionControl;
-
-    fn period_ns(&self) -> u64 {
-        self.sensor_period_ns()
-    }
-
-    fn period_s(&self) -> f64 {
-        self.sensor_period_s()
-    }
-
-    fn amplifier_period_s(&self) -> Option<f64> {
-        Some(self.amplifier.period_s)
-    }
-
-    fn name(&self) -> &str {
-        &self.rig.name
-    }
-
-    fn supervision(&self) -> SupervisionSection {
-        self.supervision.clone()
-    }
-
-    fn realtime(&self) -> Option<RealtimeSection> {
-        self.realtime.clone()
-    }
-
-    /// Between the magnet face and the support.
-    fn reference_range(&self) -> Option<(f64, f64)> {
-        Some((self.mechanics.min_gap_m, self.mechanics.rest_gap_m))
-    }
-
-    /// Ten times the weight is far beyond anything the magnet holds.
-    fn force_limit(&self) -> Option<f64> {
-        Some(10.0 * self.magnet.mass_kg * self.magnet.gravity_m_s2)
-    }
 
     fn row(
         &self,
@@ -184,6 +161,70 @@ impl Rig for SuspensionRig {
             t_publish_ns: c.t_ctrl_publish_ns,
         }
     }
+}
+
+impl crate::rigs::RigScoring for SuspensionRig {
+    /// The gap against its reference; on the support or at the magnet
+    /// face (the plant stops the mass exactly there) is contact.
+    fn tracking(&self, s: &SuspensionState, c: &SuspensionCommand) -> Tracking {
+        self.track(s.gap_m, c.reference_m)
+    }
+
+    /// 5 % of the nominal gap: 0.3 mm of 6 mm.
+    fn recovery_band_m(&self) -> f64 {
+        0.05 * self.magnet.nominal_gap_m
+    }
+
+    fn row_tracking(&self, row: &[f64]) -> Tracking {
+        self.track(
+            value::<Self>(row, "gap_m"),
+            value::<Self>(row, "reference_m"),
+        )
+    }
+}
+
+impl crate::rigs::RigLimits for SuspensionRig {
+    /// Between the magnet face and the support.
+    fn reference_range(&self) -> Option<(f64, f64)> {
+        Some((self.mechanics.min_gap_m, self.mechanics.rest_gap_m))
+    }
+
+    /// Ten times the weight is far beyond anything the magnet holds.
+    fn force_limit(&self) -> Option<f64> {
+        Some(10.0 * self.magnet.mass_kg * self.magnet.gravity_m_s2)
+    }
+}
+
+impl Rig for SuspensionRig {
+    type Plant = SuspensionPlant;
+
+    type Sensors = SuspensionSensors;
+
+    type Controller = SuspensionControl;
+
+    fn period_ns(&self) -> u64 {
+        self.sensor_period_ns()
+    }
+
+    fn period_s(&self) -> f64 {
+        self.sensor_period_s()
+    }
+
+    fn amplifier_period_s(&self) -> Option<f64> {
+        Some(self.amplifier.period_s)
+    }
+
+    fn name(&self) -> &str {
+        &self.rig.name
+    }
+
+    fn supervision(&self) -> SupervisionSection {
+        self.supervision.clone()
+    }
+
+    fn realtime(&self) -> Option<RealtimeSection> {
+        self.realtime.clone()
+    }
 
     /// The chopper's own watchdog (`amplifier.watchdog_periods`) is part of
     /// the physics.
@@ -219,24 +260,6 @@ impl Rig for SuspensionRig {
             period_s: self.sensor_period_s(),
             period_ns: self.sensor_period_ns(),
         }
-    }
-
-    /// The gap against its reference; on the support or at the magnet
-    /// face (the plant stops the mass exactly there) is contact.
-    fn tracking(&self, s: &SuspensionState, c: &SuspensionCommand) -> Tracking {
-        self.track(s.gap_m, c.reference_m)
-    }
-
-    /// 5 % of the nominal gap: 0.3 mm of 6 mm.
-    fn recovery_band_m(&self) -> f64 {
-        0.05 * self.magnet.nominal_gap_m
-    }
-
-    fn row_tracking(&self, row: &[f64]) -> Tracking {
-        self.track(
-            value::<Self>(row, "gap_m"),
-            value::<Self>(row, "reference_m"),
-        )
     }
 
     fn controller(&self, choice: &ControllerChoice) -> anyhow::Result<SuspensionControl> {
