@@ -36,5 +36,11 @@ pub mod watch;
 
 pub use exit::Exit;
 
-/// The stack name every subcommand uses without `--name`.
+/// The stack name every subcommand uses without `--name` and without
+/// [`STACK_ENV`].
 pub const DEFAULT_STACK: &str = "maglev";
+
+/// The environment variable whose value, when set, is the stack name of
+/// every subcommand without `--name`: a shell, a CI job or a tmux pane
+/// sets its stack once.
+pub const STACK_ENV: &str = "MAGLEV_STACK";

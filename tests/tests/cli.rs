@@ -473,3 +473,59 @@ fn run_set_changes_the_rig_for_every_clock() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `MAGLEV_STACK` names the stack of every subcommand without `--name`:
+/// `run` starts it under that name, `ctl` and `stop` reach it, and a bad
+/// name from the environment is refused as one from `--name` is.
+#[test]
+fn the_environment_names_the_stack_where_name_is_not_given() {
+    let name = unique_name("env");
+    let _stop = StopOnDrop(name.clone());
+    let with_env = |args: &[&str]| {
+        let mut c = Command::new(maglev_tests::bin_dir().join("supervisor"));
+        c.args(args).env(maglev_stack::STACK_ENV, &name);
+        c
+    };
+    let mut sup = with_env(&["run", "--clock", "lockstep", "--rt", "off"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start supervisor");
+    assert!(
+        wait_for(
+            || maglev_tests::children_of(&name).len() == 3,
+            Duration::from_secs(20)
+        ),
+        "no stack {name} started from the environment's name"
+    );
+    let status = wait_for(
+        || {
+            let out = with_env(&["ctl", "status", "--json"])
+                .output()
+                .expect("ctl");
+            serde_json::from_slice::<Value>(&out.stdout).is_ok_and(|v| v["stack"] == name.as_str())
+        },
+        Duration::from_secs(20),
+    );
+    assert!(status, "ctl status without --name did not reach {name}");
+    // --name still wins over the environment.
+    let out = with_env(&["stop", "--name", "no-such-stack-here"])
+        .output()
+        .expect("stop");
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("no-such-stack-here"),
+        "{out:?}"
+    );
+    let out = with_env(&["stop"]).output().expect("stop");
+    assert!(out.status.success(), "{out:?}");
+    assert!(wait_exit(&mut sup, Duration::from_secs(30)).success());
+    assert_nothing_left(&name);
+    let bad = Command::new(maglev_tests::bin_dir().join("supervisor"))
+        .args(["stop"])
+        .env(maglev_stack::STACK_ENV, "bad/name")
+        .output()
+        .expect("stop");
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(bad.status.code(), Some(1), "{err}");
+    assert!(err.contains("\"bad/name\""), "{err}");
+}

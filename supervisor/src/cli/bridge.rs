@@ -2,11 +2,11 @@
 //! to Foxglove (WebSocket, read-only), and to remote clients over Zenoh.
 
 use super::ZenohServe;
-use maglev_stack::DEFAULT_STACK;
+use maglev_stack::{DEFAULT_STACK, STACK_ENV};
 
 #[derive(Debug, clap::Args)]
 pub struct BridgeCmd {
-    #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
+    #[arg(long, env = STACK_ENV, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
     pub name: String,
     /// Serve Foxglove at HOST:PORT (0.0.0.0:8765: every interface; port
     /// 0: a free one, printed). The default without --zenoh-listen or

@@ -3,11 +3,11 @@
 
 use anyhow::Context;
 use maglev_bus::StackName;
-use maglev_stack::DEFAULT_STACK;
+use maglev_stack::{DEFAULT_STACK, STACK_ENV};
 
 #[derive(Debug, clap::Args)]
 pub struct CleanCmd {
-    #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
+    #[arg(long, env = STACK_ENV, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
     pub name: String,
 }
 

@@ -2,11 +2,11 @@
 //! 5.5mm | force 2N | stop | restart control-proc.
 
 use super::Connect;
-use maglev_stack::DEFAULT_STACK;
+use maglev_stack::{DEFAULT_STACK, STACK_ENV};
 
 #[derive(Debug, clap::Args)]
 pub struct CtlCmd {
-    #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
+    #[arg(long, env = STACK_ENV, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
     pub name: String,
     #[command(flatten)]
     pub connect: Connect,

@@ -6,14 +6,14 @@ use super::write_json;
 use crate::latency;
 use anyhow::Context;
 use maglev_bus::{RtMode, Trigger};
-use maglev_stack::{launch, DEFAULT_STACK};
+use maglev_stack::{launch, DEFAULT_STACK, STACK_ENV};
 use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
 pub struct LatencyCmd {
     #[arg(long, default_value = maglev::rigs::registry::DEFAULT_RIG)]
     pub rig: String,
-    #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
+    #[arg(long, env = STACK_ENV, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
     pub name: String,
     /// Seconds for the stack, and again for each baseline.
     #[arg(long, default_value_t = 10.0, allow_hyphen_values = true)]

@@ -2,11 +2,11 @@
 //! lines with --json.
 
 use super::Connect;
-use maglev_stack::DEFAULT_STACK;
+use maglev_stack::{DEFAULT_STACK, STACK_ENV};
 
 #[derive(Debug, clap::Args)]
 pub struct MonitorCmd {
-    #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
+    #[arg(long, env = STACK_ENV, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
     pub name: String,
     #[command(flatten)]
     pub connect: Connect,

@@ -3,14 +3,14 @@
 //! stack ends.
 
 use super::Connect;
-use maglev_stack::DEFAULT_STACK;
+use maglev_stack::{DEFAULT_STACK, STACK_ENV};
 use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
 pub struct RecordCmd {
     #[command(flatten)]
     pub connect: Connect,
-    #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
+    #[arg(long, env = STACK_ENV, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
     pub name: String,
     /// FILE.csv or FILE.mcap.
     #[arg(long)]

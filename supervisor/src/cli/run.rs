@@ -7,7 +7,7 @@ use maglev::rigs::Rig;
 use maglev_bus::{RtMode, Trigger};
 use maglev_stack::clock::RunClock;
 use maglev_stack::exit::Exit;
-use maglev_stack::{launch, run, DEFAULT_STACK};
+use maglev_stack::{launch, run, DEFAULT_STACK, STACK_ENV};
 use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
@@ -16,7 +16,7 @@ pub struct RunCmd {
     #[arg(long, default_value = maglev::rigs::registry::DEFAULT_RIG)]
     pub rig: String,
     /// Stack name: its shared-memory files never meet another stack's.
-    #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
+    #[arg(long, env = STACK_ENV, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
     pub name: String,
     /// realtime: four processes on deadlines; lockstep: four processes,
     /// one tick at a time; sim: one process, the same recording as

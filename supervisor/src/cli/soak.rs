@@ -9,7 +9,7 @@ use maglev::rigs::registry::{AnyRig, RigVisitor};
 use maglev::rigs::Rig;
 use maglev_bus::RtMode;
 use maglev_stack::exit::Exit;
-use maglev_stack::{launch, DEFAULT_STACK};
+use maglev_stack::{launch, DEFAULT_STACK, STACK_ENV};
 use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
@@ -18,7 +18,7 @@ pub struct SoakCmd {
     #[arg(long, default_value = maglev::rigs::registry::DEFAULT_RIG)]
     pub rig: String,
     /// Stack name.
-    #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
+    #[arg(long, env = STACK_ENV, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
     pub name: String,
     /// How many kills.
     #[arg(long, default_value_t = 100, allow_hyphen_values = true)]

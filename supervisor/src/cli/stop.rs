@@ -1,11 +1,11 @@
 //! `supervisor stop`: stop a running stack (`ctl stop`) and wait until its
 //! supervisor is gone.
 
-use maglev_stack::DEFAULT_STACK;
+use maglev_stack::{DEFAULT_STACK, STACK_ENV};
 
 #[derive(Debug, clap::Args)]
 pub struct StopCmd {
-    #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
+    #[arg(long, env = STACK_ENV, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
     pub name: String,
     /// Seconds to wait for it to end.
     #[arg(long, default_value_t = 10.0, allow_hyphen_values = true)]

@@ -6,7 +6,7 @@ use maglev::rigs::registry::{default_tuned_rig, AnyRig, TuneFlags, TuningVisitor
 use maglev::rigs::tuning::RigTuning;
 use maglev_bus::StackName;
 use maglev_stack::exit::Exit;
-use maglev_stack::{launch, DEFAULT_STACK};
+use maglev_stack::{launch, DEFAULT_STACK, STACK_ENV};
 use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
@@ -14,7 +14,7 @@ pub struct TuneCmd {
     #[arg(long, default_value_t = default_tuned_rig().to_string())]
     pub rig: String,
     /// Stack name (for --clock realtime).
-    #[arg(long, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
+    #[arg(long, env = STACK_ENV, default_value = DEFAULT_STACK, allow_hyphen_values = true)]
     pub name: String,
     #[arg(long, value_enum, default_value = "lockstep")]
     pub clock: crate::tune::Clock,
