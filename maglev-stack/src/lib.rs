@@ -11,6 +11,7 @@
 //!   `logs`), the info file by which `list` finds a running stack (`info`).
 //! - The recording, CSV or MCAP (`record`), and its conversion back
 //!   (`export`).
+//! - What this machine offers the real-time loops (`machine`).
 //! - What every command shares: the exit codes and the typed error that
 //!   carries one (`exit`), diagnostics (`log`), standard output that may be
 //!   a closed pipe (`output`), progress of long work (`progress`).
@@ -25,6 +26,7 @@ pub mod info;
 pub mod launch;
 pub mod log;
 pub mod logs;
+pub mod machine;
 pub mod output;
 pub mod placement;
 pub mod progress;

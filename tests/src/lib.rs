@@ -48,6 +48,21 @@ pub fn supervisor(args: &[&str]) -> Output {
         .expect("start supervisor")
 }
 
+/// `supervisor ARGS…` as user `nobody`; `None` where that cannot be done
+/// (not root, no setpriv).
+pub fn as_nobody(args: &[&str]) -> Option<Output> {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        return None;
+    }
+    Command::new("setpriv")
+        .args(["--reuid=nobody", "--regid=nogroup", "--clear-groups"])
+        .arg(bin_dir().join("supervisor"))
+        .args(args)
+        .output()
+        .ok()
+}
+
 /// Starts `supervisor run --name NAME --rt off ARGS…` in the background
 /// (stdout discarded, stderr piped) and waits until its three children run.
 pub fn spawn_run(name: &str, args: &[&str]) -> std::process::Child {

@@ -2,10 +2,9 @@
 //! other bits, in /dev/shm and under its root), and another user's
 //! `ctl`/`monitor` is refused with "permission denied" and the path.
 
-use maglev_tests::{assert_nothing_left, bin_dir, unique_name, wait_exit};
+use maglev_tests::{as_nobody, assert_nothing_left, unique_name, wait_exit};
 use std::os::unix::fs::MetadataExt;
 use std::path::PathBuf;
-use std::process::Command;
 use std::time::Duration;
 
 /// Every entry of stack `name` whose mode has group or other bits, with
@@ -41,21 +40,6 @@ fn not_private(name: &str) -> (Vec<(PathBuf, u32)>, usize) {
         })
         .collect();
     (bad, entries.len())
-}
-
-/// `supervisor ARGS…` as user `nobody`; `None` where that cannot be done
-/// (not root, no setpriv).
-fn as_nobody(args: &[&str]) -> Option<std::process::Output> {
-    // SAFETY: geteuid has no preconditions.
-    if unsafe { libc::geteuid() } != 0 {
-        return None;
-    }
-    Command::new("setpriv")
-        .args(["--reuid=nobody", "--regid=nogroup", "--clear-groups"])
-        .arg(bin_dir().join("supervisor"))
-        .args(args)
-        .output()
-        .ok()
 }
 
 #[test]

@@ -7,6 +7,7 @@ pub mod completions;
 pub mod contract;
 pub mod ctl;
 pub mod design;
+pub mod doctor;
 pub mod export;
 pub mod hop_probe;
 pub mod latency;
@@ -55,6 +56,10 @@ pub enum Cmd {
     /// Record a remote stack's telemetry (at its bridge's rate), events and
     /// latency summaries, until --duration, Ctrl-C, or the stack ends.
     Record(record::RecordCmd),
+    /// Check what this machine offers the real-time loops (SCHED_FIFO,
+    /// locked memory, cores, governor, kernel, hypervisor, /dev/shm,
+    /// cyclictest) and say what to change; exit 1 if real time cannot be had.
+    Doctor(doctor::DoctorCmd),
     /// Measure every loop and hop in real time against the 5 kHz and 500 Hz
     /// budgets, then cyclictest and a raw iceoryx2 hop on the same cores.
     Latency(latency::LatencyCmd),
@@ -127,6 +132,7 @@ impl Cli {
             Cmd::Bridge(c) => c.run(),
             Cmd::Record(c) => c.run(),
             Cmd::Latency(c) => c.run(),
+            Cmd::Doctor(c) => c.run(),
             Cmd::Ctl(c) => c.run(),
             Cmd::List(c) => c.run(),
             Cmd::Logs(c) => c.run(),
