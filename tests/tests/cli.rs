@@ -529,3 +529,31 @@ fn the_environment_names_the_stack_where_name_is_not_given() {
     assert_eq!(bad.status.code(), Some(1), "{err}");
     assert!(err.contains("\"bad/name\""), "{err}");
 }
+
+/// `run --noise-seed` is the sensor noise seed, as in `sweep`; `--seed` is
+/// the same flag: the same seed gives the same recording, another seed
+/// another one.
+#[test]
+fn noise_seed_and_seed_are_one_flag_of_run() {
+    let dir = scratch("noise-seed");
+    let record = |flag: &str, seed: &str| {
+        let path = dir.join(format!("{}-{seed}.csv", flag.trim_start_matches('-')));
+        let p = path.to_str().expect("utf-8");
+        supervisor_ok(&[
+            "run",
+            "--clock",
+            "sim",
+            "--duration",
+            "0.2",
+            flag,
+            seed,
+            "--record",
+            p,
+        ]);
+        std::fs::read(&path).expect("the recording")
+    };
+    let a = record("--noise-seed", "3");
+    assert_eq!(a, record("--seed", "3"));
+    assert_ne!(a, record("--noise-seed", "4"));
+    std::fs::remove_dir_all(&dir).expect("remove the scratch directory");
+}

@@ -38,8 +38,9 @@ pub struct RunCmd {
     /// beside) or FILE.mcap (a channel per topic, for Foxglove).
     #[arg(long)]
     pub record: Option<PathBuf>,
-    /// Sensor noise seed (default: the rig file's).
-    #[arg(long)]
+    /// Sensor noise seed (default: the rig file's); `--noise-seed`, as in
+    /// `sweep`, where `--seed` draws the cases.
+    #[arg(long = "noise-seed", visible_alias = "seed", value_name = "N")]
     pub seed: Option<u64>,
     /// Real-time setup of the children: off, warn or strict.
     #[arg(long, default_value = "warn")]
