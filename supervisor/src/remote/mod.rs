@@ -264,12 +264,63 @@ impl SessionConfig {
 fn load_config(path: &Path) -> anyhow::Result<zenoh::Config> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("--zenoh {}: cannot read the Zenoh config", path.display()))?;
-    zenoh::Config::from_json5(&text).map_err(|e| {
+    let config = zenoh::Config::from_json5(&text).map_err(|e| {
         anyhow::anyhow!(
             "--zenoh {}: not a Zenoh config: {e} (see https://zenoh.io/docs/manual/configuration/)",
             path.display()
         )
-    })
+    })?;
+    let asked = serde_json::from_str(&config.to_string())
+        .map(|v| beyond_this_build(&v))
+        .unwrap_or_default();
+    if !asked.is_empty() {
+        anyhow::bail!(
+            "--zenoh {}: it asks for {}, which this build of zenoh lacks (it has the TCP \
+             transport only): nothing of it would take effect, so the config is refused; \
+             leave it out, and reach the stack over tcp/ endpoints",
+            path.display(),
+            asked.join(", ")
+        );
+    }
+    Ok(config)
+}
+
+/// What a Zenoh config (as JSON) asks for that this build has not
+/// compiled in: transports other than TCP in its endpoints, TLS settings,
+/// user/password or public-key authentication. Each is named by its key.
+fn beyond_this_build(v: &serde_json::Value) -> Vec<String> {
+    let mut asked = Vec::new();
+    for side in ["listen", "connect"] {
+        let endpoints = v[side]["endpoints"].as_array().into_iter().flatten();
+        for e in endpoints.filter_map(|e| e.as_str()) {
+            if !e.starts_with("tcp/") {
+                asked.push(format!("{side}/endpoints \"{e}\""));
+            }
+        }
+    }
+    let set = |x: &serde_json::Value| match x {
+        serde_json::Value::Null | serde_json::Value::Bool(false) => false,
+        serde_json::Value::Object(o) => !o.is_empty(),
+        _ => true,
+    };
+    let sections = [
+        ("transport/auth/usrpwd", &v["transport"]["auth"]["usrpwd"]),
+        ("transport/auth/pubkey", &v["transport"]["auth"]["pubkey"]),
+        ("transport/link/tls", &v["transport"]["link"]["tls"]),
+    ];
+    for (key, section) in sections {
+        let given: Vec<&String> = section
+            .as_object()
+            .into_iter()
+            .flatten()
+            .filter(|(_, x)| set(x))
+            .map(|(k, _)| k)
+            .collect();
+        if let Some(first) = given.first() {
+            asked.push(format!("{key}/{first}"));
+        }
+    }
+    asked
 }
 
 #[cfg(test)]
@@ -348,6 +399,45 @@ mod tests {
             v["scouting"]["multicast"]["enabled"],
             serde_json::json!(false)
         );
+    }
+
+    #[test]
+    fn a_config_that_asks_for_what_the_build_lacks_is_refused_by_name() {
+        let p =
+            std::env::temp_dir().join(format!("maglev-zenoh-lacks-{}.json5", std::process::id()));
+        for (config, names) in [
+            (
+                r#"{ listen: { endpoints: ["tls/127.0.0.1:7448"] } }"#,
+                "listen/endpoints \"tls/127.0.0.1:7448\"",
+            ),
+            (
+                r#"{ transport: { auth: { usrpwd: { user: "a", password: "b" } } } }"#,
+                "transport/auth/usrpwd/",
+            ),
+            (
+                r#"{ transport: { link: { tls: { root_ca_certificate: "/x/ca.pem" } } } }"#,
+                "transport/link/tls/root_ca_certificate",
+            ),
+            (
+                r#"{ connect: { endpoints: ["unixsock-stream//tmp/z.sock"] } }"#,
+                "connect/endpoints",
+            ),
+        ] {
+            std::fs::write(&p, config).unwrap();
+            let e = SessionConfig::File(p.clone())
+                .build()
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(names) && e.contains("lacks"), "{config}: {e}");
+        }
+        // A TCP peer with nothing beyond the build is taken as it is.
+        std::fs::write(
+            &p,
+            r#"{ mode: "peer", listen: { endpoints: ["tcp/127.0.0.1:17999"] } }"#,
+        )
+        .unwrap();
+        assert!(SessionConfig::File(p.clone()).build().is_ok());
+        std::fs::remove_file(&p).unwrap();
     }
 
     #[test]
