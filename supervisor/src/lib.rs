@@ -9,6 +9,7 @@
 //! - Watching and serving a stack: the monitor (`monitor`), the bridge that
 //!   serves the telemetry to Foxglove and Zenoh (`bridge`), remote stacks
 //!   over Zenoh (`remote`).
+//! - A running stack's topics and their rates (`topic`).
 //! - Many runs: parameter sweeps (`sweep`), kill-and-recover (`soak`).
 
 pub mod baseline;
@@ -21,6 +22,7 @@ pub mod plot;
 pub mod remote;
 pub mod soak;
 pub mod sweep;
+pub mod topic;
 pub mod tune;
 
 /// `supervisor --version`: the workspace's version, and the git commit it

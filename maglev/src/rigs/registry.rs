@@ -190,6 +190,25 @@ macro_rules! define_registry {
             }
         }
 
+        impl AnyRig {
+            /// A built-in rig of `kind` (its first built-in file): for what
+            /// needs the kind's types, not a particular file.
+            pub fn built_in_of(kind: RigKind) -> Result<AnyRig, RigError> {
+                match kind {
+                    $(RigKind::$variant => {
+                        let files: &[(&str, &str)] = &[$(($file, $text)),*];
+                        match files.first() {
+                            Some((name, text)) => AnyRig::parse(text, name),
+                            None => Err(RigError::UnknownName(
+                                kind.as_str().to_string(),
+                                "a kind without a built-in file".to_string(),
+                            )),
+                        }
+                    })*
+                }
+            }
+        }
+
         impl Presentation {
             /// The presentation of `kind`.
             pub fn for_kind(kind: RigKind) -> Presentation {

@@ -21,6 +21,7 @@ pub mod run;
 pub mod soak;
 pub mod stop;
 pub mod sweep;
+pub mod topic;
 pub mod tune;
 
 use anyhow::Context;
@@ -76,6 +77,9 @@ pub enum Cmd {
     Stop(stop::StopCmd),
     /// Attach to a running stack: a terminal UI, or JSON lines with --json.
     Monitor(monitor::MonitorCmd),
+    /// A running stack's topics (`topic list`), and how often one is
+    /// published (`topic hz TOPIC`).
+    Topic(topic::TopicCmd),
     /// Auto-tune the push-pull rig from a cold start (seed 001): sensor
     /// calibration, relay identification, levitation, bias adjustment, PD tuning.
     Tune(tune::TuneCmd),
@@ -133,6 +137,7 @@ impl Cli {
             Cmd::Record(c) => c.run(),
             Cmd::Latency(c) => c.run(),
             Cmd::Doctor(c) => c.run(),
+            Cmd::Topic(c) => c.run(),
             Cmd::Ctl(c) => c.run(),
             Cmd::List(c) => c.run(),
             Cmd::Logs(c) => c.run(),
