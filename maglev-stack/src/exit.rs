@@ -6,7 +6,7 @@
 //! | 1 | [`Exit::Refused`] | refused input: a bad rig file, flag value, SPEC or `ctl` word, a design that does not stabilise, a stack that cannot start here, a machine `doctor` finds unfit for real time; and any error not marked otherwise |
 //! | 2 | [`Exit::Usage`] | usage: a flag or subcommand the argument parser (clap) does not know, a missing argument |
 //! | 3 | [`Exit::Failed`] | the stack failed at run time: a child beyond its restart budget, a lock-step stall, a run that ended with problems, a soak that failed, a tune that did not succeed |
-//! | 4 | [`Exit::NoStack`] | no such stack: `ctl`, `monitor`, `stop` or `logs` on a name that is not running (or has no log) |
+//! | 4 | [`Exit::NoStack`] | no such stack: `ctl`, `monitor`, `stop`, `topic` or `logs` on a name that is not running (or has no log) |
 //!
 //! A library function marks its error with the code it deserves
 //! ([`Exit::error`], [`WithExit::exit`]); the mark survives any

@@ -822,27 +822,38 @@ fn ctl_restarts_count_against_the_restart_budget() {
         args.extend_from_slice(words);
         maglev_tests::supervisor(&args)
     };
-    for _ in 0..2 {
-        let before = pid_of(&name, "control-proc");
+    // control-proc as the supervisor sees it: (pid, state, restarts).
+    let control = || -> Option<(u64, String, u64)> {
+        let out = ctl(&["status", "--json"]);
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).ok()?;
+        let p = v["procs"]
+            .as_array()?
+            .iter()
+            .find(|p| p["name"] == "control-proc")?
+            .clone();
+        Some((
+            p["pid"].as_u64()?,
+            p["state"].as_str()?.to_string(),
+            p["restarts"].as_u64()?,
+        ))
+    };
+    for k in 1..=2u64 {
         let out = ctl(&["restart", "control-proc"]);
         assert!(
             out.status.success(),
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        let back = || {
-            children_of(&name).into_iter().any(|p| {
-                p != before
-                    && std::fs::read(format!("/proc/{p}/cmdline"))
-                        .is_ok_and(|c| String::from_utf8_lossy(&c).contains("control-proc"))
-            })
-        };
+        // Back and running, its restart counted, before the next one: a
+        // restart still under way is no state to judge the next by.
+        let back = || control().is_some_and(|(_, state, n)| state == "running" && n == k);
         assert!(
-            wait_for(back, Duration::from_secs(20)),
-            "control-proc did not come back"
+            wait_for(back, Duration::from_secs(30)),
+            "control-proc did not come back running after restart {k}: {:?}",
+            control()
         );
     }
-    let before = pid_of(&name, "control-proc");
+    let before = control().expect("control-proc's status");
     let out = ctl(&["restart", "control-proc"]);
     let said = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{said}");
@@ -851,7 +862,7 @@ fn ctl_restarts_count_against_the_restart_budget() {
         "{said}"
     );
     std::thread::sleep(Duration::from_millis(500));
-    assert_eq!(pid_of(&name, "control-proc"), before, "restarted anyway");
+    assert_eq!(control(), Some(before), "restarted anyway");
     assert!(ctl(&["status"]).status.success(), "the stack stopped");
     assert!(ctl(&["stop"]).status.success());
     let status = wait_exit(&mut sup, Duration::from_secs(20));
