@@ -97,16 +97,7 @@ fn write_outputs(
     } = design;
     let mut staged = Staged::default();
     if let (Some(path), Some(text)) = (out, &controller_file) {
-        let tmp = staged.add(path);
-        std::fs::write(&tmp, text)
-            .with_context(|| format!("cannot write the controller file {}", path.display()))?;
-        rig.load_controller(&tmp.display().to_string())
-            .with_context(|| {
-                format!(
-                    "the controller was not written to {}: the loader refuses it",
-                    path.display()
-                )
-            })?;
+        staged.controller_file(path, text, |tmp| rig.load_controller(tmp))?;
     }
     if let (Some(path), Some(figure)) = (plot, &figure) {
         let tmp = staged.add(path);
@@ -145,17 +136,11 @@ fn name_outputs(
 pub fn write_controller_file<R: maglev::rigs::Rig>(rig: &R, path: &Path, text: &str) -> Result<()> {
     check_directory(path, "--out")?;
     let mut staged = Staged::default();
-    let tmp = staged.add(path);
-    std::fs::write(&tmp, text)
-        .with_context(|| format!("cannot write the controller file {}", path.display()))?;
-    let choice = maglev::rigs::ControllerChoice {
-        file: Some(tmp.display().to_string()),
-    };
-    rig.controller(&choice).with_context(|| {
-        format!(
-            "the controller was not written to {}: the loader refuses it",
-            path.display()
-        )
+    staged.controller_file(path, text, |tmp| {
+        let choice = maglev::rigs::ControllerChoice {
+            file: Some(tmp.to_string()),
+        };
+        rig.controller(&choice).map(|_| ())
     })?;
     staged.commit()
 }
@@ -196,6 +181,26 @@ impl Staged {
         let tmp = path.with_file_name(format!(".{}-partial-{name}", std::process::id()));
         self.files.push((tmp.clone(), path.to_path_buf()));
         tmp
+    }
+
+    /// `text` as the controller file for `path`, under its temporary name,
+    /// loaded back by `load` (given that name) as a control process loads
+    /// it: a file the loader refuses is never put in place.
+    fn controller_file(
+        &mut self,
+        path: &Path,
+        text: &str,
+        load: impl FnOnce(&str) -> Result<()>,
+    ) -> Result<()> {
+        let tmp = self.add(path);
+        std::fs::write(&tmp, text)
+            .with_context(|| format!("cannot write the controller file {}", path.display()))?;
+        load(&tmp.display().to_string()).with_context(|| {
+            format!(
+                "the controller was not written to {}: the loader refuses it",
+                path.display()
+            )
+        })
     }
 
     /// Renames each file into place; on a failure the ones not yet

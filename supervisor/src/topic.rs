@@ -21,36 +21,53 @@ pub struct TopicInfo {
     pub bytes: usize,
 }
 
-fn info<T>(topic: Topic<T>, publisher: &'static str) -> TopicInfo {
+/// Counts one topic's samples on a stack for a while.
+type Counter = Box<dyn Fn(&StackName, Duration) -> anyhow::Result<Rate>>;
+
+/// A topic of the stack, and how to count its samples.
+struct Entry {
+    info: TopicInfo,
+    count: Counter,
+}
+
+fn entry<T: BusPayload>(topic: Topic<T>, publisher: &'static str) -> Entry {
     let full = std::any::type_name::<T>();
-    TopicInfo {
-        name: topic.name(),
-        publisher,
-        payload: full.rsplit("::").next().unwrap_or(full),
-        bytes: std::mem::size_of::<T>(),
+    Entry {
+        info: TopicInfo {
+            name: topic.name(),
+            publisher,
+            payload: full.rsplit("::").next().unwrap_or(full),
+            bytes: std::mem::size_of::<T>(),
+        },
+        count: Box::new(move |stack, duration| count(stack, topic, duration)),
     }
 }
 
-/// Every topic of a stack of rig `R`: the rig's samples, then the stack's
-/// own.
-pub fn topics<R: Rig>() -> Vec<TopicInfo> {
+/// Every topic of a stack of rig `R`, the rig's samples then the stack's
+/// own: the one list `topic list` prints and `topic hz` counts from.
+fn entries<R: Rig>() -> Vec<Entry> {
     let mut t = vec![
-        info(maglev_runtime::state_topic::<R>(), "plant-proc"),
-        info(maglev_runtime::measurement_topic::<R>(), "sensor-proc"),
-        info(maglev_runtime::command_topic::<R>(), "control-proc"),
+        entry(maglev_runtime::state_topic::<R>(), "plant-proc"),
+        entry(maglev_runtime::measurement_topic::<R>(), "sensor-proc"),
+        entry(maglev_runtime::command_topic::<R>(), "control-proc"),
     ];
     if let Some(p) = maglev_runtime::param_topic::<R>() {
-        t.push(info(p, "supervisor"));
+        t.push(entry(p, "supervisor"));
     }
     t.extend([
-        info(DRIVE, "supervisor"),
-        info(TELEMETRY, "supervisor"),
-        info(PLANT_STATS, "plant-proc"),
-        info(SENSOR_STATS, "sensor-proc"),
-        info(CONTROL_STATS, "control-proc"),
-        info(CONTROLLER_SWITCH, "supervisor"),
+        entry(DRIVE, "supervisor"),
+        entry(TELEMETRY, "supervisor"),
+        entry(PLANT_STATS, "plant-proc"),
+        entry(SENSOR_STATS, "sensor-proc"),
+        entry(CONTROL_STATS, "control-proc"),
+        entry(CONTROLLER_SWITCH, "supervisor"),
     ]);
     t
+}
+
+/// Every topic of a stack of rig `R`.
+pub fn topics<R: Rig>() -> Vec<TopicInfo> {
+    entries::<R>().into_iter().map(|e| e.info).collect()
 }
 
 /// What `topic hz` measured of one topic.
@@ -91,29 +108,11 @@ fn count<T: BusPayload>(
 /// `duration`; a name that is not a topic of the stack is refused, naming
 /// those that are.
 pub fn hz<R: Rig>(stack: &StackName, name: &str, duration: Duration) -> anyhow::Result<Rate> {
-    let rig = (
-        maglev_runtime::state_topic::<R>(),
-        maglev_runtime::measurement_topic::<R>(),
-        maglev_runtime::command_topic::<R>(),
-    );
-    match name {
-        n if n == rig.0.name() => count(stack, rig.0, duration),
-        n if n == rig.1.name() => count(stack, rig.1, duration),
-        n if n == rig.2.name() => count(stack, rig.2, duration),
-        n if Some(n) == maglev_runtime::param_topic::<R>().map(|p| p.name()) => {
-            match maglev_runtime::param_topic::<R>() {
-                Some(p) => count(stack, p, duration),
-                None => unreachable!("matched a param topic"),
-            }
-        }
-        n if n == DRIVE.name() => count(stack, DRIVE, duration),
-        n if n == TELEMETRY.name() => count(stack, TELEMETRY, duration),
-        n if n == PLANT_STATS.name() => count(stack, PLANT_STATS, duration),
-        n if n == SENSOR_STATS.name() => count(stack, SENSOR_STATS, duration),
-        n if n == CONTROL_STATS.name() => count(stack, CONTROL_STATS, duration),
-        n if n == CONTROLLER_SWITCH.name() => count(stack, CONTROLLER_SWITCH, duration),
-        _ => {
-            let names: Vec<&str> = topics::<R>().iter().map(|t| t.name).collect();
+    let all = entries::<R>();
+    match all.iter().find(|e| e.info.name == name) {
+        Some(e) => (e.count)(stack, duration),
+        None => {
+            let names: Vec<&str> = all.iter().map(|e| e.info.name).collect();
             anyhow::bail!(
                 "'{name}' is not a topic of stack {stack} (a {} rig); its topics: {}",
                 R::KIND.as_str(),

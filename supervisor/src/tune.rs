@@ -57,6 +57,8 @@ pub fn run<R: RigTuning>(
     tune: &R::TuneOptions,
     opts: &TuneOptions,
 ) -> anyhow::Result<TuneOutcome> {
+    // Made first, whichever the clock: it refuses bad options before
+    // anything starts (lock-step then runs the rig's own in-process loop).
     let tuner = rig.tuner(tune)?;
     if let Some(p) = &opts.record {
         maglev_stack::record::Format::of(p)?;

@@ -1224,14 +1224,14 @@ impl LinearLaw {
         }
     }
 
-    /// One control period: the commands, in the interface's order, for
-    /// the interface's measurements and the reference; `None` (and the
-    /// state kept) when an input or a command is not finite.
     /// Back to a zero state, as it started.
     pub fn reset(&mut self) {
         self.runner.reset();
     }
 
+    /// One control period: the commands, in the interface's order, for
+    /// the interface's measurements and the reference; `None` (and the
+    /// state kept) when an input or a command is not finite.
     pub fn step(&mut self, measurements: &[f64], reference: f64) -> Option<&[f64]> {
         for (i, input) in self.inputs.iter().enumerate() {
             let v = match input {

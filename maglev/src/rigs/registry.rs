@@ -76,8 +76,8 @@ macro_rules! define_registry {
         }
 
         impl DesignFlags {
-            fn foreign(&self, kind: RigKind) -> Option<(&'static str, RigKind)> {
-                foreign(kind, &[$((RigKind::$variant, self.$variant.given()),)*])
+            fn refuse_foreign(&self, kind: RigKind, hint: fn(&str) -> &'static str) -> anyhow::Result<()> {
+                refuse_foreign(kind, &[$((RigKind::$variant, self.$variant.given()),)*], hint)
             }
         }
 
@@ -91,8 +91,8 @@ macro_rules! define_registry {
         }
 
         impl TuneFlags {
-            fn foreign(&self, kind: RigKind) -> Option<(&'static str, RigKind)> {
-                foreign(kind, &[$((RigKind::$variant, self.$variant.given()),)*])
+            fn refuse_foreign(&self, kind: RigKind) -> anyhow::Result<()> {
+                refuse_foreign(kind, &[$((RigKind::$variant, self.$variant.given()),)*], |_| "")
             }
         }
 
@@ -134,12 +134,7 @@ macro_rules! define_registry {
                         names.join(" or ")
                     );
                 }
-                if let Some((flag, owner)) = flags.foreign(self.kind()) {
-                    anyhow::bail!(
-                        "{flag} is for the {0} rig (--rig {0}); this is a {kind} rig",
-                        owner.as_str()
-                    );
-                }
+                flags.refuse_foreign(self.kind())?;
                 Ok(match self {
                     $(AnyRig::$variant(r) => v.visit(*r, &flags.$variant),)*
                 })
@@ -163,16 +158,10 @@ macro_rules! define_registry {
                 wants: DesignWants,
                 progress: &mut dyn DesignProgress,
             ) -> anyhow::Result<Design> {
-                if let Some((flag, owner)) = flags.foreign(self.kind()) {
-                    let hint = match self {
-                        $(AnyRig::$variant(_) => <$ty as RigDesign>::elsewhere(flag),)*
-                    };
-                    anyhow::bail!(
-                        "{flag} is for the {0} rig (--rig {0}); this is a {1} rig{hint}",
-                        owner.as_str(),
-                        self.kind().as_str()
-                    );
-                }
+                let elsewhere = match self {
+                    $(AnyRig::$variant(_) => <$ty as RigDesign>::elsewhere,)*
+                };
+                flags.refuse_foreign(self.kind(), elsewhere)?;
                 match self {
                     $(AnyRig::$variant(r) => design_with(r.as_ref(), &flags.$variant, wants, progress),)*
                 }
@@ -240,16 +229,27 @@ for_each_kind!(define_registry);
 /// file (the suspension's).
 pub const DEFAULT_RIG: &str = BUILT_IN[0].0;
 
-/// Of each kind's flags given (`given`), the first that belongs to another
-/// kind than `kind`, and the kind it belongs to.
-fn foreign(
+/// Refuses, for a rig of `kind`, the first flag given (`given`, by the
+/// kind it belongs to) of another kind, naming both kinds; `hint` adds
+/// where `kind` offers what that flag would have given.
+fn refuse_foreign(
     kind: RigKind,
     given: &[(RigKind, Vec<&'static str>)],
-) -> Option<(&'static str, RigKind)> {
-    given
+    hint: fn(&str) -> &'static str,
+) -> anyhow::Result<()> {
+    let foreign = given
         .iter()
         .filter(|(owner, _)| *owner != kind)
-        .find_map(|(owner, flags)| flags.first().map(|f| (*f, *owner)))
+        .find_map(|(owner, flags)| flags.first().map(|f| (*f, *owner)));
+    match foreign {
+        Some((flag, owner)) => anyhow::bail!(
+            "{flag} is for the {0} rig (--rig {0}); this is a {1} rig{2}",
+            owner.as_str(),
+            kind.as_str(),
+            hint(flag)
+        ),
+        None => Ok(()),
+    }
 }
 
 /// [`AnyRig::design`] of a rig of its own type: the rig's checks, then

@@ -6,7 +6,8 @@ use super::{BallCommand, BallDesign, BallMeasurement, BallRig, BallSensors, Ball
 use crate::rig::{RealtimeSection, RigKind, SupervisionSection};
 use crate::rigs::{
     value, Applied, Channel, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps,
-    NoParam, PlantTick, Rig, SensorClock, StateNumbering, Topics, Tracking,
+    NoParam, PlantTick, Rig, RigLimits, RigRecording, RigSamples, RigScoring, SensorClock,
+    StateNumbering, Topics, Tracking,
 };
 use nalgebra::Vector3;
 
@@ -18,7 +19,7 @@ pub const WATCHDOG_TICKS: u64 = 10;
 /// Phase of the sensors' deadlines after the plant's.
 pub const SENSOR_PHASE_NS: u64 = 50_000;
 
-impl crate::rigs::RigSamples for BallRig {
+impl RigSamples for BallRig {
     const KIND: RigKind = RigKind::Ball;
 
     const TOPICS: Topics = Topics {
@@ -33,17 +34,13 @@ impl crate::rigs::RigSamples for BallRig {
     };
 
     const STATE_NUMBERING: StateNumbering = StateNumbering::WallClock;
-
     type State = BallState;
-
     type Measurement = BallMeasurement;
-
     type Command = BallCommand;
-
     type Param = NoParam;
 }
 
-impl crate::rigs::RigRecording for BallRig {
+impl RigRecording for BallRig {
     const COLUMNS: &'static [&'static str] = &[
         "t_s",
         "gap_m",
@@ -59,7 +56,6 @@ impl crate::rigs::RigRecording for BallRig {
     ];
 
     const FLAGS: &'static [&'static str] = &["amp_safe"];
-
     const SAFE_FLAG: Option<&'static str> = Some("amp_safe");
 
     const CHARTS: &'static [Chart] = &[
@@ -163,7 +159,7 @@ impl crate::rigs::RigRecording for BallRig {
     }
 }
 
-impl crate::rigs::RigScoring for BallRig {
+impl RigScoring for BallRig {
     fn tracking(&self, s: &BallState, c: &BallCommand) -> Tracking {
         self.track(s.gap_m, c.reference_m)
     }
@@ -181,7 +177,7 @@ impl crate::rigs::RigScoring for BallRig {
     }
 }
 
-impl crate::rigs::RigLimits for BallRig {
+impl RigLimits for BallRig {
     /// Between the magnet's face and the support.
     fn reference_range(&self) -> Option<(f64, f64)> {
         Some((self.ball.magnet_stop_m, self.ball.support_m))
@@ -195,9 +191,7 @@ impl crate::rigs::RigLimits for BallRig {
 
 impl Rig for BallRig {
     type Plant = BallPlant;
-
     type Sensors = BallSensorsProc;
-
     type Controller = BallControl;
 
     fn period_ns(&self) -> u64 {

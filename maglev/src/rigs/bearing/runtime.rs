@@ -9,7 +9,8 @@ use crate::rig::RigKind;
 use crate::rigs::bearing::{controller_file, BearingRig, BearingSim};
 use crate::rigs::{
     value, Applied, Channel, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps,
-    PlantTick, Rig, SensorClock, StateNumbering, Topics, Tracking,
+    PlantTick, Rig, RigLimits, RigRecording, RigSamples, RigScoring, SensorClock, StateNumbering,
+    Topics, Tracking,
 };
 
 /// A command answering a state more than this many control periods old
@@ -18,7 +19,7 @@ use crate::rigs::{
 /// against the rotor's unstable time constant (about 10 ms).
 pub const WATCHDOG_TICKS: u64 = 10;
 
-impl crate::rigs::RigSamples for BearingRig {
+impl RigSamples for BearingRig {
     const KIND: RigKind = RigKind::Bearing;
 
     const TOPICS: Topics = Topics {
@@ -29,19 +30,14 @@ impl crate::rigs::RigSamples for BearingRig {
     };
 
     const SENSOR_CLOCK: SensorClock = SensorClock::Event;
-
     const STATE_NUMBERING: StateNumbering = StateNumbering::RigTicks;
-
     type State = BearingState;
-
     type Measurement = BearingMeasurement;
-
     type Command = BearingCommand;
-
     type Param = crate::rigs::NoParam;
 }
 
-impl crate::rigs::RigRecording for BearingRig {
+impl RigRecording for BearingRig {
     /// The state sampled at t, the current deviations, the voltages
     /// applied from t on (the answer to the previous tick), touch-downs so far.
     const COLUMNS: &'static [&'static str] = &[
@@ -62,7 +58,6 @@ impl crate::rigs::RigRecording for BearingRig {
     ];
 
     const FLAGS: &'static [&'static str] = &[];
-
     const SAFE_FLAG: Option<&'static str> = None;
 
     const CHARTS: &'static [Chart] = &[
@@ -178,7 +173,7 @@ impl crate::rigs::RigRecording for BearingRig {
     }
 }
 
-impl crate::rigs::RigScoring for BearingRig {
+impl RigScoring for BearingRig {
     /// The largest of the four gap deviations (signed) against zero, the
     /// bearing's own reference; a gap at the retainer bearing's clearance
     /// is contact.
@@ -196,13 +191,11 @@ impl crate::rigs::RigScoring for BearingRig {
     }
 }
 
-impl crate::rigs::RigLimits for BearingRig {}
+impl RigLimits for BearingRig {}
 
 impl Rig for BearingRig {
     type Plant = BearingPlant;
-
     type Sensors = BearingSensors;
-
     type Controller = BearingControl;
 
     fn period_ns(&self) -> u64 {

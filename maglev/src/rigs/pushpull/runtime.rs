@@ -10,7 +10,8 @@ use crate::rigs::pushpull::{
 };
 use crate::rigs::{
     value, Applied, Channel, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps,
-    PlantTick, Rig, SensorClock, StateNumbering, Topics, Tracking,
+    PlantTick, Rig, RigLimits, RigRecording, RigSamples, RigScoring, SensorClock, StateNumbering,
+    Topics, Tracking,
 };
 
 /// No fresh command for this many sensor periods (2 ms) and both coils go
@@ -21,7 +22,7 @@ pub const WATCHDOG_TICKS: u64 = 10;
 /// Phase of the sensor's deadlines after the plant's.
 pub const SENSOR_PHASE_NS: u64 = 50_000;
 
-impl crate::rigs::RigSamples for PushPullRig {
+impl RigSamples for PushPullRig {
     const KIND: RigKind = RigKind::PushPull;
 
     const TOPICS: Topics = Topics {
@@ -36,17 +37,13 @@ impl crate::rigs::RigSamples for PushPullRig {
     };
 
     const STATE_NUMBERING: StateNumbering = StateNumbering::WallClock;
-
     type State = PushPullState;
-
     type Measurement = PushPullMeasurement;
-
     type Command = PushPullCommand;
-
     type Param = TuneLaw;
 }
 
-impl crate::rigs::RigRecording for PushPullRig {
+impl RigRecording for PushPullRig {
     const COLUMNS: &'static [&'static str] = &[
         "t_s",
         "x_m",
@@ -63,7 +60,6 @@ impl crate::rigs::RigRecording for PushPullRig {
     ];
 
     const FLAGS: &'static [&'static str] = &["amp_safe"];
-
     const SAFE_FLAG: Option<&'static str> = Some("amp_safe");
 
     const CHARTS: &'static [Chart] = &[
@@ -164,7 +160,7 @@ impl crate::rigs::RigRecording for PushPullRig {
     }
 }
 
-impl crate::rigs::RigScoring for PushPullRig {
+impl RigScoring for PushPullRig {
     /// The rotor's displacement against its reference; at the touch-down
     /// bearing's clearance is contact.
     fn tracking(&self, s: &PushPullState, c: &PushPullCommand) -> Tracking {
@@ -181,7 +177,7 @@ impl crate::rigs::RigScoring for PushPullRig {
     }
 }
 
-impl crate::rigs::RigLimits for PushPullRig {
+impl RigLimits for PushPullRig {
     /// The law carries the reference (the tuner's steps).
     fn reference_range(&self) -> Option<(f64, f64)> {
         None
@@ -197,9 +193,7 @@ impl crate::rigs::RigLimits for PushPullRig {
 
 impl Rig for PushPullRig {
     type Plant = PushPullPlant;
-
     type Sensors = PushPullSensor;
-
     type Controller = PushPullControl;
 
     fn period_ns(&self) -> u64 {

@@ -36,12 +36,18 @@ impl KindOptions for PushPullTuneOptions {
 }
 
 impl PushPullTuneOptions {
-    /// The reference model asked for, checked.
-    pub fn targets(&self) -> anyhow::Result<Targets> {
-        let targets = Targets {
+    /// The reference model asked for, the defaults where a flag is not
+    /// given.
+    fn chosen(&self) -> Targets {
+        Targets {
             zeta: self.zeta.unwrap_or(0.5),
             wn_star: self.wn_star.unwrap_or(1.0),
-        };
+        }
+    }
+
+    /// The reference model asked for, checked.
+    pub fn targets(&self) -> anyhow::Result<Targets> {
+        let targets = self.chosen();
         targets.validate().map_err(anyhow::Error::msg)?;
         Ok(targets)
     }
@@ -94,10 +100,7 @@ impl RigTuning for PushPullRig {
     }
 
     fn tune_info(options: &PushPullTuneOptions) -> Vec<(&'static str, f64)> {
-        let t = options.targets().unwrap_or(Targets {
-            zeta: f64::NAN,
-            wn_star: f64::NAN,
-        });
+        let t = options.chosen();
         vec![("zeta", t.zeta), ("wn_star", t.wn_star)]
     }
 }

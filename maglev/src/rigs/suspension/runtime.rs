@@ -9,14 +9,15 @@ use super::{AppliedCommand, SuspensionCommand, SuspensionMeasurement, Suspension
 use crate::rig::{RealtimeSection, RigKind, SupervisionSection};
 use crate::rigs::{
     value, Applied, Channel, Chart, CommandStamps, ControllerChoice, Drive, MeasurementStamps,
-    PlantTick, Rig, SensorClock, StateNumbering, Topics, Tracking,
+    PlantTick, Rig, RigLimits, RigRecording, RigSamples, RigScoring, SensorClock, StateNumbering,
+    Topics, Tracking,
 };
 
 /// Phase of the sensors' deadlines after the plant's, so that they read
 /// the state the plant published at the same tick.
 pub const SENSOR_PHASE_NS: u64 = 50_000;
 
-impl crate::rigs::RigSamples for SuspensionRig {
+impl RigSamples for SuspensionRig {
     const KIND: RigKind = RigKind::Suspension;
 
     const TOPICS: Topics = Topics {
@@ -31,17 +32,13 @@ impl crate::rigs::RigSamples for SuspensionRig {
     };
 
     const STATE_NUMBERING: StateNumbering = StateNumbering::WallClock;
-
     type State = SuspensionState;
-
     type Measurement = SuspensionMeasurement;
-
     type Command = SuspensionCommand;
-
     type Param = crate::rigs::NoParam;
 }
 
-impl crate::rigs::RigRecording for SuspensionRig {
+impl RigRecording for SuspensionRig {
     const COLUMNS: &'static [&'static str] = &[
         "t_s",
         "gap_m",
@@ -59,7 +56,6 @@ impl crate::rigs::RigRecording for SuspensionRig {
     ];
 
     const FLAGS: &'static [&'static str] = &["amp_safe"];
-
     const SAFE_FLAG: Option<&'static str> = Some("amp_safe");
 
     const CHARTS: &'static [Chart] = &[
@@ -163,7 +159,7 @@ impl crate::rigs::RigRecording for SuspensionRig {
     }
 }
 
-impl crate::rigs::RigScoring for SuspensionRig {
+impl RigScoring for SuspensionRig {
     /// The gap against its reference; on the support or at the magnet
     /// face (the plant stops the mass exactly there) is contact.
     fn tracking(&self, s: &SuspensionState, c: &SuspensionCommand) -> Tracking {
@@ -183,7 +179,7 @@ impl crate::rigs::RigScoring for SuspensionRig {
     }
 }
 
-impl crate::rigs::RigLimits for SuspensionRig {
+impl RigLimits for SuspensionRig {
     /// Between the magnet face and the support.
     fn reference_range(&self) -> Option<(f64, f64)> {
         Some((self.mechanics.min_gap_m, self.mechanics.rest_gap_m))
@@ -197,9 +193,7 @@ impl crate::rigs::RigLimits for SuspensionRig {
 
 impl Rig for SuspensionRig {
     type Plant = SuspensionPlant;
-
     type Sensors = SuspensionSensors;
-
     type Controller = SuspensionControl;
 
     fn period_ns(&self) -> u64 {
