@@ -29,6 +29,22 @@ pub fn bin_dir() -> PathBuf {
     dir
 }
 
+/// The cores of one test file's process: a test whose real-time run is
+/// judged on its timing or its hold takes them [`alone`], every other test
+/// of that file runs [`beside`] the others. (Each test file is a process
+/// of its own, and cargo runs them one after another.)
+static CORES: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+/// Waits until no other test of this file runs, and keeps them out.
+pub fn alone() -> std::sync::RwLockWriteGuard<'static, ()> {
+    CORES.write().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Waits while a test of this file runs [`alone`].
+pub fn beside() -> std::sync::RwLockReadGuard<'static, ()> {
+    CORES.read().unwrap_or_else(|e| e.into_inner())
+}
+
 /// A stack name no other test (or concurrent test run) uses.
 pub fn unique_name(tag: &str) -> String {
     format!("{tag}-{}", std::process::id())

@@ -20,9 +20,6 @@ use serde_json::Value;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-/// The real-time test runs alone: it needs both cores.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 const SEED: &str = "5";
 const TICKS: u64 = 1500;
 
@@ -58,6 +55,7 @@ fn columns(name: &str) -> Vec<&'static str> {
 
 #[test]
 fn every_rig_in_lockstep_and_in_sim_equals_the_reference_loop() {
+    let _beside = maglev_tests::beside();
     let dir = scratch("conformance");
     for (name, _) in BUILT_IN {
         let (want, period_s) = AnyRig::load(name).expect("rig").visit(ReferenceCsv);
@@ -117,6 +115,7 @@ impl RigVisitor for ReferenceWith {
 /// `rig check` accepts it. Every rig writes one.
 #[test]
 fn every_rigs_design_out_runs_as_its_built_in_controller() {
+    let _beside = maglev_tests::beside();
     let dir = scratch("design-out");
     let mut wrote = vec![];
     for (name, _) in BUILT_IN {
@@ -189,6 +188,7 @@ fn first_number(table: &toml::Table, prefix: &str) -> Option<String> {
 
 #[test]
 fn every_rig_refuses_an_unknown_section_and_a_nan_naming_them() {
+    let _beside = maglev_tests::beside();
     for (name, text) in BUILT_IN {
         let e = AnyRig::parse(&format!("{text}\n[colour]\nred = 1\n"), name)
             .expect_err("an unknown section")
@@ -212,7 +212,7 @@ fn every_rig_refuses_an_unknown_section_and_a_nan_naming_them() {
 
 #[test]
 fn every_rig_answers_monitor_and_ctl_and_recovers_from_kill_9() {
-    let _alone = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _alone = maglev_tests::alone();
     for (rig, _) in BUILT_IN {
         let cols = columns(rig);
         let name = unique_name("cfrt");
@@ -357,6 +357,7 @@ fn every_rig_answers_monitor_and_ctl_and_recovers_from_kill_9() {
 /// does not exist is refused.
 #[test]
 fn every_rigs_interface_is_in_docs_controllers_md() {
+    let _beside = maglev_tests::beside();
     let doc = std::fs::read_to_string(
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/controllers.md"),
     )

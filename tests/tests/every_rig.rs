@@ -13,14 +13,6 @@ use maglev_tests::{
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-/// The real-time tests of this file run one at a time: they need both
-/// cores, and fault detection must not see load from the others.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn alone() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
-}
-
 /// `supervisor run --name NAME ARGS…` in the background.
 fn start(name: &str, args: &[&str]) -> Child {
     Command::new(bin_dir().join("supervisor"))
@@ -54,6 +46,7 @@ fn csv_of<R: maglev::rigs::Rig>(rows: &[Vec<f64>]) -> Vec<u8> {
 /// exist once, and so does their order.
 #[test]
 fn every_rig_in_lockstep_equals_the_in_process_reference() {
+    let _beside = maglev_tests::beside();
     use maglev::rigs::{reference, ControllerChoice, Drive, Rig};
     use maglev::spec::{Dimension, Profile};
     let dir = scratch("reference");
@@ -134,6 +127,7 @@ fn every_rig_in_lockstep_equals_the_in_process_reference() {
 /// touch-down bearing and settles clear of both.
 #[test]
 fn pushpull_runs_in_lockstep_reproducibly_and_levitates() {
+    let _beside = maglev_tests::beside();
     let dir = scratch("pp-lockstep");
     let mut files = vec![];
     for n in 0..2 {
@@ -347,7 +341,7 @@ fn mean(rec: &maglev::record::Recording, column: &str, a: f64, b: f64) -> f64 {
 /// bearings and with the coils on, 0.8 s after each recovery.
 #[test]
 fn kill_9_of_each_pushpull_child_restarts_and_relevitates() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     let victims = ["control-proc", "sensor-proc", "plant-proc"];
     let (rec, events, kills) = kill_each("k9pp", "pushpull", 1.0, SETTLE_S, &victims);
     for (victim, kill) in victims.iter().zip(&kills) {
@@ -376,7 +370,7 @@ fn kill_9_of_each_pushpull_child_restarts_and_relevitates() {
 /// the rotor off its retainer bearing again.
 #[test]
 fn kill_9_of_each_bearing_child_restarts_and_lifts_the_rotor_again() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     let dir = scratch("k9b-rig");
     let rig = dir.join("bearing-10n.toml");
     let text = maglev::rigs::bearing::BUILT_IN_TEXT

@@ -16,15 +16,6 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-/// The tests of this file run one at a time: the real-time one needs both
-/// cores, and the lock-step ones with their Python processes would take
-/// them.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn alone() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
-}
-
 fn repo() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
@@ -78,7 +69,7 @@ fn record(dir: &Path, tag: &str, args: &[&str], extra: &[&str]) -> PathBuf {
 
 #[test]
 fn the_python_port_of_the_suspension_law_records_the_built_in_bytes_in_lockstep() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     require_python_iceoryx2();
     let dir = scratch("ext-bytes");
     let k = law_file(&dir);
@@ -100,7 +91,7 @@ fn the_python_port_of_the_suspension_law_records_the_built_in_bytes_in_lockstep(
 /// good again, and goes on to hold the gap.
 #[test]
 fn a_nan_from_an_external_controller_gets_the_safe_state_and_an_event() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     require_python_iceoryx2();
     let dir = scratch("ext-nan");
     let k = law_file(&dir);
@@ -172,7 +163,7 @@ fn a_nan_from_an_external_controller_gets_the_safe_state_and_an_event() {
 
 #[test]
 fn a_python_pd_from_the_interface_centres_the_push_pull_rotor() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     require_python_iceoryx2();
     let dir = scratch("ext-pd");
     let csv = dir.join("pd.csv");
@@ -206,7 +197,7 @@ fn a_python_pd_from_the_interface_centres_the_push_pull_rotor() {
 /// holds it 0.7 mm off.
 #[test]
 fn a_rust_controller_of_ones_own_removes_the_offset_a_force_leaves() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     let bin = bin_dir().join("examples/own_controller");
     assert!(
         bin.is_file(),
@@ -239,7 +230,7 @@ fn a_rust_controller_of_ones_own_removes_the_offset_a_force_leaves() {
 
 #[test]
 fn a_controller_command_is_refused_where_it_cannot_run() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     assert_refused(
         &["run", "--clock", "sim", "--controller-cmd", "python3 x.py"],
         "--controller-cmd: a --clock sim run is one process",
@@ -265,7 +256,7 @@ fn a_controller_command_is_refused_where_it_cannot_run() {
 /// A command that dies before its handshake fails the start, naming it.
 #[test]
 fn a_controller_command_that_dies_at_once_fails_the_start() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     let name = unique_name("xdie");
     let out = supervisor(&[
         "run",
@@ -294,7 +285,7 @@ fn a_controller_command_that_dies_at_once_fails_the_start() {
 /// comes back to 6 mm.
 #[test]
 fn kill_9_of_a_python_controller_restarts_it_and_the_gap_comes_back() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     require_python_iceoryx2();
     let dir = scratch("ext-kill");
     let k = law_file(&dir);

@@ -5,12 +5,11 @@
 use maglev_tests::{assert_nothing_left, bin_dir, scratch, unique_name};
 use std::process::Command;
 
-/// One measurement at a time: each one loads both cores with its stack and
-/// its baselines, and `--load cpu` would slow the others down to failure.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 fn latency(name: &str, extra: &[&str], env: &[(&str, &str)]) -> std::process::Output {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    // One measurement at a time: each one loads both cores with its stack
+    // and its baselines, and `--load cpu` would slow the others down to
+    // failure.
+    let _one = maglev_tests::alone();
     let mut cmd = Command::new(bin_dir().join("supervisor"));
     cmd.args(["latency", "--name", name, "--duration", "1"])
         .args(extra);

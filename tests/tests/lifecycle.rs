@@ -9,14 +9,6 @@ use maglev_tests::{
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-/// The tests of this file run one at a time: the real-time ones need both
-/// cores, and the fault detection must not see load from the others.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn alone() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
-}
-
 fn start(name: &str, clock: &str) -> Child {
     start_with(name, &["--clock", clock])
 }
@@ -49,7 +41,7 @@ fn wait_running(name: &str) {
 
 #[test]
 fn sigterm_stops_the_stack_cleanly() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     for clock in ["lockstep", "realtime"] {
         let name = unique_name(&format!("term-{clock}"));
         let mut sup = start(&name, clock);
@@ -75,7 +67,7 @@ fn sigterm_stops_the_stack_cleanly() {
 /// recording finished (its summary written: `export` reads it).
 #[test]
 fn sighup_and_sigint_end_a_recorded_run_cleanly() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     let dir = maglev_tests::scratch("hangup");
     for (clock, sig, what) in [
         ("realtime", libc::SIGHUP, "SIGHUP"),
@@ -127,7 +119,7 @@ fn sighup_and_sigint_end_a_recorded_run_cleanly() {
 /// it, and the rows recorded before it in the CSV.
 #[test]
 fn a_kill_9_of_the_supervisor_keeps_the_events_so_far() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     let dir = maglev_tests::scratch("events-kept");
     let name = unique_name("evkept");
     let csv = dir.join("run.csv");
@@ -176,7 +168,7 @@ fn a_kill_9_of_the_supervisor_keeps_the_events_so_far() {
 /// run does not stop a killed child from coming back.
 #[test]
 fn a_restarted_child_runs_the_rig_the_run_started_with() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     let dir = maglev_tests::scratch("snapshot");
     let rig = dir.join("mine.toml");
     std::fs::write(&rig, maglev::rigs::pushpull::BUILT_IN_TEXT).expect("rig file");
@@ -254,7 +246,7 @@ fn a_full_disk_ends_the_run_saying_what_the_recording_kept() {
 
 #[test]
 fn a_killed_child_ends_the_run_with_its_name_and_leaves_nothing() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     for victim in ["plant-proc", "sensor-proc", "control-proc"] {
         let name = unique_name(&format!("kill-{}", &victim[..4]));
         let mut sup = start(&name, "lockstep");
@@ -283,7 +275,7 @@ fn a_killed_child_ends_the_run_with_its_name_and_leaves_nothing() {
 
 #[test]
 fn a_stopped_child_stalls_lockstep_with_a_message_naming_what_is_missing() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     let name = unique_name("stall");
     let mut sup = start(&name, "lockstep");
     wait_running(&name);
@@ -396,7 +388,7 @@ fn mean_gap(rec: &maglev::record::Recording, a: f64, b: f64) -> f64 {
 
 #[test]
 fn kill_9_of_control_proc_is_safe_lands_restarts_and_relevitates() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     let (rec, events) =
         realtime_with_fault("k9ctl", |name| signal(name, "control-proc", libc::SIGKILL));
     let exited = events
@@ -454,7 +446,7 @@ fn kill_9_of_control_proc_is_safe_lands_restarts_and_relevitates() {
 
 #[test]
 fn kill_9_of_sensor_then_plant_is_detected_safe_restarted_relevitated() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     for victim in ["sensor-proc", "plant-proc"] {
         let (rec, events) = realtime_with_fault(&format!("k9{}", &victim[..4]), |name| {
             signal(name, victim, libc::SIGKILL)
@@ -481,7 +473,7 @@ fn kill_9_of_sensor_then_plant_is_detected_safe_restarted_relevitated() {
 
 #[test]
 fn sigstop_of_control_proc_is_detected_as_stalled() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     let (_rec, events) = realtime_with_fault("stopctl", |name| {
         signal(name, "control-proc", libc::SIGSTOP)
     });
@@ -509,7 +501,7 @@ fn count(events: &[(f64, String, String)], process: &str, what: &str) -> usize {
 
 #[test]
 fn a_slow_restart_blames_nobody_but_the_slow_child() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     // The replacement controller is held stopped for 0.8 s right after
     // it is spawned: the others go on and are watched through it.
     let (_rec, events) = realtime_with_fault("slowctl", |name| {
@@ -548,7 +540,7 @@ fn a_slow_restart_blames_nobody_but_the_slow_child() {
 
 #[test]
 fn a_stopped_sensor_is_blamed_and_the_controller_it_feeds_is_not() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     let (_rec, events) = realtime_with_fault("stopsen", |name| {
         let pid = pid_of(name, "sensor-proc") as libc::pid_t;
         // SAFETY: signals to a process of this test's stack.
@@ -599,7 +591,7 @@ fn next_start(name: &str) -> String {
 
 #[test]
 fn what_a_killed_supervisor_leaves_is_cleaned_by_clean_or_the_next_start() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     for how in ["clean", "next start"] {
         let name = unique_name(&format!("left-{}", &how[..4]));
         kill_9_running_stack(&name, false);
@@ -669,7 +661,7 @@ fn reclaim_report(stderr: &str) -> Option<[usize; 5]> {
 
 #[test]
 fn the_next_start_reports_exactly_what_a_killed_supervisor_left() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     // The supervisor alone (its children then stop by themselves), and the
     // supervisor with its children.
     for with_children in [false, true] {
@@ -697,7 +689,7 @@ fn the_next_start_reports_exactly_what_a_killed_supervisor_left() {
 /// not the run's end: the next attempt, once the binary is back, recovers.
 #[test]
 fn a_restart_that_cannot_start_its_child_is_retried_after_the_backoff() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     use std::os::unix::fs::PermissionsExt;
     let name = unique_name("respawn-fails");
     let dir = maglev_tests::scratch("respawn-fails");
@@ -763,7 +755,7 @@ fn a_restart_that_cannot_start_its_child_is_retried_after_the_backoff() {
 /// a stopped process cannot act on a SIGTERM, so the kernel sends SIGKILL.
 #[test]
 fn a_stopped_child_dies_with_a_killed_supervisor() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     let name = unique_name("stopped-orphan");
     // With a Foxglove bridge, the supervisor's fourth child.
     let mut sup = start_with(&name, &["--foxglove", "127.0.0.1:0"]);
@@ -810,7 +802,7 @@ fn a_stopped_child_dies_with_a_killed_supervisor() {
 /// nothing, and the stack runs on.
 #[test]
 fn ctl_restarts_count_against_the_restart_budget() {
-    let _alone = alone();
+    let _alone = maglev_tests::alone();
     let name = unique_name("budget");
     let mut sup = start_with(
         &name,

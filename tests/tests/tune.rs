@@ -10,6 +10,7 @@ fn json_of(path: &std::path::Path) -> serde_json::Value {
 
 #[test]
 fn tune_writes_the_promised_json_and_a_plot() {
+    let _beside = maglev_tests::beside();
     let dir = scratch("tune-json");
     let (json, png) = (dir.join("tune.json"), dir.join("tune.png"));
     let out = supervisor(&[
@@ -78,6 +79,7 @@ fn tune_writes_the_promised_json_and_a_plot() {
 
 #[test]
 fn design_reports_the_models_wn0() {
+    let _beside = maglev_tests::beside();
     let out = supervisor(&["design", "--rig", "pushpull", "--json"]);
     assert!(
         out.status.success(),
@@ -91,6 +93,7 @@ fn design_reports_the_models_wn0() {
 
 #[test]
 fn a_relay_reaching_the_bearings_fails_stage_b_and_says_so() {
+    let _beside = maglev_tests::beside();
     let dir = scratch("tune-fail");
     let rig = dir.join("wide-relay.toml");
     let text = maglev::rigs::pushpull::BUILT_IN_TEXT
@@ -122,6 +125,7 @@ fn a_relay_reaching_the_bearings_fails_stage_b_and_says_so() {
 
 #[test]
 fn bad_rig_files_and_targets_are_refused_before_anything_runs() {
+    let _beside = maglev_tests::beside();
     let dir = scratch("tune-bad");
     let rig = dir.join("typo.toml");
     let text =
@@ -174,6 +178,7 @@ fn bad_rig_files_and_targets_are_refused_before_anything_runs() {
 /// nothing is left behind.
 #[test]
 fn tune_runs_in_real_time_over_the_bus() {
+    let _alone = maglev_tests::alone();
     let name = maglev_tests::unique_name("tune-rt");
     let dir = scratch("tune-rt");
     let json = dir.join("rt.json");
@@ -250,6 +255,7 @@ fn tune_rig_file(rig: &std::path::Path, json: &std::path::Path) -> std::process:
 /// file, and both laws hold the rotor centred.
 #[test]
 fn tuned_gains_run_as_processes_and_centre_the_rotor() {
+    let _beside = maglev_tests::beside();
     let dir = scratch("tune-gains");
     let gains = dir.join("g.toml");
     let out = supervisor(&["tune", "--out", gains.to_str().expect("utf-8")]);
@@ -351,6 +357,7 @@ fn tuned_gains_run_as_processes_and_centre_the_rotor() {
 /// count on).
 #[test]
 fn the_default_run_centres_the_rotor_in_both_clocks() {
+    let _alone = maglev_tests::alone();
     let dir = scratch("pushpull-default");
     for clock in ["lockstep", "realtime"] {
         let csv = dir.join(format!("{clock}.csv"));
