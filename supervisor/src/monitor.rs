@@ -965,15 +965,15 @@ pub fn tui(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use maglev::rigs::registry::DefaultRig;
+    use maglev::rigs::{RigRecording, RigSamples};
     use maglev_bus::samples::{LatencyBrief, ProcInfo};
     use ratatui::backend::TestBackend;
     use ratatui::Terminal;
 
-    /// Column `name` of the suspension's telemetry.
+    /// Column `name` of the default rig's telemetry.
     fn idx(name: &str) -> usize {
-        Presentation::for_kind(RigKind::Suspension)
-            .column(name)
-            .unwrap()
+        Presentation::of::<DefaultRig>().column(name).unwrap()
     }
 
     fn set(t: &mut Telemetry, name: &str, v: f64) {
@@ -987,9 +987,8 @@ mod tests {
     fn sample(t_s: f64) -> Telemetry {
         let mut t = Telemetry {
             seq: (t_s * 100.0) as u64,
-            kind: RigKind::Suspension.code(),
-            len: <maglev::rigs::suspension::SuspensionRig as maglev::rigs::RigRecording>::COLUMNS
-                .len() as u32,
+            kind: DefaultRig::KIND.code(),
+            len: DefaultRig::COLUMNS.len() as u32,
             run_state: proc_state::RUNNING,
             ..Telemetry::default()
         };

@@ -229,6 +229,21 @@ for_each_kind!(define_registry);
 /// file (the suspension's).
 pub const DEFAULT_RIG: &str = BUILT_IN[0].0;
 
+/// Names the first kind's type [`DefaultRig`].
+macro_rules! define_default_rig {
+    (
+        $(#[$doc:meta])*
+        $variant:ident = $name:literal, $ty:ty, built_in [$(($file:expr, $text:expr)),* $(,)?];
+        $($rest:tt)*
+    ) => {
+        /// The type of [`DEFAULT_RIG`]'s kind: for code that needs some rig
+        /// type, not a particular one (a tool's tests, an example).
+        pub type DefaultRig = $ty;
+    };
+}
+
+for_each_kind!(define_default_rig);
+
 /// Refuses, for a rig of `kind`, the first flag given (`given`, by the
 /// kind it belongs to) of another kind, naming both kinds; `hint` adds
 /// where `kind` offers what that flag would have given.
@@ -504,6 +519,12 @@ impl Presentation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_default_rig_type_is_the_default_rig_files_kind() {
+        let rig = AnyRig::load(DEFAULT_RIG).expect("the default rig loads");
+        assert_eq!(rig.kind(), <DefaultRig as RigSamples>::KIND);
+    }
 
     #[test]
     fn the_bearing_rig_loads_by_name_as_any_rig() {

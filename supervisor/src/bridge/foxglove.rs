@@ -285,10 +285,12 @@ impl Session {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use maglev::rigs::registry::Presentation;
+    use maglev::channels::schema_name_of;
+    use maglev::rigs::registry::{DefaultRig, Presentation};
+    use maglev::rigs::{RigRecording, RigSamples};
 
     fn topics() -> Topics {
-        Topics::of(Presentation::of::<maglev::rigs::suspension::SuspensionRig>())
+        Topics::of(Presentation::of::<DefaultRig>())
     }
 
     fn parse(s: &str) -> Value {
@@ -298,8 +300,7 @@ mod tests {
     fn sample(t_s: f64) -> Telemetry {
         let mut t = Telemetry {
             kind: 0,
-            len: <maglev::rigs::suspension::SuspensionRig as maglev::rigs::RigRecording>::COLUMNS
-                .len() as u32,
+            len: DefaultRig::COLUMNS.len() as u32,
             ..Telemetry::default()
         };
         t.values[0] = t_s;
@@ -328,7 +329,7 @@ mod tests {
         assert!(info["name"].as_str().unwrap().contains("rig7"));
         assert_eq!(info["capabilities"], json!([]));
         assert_eq!(info["supportedEncodings"], json!([]));
-        assert_eq!(info["metadata"]["rig"], "suspension");
+        assert_eq!(info["metadata"]["rig"], DefaultRig::KIND.as_str());
         assert_eq!(info["sessionId"], "123");
         let adv = parse(&advertise(&t));
         assert_eq!(adv["op"], "advertise");
@@ -342,8 +343,12 @@ mod tests {
             let schema = parse(c["schema"].as_str().unwrap());
             assert_eq!(schema["type"], "object");
         }
-        assert_eq!(chans[0]["topic"], "/state");
-        assert_eq!(chans[0]["schemaName"], "maglev.suspension.state");
+        let first = DefaultRig::CHANNELS[0].topic;
+        assert_eq!(chans[0]["topic"], format!("/{first}"));
+        assert_eq!(
+            chans[0]["schemaName"],
+            schema_name_of(DefaultRig::KIND, first)
+        );
     }
 
     #[test]

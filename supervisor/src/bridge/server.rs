@@ -429,7 +429,8 @@ fn converse(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use maglev::rigs::registry::Presentation;
+    use maglev::rigs::registry::{DefaultRig, Presentation};
+    use maglev::rigs::RigRecording;
     use tungstenite::client::IntoClientRequest;
 
     fn client(addr: SocketAddr) -> WebSocket<TcpStream> {
@@ -463,14 +464,10 @@ mod tests {
 
     fn sample(t_s: f64) -> Telemetry {
         let mut t = Telemetry {
-            len: <maglev::rigs::suspension::SuspensionRig as maglev::rigs::RigRecording>::COLUMNS
-                .len() as u32,
+            len: DefaultRig::COLUMNS.len() as u32,
             ..Telemetry::default()
         };
-        t.values
-            [..<maglev::rigs::suspension::SuspensionRig as maglev::rigs::RigRecording>::COLUMNS
-                .len()]
-            .fill(1.0);
+        t.values[..DefaultRig::COLUMNS.len()].fill(1.0);
         t.values[0] = t_s;
         t
     }
@@ -483,9 +480,7 @@ mod tests {
         let mut srv =
             FoxgloveServer::bind("127.0.0.1:0".parse().unwrap(), Origins::default()).unwrap();
         let addr = srv.local_addr();
-        let topics = Arc::new(Topics::of(Presentation::of::<
-            maglev::rigs::suspension::SuspensionRig,
-        >()));
+        let topics = Arc::new(Topics::of(Presentation::of::<DefaultRig>()));
         let n = topics.len();
         let said = srv.start("unit", topics).unwrap();
         assert!(said.contains(&format!("ws://{addr}")), "{said}");
@@ -569,9 +564,7 @@ mod tests {
         let allowed = Origins::parse(&["https://studio.example.com".into()]).unwrap();
         let mut srv = FoxgloveServer::bind("127.0.0.1:0".parse().unwrap(), allowed).unwrap();
         let addr = srv.local_addr();
-        let topics = Arc::new(Topics::of(Presentation::of::<
-            maglev::rigs::suspension::SuspensionRig,
-        >()));
+        let topics = Arc::new(Topics::of(Presentation::of::<DefaultRig>()));
         srv.start("origin", topics).unwrap();
         let handshake = |origin: &str| {
             let stream = TcpStream::connect(addr).unwrap();

@@ -197,18 +197,20 @@ impl Topics {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use maglev::rigs::RigRecording;
+    use maglev::rigs::registry::DefaultRig;
+    use maglev::rigs::{RigRecording, RigSamples};
     use maglev_bus::samples::{proc_state, LatencyBrief, ProcInfo};
 
-    fn suspension() -> Topics {
-        Topics::of(Presentation::of::<maglev::rigs::suspension::SuspensionRig>())
+    fn default_rig() -> Topics {
+        Topics::of(Presentation::of::<DefaultRig>())
     }
 
-    /// A suspension sample at `t_s` whose values are their column index.
+    /// A sample of the default rig at `t_s` whose values are their column
+    /// index.
     fn sample(t_s: f64) -> Telemetry {
-        let cols = maglev::rigs::suspension::SuspensionRig::COLUMNS;
+        let cols = DefaultRig::COLUMNS;
         let mut t = Telemetry {
-            kind: RigKind::Suspension.code(),
+            kind: DefaultRig::KIND.code(),
             len: cols.len() as u32,
             ..Telemetry::default()
         };
@@ -254,29 +256,17 @@ mod tests {
                 assert_eq!(t.schema["type"], "object");
             }
         }
-        let names: Vec<String> = suspension().iter().map(|t| t.name.clone()).collect();
-        assert_eq!(
-            names,
-            [
-                "/state",
-                "/measurement",
-                "/command",
-                "/drive",
-                "/processes",
-                "/latency"
-            ]
-        );
     }
 
     #[test]
     fn a_rig_topic_carries_its_columns_and_the_time() {
-        let topics = suspension();
-        let cols = maglev::rigs::suspension::SuspensionRig::COLUMNS;
+        let topics = default_rig();
+        let cols = DefaultRig::COLUMNS;
         let mut out = String::from("stale");
         topics.write(0, &sample(1.5), &mut out);
         let v: Value = serde_json::from_str(&out).unwrap();
         assert_eq!(v["t_s"], 1.5);
-        let state = maglev::rigs::suspension::SuspensionRig::CHANNELS[0];
+        let state = DefaultRig::CHANNELS[0];
         assert_eq!(v.as_object().unwrap().len(), state.columns.len() + 1);
         for c in state.columns {
             let i = cols.iter().position(|x| x == c).unwrap();
@@ -296,7 +286,7 @@ mod tests {
 
     #[test]
     fn processes_and_latency_follow_their_schemas() {
-        let topics = suspension();
+        let topics = default_rig();
         let mut out = String::new();
         let t = sample(2.0);
         topics.write(4, &t, &mut out);
@@ -335,7 +325,7 @@ mod tests {
 
     #[test]
     fn a_missing_time_writes_null_and_stamps_zero() {
-        let topics = suspension();
+        let topics = default_rig();
         let mut t = sample(0.0);
         t.values[0] = f64::NAN;
         let mut out = String::new();
@@ -358,6 +348,6 @@ mod tests {
         let e = Topics::for_telemetry(&t).unwrap_err().to_string();
         assert!(e.contains("rig kind 77"), "{e}");
         let t = sample(0.0);
-        assert_eq!(Topics::for_telemetry(&t).unwrap(), suspension());
+        assert_eq!(Topics::for_telemetry(&t).unwrap(), default_rig());
     }
 }

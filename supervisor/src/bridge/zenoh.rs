@@ -349,12 +349,13 @@ impl Changes {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use maglev::rig::RigKind;
+    use maglev::rigs::registry::DefaultRig;
+    use maglev::rigs::RigSamples;
 
     fn sample(t_s: f64) -> Telemetry {
-        let rig = Presentation::for_kind(RigKind::Suspension);
+        let rig = Presentation::of::<DefaultRig>();
         let mut t = Telemetry {
-            kind: RigKind::Suspension.code(),
+            kind: DefaultRig::KIND.code(),
             len: rig.columns.len() as u32,
             ..Telemetry::default()
         };
@@ -367,7 +368,7 @@ mod tests {
 
     #[test]
     fn changes_in_the_process_table_and_the_safe_flag_are_events() {
-        let rig = Presentation::for_kind(RigKind::Suspension);
+        let rig = Presentation::of::<DefaultRig>();
         let mut c = Changes::new(rig);
         let a = sample(1.0);
         assert!(c.seen(&a).is_empty(), "the first sample is the baseline");

@@ -80,16 +80,14 @@ pub enum Cmd {
     /// A running stack's topics (`topic list`), and how often one is
     /// published (`topic hz TOPIC`).
     Topic(topic::TopicCmd),
-    /// Auto-tune the push-pull rig from a cold start (seed 001): sensor
-    /// calibration, relay identification, levitation, bias adjustment, PD tuning.
+    /// Auto-tune a rig from a cold start by its kind's tuner, in the stages
+    /// that tuner has (`--rig` defaults to the first rig that tunes).
     Tune(tune::TuneCmd),
     /// Convert an MCAP recording back to the CSV and events file that
     /// `--record FILE.csv` writes for the same run.
     Export(export::ExportCmd),
-    /// Print the design of a rig from its rig file: Table 2 (seed 000) for
-    /// the suspension, the model's wn0 for the push-pull axis, K_LSDP
-    /// (appendix B of seed 002) for the bearing, the tutorial's pole
-    /// placement for the ball.
+    /// Print the design of a rig from its rig file, by the method of its
+    /// kind's source (docs/rigs.md names each), with that kind's own flags.
     Design(design::DesignCmd),
     /// Run a stack in real time and SIGKILL a random child every few
     /// seconds (seeded): report how long each recovery took, whether the

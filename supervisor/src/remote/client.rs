@@ -508,6 +508,8 @@ fn start_recorder(out: &Path, first: &Telemetry) -> anyhow::Result<Recorder<'sta
 #[cfg(test)]
 mod tests {
     use super::*;
+    use maglev::rigs::registry::DefaultRig;
+    use maglev::rigs::{RigRecording, RigSamples};
 
     #[test]
     fn answers_parse_or_say_what_is_wrong() {
@@ -542,8 +544,8 @@ mod tests {
     #[test]
     fn a_remote_json_line_is_the_local_one_with_host_and_delay() {
         let mut t = Telemetry {
-            kind: RigKind::Suspension.code(),
-            len: Presentation::for_kind(RigKind::Suspension).columns.len() as u32,
+            kind: DefaultRig::KIND.code(),
+            len: DefaultRig::COLUMNS.len() as u32,
             ..Telemetry::default()
         };
         t.values[0] = 1.25;
