@@ -35,7 +35,7 @@ use std::fmt::Debug;
 /// In lock-step one `Drive` per tick gates the plant; in real time the
 /// supervisor publishes the newest values at its own rate and every process
 /// reads the newest one.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::Drive")]
 #[repr(C)]
 pub struct Drive {
@@ -47,12 +47,17 @@ pub struct Drive {
     pub force_n: f64,
     /// Non-zero: every process finishes its current tick and exits.
     pub stop: u32,
+    /// Alignment padding: no value, left out of what tools show.
+    #[serde(skip)]
     pub _pad: u32,
 }
 
 /// What every sample that crosses a process boundary is: fixed size,
-/// `Copy`, `#[repr(C)]` and numbered.
-pub trait Sample: Debug + Copy + Default + Send + Sync + ZeroCopySend + 'static {
+/// `Copy`, `#[repr(C)]` and numbered; and serialisable, so that tools show
+/// it by its fields' names (`supervisor topic echo`).
+pub trait Sample:
+    Debug + Copy + Default + Send + Sync + ZeroCopySend + serde::Serialize + 'static
+{
     /// Sequence number: the tick it belongs to (a command: the measurement
     /// it answers).
     fn seq(&self) -> u64;
@@ -135,7 +140,7 @@ macro_rules! voltage_command_sample {
 pub(crate) use voltage_command_sample;
 
 /// A sample type for rigs whose controller takes no parameters at run time.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::NoParam")]
 #[repr(C)]
 pub struct NoParam {

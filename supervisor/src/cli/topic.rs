@@ -1,6 +1,7 @@
-//! `supervisor topic list | hz TOPIC`: a running stack's topics, and how
-//! often one is published.
+//! `supervisor topic list | hz TOPIC | echo TOPIC`: a running stack's
+//! topics, how often one is published, and what it carries.
 
+use crate::topic::Layout;
 use maglev::rig::RigKind;
 use maglev::rigs::registry::{AnyRig, RigVisitor};
 use maglev::rigs::Rig;
@@ -14,7 +15,8 @@ pub struct TopicCmd {
     pub what: TopicWhat,
     #[arg(long, env = STACK_ENV, default_value = DEFAULT_STACK, allow_hyphen_values = true, global = true)]
     pub name: String,
-    /// One JSON document instead of the table.
+    /// JSON instead of text: one document (list, hz), one line per sample
+    /// (echo).
     #[arg(long, global = true)]
     pub json: bool,
 }
@@ -29,6 +31,18 @@ pub enum TopicWhat {
         /// Seconds to count for.
         #[arg(long, default_value_t = 2.0, allow_hyphen_values = true)]
         duration: f64,
+    },
+    /// Print each sample of TOPIC by its fields' names as it arrives
+    /// (statistics topics: their quantiles), until Ctrl-C, --count or
+    /// --duration.
+    Echo {
+        topic: String,
+        /// Stop after this many samples.
+        #[arg(long, allow_hyphen_values = true)]
+        count: Option<u64>,
+        /// Stop after this many seconds.
+        #[arg(long, allow_hyphen_values = true)]
+        duration: Option<f64>,
     },
 }
 
@@ -45,10 +59,15 @@ impl TopicCmd {
             );
         };
         let duration = match &self.what {
-            TopicWhat::Hz { duration, .. } => {
-                Some(maglev::spec::check_seconds("--duration", *duration)?)
+            TopicWhat::Hz { duration, .. }
+            | TopicWhat::Echo {
+                duration: Some(duration),
+                ..
+            } => Some(maglev::spec::check_seconds("--duration", *duration)?),
+            TopicWhat::Echo { count: Some(0), .. } => {
+                anyhow::bail!("--count 0: echo at least one sample, or leave --count out")
             }
-            TopicWhat::List => None,
+            TopicWhat::List | TopicWhat::Echo { .. } => None,
         };
         AnyRig::built_in_of(kind)?.visit(Shown {
             cmd: &self,
@@ -81,7 +100,22 @@ impl RigVisitor for Shown<'_> {
                     ))
                 }
             }
-            _ => {
+            (TopicWhat::Echo { topic, count, .. }, duration) => {
+                let until = crate::topic::Until {
+                    count: *count,
+                    duration,
+                };
+                let (layout, end) = if self.cmd.json {
+                    (Layout::Line, "\n")
+                } else {
+                    (Layout::Pretty, "\n---\n")
+                };
+                crate::topic::echo_topic::<R>(self.stack, topic, until, layout, &mut |text| {
+                    maglev_stack::output::write(format!("{text}{end}").as_bytes())
+                })
+                .map(drop)
+            }
+            (TopicWhat::Hz { .. }, None) | (TopicWhat::List, _) => {
                 let topics = crate::topic::topics::<R>();
                 if self.cmd.json {
                     maglev_stack::output::json(&serde_json::json!({

@@ -3,7 +3,7 @@
 use crate::rigs::{Sample, ZeroCopySend};
 
 /// Ball plant → sensors, supervisor: the ball and the coil at `seq`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::BallState")]
 #[repr(C)]
 pub struct BallState {
@@ -27,11 +27,13 @@ pub struct BallState {
     pub applied_receive_ns: u64,
     /// Non-zero: the amplifier is off (no command, or the watchdog).
     pub safe: u32,
+    /// Alignment padding: no value, left out of what tools show.
+    #[serde(skip)]
     pub _pad: u32,
 }
 
 /// Ball sensors → controller, supervisor: the gap and the current as read.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::BallMeasurement")]
 #[repr(C)]
 pub struct BallMeasurement {
@@ -45,7 +47,7 @@ pub struct BallMeasurement {
 
 /// Ball controller → plant, supervisor: the coil voltage answering
 /// measurement `seq`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::BallCommand")]
 #[repr(C)]
 pub struct BallCommand {
@@ -59,6 +61,8 @@ pub struct BallCommand {
     pub reference_m: f64,
     /// Non-zero: the controller asks for the amplifier off.
     pub safe: u32,
+    /// Alignment padding: no value, left out of what tools show.
+    #[serde(skip)]
     pub _pad: u32,
 }
 

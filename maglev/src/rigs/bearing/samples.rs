@@ -3,7 +3,7 @@
 use crate::rigs::{MeasurementSample, Sample, StateSample, ZeroCopySend};
 
 /// Bearing plant → sensor, supervisor: the rotor's state at `seq`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::BearingState")]
 #[repr(C)]
 pub struct BearingState {
@@ -32,7 +32,7 @@ pub struct BearingState {
 }
 
 /// Bearing sensor → controller, supervisor: the four gaps as read.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::BearingMeasurement")]
 #[repr(C)]
 pub struct BearingMeasurement {
@@ -46,7 +46,7 @@ pub struct BearingMeasurement {
 
 /// Bearing controller → plant, supervisor: the four voltage deviations
 /// answering measurement `seq`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::BearingCommand")]
 #[repr(C)]
 pub struct BearingCommand {

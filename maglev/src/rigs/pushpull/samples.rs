@@ -5,7 +5,7 @@ use crate::rigs::{Sample, ZeroCopySend};
 
 /// Supervisor → control-proc on the push-pull rig: the control law to run
 /// from measurement `from_seq` on (see [`crate::rigs::pushpull::Law`]).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::TuneLaw")]
 #[repr(C)]
 pub struct TuneLaw {
@@ -13,6 +13,8 @@ pub struct TuneLaw {
     pub from_seq: u64,
     /// [`law_kind`].
     pub kind: u32,
+    /// Alignment padding: no value, left out of what tools show.
+    #[serde(skip)]
     pub _pad: u32,
     /// Open: coil currents p and n; relay: amplitude, lead, hysteresis,
     /// bias; PD: Kp*, Kd*, t0, bias p (NaN: keep), bias n, bias gain,
@@ -154,7 +156,7 @@ impl Sample for TuneLaw {
 }
 
 /// Push-pull plant → sensor, supervisor: the rotor and both coils at `seq`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::PushPullState")]
 #[repr(C)]
 pub struct PushPullState {
@@ -177,11 +179,13 @@ pub struct PushPullState {
     pub applied_receive_ns: u64,
     /// Non-zero: both coils off (no command, or the watchdog).
     pub safe: u32,
+    /// Alignment padding: no value, left out of what tools show.
+    #[serde(skip)]
     pub _pad: u32,
 }
 
 /// Push-pull sensor → controller, supervisor: the displacement as read.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::PushPullMeasurement")]
 #[repr(C)]
 pub struct PushPullMeasurement {
@@ -194,7 +198,7 @@ pub struct PushPullMeasurement {
 
 /// Push-pull controller → plant, supervisor: the coil current commands
 /// answering measurement `seq`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::PushPullCommand")]
 #[repr(C)]
 pub struct PushPullCommand {
@@ -211,6 +215,8 @@ pub struct PushPullCommand {
     pub reference_m: f64,
     /// Non-zero: the controller asks for both coils off.
     pub safe: u32,
+    /// Alignment padding: no value, left out of what tools show.
+    #[serde(skip)]
     pub _pad: u32,
 }
 

@@ -5,7 +5,7 @@ use crate::rigs::{MeasurementSample, Sample, StateSample, ZeroCopySend};
 /// The command the plant applied at its last chopper boundary, with the
 /// timestamps of its whole path, so that every hop is measurable from the
 /// plant's stream alone.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::AppliedCommand")]
 #[repr(C)]
 pub struct AppliedCommand {
@@ -20,11 +20,13 @@ pub struct AppliedCommand {
     pub mean_voltage_v: f64,
     /// Non-zero when the amplifier is in its safe state (no fresh command).
     pub safe: u32,
+    /// Alignment padding: no value, left out of what tools show.
+    #[serde(skip)]
     pub _pad: u32,
 }
 
 /// Plant → sensor and supervisor: the true physical state at `t_sim_ns`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::SuspensionState")]
 #[repr(C)]
 pub struct SuspensionState {
@@ -42,7 +44,7 @@ pub struct SuspensionState {
 }
 
 /// Sensor → controller and supervisor: what the sensors read.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::SuspensionMeasurement")]
 #[repr(C)]
 pub struct SuspensionMeasurement {
@@ -58,7 +60,7 @@ pub struct SuspensionMeasurement {
 }
 
 /// Controller → plant and supervisor: the voltage command.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize)]
 #[type_name("maglev::SuspensionCommand")]
 #[repr(C)]
 pub struct SuspensionCommand {
@@ -74,6 +76,8 @@ pub struct SuspensionCommand {
     pub reference_m: f64,
     /// Non-zero: the controller asks for the safe state (stale input).
     pub safe: u32,
+    /// Alignment padding: no value, left out of what tools show.
+    #[serde(skip)]
     pub _pad: u32,
 }
 
