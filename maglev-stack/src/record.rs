@@ -253,10 +253,80 @@ impl RunInfo {
     }
 }
 
+/// A recording's file, handed whole buffers: each MiB written is sent on
+/// to the disk at once (`sync_file_range`, which starts the write-back and
+/// does not wait for it), so that the device writes while the run goes on
+/// and the `fsync` at the end waits only for the last of it; the kernel
+/// would otherwise start only seconds later, or at that `fsync`.
+struct RecordingFile {
+    file: File,
+    written: u64,
+    sent: u64,
+}
+
+/// The buffer in front of a [`RecordingFile`]: one `write` per this many
+/// bytes, not per 8 KiB.
+const FILE_BUFFER: usize = 1 << 20;
+
+impl RecordingFile {
+    fn buffered(file: File) -> BufWriter<RecordingFile> {
+        BufWriter::with_capacity(
+            FILE_BUFFER,
+            RecordingFile {
+                file,
+                written: 0,
+                sent: 0,
+            },
+        )
+    }
+
+    fn sync_all(&self) -> std::io::Result<()> {
+        self.file.sync_all()
+    }
+}
+
+impl Write for RecordingFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.file.write(buf)?;
+        self.written += n as u64;
+        if self.written - self.sent >= FILE_BUFFER as u64 {
+            use std::os::fd::AsRawFd;
+            // SAFETY: a plain system call on this file's open descriptor,
+            // over a range of it; it reads no memory of ours. Its result
+            // is not needed: only the final fsync's is.
+            unsafe {
+                libc::sync_file_range(
+                    self.file.as_raw_fd(),
+                    self.sent as libc::off64_t,
+                    (self.written - self.sent) as libc::off64_t,
+                    libc::SYNC_FILE_RANGE_WRITE,
+                );
+            }
+            self.sent = self.written;
+        }
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.flush()
+    }
+}
+
+/// MCAP's writer goes back to fill in each chunk's header: the next
+/// range sent starts at the lower of where it was and where it goes.
+impl std::io::Seek for RecordingFile {
+    fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
+        let at = self.file.seek(to)?;
+        self.written = at;
+        self.sent = self.sent.min(at);
+        Ok(at)
+    }
+}
+
 /// The MCAP side of a [`Recorder`].
 struct Mcap {
     /// `None` once finished.
-    writer: Option<mcap::Writer<BufWriter<File>>>,
+    writer: Option<mcap::Writer<BufWriter<RecordingFile>>>,
     path: PathBuf,
     columns: &'static [&'static str],
     channels: &'static [maglev::channels::Channel],
@@ -287,7 +357,9 @@ impl Mcap {
             .compression(Some(mcap::Compression::Lz4))
             .library(format!("maglev supervisor {}", env!("CARGO_PKG_VERSION")));
         let ctx = || format!("cannot write the recording {}", path.display());
-        let mut writer = options.create(BufWriter::new(file)).with_context(ctx)?;
+        let mut writer = options
+            .create(RecordingFile::buffered(file))
+            .with_context(ctx)?;
         let mut json_channel = |name: &str, topic_name: &str, schema: serde_json::Value| {
             let id = writer.add_schema(name, "jsonschema", schema.to_string().as_bytes())?;
             writer.add_channel(id, &topic(topic_name), "json", &BTreeMap::new())
@@ -369,7 +441,7 @@ impl Mcap {
 
 enum Sink {
     Csv {
-        out: BufWriter<File>,
+        out: BufWriter<RecordingFile>,
         path: PathBuf,
         /// The events file, written as each event comes: a run that ends
         /// uncleanly keeps every event before.
@@ -630,7 +702,7 @@ impl<'o> Recorder<'o> {
             Some(p) => Some(match Format::of(p)? {
                 Format::Csv => {
                     let mut out =
-                        BufWriter::new(File::create(p).with_context(|| {
+                        RecordingFile::buffered(File::create(p).with_context(|| {
                             format!("cannot create the recording {}", p.display())
                         })?);
                     out.write_all(header(rig.columns).as_bytes())?;
@@ -892,6 +964,32 @@ mod tests {
         r.route = Route::Queue { producer, thread };
         r.delivery = delivery;
         (r, go)
+    }
+
+    #[test]
+    fn a_recording_file_holds_what_was_written_and_patched_back() {
+        use std::io::{Seek, SeekFrom};
+        let path = scratch("file").with_extension("bin");
+        let mut out = RecordingFile::buffered(File::create(&path).unwrap());
+        // Three and a half buffers, in odd pieces, so that write-back is
+        // started several times on the way.
+        let piece: Vec<u8> = (0..=250u8).collect();
+        let mut want = Vec::new();
+        while want.len() < 3 * FILE_BUFFER + FILE_BUFFER / 2 {
+            out.write_all(&piece).unwrap();
+            want.extend_from_slice(&piece);
+        }
+        // A header filled in afterwards, as MCAP's writer does.
+        out.seek(SeekFrom::Start(10)).unwrap();
+        out.write_all(b"header").unwrap();
+        want[10..16].copy_from_slice(b"header");
+        out.seek(SeekFrom::End(0)).unwrap();
+        out.write_all(b"tail").unwrap();
+        want.extend_from_slice(b"tail");
+        out.flush().unwrap();
+        out.get_ref().sync_all().unwrap();
+        assert!(std::fs::read(&path).unwrap() == want);
+        let _ = std::fs::remove_dir_all(path.parent().unwrap());
     }
 
     #[test]
