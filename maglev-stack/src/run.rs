@@ -918,21 +918,99 @@ fn run_inner<R: Rig>(
         Recorder::create::<R>(plan.args.record.as_deref(), &run_info(plan), delivery)?;
     recorder.observe = observe;
     let node = BusNode::new(&plan.stack, "supervisor")?;
-    let drives = maglev_runtime::chain_publisher(&node, DRIVE, child_clock)?;
-    let params = match maglev_runtime::param_topic::<R>() {
-        Some(t) => Some(node.publisher(t)?),
-        None => None,
-    };
-    let buffer = maglev_bus::bus::SUBSCRIBER_MAX_BUFFER;
-    let states = node.subscriber(maglev_runtime::state_topic::<R>(), buffer)?;
-    let measurements = node.subscriber(maglev_runtime::measurement_topic::<R>(), buffer)?;
-    let commands = node.subscriber(maglev_runtime::command_topic::<R>(), buffer)?;
+    let ports = Ports::<R>::open(&node, child_clock)?;
     let lockstep = match plan.args.rt {
         RtMode::Off => (Placement::default(), None),
         _ => lockstep_placement(&allowed_cpus()),
     };
-    // The children load copies taken now: a restart runs the same rig and
-    // controller, and `--set` reaches them.
+    let cfg = child_config(plan, child_clock, lockstep.0)?;
+    let mut console = Console::open(&node, plan, &cfg)?;
+    // Before the children, so that it attaches while they start, and
+    // before the supervisor pins itself, so that it does not inherit that.
+    console.bridge = start_bridge(plan);
+    // After the bridge, which must not inherit the real-time policy.
+    let _sched = maglev_bus::rt::SchedRestore::save();
+    if child_clock == ClockMode::Realtime {
+        supervisor_policy(plan)?;
+    }
+    let children = Children::start(&plan.args.bin_dir, &cfg, Duration::from_secs(10))?;
+    // After the start, so that the children do not inherit the mask.
+    let pinned = match (child_clock, lockstep.1) {
+        (ClockMode::Lockstep, Some(cpu)) => PinnedThread::pin(cpu),
+        _ => None,
+    };
+    if child_clock == ClockMode::Lockstep && plan.args.rt != RtMode::Off {
+        lockstep_priority(plan.args.rt, &recorder)?;
+    }
+    let stats = [
+        node.subscriber(PLANT_STATS, 4)?,
+        node.subscriber(SENSOR_STATS, 4)?,
+        node.subscriber(CONTROL_STATS, 4)?,
+    ];
+    let period_ns = plan.rig.period_ns();
+    let mut run = Run {
+        plan,
+        ports,
+        stats,
+        recorder,
+        console,
+        children,
+        joiner: Joiner::new(&plan.rig),
+        summary: RunSummary {
+            rig: plan.rig.name().to_string(),
+            clock: Some(plan.args.clock),
+            period_ns,
+            hops: Hops::new(period_ns),
+            ..RunSummary::default()
+        },
+        newest: [None; 3],
+        end: plan.ticks.unwrap_or(u64::MAX),
+        started: Instant::now(),
+    };
+    run.begin()?;
+    let (outcome, down_at_end) = match child_clock {
+        ClockMode::Lockstep => (run.lockstep(pinned.is_some()), [false; 3]),
+        ClockMode::Realtime => run.realtime(),
+    };
+    run.end(outcome, down_at_end, child_clock)
+}
+
+/// The supervisor's ports on a stack's bus: the drive (and the
+/// controller's laws) out, the rig's samples in.
+struct Ports<R: Rig> {
+    drives: maglev_bus::Tx<Drive>,
+    params: Option<maglev_bus::Tx<R::Param>>,
+    states: maglev_bus::Rx<R::State>,
+    measurements: maglev_bus::Rx<R::Measurement>,
+    commands: maglev_bus::Rx<R::Command>,
+}
+
+impl<R: Rig> Ports<R> {
+    fn open(node: &BusNode, clock: ClockMode) -> anyhow::Result<Ports<R>> {
+        let drives = maglev_runtime::chain_publisher(node, DRIVE, clock)?;
+        let params = match maglev_runtime::param_topic::<R>() {
+            Some(t) => Some(node.publisher(t)?),
+            None => None,
+        };
+        let buffer = maglev_bus::bus::SUBSCRIBER_MAX_BUFFER;
+        Ok(Ports {
+            drives,
+            params,
+            states: node.subscriber(maglev_runtime::state_topic::<R>(), buffer)?,
+            measurements: node.subscriber(maglev_runtime::measurement_topic::<R>(), buffer)?,
+            commands: node.subscriber(maglev_runtime::command_topic::<R>(), buffer)?,
+        })
+    }
+}
+
+/// What each child starts from: copies of the rig and controller files
+/// taken now (a restart runs the same rig and controller, and `--set`
+/// reaches them), the clock, the seed and the placement.
+fn child_config<R: Rig>(
+    plan: &RunPlan<R>,
+    child_clock: ClockMode,
+    lockstep: Placement,
+) -> anyhow::Result<ChildConfig> {
     let rig_text = maglev::rigs::registry::rig_file_text(&plan.rig)?;
     let controller = match &plan.args.controller {
         Some(path) => {
@@ -947,14 +1025,14 @@ fn run_inner<R: Rig>(
         None => None,
     };
     let rig_path = crate::launch::snapshot(&plan.stack, "rig.toml", &rig_text)?;
-    let cfg = ChildConfig {
+    Ok(ChildConfig {
         name: plan.stack.to_string(),
         clock: child_clock,
         seed: plan.args.seed,
         rt: plan.args.rt.to_string(),
         placement: match child_clock {
             ClockMode::Realtime => plan.placement,
-            ClockMode::Lockstep => lockstep.0,
+            ClockMode::Lockstep => lockstep,
         },
         trigger: plan.args.trigger,
         controller,
@@ -963,135 +1041,156 @@ fn run_inner<R: Rig>(
             None => None,
         },
         rig: rig_path,
-    };
-    let mut console = Console {
-        server: CtlServer::new(&node)?,
-        telemetry: node.publisher(TELEMETRY)?,
-        reporter: crate::status::Reporter::start::<R>(plan.args.clock),
-        overrides: Overrides::default(),
-        cpu: CpuMeter::default(),
-        last: Row {
-            seq: 0,
-            values: [f64::NAN; MAX_COLUMNS],
-            len: R::COLUMNS.len(),
-        },
-        seq: 0,
-        bridge: None,
-        switching: crate::switching::Switching::new(
-            node.publisher(CONTROLLER_SWITCH)?,
-            plan.stack.clone(),
-            match (
-                &plan.args.controller_cmd,
-                &plan.args.controller,
-                &cfg.controller,
-            ) {
-                (Some(c), _, _) => Running::Command(c.clone()),
-                (None, Some(path), Some(snapshot)) => Running::File {
-                    what: format!("the controller file {path}"),
-                    snapshot: snapshot.clone(),
-                },
-                _ => Running::BuiltIn,
+    })
+}
+
+impl Console {
+    /// The supervisor's ctl server, telemetry and controller switching on
+    /// `node`, for a run of `cfg`.
+    fn open<R: Rig>(
+        node: &BusNode,
+        plan: &RunPlan<R>,
+        cfg: &ChildConfig,
+    ) -> anyhow::Result<Console> {
+        let running = match (
+            &plan.args.controller_cmd,
+            &plan.args.controller,
+            &cfg.controller,
+        ) {
+            (Some(c), _, _) => Running::Command(c.clone()),
+            (None, Some(path), Some(snapshot)) => Running::File {
+                what: format!("the controller file {path}"),
+                snapshot: snapshot.clone(),
             },
-        ),
-        event_text: String::new(),
-        events_shown: 0,
-    };
-    // Before the children, so that it attaches while they start, and
-    // before the supervisor pins itself, so that it does not inherit that.
-    if plan.args.foxglove.is_some() || plan.args.zenoh.is_some() {
-        let mut serve = Vec::new();
-        if let Some(a) = plan.args.foxglove {
-            serve.extend(["--foxglove".to_string(), a.to_string()]);
-            serve.extend(plan.args.foxglove_origins.iter().cloned());
+            _ => Running::BuiltIn,
+        };
+        Ok(Console {
+            server: CtlServer::new(node)?,
+            telemetry: node.publisher(TELEMETRY)?,
+            reporter: crate::status::Reporter::start::<R>(plan.args.clock),
+            overrides: Overrides::default(),
+            cpu: CpuMeter::default(),
+            last: Row {
+                seq: 0,
+                values: [f64::NAN; MAX_COLUMNS],
+                len: R::COLUMNS.len(),
+            },
+            seq: 0,
+            bridge: None,
+            switching: crate::switching::Switching::new(
+                node.publisher(CONTROLLER_SWITCH)?,
+                plan.stack.clone(),
+                running,
+            ),
+            event_text: String::new(),
+            events_shown: 0,
+        })
+    }
+}
+
+/// `--foxglove` and `--zenoh`: the bridge process beside the stack. One
+/// that will not start is said, and the run goes on without it.
+fn start_bridge<R: Rig>(plan: &RunPlan<R>) -> Option<crate::launch::BridgeChild> {
+    if plan.args.foxglove.is_none() && plan.args.zenoh.is_none() {
+        return None;
+    }
+    let mut serve = Vec::new();
+    if let Some(a) = plan.args.foxglove {
+        serve.extend(["--foxglove".to_string(), a.to_string()]);
+        serve.extend(plan.args.foxglove_origins.iter().cloned());
+    }
+    serve.extend(plan.args.zenoh.iter().flatten().cloned());
+    match crate::launch::BridgeChild::spawn(&plan.stack, &serve) {
+        Ok(b) => Some(b),
+        Err(e) => {
+            tracing::warn!("{e:#}; the run goes on without its bridge");
+            None
         }
-        serve.extend(plan.args.zenoh.iter().flatten().cloned());
-        match crate::launch::BridgeChild::spawn(&plan.stack, &serve) {
-            Ok(b) => console.bridge = Some(b),
-            Err(e) => tracing::warn!("{e:#}; the run goes on without its bridge"),
+    }
+}
+
+/// The supervisor's real-time policy in real time, taken before the
+/// children start: they inherit it, so a restarted child gets through its
+/// start ahead of ordinary load on a busy host, then takes its loop's own
+/// priority.
+fn supervisor_policy<R: Rig>(plan: &RunPlan<R>) -> anyhow::Result<()> {
+    if let Some(p) = plan.placement.priority {
+        let prio = crate::placement::supervisor_priority(p);
+        let outcome = maglev_bus::rt::apply_rt_outcome(plan.args.rt, Some(prio), None)
+            .context("while starting the stack: the supervisor's own real-time setup")?;
+        for w in &outcome.warnings {
+            tracing::warn!("{w}");
         }
     }
-    // After the bridge, which must not inherit the real-time policy.
-    let _sched = maglev_bus::rt::SchedRestore::save();
-    if child_clock == ClockMode::Realtime {
-        // Before the children start: they inherit the policy, so a
-        // restarted child gets through its start ahead of ordinary load
-        // on a busy host, then takes its loop's own priority.
-        if let Some(p) = plan.placement.priority {
-            let prio = crate::placement::supervisor_priority(p);
-            let outcome = maglev_bus::rt::apply_rt_outcome(plan.args.rt, Some(prio), None)
-                .context("while starting the stack: the supervisor's own real-time setup")?;
-            for w in &outcome.warnings {
-                tracing::warn!("{w}");
-            }
+    Ok(())
+}
+
+/// A run of the stack's processes as the supervisor drives it: its
+/// ports, the children, and what it gathers of them.
+struct Run<'p, 'o, R: Rig> {
+    plan: &'p RunPlan<R>,
+    ports: Ports<R>,
+    /// The children's loop statistics: plant, sensor, controller.
+    stats: [maglev_bus::Rx<LoopStats>; 3],
+    recorder: Recorder<'o>,
+    console: Console,
+    children: Children,
+    joiner: Joiner<R>,
+    summary: RunSummary,
+    /// The newest sequence number seen from plant, sensor and controller.
+    newest: [Option<u64>; 3],
+    /// The first tick after the run (`u64::MAX`: none).
+    end: u64,
+    started: Instant,
+}
+
+impl<R: Rig> Run<'_, '_, R> {
+    /// Every child's ports exist: what the controller starts from, then
+    /// the first drive.
+    fn begin(&mut self) -> anyhow::Result<()> {
+        let plan = self.plan;
+        let choice = ControllerChoice {
+            file: plan.args.controller.clone(),
+        };
+        if let (Some(tx), Some(p)) = (&self.ports.params, plan.rig.initial_param(&choice)) {
+            tx.send(&p)?;
         }
+        self.ports
+            .drives
+            .send(&drive(plan, 0, false, &self.console.overrides))?;
+        Ok(())
     }
-    let mut children = Children::start(&plan.args.bin_dir, &cfg, Duration::from_secs(10))?;
-    // After the start, so that the children do not inherit the mask.
-    let pinned = match (child_clock, lockstep.1) {
-        (ClockMode::Lockstep, Some(cpu)) => PinnedThread::pin(cpu),
-        _ => None,
-    };
-    if child_clock == ClockMode::Lockstep && plan.args.rt != RtMode::Off {
-        lockstep_priority(plan.args.rt, &recorder)?;
-    }
-    let stats_rx = [
-        node.subscriber(PLANT_STATS, 4)?,
-        node.subscriber(SENSOR_STATS, 4)?,
-        node.subscriber(CONTROL_STATS, 4)?,
-    ];
-    let mut joiner = Joiner::new(&plan.rig);
-    let period_ns = plan.rig.period_ns();
-    let period_s = plan.rig.period_s();
-    let mut summary = RunSummary {
-        rig: plan.rig.name().to_string(),
-        clock: Some(plan.args.clock),
-        period_ns,
-        hops: Hops::new(period_ns),
-        ..RunSummary::default()
-    };
-    let started = Instant::now();
-    // Every child's ports exist: what the controller starts from, then
-    // the first drive.
-    let choice = ControllerChoice {
-        file: plan.args.controller.clone(),
-    };
-    if let (Some(tx), Some(p)) = (&params, plan.rig.initial_param(&choice)) {
-        tx.send(&p)?;
-    }
-    drives.send(&drive(plan, 0, false, &console.overrides))?;
-    // The newest sequence number seen from plant, sensor and controller.
-    let mut newest: [Option<u64>; 3] = [None; 3];
-    let end = plan.ticks.unwrap_or(u64::MAX);
-    let (states, measurements, commands_rx, stats_rx) =
-        (&states, &measurements, &commands, &stats_rx);
-    // `with_stats`: also the children's loop statistics, which change a
-    // few times a second (lock-step reads them with its telemetry).
-    let mut collect = move |joiner: &mut Joiner<R>,
-                            summary: &mut RunSummary,
-                            with_stats: bool|
-          -> anyhow::Result<[Option<u64>; 3]> {
-        let hops = &mut summary.hops;
+
+    /// Takes what the children published into the joiner, the hops and
+    /// the refusals, `with_stats` also their loop statistics (which change
+    /// a few times a second: lock-step reads them with its telemetry); the
+    /// newest sequence numbers seen.
+    fn collect(&mut self, with_stats: bool) -> anyhow::Result<[Option<u64>; 3]> {
+        let end = self.end;
+        let period_s = self.plan.rig.period_s();
+        let joiner = &mut self.joiner;
+        let hops = &mut self.summary.hops;
         let seen =
             |slot: &mut Option<u64>, seq: u64| *slot = Some(slot.map_or(seq, |s| s.max(seq)));
-        let [n_state, n_meas, n_cmd] = &mut newest;
-        // The run ends at tick `end - 1`; a supervisor that fell
-        // behind may find later ones queued.
-        states.drain(|s| {
+        let [n_state, n_meas, n_cmd] = &mut self.newest;
+        // The run ends at tick `end - 1`; a supervisor that fell behind
+        // may find later ones queued.
+        self.ports.states.drain(|s| {
             seen(n_state, s.seq());
             if s.seq() < end {
                 hops.state::<R>(s);
                 joiner.state(s)
             }
         })?;
-        measurements.drain(|m| {
+        self.ports.measurements.drain(|m| {
             seen(n_meas, m.seq());
             if m.seq() < end {
                 hops.measurement::<R>(m);
                 joiner.measurement(m)
             }
         })?;
-        let (refusals, events) = (&mut summary.refusals, &mut summary.events);
-        commands_rx.drain(|c| {
+        let (refusals, events) = (&mut self.summary.refusals, &mut self.summary.events);
+        self.ports.commands.drain(|c| {
             seen(n_cmd, c.seq());
             if c.seq() < end {
                 hops.command::<R>(c);
@@ -1100,297 +1199,341 @@ fn run_inner<R: Rig>(
             }
         })?;
         if with_stats {
-            for (slot, rx) in summary.loops.iter_mut().zip(stats_rx.iter()) {
+            for (slot, rx) in self.summary.loops.iter_mut().zip(self.stats.iter()) {
                 rx.drain(|s| match slot {
                     Some(b) => **b = *s,
                     None => *slot = Some(Box::new(*s)),
                 })?;
             }
         }
-        Ok(newest)
-    };
-    // Respawned children get their start once they are ready, and a
-    // restarted controller, which starts from nothing, what the first one
-    // was sent.
-    // `file`: the controller file it starts with now (a switch changes it).
-    let start_respawned = |children: &mut Children,
-                           watch: &mut Watch,
-                           epoch: u64,
-                           file: Option<String>|
-     -> anyhow::Result<()> {
-        let now = ControllerChoice { file };
-        for (idx, started) in children.poll_started(epoch).into_iter().enumerate() {
+        Ok(self.newest)
+    }
+
+    /// The rows the joiner has complete, but the newest `keep` ticks, to
+    /// the recorder, the contacts and the console.
+    fn flush(&mut self, keep: u64) {
+        let rig = &self.plan.rig;
+        let (console, summary, recorder) =
+            (&mut self.console, &mut self.summary, &mut self.recorder);
+        self.joiner.flush(keep, |r| {
+            console.last = r;
+            summary.contacts.see(rig, &r, &mut summary.events);
+            recorder.row(&r)
+        });
+    }
+
+    /// Respawned children get their start once they are ready, and a
+    /// restarted controller, which starts from nothing, what the first one
+    /// was sent (with the controller file it runs now: a switch changes
+    /// it).
+    fn start_respawned(&mut self, watch: &mut Watch, epoch: u64) -> anyhow::Result<()> {
+        let now = ControllerChoice {
+            file: self.console.switching.file(),
+        };
+        for (idx, started) in self.children.poll_started(epoch).into_iter().enumerate() {
             if !started {
                 continue;
             }
             watch.started(idx);
-            if let (2, Some(tx), Some(p)) = (idx, &params, plan.rig.initial_param(&now)) {
+            if let (2, Some(tx), Some(p)) =
+                (idx, &self.ports.params, self.plan.rig.initial_param(&now))
+            {
                 tx.send(&p)?;
             }
         }
         Ok(())
-    };
-    let mut down_at_end = [false; 3];
-    let outcome: anyhow::Result<()> = (|| {
-        match child_clock {
-            ClockMode::Lockstep => {
-                // 100 Hz of simulated time for monitors and ctl.
-                let telemetry_every = ((0.01 / plan.rig.period_s()).round() as u64).max(1);
-                children.start_run(0)?;
-                crate::info::mark_running(&plan.stack);
-                // Alone on its core, the supervisor spins before it yields
-                // (10 s of the suspension: median 0.91 s against 1.10 s);
-                // placed nowhere, it shares a core and yields at once.
-                let spin = match pinned {
-                    Some(_) => LOCKSTEP_SPIN,
-                    None => Duration::ZERO,
-                };
-                let mut k = 0u64;
-                while plan.ticks.is_none_or(|n| k < n) {
-                    if k > 0 {
-                        drives.send(&drive(plan, k, false, &console.overrides))?;
-                    }
-                    let mut idle = Instant::now();
-                    let sent = Instant::now();
-                    loop {
-                        // Any of the three: a publisher delivers to one
-                        // subscriber after another, so the command of tick
-                        // k may come before its state.
-                        let woke = maglev_bus::poll_until(Duration::from_millis(50), spin, || {
-                            Ok::<_, anyhow::Error>(
-                                commands.has_samples()
-                                    || states.has_samples()
-                                    || measurements.has_samples(),
-                            )
-                        })?;
-                        collect(&mut joiner, &mut summary, k.is_multiple_of(telemetry_every))?;
-                        if joiner.complete(k) {
-                            break;
-                        }
-                        if woke == Wake::Interrupted || maglev_bus::shutdown_requested() {
-                            return Ok(());
-                        }
-                        if idle.elapsed() > Duration::from_millis(500) {
-                            if let Some((name, st)) = children.first_exited() {
-                                bail!("{name} ended during the run ({st})");
-                            }
-                            // Alive but silent (stopped, or a sample lost):
-                            // a lock-step run cannot go on without it.
-                            if sent.elapsed() > LOCKSTEP_STALL {
-                                bail!(
-                                    "lock-step tick {k} stalled: no {} after {:?}; is a child stopped (SIGSTOP)?",
-                                    joiner.missing(k).join(", no "),
-                                    LOCKSTEP_STALL
-                                );
-                            }
-                            idle = Instant::now();
-                        }
-                    }
-                    joiner.flush(0, |r| {
-                        console.last = r;
-                        summary.contacts.see(&plan.rig, &r, &mut summary.events);
-                        recorder.row(&r)
-                    });
-                    if k.is_multiple_of(telemetry_every) {
-                        console.publish::<R>(
-                            &mut children,
-                            [false; 3],
-                            &summary,
-                            &summary.events,
-                        )?;
-                        let run_s = k as f64 * plan.rig.period_s();
-                        // Reads the children's lines (none awaits a start
-                        // in lock-step): the controller's switches.
-                        children.poll_started(0);
-                        console.switching.lines(
-                            period_s,
-                            run_s,
-                            &mut children,
-                            &mut summary.events,
-                        );
-                        // Refused above, before the budget is asked.
-                        let mut no_restart =
-                            |_| Err("a lock-step run cannot restart a process".to_string());
-                        if console.serve(plan, &mut children, run_s, &mut no_restart)?
-                            == Asked::Stop
-                        {
-                            k += 1;
-                            break;
-                        }
-                    }
-                    k += 1;
+    }
+
+    /// Lock-step: one tick after another, each once its state,
+    /// measurement and command are in; telemetry and ctl at 100 Hz of
+    /// simulated time. `pinned`: the supervisor has a core of its own.
+    fn lockstep(&mut self, pinned: bool) -> anyhow::Result<()> {
+        let plan = self.plan;
+        let (period_ns, period_s) = (plan.rig.period_ns(), plan.rig.period_s());
+        let telemetry_every = ((0.01 / period_s).round() as u64).max(1);
+        self.children.start_run(0)?;
+        crate::info::mark_running(&plan.stack);
+        // Alone on its core, the supervisor spins before it yields (10 s
+        // of the suspension: median 0.91 s against 1.10 s); placed
+        // nowhere, it shares a core and yields at once.
+        let spin = if pinned {
+            LOCKSTEP_SPIN
+        } else {
+            Duration::ZERO
+        };
+        let mut k = 0u64;
+        while plan.ticks.is_none_or(|n| k < n) {
+            if k > 0 {
+                self.ports
+                    .drives
+                    .send(&drive(plan, k, false, &self.console.overrides))?;
+            }
+            let mut idle = Instant::now();
+            let sent = Instant::now();
+            loop {
+                // Any of the three: a publisher delivers to one subscriber
+                // after another, so the command of tick k may come before
+                // its state.
+                let ports = &self.ports;
+                let woke = maglev_bus::poll_until(Duration::from_millis(50), spin, || {
+                    Ok::<_, anyhow::Error>(
+                        ports.commands.has_samples()
+                            || ports.states.has_samples()
+                            || ports.measurements.has_samples(),
+                    )
+                })?;
+                self.collect(k.is_multiple_of(telemetry_every))?;
+                if self.joiner.complete(k) {
+                    break;
                 }
-                summary.sim_time_s = (k * period_ns) as f64 * 1e-9;
-            }
-            ClockMode::Realtime => {
-                // Leave the children time to enter their loops before tick 0.
-                let epoch = monotonic_ns() + 100_000_000;
-                children.start_run(epoch)?;
-                crate::info::mark_running(&plan.stack);
-                let mut rate = FixedRate::new(epoch, REALTIME_DRIVE_PERIOD_NS, 0)?;
-                let mut last_check = Instant::now();
-                let mut watch = Watch::new(plan.supervision.clone(), epoch, monotonic_ns());
-                let supervision = &plan.supervision;
-                let mut logged = 0usize;
-                let mut faults = plan.faults.iter().peekable();
-                // Wall-clock bound for a rig whose states count the ticks
-                // it ran: its time plus start-up and host stalls.
-                let give_up = plan.ticks.map(|n| {
-                    started + Duration::from_secs_f64(n as f64 * plan.rig.period_s() + 10.0)
-                });
-                let result = (|| -> anyhow::Result<()> {
-                    loop {
-                        let t = rate.wait_next();
-                        if t.shutdown || maglev_bus::shutdown_requested() {
-                            break;
-                        }
-                        summary
-                            .supervisor_wakeup
-                            .record(t.woke_ns.saturating_sub(t.scheduled_ns));
-                        summary.supervisor_wakeup.misses += t.missed;
-                        let tick = t.woke_ns.saturating_sub(epoch) / period_ns;
-                        drives.send(&drive(plan, tick, false, &console.overrides))?;
-                        let seen = collect(&mut joiner, &mut summary, true)?;
-                        // One list of events, in order, for the recording.
-                        watch.events.append(&mut summary.events);
-                        joiner.flush(500, |r| {
-                            console.last = r;
-                            summary.contacts.see(&plan.rig, &r, &mut summary.events);
-                            recorder.row(&r)
-                        });
-                        // The run's end: its last tick by the wall clock, or
-                        // (a rig counting the ticks it ran) its last state.
-                        let done = match R::STATE_NUMBERING {
-                            maglev::rigs::StateNumbering::WallClock => tick >= end,
-                            maglev::rigs::StateNumbering::RigTicks => {
-                                seen[0].is_some_and(|s| s + 1 >= end)
-                            }
-                        };
-                        if done {
-                            summary.sim_time_s = (end.min(tick) * period_ns) as f64 * 1e-9;
-                            break;
-                        }
-                        if give_up.is_some_and(|g| Instant::now() > g) {
-                            bail!(
-                                "the plant reached tick {} of {end} within the run's time and 10 s more: it fell behind",
-                                seen[0].unwrap_or(0)
-                            );
-                        }
-                        let now = monotonic_ns();
-                        for (idx, seq) in seen.iter().enumerate() {
-                            if let Some(seq) = seq {
-                                watch.saw(idx, *seq, now);
-                            }
-                        }
-                        // One late wake-up of a quarter of the stall time
-                        // means the host stalled us too: nobody is blamed.
-                        if t.missed as f64 >= supervision.stall_ms / 4.0 {
-                            watch.host_stalled(now);
-                        }
-                        let run_s = now.saturating_sub(epoch) as f64 * 1e-9;
-                        let mut budget = |idx| watch.request_restart(idx, now);
-                        match console.serve(plan, &mut children, run_s, &mut budget)? {
-                            Asked::Nothing => {}
-                            Asked::Stop => break,
-                            Asked::Restart(idx) => {
-                                watch.note(now, idx, "restarting on request (ctl)".into());
-                                match respawn(&mut children, &mut watch, idx, now) {
-                                    Ok(true) => watch.respawned(idx, now),
-                                    Ok(false) => {}
-                                    Err(why) => {
-                                        console.reporter.events(&watch.events, &mut logged);
-                                        bail!("{why}");
-                                    }
-                                }
-                            }
-                        }
-                        while faults.peek().is_some_and(|f| run_s >= f.at_s) {
-                            if let Some(f) = faults.next() {
-                                watch.note(
-                                    now,
-                                    f.child,
-                                    "killed by fault injection (SIGKILL)".into(),
-                                );
-                                children.kill(f.child);
-                            }
-                        }
-                        // 100 Hz for monitors.
-                        if t.k.is_multiple_of(10) {
-                            let sent = console.publish::<R>(
-                                &mut children,
-                                watch.restarting(),
-                                &summary,
-                                &watch.events,
-                            )?;
-                            recorder.latency(run_s, &sent.latency, sent.seq);
-                        }
-                        // Every tick: an exit is seen within one (its
-                        // pidfd), and a restart never pauses the watch.
-                        while let Some((idx, status)) = children.next_exited() {
-                            if let Err(why) = watch.exited(idx, &status, monotonic_ns()) {
-                                console.reporter.events(&watch.events, &mut logged);
-                                bail!("{why}");
-                            }
-                        }
-                        let file = console.switching.file();
-                        start_respawned(&mut children, &mut watch, epoch, file)?;
-                        console
-                            .switching
-                            .lines(period_s, run_s, &mut children, &mut watch.events);
-                        while let Some(action) = watch.next(monotonic_ns()) {
-                            match action {
-                                Action::Kill(idx) => children.kill(idx),
-                                Action::Restart(idx) => {
-                                    let now = monotonic_ns();
-                                    if let Err(why) = respawn(&mut children, &mut watch, idx, now) {
-                                        console.reporter.events(&watch.events, &mut logged);
-                                        bail!("{why}");
-                                    }
-                                }
-                            }
-                        }
-                        recorder.events(&watch.events);
-                        console.reporter.events(&watch.events, &mut logged);
-                        // Dead monitors (or killed children) must not keep
-                        // their port slots.
-                        if last_check.elapsed() > Duration::from_secs(1) {
-                            let _ = maglev_bus::stack::remove_dead_nodes(&plan.stack);
-                            last_check = Instant::now();
-                        }
-                        summary.sim_time_s = (tick * period_ns) as f64 * 1e-9;
+                if woke == Wake::Interrupted || maglev_bus::shutdown_requested() {
+                    return Ok(());
+                }
+                if idle.elapsed() > Duration::from_millis(500) {
+                    if let Some((name, st)) = self.children.first_exited() {
+                        bail!("{name} ended during the run ({st})");
                     }
-                    Ok(())
-                })();
-                summary.overruns = rate.overruns();
-                down_at_end = watch.restarting();
-                watch.events.append(&mut summary.events);
-                summary.events = std::mem::take(&mut watch.events);
-                result?;
+                    // Alive but silent (stopped, or a sample lost): a
+                    // lock-step run cannot go on without it.
+                    if sent.elapsed() > LOCKSTEP_STALL {
+                        bail!(
+                            "lock-step tick {k} stalled: no {} after {:?}; is a child stopped (SIGSTOP)?",
+                            self.joiner.missing(k).join(", no "),
+                            LOCKSTEP_STALL
+                        );
+                    }
+                    idle = Instant::now();
+                }
             }
+            self.flush(0);
+            if k.is_multiple_of(telemetry_every) {
+                self.console.publish::<R>(
+                    &mut self.children,
+                    [false; 3],
+                    &self.summary,
+                    &self.summary.events,
+                )?;
+                let run_s = k as f64 * period_s;
+                // Reads the children's lines (none awaits a start in
+                // lock-step): the controller's switches.
+                self.children.poll_started(0);
+                self.console.switching.lines(
+                    period_s,
+                    run_s,
+                    &mut self.children,
+                    &mut self.summary.events,
+                );
+                // Refused above, before the budget is asked.
+                let mut no_restart =
+                    |_| Err("a lock-step run cannot restart a process".to_string());
+                if self
+                    .console
+                    .serve(plan, &mut self.children, run_s, &mut no_restart)?
+                    == Asked::Stop
+                {
+                    k += 1;
+                    break;
+                }
+            }
+            k += 1;
+        }
+        self.summary.sim_time_s = (k * period_ns) as f64 * 1e-9;
+        Ok(())
+    }
+
+    /// Real time: the children on their own deadlines from an epoch, the
+    /// supervisor's loop at its drive rate, watching them; the run's
+    /// outcome, and which children were down at its end.
+    fn realtime(&mut self) -> (anyhow::Result<()>, [bool; 3]) {
+        // Leave the children time to enter their loops before tick 0.
+        let epoch = monotonic_ns() + 100_000_000;
+        if let Err(e) = self.children.start_run(epoch) {
+            return (Err(e), [false; 3]);
+        }
+        crate::info::mark_running(&self.plan.stack);
+        let mut rate = match FixedRate::new(epoch, REALTIME_DRIVE_PERIOD_NS, 0) {
+            Ok(r) => r,
+            Err(e) => return (Err(e.into()), [false; 3]),
+        };
+        let mut watch = Watch::new(self.plan.supervision.clone(), epoch, monotonic_ns());
+        let result = self.realtime_loop(&mut rate, &mut watch, epoch);
+        self.summary.overruns = rate.overruns();
+        let down_at_end = watch.restarting();
+        watch.events.append(&mut self.summary.events);
+        self.summary.events = std::mem::take(&mut watch.events);
+        (result, down_at_end)
+    }
+
+    fn realtime_loop(
+        &mut self,
+        rate: &mut FixedRate,
+        watch: &mut Watch,
+        epoch: u64,
+    ) -> anyhow::Result<()> {
+        let plan = self.plan;
+        let (period_ns, period_s, end) = (plan.rig.period_ns(), plan.rig.period_s(), self.end);
+        let supervision = &plan.supervision;
+        let mut last_check = Instant::now();
+        let mut logged = 0usize;
+        let mut faults = plan.faults.iter().peekable();
+        // Wall-clock bound for a rig whose states count the ticks it ran:
+        // its time plus start-up and host stalls.
+        let give_up = plan
+            .ticks
+            .map(|n| self.started + Duration::from_secs_f64(n as f64 * period_s + 10.0));
+        loop {
+            let t = rate.wait_next();
+            if t.shutdown || maglev_bus::shutdown_requested() {
+                break;
+            }
+            self.summary
+                .supervisor_wakeup
+                .record(t.woke_ns.saturating_sub(t.scheduled_ns));
+            self.summary.supervisor_wakeup.misses += t.missed;
+            let tick = t.woke_ns.saturating_sub(epoch) / period_ns;
+            self.ports
+                .drives
+                .send(&drive(plan, tick, false, &self.console.overrides))?;
+            let seen = self.collect(true)?;
+            // One list of events, in order, for the recording.
+            watch.events.append(&mut self.summary.events);
+            self.flush(500);
+            // The run's end: its last tick by the wall clock, or (a rig
+            // counting the ticks it ran) its last state.
+            let done = match R::STATE_NUMBERING {
+                maglev::rigs::StateNumbering::WallClock => tick >= end,
+                maglev::rigs::StateNumbering::RigTicks => seen[0].is_some_and(|s| s + 1 >= end),
+            };
+            if done {
+                self.summary.sim_time_s = (end.min(tick) * period_ns) as f64 * 1e-9;
+                break;
+            }
+            if give_up.is_some_and(|g| Instant::now() > g) {
+                bail!(
+                    "the plant reached tick {} of {end} within the run's time and 10 s more: it fell behind",
+                    seen[0].unwrap_or(0)
+                );
+            }
+            let now = monotonic_ns();
+            for (idx, seq) in seen.iter().enumerate() {
+                if let Some(seq) = seq {
+                    watch.saw(idx, *seq, now);
+                }
+            }
+            // One late wake-up of a quarter of the stall time means the
+            // host stalled us too: nobody is blamed.
+            if t.missed as f64 >= supervision.stall_ms / 4.0 {
+                watch.host_stalled(now);
+            }
+            let run_s = now.saturating_sub(epoch) as f64 * 1e-9;
+            let mut budget = |idx| watch.request_restart(idx, now);
+            match self
+                .console
+                .serve(plan, &mut self.children, run_s, &mut budget)?
+            {
+                Asked::Nothing => {}
+                Asked::Stop => break,
+                Asked::Restart(idx) => {
+                    watch.note(now, idx, "restarting on request (ctl)".into());
+                    match respawn(&mut self.children, watch, idx, now) {
+                        Ok(true) => watch.respawned(idx, now),
+                        Ok(false) => {}
+                        Err(why) => {
+                            self.console.reporter.events(&watch.events, &mut logged);
+                            bail!("{why}");
+                        }
+                    }
+                }
+            }
+            while faults.peek().is_some_and(|f| run_s >= f.at_s) {
+                if let Some(f) = faults.next() {
+                    watch.note(now, f.child, "killed by fault injection (SIGKILL)".into());
+                    self.children.kill(f.child);
+                }
+            }
+            // 100 Hz for monitors.
+            if t.k.is_multiple_of(10) {
+                let sent = self.console.publish::<R>(
+                    &mut self.children,
+                    watch.restarting(),
+                    &self.summary,
+                    &watch.events,
+                )?;
+                self.recorder.latency(run_s, &sent.latency, sent.seq);
+            }
+            // Every tick: an exit is seen within one (its pidfd), and a
+            // restart never pauses the watch.
+            while let Some((idx, status)) = self.children.next_exited() {
+                if let Err(why) = watch.exited(idx, &status, monotonic_ns()) {
+                    self.console.reporter.events(&watch.events, &mut logged);
+                    bail!("{why}");
+                }
+            }
+            self.start_respawned(watch, epoch)?;
+            self.console
+                .switching
+                .lines(period_s, run_s, &mut self.children, &mut watch.events);
+            while let Some(action) = watch.next(monotonic_ns()) {
+                match action {
+                    Action::Kill(idx) => self.children.kill(idx),
+                    Action::Restart(idx) => {
+                        let now = monotonic_ns();
+                        if let Err(why) = respawn(&mut self.children, watch, idx, now) {
+                            self.console.reporter.events(&watch.events, &mut logged);
+                            bail!("{why}");
+                        }
+                    }
+                }
+            }
+            self.recorder.events(&watch.events);
+            self.console.reporter.events(&watch.events, &mut logged);
+            // Dead monitors (or killed children) must not keep their port
+            // slots.
+            if last_check.elapsed() > Duration::from_secs(1) {
+                let _ = maglev_bus::stack::remove_dead_nodes(&plan.stack);
+                last_check = Instant::now();
+            }
+            self.summary.sim_time_s = (tick * period_ns) as f64 * 1e-9;
         }
         Ok(())
-    })();
-    console.reporter.finish();
-    // Stop: tell everyone, give them a moment, then make sure.
-    let _ = drives.send(&drive(plan, u64::MAX, true, &console.overrides));
-    summary.problems = children.stop(Duration::from_secs(2), down_at_end);
-    let _ = collect(&mut joiner, &mut summary, true);
-    if child_clock == ClockMode::Realtime {
-        joiner.finish(|r| {
-            summary.contacts.see(&plan.rig, &r, &mut summary.events);
-            recorder.row(&r)
-        });
     }
-    recorder.events(&summary.events);
-    recorder.finish()?;
-    // A failure once the run is under way is the stack's (exit 3);
-    // one before (a child that would not start) is the input's.
-    outcome.exit(Exit::Failed)?;
-    summary.rows = recorder.rows;
-    summary.incomplete_rows = joiner.incomplete;
-    summary.peaks = recorder.named_peaks::<R>();
-    summary.wall_time_s = started.elapsed().as_secs_f64();
-    Ok(summary)
+
+    /// Stops the children (`down_at_end`: those a restart had not brought
+    /// back), takes what they sent last, ends the recording, and gives
+    /// the run's summary or its failure.
+    fn end(
+        mut self,
+        outcome: anyhow::Result<()>,
+        down_at_end: [bool; 3],
+        child_clock: ClockMode,
+    ) -> anyhow::Result<RunSummary> {
+        let plan = self.plan;
+        self.console.reporter.finish();
+        // Stop: tell everyone, give them a moment, then make sure.
+        let _ = self
+            .ports
+            .drives
+            .send(&drive(plan, u64::MAX, true, &self.console.overrides));
+        self.summary.problems = self.children.stop(Duration::from_secs(2), down_at_end);
+        let _ = self.collect(true);
+        if child_clock == ClockMode::Realtime {
+            let (summary, recorder) = (&mut self.summary, &mut self.recorder);
+            self.joiner.finish(|r| {
+                summary.contacts.see(&plan.rig, &r, &mut summary.events);
+                recorder.row(&r)
+            });
+        }
+        self.recorder.events(&self.summary.events);
+        self.recorder.finish()?;
+        // A failure once the run is under way is the stack's (exit 3);
+        // one before (a child that would not start) is the input's.
+        outcome.exit(Exit::Failed)?;
+        self.summary.rows = self.recorder.rows;
+        self.summary.incomplete_rows = self.joiner.incomplete;
+        self.summary.peaks = self.recorder.named_peaks::<R>();
+        self.summary.wall_time_s = self.started.elapsed().as_secs_f64();
+        Ok(self.summary)
+    }
 }
 
 /// A controller of one's own and its environment: the stack, its
