@@ -972,7 +972,7 @@ fn run_inner<R: Rig>(
         ClockMode::Lockstep => (run.lockstep(pinned.is_some()), [false; 3]),
         ClockMode::Realtime => run.realtime(),
     };
-    run.end(outcome, down_at_end, child_clock)
+    run.finish(outcome, down_at_end, child_clock)
 }
 
 /// The supervisor's ports on a stack's bus: the drive (and the
@@ -1501,7 +1501,7 @@ impl<R: Rig> Run<'_, '_, R> {
     /// Stops the children (`down_at_end`: those a restart had not brought
     /// back), takes what they sent last, ends the recording, and gives
     /// the run's summary or its failure.
-    fn end(
+    fn finish(
         mut self,
         outcome: anyhow::Result<()>,
         down_at_end: [bool; 3],

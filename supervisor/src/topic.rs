@@ -151,22 +151,18 @@ pub struct Rate {
     pub rate_hz: f64,
 }
 
-/// Counts the samples of `topic` on `stack` for `duration`, polling every
-/// millisecond (a rig topic's buffer holds 0.2 s at 5 kHz).
+/// Counts the samples of `topic` on `stack` for `duration`.
 fn count<T: BusPayload>(
     stack: &StackName,
     topic: Topic<T>,
     duration: Duration,
 ) -> anyhow::Result<Rate> {
-    let node = BusNode::new(stack, "topic-hz")?;
-    let rx = node.subscriber(topic, topic.max_buffer())?;
     let start = Instant::now();
-    let mut samples = 0u64;
-    while start.elapsed() < duration && !maglev_bus::shutdown_requested() {
-        samples += rx.drain(|_| {})? as u64;
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    samples += rx.drain(|_| {})? as u64;
+    let until = Until {
+        count: None,
+        duration: Some(duration),
+    };
+    let samples = follow(stack, "topic-hz", topic, until, |_| Ok(true))?;
     let seconds = start.elapsed().as_secs_f64();
     Ok(Rate {
         topic: topic.name(),
@@ -230,8 +226,7 @@ pub fn echo_topic<R: Rig>(
     (find::<R>(stack, name)?.echo)(stack, until, layout, out)
 }
 
-/// [`echo_topic`] of one topic, polling every millisecond as [`count`]
-/// does.
+/// [`echo_topic`] of one topic.
 fn echo<T: BusPayload>(
     stack: &StackName,
     topic: Topic<T>,
@@ -239,7 +234,21 @@ fn echo<T: BusPayload>(
     until: Until,
     out: &mut dyn FnMut(&str) -> anyhow::Result<bool>,
 ) -> anyhow::Result<u64> {
-    let node = BusNode::new(stack, "topic-echo")?;
+    follow(stack, "topic-echo", topic, until, |s| out(&to_text(s)))
+}
+
+/// Hands each sample of `topic` on `stack` to `visit`, on a subscriber of
+/// node `node` polled every millisecond (a rig topic's buffer holds 0.2 s
+/// at 5 kHz), until `until`, Ctrl-C, or `visit` says `false` or fails;
+/// how many it was handed.
+fn follow<T: BusPayload>(
+    stack: &StackName,
+    node: &str,
+    topic: Topic<T>,
+    until: Until,
+    mut visit: impl FnMut(&T) -> anyhow::Result<bool>,
+) -> anyhow::Result<u64> {
+    let node = BusNode::new(stack, node)?;
     let rx = node.subscriber(topic, topic.max_buffer())?;
     let start = Instant::now();
     let mut n = 0u64;
@@ -248,7 +257,7 @@ fn echo<T: BusPayload>(
     while open && !until.over(n, start) && !maglev_bus::shutdown_requested() {
         rx.drain(|s| {
             if open && failed.is_none() && !until.reached(n) {
-                match out(&to_text(s)) {
+                match visit(s) {
                     Ok(more) => {
                         n += 1;
                         open = more;
