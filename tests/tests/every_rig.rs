@@ -10,6 +10,7 @@ use maglev_tests::{
     assert_nothing_left, bin_dir, children_of, pid_of, read_events, read_recording, run_ok,
     scratch, supervisor, unique_name, wait_exit, wait_for, window,
 };
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
@@ -236,6 +237,7 @@ struct Kill {
 /// (t_s, process, what) and the kills, one per victim in order.
 fn kill_each(
     tag: &str,
+    dir: &Path,
     rig: &str,
     first_kill_s: f64,
     settle_s: f64,
@@ -246,7 +248,6 @@ fn kill_each(
     Vec<Kill>,
 ) {
     let name = unique_name(tag);
-    let dir = scratch(tag);
     let csv = dir.join("run.csv");
     let mut sup = start(
         &name,
@@ -343,7 +344,8 @@ fn mean(rec: &maglev::record::Recording, column: &str, a: f64, b: f64) -> f64 {
 fn kill_9_of_each_pushpull_child_restarts_and_relevitates() {
     let _alone = maglev_tests::alone();
     let victims = ["control-proc", "sensor-proc", "plant-proc"];
-    let (rec, events, kills) = kill_each("k9pp", "pushpull", 1.0, SETTLE_S, &victims);
+    let dir = scratch("k9pp");
+    let (rec, events, kills) = kill_each("k9pp", &dir, "pushpull", 1.0, SETTLE_S, &victims);
     for (victim, kill) in victims.iter().zip(&kills) {
         assert_restarted(&events, victim);
         let t = kill.recovered_s;
@@ -361,6 +363,7 @@ fn kill_9_of_each_pushpull_child_restarts_and_relevitates() {
             off * 100.0
         );
     }
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// The bearing in real time under a 10 N step at the left end, which
@@ -379,8 +382,14 @@ fn kill_9_of_each_bearing_child_restarts_and_lifts_the_rotor_again() {
     assert_ne!(text, maglev::rigs::bearing::BUILT_IN_TEXT);
     std::fs::write(&rig, text).expect("rig file");
     let victims = ["control-proc", "sensor-proc", "plant-proc"];
-    let (rec, events, kills) =
-        kill_each("k9b", rig.to_str().expect("utf-8"), 1.0, SETTLE_S, &victims);
+    let (rec, events, kills) = kill_each(
+        "k9b",
+        &dir,
+        rig.to_str().expect("utf-8"),
+        1.0,
+        SETTLE_S,
+        &victims,
+    );
     let touchdowns = maglev_tests::column(&rec, "touchdowns");
     let t_s = maglev_tests::column(&rec, "t_s");
     assert_restarted(&events, "control-proc");

@@ -26,8 +26,12 @@
 //!    `touchdown.lift_limit_n`, the largest load the controller is known
 //!    to lift and hold, the lift is given up before that axis has left its
 //!    stop, and the rotor rests again.
-//! 4. **Resting.** A lift given up, or one during which an axis that had
-//!    left its stop lands again, leaves the rotor resting on the stops. It
+//! 4. **Resting.** A lift given up, one during which an axis that had
+//!    left its stop (by more than [`LEFT_FRACTION`] of the clearance: a
+//!    graze while the reference is still beside the stop, as a host stall
+//!    in real time can cause, is not a fall) lands again, or one that ends
+//!    with an axis still on its stop, leaves the rotor resting on the
+//!    stops. It
 //!    is lifted again after [`RETRY_S`], then twice as long after each
 //!    further failure, up to [`RETRY_MAX_S`]: a load that goes away is
 //!    carried again, and one that stays costs a few soft touch-downs a
@@ -50,6 +54,9 @@ pub const PIN_V: f64 = 3.0;
 pub const RETRY_S: f64 = 5.0;
 /// The longest rest between two lifts, s.
 pub const RETRY_MAX_S: f64 = 80.0;
+/// How far from its stop, as a fraction of the clearance, an axis must
+/// have come during a lift for a later contact to count as landing again.
+pub const LEFT_FRACTION: f64 = 0.1;
 
 /// What the guard is doing.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -171,21 +178,25 @@ impl TouchdownGuard {
             } => {
                 let mut too_heavy = false;
                 let mut landed_again = false;
+                let clear_of_stop = self.clearance_m * (1.0 - LEFT_FRACTION);
                 for a in 0..4 {
                     if !on_stop(a) {
-                        left[a] = true;
+                        left[a] |= y[a].abs() < clear_of_stop;
                     } else if left[a] {
                         landed_again = true;
                     } else if self.load_on_stop(a, y[a]) > self.lift_limit_n {
                         too_heavy = true;
                     }
                 }
-                if too_heavy || landed_again {
+                let s = ((self.tick - since) as f64 * self.period_s / LIFT_S).min(1.0);
+                // With the reference at the centre, an axis still down is
+                // a failed lift, not a landing to retry at once.
+                let still_down = s >= 1.0 && (0..4).any(on_stop);
+                if too_heavy || landed_again || still_down {
                     self.failures += 1;
                     let wait = (RETRY_S * 2f64.powi(self.failures as i32 - 1)).min(RETRY_MAX_S);
                     return self.rest(law, wait, y);
                 }
-                let s = ((self.tick - since) as f64 * self.period_s / LIFT_S).min(1.0);
                 let to_go = 0.5 + 0.5 * (std::f64::consts::PI * s).cos();
                 let error: [f64; 4] = std::array::from_fn(|a| y[a] - from[a] * to_go);
                 let u = run_law(law, &error);
@@ -242,4 +253,98 @@ fn pin(y: &[f64; 4]) -> [f64; 4] {
 fn run_law(law: &mut LinearLaw, inputs: &[f64; 4]) -> [f64; 4] {
     law.step(inputs, f64::NAN)
         .map_or([0.0; 4], |u| [u[0], u[1], u[2], u[3]])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The built-in rig's guard and `K_LSDP`, with the rotor landed on the
+    /// primary magnets' stops and the rest over: the guard lifting, at
+    /// the tick the lift began; `lift_limit_n` replaces the rig file's.
+    fn lifting(lift_limit_n: Option<f64>) -> (TouchdownGuard, LinearLaw, f64, u64) {
+        let mut rig = BearingRig::built_in().expect("the built-in rig");
+        rig.touchdown.lift_limit_n = lift_limit_n.or(rig.touchdown.lift_limit_n);
+        let (_, k) = rig.built_in_controller().expect("K_LSDP");
+        let mut law = LinearLaw::new(&k);
+        let mut guard = TouchdownGuard::new(&rig);
+        let c = rig.touchdown.clearance_m;
+        let down = [-c; 4];
+        guard.step(&down, &mut law);
+        assert_eq!(guard.landings(), 1);
+        while matches!(guard.mode(), GuardMode::Resting { .. }) {
+            guard.step(&down, &mut law);
+        }
+        let GuardMode::Lifting { since, .. } = guard.mode() else {
+            panic!("not lifting after the rest: {:?}", guard.mode());
+        };
+        (guard, law, c, since)
+    }
+
+    /// The gaps of a lift that follows its reference exactly, `k` ticks in.
+    fn on_reference(guard: &TouchdownGuard, c: f64, k: u64) -> [f64; 4] {
+        let s = (k as f64 * guard.period_s / LIFT_S).min(1.0);
+        [-c * (0.5 + 0.5 * (std::f64::consts::PI * s).cos()); 4]
+    }
+
+    fn retry_ticks(guard: &TouchdownGuard) -> u64 {
+        (RETRY_S / guard.period_s).round() as u64
+    }
+
+    #[test]
+    fn a_graze_beside_the_stop_does_not_end_the_lift_but_a_fall_does() {
+        let (mut guard, mut law, c, since) = lifting(None);
+        let ticks = (LIFT_S / guard.period_s) as u64;
+        // A fifth of the way up, axis 0 is still within a tenth of the
+        // clearance from its stop: touching it there is a graze.
+        let mut k = 1;
+        while on_reference(&guard, c, k)[0].abs() > c * (1.0 - LEFT_FRACTION / 2.0) {
+            guard.step(&on_reference(&guard, c, k), &mut law);
+            k += 1;
+        }
+        let mut graze = on_reference(&guard, c, k);
+        graze[0] = -c;
+        guard.step(&graze, &mut law);
+        assert!(
+            matches!(guard.mode(), GuardMode::Lifting { .. }),
+            "a graze ended the lift: {:?}",
+            guard.mode()
+        );
+        // Half way up, the same contact is a fall.
+        while k < ticks / 2 {
+            k += 1;
+            guard.step(&on_reference(&guard, c, k), &mut law);
+        }
+        let mut fall = on_reference(&guard, c, k);
+        fall[0] = -c;
+        let tick = since + k + 1;
+        guard.step(&fall, &mut law);
+        assert_eq!(
+            guard.mode(),
+            GuardMode::Resting {
+                until: tick + retry_ticks(&guard)
+            }
+        );
+        assert_eq!((guard.landings(), guard.lifts()), (1, 0));
+    }
+
+    #[test]
+    fn a_lift_that_ends_with_an_axis_down_rests_before_the_next() {
+        // A load limit the probe never reaches: axis 0 is held on its stop
+        // by a load the probe does not see, the others follow the lift.
+        let (mut guard, mut law, c, since) = lifting(Some(f64::MAX));
+        let ticks = (LIFT_S / guard.period_s).ceil() as u64 + 1;
+        for k in 1..=ticks {
+            let mut y = on_reference(&guard, c, k);
+            y[0] = -c;
+            guard.step(&y, &mut law);
+            if let GuardMode::Resting { until } = guard.mode() {
+                assert!(k >= ticks - 1, "given up at tick {k} of {ticks}");
+                assert_eq!(until, since + k + retry_ticks(&guard));
+                assert_eq!((guard.landings(), guard.lifts()), (1, 0));
+                return;
+            }
+        }
+        panic!("still {:?} after the lift's end", guard.mode());
+    }
 }
