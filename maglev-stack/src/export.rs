@@ -3,6 +3,7 @@
 //! The file is read as a stream, record by record, so its size does not
 //! matter; what it lacks or holds wrongly is refused by name.
 
+use crate::proto;
 use crate::record::{events_csv, topic, EventRecord, EVENTS};
 use anyhow::{bail, Context};
 use maglev::channels::read_message;
@@ -34,10 +35,34 @@ fn kind_of(schema_name: &str) -> Option<RigKind> {
     }
 }
 
+/// How a rig channel's messages are encoded: protobuf ([`proto`]), or
+/// JSON ([`maglev::channels`]) as recordings before protobuf have them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Encoding {
+    Protobuf,
+    Json,
+}
+
+impl Encoding {
+    fn of(topic: &str, message_encoding: &str) -> anyhow::Result<Encoding> {
+        match message_encoding {
+            proto::ENCODING => Ok(Encoding::Protobuf),
+            "json" => Ok(Encoding::Json),
+            other => bail!(
+                "channel {topic} has messages in '{other}': a maglev recording's rig channels \
+                 are protobuf (or JSON)"
+            ),
+        }
+    }
+}
+
 /// The row being put together from its channels' messages.
 struct Rows<W: Write> {
     out: W,
     p: Presentation,
+    /// How each of `p.channels`' protobuf messages is read, from its
+    /// schema in the recording.
+    fields: Vec<Option<proto::Fields>>,
     /// The sequence number of the row in hand (`None`: no row yet).
     sequence: Option<u32>,
     /// Which of `p.channels` the row in hand has had a message of.
@@ -48,11 +73,13 @@ struct Rows<W: Write> {
 }
 
 impl<W: Write> Rows<W> {
-    fn new(mut out: W, p: Presentation) -> std::io::Result<Rows<W>> {
+    fn new(mut out: W, p: Presentation) -> anyhow::Result<Rows<W>> {
+        let fields = vec![None; p.channels.len()];
         out.write_all(p.columns.join(",").as_bytes())?;
         out.write_all(b"\n")?;
         Ok(Rows {
             out,
+            fields,
             seen: vec![false; p.channels.len()],
             values: vec![f64::NAN; p.columns.len()],
             p,
@@ -95,7 +122,13 @@ impl<W: Write> Rows<W> {
     }
 
     /// One message of channel `i` (of the rig's channels).
-    fn message(&mut self, i: usize, sequence: u32, data: &[u8]) -> anyhow::Result<()> {
+    fn message(
+        &mut self,
+        i: usize,
+        encoding: Encoding,
+        sequence: u32,
+        data: &[u8],
+    ) -> anyhow::Result<()> {
         if self.sequence != Some(sequence) {
             self.flush()?;
             self.sequence = Some(sequence);
@@ -108,8 +141,14 @@ impl<W: Write> Rows<W> {
                 topic(ch.topic)
             );
         }
-        read_message(self.p.columns, ch, data, &mut self.values)
-            .map_err(|e| anyhow::anyhow!("row {} on {}: {e}", self.rows + 1, topic(ch.topic)))
+        match encoding {
+            Encoding::Protobuf => match &self.fields[i] {
+                Some(f) => f.decode(data, &mut self.values),
+                None => Err("its channel has no protobuf schema".to_string()),
+            },
+            Encoding::Json => read_message(self.p.columns, ch, data, &mut self.values),
+        }
+        .map_err(|e| anyhow::anyhow!("row {} on {}: {e}", self.rows + 1, topic(ch.topic)))
     }
 }
 
@@ -173,17 +212,20 @@ fn export_to(input: &Path, csv: &Path, events: &Path) -> anyhow::Result<Exported
         .with_context(|| format!("cannot open the recording {}", input.display()))?;
     let out =
         std::fs::File::create(csv).with_context(|| format!("cannot create {}", csv.display()))?;
-    let mut schemas: HashMap<u16, String> = HashMap::new();
-    // Channel id → index into the rig's channels, or None: `/events`.
-    let mut channels: HashMap<u16, Option<usize>> = HashMap::new();
+    // Schema id → its name and, for protobuf, its data.
+    let mut schemas: HashMap<u16, (String, Option<Vec<u8>>)> = HashMap::new();
+    // Channel id → index into the rig's channels and its encoding, or
+    // None: `/events`.
+    let mut channels: HashMap<u16, Option<(usize, Encoding)>> = HashMap::new();
     let mut rows: Option<Rows<BufWriter<std::fs::File>>> = None;
     let mut found: Vec<String> = Vec::new();
     let mut event_list: Vec<EventRecord> = Vec::new();
     let mut out = Some(BufWriter::new(out));
     let read = each_record(std::io::BufReader::new(file), |record| {
         match record {
-            Record::Schema { header, .. } => {
-                schemas.insert(header.id, header.name);
+            Record::Schema { header, data } => {
+                let data = (header.encoding == proto::ENCODING).then(|| data.into_owned());
+                schemas.insert(header.id, (header.name, data));
             }
             Record::Channel(c) => {
                 found.push(c.topic.clone());
@@ -191,7 +233,10 @@ fn export_to(input: &Path, csv: &Path, events: &Path) -> anyhow::Result<Exported
                     channels.insert(c.id, None);
                     return Ok(());
                 }
-                let Some(kind) = schemas.get(&c.schema_id).and_then(|s| kind_of(s)) else {
+                let Some((schema_name, schema)) = schemas.get(&c.schema_id) else {
+                    return Ok(());
+                };
+                let Some(kind) = kind_of(schema_name) else {
                     return Ok(());
                 };
                 let p = Presentation::for_kind(kind);
@@ -208,16 +253,35 @@ fn export_to(input: &Path, csv: &Path, events: &Path) -> anyhow::Result<Exported
                 let Some(i) = p.channels.iter().position(|ch| topic(ch.topic) == c.topic) else {
                     return Ok(());
                 };
-                channels.insert(c.id, Some(i));
+                let encoding = Encoding::of(&c.topic, &c.message_encoding)?;
+                channels.insert(c.id, Some((i, encoding)));
                 if rows.is_none() {
                     if let Some(w) = out.take() {
                         rows = Some(Rows::new(w, p)?);
                     }
                 }
+                if let (Encoding::Protobuf, Some(r)) = (encoding, &mut rows) {
+                    let Some(schema) = schema else {
+                        bail!(
+                            "channel {} has protobuf messages but no protobuf schema",
+                            c.topic
+                        );
+                    };
+                    let f = proto::Fields::from_schema(
+                        r.p.columns,
+                        &r.p.channels[i],
+                        schema_name,
+                        schema,
+                    )
+                    .map_err(|e| anyhow::anyhow!("channel {}: {e}", c.topic))?;
+                    r.fields[i] = Some(f);
+                }
             }
             Record::Message { header, data } => match (channels.get(&header.channel_id), &mut rows)
             {
-                (Some(Some(i)), Some(r)) => r.message(*i, header.sequence, &data)?,
+                (Some(Some((i, encoding))), Some(r)) => {
+                    r.message(*i, *encoding, header.sequence, &data)?
+                }
                 (Some(None), _) => {
                     event_list.push(EventRecord::parse(&data).map_err(anyhow::Error::msg)?)
                 }

@@ -30,6 +30,7 @@ pub mod machine;
 pub mod output;
 pub mod placement;
 pub mod progress;
+pub mod proto;
 pub mod record;
 pub mod run;
 pub mod status;

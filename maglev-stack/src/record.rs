@@ -7,8 +7,9 @@
 //! [`RigRecording::COLUMNS`]), the events beside it in `NAME.events.csv`.
 //!
 //! MCAP: one channel per topic of [`RigRecording::CHANNELS`] (`/state`,
-//! `/measurement`, `/command`, `/drive`; JSON messages of
-//! [`maglev::channels`], JSON schemas), one message per row and channel,
+//! `/measurement`, `/command`, `/drive`; protobuf messages of
+//! [`crate::proto`], their descriptors as schemas), one message per row
+//! and channel,
 //! log and publish time the row's own `t_s`; `/events` (the watch's
 //! faults and recoveries, a tuner's stages) and `/latency` (the real-time
 //! run's loop and hop statistics at the telemetry rate), whose messages
@@ -17,9 +18,10 @@
 //! wall clock is written, so a lock-step run gives the same bytes every
 //! time (and `--clock sim` those of `--clock lockstep`).
 
+use crate::proto;
 use crate::watch::Event;
 use anyhow::{bail, Context};
-use maglev::channels::{schema, schema_name_of, write_message};
+use maglev::channels::schema_name_of;
 use maglev::rigs::registry::Presentation;
 use maglev::rigs::Rig;
 use maglev_bus::join::{header, Row, MAX_COLUMNS};
@@ -328,16 +330,16 @@ struct Mcap {
     /// `None` once finished.
     writer: Option<mcap::Writer<BufWriter<RecordingFile>>>,
     path: PathBuf,
-    columns: &'static [&'static str],
-    channels: &'static [maglev::channels::Channel],
-    /// Ids of the rig's channels, in [`RigRecording::CHANNELS`] order.
+    /// The rig's channels, in [`RigRecording::CHANNELS`] order: their ids
+    /// and where their fields sit in a row.
     rig_ids: Vec<u16>,
+    fields: Vec<proto::Fields>,
     events_id: u16,
     latency_id: u16,
     /// The first failed write: reported by `finish` (a full disk must not
     /// stop a run).
     failed: Option<mcap::McapError>,
-    message: String,
+    message: Vec<u8>,
 }
 
 /// A time in seconds as MCAP's nanoseconds (0 for what has none).
@@ -360,17 +362,24 @@ impl Mcap {
         let mut writer = options
             .create(RecordingFile::buffered(file))
             .with_context(ctx)?;
+        let mut rig_ids = Vec::with_capacity(rig.channels.len());
+        let mut fields = Vec::with_capacity(rig.channels.len());
+        for ch in rig.channels {
+            let name = schema_name_of(rig.kind, ch.topic);
+            let id = writer
+                .add_schema(&name, proto::ENCODING, &proto::schema(&name, ch))
+                .and_then(|id| {
+                    writer.add_channel(id, &topic(ch.topic), proto::ENCODING, &BTreeMap::new())
+                })
+                .with_context(ctx)?;
+            rig_ids.push(id);
+            fields.push(proto::Fields::new(rig.columns, ch).map_err(anyhow::Error::msg)?);
+        }
+        // The stack's own channels, a message now and then: JSON.
         let mut json_channel = |name: &str, topic_name: &str, schema: serde_json::Value| {
             let id = writer.add_schema(name, "jsonschema", schema.to_string().as_bytes())?;
             writer.add_channel(id, &topic(topic_name), "json", &BTreeMap::new())
         };
-        let mut rig_ids = Vec::with_capacity(rig.channels.len());
-        for ch in rig.channels {
-            rig_ids.push(
-                json_channel(&schema_name_of(rig.kind, ch.topic), ch.topic, schema(ch))
-                    .with_context(ctx)?,
-            );
-        }
         let events_id = json_channel("maglev.event", EVENTS, events_schema()).with_context(ctx)?;
         let latency_id =
             json_channel(LATENCY_SCHEMA, LATENCY, latency_schema()).with_context(ctx)?;
@@ -383,13 +392,12 @@ impl Mcap {
         Ok(Mcap {
             writer: Some(writer),
             path: path.to_path_buf(),
-            columns: rig.columns,
-            channels: rig.channels,
             rig_ids,
+            fields,
             events_id,
             latency_id,
             failed: None,
-            message: String::new(),
+            message: Vec::new(),
         })
     }
 
@@ -415,11 +423,11 @@ impl Mcap {
 
     fn row(&mut self, sequence: u32, r: &Row) {
         let t_s = r.values().first().copied().unwrap_or(f64::NAN);
-        for i in 0..self.channels.len() {
-            let mut text = std::mem::take(&mut self.message);
-            write_message(self.columns, &self.channels[i], r.values(), &mut text);
-            self.write(self.rig_ids[i], sequence, t_s, text.as_bytes());
-            self.message = text;
+        for i in 0..self.fields.len() {
+            let mut message = std::mem::take(&mut self.message);
+            self.fields[i].encode(r.values(), &mut message);
+            self.write(self.rig_ids[i], sequence, t_s, &message);
+            self.message = message;
         }
     }
 

@@ -1,6 +1,8 @@
 //! The recording's columns grouped into channels, as MCAP files and live
-//! views (Foxglove) carry them: one JSON message per channel and tick, with
-//! a JSON schema that a viewer plots without configuration.
+//! views (Foxglove) carry them; here the live views' encoding: one JSON
+//! message per channel and tick, with a JSON schema that a viewer plots
+//! without configuration (an MCAP recording carries the same fields in
+//! protobuf, `maglev_stack::proto`, and `export` still reads JSON).
 //!
 //! A message is `{"t_s": …, "<column>": …, …}`, numbers in the shortest
 //! form that reads back to the same `f64` (as the CSV writes them), so a

@@ -1,6 +1,6 @@
 //! MCAP recordings as a user makes and reads them: `run --record r.mcap`
 //! in lock-step for every rig, read with the `mcap` crate and with the
-//! Python `mcap` reader; `export` back to the very bytes of `--record
+//! Python `mcap` reader and its protobuf decoder; `export` back to the very bytes of `--record
 //! r.csv`; `--clock sim` giving lock-step's bytes; a real-time run with
 //! its latency and a tuning run with its stages; bad files refused.
 
@@ -56,6 +56,48 @@ fn record(tag: &str, rig: &str, clock: &str, path: &Path) {
     run_ok(&unique_name(tag), &args);
 }
 
+/// The encodings of a channel: the rig's own are protobuf, the stack's
+/// (`/events`, `/latency`) JSON.
+fn encodings(topic: &str) -> (&'static str, &'static str) {
+    if topic == "/events" || topic == "/latency" {
+        ("jsonschema", "json")
+    } else {
+        ("protobuf", "protobuf")
+    }
+}
+
+/// A message as a JSON object: a JSON message as it is, a protobuf one
+/// decoded by the fields its schema names.
+fn decoded(m: &mcap::Message) -> serde_json::Value {
+    let ch = &m.channel;
+    if ch.message_encoding != "protobuf" {
+        return serde_json::from_slice(&m.data).expect("a JSON message");
+    }
+    let schema = ch.schema.as_ref().expect("a protobuf channel has a schema");
+    let kind = RigKind::ALL
+        .into_iter()
+        .find(|k| schema.name.split('.').nth(1) == Some(k.as_str()))
+        .expect("the schema names a rig");
+    let p = Presentation::for_kind(kind);
+    let c = p
+        .channels
+        .iter()
+        .find(|c| format!("/{}", c.topic) == ch.topic)
+        .expect("a rig channel");
+    let fields = maglev_stack::proto::Fields::from_schema(p.columns, c, &schema.name, &schema.data)
+        .expect("the schema reads");
+    let mut row = vec![f64::NAN; p.columns.len()];
+    fields
+        .decode(&m.data, &mut row)
+        .expect("a protobuf message");
+    let mut v = serde_json::Map::new();
+    for name in std::iter::once(&"t_s").chain(c.columns) {
+        let i = p.columns.iter().position(|x| x == name).expect("a column");
+        v.insert(name.to_string(), serde_json::json!(row[i]));
+    }
+    v.into()
+}
+
 /// One channel of a recording as the `mcap` crate reads it.
 #[derive(Debug, Default)]
 struct Read {
@@ -88,7 +130,7 @@ fn read(path: &Path) -> (BTreeMap<String, Read>, BTreeMap<String, String>) {
         let m = m.expect("a message");
         let c = channels.get_mut(&m.channel.topic).expect("a known channel");
         assert_eq!(m.log_time, m.publish_time);
-        let v: serde_json::Value = serde_json::from_slice(&m.data).expect("a JSON message");
+        let v = decoded(&m);
         let t = v["t_s"].as_f64().expect("t_s");
         assert_eq!(
             m.log_time,
@@ -136,8 +178,9 @@ fn check_rig(tag: &str, rig: &str, kind: &str) {
     want.sort();
     assert_eq!(found, want.iter().collect::<Vec<_>>());
     for (topic, c) in &channels {
-        assert_eq!(c.schema_encoding, "jsonschema", "{topic}");
-        assert_eq!(c.message_encoding, "json", "{topic}");
+        let (schema, message) = encodings(topic);
+        assert_eq!(c.schema_encoding, schema, "{topic}");
+        assert_eq!(c.message_encoding, message, "{topic}");
         if topic == "/events" {
             // Lock-step has no faults; the suspension's square wave
             // throws the mass onto its magnet face, which is an event.
@@ -207,17 +250,22 @@ fn bearing_mcap_has_every_channel_and_exports_to_its_csv() {
 /// The Python `mcap` reader (what the issue's "done when" names) opens
 /// every rig's lock-step recording: every channel with its schema, one
 /// message per tick on `/state`, log times rising and equal to `t_s`.
-/// Without `python3` or its `mcap` module (`pip install mcap`; `.ci/run`
-/// installs it) the test says so and passes.
+/// Each rig channel's first message, decoded by Python from the schema in
+/// the file, is the CSV's first row. Without `python3` or its `mcap` and
+/// `mcap_protobuf` modules (`pip install mcap mcap-protobuf-support`;
+/// `.ci/run` installs them) the test says so and passes.
 #[test]
 fn the_python_mcap_reader_opens_every_rig_s_recording() {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/read_mcap.py");
     let usable = std::process::Command::new("python3")
-        .args(["-c", "import mcap.reader"])
+        .args(["-c", "import mcap.reader, mcap_protobuf.decoder"])
         .output()
         .is_ok_and(|o| o.status.success());
     if !usable {
-        eprintln!("SKIPPED: python3 with the `mcap` module is not installed (pip install mcap)");
+        eprintln!(
+            "SKIPPED: python3 with the `mcap` and `mcap_protobuf` modules is not installed \
+             (pip install mcap mcap-protobuf-support)"
+        );
         return;
     }
     let dir = scratch("mcap-py");
@@ -242,8 +290,9 @@ fn the_python_mcap_reader_opens_every_rig_s_recording() {
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("a JSON summary");
         for topic in topics(kind) {
             let c = &v["channels"][&topic];
-            assert_eq!(c["schema_encoding"], "jsonschema", "{kind} {topic}: {v}");
-            assert_eq!(c["message_encoding"], "json", "{kind} {topic}");
+            let (schema, message) = encodings(&topic);
+            assert_eq!(c["schema_encoding"], schema, "{kind} {topic}: {v}");
+            assert_eq!(c["message_encoding"], message, "{kind} {topic}");
             assert_eq!(c["schema_ok"], true, "{kind} {topic}");
             assert_eq!(c["increasing"], true, "{kind} {topic}");
             assert_eq!(c["log_time_is_t_s"], true, "{kind} {topic}");
@@ -256,10 +305,39 @@ fn the_python_mcap_reader_opens_every_rig_s_recording() {
                 "{kind} {topic}"
             );
         }
-        let fields = v["channels"]["/state"]["fields"]
-            .as_array()
-            .expect("fields");
-        assert!(fields.len() > 2 && fields.contains(&"t_s".into()), "{v}");
+        // Each rig channel's first message, as Python decoded it from the
+        // schema in the file: the channel's fields, with the CSV's values.
+        let rec = maglev_tests::read_recording(&csv);
+        let p = Presentation::for_kind(
+            RigKind::ALL
+                .into_iter()
+                .find(|k| k.as_str() == kind)
+                .expect("a kind"),
+        );
+        for ch in p.channels {
+            let first = v["channels"][format!("/{}", ch.topic)]["first"]
+                .as_object()
+                .unwrap_or_else(|| panic!("{kind} {}: no first message: {v}", ch.topic));
+            let names: Vec<&str> = std::iter::once("t_s")
+                .chain(ch.columns.iter().copied())
+                .collect();
+            let mut want = names.clone();
+            want.sort();
+            let mut got: Vec<&str> = first.keys().map(String::as_str).collect();
+            got.sort();
+            assert_eq!(got, want, "{kind} {}", ch.topic);
+            for name in names {
+                let csv_value = maglev_tests::column(&rec, name)[0];
+                let py = first[name].as_f64();
+                assert!(
+                    py.map(f64::to_bits) == Some(csv_value.to_bits())
+                        || (py.is_none() && csv_value.is_nan()),
+                    "{kind} {}: {name} is {:?} in Python, {csv_value} in the CSV",
+                    ch.topic,
+                    first[name]
+                );
+            }
+        }
         assert_eq!(v["metadata"]["maglev"]["kind"], kind);
         let events = v["channels"]["/events"]["messages"].as_u64().unwrap_or(0);
         assert_eq!(
@@ -361,12 +439,18 @@ fn bad_recordings_are_refused_by_name() {
 
     // Valid MCAP files: of someone else's channels, and of the state
     // channel alone.
-    let one_channel = |path: &Path, schema: &str, topic: &str, message: &[u8]| {
+    let channel_of = |path: &Path, schema: (&str, &str, &[u8]), topic: &str, message: &[u8]| {
+        let (name, encoding, data) = schema;
         let file = std::fs::File::create(path).expect("create");
         let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).expect("writer");
-        let sid = w.add_schema(schema, "jsonschema", b"{}").expect("schema");
+        let sid = w.add_schema(name, encoding, data).expect("schema");
+        let message_encoding = if encoding == "jsonschema" {
+            "json"
+        } else {
+            encoding
+        };
         let cid = w
-            .add_channel(sid, topic, "json", &BTreeMap::new())
+            .add_channel(sid, topic, message_encoding, &BTreeMap::new())
             .expect("channel");
         let header = mcap::records::MessageHeader {
             channel_id: cid,
@@ -376,6 +460,9 @@ fn bad_recordings_are_refused_by_name() {
         };
         w.write_to_known_channel(&header, message).expect("message");
         w.finish().expect("finish");
+    };
+    let one_channel = |path: &Path, schema: &str, topic: &str, message: &[u8]| {
+        channel_of(path, (schema, "jsonschema", b"{}"), topic, message)
     };
     let other = dir.join("other.mcap");
     one_channel(&other, "pose", "/pose", b"{}");
@@ -397,6 +484,30 @@ fn bad_recordings_are_refused_by_name() {
         b"{\"t_s\":0}",
     );
     assert_export_refused(&bad_message, &csv, "no field 'gap_m'");
+    // Protobuf: a schema without one of the channel's fields, and an
+    // encoding export does not read.
+    let state = Presentation::for_kind(RigKind::Suspension).channels[0];
+    let narrow = maglev::channels::Channel {
+        topic: "state",
+        columns: &state.columns[1..],
+    };
+    let schema = maglev_stack::proto::schema("maglev.suspension.state", &narrow);
+    let no_field = dir.join("nofield.mcap");
+    channel_of(
+        &no_field,
+        ("maglev.suspension.state", "protobuf", &schema),
+        "/state",
+        b"",
+    );
+    assert_export_refused(&no_field, &csv, &format!("no field '{}'", state.columns[0]));
+    let cdr = dir.join("cdr.mcap");
+    channel_of(
+        &cdr,
+        ("maglev.suspension.state", "ros2msg", b""),
+        "/state",
+        b"",
+    );
+    assert_export_refused(&cdr, &csv, "messages in 'ros2msg'");
 
     let missing = dir.join("nowhere.mcap");
     assert_export_refused(&missing, &csv, "cannot open the recording");
@@ -416,6 +527,66 @@ fn bad_recordings_are_refused_by_name() {
         "{err}"
     );
     assert!(!dir.join("r.bag").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A recording whose rig channels are JSON (`maglev::channels`' messages,
+/// as recordings were written before protobuf) still exports to its CSV.
+#[test]
+fn a_json_recording_still_exports_to_its_csv() {
+    let dir = scratch("mcap-json");
+    let (mcap, csv) = (dir.join("old.mcap"), dir.join("old.csv"));
+    let p = Presentation::for_kind(RigKind::Suspension);
+    let rows: Vec<Vec<f64>> = (0..3u32)
+        .map(|k| {
+            (0..p.columns.len())
+                .map(|i| match i {
+                    0 => f64::from(k) * 2e-4,
+                    _ => f64::from(k * 10 + i as u32) / 3.0,
+                })
+                .collect()
+        })
+        .collect();
+    let file = std::fs::File::create(&mcap).expect("create");
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).expect("writer");
+    let ids: Vec<u16> = p
+        .channels
+        .iter()
+        .map(|ch| {
+            let name = maglev::channels::schema_name_of(RigKind::Suspension, ch.topic);
+            let schema = maglev::channels::schema(ch).to_string();
+            let sid = w
+                .add_schema(&name, "jsonschema", schema.as_bytes())
+                .expect("schema");
+            w.add_channel(sid, &format!("/{}", ch.topic), "json", &BTreeMap::new())
+                .expect("channel")
+        })
+        .collect();
+    let mut want = format!("{}\n", p.columns.join(","));
+    for (k, row) in rows.iter().enumerate() {
+        for (ch, id) in p.channels.iter().zip(&ids) {
+            let mut text = String::new();
+            maglev::channels::write_message(p.columns, ch, row, &mut text);
+            let header = mcap::records::MessageHeader {
+                channel_id: *id,
+                sequence: k as u32,
+                log_time: k as u64,
+                publish_time: k as u64,
+            };
+            w.write_to_known_channel(&header, text.as_bytes())
+                .expect("message");
+        }
+        maglev::record::write_csv(row, &mut want);
+    }
+    w.finish().expect("finish");
+    drop(w);
+    let out = export(&mcap, &csv);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(std::fs::read_to_string(&csv).expect("exported"), want);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
