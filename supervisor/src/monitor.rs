@@ -299,31 +299,40 @@ pub(crate) fn attach_as(
     }))
 }
 
+/// When `monitor --json` stops of itself: after `duration`, or once it
+/// has written `count` samples, whichever comes first.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct JsonStop {
+    pub duration: Option<Duration>,
+    pub count: Option<u64>,
+}
+
 /// `supervisor monitor --json`: prints one [`json_line`] per sample to
-/// stdout until SIGTERM/SIGINT, `duration`, or stdout closes (all exit 0).
+/// stdout until SIGTERM/SIGINT, `stop`, or stdout closes (all exit 0).
 /// Fails when no telemetry arrived for [`NO_TELEMETRY_TIMEOUT`].
-pub fn run_json(name: &str, duration: Option<Duration>) -> anyhow::Result<()> {
+pub fn run_json(name: &str, stop: JsonStop) -> anyhow::Result<()> {
     maglev_bus::install_shutdown_handler()?;
     let start = Instant::now();
     let Some(mut mon) = attach(name, start + NO_TELEMETRY_TIMEOUT)? else {
         return Ok(());
     };
-    json_lines(&mut mon, name, start, duration, &mut |t, out| {
+    json_lines(&mut mon, name, start, stop, &mut |t, out| {
         writeln!(out, "{}", json_line(t))
     })
 }
 
 /// Writes `line(sample)` to stdout for every sample of `source` until
-/// SIGTERM/SIGINT, `duration` after `start`, or stdout closes (all Ok);
-/// fails when no sample came for [`NO_TELEMETRY_TIMEOUT`].
+/// SIGTERM/SIGINT, `stop` (its duration counted from `start`), or stdout
+/// closes (all Ok); fails when no sample came for [`NO_TELEMETRY_TIMEOUT`].
 pub fn json_lines(
     source: &mut dyn Source,
     name: &str,
     start: Instant,
-    duration: Option<Duration>,
+    stop: JsonStop,
     line: &mut dyn FnMut(&Telemetry, &mut io::StdoutLock<'_>) -> io::Result<()>,
 ) -> anyhow::Result<()> {
-    let end = duration.map(|d| start + d);
+    let end = stop.duration.map(|d| start + d);
+    let mut left = stop.count.unwrap_or(u64::MAX);
     let stdout = io::stdout();
     let mut out = stdout.lock();
     let mut last_sample = start;
@@ -349,9 +358,10 @@ pub fn json_lines(
         }
         let mut failed: Option<io::Error> = None;
         let n = source.drain(&mut |t| {
-            if failed.is_none() {
+            if failed.is_none() && left > 0 {
                 let written = line(t, &mut out).and_then(|()| out.flush());
                 failed = written.err();
+                left -= 1;
             }
         })?;
         if n > 0 {
@@ -361,6 +371,7 @@ pub fn json_lines(
             // The reader went away (`| head`): nothing left to do.
             Some(e) if e.kind() == io::ErrorKind::BrokenPipe => return Ok(()),
             Some(e) => return Err(e).context("writing to stdout"),
+            None if left == 0 => return Ok(()),
             None => {}
         }
     }

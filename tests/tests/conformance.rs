@@ -243,10 +243,19 @@ fn every_rig_answers_monitor_and_ctl_and_recovers_from_kill_9() {
             wait_for(|| status(false).status.success(), Duration::from_secs(15)),
             "{rig}: the stack never answered status"
         );
-        // 4 s at the monitor's 100 Hz for 100 samples: a loaded host
-        // slows the telemetry (a late drive tick skips ahead), the test
-        // does not measure that.
-        let out = supervisor(&["monitor", "--name", &name, "--json", "--duration", "4"]);
+        // 100 samples, 1 s at the monitor's 100 Hz, however long a loaded
+        // host takes to send them (a late drive tick skips ahead): the
+        // test does not measure that.
+        let out = supervisor(&[
+            "monitor",
+            "--name",
+            &name,
+            "--json",
+            "--count",
+            "100",
+            "--duration",
+            "120",
+        ]);
         assert!(
             out.status.success(),
             "{rig}: {}",
@@ -256,7 +265,7 @@ fn every_rig_answers_monitor_and_ctl_and_recovers_from_kill_9() {
             .lines()
             .map(|l| serde_json::from_str(l).expect("a JSON line"))
             .collect();
-        assert!(lines.len() >= 100, "{rig}: {} samples in 4 s", lines.len());
+        assert_eq!(lines.len(), 100, "{rig}: --count 100");
         for v in &lines {
             assert_eq!(v["rig"], *rig);
             for c in &cols {

@@ -80,6 +80,10 @@ fn listed(endpoints: &[&str]) -> Vec<String> {
 
 #[test]
 fn remote_clients_without_shared_memory_watch_list_and_steer_only_where_allowed() {
+    // Each test here runs lock-step stacks whose processes poll at
+    // SCHED_FIFO, and their bridges at the default policy: side by side
+    // on two cores the bridges of three stacks starve.
+    let _alone = maglev_tests::alone();
     if !can_unshare() {
         eprintln!("skipped: this test needs root for `unshare --mount` (CI runs it as root)");
         return;
@@ -111,16 +115,19 @@ fn remote_clients_without_shared_memory_watch_list_and_steer_only_where_allowed(
         "--name",
         &a,
         "--json",
+        // 1 s of the stack's time at 100 Hz, however long it takes: on a
+        // loaded host the lock-step stacks and their bridges run slower
+        // than the wall clock.
+        "--count",
+        "100",
         "--duration",
-        // 100 Hz of the stack's time: ample on a loaded machine, where the
-        // lock-step stack may run slower than the wall clock.
-        "10",
+        "300",
     ]);
     let samples: Vec<Value> = lines
         .lines()
         .map(|l| serde_json::from_str(l).expect("a JSON line"))
         .collect();
-    assert!(samples.len() >= 100, "{} samples in 10 s", samples.len());
+    assert_eq!(samples.len(), 100, "--count 100");
     let t: Vec<f64> = samples
         .iter()
         .map(|s| s["t_s"].as_f64().expect("t_s"))
@@ -251,6 +258,7 @@ fn remote_monitor(endpoint: &str, name: &str) -> (Proc, std::sync::mpsc::Receive
 
 #[test]
 fn a_killed_bridge_changes_nothing_in_the_run_and_a_new_one_resumes_the_stream() {
+    let _alone = maglev_tests::alone();
     let dir = scratch("zenoh-kill");
     let name = unique_name("zk");
     let endpoint = free_endpoint();

@@ -16,6 +16,10 @@ pub struct MonitorCmd {
     /// Stop after this many seconds (--json).
     #[arg(long, allow_hyphen_values = true)]
     pub duration: Option<f64>,
+    /// Stop after this many samples (--json; with --duration, whichever
+    /// comes first).
+    #[arg(long, requires = "json")]
+    pub count: Option<u64>,
     /// Keys change the setpoint (up/down) and the force (left/right, 0).
     #[arg(long)]
     pub control: bool,
@@ -28,6 +32,7 @@ impl MonitorCmd {
             connect,
             json,
             duration,
+            count,
             control,
         } = self;
         let remote = if connect.connect.is_empty() {
@@ -36,13 +41,19 @@ impl MonitorCmd {
             Some(crate::remote::client::connect(&connect.connect)?)
         };
         if json {
-            let d = duration
-                .map(|d| maglev::spec::check_seconds("--duration", d))
-                .transpose()?;
-            let Some(session) = &remote else {
-                return crate::monitor::run_json(&name, d);
+            if count == Some(0) {
+                anyhow::bail!("--count 0: print at least one sample, or leave --count out");
+            }
+            let stop = crate::monitor::JsonStop {
+                duration: duration
+                    .map(|d| maglev::spec::check_seconds("--duration", d))
+                    .transpose()?,
+                count,
             };
-            return crate::remote::client::monitor_json(session, &name, d);
+            let Some(session) = &remote else {
+                return crate::monitor::run_json(&name, stop);
+            };
+            return crate::remote::client::monitor_json(session, &name, stop);
         }
         if !control {
             return match &remote {

@@ -329,7 +329,7 @@ fn no_telemetry(name: &str) -> anyhow::Error {
 pub fn monitor_json(
     session: &Session,
     name: &str,
-    duration: Option<Duration>,
+    stop: crate::monitor::JsonStop,
 ) -> anyhow::Result<()> {
     maglev_bus::install_shutdown_handler()?;
     let start = Instant::now();
@@ -339,7 +339,7 @@ pub fn monitor_json(
     let mut line = |t: &Telemetry, out: &mut std::io::StdoutLock<'_>| {
         writeln!(out, "{}", json_line(t, &meta.borrow()))
     };
-    crate::monitor::json_lines(&mut source, name, start, duration, &mut line)
+    crate::monitor::json_lines(&mut source, name, start, stop, &mut line)
 }
 
 /// `monitor --connect`: the terminal UI on a remote stack.
