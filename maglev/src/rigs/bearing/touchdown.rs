@@ -197,7 +197,7 @@ impl TouchdownGuard {
                     let wait = (RETRY_S * 2f64.powi(self.failures as i32 - 1)).min(RETRY_MAX_S);
                     return self.rest(law, wait, y);
                 }
-                let to_go = 0.5 + 0.5 * (std::f64::consts::PI * s).cos();
+                let to_go = lift_to_go(s);
                 let error: [f64; 4] = std::array::from_fn(|a| y[a] - from[a] * to_go);
                 let u = run_law(law, &error);
                 self.mode = if s >= 1.0 {
@@ -244,6 +244,12 @@ impl TouchdownGuard {
     }
 }
 
+/// The share of the way from the stops to the centre the lift's
+/// reference has still to go at `s` (0 to 1) of [`LIFT_S`]: a half cosine.
+fn lift_to_go(s: f64) -> f64 {
+    0.5 + 0.5 * (std::f64::consts::PI * s).cos()
+}
+
 /// Every axis pressed onto the stop it is nearest: away from its primary
 /// magnet when the gap to it is larger (g > 0), towards it otherwise.
 fn pin(y: &[f64; 4]) -> [f64; 4] {
@@ -283,8 +289,7 @@ mod tests {
 
     /// The gaps of a lift that follows its reference exactly, `k` ticks in.
     fn on_reference(guard: &TouchdownGuard, c: f64, k: u64) -> [f64; 4] {
-        let s = (k as f64 * guard.period_s / LIFT_S).min(1.0);
-        [-c * (0.5 + 0.5 * (std::f64::consts::PI * s).cos()); 4]
+        [-c * lift_to_go((k as f64 * guard.period_s / LIFT_S).min(1.0)); 4]
     }
 
     fn retry_ticks(guard: &TouchdownGuard) -> u64 {
@@ -295,7 +300,7 @@ mod tests {
     fn a_graze_beside_the_stop_does_not_end_the_lift_but_a_fall_does() {
         let (mut guard, mut law, c, since) = lifting(None);
         let ticks = (LIFT_S / guard.period_s) as u64;
-        // A fifth of the way up, axis 0 is still within a tenth of the
+        // Early in the lift, axis 0 is still within a tenth of the
         // clearance from its stop: touching it there is a graze.
         let mut k = 1;
         while on_reference(&guard, c, k)[0].abs() > c * (1.0 - LEFT_FRACTION / 2.0) {
