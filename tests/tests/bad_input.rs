@@ -291,10 +291,16 @@ fn out_of_reach_profiles_and_durations_are_refused_by_value() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("--duration -1 must be a positive"), "{err}");
-    let out = supervisor(&["monitor", "--json", "--count", "0"]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("--count 0"), "{err}");
+    for args in [
+        ["monitor", "--json", "--count", "0"].as_slice(),
+        &["record", "--out", "never.csv", "--count", "0"],
+    ] {
+        let out = supervisor(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains("--count 0"), "{args:?}: {err}");
+    }
+    assert!(!std::path::Path::new("never.csv").exists());
 }
 
 #[test]

@@ -80,9 +80,10 @@ fn listed(endpoints: &[&str]) -> Vec<String> {
 
 #[test]
 fn remote_clients_without_shared_memory_watch_list_and_steer_only_where_allowed() {
-    // Each test here runs lock-step stacks whose processes poll at
-    // SCHED_FIFO, and their bridges at the default policy: side by side
-    // on two cores the bridges of three stacks starve.
+    // Each test here runs lock-step stacks and their bridges, all at the
+    // default policy (`--rt off`), and their waits are counted in the
+    // stacks' own time: beside another test's stacks on two cores a busy
+    // host slows them further.
     let _alone = maglev_tests::alone();
     if !can_unshare() {
         eprintln!("skipped: this test needs root for `unshare --mount` (CI runs it as root)");
@@ -179,20 +180,22 @@ fn remote_clients_without_shared_memory_watch_list_and_steer_only_where_allowed(
         &a,
         "--out",
         &remote_s,
+        "--count",
+        "50",
         "--duration",
-        "4",
+        "300",
         "--json",
     ]);
     assert!(rec.status.success(), "{rec:?}");
     let summary: Value = serde_json::from_slice(&rec.stdout).expect("record JSON");
-    assert!(summary["rows"].as_u64().unwrap_or(0) >= 50, "{summary}");
+    assert_eq!(summary["rows"].as_u64(), Some(50), "{summary}");
 
     // Let both runs go on a while past the command, then stop b and see
     // it leave the list.
     let t0 = run_time(&a).expect("a answers");
     assert!(wait_for(
-        || run_time(&a).is_some_and(|t| t > t0 + 2.0),
-        PATIENCE
+        || run_time(&a).is_some_and(|t| t > t0 + 1.0),
+        PATIENCE * 3
     ));
     // How long a `list` takes while nothing changes (the namespace, the
     // process, the session, the queries), which the time to see b gone
@@ -264,17 +267,10 @@ fn a_killed_bridge_changes_nothing_in_the_run_and_a_new_one_resumes_the_stream()
     let endpoint = free_endpoint();
     let (with, without) = (dir.join("with.csv"), dir.join("without.csv"));
     let with_s = with.display().to_string();
-    let mut run = lockstep_run(
-        &name,
-        &[
-            "--zenoh-listen",
-            &endpoint,
-            "--record",
-            &with_s,
-            "--duration",
-            "60",
-        ],
-    );
+    // Ended by `ctl stop` once the stream resumed, however long that took:
+    // the run without a bridge then runs as far, and the recording with
+    // the bridges is the first part of its own.
+    let mut run = lockstep_run(&name, &["--zenoh-listen", &endpoint, "--record", &with_s]);
     run.line_with("Zenoh on");
     let (_monitor, times) = remote_monitor(&endpoint, &name);
     let first = times.recv_timeout(PATIENCE).expect("remote telemetry");
@@ -302,23 +298,31 @@ fn a_killed_bridge_changes_nothing_in_the_run_and_a_new_one_resumes_the_stream()
     });
     assert!(resumed.is_some(), "no telemetry after the new bridge");
 
-    let st = run.wait(PATIENCE * 3);
+    // Not `stop_run`: this run's stderr tells of the bridge killed above.
+    let stop = supervisor(&["ctl", "--name", &name, "stop"]);
+    assert!(stop.status.success(), "{stop:?}");
+    let st = run.wait(PATIENCE);
     assert!(st.success(), "the run failed: {}", run.stderr());
     assert!(wait_for(|| bridges_of(&name).is_empty(), PATIENCE));
     maglev_tests::assert_nothing_left(&name);
 
-    // The same run without any bridge.
+    // The same run without any bridge, a little further.
+    let recorded = read_recording(&with);
+    let t_end = column(&recorded, "t_s").last().copied().expect("rows");
     let without_s = without.display().to_string();
-    let mut plain = lockstep_run(&name, &["--record", &without_s, "--duration", "60"]);
-    assert!(plain.wait(PATIENCE * 3).success(), "{}", plain.stderr());
+    let further = format!("{}", t_end + 0.01);
+    let mut plain = lockstep_run(&name, &["--record", &without_s, "--duration", &further]);
+    assert!(plain.wait(PATIENCE * 10).success(), "{}", plain.stderr());
     let (a, b) = (
-        std::fs::read(&with).unwrap(),
-        std::fs::read(&without).unwrap(),
+        std::fs::read(&with).expect("the recording with bridges"),
+        std::fs::read(&without).expect("the recording without"),
     );
     assert!(a.len() > 1000, "a recording of {} bytes", a.len());
     assert!(
-        a == b,
-        "the recording with a killed and restarted bridge differs"
+        b.len() > a.len() && b.starts_with(&a) && a.ends_with(b"\n"),
+        "the recording with a killed and restarted bridge is not the first {} bytes of the one without ({} bytes)",
+        a.len(),
+        b.len()
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,6 +1,6 @@
 //! `supervisor record`: record a remote stack's telemetry (at its bridge's
-//! rate), events and latency summaries, until --duration, Ctrl-C, or the
-//! stack ends.
+//! rate), events and latency summaries, until --duration, --count rows,
+//! Ctrl-C, or the stack ends.
 
 use super::Connect;
 use maglev_stack::{DEFAULT_STACK, STACK_ENV};
@@ -18,6 +18,9 @@ pub struct RecordCmd {
     /// Seconds to record (default: until Ctrl-C or the stack ends).
     #[arg(long, allow_hyphen_values = true)]
     pub duration: Option<f64>,
+    /// Stop after this many rows (with --duration, whichever comes first).
+    #[arg(long)]
+    pub count: Option<u64>,
     /// Print the summary as one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -30,16 +33,20 @@ impl RecordCmd {
             name,
             out,
             duration,
+            count,
             json,
         } = self;
         let d = duration
             .map(|d| maglev::spec::check_seconds("--duration", d))
             .transpose()?;
+        if count == Some(0) {
+            anyhow::bail!("--count 0: record at least one row, or leave --count out");
+        }
         if connect.connect.is_empty() {
             anyhow::bail!("supervisor record: give --connect tcp/HOST:PORT (a stack here records itself: `supervisor run --record FILE`)");
         }
         let session = crate::remote::client::connect(&connect.connect)?;
-        let r = crate::remote::client::record(&session, &name, &out, d)?;
+        let r = crate::remote::client::record(&session, &name, &out, d, count)?;
         let stack = r
             .keys
             .as_ref()

@@ -392,13 +392,14 @@ fn row_of(t: &Telemetry) -> Row {
 /// `record --connect --name X --out FILE`: records the remote stack's
 /// telemetry (one row per sample received, at the bridge's rate), its
 /// events and latency summaries, to CSV or MCAP by the extension, until
-/// `duration`, SIGINT/SIGTERM, or the stack has sent nothing for
+/// `duration`, `count` rows, SIGINT/SIGTERM, or the stack has sent nothing for
 /// [`NO_TELEMETRY_TIMEOUT`] (it stopped, or its bridge did).
 pub fn record(
     session: &Session,
     name: &str,
     out: &Path,
     duration: Option<Duration>,
+    count: Option<u64>,
 ) -> anyhow::Result<Recorded> {
     maglev_stack::record::Format::of(out)?;
     maglev_bus::install_shutdown_handler()?;
@@ -417,9 +418,13 @@ pub fn record(
     let mut recorder: Option<Recorder> = None;
     let mut last = start;
     let mut n_events = 0u64;
+    let count = count.unwrap_or(u64::MAX);
     let why = loop {
         if maglev_bus::signals::poll_shutdown() {
             break "stopped";
+        }
+        if recorder.as_ref().is_some_and(|r| r.rows >= count) {
+            break "its count of rows was reached";
         }
         let now = Instant::now();
         if end.is_some_and(|e| now >= e) {
@@ -446,7 +451,7 @@ pub fn record(
                     }
                 }
             }
-            if let Some(r) = recorder.as_mut() {
+            if let Some(r) = recorder.as_mut().filter(|r| r.rows < count) {
                 r.row(&row_of(t));
             }
             last = Instant::now();
