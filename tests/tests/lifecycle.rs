@@ -311,15 +311,7 @@ fn realtime_with_fault(
     let dir = maglev_tests::scratch(tag);
     let csv = dir.join("run.csv");
     let mut sup = Command::new(bin_dir().join("supervisor"))
-        .args([
-            "run",
-            "--name",
-            &name,
-            "--duration",
-            "4",
-            "--record",
-            csv.to_str().unwrap(),
-        ])
+        .args(["run", "--name", &name, "--record", csv.to_str().unwrap()])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -344,6 +336,14 @@ fn realtime_with_fault(
         "the stack did not levitate at 6 mm after 1.2 s of rig time, within 20 s"
     );
     fault(&name);
+    // The run goes on for 2.5 s of rig time after the fault, however long
+    // a stalled host makes that, and is then stopped: recovery takes well
+    // under that, and a run that ends while a child restarts is a failure.
+    let t_fault = maglev_tests::status_value(&name, "t_s");
+    if let Some(t_fault) = t_fault {
+        maglev_tests::wait_rig_time(&name, t_fault + 2.5, Duration::from_secs(60));
+    }
+    let _ = maglev_tests::supervisor(&["ctl", "--name", &name, "stop"]);
     let status = wait_exit(&mut sup, Duration::from_secs(30));
     let mut err = String::new();
     use std::io::Read;
