@@ -27,6 +27,7 @@ pub mod launch;
 pub mod log;
 pub mod logs;
 pub mod machine;
+pub mod mcap_file;
 pub mod output;
 pub mod placement;
 pub mod progress;

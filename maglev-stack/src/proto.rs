@@ -134,11 +134,9 @@ impl Fields {
         Ok(Fields { at })
     }
 
-    /// Writes (replacing `out`) the message of `row`; a value the row
-    /// lacks is NaN. Does not allocate once `out` has grown to a
-    /// message's size.
+    /// Appends the message of `row` to `out`; a value the row lacks is
+    /// NaN. Does not allocate where `out` has room for it.
     pub fn encode(&self, row: &[f64], out: &mut Vec<u8>) {
-        out.clear();
         for (tag, i) in (1..).zip(&self.at) {
             encode_key(tag, WireType::SixtyFourBit, out);
             let v = i.and_then(|i| row.get(i)).copied().unwrap_or(f64::NAN);

@@ -14,9 +14,10 @@
 //! faults and recoveries, a tuner's stages) and `/latency` (the real-time
 //! run's loop and hop statistics at the telemetry rate), whose messages
 //! are defined here, once; and a metadata record `maglev` naming the run.
-//! Chunks are compressed with lz4 (deterministic) and nothing of the
-//! wall clock is written, so a lock-step run gives the same bytes every
-//! time (and `--clock sim` those of `--clock lockstep`).
+//! The file is written by [`crate::mcap_file`]: chunks compressed with
+//! lz4 (deterministic) and nothing of the wall clock, so a lock-step run
+//! gives the same bytes every time (and `--clock sim` those of `--clock
+//! lockstep`).
 
 use crate::proto;
 use crate::watch::Event;
@@ -327,8 +328,7 @@ impl std::io::Seek for RecordingFile {
 
 /// The MCAP side of a [`Recorder`].
 struct Mcap {
-    /// `None` once finished.
-    writer: Option<mcap::Writer<BufWriter<RecordingFile>>>,
+    file: crate::mcap_file::McapFile<BufWriter<RecordingFile>>,
     path: PathBuf,
     /// The rig's channels, in [`RigRecording::CHANNELS`] order: their ids
     /// and where their fields sit in a row.
@@ -336,10 +336,6 @@ struct Mcap {
     fields: Vec<proto::Fields>,
     events_id: u16,
     latency_id: u16,
-    /// The first failed write: reported by `finish` (a full disk must not
-    /// stop a run).
-    failed: Option<mcap::McapError>,
-    message: Vec<u8>,
 }
 
 /// A time in seconds as MCAP's nanoseconds (0 for what has none).
@@ -352,98 +348,75 @@ fn nanos(t_s: f64) -> u64 {
 }
 
 impl Mcap {
-    fn create(path: &Path, rig: &Presentation, info: &RunInfo) -> anyhow::Result<Mcap> {
-        let file = File::create(path)
+    fn create(
+        path: &Path,
+        rig: &Presentation,
+        info: &RunInfo,
+        compress: crate::mcap_file::Compress,
+    ) -> anyhow::Result<Mcap> {
+        let out = File::create(path)
             .with_context(|| format!("cannot create the recording {}", path.display()))?;
-        let options = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Lz4))
-            .library(format!("maglev supervisor {}", env!("CARGO_PKG_VERSION")));
         let ctx = || format!("cannot write the recording {}", path.display());
-        let mut writer = options
-            .create(RecordingFile::buffered(file))
-            .with_context(ctx)?;
+        let mut file = crate::mcap_file::McapFile::new(
+            RecordingFile::buffered(out),
+            &format!("maglev supervisor {}", env!("CARGO_PKG_VERSION")),
+            compress,
+        )
+        .with_context(ctx)?;
         let mut rig_ids = Vec::with_capacity(rig.channels.len());
         let mut fields = Vec::with_capacity(rig.channels.len());
         for ch in rig.channels {
             let name = schema_name_of(rig.kind, ch.topic);
-            let id = writer
-                .add_schema(&name, proto::ENCODING, &proto::schema(&name, ch))
-                .and_then(|id| {
-                    writer.add_channel(id, &topic(ch.topic), proto::ENCODING, &BTreeMap::new())
-                })
+            let id = file
+                .schema(&name, proto::ENCODING, &proto::schema(&name, ch))
+                .and_then(|id| file.channel(id, &topic(ch.topic), proto::ENCODING))
                 .with_context(ctx)?;
             rig_ids.push(id);
             fields.push(proto::Fields::new(rig.columns, ch).map_err(anyhow::Error::msg)?);
         }
         // The stack's own channels, a message now and then: JSON.
         let mut json_channel = |name: &str, topic_name: &str, schema: serde_json::Value| {
-            let id = writer.add_schema(name, "jsonschema", schema.to_string().as_bytes())?;
-            writer.add_channel(id, &topic(topic_name), "json", &BTreeMap::new())
+            let id = file.schema(name, "jsonschema", schema.to_string().as_bytes())?;
+            file.channel(id, &topic(topic_name), "json")
         };
         let events_id = json_channel("maglev.event", EVENTS, events_schema()).with_context(ctx)?;
         let latency_id =
             json_channel(LATENCY_SCHEMA, LATENCY, latency_schema()).with_context(ctx)?;
-        writer
-            .write_metadata(&mcap::records::Metadata {
-                name: METADATA_NAME.into(),
-                metadata: info.fields.clone(),
-            })
+        file.metadata(METADATA_NAME, &info.fields)
             .with_context(ctx)?;
         Ok(Mcap {
-            writer: Some(writer),
+            file,
             path: path.to_path_buf(),
             rig_ids,
             fields,
             events_id,
             latency_id,
-            failed: None,
-            message: Vec::new(),
         })
     }
 
     fn write(&mut self, channel_id: u16, sequence: u32, t_s: f64, data: &[u8]) {
-        if self.failed.is_some() {
-            return;
-        }
-        let t = nanos(t_s);
-        let header = mcap::records::MessageHeader {
-            channel_id,
-            sequence,
-            log_time: t,
-            publish_time: t,
-        };
-        if let Some(Err(e)) = self
-            .writer
-            .as_mut()
-            .map(|w| w.write_to_known_channel(&header, data))
-        {
-            self.failed = Some(e);
-        }
+        self.file.message(channel_id, sequence, nanos(t_s), |b| {
+            b.extend_from_slice(data)
+        });
     }
 
     fn row(&mut self, sequence: u32, r: &Row) {
-        let t_s = r.values().first().copied().unwrap_or(f64::NAN);
-        for i in 0..self.fields.len() {
-            let mut message = std::mem::take(&mut self.message);
-            self.fields[i].encode(r.values(), &mut message);
-            self.write(self.rig_ids[i], sequence, t_s, &message);
-            self.message = message;
+        let t = nanos(r.values().first().copied().unwrap_or(f64::NAN));
+        for (id, fields) in self.rig_ids.iter().zip(&self.fields) {
+            self.file
+                .message(*id, sequence, t, |b| fields.encode(r.values(), b));
         }
     }
 
     fn finish(&mut self) -> anyhow::Result<()> {
         let ctx = || format!("cannot write the recording {}", self.path.display());
-        if let Some(e) = self.failed.take() {
-            return Err(e).with_context(ctx);
-        }
-        if let Some(mut w) = self.writer.take() {
-            w.finish().with_context(ctx)?;
-            // On disk before the run reports it written, as the CSV is.
-            let mut out = w.into_inner();
-            out.flush().with_context(ctx)?;
-            out.get_ref().sync_all().with_context(ctx)?;
-        }
-        Ok(())
+        let out = self.file.finish().with_context(ctx)?;
+        // On disk before the run reports it written, as the CSV is.
+        let out = out
+            .into_inner()
+            .map_err(|e| e.into_error())
+            .with_context(ctx)?;
+        out.sync_all().with_context(ctx)
     }
 }
 
@@ -727,7 +700,17 @@ impl<'o> Recorder<'o> {
                         failed: None,
                     }
                 }
-                Format::Mcap => Sink::Mcap(Box::new(Mcap::create(p, rig, info)?)),
+                Format::Mcap => {
+                    // Inline (the sim clock's own thread, or after the
+                    // fact): its chunks are compressed beside it, on the
+                    // core its partner leaves idle while it waits. A queue's
+                    // writer thread is off the loop already.
+                    let compress = match delivery {
+                        Delivery::Inline => crate::mcap_file::Compress::Thread,
+                        Delivery::Wait | Delivery::Drop => crate::mcap_file::Compress::Here,
+                    };
+                    Sink::Mcap(Box::new(Mcap::create(p, rig, info, compress)?))
+                }
             }),
         };
         let writer = sink.map(|sink| Writer {
