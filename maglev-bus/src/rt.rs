@@ -150,20 +150,28 @@ pub fn set_fifo_priority_of(thread: libc::pthread_t, prio: i32) -> Result<(), Bu
 
 /// Pins the calling thread to CPU `cpu`.
 pub fn pin_to_cpu(cpu: usize) -> Result<(), BusError> {
+    // SAFETY: pthread_self has no preconditions.
+    pin_thread_to_cpu(unsafe { libc::pthread_self() }, cpu)
+}
+
+/// Pins thread `thread` of this process (one that has not ended) to CPU
+/// `cpu`.
+pub fn pin_thread_to_cpu(thread: libc::pthread_t, cpu: usize) -> Result<(), BusError> {
     check_cpu(cpu)?;
     // SAFETY: cpu_set_t is plain data; zeroed is the empty set. CPU_SET is
-    // in range (checked above).
+    // in range (checked above); the caller names a live thread.
     let rc = unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
         libc::CPU_ZERO(&mut set);
         libc::CPU_SET(cpu, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+        libc::pthread_setaffinity_np(thread, std::mem::size_of::<libc::cpu_set_t>(), &set)
     };
     if rc != 0 {
-        return Err(rt_error(
-            format!("pin to CPU {cpu}"),
-            "the CPU must exist and be in this process's allowed set (see `nproc`, `taskset -p $$`, the cgroup cpuset)",
-        ));
+        return Err(BusError::Rt {
+            what: format!("pin to CPU {cpu}"),
+            source: io::Error::from_raw_os_error(rc),
+            hint: "the CPU must exist and be in this process's allowed set (see `nproc`, `taskset -p $$`, the cgroup cpuset)",
+        });
     }
     Ok(())
 }
