@@ -3,7 +3,8 @@
 # suspension (its built-in square-wave reference), without a recording and
 # with `--record run.csv` and `--record run.mcap`, alternated in each round;
 # wall time of the whole `supervisor run`, as median (min-max) over ROUNDS
-# and each recording's ratio to the unrecorded run of the same clock, and
+# and each recording's ratio to the unrecorded run of the same clock (the
+# median of each round's ratio), and
 # each format's bytes per simulated second. Then lock-step beside
 # `stress-ng --cpu 2` against idle (2 s, alternated), when stress-ng is
 # installed; its recordings must equal the idle ones byte for byte.
@@ -85,7 +86,8 @@ secs = float(sys.argv[3])
 sizes = dict(l.split() for l in open(sys.argv[2]))
 base = any(w == "baseline" for (_, w) in runs)
 n = len(runs[("sim", "this")]["none"])
-print(f"10 s of the suspension, medians of {n} alternated runs\n")
+print(f"10 s of the suspension, medians of {n} alternated runs; each ratio is the median of\n"
+      "the ratios of the runs of one round\n")
 head = "| clock | recording | wall median (min-max) | / unrecorded | bytes per simulated s |"
 rule = "| --- | --- | --- | --- | --- |"
 if base:
@@ -93,19 +95,20 @@ if base:
     rule += " --- | --- | --- |"
 print(head)
 print(rule)
+def paired(a, b):
+    """The median of the ratios of runs made in the same round."""
+    return st.median(x / y for x, y in zip(a, b))
 for clock in ("lockstep", "sim"):
     this = runs[(clock, "this")]
-    bare = st.median(this["none"])
     for fmt in ("none", "csv", "mcap"):
         w = this[fmt]
         m = st.median(w)
         size = f"{int(sizes[fmt]) / secs / 1e6:.2f} MB" if fmt in sizes else ""
         name = "none" if fmt == "none" else f"--record run.{fmt}"
-        row = f"| {clock} | {name} | {m:.3f} s ({min(w):.3f}-{max(w):.3f}) | {m / bare:.2f} | {size} |"
+        row = f"| {clock} | {name} | {m:.3f} s ({min(w):.3f}-{max(w):.3f}) | {paired(w, this['none']):.2f} | {size} |"
         if base:
             b = runs[(clock, "baseline")]
-            bm = st.median(b[fmt])
-            row += f" {bm:.3f} s | {bm / st.median(b['none']):.2f} | {m / bm:.2f} |"
+            row += f" {st.median(b[fmt]):.3f} s | {paired(b[fmt], b['none']):.2f} | {paired(w, b[fmt]):.2f} |"
         print(row)
 def line(which):
     idle, loaded = runs[("idle", which)]["csv"], runs[("loaded", which)]["csv"]
