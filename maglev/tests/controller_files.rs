@@ -63,12 +63,26 @@ d = [[{d0:e}, {d1:e}, {d2:e}, {d3:e}]]
     )
 }
 
-fn write(tag: &str, text: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("maglev-cf-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
-    let p = dir.join(format!("{tag}.toml"));
+/// A controller file in the temporary directory, removed when dropped.
+struct TempFile(PathBuf);
+
+impl std::ops::Deref for TempFile {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl Drop for TempFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+fn write(tag: &str, text: &str) -> TempFile {
+    let p = std::env::temp_dir().join(format!("maglev-cf-{}-{tag}.toml", std::process::id()));
     std::fs::write(&p, text).expect("write");
-    p
+    TempFile(p)
 }
 
 fn load(tag: &str, text: &str) -> Result<RigFile, FileError> {

@@ -5,7 +5,7 @@
 use maglev::record::Recording;
 use maglev_bus::StackName;
 use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -50,11 +50,37 @@ pub fn unique_name(tag: &str) -> String {
     format!("{tag}-{}", std::process::id())
 }
 
-/// A scratch directory for one test.
-pub fn scratch(tag: &str) -> PathBuf {
+/// A scratch directory for one test, removed with what it holds when the
+/// test ends well; a test that fails (panics) leaves it to be looked at.
+pub fn scratch(tag: &str) -> Scratch {
     let d = std::env::temp_dir().join(format!("maglev-test-{}", unique_name(tag)));
     std::fs::create_dir_all(&d).expect("scratch dir");
-    d
+    Scratch(d)
+}
+
+/// See [`scratch`].
+#[derive(Debug)]
+pub struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
 }
 
 pub fn supervisor(args: &[&str]) -> Output {

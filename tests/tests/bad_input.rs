@@ -1,7 +1,7 @@
 //! Bad input: a clear error naming the problem, a non-zero exit, nothing
 //! started and nothing left in /dev/shm.
 
-use maglev_tests::{assert_nothing_left, bin_dir, scratch, supervisor, unique_name};
+use maglev_tests::{assert_nothing_left, bin_dir, scratch, supervisor, unique_name, Scratch};
 
 /// Runs `supervisor run` expecting refusal; returns stderr.
 fn refused(name: &str, args: &[&str]) -> String {
@@ -28,8 +28,9 @@ fn refused(name: &str, args: &[&str]) -> String {
     err
 }
 
-/// The suspension's rig file with `from` replaced by `to`.
-fn rig_with(tag: &str, from: &str, to: &str) -> String {
+/// The suspension's rig file with `from` replaced by `to`, in the scratch
+/// directory returned beside it.
+fn rig_with(tag: &str, from: &str, to: &str) -> (Scratch, String) {
     other_rig_with(tag, "suspension", from, to)
 }
 
@@ -63,7 +64,7 @@ fn bad_rig_files_are_refused_by_field() {
         ),
         ("syntax", "mass_kg = 5.10", "mass_kg = = 5.10", "malformed"),
     ] {
-        let rig = rig_with(tag, from, to);
+        let (_dir, rig) = rig_with(tag, from, to);
         let err = refused(&unique_name(tag), &["--rig", &rig]);
         assert!(err.contains(must_say), "{tag}: {err}");
     }
@@ -106,16 +107,19 @@ fn bad_specs_are_refused() {
     assert!(err.contains("bad/name"), "{err}");
 }
 
-/// The built-in rig file `rig` with `from` replaced by `to`.
-fn other_rig_with(tag: &str, rig: &str, from: &str, to: &str) -> String {
+/// The built-in rig file `rig` with `from` replaced by `to`, in the
+/// scratch directory returned beside it.
+fn other_rig_with(tag: &str, rig: &str, from: &str, to: &str) -> (Scratch, String) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../rigs")
         .join(format!("{rig}.toml"));
     let text = std::fs::read_to_string(&path).unwrap();
     assert!(text.contains(from), "{from} not in {}", path.display());
-    let out = scratch(tag).join("rig.toml");
+    let dir = scratch(tag);
+    let out = dir.join("rig.toml");
     std::fs::write(&out, text.replacen(from, to, 1)).unwrap();
-    out.to_str().unwrap().to_string()
+    let out = out.to_str().unwrap().to_string();
+    (dir, out)
 }
 
 /// Each value is acceptable alone, but the design is not: an
@@ -137,7 +141,7 @@ fn rigs_whose_design_cannot_hold_are_refused_by_figure() {
             "is below amplifier.min_output_v",
         ),
     ] {
-        let rig = rig_with(tag, from, to);
+        let (_dir, rig) = rig_with(tag, from, to);
         let err = refused(&unique_name(tag), &["--rig", &rig]);
         assert!(err.contains("E0") && err.contains(must_say), "{tag}: {err}");
         for args in [
@@ -173,7 +177,7 @@ fn rigs_whose_design_cannot_hold_are_refused_by_figure() {
             "the weight's share at the left end (N) = inf is not finite",
         ),
     ] {
-        let file = other_rig_with(tag, rig, from, to);
+        let (_dir, file) = other_rig_with(tag, rig, from, to);
         let out = supervisor(&["design", "--rig", &file]);
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(1), "{tag}: {err}");
@@ -335,7 +339,7 @@ fn strict_real_time_refuses_the_rig_files_unusable_cores() {
     if maglev_stack::placement::allowed_cpus().contains(&5) {
         return;
     }
-    let rig = rig_with("strictcores", "cores = [0, 1]", "cores = [5, 9]");
+    let (_dir, rig) = rig_with("strictcores", "cores = [0, 1]", "cores = [5, 9]");
     let name = unique_name("strictcores");
     for (args, must_say) in [
         (

@@ -60,7 +60,8 @@ fn design_json_reproduces_section_6_1() {
 fn lifts_off_as_eq_24_predicts_and_settles_at_6_mm() {
     let _cores = sharing_cores();
     let name = unique_name("lift");
-    let csv = scratch("lift").join("run.csv");
+    let dir = scratch("lift");
+    let csv = dir.join("run.csv");
     run_ok(
         &name,
         &[
@@ -117,7 +118,8 @@ fn lifts_off_as_eq_24_predicts_and_settles_at_6_mm() {
 fn square_wave_steps_match_the_paper() {
     let _cores = sharing_cores();
     let name = unique_name("square");
-    let csv = scratch("square").join("run.csv");
+    let dir = scratch("square");
+    let csv = dir.join("run.csv");
     run_ok(
         &name,
         &[
@@ -159,7 +161,8 @@ fn square_wave_steps_match_the_paper() {
 fn static_force_moves_the_equilibrium_as_eqs_30_31_predict() {
     let _cores = sharing_cores();
     let name = unique_name("force");
-    let csv = scratch("force").join("run.csv");
+    let dir = scratch("force");
+    let csv = dir.join("run.csv");
     run_ok(
         &name,
         &[
@@ -265,7 +268,8 @@ fn lockstep_runs_are_reproducible_and_equal_the_in_process_loop() {
 fn two_seconds_in_real_time_levitate() {
     let _cores = owning_cores();
     let name = unique_name("rt");
-    let csv = scratch("rt").join("run.csv");
+    let dir = scratch("rt");
+    let csv = dir.join("run.csv");
     run_ok(
         &name,
         &["--duration", "2", "--record", csv.to_str().unwrap()],

@@ -65,7 +65,8 @@ fn the_second_stack_names_the_first_whose_cores_it_shares() {
 #[test]
 fn a_second_supervisor_of_a_running_name_is_refused_with_the_first_ones_pid() {
     let a = unique_name("one-name");
-    let csv = maglev_tests::scratch("one-name").join("first.csv");
+    let dir = maglev_tests::scratch("one-name");
+    let csv = dir.join("first.csv");
     let csv_arg = csv.display().to_string();
     let mut first = spawn_run(&a, &["--clock", "lockstep", "--record", &csv_arg]);
     let says = format!("is run by supervisor pid {}", first.id());
