@@ -479,7 +479,11 @@ impl Proc {
             },
             timeout,
         );
-        self.seen.extend(self.lines.try_iter());
+        if done {
+            self.read_to_end();
+        } else {
+            self.seen.extend(self.lines.try_iter());
+        }
         assert!(
             done,
             "{} did not exit within {timeout:?}; stderr:\n{}",
@@ -489,9 +493,28 @@ impl Proc {
         status.expect("status")
     }
 
+    /// Its stderr so far; all of it once it has exited.
     pub fn stderr(&mut self) -> String {
-        self.seen.extend(self.lines.try_iter());
+        if self.child.try_wait().ok().flatten().is_some() {
+            self.read_to_end();
+        } else {
+            self.seen.extend(self.lines.try_iter());
+        }
         self.seen.join("\n")
+    }
+
+    /// Takes the lines of an exited process up to the end of its pipe: the
+    /// reader thread may not have passed on its last lines when the exit
+    /// is seen (on a busy host, a message a test looks for). Bounded, for
+    /// a pipe a descendant still holds.
+    fn read_to_end(&mut self) {
+        let end = Instant::now() + Duration::from_secs(10);
+        while let Some(left) = end.checked_duration_since(Instant::now()) {
+            match self.lines.recv_timeout(left) {
+                Ok(line) => self.seen.push(line),
+                Err(_) => return,
+            }
+        }
     }
 }
 
