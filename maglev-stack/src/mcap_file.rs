@@ -103,14 +103,14 @@ struct FileSide<W: Write> {
     /// Whether to yield between a chunk's pieces (on a thread of its own).
     yields: bool,
     /// Where written chunks' buffers go back to be filled again.
-    spent: Option<std::sync::mpsc::Sender<Vec<u8>>>,
+    spent: std::sync::mpsc::Sender<Vec<u8>>,
 }
 
 impl<W: Write> FileSide<W> {
-    fn new(out: W, yields: bool) -> FileSide<W> {
+    fn new(out: W, yields: bool, spent: std::sync::mpsc::Sender<Vec<u8>>) -> FileSide<W> {
         FileSide {
             yields,
-            spent: None,
+            spent,
             out,
             position: 0,
             crc: crc32fast::Hasher::new(),
@@ -232,9 +232,7 @@ impl<W: Write> FileSide<W> {
         })?;
         self.chunks += 1;
         self.tail = head;
-        if let Some(spent) = &self.spent {
-            let _ = spent.send(c.records);
-        }
+        let _ = self.spent.send(c.records);
         Ok(())
     }
 
@@ -332,9 +330,8 @@ impl<W: Write + Send + 'static> McapFile<W> {
     /// A file on `out` that begins with MCAP's magic and a header naming
     /// `library`.
     pub fn new(out: W, library: &str, compress: Compress) -> io::Result<McapFile<W>> {
-        let mut file = FileSide::new(out, compress == Compress::Thread);
         let (back, spent) = std::sync::mpsc::channel();
-        file.spent = Some(back);
+        let mut file = FileSide::new(out, compress == Compress::Thread, back);
         let side = match compress {
             Compress::Here => Side::Here(Box::new(file)),
             Compress::Thread => {
